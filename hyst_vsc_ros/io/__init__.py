@@ -1,0 +1,1 @@
+"""Input/output: MCAP logs and YAML configs (no control math here)."""

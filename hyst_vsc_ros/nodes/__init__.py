@@ -1,0 +1,1 @@
+"""rclpy nodes: thin wrappers around :mod:`hyst_vsc_ros.core`."""

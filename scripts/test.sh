@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Install everything (first run) and run the linters and the whole test suite.
+# Extra arguments go to pytest, e.g. `bash scripts/test.sh -k hysteresis`.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup_env.sh
+# DDS discovery stays on loopback; every run gets its own domain.
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( $$ % 90 + 5 ))}
+export MPLBACKEND=Agg
+echo "[test] ruff"
+.venv/bin/ruff check .
+echo "[test] pytest (ROS_DOMAIN_ID=$ROS_DOMAIN_ID)"
+set +e
+.venv/bin/python -m pytest "$@"
+rc=$?
+set -e
+if [ "$rc" -eq 5 ]; then
+  echo "[test] pytest collected no tests (exit 5): nothing matched the selection"
+  exit 0
+fi
+exit "$rc"
