@@ -5,9 +5,12 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-}
 if [ -z "$PY" ]; then
-  for cand in python3.12 python3.11 python3; do
-    if command -v "$cand" >/dev/null 2>&1; then PY=$cand; break; fi
+  # the ROS 2 Jazzy wheels exist for CPython 3.11 and 3.12
+  for cand in python3.11 python3.12 python3; do
+    if "$cand" -c 'import sys; sys.exit(sys.version_info[:2] not in ((3, 11), (3, 12)))' \
+        >/dev/null 2>&1; then PY=$cand; break; fi
   done
+  if [ -z "$PY" ]; then echo "[setup] need Python 3.11 or 3.12 (set PYTHON=...)" >&2; exit 1; fi
 fi
 if [ ! -x .venv/bin/python ]; then
   echo "[setup] creating .venv with $($PY --version)"

@@ -1,0 +1,381 @@
+"""The robust sliding-mode laws of Section 3: Lemma 3.1 (eqs. 9-10) and Theorem 3.1.
+
+Notation (Section 3).  For the surface s(x) and the nominal plant x' = h(x) + g(x) u::
+
+    w(x) = ds/dx h(x),   r(x) = ds/dx g(x) > 0,   |ds/dx (Δh + d)| <= rho(x)
+
+For a segment j of the characteristic written with nominal values as u = m̂_j v + ĉ_j
+(j = s, i, b, t) or u = m̂_j (v - ĉ_j) (j = r, l), v_e^(j) gives the equivalent control
+u = -w/r on it, eq. (8)::
+
+    v_e^(j) = -ĉ_j/m̂_j - w/(r m̂_j)    (j = s, i, b, t)
+    v_e^(j) =  ĉ_j     - w/(r m̂_j)    (j = r, l)
+
+and f̄_j bounds the effect of the uncertainties::
+
+    f̄_j = (rho + r rho_cj + r rho_mj |v_e^(j)|) / (r (m̂_j - rho_mj))                 (j = s,i,b,t)
+    f̄_k = (rho + r (m̂_k + rho_mk) rho_ck + r rho_mk |ĉ_k - v_e^(k)|) / (r (m̂_k - rho_mk))  (k = r,l)
+
+Correction (see NOTES.md): the paper writes |ĉ_k + rho_ck - v_e^(k)| in f̄_k, which is
+not an upper bound of the true error when v_e^(k) > ĉ_k.  With u = m_k (v - c_k), the
+error of the nominal line at v_e is Δm (v_e - ĉ) - m_k Δc, bounded by
+rho_m |v_e - ĉ| + (m̂ + rho_m) rho_c; that is the numerator used (paper's structure,
+ρ_c dropped from inside the absolute value).  For s and i, rho_c is the bound induced
+on the derived offsets c_s, c_i by the box (:meth:`UncertaintyBox.offset_bound`).
+
+Theorem 3.1 (s < 0: u must increase; the ascending boundary i, b, r, s is used).
+Segment j is feasible when the open interval of inputs
+
+    v in ( max{v_e^(j) + f̄_j, v_r^max, v̄_lo(j)},  v̲_hi(j) )
+
+is not empty, with (v̄_lo, v̲_hi) = (-, v̲4) for i, (v̄4, v̲2) for b, (v̄2, v̲3) for r,
+(v̄3, +inf) for s; this is Θ_j in the theorem's interval with v = v_e^(j) + Θ_j f̄_j.
+For s > 0 (the descending boundary s, t, l, i) v = v_e^(j) - Θ_j f̄_j must lie in
+
+    ( v̄_lo(j),  min{v_e^(j) - f̄_j, v_l^min, v̲_hi(j)} )
+
+with (v̄3, +inf) for s, (v̄1, v̲3) for t, (v̄4, v̲1) for l and (-inf, v̲4) for i.
+The first feasible segment in the order i, b, r, s (resp. s, t, l, i) is used, as in
+the theorem's case selection.  Correction: to be on segment j for *every* parameter
+set in the box the input must exceed the largest lower corner and stay below the
+smallest upper corner; the text copy of the paper shows v_2, v_3, v_4 (underlines
+lost) and, for s > 0, v̄_3, v̄_1, v̄_4 as upper limits, which contradicts Lemma 3.1's
+v̲_4 and the definition of the worst case; the robust corners are used here.
+
+Lemma 3.1 is the same law restricted to the segments s (s < 0) and i (s > 0).
+
+Θ rule (the paper leaves the choice open): with the admissible open interval
+(Θ_lo, Θ_hi) recomputed at every step,
+
+* ``fraction``: Θ = Θ_lo + κ (Θ_hi - Θ_lo) if Θ_hi is finite, else Θ_lo + δ;
+* ``margin``:   Θ = min(Θ_lo + δ, Θ_lo + κ (Θ_hi - Θ_lo)), or Θ_lo + δ if unbounded;
+
+with κ = ``theta_fraction`` in (0, 1) and δ = ``theta_offset`` > 0.
+
+Boundary layer (ε, ref. [11]): both branches are computed every step and, for
+|s| < ε, v = v_up (1 - σ)/2 + v_down (1 + σ)/2 with σ = s/ε; ε = 0 is pure switching
+(with sign(0) = 0).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from .uncertainty import UncertaintyBox
+from .working_point import WorkingPointEstimator
+
+__all__ = [
+    "LawOutput",
+    "Controller",
+    "SlidingSurface",
+    "ThetaRule",
+    "SlidingModeLaw",
+    "UP_SEGMENTS",
+    "DOWN_SEGMENTS",
+    "SEGMENT_CODES",
+]
+
+UP_SEGMENTS: tuple[str, ...] = ("i", "b", "r", "s")
+DOWN_SEGMENTS: tuple[str, ...] = ("s", "t", "l", "i")
+
+#: Numeric codes of the segments for numeric diagnostics topics and logs.
+SEGMENT_CODES: dict[str, int] = {
+    "i": 0, "b": 1, "r": 2, "s": 3, "t": 4, "l": 5,
+    "blend": 6, "hold": 7, "pd": 8, "smc": 9,
+}
+
+_F_MIN = 1e-12
+
+
+@dataclass
+class LawOutput:
+    """One control step: the command and what the law did to compute it."""
+
+    v: float
+    s: float
+    segment: str
+    theta: float
+    feasible: bool
+    reason: str
+    v_r_max: float
+    v_l_min: float
+    segment_up: str = ""
+    segment_down: str = ""
+    sigma: float = float("nan")
+
+
+class Controller(Protocol):
+    """What the simulator and the controller node need of a control law."""
+
+    def reset(self, v0: float = 0.0) -> None: ...
+
+    def compute(self, x: np.ndarray) -> LawOutput: ...
+
+
+@dataclass
+class SlidingSurface:
+    """s(x) = x2 + λ (x1 - x_ref): the Section 5 surface on error variables (Conclusions).
+
+    ``lam`` is λ > 0; ``x_ref`` the set point of x1 (0: stabilisation).
+    """
+
+    lam: float
+    x_ref: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.lam) and self.lam > 0):
+            raise ValueError(f"lambda must be finite and > 0, got {self.lam}")
+        if not math.isfinite(self.x_ref):
+            raise ValueError(f"x_ref must be finite, got {self.x_ref}")
+
+    def value(self, x: np.ndarray) -> float:
+        return float(x[1] + self.lam * (x[0] - self.x_ref))
+
+    def grad(self, x: np.ndarray) -> np.ndarray:
+        """ds/dx = [λ, 1]."""
+        return np.array([self.lam, 1.0])
+
+
+@dataclass
+class ThetaRule:
+    """Where Θ_j is chosen inside its open interval (see module docstring)."""
+
+    rule: str = "fraction"
+    fraction: float = 0.5
+    offset: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.rule not in ("fraction", "margin"):
+            raise ValueError(f"theta_rule must be 'fraction' or 'margin', got {self.rule!r}")
+        if not 0.0 < self.fraction < 1.0:
+            raise ValueError(f"theta_fraction must lie in (0, 1), got {self.fraction}")
+        if not (math.isfinite(self.offset) and self.offset > 0):
+            raise ValueError(f"theta_offset must be finite and > 0, got {self.offset}")
+
+    def pick(self, lo: float, hi: float) -> float:
+        """Θ in the open interval (lo, hi); hi may be +inf."""
+        if math.isinf(hi):
+            return lo + self.offset
+        inner = lo + self.fraction * (hi - lo)
+        if self.rule == "margin":
+            return min(lo + self.offset, inner)
+        return inner
+
+
+@dataclass
+class _Segment:
+    name: str
+    m_hat: float
+    c_hat: float
+    rho_m: float
+    rho_c: float
+    kind: str  # "affine": u = m v + c ; "shifted": u = m (v - c)
+    usable: bool
+
+
+@dataclass
+class SlidingModeLaw:
+    """Theorem 3.1 (default segments) or Lemma 3.1 (``lemma()``), with a boundary layer.
+
+    Parameters
+    ----------
+    plant : Plant
+        Nominal plant model (``h``, ``g``, ``delta_bound``), see :mod:`.plants`.
+    rho_plant : mapping
+        Absolute bounds of the plant parameters (for rho(x), Assumption 2.2).
+    box : UncertaintyBox
+        Nominal hysteresis and its bounds (Assumption 2.1).
+    surface : SlidingSurface
+    epsilon : float
+        Boundary-layer half width ε >= 0.
+    theta : ThetaRule
+    segments_up, segments_down : tuple of str
+        Segments tried for s < 0 and s > 0, in the theorem's order.
+    rho_d : float
+        Bound on |ds/dx d(x)| (exogenous disturbance), added to rho(x).
+    bank_size, bank_seed, margin : working-point estimator settings.
+    """
+
+    plant: object
+    rho_plant: Mapping[str, float]
+    box: UncertaintyBox
+    surface: SlidingSurface
+    epsilon: float = 0.0
+    theta: ThetaRule = field(default_factory=ThetaRule)
+    segments_up: tuple[str, ...] = UP_SEGMENTS
+    segments_down: tuple[str, ...] = DOWN_SEGMENTS
+    rho_d: float = 0.0
+    bank_size: int = 32
+    bank_seed: int = 0
+    margin: float = 0.0
+    v0: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.epsilon) and self.epsilon >= 0):
+            raise ValueError(f"epsilon must be finite and >= 0, got {self.epsilon}")
+        if not (math.isfinite(self.rho_d) and self.rho_d >= 0):
+            raise ValueError(f"rho_d must be finite and >= 0, got {self.rho_d}")
+        for name, bound in self.rho_plant.items():
+            if not (math.isfinite(bound) and bound >= 0):
+                raise ValueError(f"plant bound rho_{name} must be finite and >= 0, got {bound}")
+        for seg in (*self.segments_up, *self.segments_down):
+            if seg not in SEGMENT_CODES or SEGMENT_CODES[seg] > 5:
+                raise ValueError(f"unknown segment {seg!r}")
+        self.set_box(self.box)
+        self._last_v = float(self.v0)
+
+    @classmethod
+    def lemma(cls, **kwargs: object) -> SlidingModeLaw:
+        """Lemma 3.1, eqs. (9)-(10): only the half lines s (s < 0) and i (s > 0)."""
+        return cls(segments_up=("s",), segments_down=("i",), **kwargs)  # type: ignore[arg-type]
+
+    # ------------------------------------------------------------------ setup
+    def set_box(self, box: UncertaintyBox) -> None:
+        """Use new uncertainty bounds from the next step on (rebuilds the estimator)."""
+        n = box.nominal
+        segs = {}
+        for j in ("s", "i", "b", "t", "r", "l"):
+            m_hat, c_aff = n.slope_offset(j)
+            kind = "shifted" if j in ("r", "l") else "affine"
+            c_hat = getattr(n, f"c_{j}") if kind == "shifted" else c_aff
+            segs[j] = _Segment(j, m_hat, c_hat, box.slope_bound(j), box.offset_bound(j),
+                               kind, box.law_segment_usable(j))
+        self._segs = segs
+        self._corners = box.corner_bounds()
+        v_now = getattr(self, "_last_v", self.v0)
+        self.box = box
+        self.estimator = WorkingPointEstimator(box, self.bank_size, self.bank_seed,
+                                               self.margin, v_now)
+
+    def reset(self, v0: float = 0.0) -> None:
+        self._last_v = float(v0)
+        self.estimator.reset(v0)
+
+    # ------------------------------------------------------------------ pieces
+    def v_e_and_f_bar(self, j: str, w: float, r: float, rho: float) -> tuple[float, float]:
+        """v_e^(j), eq. (8), and f̄_j (corrected for k = r, l) at the current state."""
+        sg = self._segs[j]
+        if sg.kind == "affine":
+            v_e = -sg.c_hat / sg.m_hat - w / (r * sg.m_hat)
+            num = rho + r * sg.rho_c + r * sg.rho_m * abs(v_e)
+        else:
+            v_e = sg.c_hat - w / (r * sg.m_hat)
+            num = rho + r * (sg.m_hat + sg.rho_m) * sg.rho_c + r * sg.rho_m * abs(sg.c_hat - v_e)
+        return v_e, num / (r * (sg.m_hat - sg.rho_m))
+
+    def _limits(self, j: str) -> tuple[float, float]:
+        """Robust abscissa range of segment j: (largest lower corner, smallest upper corner)."""
+        c = self._corners
+        inf = math.inf
+        table = {
+            "i": (-inf, c["v4"][0]),
+            "b": (c["v4"][1], c["v2"][0]),
+            "r": (c["v2"][1], c["v3"][0]),
+            "s": (c["v3"][1], inf),
+            "t": (c["v1"][1], c["v3"][0]),
+            "l": (c["v4"][1], c["v1"][0]),
+        }
+        return table[j]
+
+    def branch(self, up: bool, w: float, r: float, rho: float, v_r_max: float,
+               v_l_min: float) -> tuple[float, str, float, str]:
+        """(v, segment, Θ, why) of the s < 0 (``up``) or s > 0 branch.
+
+        The first feasible segment of the theorem's order is used; ``why`` is empty then,
+        and otherwise says why each segment was infeasible (segment ``"hold"``).
+        """
+        order = self.segments_up if up else self.segments_down
+        skipped = []
+        for j in order:
+            sg = self._segs[j]
+            if not sg.usable:
+                skipped.append((j, "m̂ - rho_m <= 0", 0.0, 0.0))
+                continue
+            v_e, f_bar = self.v_e_and_f_bar(j, w, r, rho)
+            f_bar = max(f_bar, _F_MIN)
+            corner_lo, corner_hi = self._limits(j)
+            if up:
+                lo = max(v_e + f_bar, v_r_max, corner_lo)
+                hi = corner_hi
+            else:
+                lo = corner_lo
+                hi = min(v_e - f_bar, v_l_min, corner_hi)
+            if not (math.isfinite(v_e) and math.isfinite(f_bar)):
+                skipped.append((j, "non-finite v_e or f̄", lo, hi))
+                continue
+            if not lo < hi:
+                skipped.append((j, "empty interval", lo, hi))
+                continue
+            if up:
+                th_lo = (lo - v_e) / f_bar
+                th_hi = (hi - v_e) / f_bar
+                theta = self.theta.pick(th_lo, th_hi)
+                v = v_e + theta * f_bar
+            else:
+                th_lo = (v_e - hi) / f_bar
+                th_hi = (v_e - lo) / f_bar
+                theta = self.theta.pick(th_lo, th_hi)
+                v = v_e - theta * f_bar
+            return v, j, theta, ""
+        why = ", ".join(f"{j}: {what} ({lo:.4g}, {hi:.4g})" for j, what, lo, hi in skipped)
+        return math.nan, "hold", math.nan, why or "no segment"
+
+    # ------------------------------------------------------------------ step
+    def compute(self, x: np.ndarray) -> LawOutput:
+        """The command v for state x; the working-point estimator is driven with it."""
+        x = np.asarray(x, dtype=float)
+        s = self.surface.value(x)
+        v_r_max = self.estimator.v_r_max()
+        v_l_min = self.estimator.v_l_min()
+        if not (np.all(np.isfinite(x)) and math.isfinite(s)):
+            return self._hold(s, v_r_max, v_l_min, "non-finite state")
+        ds = self.surface.grad(x)
+        w = float(ds @ self.plant.h(x))
+        r = float(ds @ self.plant.g(x))
+        if not (math.isfinite(r) and r > 0):
+            return self._hold(s, v_r_max, v_l_min, f"r(x) = ds/dx g(x) = {r} is not > 0")
+        rho = float(self.plant.delta_bound(x, ds, self.rho_plant)) + self.rho_d * abs(ds[-1])
+        eps = self.epsilon
+        sigma = (s / eps if eps > 0 else math.copysign(1.0, s) if s != 0 else 0.0)
+        sigma = min(1.0, max(-1.0, sigma))
+        need_up, need_down = sigma < 1.0, sigma > -1.0
+        v_up = v_down = math.nan
+        seg_up = seg_down = ""
+        th_up = th_down = math.nan
+        why = []
+        if need_up:
+            v_up, seg_up, th_up, why_up = self.branch(True, w, r, rho, v_r_max, v_l_min)
+            if why_up:
+                why.append(f"s<0 branch infeasible: {why_up}")
+        if need_down:
+            v_down, seg_down, th_down, why_dn = self.branch(False, w, r, rho, v_r_max, v_l_min)
+            if why_dn:
+                why.append(f"s>0 branch infeasible: {why_dn}")
+        if sigma <= -1.0:
+            v, seg, theta = v_up, seg_up, th_up
+        elif sigma >= 1.0:
+            v, seg, theta = v_down, seg_down, th_down
+        else:
+            v = v_up * (1.0 - sigma) / 2.0 + v_down * (1.0 + sigma) / 2.0
+            seg, theta = "blend", math.nan
+        if not math.isfinite(v):
+            out = self._hold(s, v_r_max, v_l_min, "; ".join(why) or "non-finite command")
+            out.segment_up, out.segment_down, out.sigma = seg_up, seg_down, sigma
+            return out
+        self._last_v = v
+        self.estimator.update(v)
+        feasible = seg != "hold" and "hold" not in (seg_up, seg_down)
+        return LawOutput(v=v, s=s, segment=seg, theta=theta, feasible=feasible,
+                         reason="; ".join(why), v_r_max=v_r_max, v_l_min=v_l_min,
+                         segment_up=seg_up, segment_down=seg_down, sigma=sigma)
+
+    def _hold(self, s: float, v_r_max: float, v_l_min: float, reason: str) -> LawOutput:
+        """Safe fallback: keep the last command (the actuator then does not move)."""
+        return LawOutput(v=self._last_v, s=s, segment="hold", theta=math.nan, feasible=False,
+                         reason=f"fallback, holding v={self._last_v:.6g}: {reason}",
+                         v_r_max=v_r_max, v_l_min=v_l_min)

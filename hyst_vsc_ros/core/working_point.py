@@ -1,0 +1,93 @@
+"""How the controller knows the actuator's working point without measuring u.
+
+The laws of Section 3 need v_r^max (resp. v_l^min): the largest (smallest) input at
+which a rising (falling) input surely reaches the ascending (descending) boundary of
+the loop from the current working point, "with the worst choice" of the parameters.
+The output u is "not available for control", so the controller cannot read it.
+
+Rule used here (documented choice, see NOTES.md): the controller runs a *bank* of
+model actuators driven by its own commands v.  The bank holds the nominal parameters
+plus ``bank_size - 1`` distinct vertices of the uncertainty box, each twice: once
+starting from the lowest and once from the highest output the true actuator could
+have at the initial input (the lower and upper boundary of Sigma_B).  Because the
+hysteresis map is order preserving in the initial output, every true actuator with
+the parameters of a bank member stays between that member's two copies; and the
+hit abscissa is monotone in u.  So::
+
+    v_r^max = max over the bank of rising_hit()  + margin
+    v_l^min = min over the bank of falling_hit() - margin
+
+exact for the parameter sets in the bank and an approximation of the worst case over
+the whole box (whose extreme is generally at a vertex).  ``margin`` >= 0 adds safety.
+When the uncertainty bounds change while running the bank is rebuilt at the current
+input with the full initial uncertainty (both boundaries), which is conservative.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .batch import BatchHysteresis, BatchParams
+from .uncertainty import UncertaintyBox
+
+__all__ = ["WorkingPointEstimator"]
+
+
+class WorkingPointEstimator:
+    """Bank of model actuators giving v_r^max and v_l^min (see module docstring).
+
+    Parameters
+    ----------
+    box : UncertaintyBox
+        Nominal hysteresis and bounds (Assumption 2.1).
+    bank_size : int
+        Number of parameter sets (nominal + vertices); >= 1.
+    seed : int
+        Seed for choosing the vertices.
+    margin : float
+        Added to v_r^max and subtracted from v_l^min.
+    v0 : float
+        Input the actuator starts from.
+    """
+
+    def __init__(self, box: UncertaintyBox, bank_size: int = 32, seed: int = 0,
+                 margin: float = 0.0, v0: float = 0.0) -> None:
+        if bank_size < 1:
+            raise ValueError(f"bank_size must be >= 1, got {bank_size}")
+        if not margin >= 0:
+            raise ValueError(f"margin must be >= 0, got {margin}")
+        self.box = box
+        self.margin = float(margin)
+        sets = [box.nominal, *box.vertices(bank_size - 1, seed)]
+        self._params = BatchParams(sets + sets)
+        self.bank = BatchHysteresis(self._params, v0)
+        self.reset(v0)
+
+    def reset(self, v0: float) -> None:
+        """Start again at input ``v0`` with the output anywhere in Sigma_B."""
+        v = np.full(len(self._params), float(v0))
+        lo, hi = self._params.lower(v), self._params.upper(v)
+        half = len(v) // 2
+        u = np.concatenate([lo[:half], hi[half:]])
+        self.bank.reset(v, u)
+
+    @property
+    def v(self) -> float:
+        """The last input the bank was driven with."""
+        return float(self.bank.v[0])
+
+    def update(self, v: float) -> None:
+        """Drive the bank with the command just sent to the actuator."""
+        self.bank.step(v)
+
+    def v_r_max(self) -> float:
+        """Worst-case input at which a rising v reaches the ascending boundary."""
+        return float(self.bank.rising_hit().max()) + self.margin
+
+    def v_l_min(self) -> float:
+        """Worst-case input at which a falling v reaches the descending boundary."""
+        return float(self.bank.falling_hit().min()) - self.margin
+
+    def output_range(self) -> tuple[float, float]:
+        """Range of outputs the bank considers possible (diagnostics)."""
+        return float(self.bank.u.min()), float(self.bank.u.max())

@@ -1,0 +1,66 @@
+"""Topic names, message types, QoS choices and diagnostic layouts (ROS-free constants).
+
+All names are relative, so a namespace (``--ros-args -r __ns:=/robot1``) moves them and
+each one is remappable (``--ros-args -r v:=/other/v``).
+
+=========================  =============================  =========  =======================
+topic                      type                           publisher  subscribers
+=========================  =============================  =========  =======================
+``joint_states``           sensor_msgs/msg/JointState     plant      controller, recorder
+``v``                      std_msgs/msg/Float64           controller actuator, recorder
+``u``                      std_msgs/msg/Float64           actuator   plant, recorder
+``controller/diagnostics`` std_msgs/msg/Float64MultiArray controller recorder
+``actuator/state``         std_msgs/msg/Float64MultiArray actuator   recorder
+=========================  =============================  =========  =======================
+
+QoS (chosen on purpose):
+
+* ``v`` and ``u``: RELIABLE, VOLATILE, KEEP_LAST 10.  The hysteresis has memory: a lost
+  input sample at a reversal changes every later output, so the actuator must see
+  every v; on loopback at 1 kHz reliability costs little.  Depth 10 absorbs jitter.
+* ``joint_states``: RELIABLE, VOLATILE, KEEP_LAST 10.  The controller only uses the
+  newest state (older ones are discarded, and stale detection covers gaps), but the
+  recorder wants every sample.
+* diagnostics: RELIABLE, VOLATILE, KEEP_LAST 100 (for the recorder).
+* The recorder subscribes RELIABLE with depth 1000 so that bursts are not dropped.
+"""
+
+from __future__ import annotations
+
+JOINT_STATES = "joint_states"
+V = "v"
+U = "u"
+CONTROLLER_DIAGNOSTICS = "controller/diagnostics"
+ACTUATOR_STATE = "actuator/state"
+
+#: Topic → ROS type name, for everything a run publishes (besides /rosout etc.).
+TYPES: dict[str, str] = {
+    JOINT_STATES: "sensor_msgs/msg/JointState",
+    V: "std_msgs/msg/Float64",
+    U: "std_msgs/msg/Float64",
+    CONTROLLER_DIAGNOSTICS: "std_msgs/msg/Float64MultiArray",
+    ACTUATOR_STATE: "std_msgs/msg/Float64MultiArray",
+}
+
+#: Name of the single joint in JointState messages.
+JOINT_NAME = "link"
+
+#: Depths of the QoS profiles described above (all RELIABLE, VOLATILE, KEEP_LAST).
+DEPTH_CONTROL = 10
+DEPTH_DIAGNOSTICS = 100
+DEPTH_RECORDER = 1000
+
+#: Field order of ``controller/diagnostics`` (also its layout.dim[0].label, comma-joined).
+#: t_state: stamp of the joint state used [s]; segment: core.laws.SEGMENT_CODES;
+#: feasible, stale: 0/1.
+CONTROLLER_DIAG_FIELDS: tuple[str, ...] = (
+    "t_state", "x1", "x2", "s", "v", "segment", "theta", "feasible", "v_r_max", "v_l_min",
+    "sigma", "stale",
+)
+
+#: Field order of ``actuator/state``: input, output, region code (core.laws.SEGMENT_CODES,
+#: interior = -1) and the count of rejected (non-finite) inputs so far.
+ACTUATOR_STATE_FIELDS: tuple[str, ...] = ("v", "u", "region", "rejected")
+
+#: Region code for a working point strictly inside the loop (Lambda).
+INTERIOR_CODE = -1
