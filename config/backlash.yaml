@@ -1,6 +1,8 @@
 # Backlash (Remark 2.1): m_t = m_b = 0, m_r = m_l, c_t, c_b beyond the operating range.
 # Section 4: the law then uses only the l and r segments (ref. [3]).
-# m = 2 (±15%), dead band [-0.5, 0.5] (±35%); c_t, c_b = ±100 kept exact.
+# m_r = m_l = 2 kept exact: with independent uncertain slopes and c_t, c_b this far away the
+# lines l and t would cross right of P3 for most draws (no loop, no backlash).  Uncertain:
+# the dead band [-0.5, 0.5] (c_r, c_l ±35%) and the outer slopes m_s, m_i (±15%); c_t, c_b = ±1000.
 # Parameters shared by every node are under /** ; each node reads only what it declares.
 # Load with:  ros2 run hyst_vsc_ros <node> --ros-args --params-file <this file>
 #        or:  hyst-vsc bringup <this file>      (all three nodes)   hyst-vsc simulate <this file>
@@ -18,13 +20,13 @@
       m_s: 2.0
       m_i: 2.0
       c_r: 0.5
-      c_t: 100.0
+      c_t: 1000.0
       c_l: -0.5
-      c_b: -100.0
+      c_b: -1000.0
     rho:
       m_t: 0.0
-      m_l: 0.3
-      m_r: 0.3
+      m_l: 0.0
+      m_r: 0.0
       m_b: 0.0
       m_s: 0.3
       m_i: 0.3
@@ -73,4 +75,5 @@ controller:
     baseline:
       kp: 40.0
       kd: 10.0
+      eta: 0.5
     stale_periods: 20

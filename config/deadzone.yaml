@@ -71,4 +71,5 @@ controller:
     baseline:
       kp: 40.0
       kd: 10.0
+      eta: 0.5
     stale_periods: 20

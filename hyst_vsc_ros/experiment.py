@@ -162,6 +162,8 @@ def _specs() -> list[ParamSpec]:
                   dynamic=True),
         ParamSpec("baseline.kd", 10.0, "pd baseline: derivative gain", lo=0.0, hi=_BIG,
                   dynamic=True),
+        ParamSpec("baseline.eta", 0.5, "smc baseline: reaching margin η > 0", lo=1e-9,
+                  hi=_BIG, dynamic=True),
         ParamSpec("stale_periods", 20, "controller: joint state older than this many periods "
                   "is stale; the command is then held", lo=1, hi=100000, dynamic=True),
     ]
@@ -184,7 +186,7 @@ NODE_PARAMS: dict[str, list[str]] = {
     "controller": _HYST + _RHO_H + _PLANT + _RHO_P + [
         "rho.d", "initial.v", "control_rate_hz", "law", "lambda", "epsilon", "x_ref",
         "theta_rule", "theta_fraction", "theta_offset", "working_point.bank_size",
-        "working_point.margin", "baseline.kp", "baseline.kd", "stale_periods"],
+        "working_point.margin", "baseline.kp", "baseline.kd", "baseline.eta", "stale_periods"],
 }
 
 #: Parameters that may change while running.
@@ -330,7 +332,7 @@ def make_law(p: Mapping[str, Any]):
     if law == "smc":
         return _wrap(lambda: baseline.ClassicSMC(
             plant=plant, rho_plant=plant_bounds(p), surface=surface,
-            epsilon=_get(p, "epsilon"), rho_d=_get(p, "rho.d")))
+            epsilon=_get(p, "epsilon"), eta=_get(p, "baseline.eta")))
     return _wrap(lambda: baseline.PDController(
         kp=_get(p, "baseline.kp"), kd=_get(p, "baseline.kd"), x_ref=_get(p, "x_ref")))
 

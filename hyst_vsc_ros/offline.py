@@ -1,0 +1,99 @@
+"""Offline runs of a parameter file: the same objects the three nodes build, in one process.
+
+``Run.from_file("config/fig3.yaml")`` reads the ``plant``, ``actuator`` and
+``controller`` sections exactly as the nodes do (``/**`` merged with the node's
+own section, then :mod:`hyst_vsc_ros.experiment` builders) and
+:meth:`Run.simulate` closes the loop with :func:`hyst_vsc_ros.core.simulate.simulate`
+at the controller's rate with the plant's RK4 step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from . import __version__, experiment
+from .core.hysteresis import HysteresisParams
+from .core.simulate import SimResult, simulate
+from .io.yaml_config import load_params_file, node_params
+
+__all__ = ["Run", "NODES"]
+
+NODES = ("plant", "actuator", "controller")
+
+
+@dataclass
+class Run:
+    """The effective parameters of the three nodes, and what they build."""
+
+    params: dict[str, dict[str, Any]]
+    source: str = ""
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_file(cls, path: str | Path, overrides: dict[str, Any] | None = None) -> Run:
+        """Read a ROS 2 parameter file; ``overrides`` (name → value) apply to every node."""
+        sections = load_params_file(path)
+        overrides = dict(overrides or {})
+        params = {}
+        for node in NODES:
+            p = node_params(sections, node)
+            p.update({k: v for k, v in overrides.items() if k in experiment.NODE_PARAMS[node]})
+            params[node] = p
+        unknown = [k for k in overrides if k not in experiment.SPECS]
+        if unknown:
+            raise experiment.ConfigError(f"unknown parameter(s) {unknown}")
+        run = cls(params, str(path), overrides)
+        for node in NODES:
+            experiment.check(params[node], node)
+        return run
+
+    def value(self, node: str, name: str) -> Any:
+        return self.params[node].get(name, experiment.SPECS[name].default)
+
+    @property
+    def duration(self) -> float:
+        """``experiment.duration`` of the file (a /** parameter)."""
+        return float(self.value("controller", "experiment.duration"))
+
+    @property
+    def control_period(self) -> float:
+        return 1.0 / float(self.value("controller", "control_rate_hz"))
+
+    @property
+    def dt(self) -> float:
+        return float(self.value("plant", "integration_step"))
+
+    def true_hysteresis(self) -> HysteresisParams:
+        return experiment.true_hysteresis(self.params["actuator"])
+
+    def build(self) -> dict[str, Any]:
+        """Fresh objects: true plant, true actuator, the controller's law, x0."""
+        return {
+            "plant": experiment.true_plant(self.params["plant"]),
+            "actuator": experiment.make_actuator(self.params["actuator"]),
+            "law": experiment.make_law(self.params["controller"]),
+            "x0": experiment.initial_state(self.params["plant"]),
+        }
+
+    def effective_config(self) -> dict[str, Any]:
+        """Everything needed to reproduce the run (logged as MCAP metadata)."""
+        objs = self.build()
+        return {
+            "package_version": __version__,
+            "source": self.source,
+            "overrides": self.overrides,
+            "params": self.params,
+            "true_hysteresis": objs["actuator"].params.as_dict(),
+            "true_plant": objs["plant"].params(),
+            "x0": [float(v) for v in objs["x0"]],
+        }
+
+    def simulate(self, duration: float | None = None) -> SimResult:
+        """The closed loop offline (see module docstring)."""
+        objs = self.build()
+        return simulate(objs["plant"], objs["actuator"], objs["law"], objs["x0"],
+                        self.duration if duration is None else duration,
+                        control_period=self.control_period, dt=self.dt,
+                        surface=getattr(objs["law"], "surface", None))
