@@ -1,0 +1,1 @@
+"""Subcommands of ``hyst-vsc`` that are not nodes: each module has ``main(argv) -> int``."""

@@ -1,0 +1,230 @@
+"""Run logs: what a run of this package puts into a ROS 2 bag, and how to read it back.
+
+The same layout for a ROS run (written by the recorder node from the live topics) and
+for an offline run (written here from a :class:`~hyst_vsc_ros.core.simulate.SimResult`
+with simulated time stamps), so every tool (report, replay, re-simulation) works on both.
+
+Topics (absolute names in the bag, types in :mod:`hyst_vsc_ros.topics`):
+``/joint_states``, ``/v``, ``/u``, ``/controller/diagnostics``, ``/actuator/state``
+(+ ``/parameter_events`` and ``/rosout`` in ROS runs).
+
+Metadata: an MCAP metadata record ``hyst_vsc_ros.config`` with keys ``kind``
+(``"ros"`` or ``"offline"``) and ``config`` (JSON: the effective parameters of every
+node, the TRUE plant and actuator parameters, initial state, package version), enough
+to reproduce and analyse the run from the log alone.  Parameter changes of a ROS run
+are in ``/parameter_events``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import topics
+from ..core.hysteresis import HysteresisParams
+from ..core.laws import SEGMENT_CODES
+from .bag import BagWriter
+from .bag_reader import BagError, open_bag
+
+__all__ = ["CONFIG_RECORD", "RunData", "write_sim_log", "load_run", "abs_topic",
+           "diag_layout", "SEGMENT_NAMES"]
+
+CONFIG_RECORD = "hyst_vsc_ros.config"
+SEGMENT_NAMES: dict[int, str] = {code: name for name, code in SEGMENT_CODES.items()}
+_REGION_CODES = {**SEGMENT_CODES, "interior": topics.INTERIOR_CODE}
+
+
+def abs_topic(name: str) -> str:
+    return name if name.startswith("/") else "/" + name
+
+
+def diag_layout(fields: tuple[str, ...]) -> dict[str, Any]:
+    """Float64MultiArray layout whose single dimension is labelled with the field names."""
+    return {"dim": [{"label": ",".join(fields), "size": len(fields), "stride": len(fields)}],
+            "data_offset": 0}
+
+
+def _stamp(t_ns: int) -> dict[str, int]:
+    return {"sec": int(t_ns // 1_000_000_000), "nanosec": int(t_ns % 1_000_000_000)}
+
+
+def write_sim_log(result: Any, path: str | Path, config: dict[str, Any], *,
+                  overwrite: bool = False) -> Path:
+    """Write an offline run as a bag in the run-log layout (module docstring).
+
+    Time stamps are simulated time (t = 0 at the start of the run).  Per control
+    sample k: the plant's joint state at t_k (effort = the u applied before t_k), the
+    controller's v and diagnostics, the actuator's u and state.
+    """
+    order = [topics.JOINT_STATES, topics.V, topics.U, topics.CONTROLLER_DIAGNOSTICS,
+             topics.ACTUATOR_STATE]
+    seg_codes = np.array([SEGMENT_CODES.get(str(s), -2) for s in result.segment], dtype=float)
+    regions = np.array([_REGION_CODES.get(str(r), -2) for r in result.region], dtype=float)
+    rejected = np.cumsum(np.asarray(result.nonfinite_v, dtype=int))
+    sigma = getattr(result, "sigma", None)
+    with BagWriter(path, overwrite=overwrite) as bag:
+        for name in order:
+            bag.add_topic(abs_topic(name), topics.TYPES[name])
+        bag.add_metadata(CONFIG_RECORD, {"kind": "offline",
+                                         "config": json.dumps(config, default=str)})
+        u_prev = 0.0
+        for k in range(len(result.t)):
+            t_ns = round(float(result.t[k]) * 1e9)
+            x1, x2 = float(result.x[k, 0]), float(result.x[k, 1])
+            bag.write_msg(abs_topic(topics.JOINT_STATES), {
+                "header": {"stamp": _stamp(t_ns), "frame_id": ""},
+                "name": [topics.JOINT_NAME], "position": [x1], "velocity": [x2],
+                "effort": [u_prev]}, t_ns)
+            v, u = float(result.v[k]), float(result.u[k])
+            bag.write_msg(abs_topic(topics.V), {"data": v}, t_ns)
+            diag = [t_ns * 1e-9, x1, x2, float(result.s[k]), v, seg_codes[k],
+                    float(result.theta[k]), float(bool(result.feasible[k])),
+                    float(result.v_r_max[k]), float(result.v_l_min[k]),
+                    float(sigma[k]) if sigma is not None else math.nan, 0.0]
+            bag.write_msg(abs_topic(topics.CONTROLLER_DIAGNOSTICS),
+                          {"layout": diag_layout(topics.CONTROLLER_DIAG_FIELDS), "data": diag},
+                          t_ns)
+            bag.write_msg(abs_topic(topics.U), {"data": u}, t_ns)
+            bag.write_msg(abs_topic(topics.ACTUATOR_STATE),
+                          {"layout": diag_layout(topics.ACTUATOR_STATE_FIELDS),
+                           "data": [v, u, regions[k], float(rejected[k])]}, t_ns)
+            u_prev = u
+    return Path(path)
+
+
+@dataclass
+class RunData:
+    """A run read back from a log, aligned per control sample.
+
+    ``t`` is the time of the joint state each control step used (s, from the first),
+    ``x`` (K, 2), ``v`` the command, ``u`` the actuator output that answered it,
+    ``s``, ``segment`` (str), ``theta``, ``feasible``, ``stale`` per step; ``config``
+    the logged configuration (may be empty for a foreign log); ``kind`` "ros" or
+    "offline"; ``warnings`` what was missing or had to be matched approximately.
+    """
+
+    path: Path
+    t: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    u: np.ndarray
+    s: np.ndarray
+    segment: np.ndarray
+    theta: np.ndarray
+    feasible: np.ndarray
+    stale: np.ndarray
+    config: dict[str, Any] = field(default_factory=dict)
+    kind: str = ""
+    recovered: bool = False
+    warnings: list[str] = field(default_factory=list)
+
+    def true_hysteresis(self) -> HysteresisParams | None:
+        """The actuator's TRUE parameters, if the log says."""
+        values = self.config.get("true_hysteresis")
+        return HysteresisParams.from_mapping(values) if values else None
+
+    def target(self) -> float:
+        params = self.config.get("params", {}).get("controller", {})
+        return float(params.get("x_ref", 0.0))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {"t": self.t, "x": self.x, "v": self.v, "u": self.u, "s": self.s,
+                "segment": self.segment}
+
+
+def _fields(label: str, expected: tuple[str, ...]) -> tuple[str, ...]:
+    names = tuple(label.split(",")) if label else ()
+    return names if names else expected
+
+
+def load_run(path: str | Path) -> RunData:
+    """Read a run log (ROS or offline) into per-step arrays.
+
+    Raises :class:`BagError` naming the file if it is not a readable bag, or if it has
+    no ``/controller/diagnostics`` (the per-step record of the law); a missing ``/u`` or
+    ``/actuator/state`` is reported in ``warnings`` and u is then nan.
+    """
+    path = Path(path)
+    reader = open_bag(path)
+    present = set(reader.topics())
+    diag_topic = abs_topic(topics.CONTROLLER_DIAGNOSTICS)
+    if diag_topic not in present:
+        raise BagError(f"{path}: no {diag_topic} topic (topics present: "
+                       f"{', '.join(sorted(present)) or 'none'}); not a hyst_vsc_ros run log")
+    warnings: list[str] = []
+    rows = []
+    names = topics.CONTROLLER_DIAG_FIELDS
+    for item in reader.messages([diag_topic]):
+        label = item.message.layout.dim[0].label if item.message.layout.dim else ""
+        names = _fields(label, names)
+        rows.append(np.asarray(item.message.data, dtype=float))
+    if not rows:
+        raise BagError(f"{path}: {diag_topic} has no messages")
+    diag = np.vstack([r[: len(names)] for r in rows])
+    col = {n: diag[:, i] for i, n in enumerate(names)}
+    k = len(diag)
+    # the actuator answers each v with one state message, in order
+    u = np.full(k, np.nan)
+    act_topic = abs_topic(topics.ACTUATOR_STATE)
+    if act_topic in present:
+        states = [np.asarray(m.message.data, dtype=float) for m in reader.messages([act_topic])]
+        if states:
+            a = np.vstack(states)
+            v_cmd = col["v"]
+            u = _match_outputs(v_cmd, a[:, 0], a[:, 1], warnings)
+    else:
+        warnings.append(f"no {act_topic} topic: u unknown")
+    meta = reader.metadata().get(CONFIG_RECORD, {})
+    config: dict[str, Any] = {}
+    if meta.get("config"):
+        try:
+            config = json.loads(meta["config"])
+        except json.JSONDecodeError:
+            warnings.append(f"{CONFIG_RECORD} metadata is not valid JSON")
+    else:
+        warnings.append(f"no {CONFIG_RECORD} metadata: TRUE parameters unknown")
+    t = col["t_state"] - col["t_state"][0]
+    seg = np.array([SEGMENT_NAMES.get(int(c), "?") if math.isfinite(c) else "?"
+                    for c in col["segment"]], dtype=object)
+    return RunData(
+        path=path, t=t, x=np.column_stack([col["x1"], col["x2"]]), v=col["v"], u=u,
+        s=col["s"], segment=seg, theta=col["theta"], feasible=col["feasible"] > 0.5,
+        stale=col.get("stale", np.zeros(k)) > 0.5, config=config,
+        kind=meta.get("kind", ""), recovered=bool(getattr(reader, "recovered", False)),
+        warnings=warnings)
+
+
+def _match_outputs(v_cmd: np.ndarray, v_act: np.ndarray, u_act: np.ndarray,
+                   warnings: list[str]) -> np.ndarray:
+    """u answering each command: the actuator's states in order, matched on v.
+
+    Commands are matched to actuator states in sequence (each command yields one state,
+    non-finite ones none); a command whose value has no state (lost, or the log ended)
+    gets the previous output.
+    """
+    u = np.full(len(v_cmd), np.nan)
+    j = 0
+    last = np.nan
+    missed = 0
+    for i, v in enumerate(v_cmd):
+        if j < len(v_act) and v_act[j] == v:
+            last = u_act[j]
+            j += 1
+        else:
+            # the actuator may hold duplicates or have skipped: search a little ahead
+            ahead = np.flatnonzero(v_act[j:j + 20] == v)
+            if len(ahead):
+                j += int(ahead[0])
+                last = u_act[j]
+                j += 1
+            else:
+                missed += 1
+        u[i] = last
+    if missed:
+        warnings.append(f"{missed} of {len(v_cmd)} commands had no matching actuator state")
+    return u
