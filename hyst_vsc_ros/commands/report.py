@@ -4,7 +4,7 @@ LOG is a bag directory (or ``.mcap`` file) written by the recorder (a ROS run) o
 ``hyst-vsc simulate`` (offline).  Writes ``report.png`` (the four panels of Fig. 3:
 states, v, u, and the (v, u) plane with the TRUE characteristic from the log's
 metadata) and ``report.json`` (the metrics of issue 3 and the run's configuration).
-With ``--compare LOG2`` also ``compare.png`` and ``compare.json``: both runs overlaid
+With ``--compare LOG2`` instead ``compare.png`` and ``compare.json``: both runs overlaid
 and the differences of their states and metrics (e.g. a ROS run vs the offline run).
 """
 
@@ -137,9 +137,10 @@ def main(argv: list[str] | None = None) -> int:
     log = Path(args.log)
     out = Path(args.out) if args.out else log.parent
     try:
-        report(log, out, force=args.force)
         if args.compare:
             compare(log, args.compare, out, force=args.force)
+        else:
+            report(log, out, force=args.force)
     except (BagError, FileExistsError, ValueError) as err:
         return fail("hyst-vsc report", err)
     return 0

@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# The paper's experiment (Fig. 3 config) as three ROS 2 nodes, recorded to MCAP, with plots;
+# then the same file offline, and a comparison of the two runs.
+# Usage: bash scripts/demo.sh [PARAMS.yaml] [DURATION_S]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup_env.sh
+params=${1:-config/fig3.yaml}
+duration=${2:-5}
+export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
+export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( $$ % 90 + 5 ))}
+export MPLBACKEND=Agg
+out=runs/$(basename "$params" .yaml)-$(date +%Y%m%d-%H%M%S)
+mkdir -p "$out"
+echo "[demo] ROS 2 run: plant, actuator, controller + recorder ($duration s) -> $out/ros"
+.venv/bin/hyst-vsc bringup "$params" --duration "$duration" --record "$out/ros/log"
+.venv/bin/hyst-vsc report "$out/ros/log" --out "$out/ros"
+echo "[demo] offline run of the same file -> $out/offline"
+.venv/bin/hyst-vsc simulate "$params" --duration "$duration" --out "$out/offline"
+echo "[demo] comparison ROS vs offline -> $out/compare.png"
+.venv/bin/hyst-vsc report "$out/ros/log" --compare "$out/offline/log" --out "$out"
+echo
+echo "[demo] done. Open:"
+echo "  $out/ros/report.png        four panels of the ROS run (Fig. 3 layout)"
+echo "  $out/offline/report.png    the same, offline"
+echo "  $out/compare.png           both runs overlaid"
+echo "  $out/ros/log/              the MCAP bag (ros2 bag info / Foxglove / rosbags)"
+echo "Replay it:  .venv/bin/hyst-vsc play $out/ros/log --rate 1.0"
