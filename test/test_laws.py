@@ -188,7 +188,7 @@ def test_case_selection_prefers_the_first_feasible_segment_in_the_theorem_order(
         for j in order[: order.index(out.segment)]:
             only_j = make_law(box, segments_up=(j,), segments_down=(j,))
             only_j.estimator = law.estimator  # same working point knowledge
-            v, seg, _, why = only_j.branch(out.s < 0, w, r, rho, vr, vl)
+            _v, seg, _, why = only_j.branch(out.s < 0, w, r, rho, vr, vl)
             assert seg == "hold" and "empty interval" in why
 
 
