@@ -57,11 +57,11 @@ def _derived(name: str, q: Mapping[str, np.ndarray]) -> np.ndarray:
     if name == "v4":
         return (q["m_l"] * q["c_l"] + q["c_b"]) / (q["m_l"] - q["m_b"])
     if name == "c_s":
-        v3 = _derived("v3", q)
-        return (q["m_t"] - q["m_s"]) * v3 + q["c_t"]
+        v3 = _derived("v3", q)  # same expression as HysteresisParams.c_s = u3 - m_s v3
+        return (q["m_t"] * v3 + q["c_t"]) - q["m_s"] * v3
     if name == "c_i":
         v4 = _derived("v4", q)
-        return (q["m_b"] - q["m_i"]) * v4 + q["c_b"]
+        return (q["m_b"] * v4 + q["c_b"]) - q["m_i"] * v4
     raise KeyError(name)
 
 
