@@ -37,12 +37,16 @@
       alpha1: 0.25
       alpha2: 0.875
       alpha3: 8.58375
+      k: 1.0
+      c: 0.125
       d: 0.0
     plant:
       model: one_link
       alpha1: 1.0
       alpha2: 3.5
       alpha3: 34.335
+      k: 4.0
+      c: 0.5
     seed: 1
     initial:
       v: 0.0

@@ -74,7 +74,7 @@ class ParamSpec:
 
 _BIG = 1e6
 _S5 = HysteresisParams.section5()
-_PLANT_DEFAULTS = {"alpha1": 1.0, "alpha2": 3.5, "alpha3": 34.335}
+_PLANT_DEFAULTS = {"alpha1": 1.0, "alpha2": 3.5, "alpha3": 34.335, "k": 4.0, "c": 0.5}
 
 
 def _specs() -> list[ParamSpec]:
@@ -115,8 +115,10 @@ def _specs() -> list[ParamSpec]:
                          "plant model: one_link (eq. 11) or mass_spring_damper",
                          choices=("one_link", "mass_spring_damper")))
     for name, value in _PLANT_DEFAULTS.items():
+        what = ("one_link, eq. 11: α̂ = (1/T, m a, m g a)" if name.startswith("alpha")
+                else "mass_spring_damper: x2' = -(k x1 + c x2)/m + u/m, m = 1")
         out.append(ParamSpec(f"plant.{name}", value,
-                             f"nominal plant parameter {name} (eq. 11: α̂ = (1/T, m a, m g a))",
+                             f"nominal plant parameter {name} ({what})",
                              lo=-_BIG, hi=_BIG))
         out.append(ParamSpec(f"rho.{name}", round(0.25 * abs(value), 12),
                              f"bound on |{name} - nominal| used in rho(x) (Assumption 2.2)",

@@ -174,3 +174,17 @@ def test_baselines_that_ignore_the_hysteresis_do_worse():
     smc = _tail_error("smc", 0.0)
     assert pd > 30 * theorem
     assert smc > 30 * theorem
+
+
+@pytest.mark.parametrize("seed", [-1, 3])
+def test_second_plant_mass_spring_damper_is_stabilised_by_the_same_law(seed):
+    """The plant interface is general: the same Theorem 3.1 law, built from
+    config/mass_spring_damper.yaml, regulates a linear plant.  Measured (seed -1):
+    reaching 0.145 s, settling 0.89 s, max |x1| over the last second 0.0044."""
+    run = Run.from_file(CONFIG / "mass_spring_damper.yaml", {"seed": seed})
+    res = run.simulate(3.0)
+    m = compute_metrics(res, run.true_hysteresis())
+    assert type(run.build()["plant"]).__name__ == "MassSpringDamper"
+    assert m.reaching_time < 0.3
+    assert m.settling_time < 1.5
+    assert m.max_error_tail < 0.01
