@@ -261,3 +261,15 @@ def test_invalid_law_settings_are_rejected_with_the_condition():
     with pytest.raises(ValueError, match="rho_alpha1"):
         SlidingModeLaw(plant=NOMINAL_PLANT, rho_plant={"alpha1": -1.0}, box=BOXES["small"],
                        surface=SlidingSurface(1.0))
+
+
+def test_working_point_bounds_equal_the_bank_extremes_of_the_batch_hits():
+    """The estimator's fused computation equals max/min of BatchHysteresis hits."""
+    from hyst_vsc_ros.core.working_point import WorkingPointEstimator
+
+    est = WorkingPointEstimator(BOXES["section5"], bank_size=16, seed=3, margin=0.0)
+    rng = np.random.default_rng(7)
+    for v in rng.uniform(-3, 3, 200):
+        est.update(v)
+        assert est.v_r_max() == pytest.approx(est.bank.rising_hit().max(), abs=1e-12)
+        assert est.v_l_min() == pytest.approx(est.bank.falling_hit().min(), abs=1e-12)

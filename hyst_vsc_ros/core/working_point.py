@@ -60,6 +60,9 @@ class WorkingPointEstimator:
         self.margin = float(margin)
         sets = [box.nominal, *box.vertices(bank_size - 1, seed)]
         self._params = BatchParams(sets + sets)
+        self._inv_rb = 1.0 / (self._params.m_r - self._params.m_b)
+        self._inv_lt = 1.0 / (self._params.m_l - self._params.m_t)
+        self._hits: tuple[float, float] | None = None
         self.bank = BatchHysteresis(self._params, v0)
         self.reset(v0)
 
@@ -70,6 +73,7 @@ class WorkingPointEstimator:
         half = len(v) // 2
         u = np.concatenate([lo[:half], hi[half:]])
         self.bank.reset(v, u)
+        self._hits = None
 
     @property
     def v(self) -> float:
@@ -79,14 +83,35 @@ class WorkingPointEstimator:
     def update(self, v: float) -> None:
         """Drive the bank with the command just sent to the actuator."""
         self.bank.step(v)
+        self._hits = None
+
+    def _hit_extremes(self) -> tuple[float, float]:
+        """(max rising hit, min falling hit) over the bank, one fused pass, cached per input.
+
+        Same formulas as :meth:`BatchHysteresis.rising_hit` / ``falling_hit``.
+        """
+        if self._hits is None:
+            p, v, u = self._params, self.bank.v, self.bank.u
+            outside = (v >= p.v3) | (v <= p.v4)
+            r_v = p.m_r * (v - p.c_r)
+            l_v = p.m_l * (v - p.c_l)
+            lo = np.maximum(p.m_b * v + p.c_b, r_v)
+            hi = np.minimum(p.m_t * v + p.c_t, l_v)
+            tol = 1e-9 * (1.0 + np.abs(u))
+            rise = np.minimum(v + (u - r_v) * self._inv_rb, p.v3)
+            fall = np.maximum(v - (l_v - u) * self._inv_lt, p.v4)
+            rise = np.where(outside | (u <= lo + tol), v, rise)
+            fall = np.where(outside | (u >= hi - tol), v, fall)
+            self._hits = (float(rise.max()), float(fall.min()))
+        return self._hits
 
     def v_r_max(self) -> float:
         """Worst-case input at which a rising v reaches the ascending boundary."""
-        return float(self.bank.rising_hit().max()) + self.margin
+        return self._hit_extremes()[0] + self.margin
 
     def v_l_min(self) -> float:
         """Worst-case input at which a falling v reaches the descending boundary."""
-        return float(self.bank.falling_hit().min()) - self.margin
+        return self._hit_extremes()[1] - self.margin
 
     def output_range(self) -> tuple[float, float]:
         """Range of outputs the bank considers possible (diagnostics)."""
