@@ -1,0 +1,144 @@
+"""Baseline controllers that ignore the hysteresis (they assume the actuator is u = v).
+
+Both implement the :class:`~hyst_vsc_ros.core.laws.Controller` protocol (``reset``,
+``compute``) and return :class:`~hyst_vsc_ros.core.laws.LawOutput`, so the simulator,
+the metrics and the controller node treat them like the paper's laws.
+
+* :class:`PDController`:  v = v_bias - k_p (x1 - x_ref) - k_d x2          (segment ``'pd'``)
+* :class:`ClassicSMC`:    v = -(w(x) + (ρ(x) + η) sat(s/ε)) / (r(x) k_a)  (segment ``'smc'``)
+
+with, as in Section 3, w = ds/dx h(x), r = ds/dx g(x) of the NOMINAL plant and ρ(x) of
+Assumption 2.2 (:meth:`Plant.delta_bound`).  The classic sliding-mode law makes
+s s' <= -η |s| outside the boundary layer if u = k_a v exactly; with a hysteresis in
+between, that guarantee is lost, which is what the comparison shows.  ε = 0 gives the
+discontinuous sign law (sign(0) = 0).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Protocol
+
+import numpy as np
+
+from .laws import LawOutput
+from .plants import Plant
+
+__all__ = ["ClassicSMC", "PDController", "Surface"]
+
+_NAN = float("nan")
+
+
+class Surface(Protocol):
+    """What the baselines need of a sliding surface (e.g. ``laws.SlidingSurface``)."""
+
+    def value(self, x: np.ndarray) -> float: ...
+
+    def grad(self, x: np.ndarray) -> np.ndarray: ...
+
+
+def _saturate(v: float, v_max: float | None) -> float:
+    if v_max is None:
+        return v
+    return min(v_max, max(-v_max, v))
+
+
+class PDController:
+    """v = v_bias - k_p (x1 - x_ref) - k_d x2, optionally clipped to [-v_max, v_max].
+
+    ``surface`` (optional, with ``value(x)``) is only used to report s; otherwise s is nan.
+    """
+
+    def __init__(self, kp: float, kd: float, x_ref: float = 0.0, v_bias: float = 0.0,
+                 v_max: float | None = None, surface: Surface | None = None) -> None:
+        for name, val in (("kp", kp), ("kd", kd), ("x_ref", x_ref), ("v_bias", v_bias)):
+            if not math.isfinite(float(val)):
+                raise ValueError(f"{name} must be finite, got {val}")
+        if v_max is not None and not float(v_max) > 0:
+            raise ValueError(f"v_max must be > 0 or None, got {v_max}")
+        self.kp, self.kd = float(kp), float(kd)
+        self.x_ref, self.v_bias = float(x_ref), float(v_bias)
+        self.v_max = None if v_max is None else float(v_max)
+        self.surface = surface
+        self.last_v = 0.0
+
+    def reset(self, v0: float = 0.0) -> None:
+        self.last_v = float(v0)
+
+    def compute(self, x: np.ndarray) -> LawOutput:
+        x1, x2 = float(x[0]), float(x[1])
+        v = _saturate(self.v_bias - self.kp * (x1 - self.x_ref) - self.kd * x2, self.v_max)
+        s = float(self.surface.value(x)) if self.surface is not None else _NAN
+        self.last_v = v
+        return LawOutput(v=v, s=s, segment="pd", theta=_NAN, feasible=True, reason="",
+                         v_r_max=_NAN, v_l_min=_NAN)
+
+
+class ClassicSMC:
+    """Classic sliding-mode law on the nominal plant, assuming u = k_a v (no hysteresis).
+
+    Parameters
+    ----------
+    plant : Plant
+        Nominal model (h, g, delta_bound).
+    surface : Surface
+        s(x) with ``value`` and ``grad``.
+    rho_plant : mapping
+        Absolute bounds of the plant parameters (ρ(x) of Assumption 2.2).
+    eta : float
+        Reaching margin η > 0.
+    epsilon : float
+        Boundary-layer half width ε >= 0; sat(s/ε) for ε > 0, sign(s) for ε = 0.
+    actuator_gain : float
+        The assumed static actuator gain k_a > 0 (default 1: u = v).
+    v_max : float, optional
+        Clip the command to [-v_max, v_max].
+    """
+
+    def __init__(self, plant: Plant, surface: Surface, rho_plant: Mapping[str, float],
+                 eta: float = 0.5, epsilon: float = 0.05, actuator_gain: float = 1.0,
+                 v_max: float | None = None) -> None:
+        if not (math.isfinite(eta) and eta > 0):
+            raise ValueError(f"eta must be finite and > 0, got {eta}")
+        if not (math.isfinite(epsilon) and epsilon >= 0):
+            raise ValueError(f"epsilon must be finite and >= 0, got {epsilon}")
+        if not (math.isfinite(actuator_gain) and actuator_gain > 0):
+            raise ValueError(f"actuator_gain must be finite and > 0, got {actuator_gain}")
+        if v_max is not None and not float(v_max) > 0:
+            raise ValueError(f"v_max must be > 0 or None, got {v_max}")
+        self.plant, self.surface = plant, surface
+        self.rho_plant = dict(rho_plant)
+        plant.delta_bound(np.zeros(plant.n), np.ones(plant.n), self.rho_plant)  # validates
+        self.eta, self.epsilon = float(eta), float(epsilon)
+        self.actuator_gain = float(actuator_gain)
+        self.v_max = None if v_max is None else float(v_max)
+        self.last_v = 0.0
+
+    def reset(self, v0: float = 0.0) -> None:
+        self.last_v = float(v0)
+
+    def compute(self, x: np.ndarray) -> LawOutput:
+        x = np.asarray(x, dtype=float)
+        s = float(self.surface.value(x))
+        if not (np.all(np.isfinite(x)) and math.isfinite(s)):
+            return self._hold(s, "non-finite state")
+        ds = np.asarray(self.surface.grad(x), dtype=float)
+        w = float(ds @ self.plant.h(x))
+        r = float(ds @ self.plant.g(x))
+        if not (math.isfinite(r) and r > 0):
+            return self._hold(s, f"r(x) = ds/dx g(x) = {r} is not > 0")
+        rho = self.plant.delta_bound(x, ds, self.rho_plant)
+        if self.epsilon > 0:
+            sat = min(1.0, max(-1.0, s / self.epsilon))
+        else:
+            sat = math.copysign(1.0, s) if s != 0 else 0.0
+        v = _saturate(-(w + (rho + self.eta) * sat) / (r * self.actuator_gain), self.v_max)
+        self.last_v = v
+        return LawOutput(v=v, s=s, segment="smc", theta=_NAN, feasible=True, reason="",
+                         v_r_max=_NAN, v_l_min=_NAN)
+
+    def _hold(self, s: float, reason: str) -> LawOutput:
+        return LawOutput(v=self.last_v, s=s, segment="hold", theta=_NAN, feasible=False,
+                         reason=f"fallback, holding v={self.last_v:.6g}: {reason}",
+                         v_r_max=_NAN, v_l_min=_NAN)
