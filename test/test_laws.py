@@ -273,3 +273,17 @@ def test_working_point_bounds_equal_the_bank_extremes_of_the_batch_hits():
         est.update(v)
         assert est.v_r_max() == pytest.approx(est.bank.rising_hit().max(), abs=1e-12)
         assert est.v_l_min() == pytest.approx(est.bank.falling_hit().min(), abs=1e-12)
+
+
+def test_working_point_bank_update_equals_the_general_batch_step():
+    from hyst_vsc_ros.core.batch import BatchHysteresis
+    from hyst_vsc_ros.core.working_point import WorkingPointEstimator
+
+    est = WorkingPointEstimator(BOXES["section5"], bank_size=16, seed=3)
+    ref = BatchHysteresis(est.bank.params, est.bank.v.copy(), est.bank.u.copy())
+    rng = np.random.default_rng(8)
+    for v in np.concatenate([rng.uniform(-3, 3, 300), np.repeat(0.4, 3)]):
+        est.update(v)
+        ref.step(v)
+        np.testing.assert_array_equal(est.bank.u, ref.u)
+        np.testing.assert_array_equal(est.bank.v, ref.v)
