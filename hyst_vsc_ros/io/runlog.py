@@ -188,6 +188,16 @@ def load_run(path: str | Path) -> RunData:
             warnings.append(f"{CONFIG_RECORD} metadata is not valid JSON")
     else:
         warnings.append(f"no {CONFIG_RECORD} metadata: TRUE parameters unknown")
+    # steps before the first joint state (stale hold, no state yet) carry no x: drop them
+    keep = np.isfinite(col["t_state"]) & np.isfinite(col["x1"]) & np.isfinite(col["x2"])
+    if not keep.any():
+        raise BagError(f"{path}: no control step used a joint state (plant not running?)")
+    if not keep.all():
+        warnings.append(f"{int((~keep).sum())} control steps before the first joint state "
+                        f"(held command) left out")
+    col = {n: c[keep] for n, c in col.items()}
+    u = u[keep]
+    k = int(keep.sum())
     t = col["t_state"] - col["t_state"][0]
     seg = np.array([SEGMENT_NAMES.get(int(c), "?") if math.isfinite(c) else "?"
                     for c in col["segment"]], dtype=object)
