@@ -1,0 +1,54 @@
+"""Launch plant, actuator and controller (and optionally the recorder) of hyst_vsc_ros.
+
+    ros2 launch hyst_vsc_ros hyst_vsc.launch.py
+    ros2 launch hyst_vsc_ros hyst_vsc.launch.py params_file:=/path/to/my.yaml
+    ros2 launch hyst_vsc_ros hyst_vsc.launch.py record:=true bag:=/tmp/run1
+    ros2 launch hyst_vsc_ros hyst_vsc.launch.py namespace:=robot1 executor:=single
+
+Every node reads the same parameter file (its own section plus ``/**``).  The plant
+starts at the first u, so the start order does not matter.  Set
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID of your own in the shell
+that launches it to keep the run on this machine.
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
+from launch.conditions import IfCondition
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from launch import LaunchDescription
+
+PACKAGE = "hyst_vsc_ros"
+NODES = ("plant", "actuator", "controller")
+
+
+def generate_launch_description() -> LaunchDescription:
+    default_params = os.path.join(get_package_share_directory(PACKAGE), "config", "fig3.yaml")
+    params_file = LaunchConfiguration("params_file")
+    namespace = LaunchConfiguration("namespace")
+    actions = [
+        DeclareLaunchArgument("params_file", default_value=default_params,
+                              description="ROS 2 parameter file for all nodes"),
+        DeclareLaunchArgument("namespace", default_value="",
+                              description="namespace of every node and topic"),
+        DeclareLaunchArgument("record", default_value="false",
+                              description="also start the recorder (MCAP bag)"),
+        DeclareLaunchArgument("bag", default_value="hyst_vsc_bag",
+                              description="output directory of the recorder"),
+        DeclareLaunchArgument("executor", default_value="events",
+                              description="rclpy executor of the nodes: events or single"),
+        SetEnvironmentVariable("HYST_VSC_EXECUTOR", LaunchConfiguration("executor")),
+        SetEnvironmentVariable("HYST_VSC_PARAMS_FILE", params_file),
+        # the recorder first, so that it is subscribed when the loop closes
+        Node(package=PACKAGE, executable="recorder", name="recorder", namespace=namespace,
+             arguments=[LaunchConfiguration("bag")], output="screen",
+             condition=IfCondition(LaunchConfiguration("record"))),
+    ]
+    for name in NODES:
+        actions.append(Node(package=PACKAGE, executable=name, name=name, namespace=namespace,
+                            parameters=[params_file], output="screen",
+                            sigterm_timeout="5", emulate_tty=True))
+    return LaunchDescription(actions)

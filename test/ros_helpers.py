@@ -1,0 +1,244 @@
+"""Helpers for the tests that start rclpy: environment, node processes, an in-process probe.
+
+Network rule: every rclpy process of a test run uses ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+and the run's ROS_DOMAIN_ID (the environment's, else one derived from the pytest pid), set
+here before ``rclpy.init`` and in every subprocess environment.  Tests that start their own
+nodes also give them a unique namespace (``--ros-args -r __ns:=/tN``), so leftovers of one
+test can never feed another.
+"""
+
+from __future__ import annotations
+
+import atexit
+import itertools
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "config"
+FIG3 = CONFIG / "fig3.yaml"
+PY = sys.executable
+
+_DOMAIN = os.environ.get("ROS_DOMAIN_ID", "").strip()
+DOMAIN_ID = int(_DOMAIN) if _DOMAIN.isdigit() else os.getpid() % 90 + 5
+os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+_ns_counter = itertools.count(1)
+
+
+def unique_ns(prefix: str = "t") -> str:
+    """A namespace no other test of this run uses, e.g. ``/t3_1234``."""
+    return f"/{prefix}{next(_ns_counter)}_{os.getpid()}"
+
+
+def ros_env(extra: dict[str, str] | None = None) -> dict[str, str]:
+    """Environment of a node subprocess (network rule, package importable, unbuffered)."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
+    env["PYTHONUNBUFFERED"] = "1"
+    env.update(extra or {})
+    return env
+
+
+class NodeProcess:
+    """``python -m hyst_vsc_ros.nodes.<kind>_node --ros-args ...`` with its output in a file."""
+
+    def __init__(self, kind: str, log_dir: Path, *, ns: str, params_file: Path | None = FIG3,
+                 params: dict[str, Any] | None = None, extra_ros_args: Iterable[str] = (),
+                 env: dict[str, str] | None = None, argv: list[str] | None = None) -> None:
+        self.kind = kind
+        self.ns = ns
+        ros_args = ["--ros-args", "-r", f"__ns:={ns}"]
+        if params_file is not None:
+            ros_args += ["--params-file", str(params_file)]
+        for name, value in (params or {}).items():
+            ros_args += ["-p", f"{name}:={value}"]
+        ros_args += list(extra_ros_args)
+        self.argv = argv or [PY, "-m", f"hyst_vsc_ros.nodes.{kind}_node", *ros_args]
+        self.log_path = Path(log_dir) / f"{kind}{ns.replace('/', '_')}.log"
+        self._log = open(self.log_path, "w")  # closed in stop()
+        self.popen = subprocess.Popen(self.argv, env=ros_env(env), stdin=subprocess.DEVNULL,
+                                      stdout=self._log, stderr=subprocess.STDOUT,
+                                      start_new_session=True)
+        _LIVE.add(self)
+
+    @property
+    def running(self) -> bool:
+        return self.popen.poll() is None
+
+    def output(self) -> str:
+        if not self._log.closed:
+            self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def wait_for_output(self, text: str, timeout: float = 20.0) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if text in self.output():
+                return True
+            if not self.running:
+                return text in self.output()
+            time.sleep(0.05)
+        return False
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int | None:
+        """Send ``sig`` and wait; the exit code, or None if it had to be killed."""
+        _LIVE.discard(self)
+        if self.running:
+            self.popen.send_signal(sig)
+            try:
+                self.popen.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait()
+                self._log.close()
+                return None
+        self._log.close()
+        return self.popen.returncode
+
+
+_LIVE: set[NodeProcess] = set()
+
+
+@atexit.register
+def _kill_leftovers() -> None:
+    for proc in list(_LIVE):
+        if proc.running:
+            proc.popen.kill()
+
+
+# ------------------------------------------------------------------ in-process rclpy
+_rclpy_ready = False
+
+
+def ensure_rclpy() -> None:
+    """Initialise rclpy once in this process (no signal handlers: pytest keeps Ctrl-C)."""
+    global _rclpy_ready
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    if not _rclpy_ready:
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        atexit.register(rclpy.try_shutdown)
+        _rclpy_ready = True
+
+
+class Probe:
+    """An in-process node that publishes, records and calls services for a test."""
+
+    def __init__(self, ns: str, name: str = "probe", *, fresh: bool = False) -> None:
+        """``fresh``: in a new rclpy context, i.e. a new DDS participant.
+
+        A participant that has existed for a while sometimes discovers a new process
+        only after ~1-3 s (the new one's first announcements go unanswered; it is found
+        at the next periodic one); one created together with the nodes does not.
+        """
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        self.context = None
+        if fresh:
+            self.context = rclpy.Context()
+            rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        else:
+            ensure_rclpy()
+        self.node = rclpy.create_node(name, namespace=ns, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.ns = ns
+        self.received: dict[str, list[tuple[float, Any]]] = {}
+
+    def subscribe(self, msg_type: type, topic: str) -> list[tuple[float, Any]]:
+        """Record every message of ``topic`` as (monotonic receive time, msg).
+
+        RELIABLE and KEEP_ALL: if this process falls behind (1 kHz topics, a loaded
+        machine), messages wait in the reader instead of replacing older ones.
+        """
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        box: list[tuple[float, Any]] = self.received.setdefault(topic, [])
+        qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_ALL,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        self.node.create_subscription(msg_type, topic,
+                                      lambda m: box.append((time.monotonic(), m)), qos)
+        return box
+
+    def publisher(self, msg_type: type, topic: str) -> Any:
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        return self.node.create_publisher(
+            msg_type, topic, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:
+            self.executor.spin_once(timeout_sec=min(left, 0.01))
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.01)
+        return predicate()
+
+    def wait_subscribers(self, pub: Any, n: int = 1, timeout: float = 20.0) -> bool:
+        return self.spin_until(lambda: pub.get_subscription_count() >= n, timeout)
+
+    def call(self, future: Any, timeout: float = 20.0) -> Any:
+        if not self.spin_until(future.done, timeout):
+            raise TimeoutError("service call did not complete")
+        return future.result()
+
+    def param_client(self, node_name: str) -> Any:
+        from rclpy.parameter_client import AsyncParameterClient
+
+        client = AsyncParameterClient(self.node, f"{self.ns}/{node_name}")
+        if not self.spin_until(client.services_are_ready, 30.0):
+            raise TimeoutError(f"parameter services of {self.ns}/{node_name} not ready")
+        return client
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        if self.context is not None:
+            rclpy.try_shutdown(context=self.context)
+
+
+def joint_state(x1: float, x2: float, stamp_ns: int = 0, name: str = "link") -> Any:
+    from sensor_msgs.msg import JointState
+
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    msg.name = [name]
+    msg.position = [float(x1)]
+    msg.velocity = [float(x2)]
+    return msg
+
+
+def diag_rows(box: list[tuple[float, Any]], since: float = -math.inf) -> list[dict[str, float]]:
+    """``controller/diagnostics`` messages received after ``since`` as dicts by field name."""
+    from hyst_vsc_ros import topics
+
+    return [dict(zip(topics.CONTROLLER_DIAG_FIELDS, m.data, strict=True))
+            for t, m in box if t > since]
+
+
+def proc_cpu_seconds(pid: int) -> float:
+    """utime + stime of a process from /proc/<pid>/stat."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
