@@ -1,0 +1,530 @@
+"""Tests of the recorder node (hyst_vsc_ros.nodes.recorder_node) against live rclpy publishers.
+
+The recorder runs as a subprocess (``python -m hyst_vsc_ros.nodes.recorder_node OUT
+--ros-args ...``), exactly as ``hyst-vsc bringup --record`` starts it.  This process
+publishes known sequences on the run topics at ~500 Hz and hosts fake ``plant``,
+``actuator`` and ``controller`` nodes that only declare their parameters (from
+``config/fig3.yaml``), so the configuration record can be checked against values derived
+independently here.  The bag is read back three ways: with the ``mcap`` library (file
+layout), with ``rosbags.highlevel.AnyReader`` (what rosbag2-compatible tools see) and with
+our own ``open_bag``.
+"""
+
+import os
+
+# Network rule: loopback only, and a domain of our own for this test run.
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 90 + 5))
+
+import itertools
+import json
+import math
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from mcap.reader import make_reader
+
+rclpy = pytest.importorskip("rclpy")
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String  # noqa: E402
+
+from hyst_vsc_ros import experiment, topics  # noqa: E402
+from hyst_vsc_ros.io.bag_reader import open_bag  # noqa: E402
+from hyst_vsc_ros.io.runlog import CONFIG_RECORD  # noqa: E402
+from hyst_vsc_ros.nodes.recorder_node import header_stamp_ns  # noqa: E402
+from hyst_vsc_ros.offline import Run  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+REPO = Path(__file__).resolve().parents[1]
+FIG3 = REPO / "config" / "fig3.yaml"
+RATE_HZ = 500.0
+RUN_TOPICS = ["/" + t for t in topics.TYPES]
+
+
+# ---------------------------------------------------------------------- helpers
+def _env() -> dict[str, str]:
+    env = os.environ.copy()
+    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+@pytest.fixture(scope="module")
+def ros():
+    """rclpy in this process, with an executor spinning in a background thread."""
+    rclpy.init()
+    executor = SingleThreadedExecutor()
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    yield executor
+    executor.shutdown()
+    rclpy.try_shutdown()
+    thread.join(timeout=5)
+
+
+class Recorder:
+    """The recorder subprocess; its stderr goes to a file that tests can poll."""
+
+    def __init__(self, out: Path, *args: str, ros_args: tuple[str, ...] = ()) -> None:
+        self.out = out
+        self.log = out.parent / f"{out.name}.stderr"
+        cmd = [sys.executable, "-m", "hyst_vsc_ros.nodes.recorder_node", str(out),
+               "--progress-period", "0.5", *args, "--ros-args", "--log-level", "info",
+               *ros_args]
+        self._file = self.log.open("w")
+        self.proc = subprocess.Popen(cmd, cwd=REPO, env=_env(), stdout=self._file,
+                                     stderr=subprocess.STDOUT)
+        self.wait_for("recorder: recording")
+
+    def text(self) -> str:
+        return self.log.read_text()
+
+    def wait_for(self, needle: str, timeout: float = 30.0) -> None:
+        deadline = time.monotonic() + timeout
+        while needle not in self.text():
+            assert self.proc.poll() is None, f"recorder exited:\n{self.text()}"
+            assert time.monotonic() < deadline, f"no {needle!r} in:\n{self.text()}"
+            time.sleep(0.05)
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+        try:
+            return self.proc.wait(timeout)
+        finally:
+            self._file.close()
+
+
+def _qos(depth: int) -> QoSProfile:
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+class Publisher:
+    """Publishes step k of a known sequence on all five run topics."""
+
+    def __init__(self, namespace: str = "/") -> None:
+        self.node = Node("test_publisher", namespace=namespace)
+        make = self.node.create_publisher
+        self.pubs = {
+            "/joint_states": make(JointState, topics.JOINT_STATES, _qos(topics.DEPTH_CONTROL)),
+            "/v": make(Float64, topics.V, _qos(topics.DEPTH_CONTROL)),
+            "/u": make(Float64, topics.U, _qos(topics.DEPTH_CONTROL)),
+            "/controller/diagnostics": make(Float64MultiArray, topics.CONTROLLER_DIAGNOSTICS,
+                                            _qos(topics.DEPTH_DIAGNOSTICS)),
+            "/actuator/state": make(Float64MultiArray, topics.ACTUATOR_STATE,
+                                    _qos(topics.DEPTH_DIAGNOSTICS)),
+        }
+        self.sent = {t: 0 for t in self.pubs}
+
+    def wait_matched(self, recorder: Recorder, timeout: float = 20.0) -> None:
+        """Until both sides matched: this side sees the subscriptions, and the recorder
+        says its readers see every publisher (data sent earlier would be dropped)."""
+        deadline = time.monotonic() + timeout
+        while any(p.get_subscription_count() == 0 for p in self.pubs.values()):
+            assert time.monotonic() < deadline, "the recorder never subscribed"
+            time.sleep(0.02)
+        recorder.wait_for("ready: every run topic has a matched publisher", timeout)
+
+    def publish_step(self, k: int) -> None:
+        for topic, pub in self.pubs.items():
+            pub.publish(message(topic, k))
+            self.sent[topic] += 1
+
+    def run(self, n: int, rate: float = RATE_HZ, start: int = 0) -> None:
+        t0 = time.perf_counter()
+        for i in range(n):
+            self.publish_step(start + i)
+            delay = t0 + (i + 1) / rate - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+
+    def destroy(self) -> None:
+        self.node.destroy_node()
+
+
+def stamp(k: int) -> tuple[int, int]:
+    return 1000 + k // 7, (k * 123_457) % 1_000_000_000
+
+
+def message(topic: str, k: int):
+    """Step k of the known sequence on ``topic`` (rclpy message)."""
+    if topic == "/joint_states":
+        msg = JointState(name=[topics.JOINT_NAME], position=[0.01 * k], velocity=[-0.5 * k],
+                         effort=[k + 0.25])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = stamp(k)
+        msg.header.frame_id = f"f{k % 3}"
+        return msg
+    if topic == "/v":
+        return Float64(data=0.25 * k - 10.0)
+    if topic == "/u":
+        return Float64(data=1.0 / (k + 1))
+    if topic == "/controller/diagnostics":
+        n = len(topics.CONTROLLER_DIAG_FIELDS)
+        msg = Float64MultiArray(data=[k + j / 16 for j in range(n)])
+        msg.layout.dim = [MultiArrayDimension(label=",".join(topics.CONTROLLER_DIAG_FIELDS),
+                                              size=n, stride=n)]
+        return msg
+    return Float64MultiArray(data=[float(k), -float(k), 1.0, 0.0])
+
+
+def values(topic: str, msg) -> tuple:
+    """What identifies step k, for rclpy, rosbags and mcap_ros2 messages alike."""
+    if topic == "/joint_states":
+        return (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id,
+                list(msg.name), list(msg.position), list(msg.velocity), list(msg.effort))
+    if topic in ("/v", "/u"):
+        return (msg.data,)
+    labels = [d.label for d in msg.layout.dim]
+    return (labels, [float(x) for x in msg.data])
+
+
+def expected(topic: str, n: int) -> list[tuple]:
+    return [values(topic, message(topic, k)) for k in range(n)]
+
+
+class FakeNode(Node):
+    """A run node that only declares its parameters (values of config/fig3.yaml)."""
+
+    def __init__(self, kind: str, params: dict) -> None:
+        super().__init__(kind)
+        for name in experiment.NODE_PARAMS[kind]:
+            self.declare_parameter(name, params.get(name, experiment.SPECS[name].default))
+        self.get_logger().info(f"fake {kind} up")
+
+
+class StatusListener(Node):
+    """Collects the recorder's ``~/status`` messages (JSON)."""
+
+    def __init__(self, topic: str) -> None:
+        super().__init__("status_listener")
+        self.got: list[dict] = []
+        qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(String, topic, lambda m: self.got.append(json.loads(m.data)),
+                                 qos)
+
+
+def mcap_path(bag: Path) -> Path:
+    return bag / f"{bag.name}_0.mcap"
+
+
+# ---------------------------------------------------------------------- unit
+def test_header_stamp_is_read_from_the_cdr_bytes():
+    from rclpy.serialization import serialize_message
+
+    msg = message("/joint_states", 12345)
+    data = serialize_message(msg)
+    sec, nsec = stamp(12345)
+    assert header_stamp_ns(data, -1) == sec * 1_000_000_000 + nsec
+    zero = JointState()
+    assert header_stamp_ns(serialize_message(zero), 42) == 42  # unset stamp: fallback
+    assert header_stamp_ns(b"\x00\x01\x00\x00", 7) == 7  # too short
+
+
+# ---------------------------------------------------------------------- SIGINT, full check
+@pytest.fixture(scope="module")
+def recorded(ros, tmp_path_factory):
+    """One recording: fake nodes appear after the recorder started, 300 steps, a
+    parameter change, then SIGINT."""
+    tmp = tmp_path_factory.mktemp("rec")
+    out = tmp / "run"
+    run = Run.from_file(FIG3)
+    rec = Recorder(out, "--config-timeout", "30")
+    nodes = {}
+    pub = Publisher()
+    status = StatusListener("/recorder/status")
+    ros.add_node(status)
+    try:
+        for kind in ("plant", "actuator", "controller"):
+            nodes[kind] = FakeNode(kind, run.params[kind])
+            ros.add_node(nodes[kind])
+        pub.wait_matched(rec)
+        pub.run(300)
+        rec.wait_for(f"wrote {CONFIG_RECORD}")
+        result = nodes["controller"].set_parameters([Parameter("lambda", value=5.0)])
+        assert result[0].successful
+        time.sleep(0.5)
+        code = rec.stop(signal.SIGINT)
+    finally:
+        rec.stop(signal.SIGKILL)
+        pub.destroy()
+        for node in [*nodes.values(), status]:
+            ros.remove_node(node)
+            node.destroy_node()
+    return {"out": out, "code": code, "sent": dict(pub.sent), "log": rec.text(), "run": run,
+            "status": list(status.got)}
+
+
+def test_sigint_finalizes_a_complete_bag(recorded):
+    assert recorded["code"] == 0, recorded["log"]
+    out = recorded["out"]
+    assert (out / "metadata.yaml").is_file()
+    assert "recorder: wrote" in recorded["log"]
+    assert "messages in" in recorded["log"]  # progress lines
+    bag = open_bag(out)
+    assert not bag.recovered
+    assert set(bag.topics()) == {*RUN_TOPICS, "/parameter_events", "/rosout"}
+    for topic in RUN_TOPICS:
+        assert bag.topics()[topic].count == recorded["sent"][topic] == 300
+
+
+def test_status_topic_says_ready_once_every_publisher_matched(recorded):
+    states = recorded["status"]
+    assert states, "no /recorder/status message"
+    last = states[-1]  # TRANSIENT_LOCAL: a late subscriber gets the latest one first
+    assert last["ready"] is True
+    assert set(RUN_TOPICS) <= set(last["matched"])
+    assert last["unmatched"] == [] and last["pending"] == []
+    assert last["config_revision"] == 1
+    assert "ready: every run topic has a matched publisher" in recorded["log"]
+
+
+def test_mcap_layout_is_rosbag2s(recorded):
+    out = recorded["out"]
+    with mcap_path(out).open("rb") as f:
+        reader = make_reader(f)
+        header = reader.get_header()
+        summary = reader.get_summary()
+        records = list(reader.iter_metadata())
+    assert header.profile == "ros2"
+    schemas = {s.name: s for s in summary.schemas.values()}
+    for schema in schemas.values():
+        assert schema.encoding == "ros2msg"
+    js = schemas["sensor_msgs/msg/JointState"].data.decode()
+    assert js.startswith("std_msgs/Header header\n")
+    assert "=" * 80 + "\nMSG: std_msgs/Header\n" in js
+    assert "=" * 80 + "\nMSG: builtin_interfaces/Time\n" in js
+    channels = {c.topic: c for c in summary.channels.values()}
+    for topic in RUN_TOPICS:
+        channel = channels[topic]
+        assert channel.message_encoding == "cdr"
+        assert summary.schemas[channel.schema_id].name == topics.TYPES[topic[1:]]
+        qos = yaml.safe_load(channel.metadata["offered_qos_profiles"])
+        # what our publisher offers, as discovery reports it (Jazzy: history unknown)
+        assert len(qos) == 1
+        assert qos[0]["reliability"] == "reliable"
+        assert qos[0]["durability"] == "volatile"
+        assert channel.metadata["topic_type_hash"].startswith("RIHS01_")
+    rosout_qos = yaml.safe_load(channels["/rosout"].metadata["offered_qos_profiles"])
+    assert rosout_qos[0]["durability"] == "transient_local"
+    assert rosout_qos[0]["lifespan"] == {"sec": 10, "nsec": 0}
+    names = [r.name for r in records]
+    assert names.count("rosbag2") == 2
+    final = yaml.safe_load(records[-1].metadata["serialized_metadata"])
+    assert final["message_count"] == summary.statistics.message_count
+    assert CONFIG_RECORD in names
+    stats = summary.statistics
+    for topic in RUN_TOPICS:
+        assert stats.channel_message_counts[channels[topic].id] == 300
+    assert stats.message_count == sum(stats.channel_message_counts.values())
+    assert len(summary.chunk_indexes) >= 2
+
+
+def test_rosbags_anyreader_sees_what_was_published(recorded):
+    from rosbags.highlevel import AnyReader
+
+    seen: dict[str, list] = {}
+    with AnyReader([recorded["out"]]) as reader:
+        for conn, _t, raw in reader.messages():
+            if conn.topic in RUN_TOPICS:
+                msg = reader.deserialize(raw, conn.msgtype)
+                seen.setdefault(conn.topic, []).append(values(conn.topic, msg))
+    for topic in RUN_TOPICS:
+        assert seen[topic] == expected(topic, 300), topic
+
+
+def test_open_bag_values_and_timestamps(recorded):
+    bag = open_bag(recorded["out"])
+    for topic in RUN_TOPICS:
+        items = list(bag.messages([topic]))
+        assert [values(topic, m.message) for m in items] == expected(topic, 300)
+        logs = [m.log_time_ns for m in items]
+        assert all(b > a for a, b in itertools.pairwise(logs))
+        if topic == "/joint_states":
+            for k, m in enumerate(items):
+                sec, nsec = stamp(k)
+                assert m.publish_time_ns == sec * 1_000_000_000 + nsec
+        else:
+            assert all(m.publish_time_ns == m.log_time_ns for m in items)
+    # receive times are wall clock, spread like the 500 Hz publication (0.6 s)
+    v = [m.log_time_ns for m in bag.messages(["/v"])]
+    assert abs(v[0] / 1e9 - time.time()) < 120
+    assert 0.5 < (v[-1] - v[0]) / 1e9 < 3.0
+
+
+def test_config_record_has_the_true_parameters(recorded):
+    bag = open_bag(recorded["out"])
+    meta = bag.metadata()[CONFIG_RECORD]
+    assert meta["kind"] == "ros"
+    config = json.loads(meta["config"])
+    run: Run = recorded["run"]
+    assert set(run.effective_config()) <= set(config)
+    for kind in ("plant", "actuator", "controller"):
+        want = {n: run.value(kind, n) for n in experiment.NODE_PARAMS[kind]}
+        assert config["params"][kind] == want, kind
+    assert config["params"]["controller"]["lambda"] == 7.0  # the value at start
+    assert config["true_hysteresis"] == run.true_hysteresis().as_dict()
+    nominal = experiment.hysteresis_nominal(run.params["actuator"]).as_dict()
+    assert config["true_hysteresis"] != nominal  # seed 1: drawn from the box
+    truth = experiment.true_plant(run.params["plant"]).params()
+    assert config["true_plant"] == pytest.approx(truth, rel=0, abs=0)
+    assert config["x0"] == [1.0, 0.0]
+    assert config["missing_nodes"] == []
+    assert config["revision"] == 1
+    assert "use_sim_time" in config["ros_params_extra"]["controller"]
+    assert config["recorder_start_time_ns"] < bag.start_ns
+
+
+def test_parameter_change_and_rosout_are_recorded(recorded):
+    bag = open_bag(recorded["out"])
+    changes = [
+        (m.message.node, p.name, p.value.double_value)
+        for m in bag.messages(["/parameter_events"])
+        for p in m.message.changed_parameters
+    ]
+    assert ("/controller", "lambda", 5.0) in changes
+    logs = [(m.message.name, m.message.msg, m) for m in bag.messages(["/rosout"])]
+    assert any(name == "controller" and text == "fake controller up" for name, text, _ in logs)
+    for _, _, m in logs:  # Log.stamp is the publish time
+        st = m.message.stamp
+        assert m.publish_time_ns == st.sec * 1_000_000_000 + st.nanosec
+
+
+# ---------------------------------------------------------------------- SIGTERM, namespace
+def test_sigterm_finalizes_and_namespace_and_config_timeout(ros, tmp_path):
+    out = tmp_path / "ns_run"
+    rec = Recorder(out, "--config-timeout", "0.5", ros_args=("-r", "__ns:=/t_ns"))
+    pub = Publisher(namespace="/t_ns")
+    try:
+        pub.wait_matched(rec)
+        pub.run(100)
+        rec.wait_for(f"wrote {CONFIG_RECORD}")
+        time.sleep(0.3)
+        code = rec.stop(signal.SIGTERM)
+    finally:
+        rec.stop(signal.SIGKILL)
+        pub.destroy()
+    assert code == 0, rec.text()
+    assert "no parameters from /t_ns/plant, /t_ns/actuator, /t_ns/controller" in rec.text()
+    assert (out / "metadata.yaml").is_file()
+    bag = open_bag(out)
+    assert not bag.recovered
+    for topic in RUN_TOPICS:
+        assert bag.topics()["/t_ns" + topic].count == 100
+    config = json.loads(bag.metadata()[CONFIG_RECORD]["config"])
+    assert config["namespace"] == "/t_ns"
+    assert config["missing_nodes"] == ["plant", "actuator", "controller"]
+    assert config["params"] == {} and "true_hysteresis" not in config
+    items = list(bag.messages(["/t_ns/v"]))
+    assert [values("/v", m.message) for m in items] == expected("/v", 100)
+
+
+# ---------------------------------------------------------------------- SIGKILL
+def test_sigkill_leaves_a_prefix_that_reads_back(ros, tmp_path):
+    out = tmp_path / "killed"
+    rec = Recorder(out, "--config-timeout", "0")
+    pub = Publisher()
+    try:
+        pub.wait_matched(rec)
+        pub.run(600)  # 1.2 s
+        rec.stop(signal.SIGKILL)
+        pub.run(100, start=600)  # still publishing while it is dead
+    finally:
+        rec.stop(signal.SIGKILL)
+        pub.destroy()
+    assert rec.proc.returncode == -signal.SIGKILL
+    assert not (out / "metadata.yaml").exists()
+    bag = open_bag(out)
+    assert bag.recovered
+    assert bag.notes and str(mcap_path(out)) in bag.notes[0]
+    total = 0
+    for topic in RUN_TOPICS:
+        got = [values(topic, m.message) for m in bag.messages([topic])]
+        n = len(got)
+        total += n
+        # all valid and in order: exactly the first n messages published
+        assert got == expected(topic, n), topic
+        assert n < pub.sent[topic]
+    # the loss is bounded by the chunking (--flush-period 0.5 s at most at any rate)
+    # measured: ~2700 of 3000 kept (the last ~0.1 s lost)
+    assert total > 0.5 * 5 * 600, total
+    assert CONFIG_RECORD in bag.metadata()
+
+
+# ---------------------------------------------------------------------- the real actuator
+def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
+    """Recorder + the real actuator node (config/fig3.yaml): ``resim --actuator`` on that
+    ROS log reproduces every recorded u exactly, including a rejected NaN input."""
+    from hyst_vsc_ros.commands.resim import resim_actuator
+
+    out = tmp_path / "act"
+    run = Run.from_file(FIG3)
+    rec = Recorder(out, "--config-timeout", "30")
+    actuator = subprocess.Popen(
+        [sys.executable, "-m", "hyst_vsc_ros.nodes.actuator_node", "--ros-args",
+         "--params-file", str(FIG3)], cwd=REPO, env=_env(), stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL)
+    nodes = {k: FakeNode(k, run.params[k]) for k in ("plant", "controller")}
+    for node in nodes.values():
+        ros.add_node(node)
+    pub = Node("test_v_publisher")
+    v_pub = pub.create_publisher(Float64, topics.V, _qos(topics.DEPTH_CONTROL))
+    inputs = [2.5 * math.sin(k / 25.0) * (1 + k / 200.0) for k in range(400)]
+    inputs[150] = float("nan")
+    try:
+        for topic in ("/v", "/u", "/actuator/state"):
+            rec.wait_for(f"{topic}: publisher matched")
+        deadline = time.monotonic() + 20
+        while v_pub.get_subscription_count() < 2:  # the recorder and the actuator
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        time.sleep(1.0)
+        t0 = time.perf_counter()
+        for k, v in enumerate(inputs):
+            v_pub.publish(Float64(data=v))
+            delay = t0 + (k + 1) / RATE_HZ - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+        rec.wait_for(f"wrote {CONFIG_RECORD}")
+        time.sleep(0.5)
+        actuator.send_signal(signal.SIGINT)
+        assert actuator.wait(20) == 0
+        assert rec.stop(signal.SIGINT) == 0, rec.text()
+    finally:
+        if actuator.poll() is None:
+            actuator.kill()
+        rec.stop(signal.SIGKILL)
+        pub.destroy_node()
+        for node in nodes.values():
+            ros.remove_node(node)
+            node.destroy_node()
+    bag = open_bag(out)
+    assert bag.topics()["/v"].count == 400
+    assert bag.topics()["/u"].count == 399  # no u for the NaN
+    assert bag.topics()["/actuator/state"].count == 400
+    config = json.loads(bag.metadata()[CONFIG_RECORD]["config"])
+    assert config["true_hysteresis"] == run.true_hysteresis().as_dict()
+    for source, steps in (("state", 400), ("topics", 399)):
+        result = resim_actuator(out, source=source)
+        stats = result["comparisons"]["u"]
+        assert result["kind"] == "ros" and result["initial_state"] == "config"
+        assert stats["steps"] == steps, source
+        assert stats["max_abs_diff"] == 0.0 and stats["differing_steps"] == 0, source
+    # and the recorded outputs are those of the TRUE actuator, computed here
+    actuator_model = experiment.make_actuator(run.params["actuator"])
+    expected_u = [actuator_model.step(v) for v in inputs if v == v]
+    assert [m.message.data for m in bag.messages(["/u"])] == expected_u
