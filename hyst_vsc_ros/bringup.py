@@ -12,7 +12,9 @@ PARAMS -r __node:=<x>`` in its own process group, all with the same ``ROS_DOMAIN
 ``HYST_VSC_EXECUTOR`` for them; ``HYST_VSC_PARAMS_FILE`` names the parameter file;
 ``HYST_VSC_MIN_SUBSCRIBERS`` (unless already set) makes the plant wait, before it
 starts, for the controller, the watcher below and the recorder to subscribe to
-``joint_states``, so that they all get the run from x0 on.
+``joint_states``, so that they all get the run from x0 on; with ``--record``,
+``HYST_VSC_WAIT_FOR_RECORDER=1`` also makes it wait until the recorder reports (on
+``recorder/status``) a matched publisher on every run topic.
 
 The run lasts ``--duration`` seconds (default: ``experiment.duration`` of the file) of
 closed-loop time, counted from the first joint state (the plant starts at the first u,
@@ -239,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
         env["HYST_VSC_EXECUTOR"] = args.executor
     # the plant starts once the controller, this watcher (and the recorder) subscribe
     env.setdefault("HYST_VSC_MIN_SUBSCRIBERS", str(2 + bool(args.record)))
+    if args.record:  # the plant waits until the recorder has matched every run topic
+        env.setdefault("HYST_VSC_WAIT_FOR_RECORDER", "1")
     log_dir = Path(args.log_dir).resolve() if args.log_dir else None
     if log_dir is not None:
         log_dir.mkdir(parents=True, exist_ok=True)

@@ -152,7 +152,11 @@ def load_run(path: str | Path) -> RunData:
     path = Path(path)
     reader = open_bag(path)
     present = set(reader.topics())
-    diag_topic = abs_topic(topics.CONTROLLER_DIAGNOSTICS)
+    # a namespaced run records /ns/controller/diagnostics ...: find the namespace
+    suffix = abs_topic(topics.CONTROLLER_DIAGNOSTICS)
+    found = sorted(t for t in present if t.endswith(suffix))
+    ns = found[0][: -len(suffix)] if found else ""
+    diag_topic = ns + suffix
     if diag_topic not in present:
         raise BagError(f"{path}: no {diag_topic} topic (topics present: "
                        f"{', '.join(sorted(present)) or 'none'}); not a hyst_vsc_ros run log")
@@ -170,7 +174,7 @@ def load_run(path: str | Path) -> RunData:
     k = len(diag)
     # the actuator answers each v with one state message, in order
     u = np.full(k, np.nan)
-    act_topic = abs_topic(topics.ACTUATOR_STATE)
+    act_topic = ns + abs_topic(topics.ACTUATOR_STATE)
     if act_topic in present:
         states = [np.asarray(m.message.data, dtype=float) for m in reader.messages([act_topic])]
         if states:

@@ -33,9 +33,10 @@ from typing import Any
 
 import numpy as np
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, String
 
 from .. import experiment, topics
 from ..core.plants import integrate_zoh, substeps
@@ -51,6 +52,12 @@ MAX_GAP = 1.0
 #: and the recorder see the run from x0 on (a VOLATILE topic's first samples go only to
 #: the readers matched when they are published).
 MIN_SUBSCRIBERS_ENV = "HYST_VSC_MIN_SUBSCRIBERS"
+#: Environment variable: if "1", also wait until the recorder reports on
+#: ``recorder/status`` that it has matched a publisher on every run topic (so the log
+#: holds the run from x0 on); after ``RECORDER_WAIT_S`` the plant starts anyway.
+WAIT_RECORDER_ENV = "HYST_VSC_WAIT_FOR_RECORDER"
+RECORDER_STATUS_TOPIC = "recorder/status"
+RECORDER_WAIT_S = 20.0
 
 
 def _min_subscribers() -> int:
@@ -82,6 +89,13 @@ class PlantNode(Node):
         self.subscription = self.create_subscription(Float64, topics.U, self._on_u,
                                                      control_qos())
         self._t_last: int | None = None  # node clock of the state; None: not started
+        self._recorder_ready = os.environ.get(WAIT_RECORDER_ENV, "") != "1"
+        self._first_u_ns: int | None = None
+        if not self._recorder_ready:
+            self.status_sub = self.create_subscription(
+                String, RECORDER_STATUS_TOPIC, self._on_recorder_status,
+                QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.timing = PeriodStats(self.period)
         self.timer = self.create_timer(self.period, self._on_timer)
         log_values(self, f"TRUE plant {type(self.plant).__name__}", self.plant.params())
@@ -105,9 +119,30 @@ class PlantNode(Node):
         self._advance_to(self.get_clock().now().nanoseconds)
         self.u = u
 
+    def _on_recorder_status(self, msg: String) -> None:
+        try:
+            ready = bool(json.loads(msg.data).get("ready"))
+        except (ValueError, AttributeError):
+            return
+        if ready and not self._recorder_ready:
+            self._recorder_ready = True
+            self.get_logger().info("the recorder sees every run topic")
+
     def _try_start(self) -> None:
         """Start at the first u once ``joint_states`` has ``min_subscribers`` matched
-        subscribers (the controller, ...): x0 and the first samples reach them."""
+        subscribers (the controller, ...) and, if asked, the recorder is ready: x0 and
+        the first samples reach them."""
+        now = self.get_clock().now().nanoseconds
+        if self._first_u_ns is None:
+            self._first_u_ns = now
+        if not self._recorder_ready:
+            if (now - self._first_u_ns) * 1e-9 < RECORDER_WAIT_S:
+                self.get_logger().info("u received; waiting for the recorder to be ready",
+                                       throttle_duration_sec=2.0)
+                return
+            self._recorder_ready = True
+            self.get_logger().warn(f"the recorder is not ready after {RECORDER_WAIT_S:g} s; "
+                                   f"starting anyway (the log may miss the start)")
         matched = self.publisher.get_subscription_count()
         if matched < self.min_subscribers:
             self.get_logger().info(f"u received; waiting for joint_states subscribers "
