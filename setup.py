@@ -25,7 +25,6 @@ setup(
         "actuators (Corradini, Orlando, Parlangeli) as ROS 2 nodes"
     ),
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "plant = hyst_vsc_ros.nodes.plant_node:main",

@@ -373,7 +373,6 @@ def make_zoh(plant: Plant, period: float, dt: float
     kernel = plant.zoh_kernel(steps)
     if kernel is not None:
         return kernel
-    h_full, n_full, h_last = steps[0], len(steps) - 1, steps[-1]
     rhs = plant.rhs2() if plant.n == 2 else None
     if rhs is None:
         f = plant.f
@@ -387,19 +386,24 @@ def make_zoh(plant: Plant, period: float, dt: float
         return advance_generic
 
     def advance2(x: tuple[float, ...], u: float) -> tuple[float, float]:
-        x1, x2 = x[0], x[1]
-        h = h_full
-        for k in range(n_full + 1):
-            if k == n_full:
-                h = h_last
-            hh = 0.5 * h
-            a1, b1 = rhs(x1, x2, u)
-            a2, b2 = rhs(x1 + hh * a1, x2 + hh * b1, u)
-            a3, b3 = rhs(x1 + hh * a2, x2 + hh * b2, u)
-            a4, b4 = rhs(x1 + h * a3, x2 + h * b3, u)
-            h6 = h / 6.0
-            x1 += h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-            x2 += h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-        return x1, x2
+        return rk4_steps2(rhs, x[0], x[1], u, steps)
 
     return advance2
+
+
+def rk4_steps2(rhs: Rhs2, x1: float, x2: float, u: float,
+               steps: Sequence[float]) -> tuple[float, float]:
+    """Classic RK4 of a 2-state plant over the sub-steps ``steps`` with u held (scalar math).
+
+    The fast path shared by the simulator (:func:`make_zoh`) and the plant node.
+    """
+    for h in steps:
+        hh = 0.5 * h
+        a1, b1 = rhs(x1, x2, u)
+        a2, b2 = rhs(x1 + hh * a1, x2 + hh * b1, u)
+        a3, b3 = rhs(x1 + hh * a2, x2 + hh * b2, u)
+        a4, b4 = rhs(x1 + h * a3, x2 + h * b3, u)
+        h6 = h / 6.0
+        x1 += h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        x2 += h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+    return x1, x2

@@ -39,7 +39,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 
 from .. import experiment, topics
-from ..core.plants import integrate_zoh, substeps
+from ..core.plants import integrate_zoh, rk4_steps2, substeps
 from ..experiment import ConfigError
 from .params import NodeParameters, PeriodStats, control_qos, log_values, run_node
 
@@ -204,17 +204,7 @@ class PlantNode(Node):
         if rhs is None:
             y = integrate_zoh(self.plant, np.array(x), u, span, self.dt)
             return float(y[0]), float(y[1])
-        x1, x2 = x
-        for h in substeps(span, self.dt):
-            hh = 0.5 * h
-            a1, b1 = rhs(x1, x2, u)
-            a2, b2 = rhs(x1 + hh * a1, x2 + hh * b1, u)
-            a3, b3 = rhs(x1 + hh * a2, x2 + hh * b2, u)
-            a4, b4 = rhs(x1 + h * a3, x2 + h * b3, u)
-            h6 = h / 6.0
-            x1 += h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-            x2 += h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-        return x1, x2
+        return rk4_steps2(rhs, x[0], x[1], u, substeps(span, self.dt))
 
 
 def main(args: list[str] | None = None) -> int:
