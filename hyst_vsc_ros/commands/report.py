@@ -22,7 +22,7 @@ import numpy as np
 from ..core.metrics import metrics_from_arrays
 from ..io.bag_reader import BagError
 from ..io.runlog import RunData, load_run
-from ._common import fail, output_path
+from ._common import fail, json_default, output_path
 
 
 def run_metrics(run: RunData) -> dict[str, Any]:
@@ -45,7 +45,7 @@ def report(log: str | Path, out_dir: str | Path, *, force: bool = False,
     js = output_path(out_dir / "report.json", force)
     summary = {"log": str(log), "kind": run.kind, "recovered": run.recovered,
                "warnings": run.warnings, "metrics": run_metrics(run), "config": run.config}
-    js.write_text(json.dumps(summary, indent=1, default=_json_default))
+    js.write_text(json.dumps(summary, indent=1, default=json_default))
     params = run.true_hysteresis()
     if params is not None:
         from ..plotting.figures import four_panel
@@ -79,7 +79,7 @@ def compare(log_a: str | Path, log_b: str | Path, out_dir: str | Path, *,
     keys = [k for k in ma if isinstance(ma[k], (int, float)) and k in mb]
     summary = {"a": str(log_a), "b": str(log_b), "compared_until_s": float(t_end), **diff,
                "metrics": {k: {"a": ma[k], "b": mb[k]} for k in keys}}
-    js.write_text(json.dumps(summary, indent=1, default=_json_default))
+    js.write_text(json.dumps(summary, indent=1, default=json_default))
     _compare_plot(a, b, png)
     print(f"{'metric':<20} {'A':>12} {'B':>12}")
     for k in ("settling_time", "final_error", "max_error_tail", "total_variation",
@@ -116,14 +116,6 @@ def _print_metrics(m: dict[str, Any]) -> None:
               "control_effort", "interior_fraction", "reaching_time", "stale_fraction"):
         if k in m:
             print(f"  {k:<18} {m[k]:.5g}")
-
-
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    return str(obj)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -58,7 +58,7 @@ from ..core.laws import SEGMENT_CODES
 from ..experiment import ConfigError
 from ..io.bag_reader import BagError, BagReader, open_bag
 from ..io.runlog import CONFIG_RECORD
-from ._common import add_set_argument, fail, parse_set
+from ._common import add_set_argument, fail, json_default, parse_set
 
 __all__ = ["Comparison", "LogContext", "compare", "main", "resim_actuator", "resim_controller"]
 
@@ -456,15 +456,7 @@ def _write_json(result: dict[str, Any], path: Path, force: bool) -> None:
             raise FileExistsError(f"{path} exists and is not the resim.json of "
                                   f"{result['log']}; pass --force to overwrite it")
     doc[result["mode"]] = {k: v for k, v in result.items() if k not in ("series", "log")}
-    path.write_text(json.dumps(doc, indent=1, default=_json_default))
-
-
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    return str(obj)
+    path.write_text(json.dumps(doc, indent=1, default=json_default))
 
 
 def _plot(result: dict[str, Any], path: Path) -> None:
