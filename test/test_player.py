@@ -48,6 +48,7 @@ from rcl_interfaces.msg import Log, ParameterEvent  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from ros_helpers import ensure_rclpy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -143,7 +144,7 @@ class Sink(Node):
 
 @pytest.fixture(scope="module")
 def sink():
-    rclpy.init()
+    ensure_rclpy()  # once per pytest process, shared with the other ROS tests
     node = Sink()
     executor = SingleThreadedExecutor()
     executor.add_node(node)
@@ -152,7 +153,6 @@ def sink():
     yield node
     executor.shutdown()
     node.destroy_node()
-    rclpy.try_shutdown()
     thread.join(timeout=5)
 
 

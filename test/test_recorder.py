@@ -36,6 +36,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from ros_helpers import ensure_rclpy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String  # noqa: E402
 
@@ -63,13 +64,12 @@ def _env() -> dict[str, str]:
 @pytest.fixture(scope="module")
 def ros():
     """rclpy in this process, with an executor spinning in a background thread."""
-    rclpy.init()
+    ensure_rclpy()  # once per pytest process, shared with the other ROS tests
     executor = SingleThreadedExecutor()
     thread = threading.Thread(target=executor.spin, daemon=True)
     thread.start()
     yield executor
     executor.shutdown()
-    rclpy.try_shutdown()
     thread.join(timeout=5)
 
 
