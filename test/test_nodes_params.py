@@ -42,6 +42,7 @@ class Harness:
         from std_msgs.msg import Float64MultiArray
 
         self.diag = self.probe.subscribe(Float64MultiArray, "controller/diagnostics")
+        self._parsed: list[dict] = []
 
         pub = self.probe.publisher(JointState, "joint_states")
         clock = self.probe.node.get_clock()
@@ -77,7 +78,17 @@ class Harness:
         """At least ``n`` non-stale diagnostics rows computed from joint states stamped
         after ``since`` (probe clock): every one of them was computed after that instant."""
         def rows() -> list[dict]:
-            return [r for r in diag_rows(self.diag) if r["stale"] == 0 and r["t_state"] > since]
+            # parse only the messages that arrived since the last look (the list grows by
+            # ~1000 rows a second for the whole module), then walk back from the newest
+            # row: fresh rows have non-decreasing t_state
+            self._parsed.extend(diag_rows(self.diag[len(self._parsed):]))
+            out = []
+            for r in reversed(self._parsed):
+                if r["stale"] == 0 and r["t_state"] <= since:
+                    break
+                if r["stale"] == 0:
+                    out.append(r)
+            return out[::-1]
 
         assert self.probe.spin_until(lambda: len(rows()) >= n, timeout), self.proc.output()
         return rows()
