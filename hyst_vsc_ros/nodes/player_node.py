@@ -61,6 +61,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
+from ..argtypes import non_negative_float, positive_float
 from ..io.bag_reader import BagError, BagReader, open_bag
 from ..io.qos import QosProfile, qos_profiles_from_yaml
 from .recorder_node import PARAMETER_EVENTS, ROSOUT, message_class
@@ -95,9 +96,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="hyst-vsc play", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("log", type=Path, help="bag directory or .mcap file")
-    ap.add_argument("--rate", "-r", type=_positive, default=1.0,
+    ap.add_argument("--rate", "-r", type=positive_float, default=1.0,
                     help="playback speed factor (2: twice as fast; default 1)")
-    ap.add_argument("--start-offset", type=_non_negative, default=0.0, metavar="S",
+    ap.add_argument("--start-offset", type=non_negative_float, default=0.0, metavar="S",
                     help="start S seconds into the log (default 0)")
     ap.add_argument("--topics", nargs="+", metavar="TOPIC", default=None,
                     help="play only these topics (recorded names)")
@@ -106,34 +107,20 @@ def build_parser() -> argparse.ArgumentParser:
                     help="ignore the recorded timing: publish as fast as possible")
     ap.add_argument("--include-ros-topics", action="store_true",
                     help=f"also play {' and '.join(ROS_TOPICS)} (skipped by default)")
-    ap.add_argument("--delay", type=_non_negative, default=0.5, metavar="S",
+    ap.add_argument("--delay", type=non_negative_float, default=0.5, metavar="S",
                     help="seconds to wait before the first message, for discovery "
                          "(default 0.5)")
-    ap.add_argument("--wait-for-subscribers", type=_non_negative, default=0.0,
+    ap.add_argument("--wait-for-subscribers", type=non_negative_float, default=0.0,
                     metavar="S", help="first wait (at most S seconds) until every "
                                       "publisher has a subscriber (default 0: do not wait)")
     ap.add_argument("--start-paused", action="store_true",
                     help="wait for a call of the ~/resume service (std_srvs/srv/Trigger) "
                          "before playing, like ros2 bag play --start-paused")
-    ap.add_argument("--ack-timeout", type=_non_negative, default=5.0, metavar="S",
+    ap.add_argument("--ack-timeout", type=non_negative_float, default=5.0, metavar="S",
                     help="at the end, wait at most S seconds until reliable subscribers "
                          "acknowledged every message (default 5; Fast DDS acknowledges on "
                          "its 3 s heartbeat, and lost samples are resent only then)")
     return ap
-
-
-def _positive(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
-    return value
-
-
-def _non_negative(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
-    return value
 
 
 def recorded_qos(reader: BagReader) -> dict[str, QosProfile]:

@@ -89,6 +89,7 @@ from rosbags.typesys.base import Nodetype
 from std_msgs.msg import String
 
 from .. import __version__, experiment, topics
+from ..argtypes import non_negative_float, positive_float, positive_int
 from ..experiment import ConfigError
 from ..io.bag import BagError, BagWriter
 from ..io.qos import QosProfile, as_qos_profile
@@ -246,41 +247,20 @@ def build_parser() -> argparse.ArgumentParser:
                          "/rosout")
     ap.add_argument("--overwrite", action="store_true",
                     help="replace an existing bag directory at OUT")
-    ap.add_argument("--chunk-size", type=_positive_int, default=DEFAULT_CHUNK_SIZE,
+    ap.add_argument("--chunk-size", type=positive_int, default=DEFAULT_CHUNK_SIZE,
                     help=f"uncompressed bytes per MCAP chunk (default {DEFAULT_CHUNK_SIZE})")
     ap.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd",
                     help="chunk compression (default zstd)")
-    ap.add_argument("--flush-period", type=_positive_float, default=0.5,
+    ap.add_argument("--flush-period", type=positive_float, default=0.5,
                     help="close the open chunk after this many seconds (bounds the loss on "
                          "SIGKILL at low rates; default 0.5)")
-    ap.add_argument("--config-timeout", type=_non_negative_float, default=10.0,
+    ap.add_argument("--config-timeout", type=non_negative_float, default=10.0,
                     help="seconds to wait for plant, actuator and controller to answer "
                          "before the configuration record is written without them "
                          "(default 10)")
-    ap.add_argument("--progress-period", type=_non_negative_float, default=5.0,
+    ap.add_argument("--progress-period", type=non_negative_float, default=5.0,
                     help="seconds between progress lines on stderr (0: none; default 5)")
     return ap
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
-    return value
-
-
-def _non_negative_float(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
-    return value
 
 
 # ---------------------------------------------------------------------- the node
