@@ -18,9 +18,10 @@ QoS (chosen on purpose):
 * ``v`` and ``u``: RELIABLE, VOLATILE, KEEP_LAST 10.  The hysteresis has memory: a lost
   input sample at a reversal changes every later output, so the actuator must see
   every v; on loopback at 1 kHz reliability costs little.  Depth 10 absorbs jitter.
-* ``joint_states``: RELIABLE, VOLATILE, KEEP_LAST 10.  The controller only uses the
-  newest state (older ones are discarded, and stale detection covers gaps), but the
-  recorder wants every sample.
+* ``joint_states``: RELIABLE, VOLATILE, KEEP_LAST 10 (publisher).  The controller
+  subscribes with depth 1: it only uses the newest state and never works through a
+  backlog (this cut the state → u latency from ~9 ms to 2-3 ms); stale detection covers
+  gaps.  The recorder wants every sample.
 * diagnostics: RELIABLE, VOLATILE, KEEP_LAST 100 (for the recorder).
 * The recorder subscribes RELIABLE with depth 1000 so that bursts are not dropped.
 """
