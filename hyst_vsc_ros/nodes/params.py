@@ -32,7 +32,7 @@ spin loop (exit code 0, no traceback), a :class:`ConfigError` at start-up is log
 gives exit code 2.  The executor is chosen with the environment variable
 ``HYST_VSC_EXECUTOR``: ``events`` (default; ``rclpy.experimental.EventsExecutor``, falls
 back to ``single`` where rclpy has none) or ``single`` (``SingleThreadedExecutor``).
-See ``docs/ros.md`` for the measurements behind the default.
+See the README ("Timing (measured)") for the measurements behind the default.
 """
 
 from __future__ import annotations
