@@ -196,6 +196,12 @@ class Probe:
     def wait_subscribers(self, pub: Any, n: int = 1, timeout: float = 20.0) -> bool:
         return self.spin_until(lambda: pub.get_subscription_count() >= n, timeout)
 
+    def wait_publishers(self, topics: Iterable[str], n: int = 1, timeout: float = 20.0) -> bool:
+        """Until every topic (relative to the probe's namespace) has ``n`` publishers in the
+        graph, so that this probe's subscriptions get their first samples."""
+        return self.spin_until(
+            lambda: all(self.node.count_publishers(t) >= n for t in topics), timeout)
+
     def call(self, future: Any, timeout: float = 20.0) -> Any:
         if not self.spin_until(future.done, timeout):
             raise TimeoutError("service call did not complete")

@@ -60,6 +60,8 @@ def test_actuator_ignores_non_finite_v_keeps_state_and_counts(probe_ns, tmp_path
     try:
         _ready(proc, "initial state")
         assert probe.wait_subscribers(v_pub)
+        assert probe.wait_publishers(["u", "actuator/state"])  # our readers get sample 1
+        probe.spin_for(0.2)  # discovery known ≠ matched: give the match a moment
         expected = experiment.make_actuator(_file_params("actuator"))  # same TRUE actuator
         seq = [1.5, NAN, INF, -INF, 1.5, 0.2, NAN, 0.2]
         for k, v in enumerate(seq, 1):
