@@ -165,6 +165,7 @@ NAN = float("nan")
     ("rho.m_s", -0.1, "out of range"),                    # negative bound (descriptor range)
     ("rho.m_s", 1.5, "need m̂_s - rho_ms > 0"),            # m̂_s - rho <= 0 (experiment.check)
     ("rho.m_b", 0.6, "need m̂_b - rho_mb >= 0"),
+    ("rho.m_r", 4.5, "need min m_r > max(m_t, m_b)"),    # a box whose loops lose corners
     ("rho.c_r", NAN, "value: nan"),                        # NaN is out of every range
     ("lambda", NAN, "value: nan"),
     ("hysteresis.m_r", -3.0, "read-only"),                 # nominal geometry: fixed at start
