@@ -121,7 +121,11 @@ class PlantNode(Node):
 
     def _on_recorder_status(self, msg: String) -> None:
         try:
-            ready = bool(json.loads(msg.data).get("ready"))
+            status = json.loads(msg.data)
+            # "flowing": the recorder has received data from the actuator and controller,
+            # so their publishers have matched its readers (a matched reader alone does not
+            # prove that); joint_states is matched on this side (min_subscribers)
+            ready = bool(status.get("ready")) and bool(status.get("flowing", True))
         except (ValueError, AttributeError):
             return
         if ready and not self._recorder_ready:

@@ -47,7 +47,7 @@ publisher, which discovery may delay by seconds on a loaded machine; until then 
 messages are not recorded.  The recorder logs ``<topic>: publisher matched after T s``
 for each topic, ``ready: every run topic has a matched publisher`` once all run topics
 have one, and publishes the same on ``~/status`` (``/recorder/status``,
-std_msgs/String holding JSON ``{"ready", "matched", "unmatched", "pending",
+std_msgs/String holding JSON ``{"ready", "flowing", "matched", "unmatched", "pending",
 "config_revision", "messages", "bag"}``, TRANSIENT_LOCAL depth 1, on every change), so
 that a launcher can hold the run until the recorder is ready.
 
@@ -334,6 +334,7 @@ class RecorderNode(Node):
         self._config_written: dict[str, dict[str, Any]] | None = None
         self._revision = 0
         self._all_matched = False
+        self._all_flowing = False
         self._status_dirty = True
         self._status_pub = self.create_publisher(
             String, STATUS_TOPIC, _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL))
@@ -498,6 +499,10 @@ class RecorderNode(Node):
             self._all_matched = True
             self.get_logger().info(f"ready: every run topic has a matched publisher "
                                    f"({time.monotonic() - self._started:.2f} s)")
+        if not self._all_flowing and self._flowing(run):
+            self._all_flowing = changed = True
+            self.get_logger().info(f"flowing: every run topic delivers data "
+                                   f"({time.monotonic() - self._started:.2f} s)")
         if changed or self._status_dirty:
             self._publish_status()
 
@@ -506,6 +511,7 @@ class RecorderNode(Node):
         run = [c for c in self._channels.values() if c.name not in _ROS_TYPES]
         return {
             "ready": bool(run) and all(c.matched for c in run),
+            "flowing": self._flowing(run),
             "matched": [c.name for c in self._channels.values() if c.matched],
             "unmatched": [c.name for c in self._channels.values() if not c.matched],
             "pending": list(self._pending),
@@ -513,6 +519,16 @@ class RecorderNode(Node):
             "messages": self.bag.message_count,
             "bag": str(self.bag.path),
         }
+
+    def _flowing(self, run: list[_Channel]) -> bool:
+        """Every run topic has delivered a message, except ``joint_states`` (the plant
+        publishes only once the loop starts) which needs a matched publisher.  A reader
+        that matched a publisher does not mean the publisher has matched the reader yet
+        (that can take another ~0.1 s); a received message does."""
+        counts = self.bag.topic_counts()
+        return bool(run) and all(
+            c.matched and (c.name.endswith("/" + topics.JOINT_STATES)
+                           or counts.get(c.name, 0) > 0) for c in run)
 
     def _publish_status(self) -> None:
         self._status_dirty = False
