@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from reference import expm
 
 from hyst_vsc_ros.core.plants import (
     MassSpringDamper,
@@ -20,21 +21,6 @@ from hyst_vsc_ros.core.plants import (
 
 
 # ------------------------------------------------------------------ helpers
-def expm(a: np.ndarray) -> np.ndarray:
-    """Matrix exponential by scaling and squaring of a 30-term Taylor series."""
-    norm = np.linalg.norm(a, 1)
-    k = max(0, math.ceil(math.log2(norm)) + 1) if norm > 0 else 0
-    m = a / 2.0**k
-    out = np.eye(len(a))
-    term = np.eye(len(a))
-    for j in range(1, 30):
-        term = term @ m / j
-        out = out + term
-    for _ in range(k):
-        out = out @ out
-    return out
-
-
 def exact_zoh(plant: MassSpringDamper, x0, u: float, period: float) -> np.ndarray:
     """x(T) of x' = A x + B u with u constant: exp of the augmented matrix [[A, B], [0, 0]]."""
     aug = np.zeros((3, 3))

@@ -8,6 +8,7 @@ import os
 
 import numpy as np
 import pytest
+from reference import expm
 
 from hyst_vsc_ros.core.baseline import ClassicSMC, PDController
 from hyst_vsc_ros.core.hysteresis import ExtendedHysteresis, HysteresisParams, classify
@@ -21,19 +22,6 @@ NAN = float("nan")
 
 
 # ------------------------------------------------------------------ helpers
-def expm(a: np.ndarray) -> np.ndarray:
-    norm = np.linalg.norm(a, 1)
-    k = max(0, math.ceil(math.log2(norm)) + 1) if norm > 0 else 0
-    m = a / 2.0**k
-    out, term = np.eye(len(a)), np.eye(len(a))
-    for j in range(1, 30):
-        term = term @ m / j
-        out = out + term
-    for _ in range(k):
-        out = out @ out
-    return out
-
-
 def dead_zone(v: float, m_s: float, m_i: float, c_l: float, c_r: float) -> float:
     if v > c_r:
         return m_s * (v - c_r)
