@@ -354,21 +354,12 @@ def check(p: Mapping[str, Any], node: str) -> None:
 def update_law(old, p: Mapping[str, Any]):
     """A law built from new parameters ``p`` that keeps what ``old`` knows of the actuator.
 
-    Used for live parameter changes: the command history is not lost.  If the
-    hysteresis box is unchanged the working-point estimator is carried over as it is;
-    otherwise the new estimator restarts at the last command with the whole loop
-    possible (conservative, see :mod:`hyst_vsc_ros.core.working_point`).
+    Used for live parameter changes (the command history is not lost): the new law's
+    own ``carry_state_from(old)``, or ``reset(old.last_v)`` for the baselines
+    (:func:`hyst_vsc_ros.core.control_step.carry_over`, as ``ControlStep.retune``).
     """
+    from .core.control_step import carry_over
+
     new = make_law(p)
-    if isinstance(old, SlidingModeLaw) and isinstance(new, SlidingModeLaw):
-        new._last_v = old._last_v
-        if new.box == old.box and new.bank_size == old.bank_size:
-            new.estimator = old.estimator
-            new.estimator.margin = new.margin
-        else:
-            new.estimator.reset(old._last_v)
-    elif isinstance(new, SlidingModeLaw):
-        last = getattr(old, "last_v", None)
-        if last is not None and math.isfinite(last):
-            new.reset(last)
+    carry_over(new, old)
     return new

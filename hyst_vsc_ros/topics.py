@@ -28,6 +28,8 @@ QoS (chosen on purpose):
 
 from __future__ import annotations
 
+from .core.control_step import DIAG_FIELDS
+
 JOINT_STATES = "joint_states"
 V = "v"
 U = "u"
@@ -51,13 +53,9 @@ DEPTH_CONTROL = 10
 DEPTH_DIAGNOSTICS = 100
 DEPTH_RECORDER = 1000
 
-#: Field order of ``controller/diagnostics`` (also its layout.dim[0].label, comma-joined).
-#: t_state: stamp of the joint state used [s]; segment: core.laws.SEGMENT_CODES;
-#: feasible, stale: 0/1.
-CONTROLLER_DIAG_FIELDS: tuple[str, ...] = (
-    "t_state", "x1", "x2", "s", "v", "segment", "theta", "feasible", "v_r_max", "v_l_min",
-    "sigma", "stale",
-)
+#: Field order of ``controller/diagnostics`` (also its layout.dim[0].label, comma-joined):
+#: defined once, with the status codes, in :mod:`hyst_vsc_ros.core.control_step`.
+CONTROLLER_DIAG_FIELDS: tuple[str, ...] = DIAG_FIELDS
 
 #: Field order of ``actuator/state``: input, output, region code (core.laws.SEGMENT_CODES,
 #: interior = -1) and the count of rejected (non-finite) inputs so far.

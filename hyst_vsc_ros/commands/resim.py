@@ -53,8 +53,8 @@ from typing import Any
 import numpy as np
 
 from .. import experiment, topics
+from ..core.control_step import DIAG_FIELDS, STATUS_CODES, ControlStep
 from ..core.hysteresis import ExtendedHysteresis, HysteresisError, HysteresisParams
-from ..core.laws import SEGMENT_CODES
 from ..experiment import ConfigError
 from ..io.bag_reader import BagError, BagReader, open_bag
 from ..io.runlog import CONFIG_RECORD
@@ -64,6 +64,7 @@ __all__ = ["Comparison", "LogContext", "compare", "main", "resim_actuator", "res
 
 #: Controller parameters whose change does not rebuild the law (as in the node).
 _LAW_INDEPENDENT = frozenset({"stale_periods"})
+_SEGMENT = DIAG_FIELDS.index("segment")
 _PARAMETER_TYPES = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value",
                     5: "byte_array_value", 6: "bool_array_value", 7: "integer_array_value",
                     8: "double_array_value", 9: "string_array_value"}
@@ -330,9 +331,10 @@ def resim_controller(log: str | Path, edits: dict[str, Any] | None = None) -> di
     p = ctx.node_params("controller")
     p.update(edits)
     experiment.check(p, "controller")
-    law = experiment.make_law(p)
     v0 = float(p.get("initial.v", experiment.SPECS["initial.v"].default))
-    law.reset(v0)
+    period = 1.0 / float(p.get("control_rate_hz", experiment.SPECS["control_rate_hz"].default))
+    stale = int(p.get("stale_periods", experiment.SPECS["stale_periods"].default))
+    step = ControlStep(experiment.make_law(p), v0, stale_limit=stale * period)
 
     diag_topic = ctx.require(topics.CONTROLLER_DIAGNOSTICS, "for the recorded states")
     items = list(ctx.reader.messages([diag_topic]))
@@ -351,33 +353,30 @@ def resim_controller(log: str | Path, edits: dict[str, Any] | None = None) -> di
     v_new = np.empty(len(items))
     seg_rec = np.full(len(items), np.nan)
     seg_new = np.full(len(items), np.nan)
-    last_v = v0
     applied = 0
     for k, item in enumerate(items):
         while events and events[0][0] <= item.log_time_ns:
             _, changes = events.pop(0)
             p.update(changes)
             if not set(changes) <= _LAW_INDEPENDENT:
-                law = experiment.update_law(law, p)
+                step.retune(experiment.make_law(p), changes)
             applied += 1
         row = np.asarray(item.message.data, dtype=float)
         t[k] = (item.log_time_ns - start) * 1e-9
         v_rec[k] = row[index["v"]]
         if "segment" in index:
             seg_rec[k] = row[index["segment"]]
-        stale = "stale" in index and row[index["stale"]] > 0.5
-        if stale:
-            v_new[k] = last_v
-            seg_new[k] = SEGMENT_CODES["hold"]
-            continue
-        try:
-            out = law.compute(np.array([row[index["x1"]], row[index["x2"]]]))
-        except Exception:  # the node holds the last safe command when the law fails
-            v_new[k], seg_new[k] = last_v, SEGMENT_CODES["hold"]
-            continue
-        v_new[k] = out.v if math.isfinite(out.v) else last_v
-        seg_new[k] = SEGMENT_CODES.get(out.segment, SEGMENT_CODES["hold"])
-        last_v = v_new[k]
+        x = (row[index["x1"]], row[index["x2"]])
+        if "status" in index:
+            held = row[index["status"]] in (STATUS_CODES["no_state"], STATUS_CODES["stale"])
+        else:
+            held = "stale" in index and row[index["stale"]] > 0.5
+        if not (math.isfinite(x[0]) and math.isfinite(x[1])):
+            out = step.update(None)
+        else:  # a recorded stale step is replayed as stale (the law does not run)
+            out = step.update(np.array(x), age=math.inf if held else 0.0)
+        v_new[k] = out.v
+        seg_new[k] = out.row()[_SEGMENT]
     if applied:
         ctx.warnings.append(f"applied {applied} recorded parameter change(s) of the "
                             "controller from /parameter_events")

@@ -256,6 +256,32 @@ class SlidingModeLaw:
         self._last_v = float(v0)
         self.estimator.reset(v0)
 
+    @property
+    def last_v(self) -> float:
+        """The last command this law gave (what its fallback holds)."""
+        return self._last_v
+
+    def carry_state_from(self, old: object) -> None:
+        """Take over what ``old`` (the law this one replaces) knows of the actuator.
+
+        For a live retune: the last command is kept; the working-point estimator is
+        carried over as it is when the hysteresis box and the bank are unchanged (only
+        the margin is this law's), otherwise it restarts at the last command with the
+        whole loop possible (conservative, see :mod:`.working_point`).  From a law of
+        another kind only its last finite command is kept.
+        """
+        if isinstance(old, SlidingModeLaw):
+            self._last_v = old._last_v
+            if self.box == old.box and self.bank_size == old.bank_size:
+                self.estimator = old.estimator
+                self.estimator.margin = self.margin
+            else:
+                self.estimator.reset(old._last_v)
+            return
+        last = getattr(old, "last_v", None)
+        if last is not None and math.isfinite(last):
+            self.reset(last)
+
     # ------------------------------------------------------------------ pieces
     def v_e_and_f_bar(self, j: str, w: float, r: float, rho: float) -> tuple[float, float]:
         """v_e^(j), eq. (8), and f̄_j (corrected for k = r, l) at the current state."""

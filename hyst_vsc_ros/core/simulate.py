@@ -3,8 +3,9 @@
 The same objects the ROS nodes use, in one process.  At each control sample
 t_k = k T (T = ``control_period``)::
 
-    out_k = controller.compute(x_k)        # the law (Lemma 3.1, Theorem 3.1 or a baseline)
-    v_k   = out_k.v  if finite  else v_{k-1}   (flagged in ``nonfinite_v``)
+    v_k   = ControlStep.update(x_k).v      # the law (Lemma 3.1, Theorem 3.1 or a
+                                           # baseline); v_{k-1} held if not finite or
+                                           # the law raised (flagged in ``nonfinite_v``)
     u_k   = actuator.step(v_k)             # exact hysteresis map, eqs. (4)-(6)
     x_{k+1} = x(t_{k+1}) of x' = f_true(x, u_k) from x_k   (ZOH, RK4 with sub-step dt)
 
@@ -25,6 +26,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .control_step import ControlStep
 from .hysteresis import ExtendedHysteresis
 from .metrics import classify_array
 from .plants import Plant, make_zoh
@@ -218,43 +220,45 @@ def simulate(plant_true: Plant, actuator: Actuator, controller: Any, x0: Any,
     # regions of an ExtendedHysteresis are classified after the run, vectorised
     exact_params = actuator.params if isinstance(actuator, ExtendedHysteresis) else None
     region_fn = None if exact_params is not None else getattr(actuator, "region", None)
-    v_hold = float(actuator.state[0])
-    if reset_controller:
-        controller.reset(v_hold)
+    step = ControlStep(controller, float(actuator.state[0]), reset=reset_controller)
 
     cols: dict[str, list[Any]] = {name: [] for name in _ARRAY_FIELDS}
     ts, xs, vs, us, ss = cols["t"], cols["x"], cols["v"], cols["u"], cols["s"]
     segs, ths, feas, regs = cols["segment"], cols["theta"], cols["feasible"], cols["region"]
     raws, bad, why = cols["v_raw"], cols["nonfinite_v"], cols["reason"]
     vrs, vls = cols["v_r_max"], cols["v_l_min"]
-    isfinite = math.isfinite
+    nan = math.nan
     diverged = False
     two = len(x) == 2
     start = time.perf_counter()
     for k in range(n_steps + 1):
         xa = np.array(x)
-        out = controller.compute(xa)
-        v_raw = float(out.v)
-        if isfinite(v_raw):
-            v = v_raw
-            bad.append(False)
-        else:
-            v = v_hold
-            bad.append(True)
+        res = step.update(xa)
+        v = res.v
+        out = res.out
+        bad.append(res.status != "ok")
         u = float(actuator.step(v))
-        v_hold = v
         ts.append(k * control_period)
         xs.append(x)
         vs.append(v)
         us.append(u)
-        raws.append(v_raw)
-        ss.append(float(s_fn(xa)) if s_fn is not None else float(out.s))
-        segs.append(out.segment)
-        ths.append(out.theta)
-        feas.append(bool(out.feasible))
-        why.append(out.reason)
-        vrs.append(out.v_r_max)
-        vls.append(out.v_l_min)
+        raws.append(res.v_raw)
+        if out is None:  # the law raised: held, nothing of the law to record
+            ss.append(float(s_fn(xa)) if s_fn is not None else nan)
+            segs.append("hold")
+            ths.append(nan)
+            feas.append(False)
+            why.append(res.message)
+            vrs.append(nan)
+            vls.append(nan)
+        else:
+            ss.append(float(s_fn(xa)) if s_fn is not None else float(out.s))
+            segs.append(out.segment)
+            ths.append(out.theta)
+            feas.append(bool(out.feasible))
+            why.append(out.reason)
+            vrs.append(out.v_r_max)
+            vls.append(out.v_l_min)
         if region_fn is not None:
             regs.append(region_fn())
         if k == n_steps:

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from .. import topics
+from ..core.control_step import STATUS_CODES
 from ..core.hysteresis import HysteresisParams
 from ..core.laws import SEGMENT_CODES
 from .bag import BagWriter
@@ -85,7 +86,8 @@ def write_sim_log(result: Any, path: str | Path, config: dict[str, Any], *,
             diag = [t_ns * 1e-9, x1, x2, float(result.s[k]), v, seg_codes[k],
                     float(result.theta[k]), float(bool(result.feasible[k])),
                     float(result.v_r_max[k]), float(result.v_l_min[k]),
-                    float(sigma[k]) if sigma is not None else math.nan, 0.0]
+                    float(sigma[k]) if sigma is not None else math.nan, 0.0,
+                    float(STATUS_CODES["nonfinite"] if result.nonfinite_v[k] else 0), float(k)]
             bag.write_msg(abs_topic(topics.CONTROLLER_DIAGNOSTICS),
                           {"layout": diag_layout(topics.CONTROLLER_DIAG_FIELDS), "data": diag},
                           t_ns)

@@ -1,0 +1,205 @@
+"""One control step: state in (or none), command v and one diagnostics row out (ROS-free).
+
+Every caller that decides what a control sample does uses this object: the controller
+node (:mod:`hyst_vsc_ros.nodes.controller_node`), the offline simulator
+(:func:`hyst_vsc_ros.core.simulate.simulate`) and the re-simulation of a log
+(``hyst-vsc resim --controller``).  As in ros2_controllers' single ``update()``, the
+whole per-sample policy lives in :meth:`ControlStep.update`:
+
+=============  =============================================================  ======
+status         what happens                                                   code
+=============  =============================================================  ======
+``ok``         v = law.compute(x_k) (finite)                                  0
+``no_state``   no state yet: the last safe command is held, law not called    1
+``stale``      the state is older than ``stale_limit`` seconds: held, ditto   2
+``nonfinite``  the law returned a non-finite v: the last safe command held    3
+``law_failed`` the law raised: the last safe command held                     4
+=============  =============================================================  ======
+
+The last safe command starts at ``v0`` (``initial.v``) and is the last v that was
+published, so ``v`` is never NaN or inf, and a state that is not fresh never reaches
+the law.  A live parameter change goes through :meth:`ControlStep.retune`: the new law
+takes what the old one knows of the actuator through its own
+``carry_state_from(old)`` (or ``reset(last v)`` for laws without one), from the next
+step on, and the change is remembered with the step index it took effect at.
+
+The diagnostics schema is defined here once: :data:`DIAG_FIELDS` (the order of a
+``controller/diagnostics`` row) and :data:`STATUS_CODES`; segments are coded with
+:data:`hyst_vsc_ros.core.laws.SEGMENT_CODES`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from .laws import SEGMENT_CODES, LawOutput
+
+__all__ = ["DIAG_FIELDS", "STATUS_CODES", "ControlStep", "StepOutput", "Retune", "carry_over"]
+
+#: Field order of one diagnostics row (``controller/diagnostics``, its
+#: ``layout.dim[0].label`` comma-joined).  t_state: stamp of the state used [s] (NaN:
+#: none); segment: ``SEGMENT_CODES``; feasible, stale: 0/1; status: :data:`STATUS_CODES`;
+#: step: index of the step (0 for the first call of :meth:`ControlStep.update`).
+DIAG_FIELDS: tuple[str, ...] = (
+    "t_state", "x1", "x2", "s", "v", "segment", "theta", "feasible", "v_r_max", "v_l_min",
+    "sigma", "stale", "status", "step",
+)
+
+#: Numeric status of a step, in :data:`DIAG_FIELDS` ``status``.
+STATUS_CODES: dict[str, int] = {"ok": 0, "no_state": 1, "stale": 2, "nonfinite": 3,
+                                "law_failed": 4}
+
+_NAN = float("nan")
+_HOLD = float(SEGMENT_CODES["hold"])
+
+
+@dataclass(slots=True)
+class StepOutput:
+    """What one :meth:`ControlStep.update` decided.
+
+    ``v`` the command to send (always finite), ``v_raw`` the law's own output (NaN if
+    the law was not called or failed), ``status`` a key of :data:`STATUS_CODES`,
+    ``message`` why it held ('' for ``ok``), ``out`` the law's :class:`LawOutput`
+    (None if not called or failed), ``t_state``, ``x`` the state used, ``step`` its
+    index.
+    """
+
+    v: float
+    v_raw: float
+    status: str
+    message: str
+    out: LawOutput | None
+    t_state: float
+    x: Sequence[float] | None
+    step: int
+
+    @property
+    def stale(self) -> bool:
+        """The law did not run on a fresh state (no state yet, or a stale one)."""
+        return self.status in ("no_state", "stale")
+
+    def row(self) -> list[float]:
+        """The diagnostics row in :data:`DIAG_FIELDS` order (NaN: not computed)."""
+        x1, x2 = (_NAN, _NAN) if self.x is None else (float(self.x[0]), float(self.x[1]))
+        head = [self.t_state, x1, x2]
+        out = self.out
+        if out is None:
+            body = [_NAN, self.v, _HOLD, _NAN, 0.0, _NAN, _NAN, _NAN]
+        else:
+            body = [float(out.s), self.v, float(SEGMENT_CODES.get(out.segment, _HOLD)),
+                    float(out.theta), float(bool(out.feasible)), float(out.v_r_max),
+                    float(out.v_l_min), float(out.sigma)]
+        return [*head, *body, float(self.stale), float(STATUS_CODES[self.status]),
+                float(self.step)]
+
+
+@dataclass(frozen=True)
+class Retune:
+    """A parameter change: the step it took effect at and the changed values."""
+
+    step: int
+    changes: dict[str, Any]
+
+
+@dataclass
+class ControlStep:
+    """The per-sample policy of the module docstring around one control law.
+
+    Parameters
+    ----------
+    law : Controller
+        ``compute(x) -> LawOutput`` and ``reset(v0)`` (``SlidingModeLaw`` or a baseline).
+    v0 : float
+        The command held before the first fresh state (``initial.v``); ``law.reset(v0)``
+        is called unless ``reset`` is False.
+    stale_limit : float
+        A state whose age (as given to :meth:`update`) exceeds this many seconds is
+        stale (inf: never).
+    """
+
+    law: Any
+    v0: float = 0.0
+    stale_limit: float = math.inf
+    reset: bool = True
+    v_safe: float = field(init=False)
+    steps: int = field(init=False, default=0)
+    retunes: list[Retune] = field(init=False, default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.v0 = float(self.v0)
+        if not math.isfinite(self.v0):
+            raise ValueError(f"v0 must be finite, got {self.v0}")
+        if not (self.stale_limit > 0):
+            raise ValueError(f"stale_limit must be > 0, got {self.stale_limit}")
+        self.v_safe = self.v0
+        if self.reset:
+            self.law.reset(self.v0)
+
+    def update(self, x: Sequence[float] | None, t_state: float = _NAN,
+               age: float = 0.0) -> StepOutput:
+        """One step: the command for state ``x`` (None: no state yet).
+
+        Parameters
+        ----------
+        x : sequence of float or None
+            The newest state, already checked finite by the caller (a node drops
+            malformed states before they get here).
+        t_state : float
+            Its stamp [s] (recorded in the row).
+        age : float
+            Seconds since it was received (0 for an event-driven step).
+        """
+        k = self.steps
+        self.steps = k + 1
+        if x is None:
+            return StepOutput(self.v_safe, _NAN, "no_state",
+                              f"no state yet; holding v={self.v_safe:.6g}", None, t_state,
+                              None, k)
+        if age > self.stale_limit:
+            return StepOutput(self.v_safe, _NAN, "stale",
+                              f"state is stale ({age * 1e3:.1f} ms old, limit "
+                              f"{self.stale_limit * 1e3:.1f} ms); holding "
+                              f"v={self.v_safe:.6g}", None, t_state, x, k)
+        try:
+            out = self.law.compute(x)
+            v_raw = float(out.v)
+        except Exception as err:  # never let a law failure stop the loop
+            return StepOutput(self.v_safe, _NAN, "law_failed",
+                              f"law failed: {type(err).__name__}: {err}; holding "
+                              f"v={self.v_safe:.6g}", None, t_state, x, k)
+        if not math.isfinite(v_raw):
+            return StepOutput(self.v_safe, v_raw, "nonfinite",
+                              f"law gave v={v_raw}; holding v={self.v_safe:.6g}", out,
+                              t_state, x, k)
+        self.v_safe = v_raw
+        return StepOutput(v_raw, v_raw, "ok", "", out, t_state, x, k)
+
+    def retune(self, new_law: Any, changes: Mapping[str, Any] | None = None) -> Retune:
+        """Use ``new_law`` from the next step on, keeping what the old law knows.
+
+        See :func:`carry_over`.  Returns (and keeps in :attr:`retunes`) the step index the change
+        takes effect at.
+        """
+        carry_over(new_law, self.law)
+        self.law = new_law
+        event = Retune(self.steps, dict(changes or {}))
+        self.retunes.append(event)
+        return event
+
+
+def carry_over(new: Any, old: Any) -> None:
+    """Give law ``new`` what law ``old`` knows of the actuator (a live retune).
+
+    ``new.carry_state_from(old)`` if the new law has it (``SlidingModeLaw``); otherwise
+    ``new.reset(old.last_v)`` when the old law has a finite last command.
+    """
+    carry = getattr(new, "carry_state_from", None)
+    if carry is not None:
+        carry(old)
+        return
+    last = getattr(old, "last_v", None)
+    if last is not None and math.isfinite(last):
+        new.reset(last)
