@@ -8,6 +8,8 @@
 # (plant ±25%, m_j ±15%, c_j ±35% as in Section 5); seed: -1 means true = nominal.
 /**:
   ros__parameters:
+    # sim: lockstep on the plant's /clock, a run equals its offline simulation (docs/clock-modes.md)
+    clock: sim
     hysteresis:
       m_r: 5.0
       m_l: 8.0

@@ -24,12 +24,13 @@ __all__ = ["main", "COMMANDS"]
 
 #: subcommand → (module with ``main(argv) -> int``, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "bringup": ("hyst_vsc_ros.bringup", "start plant, actuator, controller (and recorder)"),
+    "bringup": ("hyst_vsc_ros.commands.bringup",
+                "start plant, actuator, controller (and recorder)"),
     "simulate": ("hyst_vsc_ros.commands.simulate", "run a parameter file offline"),
     "sweep": ("hyst_vsc_ros.commands.sweep", "Monte Carlo over the uncertainty boxes"),
     "figures": ("hyst_vsc_ros.commands.figures", "render the paper's Fig. 3 / Fig. 4 panels"),
     "plot-loop": ("hyst_vsc_ros.plotting.loop", "draw the hysteresis characteristic"),
-    "record": ("hyst_vsc_ros.nodes.recorder_node", "record a run's topics to MCAP"),
+    "record": ("hyst_vsc_ros.commands.record", "record a run's topics to MCAP"),
     "play": ("hyst_vsc_ros.nodes.player_node", "republish a log with its timing"),
     "resim": ("hyst_vsc_ros.commands.resim", "feed a log into a fresh actuator/controller"),
     "report": ("hyst_vsc_ros.commands.report", "metrics, four-panel PNG and JSON of a log"),

@@ -141,6 +141,20 @@ def _specs() -> list[ParamSpec]:
         ParamSpec("integration_step", 1e-4, "RK4 step of the plant simulator [s]",
                   lo=1e-7, hi=0.1),
         ParamSpec("experiment.duration", 5.0, "duration of a run [s]", lo=0.0, hi=1e6),
+        ParamSpec("clock", "sim", "sim: lockstep, the plant publishes /clock and waits for "
+                  "the u answering each state (deterministic); wall: real time "
+                  "(docs/clock-modes.md)", choices=("sim", "wall")),
+        ParamSpec("real_time_factor", 1.0, "clock sim: simulated seconds per wall second at "
+                  "most (1: no faster than real time; 0: as fast as possible)",
+                  lo=0.0, hi=1000.0),
+        ParamSpec("step_timeout", 1.0, "clock sim: wall seconds the plant waits for the u "
+                  "answering a state before it goes on with the held u (a late step)",
+                  lo=1e-3, hi=3600.0),
+        ParamSpec("control_trigger", "event", "clock wall: compute on each fresh joint "
+                  "state (event) or on a timer at control_rate_hz (timer); sim: always event",
+                  choices=("event", "timer")),
+        ParamSpec("wait_for_recorder", False, "start only once the recorder (node "
+                  "'recorder' in this namespace) is subscribed, so the log begins at x0"),
         # the law
         ParamSpec("law", "theorem", "control law: theorem (Th. 3.1), lemma (Lemma 3.1), "
                   "smc (classic SMC assuming u = v) or pd", dynamic=True,
@@ -183,12 +197,15 @@ _RHO_P = [f"rho.{n}" for n in _PLANT_DEFAULTS]
 #: Which parameters each node declares.
 NODE_PARAMS: dict[str, list[str]] = {
     "plant": _PLANT + _RHO_P + ["seed", "initial.x1", "initial.x2", "plant_rate_hz",
-                                "integration_step"],
-    "actuator": _HYST + _RHO_H + ["seed", "initial.v", "initial.u_mode"],
+                                "integration_step", "clock", "real_time_factor",
+                                "step_timeout", "wait_for_recorder"],
+    "actuator": _HYST + _RHO_H + ["seed", "initial.v", "initial.u_mode", "clock",
+                                  "wait_for_recorder"],
     "controller": _HYST + _RHO_H + _PLANT + _RHO_P + [
         "rho.d", "initial.v", "control_rate_hz", "law", "lambda", "epsilon", "x_ref",
         "theta_rule", "theta_fraction", "theta_offset", "working_point.bank_size",
-        "working_point.margin", "baseline.kp", "baseline.kd", "baseline.eta", "stale_periods"],
+        "working_point.margin", "baseline.kp", "baseline.kd", "baseline.eta", "stale_periods",
+        "clock", "control_trigger", "wait_for_recorder"],
 }
 
 #: Parameters that may change while running.
@@ -213,6 +230,8 @@ def _get(p: Mapping[str, Any], name: str) -> Any:
     elif spec.kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{name} must be an integer, got {value!r}")
+    elif spec.kind is bool and not isinstance(value, bool):
+        raise ConfigError(f"{name} must be true or false, got {value!r}")
     elif spec.kind is str and not isinstance(value, str):
         raise ConfigError(f"{name} must be a string, got {value!r}")
     if spec.choices and value not in spec.choices:

@@ -17,10 +17,21 @@ from . import __version__, experiment
 from .core.hysteresis import HysteresisParams
 from .core.simulate import SimResult, simulate
 from .io.yaml_config import load_params_file, node_params
+from .topics import NODES
 
-__all__ = ["Run", "NODES"]
+__all__ = ["Run", "NODES", "check_step_periods"]
 
-NODES = ("plant", "actuator", "controller")
+
+def check_step_periods(plant: dict[str, Any], controller: dict[str, Any]) -> None:
+    """In sim mode the step period is the plant's: ``control_rate_hz`` must equal
+    ``plant_rate_hz`` (else the ROS run could not equal the offline one); ConfigError."""
+    clock = plant.get("clock", experiment.SPECS["clock"].default)
+    rates = [float(p.get(n, experiment.SPECS[n].default)) for p, n in
+             ((plant, "plant_rate_hz"), (controller, "control_rate_hz"))]
+    if clock == "sim" and rates[0] != rates[1]:
+        raise experiment.ConfigError(
+            f"clock sim steps at plant_rate_hz = {rates[0]:g}; control_rate_hz = "
+            f"{rates[1]:g} must be the same (or use clock: wall)")
 
 
 @dataclass
@@ -47,6 +58,7 @@ class Run:
         run = cls(params, str(path), overrides)
         for node in NODES:
             experiment.check(params[node], node)
+        check_step_periods(params["plant"], params["controller"])
         return run
 
     def value(self, node: str, name: str) -> Any:

@@ -26,8 +26,9 @@ parameters) and its topics.  ROS-free.
     ``stale`` = 1, also before the first joint state -- holds the last safe command
     without calling the law; a non-finite command or a failing law holds it too), and
     report how its v differs from the recorded v.  Parameter changes recorded
-    in ``/parameter_events`` for the controller are applied (``experiment.update_law``)
-    at the first step recorded after them, except for the names given with ``--set``.
+    in ``/parameter_events`` for the controller are applied (``ControlStep.retune``) at
+    the step the controller applied them (the ``retunes`` count of its diagnostics
+    rows; by log time in older logs), except for the names given with ``--set``.
     Without edits the difference is 0 for an offline log.  This is open loop: the
     states are the recorded ones, not the states the edited law would have produced.
 
@@ -354,14 +355,19 @@ def resim_controller(log: str | Path, edits: dict[str, Any] | None = None) -> di
     seg_rec = np.full(len(items), np.nan)
     seg_new = np.full(len(items), np.nan)
     applied = 0
+    by_count = "retunes" in index
     for k, item in enumerate(items):
-        while events and events[0][0] <= item.log_time_ns:
+        row = np.asarray(item.message.data, dtype=float)
+        # a change takes effect at the step whose row first counts it (by log time for
+        # logs without the count)
+        while events and (_due_by_count(events[0][1], len(step.retunes),
+                                        row[index["retunes"]]) if by_count
+                          else events[0][0] <= item.log_time_ns):
             _, changes = events.pop(0)
             p.update(changes)
             if not set(changes) <= _LAW_INDEPENDENT:
                 step.retune(experiment.make_law(p), changes)
             applied += 1
-        row = np.asarray(item.message.data, dtype=float)
         t[k] = (item.log_time_ns - start) * 1e-9
         v_rec[k] = row[index["v"]]
         if "segment" in index:
@@ -386,6 +392,12 @@ def resim_controller(log: str | Path, edits: dict[str, Any] | None = None) -> di
             "warnings": ctx.warnings,
             "comparisons": {"v": v_cmp.stats(), "segment": seg_cmp.stats()},
             "series": {"v": v_cmp, "segment": seg_cmp}}
+
+
+def _due_by_count(changes: dict[str, Any], done: int, recorded: float) -> bool:
+    """Whether a recorded change is applied before the step whose row says ``recorded``
+    retunes: a law-independent change at once, the next retune when the count reached it."""
+    return set(changes) <= _LAW_INDEPENDENT or recorded > done
 
 
 def _controller_events(ctx: LogContext, skip: Iterable[str]) -> list[tuple[int, dict]]:

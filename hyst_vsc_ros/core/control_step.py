@@ -42,10 +42,12 @@ __all__ = ["DIAG_FIELDS", "STATUS_CODES", "ControlStep", "StepOutput", "Retune",
 #: Field order of one diagnostics row (``controller/diagnostics``, its
 #: ``layout.dim[0].label`` comma-joined).  t_state: stamp of the state used [s] (NaN:
 #: none); segment: ``SEGMENT_CODES``; feasible, stale: 0/1; status: :data:`STATUS_CODES`;
-#: step: index of the step (0 for the first call of :meth:`ControlStep.update`).
+#: step: index of the step (0 for the first call of :meth:`ControlStep.update`);
+#: retunes: live parameter changes applied before this step (a re-simulation applies
+#: the i-th recorded change at the first row whose count reaches i).
 DIAG_FIELDS: tuple[str, ...] = (
     "t_state", "x1", "x2", "s", "v", "segment", "theta", "feasible", "v_r_max", "v_l_min",
-    "sigma", "stale", "status", "step",
+    "sigma", "stale", "status", "step", "retunes",
 )
 
 #: Numeric status of a step, in :data:`DIAG_FIELDS` ``status``.
@@ -75,6 +77,7 @@ class StepOutput:
     t_state: float
     x: Sequence[float] | None
     step: int
+    retunes: int = 0
 
     @property
     def stale(self) -> bool:
@@ -93,7 +96,7 @@ class StepOutput:
                     float(out.theta), float(bool(out.feasible)), float(out.v_r_max),
                     float(out.v_l_min), float(out.sigma)]
         return [*head, *body, float(self.stale), float(STATUS_CODES[self.status]),
-                float(self.step)]
+                float(self.step), float(self.retunes)]
 
 
 @dataclass(frozen=True)
@@ -154,28 +157,29 @@ class ControlStep:
         """
         k = self.steps
         self.steps = k + 1
+        n = len(self.retunes)
         if x is None:
             return StepOutput(self.v_safe, _NAN, "no_state",
                               f"no state yet; holding v={self.v_safe:.6g}", None, t_state,
-                              None, k)
+                              None, k, n)
         if age > self.stale_limit:
             return StepOutput(self.v_safe, _NAN, "stale",
                               f"state is stale ({age * 1e3:.1f} ms old, limit "
                               f"{self.stale_limit * 1e3:.1f} ms); holding "
-                              f"v={self.v_safe:.6g}", None, t_state, x, k)
+                              f"v={self.v_safe:.6g}", None, t_state, x, k, n)
         try:
             out = self.law.compute(x)
             v_raw = float(out.v)
         except Exception as err:  # never let a law failure stop the loop
             return StepOutput(self.v_safe, _NAN, "law_failed",
                               f"law failed: {type(err).__name__}: {err}; holding "
-                              f"v={self.v_safe:.6g}", None, t_state, x, k)
+                              f"v={self.v_safe:.6g}", None, t_state, x, k, n)
         if not math.isfinite(v_raw):
             return StepOutput(self.v_safe, v_raw, "nonfinite",
                               f"law gave v={v_raw}; holding v={self.v_safe:.6g}", out,
-                              t_state, x, k)
+                              t_state, x, k, n)
         self.v_safe = v_raw
-        return StepOutput(v_raw, v_raw, "ok", "", out, t_state, x, k)
+        return StepOutput(v_raw, v_raw, "ok", "", out, t_state, x, k, n)
 
     def retune(self, new_law: Any, changes: Mapping[str, Any] | None = None) -> Retune:
         """Use ``new_law`` from the next step on, keeping what the old law knows.

@@ -87,14 +87,16 @@ def write_sim_log(result: Any, path: str | Path, config: dict[str, Any], *,
                     float(result.theta[k]), float(bool(result.feasible[k])),
                     float(result.v_r_max[k]), float(result.v_l_min[k]),
                     float(sigma[k]) if sigma is not None else math.nan, 0.0,
-                    float(STATUS_CODES["nonfinite"] if result.nonfinite_v[k] else 0), float(k)]
+                    float(STATUS_CODES["nonfinite"] if result.nonfinite_v[k] else 0), float(k),
+                    0.0]
             bag.write_msg(abs_topic(topics.CONTROLLER_DIAGNOSTICS),
                           {"layout": diag_layout(topics.CONTROLLER_DIAG_FIELDS), "data": diag},
                           t_ns)
             bag.write_msg(abs_topic(topics.U), {"data": u}, t_ns)
             bag.write_msg(abs_topic(topics.ACTUATOR_STATE),
                           {"layout": diag_layout(topics.ACTUATOR_STATE_FIELDS),
-                           "data": [v, u, regions[k], float(rejected[k])]}, t_ns)
+                           "data": [v, u, regions[k], float(rejected[k]), t_ns * 1e-9]},
+                          t_ns)
             u_prev = u
     return Path(path)
 

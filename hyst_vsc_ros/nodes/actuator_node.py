@@ -1,31 +1,33 @@
 """``actuator``: the TRUE extended-hysteresis actuator between controller and plant.
 
-Subscribes ``v`` (std_msgs/Float64).  For every finite input the hysteresis is stepped
-(exact map, eqs. 4-6) and ``u`` (std_msgs/Float64) and ``actuator/state``
-(std_msgs/Float64MultiArray, fields ``topics.ACTUATOR_STATE_FIELDS`` = v, u, region,
-rejected; ``layout.dim[0].label`` is the comma-joined field list) are published.
-
-A non-finite v is not applied: the state is kept, no ``u`` is published, the count of
-rejected inputs grows (published in ``actuator/state``, which is sent for the rejected
-input too, with the unchanged v and u) and a throttled warning is logged.
-
-The TRUE parameters are drawn at start-up (``experiment.make_actuator``: seed and the
-``rho.*`` box) and logged once; the node's parameters are all fixed at start-up.
+One u per v: each finite ``v`` (std_msgs/Float64) steps the exact map (eqs. 4-6) and
+publishes ``u`` (std_msgs/Float64) and one ``actuator/state`` row (fields
+``topics.ACTUATOR_STATE_FIELDS``; ``t_state`` is the node clock, i.e. in sim mode the
+stamp of the state this input answers).  A non-finite v is not applied (row sent, no
+u, ``rejected`` grows).  Start handshake and clock modes: docs/clock-modes.md and
+:mod:`.start_gate`; the TRUE parameters are drawn once at start-up.
 """
 
 from __future__ import annotations
 
+import math
+import time
 from typing import Any
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
 from .. import experiment, topics
 from ..core.hysteresis import HysteresisError
 from ..core.laws import SEGMENT_CODES
-from .params import NodeParameters, control_qos, diagnostics_qos, log_values, run_node
+from .params import NodeParameters, control_qos, log_values, run_node
+from .start_gate import outputs_ready, required_readers, use_sim_time
 
 __all__ = ["ActuatorNode", "main", "region_code"]
+
+_GATE_PERIOD_S = 0.02
 
 
 def region_code(region: str) -> float:
@@ -43,20 +45,51 @@ class ActuatorNode(Node):
         super().__init__("actuator", **node_kwargs)
         self.params = NodeParameters(self, "actuator")
         p = self.params.values
+        self.sim = p["clock"] == "sim"
+        if self.sim:
+            use_sim_time(self)
         self.actuator = experiment.make_actuator(p)
         self.rejected = 0
         self.u_publisher = self.create_publisher(Float64, topics.U, control_qos())
         self.state_publisher = self.create_publisher(Float64MultiArray, topics.ACTUATOR_STATE,
-                                                     diagnostics_qos())
+                                                     control_qos())
         self.subscription = self.create_subscription(Float64, topics.V, self._on_v,
                                                      control_qos())
         self._layout = [MultiArrayDimension(label=",".join(topics.ACTUATOR_STATE_FIELDS),
                                             size=len(topics.ACTUATOR_STATE_FIELDS),
                                             stride=len(topics.ACTUATOR_STATE_FIELDS))]
+        recorder = bool(p["wait_for_recorder"])
+        self._need_state = required_readers(["plant"], recorder)
+        self._need_u = required_readers(["plant"] if not self.sim else [], recorder)
+        self._clock_seen = not self.sim
+        self._clock_sub = (self.create_subscription(ClockMsg, topics.CLOCK, self._on_clock,
+                                                    control_qos(depth=1))
+                           if self.sim else None)
+        self._gate_start = time.monotonic()
+        self._gate = self.create_timer(_GATE_PERIOD_S, self._on_gate,
+                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
         log_values(self, "TRUE hysteresis", self.actuator.params.as_dict())
         v0, u0 = self.actuator.state
         log_values(self, "initial state", {"v": v0, "u": u0, "region": self.actuator.region(),
-                                           "seed": p["seed"]})
+                                           "seed": p["seed"], "clock": p["clock"]})
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        self._clock_seen = True
+
+    def _on_gate(self) -> None:
+        """Announce the initial state once the outputs reach their readers."""
+        waited = time.monotonic() - self._gate_start
+        if not (self._clock_seen and self.subscription.get_publisher_count() > 0
+                and outputs_ready(self, self.state_publisher, self._need_state, waited)
+                and outputs_ready(self, self.u_publisher, self._need_u, waited)):
+            return
+        self._gate.cancel()
+        self.destroy_timer(self._gate)
+        if self._clock_sub is not None:
+            self.destroy_subscription(self._clock_sub)
+            self._clock_sub = None
+        self._publish_state(math.nan)
+        self.get_logger().info(f"connected after {waited:.2f} s: initial state published")
 
     def _on_v(self, msg: Float64) -> None:
         try:
@@ -67,9 +100,12 @@ class ActuatorNode(Node):
                                    throttle_duration_sec=1.0)
         else:
             self.u_publisher.publish(Float64(data=u))
+        self._publish_state(self.get_clock().now().nanoseconds * 1e-9)
+
+    def _publish_state(self, t_state: float) -> None:
         v, u = self.actuator.state
         state = Float64MultiArray(data=[v, u, region_code(self.actuator.region()),
-                                        float(self.rejected)])
+                                        float(self.rejected), t_state])
         state.layout.dim = self._layout
         self.state_publisher.publish(state)
 

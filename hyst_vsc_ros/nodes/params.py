@@ -284,8 +284,9 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
         executor = make_executor()
         node = make_node()
         executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
+        while not stop.is_set() and rclpy.ok() and not getattr(node, "exit_code", 0):
             executor.spin_once(timeout_sec=0.1)
+        code = int(getattr(node, "exit_code", 0))  # a node that stopped itself says why
     except ConfigError as err:
         get_logger(name).error(f"invalid parameters: {err}")
         code = 2

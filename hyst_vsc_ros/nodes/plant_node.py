@@ -1,70 +1,51 @@
-"""``plant``: simulates the TRUE plant in real time and publishes its state.
+"""``plant``: simulates the TRUE plant and publishes its state (and, in sim mode, the time).
 
-Subscribes ``u`` (std_msgs/Float64, the actuator output) and publishes ``joint_states``
-(sensor_msgs/JointState: name ``[topics.JOINT_NAME]``, position ``[x1]``, velocity
-``[x2]``, effort ``[u applied]``, stamp = node clock) at ``plant_rate_hz`` on a timer.
-
-Start.  The simulation starts when the loop is closed: at the first (finite) u, once
-``joint_states`` has a matched subscriber (``HYST_VSC_MIN_SUBSCRIBERS`` of them, default
-1); the start instant is logged (``t0 = ... ns``, node clock, also the stamp of the
-first sample x0).  Before
-that the state stays at ``initial.x1``, ``initial.x2`` and nothing is published, so the
-controller holds ``initial.v`` (no joint state: stale), the actuator answers that with
-its initial output, and that first u starts the plant.  Every later command of the law
-therefore reaches a running actuator, whatever order the nodes were started in, and a
-run starts like the offline simulation (x0 at t = 0).  (By hand: publish one ``u``.)
-
-Integration.  The state is advanced by fixed-step RK4 (``integration_step``, the last
-sub-step shortened) over the node-clock time actually elapsed, with u held: up to the
-arrival of a new u (which then applies from that instant) and up to each publication.
-So the simulated plant follows the clock even when the timer is late or skips periods.
-A non-finite u is ignored (the last good one is kept, a throttled warning says so).
-
-The TRUE parameters are drawn at start-up (``experiment.true_plant``: seed and the
-``rho.*`` boxes) and logged once; the node's parameters are all fixed at start-up.
+Publishes ``joint_states`` (sensor_msgs/JointState: name ``[topics.JOINT_NAME]``,
+position ``[x1]``, velocity ``[x2]``, effort ``[u applied before this state]``) and, on
+each late step, ``plant/diagnostics``.  ``clock: sim`` (lockstep, default): the plant
+owns ``/clock``; state k is stamped t_k = k T, and the plant integrates t_k -> t_(k+1)
+(the offline simulator's ZOH RK4) with the u of the ``actuator/state`` row whose
+``t_state`` is t_k, or the held u after ``step_timeout`` wall seconds (a late step,
+counted and logged); ``real_time_factor`` paces it.  ``clock: wall``: the state
+follows the wall clock, u from ``u`` applies from its arrival.  Start handshake, modes
+and matching: docs/clock-modes.md.  A non-finite or diverging state stops the node
+(one error line, nothing published, exit code 2).
 """
 
 from __future__ import annotations
 
 import json
 import math
-import os
+import time
 from typing import Any
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, String
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
 from .. import experiment, topics
-from ..core.plants import integrate_zoh, rk4_steps2, substeps
-from ..experiment import ConfigError
+from ..core.plants import integrate_zoh, make_zoh, rk4_steps2, substeps
 from .params import NodeParameters, PeriodStats, control_qos, log_values, run_node
+from .start_gate import RECORDER_NODE, outputs_ready, required_readers, use_sim_time
 
-__all__ = ["PlantNode", "main"]
+__all__ = ["MAX_STATE", "PlantNode", "main"]
 
-#: Longest interval integrated in one go [s]; a longer gap (process stopped) is cut.
+#: Longest interval integrated in one go in wall mode [s]; a longer gap is cut.
 MAX_GAP = 1.0
-#: Environment variable: matched ``joint_states`` subscribers to wait for before the
-#: start (default 1, the controller).  ``hyst-vsc bringup`` sets it so that its watcher
-#: and the recorder see the run from x0 on (a VOLATILE topic's first samples go only to
-#: the readers matched when they are published).
-MIN_SUBSCRIBERS_ENV = "HYST_VSC_MIN_SUBSCRIBERS"
-#: Environment variable: if "1", also wait until the recorder reports on
-#: ``recorder/status`` that it has matched a publisher on every run topic (so the log
-#: holds the run from x0 on); after ``RECORDER_WAIT_S`` the plant starts anyway.
-WAIT_RECORDER_ENV = "HYST_VSC_WAIT_FOR_RECORDER"
-RECORDER_STATUS_TOPIC = "recorder/status"
-RECORDER_WAIT_S = 20.0
+#: |x_i| above this (or non-finite) stops the plant: the run diverged.
+MAX_STATE = 1e6
+_GATE_PERIOD_S = 0.02
+_U = topics.ACTUATOR_STATE_FIELDS.index("u")
+_T_STATE = topics.ACTUATOR_STATE_FIELDS.index("t_state")
 
 
-def _min_subscribers() -> int:
-    text = os.environ.get(MIN_SUBSCRIBERS_ENV, "1").strip() or "1"
-    if not text.isdigit() or int(text) < 1:
-        raise ConfigError(f"{MIN_SUBSCRIBERS_ENV} must be an integer >= 1, got {text!r}")
-    return int(text)
+class DivergenceError(RuntimeError):
+    """The state left the finite range: the plant stops (exit code 2)."""
 
 
 class PlantNode(Node):
@@ -75,117 +56,214 @@ class PlantNode(Node):
         super().__init__("plant", **node_kwargs)
         self.params = NodeParameters(self, "plant")
         p = self.params.values
+        self.sim = p["clock"] == "sim"
+        if self.sim:
+            use_sim_time(self)
         self.plant = experiment.true_plant(p)
         x0 = experiment.initial_state(p)
-        self.x: tuple[float, float] = (float(x0[0]), float(x0[1]))
+        self.x: tuple[float, ...] = tuple(float(a) for a in x0)
         self.dt = float(p["integration_step"])
         self.period = 1.0 / float(p["plant_rate_hz"])
-        self._rhs = self.plant.rhs2() if getattr(self.plant, "n", 2) == 2 else None
-        self.min_subscribers = _min_subscribers()
-        self.u = 0.0
-        self._u_seen = False
+        self.period_ns = round(1e9 * self.period)
+        self.rtf = float(p["real_time_factor"])
+        self.step_timeout = float(p["step_timeout"])
+        self._advance = make_zoh(self.plant, self.period, self.dt)
+        self.u = math.nan  # the actuator's output; known from its initial state on
+        self.k = -1  # index of the last published state; -1: not started
+        self.late_steps = 0
+        self.ignored_answers = 0
         self.rejected_u = 0
+        self.exit_code = 0
+        self.stop_reason = ""
+        self._waiting = False
+        self._pending = False
+        self._sent = 0.0
+        self._t0_wall = 0.0
+        self._t_last: int | None = None  # wall mode: node clock of the state
         self.publisher = self.create_publisher(JointState, topics.JOINT_STATES, control_qos())
-        self.subscription = self.create_subscription(Float64, topics.U, self._on_u,
-                                                     control_qos())
-        self._t_last: int | None = None  # node clock of the state; None: not started
-        self._recorder_ready = os.environ.get(WAIT_RECORDER_ENV, "") != "1"
-        self._first_u_ns: int | None = None
-        if not self._recorder_ready:
+        self.diag_publisher = self.create_publisher(
+            Float64MultiArray, topics.PLANT_DIAGNOSTICS, control_qos())
+        self._diag_layout = [MultiArrayDimension(
+            label=",".join(topics.PLANT_DIAG_FIELDS), size=len(topics.PLANT_DIAG_FIELDS),
+            stride=len(topics.PLANT_DIAG_FIELDS))]
+        self.clock_publisher = (self.create_publisher(ClockMsg, topics.CLOCK, control_qos(1))
+                                if self.sim else None)
+        self.state_sub = self.create_subscription(
+            Float64MultiArray, topics.ACTUATOR_STATE, self._on_actuator_state, control_qos())
+        self.u_sub = (None if self.sim else
+                      self.create_subscription(Float64, topics.U, self._on_u, control_qos()))
+        recorder = bool(p["wait_for_recorder"])
+        self._need_states = required_readers(["controller"], recorder)
+        self._recorder_ready = not recorder
+        self.status_sub = None
+        if recorder:
             self.status_sub = self.create_subscription(
-                String, RECORDER_STATUS_TOPIC, self._on_recorder_status,
+                String, f"{RECORDER_NODE}/status", self._on_recorder_status,
                 QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._gate_start = time.monotonic()
+        self._last_clock_pub = 0.0
         self.timing = PeriodStats(self.period)
-        self.timer = self.create_timer(self.period, self._on_timer)
+        self._rhs = self.plant.rhs2() if self.plant.n == 2 else None
+        self.timer = self.create_timer(_GATE_PERIOD_S, self._on_timer, clock=self._steady)
         log_values(self, f"TRUE plant {type(self.plant).__name__}", self.plant.params())
         log_values(self, "initial state and timing",
                    {"x1": self.x[0], "x2": self.x[1], "plant_rate_hz": p["plant_rate_hz"],
-                    "integration_step": self.dt, "seed": p["seed"]})
+                    "integration_step": self.dt, "seed": p["seed"], "clock": p["clock"],
+                    "real_time_factor": self.rtf, "step_timeout": self.step_timeout})
 
-    # -------------------------------------------------------------- callbacks
-    def _on_u(self, msg: Float64) -> None:
-        u = float(msg.data)
-        if not math.isfinite(u):
-            self.rejected_u += 1
-            self.get_logger().warn(
-                f"ignoring non-finite u={u} (keeping u={self.u:.6g}; {self.rejected_u} "
-                f"rejected so far)", throttle_duration_sec=1.0)
-            return
-        if self._t_last is None:
-            self.u, self._u_seen = u, True
-            self._try_start()
-            return
-        self._advance_to(self.get_clock().now().nanoseconds)
-        self.u = u
-
+    # -------------------------------------------------------------- start
     def _on_recorder_status(self, msg: String) -> None:
         try:
-            status = json.loads(msg.data)
-            # "flowing": the recorder has received data from the actuator and controller,
-            # so their publishers have matched its readers (a matched reader alone does not
-            # prove that); joint_states is matched on this side (min_subscribers)
-            ready = bool(status.get("ready")) and bool(status.get("flowing", True))
+            ready = bool(json.loads(msg.data).get("ready"))
         except (ValueError, AttributeError):
             return
         if ready and not self._recorder_ready:
             self._recorder_ready = True
-            self.get_logger().info("the recorder sees every run topic")
+            self.get_logger().info("the recorder reads every run topic")
 
     def _try_start(self) -> None:
-        """Start at the first u once ``joint_states`` has ``min_subscribers`` matched
-        subscribers (the controller, ...) and, if asked, the recorder is ready: x0 and
-        the first samples reach them."""
-        now = self.get_clock().now().nanoseconds
-        if self._first_u_ns is None:
-            self._first_u_ns = now
-        if not self._recorder_ready:
-            if (now - self._first_u_ns) * 1e-9 < RECORDER_WAIT_S:
-                self.get_logger().info("u received; waiting for the recorder to be ready",
-                                       throttle_duration_sec=2.0)
-                return
-            self._recorder_ready = True
-            self.get_logger().warn(f"the recorder is not ready after {RECORDER_WAIT_S:g} s; "
-                                   f"starting anyway (the log may miss the start)")
-        matched = self.publisher.get_subscription_count()
-        if matched < self.min_subscribers:
-            self.get_logger().info(f"u received; waiting for joint_states subscribers "
-                                   f"({matched} of {self.min_subscribers})",
-                                   throttle_duration_sec=2.0)
+        """Start once the actuator announced u0, the controller (and recorder) read
+        ``joint_states`` and, if asked, the recorder is ready (docs/clock-modes.md)."""
+        waited = time.monotonic() - self._gate_start
+        if self.sim and waited - self._last_clock_pub >= _GATE_PERIOD_S:
+            self._last_clock_pub = waited  # t = 0 until the start, so nodes see the clock
+            self.clock_publisher.publish(ClockMsg())
+        if not (math.isfinite(self.u) and self._recorder_ready
+                and outputs_ready(self, self.publisher, self._need_states, waited)):
+            if waited > 5.0:
+                self.get_logger().info(
+                    "waiting for " + ", ".join(w for w, ok in (
+                        ("the actuator's initial state", math.isfinite(self.u)),
+                        ("the recorder", self._recorder_ready),
+                        ("the readers of joint_states", outputs_ready(
+                            self, self.publisher, self._need_states, waited))) if not ok),
+                    throttle_duration_sec=5.0)
             return
-        self._t_last = self.get_clock().now().nanoseconds
-        self._publish()  # x0 at t = 0, without waiting a period
-        self.get_logger().info(f"the loop is closed, simulation starts at t0 = "
-                               f"{self._t_last} ns (node clock) with u = {self.u:.6g}")
+        self.k = 0
+        self._t0_wall = time.monotonic()
+        if self.sim:
+            self.timer.cancel()
+            self.destroy_timer(self.timer)
+            tick = self.period / self.rtf if self.rtf > 0 else min(self.step_timeout / 10,
+                                                                     0.01)
+            self.timer = self.create_timer(tick, self._on_timer, clock=self._steady)
+            self._publish_step()
+        else:
+            self._t_last = self.get_clock().now().nanoseconds
+            self.destroy_timer(self.timer)
+            self.timer = self.create_timer(self.period, self._on_timer)
+            self._publish(self._t_last)
+        self.get_logger().info(f"connected after {waited:.2f} s: the loop starts at x0 with "
+                               f"u = {self.u:.6g} ({'sim' if self.sim else 'wall'} clock)")
+
+    # -------------------------------------------------------------- inputs
+    def _on_actuator_state(self, msg: Float64MultiArray) -> None:
+        row = msg.data
+        if len(row) <= _T_STATE:
+            return
+        t_state, u = float(row[_T_STATE]), float(row[_U])
+        if math.isnan(t_state):  # the actuator's announcement of its (initial) state
+            if self.k < 0 and math.isfinite(u):
+                self.u = u
+            elif self.k >= 0:
+                self.get_logger().info("the actuator (re)joined")
+            return
+        if not self.sim or self.k < 0:
+            return
+        if self._waiting and round(t_state * 1e9) == self.k * self.period_ns:
+            if math.isfinite(u):
+                self.u = u
+            try:
+                self._step()
+            except DivergenceError as err:
+                self._stop(str(err))
+        else:
+            self.ignored_answers += 1
+            self.get_logger().warn(f"ignoring an answer to t = {t_state:.6f} s while at "
+                                   f"t = {self.k * self.period:.6f} s (late or duplicate; "
+                                   f"{self.ignored_answers} so far)", throttle_duration_sec=1.0)
+
+    def _on_u(self, msg: Float64) -> None:  # wall mode
+        u = float(msg.data)
+        if not math.isfinite(u):
+            self.rejected_u += 1
+            self.get_logger().warn(f"ignoring non-finite u={u} (keeping u={self.u:.6g}; "
+                                   f"{self.rejected_u} rejected so far)",
+                                   throttle_duration_sec=1.0)
+            return
+        if self._t_last is not None and self.exit_code == 0:
+            try:
+                self._advance_wall(self.get_clock().now().nanoseconds)
+            except DivergenceError as err:
+                self._stop(str(err))
+                return
+        self.u = u
+
+    # -------------------------------------------------------------- sim: lockstep
+    def _step(self) -> None:
+        """x_(k+1) from x_k with the u answering state k; publish it (paced)."""
+        self._waiting = False
+        try:
+            x = self._advance(self.x, self.u)
+        except (ValueError, OverflowError) as err:  # e.g. cos(inf)
+            raise DivergenceError(f"the state diverged after t = {self.k * self.period:.6f} s "
+                                f"from x = {self.x}: {err}") from None
+        self.x = self._checked(x)
+        self.k += 1
+        if self.rtf > 0 and time.monotonic() < self._t0_wall + self.k * self.period / self.rtf:
+            self._pending = True  # the timer publishes it when it is due
+            return
+        self._publish_step()
+
+    def _publish_step(self) -> None:
+        self._pending = False
+        t_ns = self.k * self.period_ns
+        stamp = Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME).to_msg()
+        self.clock_publisher.publish(ClockMsg(clock=stamp))
+        self._publish(t_ns)
+        self._waiting = True
+        self._sent = time.monotonic()
+
+    def _late_step(self) -> None:
+        self.late_steps += 1
+        self.get_logger().warn(
+            f"late step at t = {self.k * self.period:.6f} s: no u answered within "
+            f"{self.step_timeout:g} s; going on with the held u = {self.u:.6g} "
+            f"({self.late_steps} late so far)", throttle_duration_sec=1.0)
+        diag = Float64MultiArray(data=[self.k * self.period, float(self.late_steps),
+                                       float(self.ignored_answers)])
+        diag.layout.dim = self._diag_layout
+        self.diag_publisher.publish(diag)
+        self._step()
 
     def _on_timer(self) -> None:
-        if self._t_last is None:
-            if self._u_seen:
+        try:
+            if self.k < 0:
                 self._try_start()
-            return  # not started: no u yet
-        now = self.get_clock().now().nanoseconds
-        self.timing.tick(now)
-        self._advance_to(now)
-        self._publish()
-
-    def destroy_node(self) -> None:
-        self.get_logger().info("timing: " + json.dumps(self.timing.summary()))
-        super().destroy_node()
-
-    def _publish(self) -> None:
-        """The state, stamped with the node-clock time it is the state at."""
-        assert self._t_last is not None
-        msg = JointState()
-        msg.header.stamp = Time(nanoseconds=self._t_last,
-                                clock_type=self.get_clock().clock_type).to_msg()
-        msg.name = [topics.JOINT_NAME]
-        msg.position = [self.x[0]]
-        msg.velocity = [self.x[1]]
-        msg.effort = [self.u]
-        self.publisher.publish(msg)
+            elif not self.sim:
+                now = self.get_clock().now().nanoseconds
+                self.timing.tick(now)
+                self._advance_wall(now)
+                self._publish(self._t_last)
+            elif self._pending:
+                if time.monotonic() >= self._t0_wall + self.k * self.period / self.rtf:
+                    self._publish_step()
+            elif self._waiting and time.monotonic() - self._sent > self.step_timeout:
+                self._late_step()
+        except DivergenceError as err:
+            self._stop(str(err))
 
     # -------------------------------------------------------------- integration
-    def _advance_to(self, t_ns: int) -> None:
+    def _checked(self, x: tuple[float, ...]) -> tuple[float, ...]:
+        if not all(abs(a) <= MAX_STATE for a in x):  # nan compares False
+            raise DivergenceError(f"the state diverged at t = {(self.k + 1) * self.period:.6f} s"
+                                f": x = {x} from x = {self.x} with u = {self.u:.6g} (limit "
+                                f"|x| <= {MAX_STATE:g})")
+        return x
+
+    def _advance_wall(self, t_ns: int) -> None:
         assert self._t_last is not None
         span = (t_ns - self._t_last) * 1e-9
         if span <= 0.0:
@@ -195,20 +273,42 @@ class PlantNode(Node):
             self.get_logger().warn(f"{span:.3f} s since the last update; integrating only "
                                    f"{MAX_GAP} s", throttle_duration_sec=5.0)
             span = MAX_GAP
-        x = self._integrate(self.x, self.u, span)
-        if not all(math.isfinite(a) for a in x):
-            self.get_logger().error(f"state became non-finite from x={self.x}, u={self.u}; "
-                                    f"holding the last finite state", throttle_duration_sec=1.0)
-            return
-        self.x = x
+        try:
+            if self._rhs is None:
+                y = tuple(float(a) for a in integrate_zoh(self.plant, np.array(self.x),
+                                                           self.u, span, self.dt))
+            else:
+                y = rk4_steps2(self._rhs, self.x[0], self.x[1], self.u,
+                               substeps(span, self.dt))
+        except (ValueError, OverflowError) as err:  # e.g. cos(inf)
+            raise DivergenceError(f"the state diverged from x = {self.x}: {err}") from None
+        self.x = self._checked(y)
 
-    def _integrate(self, x: tuple[float, float], u: float, span: float
-                   ) -> tuple[float, float]:
-        rhs = self._rhs
-        if rhs is None:
-            y = integrate_zoh(self.plant, np.array(x), u, span, self.dt)
-            return float(y[0]), float(y[1])
-        return rk4_steps2(rhs, x[0], x[1], u, substeps(span, self.dt))
+    def _stop(self, reason: str) -> None:
+        """Stop for good: one error line, nothing more published, exit code 2."""
+        self.stop_reason = reason
+        self.exit_code = 2
+        self.get_logger().error(f"stopping: {reason}")
+        self.timer.cancel()
+        self._waiting = self._pending = False  # run_node ends the spin on exit_code
+
+    def _publish(self, t_ns: int) -> None:
+        msg = JointState()
+        msg.header.stamp = Time(nanoseconds=t_ns,
+                                clock_type=self.get_clock().clock_type).to_msg()
+        msg.name = [topics.JOINT_NAME]
+        msg.position = [self.x[0]]
+        msg.velocity = [self.x[1]]
+        msg.effort = [self.u]
+        self.publisher.publish(msg)
+
+    def destroy_node(self) -> None:
+        summary = {"steps": self.k + 1, "late_steps": self.late_steps,
+                   "ignored_answers": self.ignored_answers}
+        if not self.sim:
+            summary.update(self.timing.summary())
+        self.get_logger().info("timing: " + json.dumps(summary))
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

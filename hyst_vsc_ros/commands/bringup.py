@@ -2,36 +2,32 @@
 
 Usage::
 
-    hyst-vsc bringup PARAMS.yaml [--duration S] [--record OUT_DIR] [--domain-id N]
-                     [--log-dir DIR] [--executor {events,single}]
+    hyst-vsc bringup PARAMS.yaml [--duration S] [--record OUT_DIR] [--clock {sim,wall}]
+                     [--real-time-factor F] [--domain-id N] [--log-dir DIR]
+                     [--executor {events,single}]
 
 Each node runs as ``python -m hyst_vsc_ros.nodes.<x>_node --ros-args --params-file
 PARAMS -r __node:=<x>`` in its own process group, all with the same ``ROS_DOMAIN_ID``
 (``--domain-id``, else the environment's, else derived from the pid) and
-``ROS_AUTOMATIC_DISCOVERY_RANGE`` (default ``LOCALHOST``).  ``--executor`` sets
-``HYST_VSC_EXECUTOR`` for them; ``HYST_VSC_PARAMS_FILE`` names the parameter file;
-``HYST_VSC_MIN_SUBSCRIBERS`` (unless already set) makes the plant wait, before it
-starts, for the controller, the watcher below and the recorder to subscribe to
-``joint_states``, so that they all get the run from x0 on; with ``--record``,
-``HYST_VSC_WAIT_FOR_RECORDER=1`` also makes it wait until the recorder reports (on
-``recorder/status``) a matched publisher on every run topic.
+``ROS_AUTOMATIC_DISCOVERY_RANGE`` (default ``LOCALHOST``).  ``--clock`` and
+``--real-time-factor`` override the file (``-p clock:=...``); ``--executor`` sets
+``HYST_VSC_EXECUTOR``.  With ``--record OUT_DIR`` the recorder is started first and
+every node gets ``-p wait_for_recorder:=true``: they start the loop only once the
+recorder reads their topics, so the log begins at x0 (the same parameter the launch
+file's ``record:=true`` sets; docs/clock-modes.md).
 
-The run lasts ``--duration`` seconds (default: ``experiment.duration`` of the file) of
-closed-loop time, counted from the first joint state (the plant starts at the first u,
-see :mod:`hyst_vsc_ros.nodes.plant_node`), or until Ctrl-C / SIGTERM.  A small rclpy
-"watcher" node in this process sees that first joint state; it subscribes to nothing
-else.  Progress (elapsed seconds) goes to stderr.
-
-With ``--record OUT_DIR`` the recorder (``python -m hyst_vsc_ros.nodes.recorder_node
-OUT_DIR --ros-args -r __node:=recorder``) is started FIRST, the nodes only once it
-subscribes to every topic of :data:`hyst_vsc_ros.topics.TYPES` (or after 15 s), and it
-is stopped LAST.  If that module is missing the recording is skipped with an error and
-the exit code is 1.
+The run lasts ``--duration`` seconds (default: ``experiment.duration`` of the file): in
+sim mode simulated seconds on ``/clock`` (the run ends once the plant is past
+``duration``), in wall mode seconds from the first joint state; or until Ctrl-C /
+SIGTERM.  A small rclpy "watcher" node in this process follows ``/clock`` (sim) or
+``joint_states`` (wall).  Progress goes to stderr.
 
 Stopping: SIGINT to each process (nodes in reverse start order, the recorder last),
 then SIGTERM after ``--grace`` seconds, then SIGKILL.  Exit code: 0 if every process
 ran until asked to stop and then exited with 0; 1 if one crashed, needed SIGKILL, or
-the loop never closed; 2 for a usage or parameter error (nothing started).
+the loop never closed; 2 for a usage or parameter error (nothing started), or when a
+node stopped itself with exit code 2 (e.g. a diverging plant): bringup names the node
+and its reason.
 """
 
 from __future__ import annotations
@@ -49,18 +45,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from . import experiment, topics
-from .io.yaml_config import ParamsFileError, load_params_file, node_params
+from .. import experiment, topics
+from ..io.yaml_config import ParamsFileError, load_params_file, node_params
+from ..offline import check_step_periods
+from ..topics import NODES
 
 __all__ = ["NODES", "ProcSpec", "main", "node_command"]
 
-#: The three nodes, in start order.
-NODES: tuple[str, ...] = ("plant", "actuator", "controller")
-RECORDER_MODULE = "hyst_vsc_ros.nodes.recorder_node"
-PARAMS_ENV = "HYST_VSC_PARAMS_FILE"
+RECORDER_MODULE = "hyst_vsc_ros.commands.record"
 #: Seconds to wait for the loop to close (first joint state) before giving up.
 LOOP_TIMEOUT = 60.0
-RECORDER_TIMEOUT = 15.0
 
 
 @dataclass
@@ -84,11 +78,19 @@ class _Proc:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def node_command(node: str, params_file: str | Path, python: str = sys.executable
-                 ) -> list[str]:
-    """argv of one node process (``python -m hyst_vsc_ros.nodes.<node>_node --ros-args ...``)."""
-    return [python, "-m", f"hyst_vsc_ros.nodes.{node}_node", "--ros-args",
+def node_command(node: str, params_file: str | Path, python: str = sys.executable,
+                 params: dict[str, Any] | None = None) -> list[str]:
+    """argv of one node process (``python -m hyst_vsc_ros.nodes.<node>_node --ros-args ...``).
+
+    ``params`` become ``-p name:=value`` after the file (they override it).
+    """
+    argv = [python, "-m", f"hyst_vsc_ros.nodes.{node}_node", "--ros-args",
             "--params-file", str(params_file), "-r", f"__node:={node}"]
+    for name, value in (params or {}).items():
+        text = str(value).lower() if isinstance(value, bool) else repr(value) if isinstance(
+            value, float) else str(value)
+        argv += ["-p", f"{name}:={text}"]
+    return argv
 
 
 def _domain_id(arg: int | None) -> int:
@@ -138,23 +140,36 @@ class _Stop:
 
 
 class _Watcher:
-    """A minimal rclpy node: recorder subscriptions and the first joint state."""
+    """A minimal rclpy node: follows ``/clock`` (sim) or the first joint state (wall)."""
 
-    def __init__(self) -> None:
+    def __init__(self, sim: bool) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
-        from sensor_msgs.msg import JointState
 
         self._rclpy = rclpy
+        self.sim = sim
         self.context = rclpy.Context()
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("bringup_watcher", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.first_state: float | None = None
-        self._sub = self.node.create_subscription(JointState, topics.JOINT_STATES,
-                                                  self._on_state, 10)
+        self.first_state: float | None = None  # monotonic time the loop closed
+        self.sim_time = 0.0  # latest /clock [s]
+        if sim:
+            from rosgraph_msgs.msg import Clock
+
+            self._sub = self.node.create_subscription(Clock, topics.CLOCK, self._on_clock, 1)
+        else:
+            from sensor_msgs.msg import JointState
+
+            self._sub = self.node.create_subscription(JointState, topics.JOINT_STATES,
+                                                      self._on_state, 10)
+
+    def _on_clock(self, msg: Any) -> None:
+        self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
+        if self.first_state is None and self.sim_time > 0:
+            self.first_state = time.monotonic()
 
     def _on_state(self, msg: Any) -> None:
         if self.first_state is None:
@@ -163,6 +178,14 @@ class _Watcher:
             stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
             age = min(max(time.time() - stamp, 0.0), 10.0) if stamp > 0 else 0.0
             self.first_state = time.monotonic() - age
+            self.node.destroy_subscription(self._sub)  # nothing else is needed of it
+            self._sub = None
+
+    def elapsed(self) -> float:
+        """Seconds of the run so far: simulated (sim) or wall time since the first state."""
+        if self.first_state is None:
+            return 0.0
+        return self.sim_time if self.sim else time.monotonic() - self.first_state
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -171,14 +194,6 @@ class _Watcher:
             if left <= 0:
                 return
             self.executor.spin_once(timeout_sec=min(left, 0.05))
-
-    def release_state_subscription(self) -> None:
-        if self._sub is not None:
-            self.node.destroy_subscription(self._sub)
-            self._sub = None
-
-    def recorder_ready(self) -> bool:
-        return all(self.node.count_subscribers(t) >= 1 for t in topics.TYPES)
 
     def close(self) -> None:
         with contextlib.suppress(Exception):
@@ -195,7 +210,13 @@ def _parse(argv: list[str]) -> argparse.Namespace:
                     help="closed-loop seconds to run (default: experiment.duration of the "
                          "file); 0 or less: until Ctrl-C")
     ap.add_argument("--record", metavar="OUT_DIR", default=None,
-                    help="also run the recorder, writing to OUT_DIR")
+                    help="also run the recorder, writing to OUT_DIR; the loop starts once "
+                         "it reads every topic (wait_for_recorder)")
+    ap.add_argument("--clock", choices=("sim", "wall"), default=None,
+                    help="clock mode of every node (default: the file's 'clock', sim)")
+    ap.add_argument("--real-time-factor", type=float, default=None, metavar="F",
+                    help="sim mode: at most F simulated seconds per wall second (0: as "
+                         "fast as possible; default: the file's, 1)")
     ap.add_argument("--domain-id", type=int, default=None,
                     help="ROS_DOMAIN_ID for every process (default: env, else from the pid)")
     ap.add_argument("--log-dir", default=None,
@@ -209,21 +230,34 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
-def _check_params(path: Path) -> float:
-    """Validate the file for all three nodes; the file's ``experiment.duration``."""
+def _check_params(path: Path, overrides: dict[str, Any]) -> tuple[float, str, float]:
+    """Validate the file (with ``overrides``) for all three nodes; its duration, clock
+    mode and the plant's period."""
     sections = load_params_file(path)
     for node in NODES:
-        experiment.check(node_params(sections, node), node)
-    p = node_params(sections, "controller")
-    return float(p.get("experiment.duration", experiment.SPECS["experiment.duration"].default))
+        p = node_params(sections, node)
+        p.update({k: v for k, v in overrides.items() if k in experiment.NODE_PARAMS[node]})
+        experiment.check(p, node)
+    plant = {**node_params(sections, "plant"), **overrides}
+    p = {**node_params(sections, "controller"), **overrides}
+    clock = str(plant.get("clock", experiment.SPECS["clock"].default))
+    check_step_periods(plant, p)
+    return float(p.get("experiment.duration", experiment.SPECS["experiment.duration"].default)
+                 ), clock, 1.0 / float(plant.get("plant_rate_hz",
+                                                 experiment.SPECS["plant_rate_hz"].default))
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the bring-up; returns the exit code (see the module docstring)."""
     args = _parse(sys.argv[1:] if argv is None else list(argv))
     params = Path(args.params).resolve()
+    overrides: dict[str, Any] = {}
+    if args.clock:
+        overrides["clock"] = args.clock
+    if args.real_time_factor is not None:
+        overrides["real_time_factor"] = float(args.real_time_factor)
     try:
-        file_duration = _check_params(params)
+        file_duration, clock, period = _check_params(params, overrides)
     except (ParamsFileError, experiment.ConfigError) as err:
         _say(f"error: {err}")
         return 2
@@ -235,14 +269,9 @@ def main(argv: list[str] | None = None) -> int:
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(domain)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env[PARAMS_ENV] = str(params)
     env["PYTHONUNBUFFERED"] = "1"
     if args.executor:
         env["HYST_VSC_EXECUTOR"] = args.executor
-    # the plant starts once the controller, this watcher (and the recorder) subscribe
-    env.setdefault("HYST_VSC_MIN_SUBSCRIBERS", str(2 + bool(args.record)))
-    if args.record:  # the plant waits until the recorder has matched every run topic
-        env.setdefault("HYST_VSC_WAIT_FOR_RECORDER", "1")
     log_dir = Path(args.log_dir).resolve() if args.log_dir else None
     if log_dir is not None:
         log_dir.mkdir(parents=True, exist_ok=True)
@@ -263,9 +292,13 @@ def main(argv: list[str] | None = None) -> int:
             specs.append(ProcSpec("recorder", [args.python, "-m", RECORDER_MODULE, str(out),
                                                "--ros-args", "-r", "__node:=recorder"],
                                   last=True))
-    specs += [ProcSpec(n, node_command(n, params, args.python)) for n in NODES]
+            overrides["wait_for_recorder"] = True
+    specs += [ProcSpec(n, node_command(n, params, args.python,
+                                       {k: v for k, v in overrides.items()
+                                        if k in experiment.NODE_PARAMS[n]}))
+              for n in NODES]
     _say(f"ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE="
-         f"{env['ROS_AUTOMATIC_DISCOVERY_RANGE']} params={params}"
+         f"{env['ROS_AUTOMATIC_DISCOVERY_RANGE']} params={params} clock={clock}"
          + (f" logs={log_dir}" if log_dir else ""))
 
     stop = _Stop()
@@ -273,8 +306,8 @@ def main(argv: list[str] | None = None) -> int:
     procs: list[_Proc] = []
     watcher: _Watcher | None = None
     try:
-        watcher = _Watcher()
-        code = max(code, _run(specs, procs, env, log_dir, duration, stop, watcher))
+        watcher = _Watcher(clock == "sim")
+        code = max(code, _run(specs, procs, env, log_dir, duration, stop, watcher, period))
     finally:
         code = max(code, _stop_all(procs, args.grace))
         if watcher is not None:
@@ -318,29 +351,35 @@ def _tail(p: _Proc, lines: int = 15) -> str:
     return ""
 
 
-def _report_crash(p: _Proc) -> None:
-    _say(f"error: {p.spec.name} exited with code {p.returncode} while running")
+def _reason(p: _Proc) -> str:
+    """The node's last error line (from its log), if there is one."""
+    if p.log_path is None:
+        return ""
+    with contextlib.suppress(OSError):
+        if p.log:
+            p.log.flush()
+        for line in reversed(p.log_path.read_text(errors="replace").splitlines()):
+            if "[ERROR]" in line or "error:" in line:
+                return line.split("]: ", 1)[-1].strip()
+    return ""
+
+
+def _report_crash(p: _Proc) -> int:
+    """Say which node stopped and why; the exit code for it (2 if the node chose 2)."""
+    why = _reason(p)
+    _say(f"error: {p.spec.name} stopped with exit code {p.returncode}"
+         + (f": {why}" if why else " (its last lines are in its output above)"))
     tail = _tail(p)
-    if tail:
+    if tail and not why:
         _say(f"last lines of {p.log_path}:\n{tail}")
+    return 2 if p.returncode == 2 else 1
 
 
 def _run(specs: list[ProcSpec], procs: list[_Proc], env: dict[str, str],
-         log_dir: Path | None, duration: float, stop: _Stop, watcher: _Watcher) -> int:
+         log_dir: Path | None, duration: float, stop: _Stop, watcher: _Watcher,
+         period: float) -> int:
     for spec in specs:
         procs.append(_start(spec, env, log_dir))
-        if spec.name == "recorder":
-            end = time.monotonic() + RECORDER_TIMEOUT
-            while not watcher.recorder_ready() and time.monotonic() < end:
-                if stop.event.is_set():
-                    return 0
-                if (bad := _crashed(procs)) is not None:
-                    _report_crash(bad)
-                    return 1
-                watcher.spin(0.1)
-            if not watcher.recorder_ready():
-                _say("warning: the recorder does not subscribe to every topic yet; "
-                     "starting the nodes anyway")
     # wait for the loop to close
     t_start = time.monotonic()
     while watcher.first_state is None:
@@ -348,33 +387,32 @@ def _run(specs: list[ProcSpec], procs: list[_Proc], env: dict[str, str],
             _say(f"stopping on signal {stop.signal} before the loop closed")
             return 0
         if (bad := _crashed(procs)) is not None:
-            _report_crash(bad)
-            return 1
+            return _report_crash(bad)
         if time.monotonic() - t_start > LOOP_TIMEOUT:
             _say(f"error: no joint state within {LOOP_TIMEOUT:.0f} s: the loop did not close")
             return 1
         watcher.spin(0.05)
-    watcher.release_state_subscription()
-    t0 = watcher.first_state
-    _say(f"loop closed {t0 - t_start:.2f} s after start; running "
-         + (f"{duration:g} s" if duration > 0 else "until Ctrl-C"))
+    _say(f"loop closed {watcher.first_state - t_start:.2f} s after start; running "
+         + (f"{duration:g} s" if duration > 0 else "until Ctrl-C")
+         + (" of simulated time" if watcher.sim else ""))
+    # sim: run until the plant is two steps past the end, so the log holds every
+    # message of the last step t = duration
+    end = duration + (2 * period if watcher.sim else 0.0)
     next_report = 1.0
     while True:
-        elapsed = time.monotonic() - t0
-        if duration > 0 and elapsed >= duration:
+        elapsed = watcher.elapsed()
+        if duration > 0 and elapsed >= end:
             _say(f"t = {duration:.1f} s: duration reached")
             return 0
         if stop.event.is_set():
             _say(f"t = {elapsed:.1f} s: stopping on signal {stop.signal}")
             return 0
         if (bad := _crashed(procs)) is not None:
-            _report_crash(bad)
-            return 1
+            return _report_crash(bad)
         if elapsed >= next_report:
             _say(f"t = {elapsed:.0f} s" + (f" / {duration:g} s" if duration > 0 else ""))
             next_report += 1.0
-        wait = min(0.1, max(0.0, duration - elapsed)) if duration > 0 else 0.1
-        stop.event.wait(wait)
+        watcher.spin(0.05)
 
 
 def _stop_one(p: _Proc, grace: float) -> None:

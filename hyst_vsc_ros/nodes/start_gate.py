@@ -1,0 +1,72 @@
+"""The start handshake of the nodes: a node takes part only once its outputs reach their readers.
+
+A DDS sample published before the writer has matched a reader is lost for that reader
+(VOLATILE).  So that the first state x0, its v and its u all reach their consumers and
+the recorder, each node opens its input only when its outputs are connected
+(docs/clock-modes.md, "Start"):
+
+* controller: subscribes ``joint_states`` once ``v`` has matched the actuator (and
+  ``v``, ``controller/diagnostics`` the recorder, with ``wait_for_recorder``);
+* actuator: publishes its initial state on ``actuator/state`` (``t_state`` NaN) once
+  that topic has matched the plant (and the recorder), its ``v`` subscription has
+  matched a publisher and, in sim mode, it has seen the plant's ``/clock``;
+* plant: publishes x0 once ``joint_states`` has matched the controller (and the
+  recorder), and it has received the actuator's initial state (which gives u0).
+
+:func:`outputs_ready` is the test for one publisher: the named nodes read the topic
+(ROS graph) and every reader the graph knows has matched the writer.  A reader that
+never matches (incompatible QoS) would block the start: after ``grace`` seconds the
+named readers suffice.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+__all__ = ["RECORDER_NODE", "outputs_ready", "required_readers", "use_sim_time"]
+
+#: Name of the recorder node (in the run's namespace).
+RECORDER_NODE = "recorder"
+
+
+def required_readers(nodes: Iterable[str], wait_for_recorder: bool) -> frozenset[str]:
+    """The node names that must read a topic: ``nodes`` plus the recorder if asked."""
+    return frozenset(nodes) | ({RECORDER_NODE} if wait_for_recorder else frozenset())
+
+
+def outputs_ready(node: Node, publisher: Any, required: frozenset[str],
+                  waited: float = 0.0, grace: float = 10.0) -> bool:
+    """True when ``publisher`` has matched its readers (module docstring).
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The publishing node (graph queries).
+    publisher : rclpy.publisher.Publisher
+    required : frozenset of str
+        Node names (in ``node``'s namespace) that must read the topic.
+    waited : float
+        Wall seconds this node has waited so far; past ``grace`` only the required
+        readers must have matched.
+    """
+    try:
+        infos = node.get_subscriptions_info_by_topic(publisher.topic_name)
+    except Exception:  # graph query failed (shutting down)
+        return False
+    ns = node.get_namespace()
+    names = {i.node_name for i in infos if i.node_namespace == ns}
+    if not required <= names:
+        return False
+    matched = publisher.get_subscription_count()
+    return matched >= (len(infos) if waited < grace else len(required))
+
+
+def use_sim_time(node: Node) -> None:
+    """Switch the node clock to ``/clock`` (``use_sim_time: true``), as every node of a
+    sim-mode run does whatever the parameter file says."""
+    if not node.get_parameter("use_sim_time").value:
+        node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
