@@ -110,7 +110,7 @@ COUNTER = textwrap.dedent("""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, Float64MultiArray
     from hyst_vsc_ros import topics
-    from hyst_vsc_ros.nodes.params import make_executor
+    from hyst_vsc_ros.nodes.spin import make_executor
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()

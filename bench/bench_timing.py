@@ -219,7 +219,8 @@ def _pingpong_role(role: str, ns: str, duration: float) -> None:
     from rclpy.signals import SignalHandlerOptions
     from std_msgs.msg import Float64
 
-    from hyst_vsc_ros.nodes.params import control_qos, make_executor
+    from hyst_vsc_ros.nodes.qos import control_qos
+    from hyst_vsc_ros.nodes.spin import make_executor
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(f"bench_{role}", namespace=ns)

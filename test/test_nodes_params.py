@@ -272,7 +272,7 @@ def test_plant_and_actuator_parameters_are_fixed_at_start_up(tmp_path):
 
 
 def test_period_stats_counts_rate_jitter_and_missed_periods():
-    from hyst_vsc_ros.nodes.params import PeriodStats
+    from hyst_vsc_ros.nodes.timing import PeriodStats
 
     st = PeriodStats(1e-3)
     t = 0

@@ -23,7 +23,9 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from .. import experiment, topics
 from ..core.hysteresis import HysteresisError
 from ..core.laws import SEGMENT_CODES
-from .params import NodeParameters, control_qos, diagnostics_qos, log_values, run_node
+from .parameters import NodeParameters, log_values
+from .qos import control_qos, diagnostics_qos
+from .spin import run_node
 
 __all__ = ["ActuatorNode", "main", "region_code"]
 

@@ -36,14 +36,10 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
 from .. import experiment, topics
 from ..core.laws import SEGMENT_CODES, LawOutput
-from .params import (
-    NodeParameters,
-    PeriodStats,
-    control_qos,
-    diagnostics_qos,
-    log_values,
-    run_node,
-)
+from .parameters import NodeParameters, log_values
+from .qos import control_qos, diagnostics_qos
+from .spin import run_node
+from .timing import PeriodStats
 
 __all__ = ["ControllerNode", "diagnostics_row", "main"]
 

@@ -41,7 +41,10 @@ from std_msgs.msg import Float64, String
 from .. import experiment, topics
 from ..core.plants import integrate_zoh, rk4_steps2, substeps
 from ..experiment import ConfigError
-from .params import NodeParameters, PeriodStats, control_qos, log_values, run_node
+from .parameters import NodeParameters, log_values
+from .qos import control_qos
+from .spin import run_node
+from .timing import PeriodStats
 
 __all__ = ["PlantNode", "main"]
 

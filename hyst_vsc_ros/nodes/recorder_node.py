@@ -94,7 +94,7 @@ from ..experiment import ConfigError
 from ..io.bag import BagError, BagWriter
 from ..io.qos import QosProfile, as_qos_profile
 from ..io.runlog import CONFIG_RECORD
-from .params import make_executor
+from .spin import make_executor
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",

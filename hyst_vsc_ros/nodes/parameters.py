@@ -1,7 +1,5 @@
-"""ROS plumbing shared by the nodes: parameters from :data:`experiment.SPECS`, QoS, spinning.
+"""Node parameters from :data:`experiment.SPECS`: descriptors and the live-change guards.
 
-Parameters
-----------
 :class:`NodeParameters` declares a node's parameters (``experiment.NODE_PARAMS[kind]``)
 with a :class:`~rcl_interfaces.msg.ParameterDescriptor` each (the spec's description,
 a ``FloatingPointRange`` / ``IntegerRange`` from its bounds, the choices in
@@ -24,27 +22,15 @@ range ...`` -- NaN is out of every range).  ``set_parameters_atomically`` is all
 nothing; ``set_parameters`` (what ``ros2 param set`` and ``ros2 param load`` call) sets
 each parameter on its own, in order, as in every ROS 2 node.
 
-Spinning
---------
-:func:`run_node` is the body of every node's ``main``: ``rclpy.init(args=args)`` (so
-``--ros-args`` remapping, ``-p`` and ``--params-file`` work), SIGINT and SIGTERM end the
-spin loop (exit code 0, no traceback), a :class:`ConfigError` at start-up is logged and
-gives exit code 2.  The executor is chosen with the environment variable
-``HYST_VSC_EXECUTOR``: ``events`` (default; ``rclpy.experimental.EventsExecutor``, falls
-back to ``single`` where rclpy has none) or ``single`` (``SingleThreadedExecutor``).
-See the README ("Timing (measured)") for the measurements behind the default.
+``python -m hyst_vsc_ros.nodes.parameters`` prints the parameter table of the README.
 """
 
 from __future__ import annotations
 
 import math
-import os
-import signal
-import threading
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -52,34 +38,13 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
-from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .. import experiment, topics
+from .. import experiment
 from ..experiment import ConfigError, ParamSpec
 
-__all__ = [
-    "EXECUTOR_ENV",
-    "EXECUTORS",
-    "LIVE",
-    "NodeParameters",
-    "PeriodStats",
-    "control_qos",
-    "descriptor",
-    "diagnostics_qos",
-    "log_values",
-    "make_executor",
-    "parameter_table",
-    "run_node",
-]
-
-#: Environment variable selecting the executor of every node process.
-EXECUTOR_ENV = "HYST_VSC_EXECUTOR"
-#: Accepted values of :data:`EXECUTOR_ENV`; the first is the default.
-EXECUTORS: tuple[str, ...] = ("events", "single")
+__all__ = ["LIVE", "NodeParameters", "descriptor", "log_values", "parameter_table"]
 
 #: Parameters each node lets change while it runs.  The plant and the actuator draw their
 #: TRUE parameters once, at start-up, from the boxes: changing ``rho.*`` there afterwards
@@ -93,23 +58,10 @@ LIVE: dict[str, frozenset[str]] = {
 _PARAM_TYPE = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
                str: ParameterType.PARAMETER_STRING, bool: ParameterType.PARAMETER_BOOL}
 
-
-# ------------------------------------------------------------------------ QoS
-def control_qos(depth: int = topics.DEPTH_CONTROL) -> QoSProfile:
-    """``v``, ``u``, ``joint_states``: RELIABLE, VOLATILE, KEEP_LAST ``DEPTH_CONTROL``."""
-    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+_PARAM_TYPE = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
+               str: ParameterType.PARAMETER_STRING, bool: ParameterType.PARAMETER_BOOL}
 
 
-def diagnostics_qos() -> QoSProfile:
-    """``controller/diagnostics``, ``actuator/state``: as above with ``DEPTH_DIAGNOSTICS``."""
-    return QoSProfile(depth=topics.DEPTH_DIAGNOSTICS, history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-
-
-# ------------------------------------------------------------------ parameters
 def descriptor(spec: ParamSpec, read_only: bool) -> ParameterDescriptor:
     """The ROS descriptor of one parameter spec (type from its default)."""
     desc = ParameterDescriptor(
@@ -245,119 +197,14 @@ class NodeParameters:
             self._apply(dict(self.values), changed)
 
 
-# ---------------------------------------------------------------- spinning
-def make_executor(name: str | None = None) -> Executor:
-    """``events`` (EventsExecutor, or SingleThreaded where rclpy has none) or ``single``."""
-    name = (name or os.environ.get(EXECUTOR_ENV) or EXECUTORS[0]).strip().lower()
-    if name not in EXECUTORS:
-        raise ConfigError(f"{EXECUTOR_ENV} must be one of {', '.join(EXECUTORS)}; got {name!r}")
-    if name == "events":
-        try:
-            from rclpy.experimental import EventsExecutor
-        except ImportError:
-            return SingleThreadedExecutor()
-        return EventsExecutor()
-    return SingleThreadedExecutor()
-
-
-def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
-             name: str = "hyst_vsc") -> int:
-    """Init rclpy, build the node, spin until SIGINT/SIGTERM; the exit code of ``main``.
-
-    rclpy's own signal handlers are not installed: SIGINT and SIGTERM set a flag that
-    ends the loop of ``spin_once`` calls (the EventsExecutor's ``spin`` neither returns
-    on a context shutdown nor lets Python signal handlers run in this rclpy version).
-    """
-    from rclpy.signals import SignalHandlerOptions
-
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: object) -> None:
-        stop.set()
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node: Node | None = None
-    executor: Executor | None = None
-    code = 0
-    try:
-        executor = make_executor()
-        node = make_node()
-        executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except ConfigError as err:
-        get_logger(name).error(f"invalid parameters: {err}")
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-    return code
-
-
 def log_values(node: Node, title: str, values: Mapping[str, Any]) -> None:
     """One INFO line ``title: k=v, ...`` (the nodes log their effective parameters)."""
     node.get_logger().info(f"{title}: " + ", ".join(
         f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in values.items()))
 
 
-class PeriodStats:
-    """Periods of a timer callback: a histogram (``bin_s`` bins up to ``max_s``), no lists.
-
-    ``tick(t_ns)`` at every call; :meth:`summary` gives the rate, p50 / p99 / max period
-    and the missed periods (a gap of more than 1.5 nominal periods counts
-    round(gap / period) - 1).  The nodes log it as JSON when they are destroyed.
-    """
-
-    def __init__(self, period_s: float, bin_s: float = 2e-5, max_s: float = 0.1) -> None:
-        self.period = float(period_s)
-        self.bin = float(bin_s)
-        self.counts = [0] * (int(max_s / bin_s) + 1)
-        self.n = 0
-        self.missed = 0
-        self.max = 0.0
-        self._first: int | None = None
-        self._last: int | None = None
-
-    def tick(self, t_ns: int) -> None:
-        if self._last is None:
-            self._first = self._last = t_ns
-            return
-        gap = (t_ns - self._last) * 1e-9
-        self._last = t_ns
-        self.n += 1
-        self.counts[min(int(gap / self.bin), len(self.counts) - 1)] += 1
-        if gap > self.max:
-            self.max = gap
-        if gap > 1.5 * self.period:
-            self.missed += round(gap / self.period) - 1
-
-    def _quantile(self, q: float) -> float:
-        target, acc = q * self.n, 0
-        for i, c in enumerate(self.counts):
-            acc += c
-            if acc >= target:
-                return (i + 0.5) * self.bin
-        return self.max
-
-    def summary(self) -> dict[str, float]:
-        span = ((self._last or 0) - (self._first or 0)) * 1e-9
-        return {"steps": self.n, "seconds": round(span, 3),
-                "rate_hz": round(self.n / span, 1) if span > 0 else 0.0,
-                "period_ms_p50": round(1e3 * self._quantile(0.5), 3) if self.n else 0.0,
-                "period_ms_p99": round(1e3 * self._quantile(0.99), 3) if self.n else 0.0,
-                "period_ms_max": round(1e3 * self.max, 3), "missed_periods": self.missed}
-
-
 def parameter_table(nodes: Iterable[str] = ("plant", "actuator", "controller")) -> str:
-    """Markdown table of every node parameter from SPECS (``python -m ...nodes.params``)."""
+    """Markdown table of every node parameter from SPECS (``python -m ...nodes.parameters``)."""
     nodes = tuple(nodes)
     live = LIVE
     lines = ["| parameter | type | default | range / choices | live | nodes | meaning |",
