@@ -19,12 +19,12 @@ the way ``ros2 bag record -s mcap`` (rosbag2 Jazzy) lays them out, so ``ros2 bag
 Chunks go to the operating system as soon as they are full (the file is unbuffered), so a
 process killed with SIGKILL leaves a file that :mod:`hyst_vsc_ros.io.bag_reader` recovers up
 to its last complete chunk.  ``metadata.yaml`` is written by :meth:`BagWriter.close`.
+Messages given as mappings are built by :func:`hyst_vsc_ros.io.cdr.build_message`.
 """
 
 from __future__ import annotations
 
 import os
-import shutil
 import struct
 import threading
 from collections.abc import Mapping
@@ -32,13 +32,14 @@ from pathlib import Path
 from typing import Any
 
 import mcap
-import numpy as np
 from mcap.writer import CompressionType, Writer
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
-from rosbags.typesys.base import Nodetype
 
 from .. import __version__
+from .bag_directory import FileSink, prepare_directory
+from .cdr import build_message
+from .errors import BagError
 from .qos import QosProfile, as_qos_profile, dump_yaml, qos_profiles_to_yaml
 
 #: rosbag2 bag metadata version written by ROS 2 Jazzy.
@@ -56,65 +57,13 @@ _COMPRESSION = {
     "none": CompressionType.NONE,
     None: CompressionType.NONE,
 }
-_DTYPES = {
-    "bool": np.bool_,
-    "byte": np.uint8,
-    "char": np.uint8,
-    "int8": np.int8,
-    "uint8": np.uint8,
-    "int16": np.int16,
-    "uint16": np.uint16,
-    "int32": np.int32,
-    "uint32": np.uint32,
-    "int64": np.int64,
-    "uint64": np.uint64,
-    "float32": np.float32,
-    "float64": np.float64,
-}
-_BAG_FILE_NAMES = frozenset({"metadata.yaml", "metadata.yaml.tmp"})
 _SERIALIZE_ERRORS = (TypeError, ValueError, OverflowError, AttributeError, struct.error, SerdeError)
 
 
-class BagError(ValueError):
-    """A bag cannot be written or read as asked; the message names the file or topic."""
-
-
-class _FileSink:
-    """Append-only file without user-space buffering.
-
-    The MCAP writer hands over whole records (a finished chunk, its message indexes, a
-    metadata record), so every ``write`` is one system call and the data is in the
-    kernel, safe from a killed process, as soon as the chunk is full.
-    """
-
-    def __init__(self, path: Path) -> None:
-        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-        self._pos = 0
-
-    def write(self, data: bytes | bytearray | memoryview) -> int:
-        view = memoryview(data).cast("B")
-        total = len(view)
-        while view:
-            written = os.write(self._fd, view)
-            view = view[written:]
-        self._pos += total
-        return total
-
-    def tell(self) -> int:
-        return self._pos
-
-    def flush(self) -> None:
-        """Nothing is buffered here; kept because the MCAP writer calls it."""
-
-    def close(self) -> None:
-        try:
-            os.fsync(self._fd)
-        finally:
-            os.close(self._fd)
-
-
 class _Topic:
-    __slots__ = ("channel_id", "count", "hash", "msgtype", "name", "qos")
+    """A declared topic: its type, offered QoS, MCAP channel, type hash and message count."""
+
+    __slots__ = ("channel_id", "count", "msgtype", "name", "qos", "type_hash")
 
     def __init__(
         self, name: str, msgtype: str, qos: QosProfile, channel_id: int, type_hash: str
@@ -123,7 +72,7 @@ class _Topic:
         self.msgtype = msgtype
         self.qos = qos
         self.channel_id = channel_id
-        self.hash = type_hash
+        self.type_hash = type_hash
         self.count = 0
 
 
@@ -180,7 +129,7 @@ class BagWriter:
         if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size <= 0:
             raise BagError(f"chunk_size must be a positive int, got {chunk_size!r}")
         self._typestore = get_typestore(Stores.ROS2_JAZZY) if typestore is None else typestore
-        _prepare_directory(self._path, overwrite=overwrite)
+        prepare_directory(self._path, overwrite=overwrite)
         self._mcap_name = f"{self._path.name}_0.mcap"
         self._lock = threading.Lock()
         self._topics: dict[str, _Topic] = {}
@@ -189,7 +138,7 @@ class BagWriter:
         self._start_ns: int | None = None
         self._end_ns: int | None = None
         self._closed = False
-        self._sink = _FileSink(self.mcap_path)
+        self._sink = FileSink(self.mcap_path)
         try:
             self._writer = Writer(
                 self._sink,  # type: ignore[arg-type]
@@ -302,25 +251,7 @@ class BagWriter:
         publish_time_ns : int, optional
             Send time, nanoseconds; defaults to ``log_time_ns``.
         """
-        entry = self._topics.get(topic)
-        if entry is None:
-            raise self._unknown_topic(topic)
-        if not isinstance(data, bytes | bytearray | memoryview):
-            raise BagError(f"data for {topic} must be CDR bytes, got {type(data).__name__}")
-        publish = log_time_ns if publish_time_ns is None else publish_time_ns
-        if log_time_ns < 0 or publish < 0:
-            raise BagError(f"timestamps must be >= 0 ns, got {log_time_ns} / {publish} on {topic}")
-        with self._lock:
-            self._check_open()
-            self._writer.add_message(
-                entry.channel_id, log_time_ns, data, publish, entry.count & 0xFFFFFFFF
-            )
-            entry.count += 1
-            self._message_count += 1
-            if self._start_ns is None or log_time_ns < self._start_ns:
-                self._start_ns = log_time_ns
-            if self._end_ns is None or log_time_ns > self._end_ns:
-                self._end_ns = log_time_ns
+        self._append(self._topic(topic), data, log_time_ns, publish_time_ns)
 
     def write_msg(
         self,
@@ -341,9 +272,7 @@ class BagWriter:
         log_time_ns, publish_time_ns : int
             As in :meth:`write`.
         """
-        entry = self._topics.get(topic)
-        if entry is None:
-            raise self._unknown_topic(topic)
+        entry = self._topic(topic)
         try:
             obj = build_message(self._typestore, entry.msgtype, msg)
             data = self._typestore.serialize_cdr(obj, entry.msgtype)
@@ -351,7 +280,7 @@ class BagWriter:
             raise
         except _SERIALIZE_ERRORS as err:
             raise BagError(f"cannot serialize {entry.msgtype} for topic {topic}: {err}") from err
-        self.write(topic, data, log_time_ns, publish_time_ns)
+        self._append(entry, data, log_time_ns, publish_time_ns)
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """Write an MCAP metadata record (e.g. a run configuration as JSON strings).
@@ -424,7 +353,7 @@ class BagWriter:
                         "type": t.msgtype,
                         "serialization_format": "cdr",
                         "offered_qos_profiles": [t.qos.to_dict()],
-                        "type_description_hash": t.hash,
+                        "type_description_hash": t.type_hash,
                     },
                     "message_count": t.count,
                 }
@@ -452,122 +381,39 @@ class BagWriter:
         if self._closed:
             raise BagError(f"bag {self._path} is closed")
 
-    def _unknown_topic(self, topic: str) -> BagError:
-        present = ", ".join(sorted(self._topics)) or "none"
-        return BagError(
-            f"topic {topic!r} was not added to bag {self._path} (call add_topic first); "
-            f"topics added: {present}"
-        )
-
-
-def _prepare_directory(path: Path, *, overwrite: bool) -> None:
-    if path.exists() or path.is_symlink():
-        if not overwrite:
-            raise FileExistsError(
-                f"bag path {path} already exists; choose another name or pass overwrite=True"
+    def _topic(self, topic: str) -> _Topic:
+        """The declared topic ``topic``; an error naming the topics added if there is none."""
+        entry = self._topics.get(topic)
+        if entry is None:
+            present = ", ".join(sorted(self._topics)) or "none"
+            raise BagError(
+                f"topic {topic!r} was not added to bag {self._path} (call add_topic first); "
+                f"topics added: {present}"
             )
-        if not path.is_dir() or path.is_symlink():
-            raise FileExistsError(
-                f"bag path {path} exists and is not a bag directory; refusing to replace it"
+        return entry
+
+    def _append(
+        self,
+        entry: _Topic,
+        data: bytes | bytearray | memoryview,
+        log_time_ns: int,
+        publish_time_ns: int | None,
+    ) -> None:
+        """Check one serialized message and hand it to the MCAP writer."""
+        topic = entry.name
+        if not isinstance(data, bytes | bytearray | memoryview):
+            raise BagError(f"data for {topic} must be CDR bytes, got {type(data).__name__}")
+        publish = log_time_ns if publish_time_ns is None else publish_time_ns
+        if log_time_ns < 0 or publish < 0:
+            raise BagError(f"timestamps must be >= 0 ns, got {log_time_ns} / {publish} on {topic}")
+        with self._lock:
+            self._check_open()
+            self._writer.add_message(
+                entry.channel_id, log_time_ns, data, publish, entry.count & 0xFFFFFFFF
             )
-        foreign = [p.name for p in path.iterdir() if not _is_bag_file(p)]
-        if foreign:
-            raise FileExistsError(
-                f"bag path {path} holds more than a bag ({', '.join(sorted(foreign)[:5])}); "
-                "refusing to delete it even with overwrite=True"
-            )
-        shutil.rmtree(path)
-    path.mkdir(parents=True)
-
-
-def _is_bag_file(path: Path) -> bool:
-    """A file a BagWriter creates: ``*.mcap``, ``metadata.yaml`` or its temporary."""
-    return path.is_file() and (path.suffix == ".mcap" or path.name in _BAG_FILE_NAMES)
-
-
-def build_message(typestore: Any, msgtype: str, value: Any) -> Any:
-    """Build a rosbags message of type ``msgtype`` from a mapping or message object.
-
-    Every field is normalized to what the rosbags CDR serializer needs: numeric arrays
-    become numpy arrays of the exact field dtype (rosbags writes their raw bytes, so a
-    wrong dtype would silently corrupt the message), nested mappings become messages,
-    and missing fields take ROS defaults.
-
-    Parameters
-    ----------
-    typestore : rosbags Typestore
-        Holds the definition of ``msgtype`` and its dependencies.
-    msgtype : str
-        E.g. ``"sensor_msgs/msg/JointState"``.
-    value : mapping or object
-        Field values by key or by attribute.
-
-    Returns
-    -------
-    object
-        An instance of ``typestore.types[msgtype]``.
-    """
-    try:
-        _consts, fields = typestore.fielddefs[msgtype]
-    except KeyError:
-        raise BagError(f"unknown message type {msgtype!r}") from None
-    names = [fname for fname, _ in fields]
-    if isinstance(value, Mapping):
-        unknown = set(value) - set(names)
-        if unknown:
-            raise BagError(f"{msgtype} has no field(s) {sorted(unknown)}; its fields are {names}")
-        get = value.get
-    else:
-
-        def get(key: str, default: Any = None) -> Any:
-            return getattr(value, key, default)
-
-    kwargs = {}
-    for fname, desc in fields:
-        raw = get(fname, None)
-        kwargs[fname] = _field(typestore, desc, raw, f"{msgtype}.{fname}")
-    return typestore.types[msgtype](**kwargs)
-
-
-def _field(typestore: Any, desc: tuple[Any, Any], value: Any, where: str) -> Any:
-    kind, detail = desc
-    if kind == Nodetype.BASE:
-        return _base(detail[0], value, where)
-    if kind == Nodetype.NAME:
-        return build_message(typestore, detail, {} if value is None else value)
-    (subkind, subdetail), length = detail
-    fixed = kind == Nodetype.ARRAY
-    if subkind == Nodetype.BASE and subdetail[0] != "string":
-        dtype = _DTYPES[subdetail[0]]
-        if value is None:
-            arr = np.zeros(length, dtype) if fixed else np.empty(0, dtype)
-        else:
-            arr = np.ascontiguousarray(value, dtype=dtype)
-            if arr.ndim != 1:
-                raise BagError(f"{where} must be one-dimensional, got shape {arr.shape}")
-        items: Any = arr
-    elif value is None:
-        count = length if fixed else 0
-        items = [_field(typestore, (subkind, subdetail), None, where) for _ in range(count)]
-    else:
-        items = [_field(typestore, (subkind, subdetail), v, where) for v in value]
-    n = len(items)
-    if fixed and n != length:
-        raise BagError(f"{where} needs exactly {length} elements, got {n}")
-    if not fixed and length and n > length:
-        raise BagError(f"{where} holds at most {length} elements, got {n}")
-    return items
-
-
-def _base(typ: str, value: Any, where: str) -> Any:
-    if typ == "string" or typ == "wstring":
-        if value is None:
-            return ""
-        if not isinstance(value, str):
-            raise BagError(f"{where} must be str, got {type(value).__name__}")
-        return value
-    if typ == "bool":
-        return False if value is None else bool(value)
-    if typ in ("float32", "float64"):
-        return 0.0 if value is None else float(value)
-    return 0 if value is None else int(value)
+            entry.count += 1
+            self._message_count += 1
+            if self._start_ns is None or log_time_ns < self._start_ns:
+                self._start_ns = log_time_ns
+            if self._end_ns is None or log_time_ns > self._end_ns:
+                self._end_ns = log_time_ns
