@@ -24,15 +24,11 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
 from .. import experiment, topics
 from ..core.control_step import ControlStep, StepOutput
-from .params import (
-    NodeParameters,
-    PeriodStats,
-    control_qos,
-    diagnostics_qos,
-    log_values,
-    run_node,
-)
+from .parameters import NodeParameters, log_values
+from .qos import control_qos, diagnostics_qos
+from .spin import run_node
 from .start_gate import outputs_ready, required_readers, use_sim_time
+from .timing import PeriodStats
 
 __all__ = ["ControllerNode", "main"]
 

@@ -30,8 +30,11 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
 from .. import experiment, topics
 from ..core.plants import integrate_zoh, make_zoh, rk4_steps2, substeps
-from .params import NodeParameters, PeriodStats, control_qos, log_values, run_node
+from .parameters import NodeParameters, log_values
+from .qos import control_qos
+from .spin import run_node
 from .start_gate import RECORDER_NODE, outputs_ready, required_readers, use_sim_time
+from .timing import PeriodStats
 
 __all__ = ["MAX_STATE", "PlantNode", "main"]
 
