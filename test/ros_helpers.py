@@ -1,10 +1,9 @@
 """Helpers for the tests that start rclpy: environment, node processes, an in-process probe.
 
-Network rule: every rclpy process of a test run uses ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-and the run's ROS_DOMAIN_ID (the environment's, else one derived from the pytest pid), set
-here before ``rclpy.init`` and in every subprocess environment.  Tests that start their own
-nodes also give them a unique namespace (``--ros-args -r __ns:=/tN``), so leftovers of one
-test can never feed another.
+The network rule (LOCALHOST discovery, the run's ROS_DOMAIN_ID) is set up once in
+``conftest.py``; :func:`ros_env` repeats it for every subprocess environment.  Tests
+that start their own nodes also give them a unique namespace (``--ros-args -r
+__ns:=/tN``), so leftovers of one test can never feed another.
 """
 
 from __future__ import annotations
@@ -26,10 +25,7 @@ CONFIG = ROOT / "config"
 FIG3 = CONFIG / "fig3.yaml"
 PY = sys.executable
 
-_DOMAIN = os.environ.get("ROS_DOMAIN_ID", "").strip()
-DOMAIN_ID = int(_DOMAIN) if _DOMAIN.isdigit() else os.getpid() % 90 + 5
-os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+DOMAIN_ID = int(os.environ["ROS_DOMAIN_ID"])  # set by conftest.py
 
 _ns_counter = itertools.count(1)
 

@@ -10,15 +10,10 @@ layout), with ``rosbags.highlevel.AnyReader`` (what rosbag2-compatible tools see
 our own ``open_bag``.
 """
 
-import os
-
-# Network rule: loopback only, and a domain of our own for this test run.
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 90 + 5))
-
 import itertools
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
