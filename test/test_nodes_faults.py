@@ -1,8 +1,11 @@
-"""Faults: non-finite inputs, stale joint states, and clean exits on SIGINT / SIGTERM.
+"""Faults: non-finite inputs, late and stale steps, and clean exits on SIGINT / SIGTERM.
 
-Each node runs as its own process in a namespace of its own; an in-process probe
-publishes the faulty inputs and records what the node publishes.  The controller's
-guard against a misbehaving law is tested in-process (the law is replaced).
+Each node runs as its own process in a namespace of its own; an in-process probe plays
+its neighbours (named like them, so the node's start handshake sees its readers),
+publishes the faulty inputs and records what the node publishes.  In sim mode the
+exchange is lockstep, so the tests step it message by message and compare exactly; the
+stale-state tests are about wall time and run the controller on its wall timer.  The
+controller's guard against a misbehaving law is tested in-process (the law is replaced).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from ros_helpers import (
 )
 
 from hyst_vsc_ros import experiment, topics
+from hyst_vsc_ros.core.control_step import STATUS_CODES
 from hyst_vsc_ros.core.laws import SEGMENT_CODES
 from hyst_vsc_ros.core.plants import integrate_zoh
 from hyst_vsc_ros.io.yaml_config import load_params_file, node_params
@@ -37,11 +41,20 @@ def _file_params(node: str) -> dict:
 
 
 @pytest.fixture
-def probe_ns():
+def probe_ns(request):
+    """A probe node in a fresh namespace, named after the neighbour it plays
+    (``@pytest.mark.parametrize("probe_ns", ["actuator"], indirect=True)``)."""
     ns = unique_ns("flt")
-    probe = Probe(ns)
+    probe = Probe(ns, name=getattr(request, "param", "probe"))
     yield probe, ns
     probe.close()
+
+
+def _row(u: float, t_state: float, v: float = 0.0):
+    """An ``actuator/state`` row (as the actuator publishes it)."""
+    from std_msgs.msg import Float64MultiArray
+
+    return Float64MultiArray(data=[v, u, -1.0, 0.0, t_state])
 
 
 def _ready(proc: NodeProcess, text: str) -> None:
@@ -49,33 +62,44 @@ def _ready(proc: NodeProcess, text: str) -> None:
 
 
 # ------------------------------------------------------------------ actuator
+@pytest.mark.parametrize("probe_ns", ["plant"], indirect=True)
 def test_actuator_ignores_non_finite_v_keeps_state_and_counts(probe_ns, tmp_path):
+    from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64, Float64MultiArray
 
     probe, ns = probe_ns
     us = probe.subscribe(Float64, "u")
     states = probe.subscribe(Float64MultiArray, "actuator/state")
     v_pub = probe.publisher(Float64, "v")
+    clock_pub = probe.publisher(Clock, "/clock")
     proc = NodeProcess("actuator", tmp_path, ns=ns)
     try:
         _ready(proc, "initial state")
-        assert probe.wait_subscribers(v_pub)
-        assert probe.wait_publishers(["u", "actuator/state"])  # our readers get sample 1
-        probe.spin_for(0.2)  # discovery known ≠ matched: give the match a moment
+        t_sim = Clock()
+        t_sim.clock.nanosec = 5_000_000  # sim time 5 ms: the stamp of the rows below
+
+        def announced() -> bool:  # the handshake: the initial state, once connected
+            clock_pub.publish(t_sim)
+            return bool(states)
+
+        assert probe.spin_until(announced, 30.0), proc.output()
+        initial = dict(zip(topics.ACTUATOR_STATE_FIELDS, states[0][1].data, strict=True))
+        assert math.isnan(initial["t_state"]) and len(states) == 1
         expected = experiment.make_actuator(_file_params("actuator"))  # same TRUE actuator
+        assert (initial["v"], initial["u"]) == expected.state
         seq = [1.5, NAN, INF, -INF, 1.5, 0.2, NAN, 0.2]
-        for k, v in enumerate(seq, 1):
+        for k, v in enumerate(seq, 2):  # one row per input, after the initial one
             v_pub.publish(Float64(data=v))
             assert probe.spin_until(lambda k=k: len(states) >= k, 10.0), proc.output()
         finite = [v for v in seq if math.isfinite(v)]
         assert probe.spin_until(lambda: len(us) >= len(finite), 5.0)
-        probe.spin_for(0.2)
-        assert len(us) == len(finite)  # no u for a rejected input
-        assert [m.data for _, m in us] == pytest.approx([expected.step(v) for v in finite],
-                                                        abs=1e-12)
-        rows = [dict(zip(topics.ACTUATOR_STATE_FIELDS, m.data, strict=True)) for _, m in states]
-        assert states[0][1].layout.dim[0].label == ",".join(topics.ACTUATOR_STATE_FIELDS)
+        assert len(us) == len(finite) and len(states) == len(seq) + 1  # no u when rejected
+        assert [m.data for _, m in us] == [expected.step(v) for v in finite]  # exactly
+        rows = [dict(zip(topics.ACTUATOR_STATE_FIELDS, m.data, strict=True))
+                for _, m in states[1:]]
+        assert states[1][1].layout.dim[0].label == ",".join(topics.ACTUATOR_STATE_FIELDS)
         assert [r["rejected"] for r in rows] == [0, 1, 2, 3, 3, 3, 4, 4]
+        assert all(r["t_state"] == 0.005 for r in rows)  # the sim time of each input
         # the rejected inputs left the state as it was
         assert rows[1]["v"] == rows[2]["v"] == rows[3]["v"] == 1.5
         assert rows[1]["u"] == rows[0]["u"] and rows[4]["u"] == rows[0]["u"]
@@ -86,32 +110,91 @@ def test_actuator_ignores_non_finite_v_keeps_state_and_counts(probe_ns, tmp_path
 
 
 # ------------------------------------------------------------------ plant
-def test_plant_starts_at_first_u_integrates_true_plant_and_ignores_non_finite_u(
-        probe_ns, tmp_path):
+def _start_plant(probe, proc, state_pub, js, u0: float = 0.0) -> None:
+    """Play the actuator's start announcement until the plant publishes x0."""
+    def started() -> bool:
+        state_pub.publish(_row(u0, NAN))
+        return bool(js)
+
+    assert probe.spin_until(started, 30.0), proc.output()
+
+
+@pytest.mark.parametrize("probe_ns", ["controller"], indirect=True)
+def test_sim_plant_steps_on_the_matching_answer_and_goes_on_when_late(probe_ns, tmp_path):
+    """Lockstep: state k+1 = the offline ZOH step from state k with the u whose row is
+    stamped t_k; a row with another stamp is ignored, a non-finite u is not applied, and
+    without an answer the plant goes on after step_timeout with the held u (late step)."""
+    from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64
+    from std_msgs.msg import Float64MultiArray
+
+    from hyst_vsc_ros.core.plants import make_zoh
+
+    probe, ns = probe_ns
+    js = probe.subscribe(JointState, "joint_states")
+    clock = probe.subscribe(Clock, "/clock")
+    pdiag = probe.subscribe(Float64MultiArray, "plant/diagnostics")
+    state_pub = probe.publisher(Float64MultiArray, "actuator/state")
+    proc = NodeProcess("plant", tmp_path, ns=ns, params={"step_timeout": 0.3,
+                                                         "real_time_factor": 0.0})
+    p = _file_params("plant")
+    advance = make_zoh(experiment.true_plant(p), 1e-3, p["integration_step"])
+    try:
+        _ready(proc, "initial state")
+        _start_plant(probe, proc, state_pub, js)
+        x = tuple(experiment.initial_state(p))
+
+        def state(k: int):
+            assert probe.spin_until(lambda: len(js) > k, 10.0), proc.output()
+            m = js[k][1]
+            assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == k * 1_000_000
+            return (m.position[0], m.velocity[0]), m.effort[0]
+
+        assert state(0) == (x, 0.0) and len(js) == 1  # x0 at t = 0, waiting for its u
+        script = [0.0] * 20 + [0.5] * 20
+        for k, u in enumerate(script):
+            state_pub.publish(_row(u, k * 1e-3))
+            x = advance(x, u)
+            assert state(k + 1) == (x, u)  # bit for bit
+        k = len(script)
+        assert probe.spin_until(lambda: clock[-1][1].clock.nanosec == k * 1_000_000, 10.0)
+        state_pub.publish(_row(9.0, 999.0))  # an answer to another step: ignored
+        # no answer: after 0.3 s the plant goes on with the held u = 0.5
+        assert probe.spin_until(lambda: len(pdiag) >= 1, 10.0), proc.output()
+        late = dict(zip(topics.PLANT_DIAG_FIELDS, pdiag[0][1].data, strict=True))
+        assert late == {"t_state": k * 1e-3, "late_steps": 1.0, "ignored_answers": 1.0}
+        x = advance(x, 0.5)
+        assert state(k + 1) == (x, 0.5)
+        state_pub.publish(_row(NAN, (k + 1) * 1e-3))  # answered, but not finite: held u
+        x = advance(x, 0.5)
+        assert state(k + 2) == (x, 0.5)
+        out = proc.output()
+        assert "late step at t = 0.040000 s" in out and "ignoring an answer" in out
+    finally:
+        assert proc.stop() == 0, proc.output()
+
+
+@pytest.mark.parametrize("probe_ns", ["controller"], indirect=True)
+def test_wall_plant_integrates_true_plant_and_ignores_non_finite_u(probe_ns, tmp_path):
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64, Float64MultiArray
 
     probe, ns = probe_ns
     js = probe.subscribe(JointState, "joint_states")
     u_pub = probe.publisher(Float64, "u")
-    proc = NodeProcess("plant", tmp_path, ns=ns)
+    state_pub = probe.publisher(Float64MultiArray, "actuator/state")
+    proc = NodeProcess("plant", tmp_path, ns=ns, params={"clock": "wall"})
     try:
         _ready(proc, "initial state")
         assert probe.wait_subscribers(u_pub)
-        u_pub.publish(Float64(data=NAN))  # does not start the simulation
-        probe.spin_for(0.3)
-        assert js == []
-        u_pub.publish(Float64(data=0.0))
+        _start_plant(probe, proc, state_pub, js)  # u0 = 0 from the announcement
         assert probe.spin_until(lambda: len(js) > 150, 10.0), proc.output()
         u_pub.publish(Float64(data=NAN))
         u_pub.publish(Float64(data=INF))
-        n = len(js)
-        probe.spin_for(0.1)
-        assert all(m.effort[0] == 0.0 for _, m in js)  # non-finite u never applied
         u_pub.publish(Float64(data=1.25))
         assert probe.spin_until(lambda: js[-1][1].effort[0] == 1.25, 5.0)
-        assert len(js) > n
         msgs = [m for _, m in js]
+        assert all(m.effort[0] in (0.0, 1.25) for m in msgs)  # non-finite u never applied
         assert msgs[0].name == [topics.JOINT_NAME]
         assert (msgs[0].position[0], msgs[0].velocity[0]) == (1.0, 0.0)  # x0 at t = 0
         # free motion with u = 0 follows the TRUE plant, not the nominal one
@@ -134,7 +217,53 @@ def test_plant_starts_at_first_u_integrates_true_plant_and_ignores_non_finite_u(
 
 
 # ------------------------------------------------------------------ controller
-def test_controller_never_publishes_non_finite_v_and_detects_stale_states(probe_ns, tmp_path):
+@pytest.mark.parametrize("probe_ns", ["actuator"], indirect=True)
+def test_sim_controller_answers_each_state_once_and_drops_bad_ones(probe_ns, tmp_path):
+    """One v (and one diagnostics row) per joint state, equal to the control step run
+    on the same states; non-finite or malformed states get no answer."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64, Float64MultiArray
+
+    from hyst_vsc_ros.core.control_step import ControlStep
+
+    probe, ns = probe_ns
+    vs = probe.subscribe(Float64, "v")
+    diag = probe.subscribe(Float64MultiArray, "controller/diagnostics")
+    js_pub = probe.publisher(JointState, "joint_states")
+    proc = NodeProcess("controller", tmp_path, ns=ns)
+    p = _file_params("controller")
+    reference = ControlStep(experiment.make_law(p), p.get("initial.v", 0.0))
+    try:
+        _ready(proc, "controller (nominal")
+        assert probe.wait_subscribers(js_pub, timeout=30.0), proc.output()  # after its gate
+        good = [(1.0, 0.0), (0.9, -0.4), (0.3, -0.5), (1e200, 1e200), (1e308, -1e308),
+                (0.0, 0.0)]
+        bad = [JointState(name=["link"], position=[1.0], velocity=[]),
+               joint_state(NAN, 0.0), joint_state(0.0, INF)]
+        for k, x in enumerate(good):
+            for msg in bad:  # dropped: no answer
+                js_pub.publish(msg)
+            js_pub.publish(joint_state(*x, k * 1_000_000))
+            assert probe.spin_until(lambda k=k: len(vs) > k, 10.0), proc.output()
+            assert len(vs) == k + 1
+            expected = reference.update(np.array(x), k * 1e-3)
+            assert vs[k][1].data == expected.v  # bit for bit
+        assert probe.spin_until(lambda: len(diag) == len(good), 10.0)
+        rows = diag_rows(diag)
+        assert [r["step"] for r in rows] == list(range(len(good)))
+        assert [r["t_state"] for r in rows] == [k * 1e-3 for k in range(len(good))]
+        assert all(math.isfinite(r["v"]) and r["stale"] == 0 for r in rows)
+        assert "dropping joint state" in proc.output()
+    finally:
+        assert proc.stop() == 0, proc.output()
+
+
+_WALL_TIMER = {"clock": "wall", "control_trigger": "timer"}
+
+
+@pytest.mark.parametrize("probe_ns", ["actuator"], indirect=True)
+def test_timer_controller_never_publishes_non_finite_v_and_detects_stale_states(
+        probe_ns, tmp_path):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, Float64MultiArray
 
@@ -142,16 +271,18 @@ def test_controller_never_publishes_non_finite_v_and_detects_stale_states(probe_
     vs = probe.subscribe(Float64, "v")
     diag = probe.subscribe(Float64MultiArray, "controller/diagnostics")
     js_pub = probe.publisher(JointState, "joint_states")
-    proc = NodeProcess("controller", tmp_path, ns=ns)  # stale_periods 20 at 1 kHz: 20 ms
+    # stale_periods 20 at 1 kHz: 20 ms
+    proc = NodeProcess("controller", tmp_path, ns=ns, params=_WALL_TIMER)
     clock = probe.node.get_clock()
     try:
         _ready(proc, "controller (nominal")
-        assert probe.wait_subscribers(js_pub)
-        # before any joint state: initial.v held, stale
+        assert probe.wait_subscribers(js_pub, timeout=30.0)
+        # before any joint state: initial.v held, no state
         assert probe.spin_until(lambda: len(diag) > 20, 10.0)
         rows = diag_rows(diag)
         assert all(r["stale"] == 1 and r["v"] == 0.0 for r in rows)
         assert all(r["segment"] == SEGMENT_CODES["hold"] for r in rows)
+        assert all(r["status"] == STATUS_CODES["no_state"] for r in rows)
 
         def feed(x1, x2, seconds):
             end = probe.node.get_clock().now().nanoseconds + int(seconds * 1e9)
@@ -166,15 +297,15 @@ def test_controller_never_publishes_non_finite_v_and_detects_stale_states(probe_
         # non-finite and malformed joint states are dropped: the state goes stale
         bad = JointState(name=["link"], position=[1.0], velocity=[])
         t_bad = clock.now().nanoseconds * 1e-9
+        n_before = len(diag)
         for x in [(NAN, 0.0), (0.0, INF), (NAN, NAN)] * 40:
             js_pub.publish(joint_state(*x, clock.now().nanoseconds))
             js_pub.publish(bad)
             probe.spin_for(0.002)
-        probe.spin_for(0.1)
+        assert probe.spin_until(lambda: any(
+            r["status"] == STATUS_CODES["stale"] for r in diag_rows(diag[n_before:])), 10.0)
         rows = diag_rows(diag)
-        first = next((i for i, r in enumerate(rows) if r["t_state"] > 0 and r["stale"] == 1),
-                     None)
-        assert first is not None, "no stale rows while fed only non-finite states"
+        first = next(i for i, r in enumerate(rows) if r["status"] == STATUS_CODES["stale"])
         v_hold = rows[first - 1]["v"]  # the last command of the law
         assert rows[first - 1]["stale"] == 0
         assert all(r["v"] == v_hold and r["stale"] == 1 for r in rows[first:])  # held
@@ -185,29 +316,28 @@ def test_controller_never_publishes_non_finite_v_and_detects_stale_states(probe_
         feed(0.3, -0.5, 0.3)
         rec = diag_rows(diag[n:])
         assert rec[-1]["stale"] == 0 and any(r["stale"] == 0 for r in rec[-20:])
-        # fed states far from anything sensible: still only finite commands
-        feed(1e200, 1e200, 0.1)
-        feed(1e308, -1e308, 0.1)
-        feed(0.3, -0.5, 0.1)
-        probe.spin_for(0.1)
         assert len(vs) > 500
         assert all(math.isfinite(m.data) for _, m in vs)
-        assert all(math.isfinite(r["v"]) for r in diag_rows(diag))
         out = proc.output()
-        assert "joint state is stale" in out and "dropping joint state" in out
+        assert "state is stale" in out and "dropping joint state" in out
     finally:
         assert proc.stop() == 0, proc.output()
 
 
+@pytest.mark.parametrize("probe_ns", ["actuator"], indirect=True)
 def test_stale_detection_after_n_periods_and_live_stale_periods(probe_ns, tmp_path):
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
+    from std_msgs.msg import Float64
+
     probe, ns = probe_ns
+    probe.subscribe(Float64, "v")  # the actuator's reader: the controller waits for it
     diag = probe.subscribe(Float64MultiArray, "controller/diagnostics")
     js_pub = probe.publisher(JointState, "joint_states")
-    proc = NodeProcess("controller", tmp_path, ns=ns, params={"stale_periods": 50})
+    proc = NodeProcess("controller", tmp_path, ns=ns,
+                       params={"stale_periods": 50, **_WALL_TIMER})
     clock = probe.node.get_clock()
 
     def gap_rows(gap: float) -> list[dict]:
@@ -227,13 +357,15 @@ def test_stale_detection_after_n_periods_and_live_stale_periods(probe_ns, tmp_pa
 
     try:
         _ready(proc, "controller (nominal")
-        assert probe.wait_subscribers(js_pub)
+        assert probe.wait_subscribers(js_pub, timeout=30.0)
         client = probe.param_client("controller")
         rows = gap_rows(0.3)  # 300 periods without a state, limit 50
         stale = [r["stale"] for r in rows]
         assert 1 in stale
         first = stale.index(1)
-        assert 40 <= first <= 120, first  # ~50 periods of fresh holds, then stale
+        # fresh holds first, then stale (the exact limit, age > 50 periods, is
+        # test_control_step's; how many timer rows fit in 50 ms depends on the load)
+        assert first >= 1, first
         assert all(s == 1 for s in stale[first:])
         # a live, larger limit: the same pause is no longer stale
         res = probe.call(client.set_parameters([Parameter("stale_periods", value=1000)]))
@@ -262,6 +394,7 @@ class _BadLaw:
                          v_r_max=NAN, v_l_min=NAN)
 
 
+@pytest.mark.parametrize("probe_ns", ["actuator"], indirect=True)
 def test_controller_guards_against_a_misbehaving_law(probe_ns):
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
@@ -272,19 +405,17 @@ def test_controller_guards_against_a_misbehaving_law(probe_ns):
     probe, ns = probe_ns
     vs = probe.subscribe(Float64, "v")
     node = ControllerNode(namespace=ns, parameter_overrides=[
-        Parameter("initial.v", value=0.75), Parameter("control_rate_hz", value=200.0)])
+        Parameter("initial.v", value=0.75)])
     probe.executor.add_node(node)
     try:
         js_pub = probe.publisher(JointState, "joint_states")
-        node.law = _BadLaw()
-        clock = probe.node.get_clock()
-        while node.law.k < 8:
-            js_pub.publish(joint_state(0.1, 0.0, clock.now().nanoseconds))
-            probe.spin_for(0.003)
-        probe.spin_for(0.05)
+        assert probe.wait_subscribers(js_pub, timeout=30.0)  # the controller's gate passed
+        node.step.law = _BadLaw()
+        for k in range(6):  # one v per state
+            js_pub.publish(joint_state(0.1, 0.0, k * 1_000_000))
+            assert probe.spin_until(lambda k=k: len(vs) > k, 10.0)
         values = [m.data for _, m in vs]
-        assert all(math.isfinite(v) for v in values)
-        assert 0.75 in values and values[-1] == 2.5  # held initial.v, then the good value
+        assert values == [0.75, 0.75, 0.75, 0.75, 2.5, 2.5]  # initial.v held, then 2.5
     finally:
         probe.executor.remove_node(node)
         node.destroy_node()

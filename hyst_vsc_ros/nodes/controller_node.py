@@ -131,10 +131,16 @@ class ControllerNode(Node):
         diag = Float64MultiArray(data=out.row())
         diag.layout.dim = self._layout
         self.diag_publisher.publish(diag)
-        if out.message:
-            log = self.get_logger().warn if out.status != "law_failed" else \
-                self.get_logger().error
-            log(out.message, throttle_duration_sec=1.0)
+        if out.message:  # one call site per status: rclpy throttles per call site
+            log = self.get_logger()
+            if out.status == "no_state":
+                log.warn(out.message, throttle_duration_sec=1.0)
+            elif out.status == "stale":
+                log.warn(out.message, throttle_duration_sec=1.0)
+            elif out.status == "nonfinite":
+                log.warn(out.message, throttle_duration_sec=1.0)
+            else:
+                log.error(out.message, throttle_duration_sec=1.0)
         stale = out.stale
         if self._was_stale and not stale:
             self.get_logger().info("joint states are fresh; control law running")
