@@ -198,7 +198,7 @@ _RHO_P = [f"rho.{n}" for n in _PLANT_DEFAULTS]
 NODE_PARAMS: dict[str, list[str]] = {
     "plant": _PLANT + _RHO_P + ["seed", "initial.x1", "initial.x2", "plant_rate_hz",
                                 "integration_step", "clock", "real_time_factor",
-                                "step_timeout", "wait_for_recorder"],
+                                "step_timeout", "wait_for_recorder", "experiment.duration"],
     "actuator": _HYST + _RHO_H + ["seed", "initial.v", "initial.u_mode", "clock",
                                   "wait_for_recorder"],
     "controller": _HYST + _RHO_H + _PLANT + _RHO_P + [

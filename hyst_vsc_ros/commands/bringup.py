@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib.util
+import math
 import os
 import signal
 import subprocess
@@ -262,6 +263,12 @@ def main(argv: list[str] | None = None) -> int:
         _say(f"error: {err}")
         return 2
     duration = file_duration if args.duration is None else args.duration
+    if not math.isfinite(duration):
+        _say(f"error: --duration must be finite, got {duration}")
+        return 2
+    # sim: the plant ends the run at t = duration, as the offline simulation does
+    overrides["experiment.duration"] = duration if duration > 0 else (
+        experiment.SPECS["experiment.duration"].hi)
     domain = _domain_id(args.domain_id)
     if not 0 <= domain <= 232:
         _say(f"error: ROS_DOMAIN_ID must be in 0..232, got {domain}")
@@ -395,9 +402,9 @@ def _run(specs: list[ProcSpec], procs: list[_Proc], env: dict[str, str],
     _say(f"loop closed {watcher.first_state - t_start:.2f} s after start; running "
          + (f"{duration:g} s" if duration > 0 else "until Ctrl-C")
          + (" of simulated time" if watcher.sim else ""))
-    # sim: run until the plant is two steps past the end, so the log holds every
-    # message of the last step t = duration
-    end = duration + (2 * period if watcher.sim else 0.0)
+    # sim: until the plant got the answer to its last state, t = duration: it then moves
+    # /clock one step on (the log holds every message of the run)
+    end = duration + (period if watcher.sim else 0.0)
     next_report = 1.0
     while True:
         elapsed = watcher.elapsed()

@@ -106,7 +106,8 @@ class ControllerNode(Node):
         if not (math.isfinite(x1) and math.isfinite(x2)):
             self._reject_state(f"non-finite state x=({x1}, {x2})")
             return
-        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        # integer ns, then seconds: the same float as the offline log's stamp
+        stamp = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) * 1e-9
         if self.event_driven:
             self._publish(self.step.update((x1, x2), stamp))
         else:

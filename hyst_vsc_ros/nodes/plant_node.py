@@ -71,6 +71,9 @@ class PlantNode(Node):
         self.rtf = float(p["real_time_factor"])
         self.step_timeout = float(p["step_timeout"])
         self._advance = make_zoh(self.plant, self.period, self.dt)
+        #: sim: the index of the last state, at t = experiment.duration (as offline)
+        self.last_k = round(float(p["experiment.duration"]) / self.period)
+        self.done = False
         self.u = math.nan  # the actuator's output; known from its initial state on
         self.k = -1  # index of the last published state; -1: not started
         self.late_steps = 0
@@ -208,6 +211,15 @@ class PlantNode(Node):
     def _step(self) -> None:
         """x_(k+1) from x_k with the u answering state k; publish it (paced)."""
         self._waiting = False
+        if self.k >= self.last_k:  # the answer to the last state: the run is complete
+            self.done = True
+            t_ns = (self.k + 1) * self.period_ns
+            self.clock_publisher.publish(ClockMsg(clock=Time(
+                nanoseconds=t_ns, clock_type=ClockType.ROS_TIME).to_msg()))
+            self.get_logger().info(f"run complete: {self.k + 1} states, t = 0 .. "
+                                   f"{self.k * self.period:.6f} s (experiment.duration); "
+                                   f"/clock at {t_ns * 1e-9:.6f} s, no further state")
+            return
         try:
             x = self._advance(self.x, self.u)
         except (ValueError, OverflowError) as err:  # e.g. cos(inf)
