@@ -328,9 +328,7 @@ def test_timer_controller_never_publishes_non_finite_v_and_detects_stale_states(
 def test_stale_detection_after_n_periods_and_live_stale_periods(probe_ns, tmp_path):
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
-
-    from std_msgs.msg import Float64
+    from std_msgs.msg import Float64, Float64MultiArray
 
     probe, ns = probe_ns
     probe.subscribe(Float64, "v")  # the actuator's reader: the controller waits for it

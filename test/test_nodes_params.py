@@ -37,10 +37,11 @@ class Harness:
     def __init__(self, log_dir, params: dict) -> None:
         self.ns = unique_ns("par")
         self.proc = NodeProcess("controller", log_dir, ns=self.ns, params=params)
-        self.probe = Probe(self.ns)
+        self.probe = Probe(self.ns, name="actuator")  # the controller waits for its reader
         from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64MultiArray
+        from std_msgs.msg import Float64, Float64MultiArray
 
+        self.probe.subscribe(Float64, "v")
         self.diag = self.probe.subscribe(Float64MultiArray, "controller/diagnostics")
         self._parsed: list[dict] = []
 

@@ -121,6 +121,8 @@ class Publisher:
                                             _qos(topics.DEPTH_DIAGNOSTICS)),
             "/actuator/state": make(Float64MultiArray, topics.ACTUATOR_STATE,
                                     _qos(topics.DEPTH_DIAGNOSTICS)),
+            "/plant/diagnostics": make(Float64MultiArray, topics.PLANT_DIAGNOSTICS,
+                                       _qos(topics.DEPTH_DIAGNOSTICS)),
         }
         self.sent = {t: 0 for t in self.pubs}
 

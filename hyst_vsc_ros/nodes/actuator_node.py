@@ -25,6 +25,7 @@ from ..core.laws import SEGMENT_CODES
 from .parameters import NodeParameters, log_values
 from .qos import control_qos
 from .spin import run_node
+from .start_gate import late_note as _late_note
 from .start_gate import outputs_ready, required_readers, use_sim_time
 
 __all__ = ["ActuatorNode", "main", "region_code"]
@@ -91,7 +92,8 @@ class ActuatorNode(Node):
             self.destroy_subscription(self._clock_sub)
             self._clock_sub = None
         self._publish_state(math.nan)
-        self.get_logger().info(f"connected after {waited:.2f} s: initial state published")
+        self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited)}: "
+                               f"initial state published")
 
     def _on_v(self, msg: Float64) -> None:
         try:

@@ -27,6 +27,7 @@ from ..core.control_step import ControlStep, StepOutput
 from .parameters import NodeParameters, log_values
 from .qos import control_qos, diagnostics_qos
 from .spin import run_node
+from .start_gate import late_note as _late_note
 from .start_gate import outputs_ready, required_readers, use_sim_time
 from .timing import PeriodStats
 
@@ -91,7 +92,7 @@ class ControllerNode(Node):
             JointState, topics.JOINT_STATES, self._on_joint_state, control_qos(depth=depth))
         if not self.event_driven:
             self.timer = self.create_timer(self.period_ns * 1e-9, self._on_timer)
-        self.get_logger().info(f"connected after {waited:.2f} s; "
+        self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited)}; "
                                + ("one v per joint state" if self.event_driven else
                                   f"timer at {1e9 / self.period_ns:g} Hz"))
 

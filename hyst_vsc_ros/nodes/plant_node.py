@@ -34,6 +34,7 @@ from .parameters import NodeParameters, log_values
 from .qos import control_qos
 from .spin import run_node
 from .start_gate import RECORDER_NODE, outputs_ready, required_readers, use_sim_time
+from .start_gate import late_note as _late_note
 from .timing import PeriodStats
 
 __all__ = ["MAX_STATE", "PlantNode", "main"]
@@ -161,8 +162,9 @@ class PlantNode(Node):
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(self.period, self._on_timer)
             self._publish(self._t_last)
-        self.get_logger().info(f"connected after {waited:.2f} s: the loop starts at x0 with "
-                               f"u = {self.u:.6g} ({'sim' if self.sim else 'wall'} clock)")
+        self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited)}: the "
+                               f"loop starts at x0 with u = {self.u:.6g} "
+                               f"({'sim' if self.sim else 'wall'} clock)")
 
     # -------------------------------------------------------------- inputs
     def _on_actuator_state(self, msg: Float64MultiArray) -> None:

@@ -15,8 +15,9 @@ the recorder, each node opens its input only when its outputs are connected
 
 :func:`outputs_ready` is the test for one publisher: the named nodes read the topic
 (ROS graph) and every reader the graph knows has matched the writer.  A reader that
-never matches (incompatible QoS) would block the start: after ``grace`` seconds the
-named readers suffice.
+never matches (incompatible QoS), or a named node that never comes, would block the
+start: after ``grace`` seconds the named readers that are there suffice (the nodes say
+so in their "connected after" line).
 """
 
 from __future__ import annotations
@@ -27,10 +28,19 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-__all__ = ["RECORDER_NODE", "outputs_ready", "required_readers", "use_sim_time"]
+__all__ = ["GRACE_S", "RECORDER_NODE", "late_note", "outputs_ready", "required_readers",
+           "use_sim_time"]
 
 #: Name of the recorder node (in the run's namespace).
 RECORDER_NODE = "recorder"
+#: Wall seconds after which a node starts with the readers that are there.
+GRACE_S = 10.0
+
+
+def late_note(waited: float) -> str:
+    """What a node adds to its "connected" line when it stopped waiting for its readers."""
+    return (f" (after {GRACE_S:g} s without every reader: starting with those there are)"
+            if waited >= GRACE_S else "")
 
 
 def required_readers(nodes: Iterable[str], wait_for_recorder: bool) -> frozenset[str]:
@@ -39,7 +49,7 @@ def required_readers(nodes: Iterable[str], wait_for_recorder: bool) -> frozenset
 
 
 def outputs_ready(node: Node, publisher: Any, required: frozenset[str],
-                  waited: float = 0.0, grace: float = 10.0) -> bool:
+                  waited: float = 0.0, grace: float = GRACE_S) -> bool:
     """True when ``publisher`` has matched its readers (module docstring).
 
     Parameters
@@ -59,10 +69,10 @@ def outputs_ready(node: Node, publisher: Any, required: frozenset[str],
         return False
     ns = node.get_namespace()
     names = {i.node_name for i in infos if i.node_namespace == ns}
-    if not required <= names:
-        return False
     matched = publisher.get_subscription_count()
-    return matched >= (len(infos) if waited < grace else len(required))
+    if waited < grace:
+        return required <= names and matched >= len(infos)
+    return matched >= len(required & names)  # go on with the readers there are
 
 
 def use_sim_time(node: Node) -> None:
