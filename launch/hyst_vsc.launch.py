@@ -5,8 +5,12 @@
     ros2 launch hyst_vsc_ros hyst_vsc.launch.py record:=true bag:=/tmp/run1
     ros2 launch hyst_vsc_ros hyst_vsc.launch.py namespace:=robot1 executor:=single
 
-Every node reads the same parameter file (its own section plus ``/**``).  The plant
-starts at the first u, so the start order does not matter.  Set
+Every node reads the same parameter file (its own section plus ``/**``); with the
+shipped files they run in sim mode (lockstep on the plant's ``/clock``, every node
+``use_sim_time``).  The nodes shake hands before the first state, so the start order
+does not matter; ``record:=true`` also gives every node ``wait_for_recorder: true``, so
+the recording begins at x0, exactly as ``hyst-vsc bringup --record`` (docs/clock-modes.md).
+Set
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID of your own in the shell
 that launches it to keep the run on this machine.
 """
@@ -18,11 +22,12 @@ from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
 
+from hyst_vsc_ros.topics import NODES
 from launch import LaunchDescription
 
 PACKAGE = "hyst_vsc_ros"
-NODES = ("plant", "actuator", "controller")
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -41,14 +46,16 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("executor", default_value="events",
                               description="rclpy executor of the nodes: events or single"),
         SetEnvironmentVariable("HYST_VSC_EXECUTOR", LaunchConfiguration("executor")),
-        SetEnvironmentVariable("HYST_VSC_PARAMS_FILE", params_file),
         # the recorder first, so that it is subscribed when the loop closes
         Node(package=PACKAGE, executable="recorder", name="recorder", namespace=namespace,
              arguments=[LaunchConfiguration("bag")], output="screen",
              condition=IfCondition(LaunchConfiguration("record"))),
     ]
+    # the same gate as bringup --record: a parameter, read by every node at start-up
+    gate = {"wait_for_recorder": ParameterValue(LaunchConfiguration("record"),
+                                                value_type=bool)}
     for name in NODES:
         actions.append(Node(package=PACKAGE, executable=name, name=name, namespace=namespace,
-                            parameters=[params_file], output="screen",
+                            parameters=[params_file, gate], output="screen",
                             sigterm_timeout="5", emulate_tty=True))
     return LaunchDescription(actions)

@@ -130,8 +130,8 @@ def test_launch_file_parses_and_names_the_three_executables():
     assert "generate_launch_description" in funcs
     strings = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)
                and isinstance(n.value, str)}
-    assert {"plant", "actuator", "controller", "recorder", "fig3.yaml", "params_file",
-            "hyst_vsc_ros"} <= strings
+    assert {"recorder", "fig3.yaml", "params_file", "record", "wait_for_recorder",
+            "hyst_vsc_ros"} <= strings  # the three node names come from topics.NODES
     calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)
              and getattr(n.func, "id", "") == "Node"]
     assert calls and all(any(k.arg == "executable" for k in c.keywords) for c in calls)
@@ -152,6 +152,8 @@ def test_launch_file_creates_the_three_nodes_with_the_installed_params_file(monk
         "launch.substitutions": types.ModuleType("launch.substitutions"),
         "launch_ros": types.ModuleType("launch_ros"),
         "launch_ros.actions": types.ModuleType("launch_ros.actions"),
+        "launch_ros.parameter_descriptions": types.ModuleType(
+            "launch_ros.parameter_descriptions"),
         "ament_index_python": types.ModuleType("ament_index_python"),
         "ament_index_python.packages": types.ModuleType("ament_index_python.packages"),
     }
@@ -161,6 +163,7 @@ def test_launch_file_creates_the_three_nodes_with_the_installed_params_file(monk
     fake["launch.conditions"].IfCondition = _Recorded
     fake["launch.substitutions"].LaunchConfiguration = type("LC", (_Recorded,), {})
     fake["launch_ros.actions"].Node = type("Node", (_Recorded,), {})
+    fake["launch_ros.parameter_descriptions"].ParameterValue = type("PV", (_Recorded,), {})
     fake["ament_index_python.packages"].get_package_share_directory = (
         lambda pkg: f"/opt/ws/install/{pkg}/share/{pkg}")
     for name, mod in fake.items():
@@ -175,8 +178,11 @@ def test_launch_file_creates_the_three_nodes_with_the_installed_params_file(monk
     for exe in ("plant", "actuator", "controller"):
         node = by_exe[exe]
         assert node.kwargs["package"] == PKG and node.kwargs["name"] == exe
-        (params,) = node.kwargs["parameters"]
+        params, gate = node.kwargs["parameters"]
         assert params.args == ("params_file",)
+        # record:=true gates the start on the recorder, as bringup --record does
+        value = gate["wait_for_recorder"]
+        assert value.args[0].args == ("record",) and value.kwargs == {"value_type": bool}
     assert "condition" in by_exe["recorder"].kwargs
     assert nodes[0] is by_exe["recorder"]  # started first
     args = {a.args[0]: a.kwargs for a in actions if type(a).__name__ == "DeclareLaunchArgument"}

@@ -1,91 +1,54 @@
 """``recorder``: record a run's topics into a ROS 2 bag (MCAP), like ``ros2 bag record``.
 
-Usage::
-
-    ros2 run hyst_vsc_ros recorder OUT_DIR [--topics T ...] [--overwrite] [--ros-args ...]
-    hyst-vsc record OUT_DIR [...]
-    python -m hyst_vsc_ros.nodes.recorder_node OUT_DIR [...]
-
-The node (name ``recorder``) subscribes with ``raw=True`` (the CDR bytes are written as
-they arrive, nothing is deserialized) to
-
-* the run topics of :data:`hyst_vsc_ros.topics.TYPES`, resolved in the node's namespace
-  (``--ros-args -r __ns:=/robot1`` records ``/robot1/v`` ...), RELIABLE, VOLATILE,
-  KEEP_LAST :data:`~hyst_vsc_ros.topics.DEPTH_RECORDER`;
-* ``/parameter_events`` (RELIABLE, VOLATILE, KEEP_LAST 1000, as rclpy publishes it);
-* ``/rosout`` (RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1000: rcl's rosout publishers are
-  transient local with a 10 s lifespan, so log lines of nodes started before the
-  recorder are caught too).
-
-``--topics`` replaces this list; a name that is not one of those gets its type from the
-ROS graph when a publisher appears (and the publisher's reliability and durability).
-
-The bag is written with :class:`~hyst_vsc_ros.io.bag.BagWriter` in the run-log layout of
+Command line: :mod:`hyst_vsc_ros.commands.record`.  The node subscribes with
+``raw=True`` (CDR bytes written as they arrive) to the run topics of
+:data:`hyst_vsc_ros.topics.TYPES` in its namespace (RELIABLE, VOLATILE, KEEP_LAST
+:data:`~hyst_vsc_ros.topics.DEPTH_RECORDER`, so the lockstep rate loses nothing),
+``/parameter_events`` and ``/rosout`` (TRANSIENT_LOCAL); ``--topics`` replaces the
+list (unknown types are taken from the graph).  The bag has the run-log layout of
 :mod:`hyst_vsc_ros.io.runlog`:
 
-* log time = receive time on the node clock (strictly increasing per topic: a tie is
-  moved 1 ns later so that log-time order is arrival order); publish time = the header
-  stamp for types whose first field is a ``std_msgs/Header`` (JointState) or a
-  ``builtin_interfaces/Time`` (``rcl_interfaces/Log.stamp``), read from the CDR bytes at
-  offset 4 (``int32 sec, uint32 nanosec``); the receive time for the other types and for
-  an unset (zero) stamp;
-* a topic is declared in the bag at its first message, with the QoS its publisher
-  actually offers (``get_publishers_info_by_topic``) as ``offered_qos_profiles``;
-  subscribed topics that never got a message are declared at the end;
-* the ``hyst_vsc_ros.config`` metadata record (``kind = "ros"``): the recorder fetches
-  the full parameter set of ``plant``, ``actuator`` and ``controller`` (in its namespace)
-  through their standard parameter services (``ListParameters`` + ``GetParameters``) at
-  start and whenever one of them appears, derives the TRUE actuator and plant parameters
-  from them (:func:`~hyst_vsc_ros.experiment.true_hysteresis`, ``true_plant``, both
-  deterministic from ``seed``) and writes the record as soon as all three answered, or
-  after ``--config-timeout`` seconds with what it has (and a warning).  A node that
-  re-appears with other parameters gives a new record (``revision`` + 1; readers use the
-  last one).  Later parameter changes are in ``/parameter_events``.
+* log time = receive time on the node clock (a per-topic tie moves 1 ns later);
+  publish time = the header stamp for types whose first field is a ``std_msgs/Header``
+  or ``builtin_interfaces/Time`` (read at CDR offset 4), else the receive time;
+* each topic is declared at its first message with the QoS its publisher offers;
+* the ``hyst_vsc_ros.config`` metadata record from the nodes' parameters
+  (:mod:`.run_parameters`), rewritten (``revision`` + 1) when a node re-appears with
+  other values; later changes are in ``/parameter_events``.
 
-Readiness.  A subscription receives data only once its reader has matched the
-publisher, which discovery may delay by seconds on a loaded machine; until then a run's
-messages are not recorded.  The recorder logs ``<topic>: publisher matched after T s``
-for each topic, ``ready: every run topic has a matched publisher`` once all run topics
-have one, and publishes the same on ``~/status`` (``/recorder/status``,
-std_msgs/String holding JSON ``{"ready", "flowing", "matched", "unmatched", "pending",
-"config_revision", "messages", "bag"}``, TRANSIENT_LOCAL depth 1, on every change), so
-that a launcher can hold the run until the recorder is ready.
-
-SIGINT and SIGTERM finish the file (summary, footer, ``metadata.yaml``).  Chunks are
-:data:`DEFAULT_CHUNK_SIZE` bytes and the open chunk is also closed every
-``--flush-period`` seconds, so a SIGKILL loses at most the last ~0.12 s of data at the
-default rates of a run (about 550 kB/s) and at most ``--flush-period`` at any rate;
-:func:`hyst_vsc_ros.io.bag_reader.open_bag` recovers the rest.  A progress line goes to
-stderr every ``--progress-period`` seconds.
+Readiness: the recorder logs ``<topic>: publisher matched after T s`` and ``ready:
+every run topic has a matched publisher``, and publishes its status on ``~/status``
+(std_msgs/String, JSON ``{"ready", "flowing", "matched", "unmatched", "pending",
+"config_revision", "messages", "bag"}``, TRANSIENT_LOCAL depth 1).  A plant with
+``wait_for_recorder: true`` starts the loop only once it says ready
+(docs/clock-modes.md).  SIGINT / SIGTERM finish the file; chunks of
+:data:`DEFAULT_CHUNK_SIZE` bytes are also closed every ``--flush-period`` seconds, so a
+SIGKILL loses little and :func:`hyst_vsc_ros.io.bag_reader.open_bag` recovers the rest.
 """
 
 from __future__ import annotations
 
 import importlib
 import json
-import math
 import struct
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from datetime import UTC, datetime
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.node import Node
-from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.base import Nodetype
 from std_msgs.msg import String
 
-from .. import __version__, experiment, topics
-from ..experiment import ConfigError
+from .. import topics
 from ..io.bag import BagError, BagWriter
 from ..io.qos import QosProfile, as_qos_profile
 from ..io.runlog import CONFIG_RECORD
+from .run_parameters import RUN_NODES, RunParameters, run_config
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
@@ -107,8 +70,6 @@ PARAMETER_EVENTS = "/parameter_events"
 #: The recorder's status (std_msgs/String, JSON, TRANSIENT_LOCAL depth 1), node-private.
 STATUS_TOPIC = "~/status"
 ROSOUT = "/rosout"
-#: The nodes whose parameters make the run's configuration record.
-RUN_NODES: tuple[str, ...] = ("plant", "actuator", "controller")
 _ROS_TYPES = {
     PARAMETER_EVENTS: "rcl_interfaces/msg/ParameterEvent",
     ROSOUT: "rcl_interfaces/msg/Log",
@@ -147,69 +108,6 @@ def header_stamp_ns(data: bytes, fallback: int) -> int:
     return sec * 1_000_000_000 + nsec
 
 
-def run_config(params: dict[str, dict[str, Any]], *, start_ns: int, namespace: str,
-               nodes: dict[str, str], extra: dict[str, dict[str, Any]] | None = None,
-               revision: int = 1) -> dict[str, Any]:
-    """The ``config`` JSON of a ROS run: same keys as ``offline.Run.effective_config()``.
-
-    Parameters
-    ----------
-    params : dict
-        Node (``plant``, ``actuator``, ``controller``) → its run parameters (the names of
-        ``experiment.NODE_PARAMS``) as fetched; missing nodes are simply absent.
-    start_ns : int
-        Recorder start, ns since the epoch.
-    namespace : str
-        The recorder's namespace (where the nodes were looked up).
-    nodes : dict
-        Node → fully qualified name.
-    extra : dict, optional
-        Node → its other parameters (rclpy's own, e.g. ``use_sim_time``).
-    revision : int
-        1 for the first record; higher when a node re-appeared with other values.
-
-    Returns
-    -------
-    dict
-        ``package_version``, ``source``, ``overrides``, ``params``, ``true_hysteresis``,
-        ``true_plant``, ``x0`` (the last three only if derivable), plus
-        ``recorder_start_time`` (ISO 8601, UTC), ``recorder_start_time_ns``,
-        ``namespace``, ``nodes``, ``missing_nodes``, ``ros_params_extra``, ``revision``
-        and ``errors`` (what could not be derived, and why).
-    """
-    errors: dict[str, str] = {}
-    config: dict[str, Any] = {
-        "package_version": __version__,
-        "source": f"ros:{namespace}",
-        "overrides": {},
-        "params": {n: dict(p) for n, p in params.items()},
-    }
-    if "actuator" in params:
-        try:
-            config["true_hysteresis"] = experiment.true_hysteresis(params["actuator"]).as_dict()
-        except (ConfigError, ValueError) as err:
-            errors["true_hysteresis"] = str(err)
-    if "plant" in params:
-        try:
-            config["true_plant"] = {k: float(v) for k, v in
-                                    experiment.true_plant(params["plant"]).params().items()}
-            config["x0"] = [float(v) for v in experiment.initial_state(params["plant"])]
-        except (ConfigError, ValueError) as err:
-            errors["true_plant"] = str(err)
-    start = datetime.fromtimestamp(start_ns / 1e9, tz=UTC)
-    config.update({
-        "recorder_start_time": start.isoformat(),
-        "recorder_start_time_ns": int(start_ns),
-        "namespace": namespace,
-        "nodes": dict(nodes),
-        "missing_nodes": [n for n in RUN_NODES if n not in params],
-        "ros_params_extra": {n: dict(p) for n, p in (extra or {}).items()},
-        "revision": int(revision),
-        "errors": errors,
-    })
-    return config
-
-
 # ---------------------------------------------------------------------- options
 @dataclass
 class RecorderOptions:
@@ -238,23 +136,6 @@ class _Channel:
     added: bool = False
     last_ns: int = -1
     matched: bool = False
-
-
-@dataclass
-class _RemoteNode:
-    """Parameter fetching state of one of the run's nodes."""
-
-    name: str
-    fqn: str
-    list_client: Any
-    get_client: Any
-    present: bool = False
-    state: str = "absent"  # absent | waiting | listing | getting | done
-    future: Any = None
-    since: float = 0.0
-    names: list[str] = field(default_factory=list)
-    values: dict[str, Any] | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 def _reliable(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATILE
@@ -303,14 +184,7 @@ class RecorderNode(Node):
         self.errors: list[str] = []
         for name in self._topic_list(options.topics):
             self._subscribe_or_defer(name)
-        ns = self.get_namespace()
-        self._remote = {
-            n: _RemoteNode(
-                n, (ns.rstrip("/") + "/" + n),
-                self.create_client(ListParameters, f"{ns.rstrip('/')}/{n}/list_parameters"),
-                self.create_client(GetParameters, f"{ns.rstrip('/')}/{n}/get_parameters"))
-            for n in RUN_NODES
-        }
+        self._remote = RunParameters(self, RUN_NODES)
         self._graph_timer = self.create_timer(_GRAPH_PERIOD_S, self._on_graph_timer)
         self._flush_timer = self.create_timer(min(options.flush_period, 1.0),
                                               self._on_flush_timer)
@@ -513,72 +387,19 @@ class RecorderNode(Node):
 
     # ---------------------------------------------------------------- parameters
     def _graph_poll(self) -> None:
-        """Track the run's nodes; fetch the parameters of those that (re)appeared."""
-        try:
-            present = {(ns.rstrip("/") + "/" + n) for n, ns in
-                       self.get_node_names_and_namespaces()}
-        except Exception as err:  # context shutting down
-            self.get_logger().debug(f"graph query failed: {err}")
-            return
-        now = time.monotonic()
-        for remote in self._remote.values():
-            is_present = remote.fqn in present
-            if is_present and not remote.present:
-                remote.state = "waiting"
-            elif not is_present and remote.present and remote.state != "done":
-                remote.state = "absent"
-            remote.present = is_present
-            self._advance(remote, now)
-        self._maybe_write_config(now)
-
-    def _advance(self, remote: _RemoteNode, now: float) -> None:
-        if remote.state in ("listing", "getting"):
-            if remote.future.done():
-                self._on_response(remote, now)
-            elif now - remote.since > _SERVICE_TIMEOUT_S:
-                self.get_logger().warn(f"no answer from {remote.fqn} parameter services "
-                                       f"within {_SERVICE_TIMEOUT_S:g} s; retrying")
-                remote.state = "waiting" if remote.present else "absent"
-        if remote.state == "waiting" and remote.list_client.service_is_ready():
-            request = ListParameters.Request()  # no prefixes, depth 0: all, recursively
-            remote.future = remote.list_client.call_async(request)
-            remote.state, remote.since = "listing", now
-
-    def _on_response(self, remote: _RemoteNode, now: float) -> None:
-        try:
-            response = remote.future.result()
-        except Exception as err:  # service call failed
-            self.get_logger().warn(f"parameter service of {remote.fqn} failed: {err}")
-            remote.state = "waiting"
-            return
-        if remote.state == "listing":
-            remote.names = list(response.result.names)
-            request = GetParameters.Request(names=remote.names)
-            remote.future = remote.get_client.call_async(request)
-            remote.state, remote.since = "getting", now
-            return
-        values = [parameter_value_to_python(v) for v in response.values]
-        if len(values) != len(remote.names):
-            self.get_logger().warn(f"{remote.fqn} returned {len(values)} values for "
-                                   f"{len(remote.names)} parameters; asking again")
-            remote.state = "waiting"
-            return
-        own = set(experiment.NODE_PARAMS[remote.name])
-        fetched = dict(zip(remote.names, values, strict=True))
-        remote.values = {k: _jsonable(v) for k, v in sorted(fetched.items()) if k in own}
-        remote.extra = {k: _jsonable(v) for k, v in sorted(fetched.items()) if k not in own}
-        remote.state = "done"
-        self.get_logger().info(f"got {len(fetched)} parameters of {remote.fqn}")
+        """Fetch the parameters of the run's nodes that (re)appeared; write the record."""
+        self._remote.poll(time.monotonic())
+        self._maybe_write_config(time.monotonic())
 
     def _maybe_write_config(self, now: float, final: bool = False) -> None:
-        params = {n: r.values for n, r in self._remote.items() if r.values is not None}
+        params = self._remote.values()
         complete = len(params) == len(RUN_NODES)
         if self._config_written is None:
             timed_out = now - self._started >= self.options.config_timeout
             if not (complete or timed_out or final):
                 return
             if not complete:
-                missing = [r.fqn for r in self._remote.values() if r.values is None]
+                missing = self._remote.missing()
                 self.get_logger().warn(
                     f"no parameters from {', '.join(missing)} after "
                     f"{now - self._started:.1f} s; writing {CONFIG_RECORD} without them "
@@ -591,8 +412,7 @@ class RecorderNode(Node):
         self._revision += 1
         config = run_config(
             params, start_ns=self._start_ns, namespace=self.get_namespace(),
-            nodes={n: r.fqn for n, r in self._remote.items()},
-            extra={n: r.extra for n, r in self._remote.items() if r.values is not None},
+            nodes=self._remote.fqns(), extra=self._remote.extras(),
             revision=self._revision)
         for what, why in config["errors"].items():
             self.get_logger().warn(f"cannot derive {what} from the fetched parameters: {why}")
@@ -637,14 +457,6 @@ def message_class(msgtype: str) -> type:
         raise ValueError(f"message type must look like 'pkg/msg/Type', got {msgtype!r}")
     pkg, kind, name = parts
     return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return repr(value)
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    return value
 
 
 def main(args: list[str] | None = None) -> int:
