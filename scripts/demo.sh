@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The paper's experiment (Fig. 3 config) as three ROS 2 nodes, recorded to MCAP, with plots;
-# then the same file offline, and a comparison of the two runs.
+# then the same file offline, and a comparison of the two runs.  The run is in sim mode
+# (lockstep on the plant's /clock): the comparison shows no difference at all.
 # Usage: bash scripts/demo.sh [PARAMS.yaml] [DURATION_S]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -12,8 +13,8 @@ export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( $$ % 90 + 5 ))}
 export MPLBACKEND=Agg
 out=runs/$(basename "$params" .yaml)-$(date +%Y%m%d-%H%M%S)
 mkdir -p "$out"
-echo "[demo] ROS 2 run: plant, actuator, controller + recorder ($duration s) -> $out/ros"
-.venv/bin/hyst-vsc bringup "$params" --duration "$duration" --record "$out/ros/log"
+echo "[demo] ROS 2 run (clock sim): plant, actuator, controller + recorder ($duration s) -> $out/ros"
+.venv/bin/hyst-vsc bringup "$params" --clock sim --duration "$duration" --record "$out/ros/log"
 .venv/bin/hyst-vsc report "$out/ros/log" --out "$out/ros"
 echo "[demo] offline run of the same file -> $out/offline"
 .venv/bin/hyst-vsc simulate "$params" --duration "$duration" --out "$out/offline"

@@ -47,7 +47,7 @@ import json
 import math
 import sys
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -57,11 +57,11 @@ from .. import experiment, topics
 from ..core.control_step import DIAG_FIELDS, STATUS_CODES, ControlStep
 from ..core.hysteresis import ExtendedHysteresis, HysteresisError, HysteresisParams
 from ..experiment import ConfigError
-from ..io.bag_reader import BagError, BagReader, open_bag
-from ..io.runlog import CONFIG_RECORD
+from ..io.bag_reader import BagError
+from ..io.runlog import CONFIG_RECORD, LogContext
 from ._common import add_set_argument, fail, json_default, parse_set
 
-__all__ = ["Comparison", "LogContext", "compare", "main", "resim_actuator", "resim_controller"]
+__all__ = ["Comparison", "compare", "main", "resim_actuator", "resim_controller"]
 
 #: Controller parameters whose change does not rebuild the law (as in the node).
 _LAW_INDEPENDENT = frozenset({"stale_periods"})
@@ -97,69 +97,6 @@ class Comparison:
             "first_differing_step": first,
             "first_differing_time": float(self.t[first]) if first is not None else None,
         }
-
-
-@dataclass
-class LogContext:
-    """A run log opened for re-simulation: reader, configuration and topic names."""
-
-    path: Path
-    reader: BagReader
-    config: dict[str, Any]
-    kind: str
-    prefix: str
-    warnings: list[str] = field(default_factory=list)
-
-    @classmethod
-    def open(cls, path: str | Path) -> LogContext:
-        """Open ``path``; raises :class:`BagError` if it is not a usable run log."""
-        path = Path(path)
-        reader = open_bag(path)
-        meta = reader.metadata().get(CONFIG_RECORD)
-        if not meta or not meta.get("config"):
-            raise BagError(f"{path}: no {CONFIG_RECORD} metadata record, so the run's "
-                           "parameters and TRUE actuator are unknown (not a hyst_vsc_ros "
-                           "run log, or recorded without the recorder's configuration)")
-        try:
-            config = json.loads(meta["config"])
-        except json.JSONDecodeError as err:
-            raise BagError(f"{path}: the {CONFIG_RECORD} record is not valid JSON "
-                           f"({err})") from None
-        namespace = str(config.get("namespace", "/") or "/")
-        ctx = cls(path, reader, config, str(meta.get("kind", "")), namespace.rstrip("/"))
-        if reader.recovered:
-            ctx.warnings += [f"recovered log: {note}" for note in reader.notes]
-        return ctx
-
-    def topic(self, name: str) -> str:
-        """The bag name of run topic ``name`` (relative, e.g. ``"v"``)."""
-        return f"{self.prefix}/{name}"
-
-    def has(self, name: str) -> bool:
-        return self.topic(name) in self.reader.topics()
-
-    def require(self, name: str, why: str) -> str:
-        """The bag name of ``name``; :class:`BagError` naming file and topic if absent."""
-        full = self.topic(name)
-        if full not in self.reader.topics():
-            present = ", ".join(sorted(self.reader.topics())) or "none"
-            raise BagError(f"{self.path}: no {full} topic, needed {why} (topics present: "
-                           f"{present})")
-        return full
-
-    def node_params(self, node: str) -> dict[str, Any]:
-        params = self.config.get("params", {})
-        if node not in params:
-            raise BagError(f"{self.path}: the {CONFIG_RECORD} record has no parameters of "
-                           f"the {node} (missing_nodes: {self.config.get('missing_nodes')})")
-        return dict(params[node])
-
-    def series(self, name: str) -> tuple[np.ndarray, list[Any]]:
-        """Log times (s from the log's start) and decoded messages of run topic ``name``."""
-        items = list(self.reader.messages([self.topic(name)]))
-        start = self.reader.start_ns or 0
-        t = np.array([(m.log_time_ns - start) * 1e-9 for m in items])
-        return t, [m.message for m in items]
 
 
 # ---------------------------------------------------------------------- (a) actuator

@@ -30,9 +30,9 @@ from ..core.control_step import STATUS_CODES
 from ..core.hysteresis import HysteresisParams
 from ..core.laws import SEGMENT_CODES
 from .bag import BagWriter
-from .bag_reader import BagError, open_bag
+from .bag_reader import BagError, BagReader, open_bag
 
-__all__ = ["CONFIG_RECORD", "RunData", "write_sim_log", "load_run", "abs_topic",
+__all__ = ["CONFIG_RECORD", "LogContext", "RunData", "write_sim_log", "load_run", "abs_topic",
            "diag_layout", "SEGMENT_NAMES"]
 
 CONFIG_RECORD = "hyst_vsc_ros.config"
@@ -246,3 +246,66 @@ def _match_outputs(v_cmd: np.ndarray, v_act: np.ndarray, u_act: np.ndarray,
     if missed:
         warnings.append(f"{missed} of {len(v_cmd)} commands had no matching actuator state")
     return u
+
+
+@dataclass
+class LogContext:
+    """A run log opened for re-simulation: reader, configuration and topic names."""
+
+    path: Path
+    reader: BagReader
+    config: dict[str, Any]
+    kind: str
+    prefix: str
+    warnings: list[str] = field(default_factory=list)
+
+    @classmethod
+    def open(cls, path: str | Path) -> LogContext:
+        """Open ``path``; raises :class:`BagError` if it is not a usable run log."""
+        path = Path(path)
+        reader = open_bag(path)
+        meta = reader.metadata().get(CONFIG_RECORD)
+        if not meta or not meta.get("config"):
+            raise BagError(f"{path}: no {CONFIG_RECORD} metadata record, so the run's "
+                           "parameters and TRUE actuator are unknown (not a hyst_vsc_ros "
+                           "run log, or recorded without the recorder's configuration)")
+        try:
+            config = json.loads(meta["config"])
+        except json.JSONDecodeError as err:
+            raise BagError(f"{path}: the {CONFIG_RECORD} record is not valid JSON "
+                           f"({err})") from None
+        namespace = str(config.get("namespace", "/") or "/")
+        ctx = cls(path, reader, config, str(meta.get("kind", "")), namespace.rstrip("/"))
+        if reader.recovered:
+            ctx.warnings += [f"recovered log: {note}" for note in reader.notes]
+        return ctx
+
+    def topic(self, name: str) -> str:
+        """The bag name of run topic ``name`` (relative, e.g. ``"v"``)."""
+        return f"{self.prefix}/{name}"
+
+    def has(self, name: str) -> bool:
+        return self.topic(name) in self.reader.topics()
+
+    def require(self, name: str, why: str) -> str:
+        """The bag name of ``name``; :class:`BagError` naming file and topic if absent."""
+        full = self.topic(name)
+        if full not in self.reader.topics():
+            present = ", ".join(sorted(self.reader.topics())) or "none"
+            raise BagError(f"{self.path}: no {full} topic, needed {why} (topics present: "
+                           f"{present})")
+        return full
+
+    def node_params(self, node: str) -> dict[str, Any]:
+        params = self.config.get("params", {})
+        if node not in params:
+            raise BagError(f"{self.path}: the {CONFIG_RECORD} record has no parameters of "
+                           f"the {node} (missing_nodes: {self.config.get('missing_nodes')})")
+        return dict(params[node])
+
+    def series(self, name: str) -> tuple[np.ndarray, list[Any]]:
+        """Log times (s from the log's start) and decoded messages of run topic ``name``."""
+        items = list(self.reader.messages([self.topic(name)]))
+        start = self.reader.start_ns or 0
+        t = np.array([(m.log_time_ns - start) * 1e-9 for m in items])
+        return t, [m.message for m in items]
