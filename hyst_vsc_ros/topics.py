@@ -1,29 +1,39 @@
-"""Topic names, message types, QoS choices and diagnostic layouts (ROS-free constants).
+"""Nodes, topic names, message types, QoS choices and row layouts (ROS-free constants).
 
-All names are relative, so a namespace (``--ros-args -r __ns:=/robot1``) moves them and
-each one is remappable (``--ros-args -r v:=/other/v``).
+All names are relative (except ``/clock``), so a namespace (``--ros-args -r
+__ns:=/robot1``) moves them and each one is remappable (``--ros-args -r v:=/other/v``).
+Clock modes, the start handshake and how a u is matched to its state:
+docs/clock-modes.md.
 
-=========================  =============================  =========  =======================
+=========================  =============================  =========  ======================
 topic                      type                           publisher  subscribers
-=========================  =============================  =========  =======================
+=========================  =============================  =========  ======================
 ``joint_states``           sensor_msgs/msg/JointState     plant      controller, recorder
 ``v``                      std_msgs/msg/Float64           controller actuator, recorder
-``u``                      std_msgs/msg/Float64           actuator   plant, recorder
+``u``                      std_msgs/msg/Float64           actuator   plant (wall), recorder
+``actuator/state``         std_msgs/msg/Float64MultiArray actuator   plant, recorder
 ``controller/diagnostics`` std_msgs/msg/Float64MultiArray controller recorder
-``actuator/state``         std_msgs/msg/Float64MultiArray actuator   recorder
-=========================  =============================  =========  =======================
+``plant/diagnostics``      std_msgs/msg/Float64MultiArray plant      recorder (late steps)
+``/clock``                 rosgraph_msgs/msg/Clock        plant      every node (sim mode)
+=========================  =============================  =========  ======================
+
+One step in sim mode: the plant publishes ``/clock`` = t_k and joint state k; the
+controller answers with one v and one diagnostics row; the actuator with one u and one
+``actuator/state`` row stamped t_k, which is what the plant waits for before it
+integrates to t_(k+1).
 
 QoS (chosen on purpose):
 
-* ``v`` and ``u``: RELIABLE, VOLATILE, KEEP_LAST 10.  The hysteresis has memory: a lost
-  input sample at a reversal changes every later output, so the actuator must see
-  every v; on loopback at 1 kHz reliability costs little.  Depth 10 absorbs jitter.
-* ``joint_states``: RELIABLE, VOLATILE, KEEP_LAST 10 (publisher).  The controller
-  subscribes with depth 1: it only uses the newest state and never works through a
-  backlog (this cut the state → u latency from ~9 ms to 2-3 ms); stale detection covers
-  gaps.  The recorder wants every sample.
-* diagnostics: RELIABLE, VOLATILE, KEEP_LAST 100 (for the recorder).
-* The recorder subscribes RELIABLE with depth 1000 so that bursts are not dropped.
+* every run topic: RELIABLE, VOLATILE, KEEP_LAST :data:`DEPTH_CONTROL` (1000) on both
+  sides.  The hysteresis has memory (a lost v at a reversal changes every later u),
+  the lockstep needs every answer, and the recorder must lose nothing at the lockstep
+  rate: a writer keeps a second of samples for a reader that falls behind.  Volatile:
+  a restarted node must not act on old states.
+* the controller's ``joint_states`` reader in wall mode with the timer trigger: depth 1
+  (only the newest state matters; a backlog would be stale).
+* ``/clock``: RELIABLE, KEEP_LAST 1 (rclpy's own time source reads it BEST_EFFORT, which
+  is compatible); the actuator reads it RELIABLE because it stamps its rows with it.
+* the recorder subscribes RELIABLE with depth :data:`DEPTH_RECORDER`.
 """
 
 from __future__ import annotations

@@ -2,10 +2,11 @@
 
 One u per v: each finite ``v`` (std_msgs/Float64) steps the exact map (eqs. 4-6) and
 publishes ``u`` (std_msgs/Float64) and one ``actuator/state`` row (fields
-``topics.ACTUATOR_STATE_FIELDS``; ``t_state`` is the node clock, i.e. in sim mode the
-stamp of the state this input answers).  A non-finite v is not applied (row sent, no
-u, ``rejected`` grows).  Start handshake and clock modes: docs/clock-modes.md and
-:mod:`.start_gate`; the TRUE parameters are drawn once at start-up.
+``topics.ACTUATOR_STATE_FIELDS``; ``t_state`` is the node clock -- in sim mode the
+last ``/clock``, the stamp of the state this input answers).  A non-finite v is not
+applied (row sent, no u, ``rejected`` grows).  Start handshake and clock modes:
+docs/clock-modes.md and :mod:`.start_gate`; the TRUE parameters are drawn once at
+start-up.
 """
 
 from __future__ import annotations
@@ -65,6 +66,7 @@ class ActuatorNode(Node):
         self._need_state = required_readers(["plant"], recorder)
         self._need_u = required_readers(["plant"] if not self.sim else [], recorder)
         self._clock_seen = not self.sim
+        self._sim_ns = 0
         self._clock_sub = (self.create_subscription(ClockMsg, topics.CLOCK, self._on_clock,
                                                     control_qos(depth=1))
                            if self.sim else None)
@@ -77,7 +79,10 @@ class ActuatorNode(Node):
                                            "seed": p["seed"], "clock": p["clock"]})
 
     def _on_clock(self, msg: ClockMsg) -> None:
+        # RELIABLE (rclpy's own /clock reader is BEST_EFFORT): a lost tick would stamp
+        # the next answer with the previous step
         self._clock_seen = True
+        self._sim_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
 
     def _on_gate(self) -> None:
         """Announce the initial state once the outputs reach their readers."""
@@ -88,9 +93,6 @@ class ActuatorNode(Node):
             return
         self._gate.cancel()
         self.destroy_timer(self._gate)
-        if self._clock_sub is not None:
-            self.destroy_subscription(self._clock_sub)
-            self._clock_sub = None
         self._publish_state(math.nan)
         self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited)}: "
                                f"initial state published")
@@ -104,7 +106,8 @@ class ActuatorNode(Node):
                                    throttle_duration_sec=1.0)
         else:
             self.u_publisher.publish(Float64(data=u))
-        self._publish_state(self.get_clock().now().nanoseconds * 1e-9)
+        now_ns = self._sim_ns if self.sim else self.get_clock().now().nanoseconds
+        self._publish_state(now_ns * 1e-9)
 
     def _publish_state(self, t_state: float) -> None:
         v, u = self.actuator.state
