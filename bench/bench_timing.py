@@ -1,36 +1,31 @@
-"""Timing of the three node processes at 1 kHz, and a bare rclpy ping-pong as the floor.
+"""Timing of the loop in both clock modes, against floors measured in the same run.
 
-    python bench/bench_timing.py [--duration 10] [--executor both|events|single]
-                                 [--params config/fig3.yaml]
+    python bench/bench_timing.py [--duration 10] [--steps 3000] [--params config/fig3.yaml]
 
-For each executor (``HYST_VSC_EXECUTOR``) it starts plant, actuator and controller as
-separate processes (in a namespace of their own) and a probe in this process (its own
-DDS participant, raw subscriptions: nothing is deserialized in the callbacks), waits for
-the loop to close, then measures for ``--duration`` seconds:
+Floors (bare rclpy processes, std_msgs/Float64, RELIABLE, no compute):
 
-* control rate achieved and period jitter (p50, p99, max) of ``controller/diagnostics``
-  as received by the probe, and missed periods (gaps of more than 1.5 periods, counted
-  as round(gap / period) - 1);
-* the plant's publication period from the ``joint_states`` stamps;
-* latency from a joint state's publication (its stamp) to the actuator output that
-  answers it: ``controller/diagnostics`` says which joint state (``t_state``) gave which
-  v; ``actuator/state`` (published right after ``u``) says when the u for that v was
-  out; latency = its receive time - t_state (one host, one system clock);
-* CPU of each node process (utime + stime from /proc/<pid>/stat) over the window;
+* ping-pong: two processes bounce one message; round-trip time p50 / p99;
+* ring of three: one message passed A -> B -> C -> A; round trips per second (a
+  sim-mode step is such a ring: plant -> controller -> actuator -> plant).
 
-then, with the same executor, a bare ping-pong between two processes (``std_msgs/Float64``
-at 1 kHz, the same QoS): round-trip time p50 / p99, CPU of both; and the ratio of the
-loop latency to the ping-pong round trip (both are two inter-process hops).  The network
-rule applies: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and ROS_DOMAIN_ID (the environment's
-or one derived from the pid) for every process.  Figures only; nothing is asserted.
+Sim mode (``hyst-vsc bringup --real-time-factor 0``, ``--steps`` steps): steps per
+second between the plant's "connected" and "run complete" log lines, without and with
+the recorder, and their ratio to the ring.
+
+Wall mode at ``plant_rate_hz`` (1 kHz) for ``--duration`` s: the plant's rate, missed
+periods and p99 period (its ``timing:`` line), the joint state -> u latency p50 / p99
+(``actuator/state`` row time - the stamp of the state the controller used, one host,
+one clock) and its ratio to the ping-pong RTT p50, CPU per node.  Figures only; nothing
+is asserted.  Every process uses ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the
+environment's ROS_DOMAIN_ID (else one derived from the pid).
 """
 
 from __future__ import annotations
 
 import argparse
-import bisect
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -42,294 +37,197 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-
 DOMAIN = os.environ.get("ROS_DOMAIN_ID", "").strip()
-DOMAIN = DOMAIN if DOMAIN.isdigit() else str(os.getpid() % 90 + 5)
-os.environ["ROS_DOMAIN_ID"] = DOMAIN
+os.environ["ROS_DOMAIN_ID"] = DOMAIN if DOMAIN.isdigit() else str(os.getpid() % 90 + 5)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+PY = sys.executable
 
 
-def _env(executor: str) -> dict[str, str]:
-    env = dict(os.environ, HYST_VSC_EXECUTOR=executor, PYTHONUNBUFFERED="1")
+def _env() -> dict[str, str]:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
     return env
 
 
-def cpu_seconds(pid: int) -> float:
+def _cpu(pid: int) -> float:
     with open(f"/proc/{pid}/stat") as f:
         fields = f.read().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def pct(values, q) -> float:
-    return float(np.percentile(values, q)) if len(values) else float("nan")
+def _say(text: str) -> None:
+    print(f"[bench] {text}", file=sys.stderr, flush=True)
 
 
-# ------------------------------------------------------------------ the probe
-class RawProbe:
-    """A node in its own context recording (receive wall time, raw bytes) per topic."""
-
-    def __init__(self, ns: str, topics: dict[str, type]) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-        from rclpy.signals import SignalHandlerOptions
-
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("bench_probe", namespace=ns, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.types = topics
-        self.data: dict[str, list[tuple[float, bytes]]] = {t: [] for t in topics}
-        qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_ALL,
-                         reliability=ReliabilityPolicy.RELIABLE)
-        for topic, msg_type in topics.items():
-            box = self.data[topic]
-            self.node.create_subscription(msg_type, topic,
-                                          lambda m, box=box: box.append((time.time(), m)),
-                                          qos, raw=True)
-
-    def spin(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def messages(self, topic: str, start: float = 0.0, stop: float = float("inf")):
-        from rclpy.serialization import deserialize_message
-
-        return [(t, deserialize_message(b, self.types[topic]))
-                for t, b in self.data[topic] if start <= t <= stop]
-
-    def close(self) -> None:
-        import rclpy
-
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
-
-# ------------------------------------------------------------------ the loop
-def _match(a: list[tuple[float, float]], d: list[tuple[float, float]]) -> list[int | None]:
-    """For each actuator sample (receive time, v), the diagnostics sample (receive time, v)
-    of the control step that sent that v: in order (the actuator answers the v's in the
-    order they were sent), the first step after the previous match with the same v and
-    received before it (its row is published before the actuator even gets v); None if
-    there is none (the probe joined one stream later, or the actuator lost that v)."""
-    pos: dict[float, list[int]] = {}
-    for j, (_, v) in enumerate(d):
-        pos.setdefault(v, []).append(j)
-    out: list[int | None] = []
-    last = -1
-    for t, v in a:
-        cands = pos.get(v, [])
-        k = bisect.bisect_right(cands, last)
-        if k < len(cands) and d[cands[k]][0] <= t:
-            last = cands[k]
-            out.append(last)
-        else:
-            out.append(None)
-    return out
-
-
-def _timing(log: Path) -> dict:
-    for line in reversed(log.read_text(errors="replace").splitlines()):
-        if "timing: " in line:
-            return json.loads(line.split("timing: ", 1)[1])
-    return {}
-
-
-def bench_loop(executor: str, duration: float, params: Path, log_dir: Path) -> dict:
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
-
-    from hyst_vsc_ros import topics
-
-    ns = f"/bench_{executor}_{os.getpid()}"
-    probe = RawProbe(ns, {topics.JOINT_STATES: JointState,
-                          topics.CONTROLLER_DIAGNOSTICS: Float64MultiArray,
-                          topics.ACTUATOR_STATE: Float64MultiArray})
-    procs, logs = {}, {}
-    for node in ("plant", "actuator", "controller"):
-        logs[node] = log_dir / f"{executor}_{node}.log"
-        with open(logs[node], "w") as out:
-            procs[node] = subprocess.Popen(
-                [sys.executable, "-m", f"hyst_vsc_ros.nodes.{node}_node", "--ros-args",
-                 "-r", f"__ns:={ns}", "--params-file", str(params)],
-                env=_env(executor), stdout=out, stderr=subprocess.STDOUT)
-    try:
-        end = time.monotonic() + 60
-        while not probe.data[topics.ACTUATOR_STATE] and time.monotonic() < end:
-            probe.spin(0.05)
-        probe.spin(1.0)  # let start-up transients pass
-        cpu0 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
-        t_start = time.time()
-        probe.spin(duration)
-        t_stop = time.time()
-        cpu1 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
-    finally:
-        for p in procs.values():
-            p.send_signal(signal.SIGINT)
-        for p in procs.values():
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-    probe.spin(0.5)
-    window = t_stop - t_start
-    fields = topics.CONTROLLER_DIAG_FIELDS
-    i_t, i_v, i_stale = fields.index("t_state"), fields.index("v"), fields.index("stale")
-    diag = probe.messages(topics.CONTROLLER_DIAGNOSTICS)
-    act = probe.messages(topics.ACTUATOR_STATE)
-    js = probe.messages(topics.JOINT_STATES, t_start, t_stop)
-    probe.close()
-    # latency: the k-th actuator state answers the k-th v (one v, one u, in order); the
-    # diagnostics of that step say which joint state (t_state) it was computed from
-    idx = _match([(t, m.data[0]) for t, m in act], [(t, m.data[i_v]) for t, m in diag])
-    dv = [m.data[i_v] for _, m in diag]
-
-    def unique(j: int, w: int = 50) -> bool:  # v occurs once nearby: the match is certain
-        return dv[max(0, j - w):j + w + 1].count(dv[j]) == 1
-
-    lat = [t - diag[j][1].data[i_t] for (t, _), j in zip(act, idx, strict=True)
-           if j is not None and t_start <= t <= t_stop and diag[j][1].data[i_stale] == 0
-           and unique(j)]
-    unmatched = sum(1 for (t, _), j in zip(act, idx, strict=True)
-                    if j is None and t_start <= t <= t_stop)
-    one_hop = [t - (m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec) for t, m in js]
-    return {
-        "executor": executor,
-        "window_s": window,
-        "controller_timing": _timing(logs["controller"]),
-        "plant_timing": _timing(logs["plant"]),
-        "stale_steps": int(sum(m.data[i_stale] for t, m in diag if t_start <= t <= t_stop)),
-        "latency_ms": {"p50": 1e3 * pct(lat, 50), "p99": 1e3 * pct(lat, 99),
-                       "max": 1e3 * max(lat) if lat else float("nan"), "n": len(lat)},
-        "unmatched_u": unmatched,
-        "actuator_rate_hz": sum(1 for t, _ in act if t_start <= t <= t_stop) / window,
-        "probe_hop_ms": {"p50": 1e3 * pct(one_hop, 50), "p99": 1e3 * pct(one_hop, 99)},
-        "cpu_percent": {n: 100 * (cpu1[n] - cpu0[n]) / window for n in procs},
-    }
-
-
-# ------------------------------------------------------------------ ping-pong
-def _pingpong_role(role: str, ns: str, duration: float) -> None:
-    """``ping``: 1 kHz timer sends its send time, records RTT of the echo; ``pong``: echo."""
+# ---------------------------------------------------------------------- floors
+def _role(role: str, ns: str, count: int, ring: int) -> None:
+    """One bare process: index ``role`` of a ring of ``ring`` (0 starts and times)."""
     import rclpy
-    from rclpy.signals import SignalHandlerOptions
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64
 
-    from hyst_vsc_ros.nodes.qos import control_qos
-    from hyst_vsc_ros.nodes.spin import make_executor
-
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node(f"bench_{role}", namespace=ns)
-    ex = make_executor()
-    ex.add_node(node)
-    stop = []
-    signal.signal(signal.SIGINT, lambda *a: stop.append(1))
-    signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
-    if role == "pong":
-        pub = node.create_publisher(Float64, "pong", control_qos())
-        node.create_subscription(Float64, "ping", lambda m: pub.publish(m), control_qos())
-        while not stop:
-            ex.spin_once(timeout_sec=0.1)
+    rclpy.init()
+    i = int(role)
+    node = rclpy.create_node(f"r{i}", namespace=ns)
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    pub = node.create_publisher(Float64, f"hop{(i + 1) % ring}", qos)
+    got: list[float] = []
+    node.create_subscription(Float64, f"hop{i}",
+                             lambda m: got.append(time.perf_counter()) or (
+                                 i != 0 and pub.publish(m)), qos)
+    while pub.get_subscription_count() < 1 or node.count_publishers(f"hop{i}") < 1:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    if i == 0:
+        time.sleep(1.0)  # the others finish matching (this is a benchmark, not a test)
+        rtt = []
+        start = time.perf_counter()
+        for _ in range(count):
+            t = time.perf_counter()
+            pub.publish(Float64(data=t))
+            n = len(got)
+            while len(got) == n:
+                rclpy.spin_once(node, timeout_sec=1.0)
+            rtt.append(got[-1] - t)
+        total = time.perf_counter() - start
+        print(json.dumps({"rtt_ms_p50": 1e3 * float(np.percentile(rtt, 50)),
+                          "rtt_ms_p99": 1e3 * float(np.percentile(rtt, 99)),
+                          "round_trips_per_s": count / total}), flush=True)
     else:
-        rtts: list[float] = []
-        pub = node.create_publisher(Float64, "ping", control_qos())
-        node.create_subscription(Float64, "pong",
-                                 lambda m: rtts.append(time.perf_counter() - m.data),
-                                 control_qos())
-        node.create_timer(1e-3, lambda: pub.publish(Float64(data=time.perf_counter())))
-        end = time.monotonic() + 60
-        while not rtts and time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.01)
-        t_end = time.monotonic() + 1.0
-        while time.monotonic() < t_end:
-            ex.spin_once(timeout_sec=0.01)
-        rtts.clear()
-        c0, t0 = cpu_seconds(os.getpid()), time.monotonic()
-        while time.monotonic() - t0 < duration and not stop:
-            ex.spin_once(timeout_sec=0.01)
-        window = time.monotonic() - t0
-        print(json.dumps({"rtt_ms": {"p50": 1e3 * pct(rtts, 50), "p99": 1e3 * pct(rtts, 99)},
-                          "rate_hz": len(rtts) / window,
-                          "cpu_ping": 100 * (cpu_seconds(os.getpid()) - c0) / window}),
-              flush=True)
-    ex.shutdown()
+        end = time.monotonic() + 120
+        while time.monotonic() < end and len(got) < count:
+            rclpy.spin_once(node, timeout_sec=0.1)
     node.destroy_node()
     rclpy.try_shutdown()
 
 
-def bench_pingpong(executor: str, duration: float) -> dict:
-    ns = f"/pp_{executor}_{os.getpid()}"
-    me = [sys.executable, str(Path(__file__).resolve()), "--role"]
-    pong = subprocess.Popen([*me, "pong", "--ns", ns], env=_env(executor))
-    ping = subprocess.Popen([*me, "ping", "--ns", ns, "--duration", str(duration)],
-                            env=_env(executor), stdout=subprocess.PIPE, text=True)
-    c0 = None
-    time.sleep(2.0)
-    c0 = cpu_seconds(pong.pid)
+def bench_ring(size: int, count: int) -> dict:
+    ns = f"/ring{size}_{os.getpid()}"
+    procs = [subprocess.Popen([PY, __file__, "--role", str(i), "--ns", ns, "--count",
+                               str(count), "--ring", str(size)], env=_env(),
+                              stdout=subprocess.PIPE, text=True) for i in range(size)]
+    out = procs[0].communicate(timeout=300)[0]
+    for p in procs[1:]:
+        p.wait(timeout=60)
+    return json.loads(out.strip().splitlines()[-1])
+
+
+# ---------------------------------------------------------------------- sim mode
+_STAMP = re.compile(r"\[(\d+\.\d+)\]")
+
+
+def _line_time(text: str, what: str) -> float:
+    line = next(t for t in text.splitlines() if what in t)
+    return float(_STAMP.search(line).group(1))
+
+
+def _summary(log: str) -> dict:
+    """The plant's final ``timing: {...}`` line."""
+    return json.loads("{" + log.rsplit("timing: {", 1)[1].splitlines()[0])
+
+
+def bench_sim(params: Path, steps: int, record: bool, tmp: Path) -> dict:
+    logs = tmp / ("sim_rec" if record else "sim")
+    args = [PY, "-m", "hyst_vsc_ros.cli", "bringup", str(params), "--duration",
+            str(steps / 1000), "--real-time-factor", "0", "--log-dir", str(logs)]
+    if record:
+        args += ["--record", str(logs / "bag")]
+    done = subprocess.run(args, env=_env(), capture_output=True, text=True, timeout=600)
+    if done.returncode != 0:
+        raise RuntimeError(done.stderr[-2000:])
+    plant = (logs / "plant.log").read_text()
+    span = _line_time(plant, "run complete") - _line_time(plant, "connected after")
+    late = _summary(plant)["late_steps"]
+    return {"steps": steps + 1, "seconds": span, "steps_per_s": (steps + 1) / span,
+            "late_steps": late}
+
+
+# ---------------------------------------------------------------------- wall mode
+def bench_wall(params: Path, duration: float, tmp: Path) -> dict:
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64MultiArray
+
+    from hyst_vsc_ros import topics
+
+    ns = f"/wall_{os.getpid()}"
+    procs = {n: subprocess.Popen([PY, "-m", f"hyst_vsc_ros.nodes.{n}_node", "--ros-args",
+                                  "--params-file", str(params), "-r", f"__ns:={ns}", "-p",
+                                  "clock:=wall", "-p", "experiment.duration:=1000000.0"],
+                                 env=_env(), stdout=open(tmp / f"{n}.log", "w"),
+                                 stderr=subprocess.STDOUT) for n in topics.NODES}
+    rclpy.init()
+    node = rclpy.create_node("bench_probe", namespace=ns)
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    diag: list[tuple[float, float]] = []  # (t_state, v) per step
+    rows: list[tuple[float, float]] = []  # (time of the row, v)
+    i_t = topics.CONTROLLER_DIAG_FIELDS.index("t_state")
+    i_v = topics.CONTROLLER_DIAG_FIELDS.index("v")
+    node.create_subscription(Float64MultiArray, topics.CONTROLLER_DIAGNOSTICS,
+                             lambda m: diag.append((m.data[i_t], m.data[i_v])), qos)
+    node.create_subscription(Float64MultiArray, topics.ACTUATOR_STATE,
+                             lambda m: rows.append((m.data[4], m.data[0])), qos)
+    end = time.monotonic() + 60
+    while not diag and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    cpu0 = {n: _cpu(p.pid) for n, p in procs.items()}
     t0 = time.monotonic()
-    out, _ = ping.communicate(timeout=duration + 90)
-    cpu_pong = 100 * (cpu_seconds(pong.pid) - c0) / (time.monotonic() - t0)
-    pong.send_signal(signal.SIGINT)
-    pong.wait(timeout=10)
-    res = json.loads(out.strip().splitlines()[-1])
-    res["cpu_pong"] = cpu_pong
-    return res
+    n0, r0 = len(diag), len(rows)
+    while time.monotonic() - t0 < duration:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    cpu = {n: (_cpu(p.pid) - cpu0[n]) / duration for n, p in procs.items()}
+    for p in procs.values():
+        p.send_signal(signal.SIGINT)
+    for p in procs.values():
+        p.wait(timeout=30)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    d, r = diag[n0:], [x for x in rows[r0:] if np.isfinite(x[0])]
+    # the actuator answers every v in order: pair each step with its row by position
+    k = min(len(d), len(r))
+    lat = np.array([r[i][0] - d[i][0] for i in range(k) if r[i][1] == d[i][1]])
+    plant = (tmp / "plant.log").read_text()
+    timing = _summary(plant)
+    return {"plant": timing, "steps": len(d), "latency_pairs": len(lat),
+            "latency_ms_p50": 1e3 * float(np.percentile(lat, 50)) if len(lat) else None,
+            "latency_ms_p99": 1e3 * float(np.percentile(lat, 99)) if len(lat) else None,
+            "cpu_per_node": cpu}
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--duration", type=float, default=10.0)
-    ap.add_argument("--executor", choices=("both", "events", "single"), default="both")
+    ap.add_argument("--duration", type=float, default=10.0, help="wall-mode seconds")
+    ap.add_argument("--steps", type=int, default=3000, help="sim-mode steps")
     ap.add_argument("--params", type=Path, default=ROOT / "config" / "fig3.yaml")
-    ap.add_argument("--json", action="store_true", help="print the results as JSON")
-    ap.add_argument("--role", choices=("ping", "pong"), help=argparse.SUPPRESS)
-    ap.add_argument("--ns", default="/pp", help=argparse.SUPPRESS)
+    ap.add_argument("--count", type=int, default=3000, help="floor round trips")
+    ap.add_argument("--role", help=argparse.SUPPRESS)
+    ap.add_argument("--ns", help=argparse.SUPPRESS)
+    ap.add_argument("--ring", type=int, default=2, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    if args.role:
-        _pingpong_role(args.role, args.ns, args.duration)
+    if args.role is not None:
+        _role(args.role, args.ns, args.count, args.ring)
         return 0
-    executors = ("events", "single") if args.executor == "both" else (args.executor,)
-    results = []
-    log_dir = Path(tempfile.mkdtemp(prefix="bench_timing_"))
-    for ex in executors:
-        loop = bench_loop(ex, args.duration, args.params, log_dir)
-        pp = bench_pingpong(ex, args.duration)
-        loop["pingpong"] = pp
-        loop["latency_over_rtt"] = loop["latency_ms"]["p50"] / pp["rtt_ms"]["p50"]
-        results.append(loop)
-        if not args.json:
-            _print(loop)
-    if args.json:
-        print(json.dumps(results, indent=2))
+    out: dict = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        _say("floor: ping-pong")
+        out["pingpong"] = bench_ring(2, args.count)
+        _say("floor: ring of three")
+        out["ring3"] = bench_ring(3, args.count)
+        for record in (False, True):
+            _say(f"sim mode, {args.steps} steps" + (" + recorder" if record else ""))
+            key = "sim_recorded" if record else "sim"
+            out[key] = bench_sim(args.params, args.steps, record, tmp)
+            out[key]["ratio_to_ring"] = (out[key]["steps_per_s"]
+                                         / out["ring3"]["round_trips_per_s"])
+        _say(f"wall mode, {args.duration:g} s")
+        wall_dir = tmp / "wall"
+        wall_dir.mkdir()
+        out["wall"] = bench_wall(args.params, args.duration, wall_dir)
+        p50 = out["wall"]["latency_ms_p50"]
+        out["wall"]["latency_p50_over_rtt_p50"] = (
+            p50 / out["pingpong"]["rtt_ms_p50"] if p50 is not None else None)
+    print(json.dumps(out, indent=1))
     return 0
-
-
-def _print(r: dict) -> None:
-    ct, pt, lat, pp = r["controller_timing"], r["plant_timing"], r["latency_ms"], r["pingpong"]
-    cpu = ", ".join(f"{n} {v:.0f}%" for n, v in r["cpu_percent"].items())
-    print(f"=== executor {r['executor']} (window {r['window_s']:.1f} s, load "
-          f"{os.getloadavg()[0]:.1f}) ===\n"
-          f"controller timer (whole run, {ct.get('seconds', 0):.1f} s): "
-          f"{ct.get('rate_hz', 0):.0f} Hz; period p50 {ct.get('period_ms_p50', 0):.3f} ms, "
-          f"p99 {ct.get('period_ms_p99', 0):.3f} ms, max {ct.get('period_ms_max', 0):.1f} ms; "
-          f"missed periods {ct.get('missed_periods', 0)}; stale steps in window "
-          f"{r['stale_steps']}\n"
-          f"plant timer: {pt.get('rate_hz', 0):.0f} Hz; period p50 "
-          f"{pt.get('period_ms_p50', 0):.3f} ms, p99 {pt.get('period_ms_p99', 0):.3f} ms, max "
-          f"{pt.get('period_ms_max', 0):.1f} ms; missed {pt.get('missed_periods', 0)}\n"
-          f"latency joint state stamp -> u (probe receipt): p50 {lat['p50']:.2f} ms, p99 "
-          f"{lat['p99']:.2f} ms, max {lat['max']:.1f} ms (n={lat['n']}, u/s "
-          f"{r['actuator_rate_hz']:.0f}, unmatched {r['unmatched_u']}); one hop plant -> "
-          f"probe: p50 {r['probe_hop_ms']['p50']:.2f} ms, p99 {r['probe_hop_ms']['p99']:.2f} ms\n"
-          f"CPU: {cpu}\n"
-          f"ping-pong floor: RTT p50 {pp['rtt_ms']['p50']:.2f} ms, p99 {pp['rtt_ms']['p99']:.2f}"
-          f" ms at {pp['rate_hz']:.0f} Hz; CPU ping {pp['cpu_ping']:.0f}%, pong "
-          f"{pp['cpu_pong']:.0f}%\n"
-          f"latency / RTT (p50): {r['latency_over_rtt']:.2f}", flush=True)
 
 
 if __name__ == "__main__":

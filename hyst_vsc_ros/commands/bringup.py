@@ -38,45 +38,24 @@ import importlib.util
 import math
 import os
 import signal
-import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 from .. import experiment, topics
 from ..io.yaml_config import ParamsFileError, load_params_file, node_params
 from ..offline import check_step_periods
 from ..topics import NODES
+from .processes import Proc, ProcSpec, crashed, report_crash, start, stop_all
+from .processes import say as _say
 
 __all__ = ["NODES", "ProcSpec", "main", "node_command"]
 
 RECORDER_MODULE = "hyst_vsc_ros.commands.record"
 #: Seconds to wait for the loop to close (first joint state) before giving up.
 LOOP_TIMEOUT = 60.0
-
-
-@dataclass
-class ProcSpec:
-    """One process to start: a name, its argv and whether it is stopped last."""
-
-    name: str
-    argv: list[str]
-    last: bool = False  # stopped after every other process (the recorder)
-
-
-@dataclass
-class _Proc:
-    spec: ProcSpec
-    popen: subprocess.Popen
-    log: IO[Any] | None
-    log_path: Path | None
-    returncode: int | None = None
-    escalated: str = ""  # "", "SIGTERM" or "SIGKILL"
-    asked_to_stop: bool = False
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 def node_command(node: str, params_file: str | Path, python: str = sys.executable,
@@ -101,31 +80,6 @@ def _domain_id(arg: int | None) -> int:
     if env.isdigit():
         return int(env)
     return os.getpid() % 100 + 1
-
-
-def _pdeathsig() -> Any:
-    """A ``preexec_fn`` that makes the child get SIGTERM when bringup dies (Linux), or None.
-
-    libc is loaded here, in the parent: the child only calls ``prctl``.
-    """
-    try:
-        import ctypes
-
-        prctl = ctypes.CDLL("libc.so.6", use_errno=True).prctl
-    except (OSError, AttributeError):
-        return None
-
-    def setup() -> None:  # pragma: no cover - runs in the child
-        prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
-
-    return setup
-
-
-_PREEXEC = _pdeathsig()
-
-
-def _say(msg: str) -> None:
-    print(f"[bringup] {msg}", file=sys.stderr, flush=True)
 
 
 class _Stop:
@@ -310,13 +264,13 @@ def main(argv: list[str] | None = None) -> int:
 
     stop = _Stop()
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    procs: list[_Proc] = []
+    procs: list[Proc] = []
     watcher: _Watcher | None = None
     try:
         watcher = _Watcher(clock == "sim")
         code = max(code, _run(specs, procs, env, log_dir, duration, stop, watcher, period))
     finally:
-        code = max(code, _stop_all(procs, args.grace))
+        code = max(code, stop_all(procs, args.grace))
         if watcher is not None:
             watcher.close()
         for s, h in old.items():
@@ -325,76 +279,19 @@ def main(argv: list[str] | None = None) -> int:
     return code
 
 
-def _start(spec: ProcSpec, env: dict[str, str], log_dir: Path | None) -> _Proc:
-    log, log_path = None, None
-    if log_dir is not None:
-        log_path = log_dir / f"{spec.name}.log"
-        log = open(log_path, "w")  # closed in _stop_one
-    # own process group: a terminal's Ctrl-C reaches bringup only, which stops the
-    # processes in order (the recorder last)
-    popen = subprocess.Popen(spec.argv, env=env, stdin=subprocess.DEVNULL,
-                             stdout=log if log else None,
-                             stderr=subprocess.STDOUT if log else None,
-                             process_group=0, preexec_fn=_PREEXEC)
-    _say(f"started {spec.name} (pid {popen.pid})")
-    return _Proc(spec, popen, log, log_path)
-
-
-def _crashed(procs: list[_Proc]) -> _Proc | None:
-    for p in procs:
-        if p.popen.poll() is not None and not p.asked_to_stop:
-            p.returncode = p.popen.returncode
-            return p
-    return None
-
-
-def _tail(p: _Proc, lines: int = 15) -> str:
-    if p.log_path is None:
-        return ""
-    with contextlib.suppress(OSError):
-        p.log.flush() if p.log else None
-        text = p.log_path.read_text(errors="replace").splitlines()[-lines:]
-        return "\n".join("    " + t for t in text)
-    return ""
-
-
-def _reason(p: _Proc) -> str:
-    """The node's last error line (from its log), if there is one."""
-    if p.log_path is None:
-        return ""
-    with contextlib.suppress(OSError):
-        if p.log:
-            p.log.flush()
-        for line in reversed(p.log_path.read_text(errors="replace").splitlines()):
-            if "[ERROR]" in line or "error:" in line:
-                return line.split("]: ", 1)[-1].strip()
-    return ""
-
-
-def _report_crash(p: _Proc) -> int:
-    """Say which node stopped and why; the exit code for it (2 if the node chose 2)."""
-    why = _reason(p)
-    _say(f"error: {p.spec.name} stopped with exit code {p.returncode}"
-         + (f": {why}" if why else " (its last lines are in its output above)"))
-    tail = _tail(p)
-    if tail and not why:
-        _say(f"last lines of {p.log_path}:\n{tail}")
-    return 2 if p.returncode == 2 else 1
-
-
-def _run(specs: list[ProcSpec], procs: list[_Proc], env: dict[str, str],
+def _run(specs: list[ProcSpec], procs: list[Proc], env: dict[str, str],
          log_dir: Path | None, duration: float, stop: _Stop, watcher: _Watcher,
          period: float) -> int:
     for spec in specs:
-        procs.append(_start(spec, env, log_dir))
+        procs.append(start(spec, env, log_dir))
     # wait for the loop to close
     t_start = time.monotonic()
     while watcher.first_state is None:
         if stop.event.is_set():
             _say(f"stopping on signal {stop.signal} before the loop closed")
             return 0
-        if (bad := _crashed(procs)) is not None:
-            return _report_crash(bad)
+        if (bad := crashed(procs)) is not None:
+            return report_crash(bad)
         if time.monotonic() - t_start > LOOP_TIMEOUT:
             _say(f"error: no joint state within {LOOP_TIMEOUT:.0f} s: the loop did not close")
             return 1
@@ -414,50 +311,12 @@ def _run(specs: list[ProcSpec], procs: list[_Proc], env: dict[str, str],
         if stop.event.is_set():
             _say(f"t = {elapsed:.1f} s: stopping on signal {stop.signal}")
             return 0
-        if (bad := _crashed(procs)) is not None:
-            return _report_crash(bad)
+        if (bad := crashed(procs)) is not None:
+            return report_crash(bad)
         if elapsed >= next_report:
             _say(f"t = {elapsed:.0f} s" + (f" / {duration:g} s" if duration > 0 else ""))
             next_report += 1.0
         watcher.spin(0.05)
-
-
-def _stop_one(p: _Proc, grace: float) -> None:
-    p.asked_to_stop = True
-    if p.popen.poll() is None:
-        for sig, name in ((signal.SIGINT, ""), (signal.SIGTERM, "SIGTERM"),
-                          (signal.SIGKILL, "SIGKILL")):
-            with contextlib.suppress(ProcessLookupError):
-                p.popen.send_signal(sig)
-            p.escalated = name
-            try:
-                p.popen.wait(timeout=grace)
-                break
-            except subprocess.TimeoutExpired:
-                continue
-        else:
-            p.popen.wait()
-    p.returncode = p.popen.returncode if p.returncode is None else p.returncode
-    if p.log:
-        p.log.close()
-
-
-def _stop_all(procs: list[_Proc], grace: float) -> int:
-    """Stop the nodes (reverse start order), then the ``last`` ones; 1 if any failed."""
-    order = [p for p in reversed(procs) if not p.spec.last]
-    order += [p for p in procs if p.spec.last]
-    code = 0
-    for p in order:
-        was_running = p.popen.poll() is None and not p.asked_to_stop
-        _stop_one(p, grace)
-        how = f" after {p.escalated}" if p.escalated else ""
-        if p.returncode != 0 or p.escalated == "SIGKILL" or not was_running:
-            code = 1
-            _say(f"{p.spec.name}: exit code {p.returncode}{how}"
-                 + ("" if was_running else " (had already exited)"))
-        else:
-            _say(f"{p.spec.name}: stopped cleanly{how}")
-    return code
 
 
 if __name__ == "__main__":

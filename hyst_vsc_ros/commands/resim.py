@@ -43,7 +43,6 @@ naming the file and the missing topic or record.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from collections.abc import Iterable
@@ -59,7 +58,8 @@ from ..core.hysteresis import ExtendedHysteresis, HysteresisError, HysteresisPar
 from ..experiment import ConfigError
 from ..io.bag_reader import BagError
 from ..io.runlog import CONFIG_RECORD, LogContext
-from ._common import add_set_argument, fail, json_default, parse_set
+from ._common import add_set_argument, fail, parse_set
+from .resim_output import compare, plot, write_json
 
 __all__ = ["Comparison", "compare", "main", "resim_actuator", "resim_controller"]
 
@@ -363,72 +363,6 @@ def _parameter_value(value: Any) -> Any:
     return got.tolist() if isinstance(got, np.ndarray) else got
 
 
-# ---------------------------------------------------------------------- output
-def compare(result: dict[str, Any]) -> str:
-    """The table printed by :func:`main`."""
-    lines = [f"resim --{result['mode']} {result['log']} ({result['kind'] or '?'} log"
-             + (f", source {result['source']}" if "source" in result else "")
-             + (", from the first recorded state" if result.get("initial_state") ==
-                "recorded" else "")
-             + (f", edits {_edits(result['edits'])}" if result.get("edits") else "") + ")"]
-    head = (f"{'quantity':<9} {'steps':>7} {'max|diff|':>11} {'rms':>11} {'mean':>11} "
-            f"{'differ':>8} {'first at':>10}")
-    lines.append(head)
-    for name, s in result["comparisons"].items():
-        first = "-" if s["first_differing_step"] is None else (
-            f"{s['first_differing_time']:.4f}s")
-        if name == "segment":  # codes: only whether they agree is meaningful
-            numbers = f"{'-':>11} {'-':>11} {'-':>11}"
-        else:
-            numbers = (f"{s['max_abs_diff']:>11.4g} {s['rms_diff']:>11.4g} "
-                       f"{s['mean_diff']:>11.4g}")
-        lines.append(f"{name:<9} {s['steps']:>7d} {numbers} {s['differing_steps']:>8d} "
-                     f"{first:>10}")
-    return "\n".join(lines)
-
-
-def _edits(edits: dict[str, Any]) -> str:
-    return ", ".join(f"{k}={v}" for k, v in edits.items())
-
-
-def _write_json(result: dict[str, Any], path: Path, force: bool) -> None:
-    doc: dict[str, Any] = {"log": result["log"]}
-    if path.exists():
-        try:
-            old = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError):
-            old = None
-        if isinstance(old, dict) and old.get("log") == result["log"]:
-            doc = old
-        elif not force:
-            raise FileExistsError(f"{path} exists and is not the resim.json of "
-                                  f"{result['log']}; pass --force to overwrite it")
-    doc[result["mode"]] = {k: v for k, v in result.items() if k not in ("series", "log")}
-    path.write_text(json.dumps(doc, indent=1, default=json_default))
-
-
-def _plot(result: dict[str, Any], path: Path) -> None:
-    from matplotlib.figure import Figure
-
-    series = [c for c in result["series"].values() if c.name != "segment"]
-    fig = Figure(figsize=(10, 3.2 * len(series) + 0.5), layout="constrained")
-    axes = fig.subplots(len(series), 2, squeeze=False)
-    for row, comp in zip(axes, series, strict=True):
-        row[0].plot(comp.t, comp.recorded, lw=1.0, label=f"recorded {comp.name}")
-        row[0].plot(comp.t, comp.resim, "--", lw=1.0, label=f"re-simulated {comp.name}")
-        row[0].legend(fontsize=8)
-        row[1].plot(comp.t, comp.resim - comp.recorded, lw=0.8)
-        row[1].set_title(f"{comp.name}: re-simulated - recorded")
-        for ax in row:
-            ax.set_xlabel("t [s] (log time)")
-            ax.grid(True, alpha=0.3)
-    title = f"resim --{result['mode']}: {result['log']}"
-    if result.get("edits"):
-        title += f" ({_edits(result['edits'])})"
-    fig.suptitle(title, fontsize=10)
-    fig.savefig(path, dpi=110)
-
-
 def main(argv: list[str] | None = None) -> int:
     """``hyst-vsc resim``; exit code 0, 1 (``--check`` failed) or 2 (error)."""
     ap = argparse.ArgumentParser(prog="hyst-vsc resim", description=__doc__,
@@ -466,11 +400,11 @@ def main(argv: list[str] | None = None) -> int:
         log = Path(args.log)
         out = Path(args.out) if args.out else log.parent
         out.mkdir(parents=True, exist_ok=True)
-        _write_json(result, out / "resim.json", args.force)
+        write_json(result, out / "resim.json", args.force)
         written = [out / "resim.json"]
         if args.plot:
             png = out / f"resim_{result['mode']}.png"
-            _plot(result, png)
+            plot(result, png)
             written.append(png)
     except (BagError, ConfigError, ValueError, FileExistsError, OSError,
             argparse.ArgumentTypeError) as err:

@@ -157,7 +157,8 @@ class PlantNode(Node):
                                                                      0.01)
             self.timer = self.create_timer(tick, self._on_timer, clock=self._steady)
             self._publish_step()
-        else:
+        else:  # wall: u comes on ``u``; the rows were only needed for u0
+            self.destroy_subscription(self.state_sub)
             self._t_last = self.get_clock().now().nanoseconds
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(self.period, self._on_timer)
