@@ -181,10 +181,14 @@ def bench_wall(params: Path, duration: float, tmp: Path) -> dict:
         p.wait(timeout=30)
     node.destroy_node()
     rclpy.try_shutdown()
-    d, r = diag[n0:], [x for x in rows[r0:] if np.isfinite(x[0])]
-    # the actuator answers every v in order: pair each step with its row by position
-    k = min(len(d), len(r))
-    lat = np.array([r[i][0] - d[i][0] for i in range(k) if r[i][1] == d[i][1]])
+    d = diag[n0:]
+    # the actuator's row for a v carries that v: pair them by value (a v that repeats,
+    # e.g. a held one, is left out)
+    seen: dict[float, list[float]] = {}
+    for t_row, v in rows[r0:]:
+        if np.isfinite(t_row):
+            seen.setdefault(v, []).append(t_row)
+    lat = np.array([seen[v][0] - t for t, v in d if len(seen.get(v, ())) == 1])
     plant = (tmp / "plant.log").read_text()
     timing = _summary(plant)
     return {"plant": timing, "steps": len(d), "latency_pairs": len(lat),

@@ -85,9 +85,9 @@ class ControllerNode(Node):
             return
         self._gate.cancel()
         self.destroy_timer(self._gate)
-        # event-driven: every state is answered (the plant waits for each, depth suffices);
-        # timer: only the newest state matters, a backlog of old ones would be stale
-        depth = topics.DEPTH_CONTROL if self.event_driven else 1
+        # sim: every state is answered (the plant waits for each); wall: only the newest
+        # state matters -- answering a backlog of old ones would add their delay
+        depth = topics.DEPTH_CONTROL if self.sim else 1
         self.subscription = self.create_subscription(
             JointState, topics.JOINT_STATES, self._on_joint_state, control_qos(depth=depth))
         if not self.event_driven:

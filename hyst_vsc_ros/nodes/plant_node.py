@@ -228,7 +228,7 @@ class PlantNode(Node):
         except (ValueError, OverflowError) as err:  # e.g. cos(inf)
             raise DivergenceError(f"the state diverged after t = {self.k * self.period:.6f} s "
                                 f"from x = {self.x}: {err}") from None
-        self.x = self._checked(x)
+        self.x = self._checked(x, (self.k + 1) * self.period)
         self.k += 1
         if self.rtf > 0 and time.monotonic() < self._t0_wall + self.k * self.period / self.rtf:
             self._pending = True  # the timer publishes it when it is due
@@ -274,11 +274,11 @@ class PlantNode(Node):
             self._stop(str(err))
 
     # -------------------------------------------------------------- integration
-    def _checked(self, x: tuple[float, ...]) -> tuple[float, ...]:
+    def _checked(self, x: tuple[float, ...], t: float) -> tuple[float, ...]:
         if not all(abs(a) <= MAX_STATE for a in x):  # nan compares False
-            raise DivergenceError(f"the state diverged at t = {(self.k + 1) * self.period:.6f} s"
-                                f": x = {x} from x = {self.x} with u = {self.u:.6g} (limit "
-                                f"|x| <= {MAX_STATE:g})")
+            raise DivergenceError(f"the state diverged at t = {t:.6f} s: x = {x} from "
+                                  f"x = {self.x} with u = {self.u:.6g} (limit |x| <= "
+                                  f"{MAX_STATE:g})")
         return x
 
     def _advance_wall(self, t_ns: int) -> None:
@@ -300,7 +300,7 @@ class PlantNode(Node):
                                substeps(span, self.dt))
         except (ValueError, OverflowError) as err:  # e.g. cos(inf)
             raise DivergenceError(f"the state diverged from x = {self.x}: {err}") from None
-        self.x = self._checked(y)
+        self.x = self._checked(y, time.monotonic() - self._t0_wall)
 
     def _stop(self, reason: str) -> None:
         """Stop for good: one error line, nothing more published, exit code 2."""
