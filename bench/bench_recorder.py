@@ -60,7 +60,8 @@ PUBLISHER = textwrap.dedent("""
     js.header.stamp.sec = 1
     diag = Float64MultiArray(data=[0.5] * len(topics.CONTROLLER_DIAG_FIELDS))
     diag.layout.dim = [__import__("std_msgs.msg", fromlist=["x"]).MultiArrayDimension(
-        label=",".join(topics.CONTROLLER_DIAG_FIELDS), size=12, stride=12)]
+        label=",".join(topics.CONTROLLER_DIAG_FIELDS), size=len(topics.CONTROLLER_DIAG_FIELDS),
+        stride=len(topics.CONTROLLER_DIAG_FIELDS))]
     state = Float64MultiArray(data=[0.5] * len(topics.ACTUATOR_STATE_FIELDS))
     spec = [
         (topics.JOINT_STATES, JointState, serialize_message(js), topics.DEPTH_CONTROL),
