@@ -19,8 +19,7 @@ The actuator uses the stream ``default_rng([seed, 1])``, the plant ``[seed, 2]``
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -28,6 +27,15 @@ import numpy as np
 from .core.hysteresis import PARAM_NAMES, ExtendedHysteresis, HysteresisParams
 from .core.laws import SlidingModeLaw, SlidingSurface, ThetaRule
 from .core.uncertainty import OFFSET_KEYS, SLOPE_KEYS, UncertaintyBox
+from .params_spec import (
+    DYNAMIC,
+    NODE_PARAMS,
+    SPECS,
+    ParamSpec,
+    defaults,
+    format_bound,
+    number_from_text,
+)
 
 __all__ = [
     "ConfigError",
@@ -45,7 +53,9 @@ __all__ = [
     "plant_bounds",
     "true_plant",
     "make_law",
+    "as_config_error",
     "check",
+    "checked_value",
     "update_law",
     "initial_state",
 ]
@@ -55,156 +65,13 @@ class ConfigError(ValueError):
     """A parameter value, or a combination of them, is invalid; says which condition."""
 
 
-@dataclass(frozen=True)
-class ParamSpec:
-    """One parameter: ROS name, default (fixes the type), meaning, range, liveness."""
-
-    name: str
-    default: Any
-    description: str
-    lo: float | None = None
-    hi: float | None = None
-    dynamic: bool = False
-    choices: tuple[str, ...] = ()
-
-    @property
-    def kind(self) -> type:
-        return type(self.default)
-
-
-_BIG = 1e6
-_S5 = HysteresisParams.section5()
-_PLANT_DEFAULTS = {"alpha1": 1.0, "alpha2": 3.5, "alpha3": 34.335, "k": 4.0, "c": 0.5}
-
-
-def _specs() -> list[ParamSpec]:
-    out: list[ParamSpec] = []
-    # nominal hysteresis, eq. (3)
-    meaning = {
-        "m_r": "slope of the right line r: u = m_r (v - c_r)",
-        "m_l": "slope of the left line l: u = m_l (v - c_l)",
-        "m_t": "slope of the top line t: u = m_t v + c_t",
-        "m_b": "slope of the bottom line b: u = m_b v + c_b",
-        "m_s": "slope of the upper half line s (v >= v3); not given in the paper",
-        "m_i": "slope of the lower half line i (v <= v4); not given in the paper",
-        "c_r": "zero crossing of r",
-        "c_t": "offset of t at v = 0",
-        "c_l": "zero crossing of l",
-        "c_b": "offset of b at v = 0",
-    }
-    for name in PARAM_NAMES:
-        slope = name.startswith("m_")
-        out.append(ParamSpec(
-            f"hysteresis.{name}", getattr(_S5, name),
-            f"nominal {meaning[name]} (eq. 3)",
-            lo=0.0 if slope else -_BIG, hi=_BIG))
-    # Assumption 2.1 bounds
-    for j in SLOPE_KEYS:
-        out.append(ParamSpec(
-            f"rho.m_{j}", round(0.15 * getattr(_S5, f"m_{j}"), 12),
-            f"bound rho_m{j} on |m_{j} - m̂_{j}| (Assumption 2.1); need m̂_{j} - rho > 0 "
-            f"for {'segments s, i, r, l' if j in 'sirl' else 'the law to use segment ' + j}",
-            lo=0.0, hi=_BIG, dynamic=True))
-    for j in OFFSET_KEYS:
-        out.append(ParamSpec(
-            f"rho.c_{j}", round(0.35 * abs(getattr(_S5, f"c_{j}")), 12),
-            f"bound rho_c{j} on |c_{j} - ĉ_{j}| (Assumption 2.1)",
-            lo=0.0, hi=_BIG, dynamic=True))
-    # plant, eq. (11) by default
-    out.append(ParamSpec("plant.model", "one_link",
-                         "plant model: one_link (eq. 11) or mass_spring_damper",
-                         choices=("one_link", "mass_spring_damper")))
-    for name, value in _PLANT_DEFAULTS.items():
-        what = ("one_link, eq. 11: α̂ = (1/T, m a, m g a)" if name.startswith("alpha")
-                else "mass_spring_damper: x2' = -(k x1 + c x2)/m + u/m, m = 1")
-        out.append(ParamSpec(f"plant.{name}", value,
-                             f"nominal plant parameter {name} ({what})",
-                             lo=-_BIG, hi=_BIG))
-        out.append(ParamSpec(f"rho.{name}", round(0.25 * abs(value), 12),
-                             f"bound on |{name} - nominal| used in rho(x) (Assumption 2.2)",
-                             lo=0.0, hi=_BIG, dynamic=True))
-    out += [
-        ParamSpec("rho.d", 0.0, "bound on |ds/dx d(x)|, exogenous disturbance",
-                  lo=0.0, hi=_BIG, dynamic=True),
-        ParamSpec("seed", 1, "seed of the TRUE plant and actuator parameters drawn from the "
-                  "rho.* boxes; -1: true = nominal", lo=-1, hi=2**31 - 1),
-        # initial conditions (the paper gives none)
-        ParamSpec("initial.x1", 1.0, "initial link angle x1 [rad]", lo=-_BIG, hi=_BIG),
-        ParamSpec("initial.x2", 0.0, "initial angular velocity x2 [rad/s]", lo=-_BIG, hi=_BIG),
-        ParamSpec("initial.v", 0.0, "initial actuator input v", lo=-_BIG, hi=_BIG),
-        ParamSpec("initial.u_mode", "mid", "initial actuator output inside Sigma_B at "
-                  "initial.v: lower, upper or mid boundary", choices=("lower", "mid", "upper")),
-        # timing
-        ParamSpec("control_rate_hz", 1000.0, "controller rate [Hz]", lo=1.0, hi=10000.0),
-        ParamSpec("plant_rate_hz", 1000.0, "plant joint-state publication rate [Hz]",
-                  lo=1.0, hi=10000.0),
-        ParamSpec("integration_step", 1e-4, "RK4 step of the plant simulator [s]",
-                  lo=1e-7, hi=0.1),
-        ParamSpec("experiment.duration", 5.0, "duration of a run [s]", lo=0.0, hi=1e6),
-        # the law
-        ParamSpec("law", "theorem", "control law: theorem (Th. 3.1), lemma (Lemma 3.1), "
-                  "smc (classic SMC assuming u = v) or pd", dynamic=True,
-                  choices=("theorem", "lemma", "smc", "pd")),
-        ParamSpec("lambda", 7.0, "λ of the sliding surface s = x2 + λ (x1 - x_ref)",
-                  lo=1e-6, hi=_BIG, dynamic=True),
-        ParamSpec("epsilon", 0.05, "boundary-layer half width ε (0: pure switching)",
-                  lo=0.0, hi=_BIG, dynamic=True),
-        ParamSpec("x_ref", 0.0, "set point of x1 [rad]", lo=-_BIG, hi=_BIG, dynamic=True),
-        ParamSpec("theta_rule", "fraction", "where Θ_j is picked in its open interval: "
-                  "fraction or margin", dynamic=True, choices=("fraction", "margin")),
-        ParamSpec("theta_fraction", 0.5, "κ: Θ = Θ_lo + κ (Θ_hi - Θ_lo), 0 < κ < 1",
-                  lo=1e-9, hi=1.0 - 1e-9, dynamic=True),
-        ParamSpec("theta_offset", 0.1, "δ: Θ = Θ_lo + δ on unbounded intervals, δ > 0",
-                  lo=1e-9, hi=_BIG, dynamic=True),
-        ParamSpec("working_point.bank_size", 32, "model actuators (nominal + box vertices) "
-                  "used to bound v_r^max, v_l^min", lo=1, hi=4096),
-        ParamSpec("working_point.margin", 0.0, "safety margin added to v_r^max / v_l^min",
-                  lo=0.0, hi=_BIG, dynamic=True),
-        ParamSpec("baseline.kp", 40.0, "pd baseline: proportional gain", lo=0.0, hi=_BIG,
-                  dynamic=True),
-        ParamSpec("baseline.kd", 10.0, "pd baseline: derivative gain", lo=0.0, hi=_BIG,
-                  dynamic=True),
-        ParamSpec("baseline.eta", 0.5, "smc baseline: reaching margin η > 0", lo=1e-9,
-                  hi=_BIG, dynamic=True),
-        ParamSpec("stale_periods", 20, "controller: joint state older than this many periods "
-                  "is stale; the command is then held", lo=1, hi=100000, dynamic=True),
-    ]
-    return out
-
-
-#: All parameters, by name.
-SPECS: dict[str, ParamSpec] = {s.name: s for s in _specs()}
-
-_HYST = [f"hysteresis.{n}" for n in PARAM_NAMES]
-_RHO_H = [f"rho.m_{j}" for j in SLOPE_KEYS] + [f"rho.c_{j}" for j in OFFSET_KEYS]
-_PLANT = ["plant.model", *(f"plant.{n}" for n in _PLANT_DEFAULTS)]
-_RHO_P = [f"rho.{n}" for n in _PLANT_DEFAULTS]
-
-#: Which parameters each node declares.
-NODE_PARAMS: dict[str, list[str]] = {
-    "plant": _PLANT + _RHO_P + ["seed", "initial.x1", "initial.x2", "plant_rate_hz",
-                                "integration_step"],
-    "actuator": _HYST + _RHO_H + ["seed", "initial.v", "initial.u_mode"],
-    "controller": _HYST + _RHO_H + _PLANT + _RHO_P + [
-        "rho.d", "initial.v", "control_rate_hz", "law", "lambda", "epsilon", "x_ref",
-        "theta_rule", "theta_fraction", "theta_offset", "working_point.bank_size",
-        "working_point.margin", "baseline.kp", "baseline.kd", "baseline.eta", "stale_periods"],
-}
-
-#: Parameters that may change while running.
-DYNAMIC: frozenset[str] = frozenset(n for n, s in SPECS.items() if s.dynamic)
-
-
-def defaults(node: str | None = None) -> dict[str, Any]:
-    """Default values of all parameters, or of one node's."""
-    names = NODE_PARAMS[node] if node else list(SPECS)
-    return {n: SPECS[n].default for n in names}
-
-
-def _get(p: Mapping[str, Any], name: str) -> Any:
+def checked_value(p: Mapping[str, Any], name: str) -> Any:
+    """``p[name]`` (or its default) checked against its spec: type, choices, range."""
     spec = SPECS[name]
     value = p.get(name, spec.default)
     if spec.kind is float:
+        if isinstance(value, str) and number_from_text(value) is not None:
+            value = number_from_text(value)  # "1e-3": a number YAML 1.1 read as a string
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{name} must be a number, got {value!r}")
         value = float(value)
@@ -218,13 +85,14 @@ def _get(p: Mapping[str, Any], name: str) -> Any:
     if spec.choices and value not in spec.choices:
         raise ConfigError(f"{name} must be one of {', '.join(spec.choices)}; got {value!r}")
     if spec.lo is not None and value < spec.lo:
-        raise ConfigError(f"{name} must be >= {spec.lo}, got {value}")
+        raise ConfigError(f"{name} must be >= {format_bound(spec.lo)}, got {value}")
     if spec.hi is not None and value > spec.hi:
-        raise ConfigError(f"{name} must be <= {spec.hi}, got {value}")
+        raise ConfigError(f"{name} must be <= {format_bound(spec.hi)}, got {value}")
     return value
 
 
-def _wrap(fn, *args):
+def as_config_error(fn: Callable[..., Any], *args: Any) -> Any:
+    """``fn(*args)`` with a ``ValueError`` of a core constructor turned into ConfigError."""
     try:
         return fn(*args)
     except ConfigError:
@@ -236,22 +104,22 @@ def _wrap(fn, *args):
 # ---------------------------------------------------------------- hysteresis
 def hysteresis_nominal(p: Mapping[str, Any]) -> HysteresisParams:
     """Nominal hysteresis from ``hysteresis.*`` (validated geometry)."""
-    return _wrap(HysteresisParams.from_mapping,
-                 {n: _get(p, f"hysteresis.{n}") for n in PARAM_NAMES})
+    return as_config_error(HysteresisParams.from_mapping,
+                 {n: checked_value(p, f"hysteresis.{n}") for n in PARAM_NAMES})
 
 
 def uncertainty_box(p: Mapping[str, Any]) -> UncertaintyBox:
     """Assumption 2.1 box from ``hysteresis.*`` and ``rho.m_*``, ``rho.c_*``."""
     nominal = hysteresis_nominal(p)
-    return _wrap(UncertaintyBox, nominal,
-                 {j: _get(p, f"rho.m_{j}") for j in SLOPE_KEYS},
-                 {j: _get(p, f"rho.c_{j}") for j in OFFSET_KEYS})
+    return as_config_error(UncertaintyBox, nominal,
+                 {j: checked_value(p, f"rho.m_{j}") for j in SLOPE_KEYS},
+                 {j: checked_value(p, f"rho.c_{j}") for j in OFFSET_KEYS})
 
 
 def true_hysteresis(p: Mapping[str, Any]) -> HysteresisParams:
     """The actuator's TRUE parameters: nominal if seed = -1, else drawn from the box."""
     box = uncertainty_box(p)
-    seed = _get(p, "seed")
+    seed = checked_value(p, "seed")
     if seed < 0:
         return box.nominal
     return box.sample(1, np.random.default_rng([seed, 1]))[0]
@@ -261,8 +129,8 @@ def make_actuator(p: Mapping[str, Any], params: HysteresisParams | None = None
                   ) -> ExtendedHysteresis:
     """The true actuator at its initial state (``initial.v``, ``initial.u_mode``)."""
     params = true_hysteresis(p) if params is None else params
-    v0 = _get(p, "initial.v")
-    mode = _get(p, "initial.u_mode")
+    v0 = checked_value(p, "initial.v")
+    mode = checked_value(p, "initial.u_mode")
     u0 = {"lower": params.lower(v0), "upper": params.upper(v0), "mid": None}[mode]
     return ExtendedHysteresis(params, v0, u0)
 
@@ -271,7 +139,7 @@ def make_actuator(p: Mapping[str, Any], params: HysteresisParams | None = None
 def plant_class(p: Mapping[str, Any]) -> type:
     from .core import plants
 
-    model = _get(p, "plant.model")
+    model = checked_value(p, "plant.model")
     return {"one_link": plants.OneLinkRobot, "mass_spring_damper": plants.MassSpringDamper}[model]
 
 
@@ -279,7 +147,7 @@ def plant_nominal(p: Mapping[str, Any]):
     """Nominal plant of ``plant.model`` with ``plant.*`` parameters."""
     cls = plant_class(p)
     names = _plant_param_names(cls)
-    return _wrap(lambda: cls(**{n: _get(p, f"plant.{n}") for n in names}))
+    return as_config_error(lambda: cls(**{n: checked_value(p, f"plant.{n}") for n in names}))
 
 
 def _plant_param_names(cls: type) -> tuple[str, ...]:
@@ -293,13 +161,13 @@ def _plant_param_names(cls: type) -> tuple[str, ...]:
 
 def plant_bounds(p: Mapping[str, Any]) -> dict[str, float]:
     """Absolute plant-parameter bounds ``rho.<name>`` (Assumption 2.2)."""
-    return {n: _get(p, f"rho.{n}") for n in _plant_param_names(plant_class(p))}
+    return {n: checked_value(p, f"rho.{n}") for n in _plant_param_names(plant_class(p))}
 
 
 def true_plant(p: Mapping[str, Any]):
     """The TRUE plant: nominal if seed = -1, else each parameter uniform in ±rho."""
     nominal = plant_nominal(p)
-    seed = _get(p, "seed")
+    seed = checked_value(p, "seed")
     if seed < 0:
         return nominal
     rng = np.random.default_rng([seed, 2])
@@ -309,57 +177,69 @@ def true_plant(p: Mapping[str, Any]):
 
 
 def initial_state(p: Mapping[str, Any]) -> np.ndarray:
-    return np.array([_get(p, "initial.x1"), _get(p, "initial.x2")])
+    return np.array([checked_value(p, "initial.x1"), checked_value(p, "initial.x2")])
 
 
 # ---------------------------------------------------------------- law
 def make_law(p: Mapping[str, Any]):
     """The controller's law from its parameters (nominal models + bounds only)."""
-    law = _get(p, "law")
-    surface = _wrap(SlidingSurface, _get(p, "lambda"), _get(p, "x_ref"))
+    law = checked_value(p, "law")
+    surface = as_config_error(SlidingSurface, checked_value(p, "lambda"), checked_value(p, "x_ref"))
     plant = plant_nominal(p)
     if law in ("theorem", "lemma"):
         kwargs = dict(
             plant=plant, rho_plant=plant_bounds(p), box=uncertainty_box(p), surface=surface,
-            epsilon=_get(p, "epsilon"),
-            theta=_wrap(ThetaRule, _get(p, "theta_rule"), _get(p, "theta_fraction"),
-                        _get(p, "theta_offset")),
-            rho_d=_get(p, "rho.d"), bank_size=_get(p, "working_point.bank_size"),
-            margin=_get(p, "working_point.margin"), v0=_get(p, "initial.v"))
+            epsilon=checked_value(p, "epsilon"),
+            theta=as_config_error(ThetaRule, checked_value(p, "theta_rule"),
+                                  checked_value(p, "theta_fraction"),
+                                  checked_value(p, "theta_offset")),
+            rho_d=checked_value(p, "rho.d"),
+            bank_size=checked_value(p, "working_point.bank_size"),
+            margin=checked_value(p, "working_point.margin"), v0=checked_value(p, "initial.v"))
         if law == "lemma":
-            return _wrap(lambda: SlidingModeLaw.lemma(**kwargs))
-        return _wrap(lambda: SlidingModeLaw(**kwargs))
+            return as_config_error(lambda: SlidingModeLaw.lemma(**kwargs))
+        return as_config_error(lambda: SlidingModeLaw(**kwargs))
     from .core import baseline
 
     if law == "smc":
-        return _wrap(lambda: baseline.ClassicSMC(
+        return as_config_error(lambda: baseline.ClassicSMC(
             plant=plant, rho_plant=plant_bounds(p), surface=surface,
-            epsilon=_get(p, "epsilon"), eta=_get(p, "baseline.eta")))
-    return _wrap(lambda: baseline.PDController(
-        kp=_get(p, "baseline.kp"), kd=_get(p, "baseline.kd"), x_ref=_get(p, "x_ref")))
+            epsilon=checked_value(p, "epsilon"), eta=checked_value(p, "baseline.eta")))
+    return as_config_error(lambda: baseline.PDController(
+        kp=checked_value(p, "baseline.kp"), kd=checked_value(p, "baseline.kd"),
+        x_ref=checked_value(p, "x_ref")))
 
 
-def check(p: Mapping[str, Any], node: str) -> None:
-    """Validate a node's whole parameter set; raise :class:`ConfigError` saying why."""
+def check(p: Mapping[str, Any], node: str) -> Any:
+    """Validate a node's whole parameter set; raise :class:`ConfigError` saying why.
+
+    Returns
+    -------
+    object
+        What the check built: the true actuator, the true plant or the controller's law
+        (``None`` for a node without one), so that a caller need not build it again.
+    """
     for name in NODE_PARAMS[node]:
-        _get(p, name)
+        checked_value(p, name)
     if node == "actuator":
-        make_actuator(p)
-    elif node == "plant":
-        true_plant(p)
-    elif node == "controller":
-        make_law(p)
+        return make_actuator(p)
+    if node == "plant":
+        return true_plant(p)
+    if node == "controller":
+        return make_law(p)
+    return None
 
 
-def update_law(old, p: Mapping[str, Any]):
+def update_law(old, p: Mapping[str, Any], new: Any = None):
     """A law built from new parameters ``p`` that keeps what ``old`` knows of the actuator.
 
-    Used for live parameter changes: the command history is not lost.  If the
+    Used for live parameter changes: the command history is not lost.  ``new``: the law
+    already built from ``p`` (by :func:`check`), so that a change builds it once.  If the
     hysteresis box is unchanged the working-point estimator is carried over as it is;
     otherwise the new estimator restarts at the last command with the whole loop
     possible (conservative, see :mod:`hyst_vsc_ros.core.working_point`).
     """
-    new = make_law(p)
+    new = make_law(p) if new is None else new
     if isinstance(old, SlidingModeLaw) and isinstance(new, SlidingModeLaw):
         new._last_v = old._last_v
         if new.box == old.box and new.bank_size == old.bank_size:
