@@ -1,13 +1,17 @@
 # Dead zone (Remark 2.1): c_t = c_b = m_t = m_b = 0; slopes 2 (±15%) outside [-0.5, 0.5] (±35%).
-# Parameters shared by every node are under /** ; each node reads only what it declares.
+# Every value is under /** : rcl gives it to every node in any namespace (-r __ns:=/robot1)
+# and a '-p name:=value' after --params-file overrides it; each node reads only what it
+# declares (the comments name the readers).
 # Load with:  ros2 run hyst_vsc_ros <node> --ros-args --params-file <this file>
 #        or:  hyst-vsc bringup <this file>      (all three nodes)   hyst-vsc simulate <this file>
 # Initial conditions (the paper gives none): x = (1.0 rad, 0.0 rad/s), v = 0, u mid-loop.
-# m_s = m_i = 1.0 are this package's choice (the paper does not give them).
-# TRUE plant and actuator parameters are drawn from the rho.* boxes with 'seed'
-# (plant ±25%, m_j ±15%, c_j ±35% as in Section 5); seed: -1 means true = nominal.
+# m_s = m_i = 2.0 (the slope of l and r) are this package's choice (the paper does not give them).
+# TRUE plant and actuator parameters are drawn from the rho.* boxes with 'seed': plant ±25%,
+# m_r, m_l, m_s, m_i ±15%, c_r, c_l ±35%; m_t = m_b = c_t = c_b = 0 are exact (rho = 0).
+# seed: -1 means true = nominal.
 /**:
   ros__parameters:
+    # read by: actuator, controller
     hysteresis:
       m_r: 2.0
       m_l: 2.0
@@ -19,6 +23,7 @@
       c_t: 0.0
       c_l: -0.5
       c_b: 0.0
+    # read by: plant, actuator, controller
     rho:
       m_t: 0.0
       m_l: 0.3
@@ -36,6 +41,7 @@
       k: 1.0
       c: 0.125
       d: 0.0
+    # read by: plant, controller
     plant:
       model: one_link
       alpha1: 1.0
@@ -43,24 +49,21 @@
       alpha3: 34.335
       k: 4.0
       c: 0.5
+    # read by: plant, actuator
     seed: 1
+    # read by: plant, actuator, controller
     initial:
       v: 0.0
-    experiment:
-      duration: 5.0
-plant:
-  ros__parameters:
-    initial:
       x1: 1.0
       x2: 0.0
+      u_mode: mid
+    # read by: no node (offline runs and bringup)
+    experiment:
+      duration: 5.0
+    # read by: plant
     plant_rate_hz: 1000.0
     integration_step: 0.0001
-actuator:
-  ros__parameters:
-    initial:
-      u_mode: mid
-controller:
-  ros__parameters:
+    # read by: controller
     control_rate_hz: 1000.0
     law: theorem
     lambda: 7.0

@@ -1,5 +1,7 @@
 # Paper Fig. 4 (d): lambda = 5 without boundary layer (epsilon = 0, pure switching).
-# Parameters shared by every node are under /** ; each node reads only what it declares.
+# Every value is under /** : rcl gives it to every node in any namespace (-r __ns:=/robot1)
+# and a '-p name:=value' after --params-file overrides it; each node reads only what it
+# declares (the comments name the readers).
 # Load with:  ros2 run hyst_vsc_ros <node> --ros-args --params-file <this file>
 #        or:  hyst-vsc bringup <this file>      (all three nodes)   hyst-vsc simulate <this file>
 # Initial conditions (the paper gives none): x = (1.0 rad, 0.0 rad/s), v = 0, u mid-loop.
@@ -8,6 +10,7 @@
 # (plant ±25%, m_j ±15%, c_j ±35% as in Section 5); seed: -1 means true = nominal.
 /**:
   ros__parameters:
+    # read by: actuator, controller
     hysteresis:
       m_r: 5.0
       m_l: 8.0
@@ -19,6 +22,7 @@
       c_t: 1.0
       c_l: -1.0
       c_b: -1.0
+    # read by: plant, actuator, controller
     rho:
       m_t: 0.105
       m_l: 1.2
@@ -36,6 +40,7 @@
       k: 1.0
       c: 0.125
       d: 0.0
+    # read by: plant, controller
     plant:
       model: one_link
       alpha1: 1.0
@@ -43,24 +48,21 @@
       alpha3: 34.335
       k: 4.0
       c: 0.5
+    # read by: plant, actuator
     seed: 1
+    # read by: plant, actuator, controller
     initial:
       v: 0.0
-    experiment:
-      duration: 5.0
-plant:
-  ros__parameters:
-    initial:
       x1: 1.0
       x2: 0.0
+      u_mode: mid
+    # read by: no node (offline runs and bringup)
+    experiment:
+      duration: 5.0
+    # read by: plant
     plant_rate_hz: 1000.0
     integration_step: 0.0001
-actuator:
-  ros__parameters:
-    initial:
-      u_mode: mid
-controller:
-  ros__parameters:
+    # read by: controller
     control_rate_hz: 1000.0
     law: theorem
     lambda: 5.0

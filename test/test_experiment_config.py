@@ -44,12 +44,14 @@ def test_the_uncertainty_bounds_lambda_epsilon_theta_and_set_point_are_live():
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
 def test_config_files_are_ros_params_files_that_build(path):
     sections = load_params_file(path)
-    assert {"/**", "plant", "actuator", "controller"} <= set(sections)
+    # one /** section only: it applies under any namespace and '-p' after the file wins
+    assert set(sections) == {"/**"}
+    assert set(sections["/**"]) <= set(ex.SPECS)
     for node in ("plant", "actuator", "controller"):
         p = node_params(sections, node)
-        unknown = set(sections[node]) - set(ex.SPECS)
-        assert not unknown, unknown
+        assert set(ex.NODE_PARAMS[node]) <= set(p), node  # every value is written out
         ex.check(p, node)
+        assert node_params(sections, node, namespace="/robot1/arm") == p
     run = Run.from_file(path)
     assert run.control_period == pytest.approx(1e-3)
 
@@ -62,6 +64,136 @@ def test_node_section_overrides_the_wildcard_and_dump_round_trips(tmp_path):
     sections = load_params_file(f)
     assert node_params(sections, "controller") == {"lambda": 9.0, "rho.m_r": 0.5}
     assert node_params(sections, "plant") == {"lambda": 3.0, "rho.m_r": 0.5}
+
+
+@pytest.mark.parametrize(("section", "fqn", "applies"), [
+    ("/**", "/controller", True),
+    ("/**", "/a/b/controller", True),
+    ("/**/controller", "/controller", True),
+    ("/**/controller", "/robot1/controller", True),
+    ("/**/controller", "/a/b/controller", True),
+    ("/**/controller", "/robot1/plant", False),
+    ("/*/controller", "/robot1/controller", True),
+    ("/*/controller", "/controller", False),
+    ("/*/controller", "/a/b/controller", False),
+    ("controller", "/controller", True),
+    ("controller", "/robot1/controller", False),
+    ("/robot1/controller", "/robot1/controller", True),
+    ("/robot1/controller", "/robot2/controller", False),
+    ("/robot1/*", "/robot1/plant", True),
+])
+def test_sections_match_node_names_as_rcl_matches_them(section, fqn, applies):
+    from hyst_vsc_ros.io.yaml_config import matches
+
+    assert matches(section, fqn) is applies
+
+
+def test_later_matching_sections_win_in_file_order(tmp_path):
+    f = tmp_path / "p.yaml"
+    f.write_text("/**/controller: {ros__parameters: {lambda: 7.0, x_ref: 2.0}}\n"
+                 "/**: {ros__parameters: {lambda: 1.0}}\n"
+                 "/*/controller: {ros__parameters: {x_ref: 9.0}}\n")
+    sections = load_params_file(f)
+    assert node_params(sections, "controller") == {"lambda": 1.0, "x_ref": 2.0}
+    assert node_params(sections, "controller", "/robot1") == {"lambda": 1.0, "x_ref": 9.0}
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("controller: {ros__parameters: {lamda: 3.0}}",
+     "unknown parameter 'lamda' in section controller; did you mean 'lambda'?"),
+    ("/**: {ros__parameters: {rho: {m_tt: 0.1}}}",
+     "unknown parameter 'rho.m_tt' in section /**; did you mean 'rho.m_t'"),
+    ("/**: {ros__parameters: {sede: 3}}",
+     "unknown parameter 'sede' in section /**; did you mean 'seed'?"),
+    ("/**/controller: {ros__parameters: {zzz: 3}}",
+     "unknown parameter 'zzz' in section /**/controller"),
+    ("controler: {ros__parameters: {lambda: 3.0}}",
+     "unknown section 'controler'"),
+    ("controller: {ros__parameters: {plant_rate_hz: 100.0}}",
+     "parameter 'plant_rate_hz' in section controller is not a parameter of the controller "
+     "(read by: plant); put it under /**"),
+])
+def test_unknown_keys_are_errors_naming_the_section_and_the_closest_names(
+        tmp_path, text, message):
+    f = tmp_path / "typo.yaml"
+    f.write_text(text)
+    with pytest.raises(ParamsFileError) as info:
+        load_params_file(f)
+    assert str(info.value).startswith(f"{f}: {message}")
+    with pytest.raises(ParamsFileError):
+        Run.from_file(f)
+    assert "controller" in str(info.value) or "/**" in str(info.value)
+
+
+def test_rclpy_parameters_are_not_unknown(tmp_path):
+    f = tmp_path / "p.yaml"
+    f.write_text("/**: {ros__parameters: {use_sim_time: true, qos_overrides: "
+                 "{/v: {publisher: {depth: 20}}}}}\n")
+    assert load_params_file(f)["/**"]["use_sim_time"] is True
+
+
+@pytest.mark.parametrize("command", ["simulate", "bringup"])
+def test_a_typo_in_a_file_stops_the_entry_points_with_exit_2(tmp_path, capsys, command):
+    from hyst_vsc_ros import cli
+
+    f = tmp_path / "typo.yaml"
+    f.write_text((CONFIG / "fig3.yaml").read_text().replace("lambda: 7.0", "lamda: 7.0"))
+    out = tmp_path / "out"
+    argv = [command, str(f)] + (["--out", str(out)] if command == "simulate" else [])
+    with pytest.raises(SystemExit) as info:
+        code = cli.main(argv)
+        raise SystemExit(code)
+    err = capsys.readouterr().err
+    assert info.value.code == 2
+    assert "unknown parameter 'lamda' in section /**; did you mean 'lambda'?" in err
+    assert "Traceback" not in err and not out.exists()
+
+
+def test_a_number_written_as_text_is_a_number_offline_as_in_rcl(tmp_path):
+    # PyYAML (YAML 1.1) reads 1e-3 as a string; rcl's parser reads it as a double
+    f = tmp_path / "p.yaml"
+    f.write_text((CONFIG / "fig3.yaml").read_text().replace("epsilon: 0.05", "epsilon: 1e-3"))
+    assert load_params_file(f)["/**"]["epsilon"] == "1e-3"
+    assert Run.from_file(f).build()["law"].epsilon == 1e-3
+    with pytest.raises(ex.ConfigError, match="epsilon must be finite"):
+        ex.checked_value({"epsilon": "nan"}, "epsilon")
+    with pytest.raises(ex.ConfigError, match="epsilon must be a number"):
+        ex.checked_value({"epsilon": "small"}, "epsilon")
+
+
+def test_theta_fraction_error_states_the_bound_it_enforces():
+    spec = ex.SPECS["theta_fraction"]
+    with pytest.raises(ex.ConfigError) as info:
+        ex.checked_value({"theta_fraction": 1.0}, "theta_fraction")
+    assert str(info.value) == "theta_fraction must be <= 0.999999999, got 1.0"
+    assert float("0.999999999") == spec.hi
+
+
+def _comment(path: Path) -> str:
+    return " ".join(line.lstrip("# ") for line in path.read_text().splitlines()
+                    if line.startswith("#"))
+
+
+@pytest.mark.parametrize("name", ["backlash.yaml", "deadzone.yaml"])
+def test_comments_of_backlash_and_deadzone_match_their_values(name):
+    import re
+
+    path = CONFIG / name
+    p = node_params(load_params_file(path), "actuator")
+    text = _comment(path)
+    m_s = float(re.search(r"m_s = m_i = ([0-9.]+)", text).group(1))
+    assert p["hysteresis.m_s"] == p["hysteresis.m_i"] == m_s
+    exact = re.search(r";([^;]*) (?:are|is) exact \(rho = 0\)", text).group(1)
+    for key in re.findall(r"\b([mc]_[a-z])\b", exact):
+        assert p[f"rho.{key}"] == 0.0, key
+    slopes = re.search(r"plant ±25%, ((?:m_[a-z],? )+)±15%", text).group(1)
+    for key in re.findall(r"m_[a-z]", slopes):
+        assert p[f"rho.{key}"] == pytest.approx(0.15 * p[f"hysteresis.{key}"]), key
+    for key in ("c_r", "c_l"):
+        assert p[f"rho.{key}"] == pytest.approx(0.35 * abs(p[f"hysteresis.{key}"])), key
+    plant = node_params(load_params_file(path), "plant")
+    for key in ("alpha1", "alpha2", "alpha3", "k", "c"):
+        assert plant[f"rho.{key}"] == pytest.approx(0.25 * plant[f"plant.{key}"]), key
 
 
 @pytest.mark.parametrize(("text", "match"), [

@@ -1,26 +1,54 @@
-"""Read ROS 2 parameter files (``node: ros__parameters: ...``) into flat dicts.
+"""Read ROS 2 parameter files (``node: ros__parameters: ...``) as rcl reads them.
 
-A file may hold a ``/**`` section (parameters for every node) and one section per
-node (``plant``, ``actuator``, ``controller``; a leading ``/`` or a namespace is
-allowed).  Nested mappings become dotted names (``hysteresis: {m_r: 5.0}`` →
-``hysteresis.m_r``), exactly as rclpy names them.  The node's own section overrides
-``/**``.
+A file holds sections keyed by a node name pattern, as rcl (``rcl_yaml_param_parser``)
+and rclpy match them against a node's fully qualified name:
+
+* ``/**`` matches every node in every namespace;
+* ``/**/controller`` matches a node named ``controller`` in any namespace
+  (``/controller``, ``/robot1/controller``, ``/a/b/controller``);
+* ``/*/controller`` matches it one namespace level down (``/robot1/controller``);
+* ``controller`` or ``/controller`` matches only ``/controller`` (root namespace), and
+  ``/robot1/controller`` only that node.
+
+All matching sections apply, in the order they first appear (a later one wins);
+``-p name:=value`` on a node's command line is stored in the ``/**`` section, so it wins
+over the file only where no later node section sets the same name -- the shipped configs
+therefore keep every value under ``/**``.  Nested mappings become dotted names
+(``hysteresis: {m_r: 5.0}`` → ``hysteresis.m_r``), exactly as rclpy names them.
+
+Every key is checked against :data:`hyst_vsc_ros.params_spec.SPECS` when the file is
+loaded: an unknown key (or a key of another node in a node's own section, or an unknown
+section) is a :class:`ParamsFileError` naming the section and the closest valid names.
+Offline runs (``hyst-vsc simulate`` ...) resolve the sections for the root namespace.
 """
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-__all__ = ["ParamsFileError", "load_params_file", "node_params", "dump_params_file"]
+from ..params_spec import NODE_PARAMS, SPECS, closest, is_known, unknown_key_message
+
+__all__ = [
+    "ParamsFileError",
+    "WILDCARD",
+    "check_sections",
+    "dump_params_file",
+    "load_params_file",
+    "matches",
+    "node_params",
+]
 
 WILDCARD = "/**"
+#: Last token of a section that addresses every node (``/**``, ``/robot1/*`` ...).
+_ANY_NODE = ("**", "*")
 
 
 class ParamsFileError(ValueError):
-    """The file is missing or is not a ROS 2 parameter file."""
+    """The file is missing, is not a ROS 2 parameter file, or holds an unknown key."""
 
 
 def _flatten(prefix: str, tree: Any, out: dict[str, Any], where: str) -> None:
@@ -33,13 +61,29 @@ def _flatten(prefix: str, tree: Any, out: dict[str, Any], where: str) -> None:
         out[prefix] = tree
 
 
-def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
-    """Sections of a parameter file: ``{section_name: {dotted_name: value}}``."""
+def load_params_file(path: str | Path, *, check: bool = True) -> dict[str, dict[str, Any]]:
+    """Sections of a parameter file: ``{section_name: {dotted_name: value}}``.
+
+    Parameters
+    ----------
+    path : str or Path
+    check : bool
+        Check every key with :func:`check_sections` (default).
+
+    Raises
+    ------
+    ParamsFileError
+        Missing or unreadable file, not a ROS 2 parameter file, an unknown key.
+    """
     path = Path(path)
     try:
         doc = yaml.safe_load(path.read_text())
     except FileNotFoundError:
         raise ParamsFileError(f"{path}: no such parameter file") from None
+    except IsADirectoryError:
+        raise ParamsFileError(f"{path}: is a directory, not a parameter file") from None
+    except (UnicodeDecodeError, OSError) as err:
+        raise ParamsFileError(f"{path}: cannot read the parameter file: {err}") from None
     except yaml.YAMLError as err:
         raise ParamsFileError(f"{path}: not valid YAML: {err}") from None
     if not isinstance(doc, dict):
@@ -54,14 +98,79 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
         flat: dict[str, Any] = {}
         _flatten("", body["ros__parameters"], flat, f"{path}: {name}")
         sections[str(name)] = flat
+    if check:
+        try:
+            check_sections(sections)
+        except ParamsFileError as err:
+            raise ParamsFileError(f"{path}: {err}") from None
     return sections
 
 
-def node_params(sections: dict[str, dict[str, Any]], node: str) -> dict[str, Any]:
-    """Effective parameters of ``node``: the ``/**`` section overridden by the node's own."""
-    merged = dict(sections.get(WILDCARD, {}))
+def check_sections(sections: dict[str, dict[str, Any]]) -> None:
+    """Every section addresses a known node and holds only parameters that node reads.
+
+    A ``/**`` section (or one ending in ``*``) may hold any node's parameter; a section
+    of one node (``controller``, ``/**/controller`` ...) only that node's.
+
+    Raises
+    ------
+    ParamsFileError
+        ``unknown parameter 'lamda' in section controller; did you mean 'lambda'?``
+    """
+    for section, flat in sections.items():
+        node = section.rstrip("/").rsplit("/", 1)[-1]
+        if node in _ANY_NODE:
+            allowed: list[str] = list(SPECS)
+        elif node in NODE_PARAMS:
+            allowed = list(NODE_PARAMS[node])
+        else:
+            near = closest(node, NODE_PARAMS)
+            hint = ("; did you mean " + " or ".join(f"'{m}'" for m in near) + "?"
+                    if near else "")
+            raise ParamsFileError(
+                f"unknown section {section!r}: its node name must be one of "
+                f"{', '.join(NODE_PARAMS)} (or a wildcard: /**){hint}")
+        for key in flat:
+            if is_known(key, allowed):
+                continue
+            if key in SPECS:
+                readers = [n for n, names in NODE_PARAMS.items() if key in names]
+                raise ParamsFileError(
+                    f"parameter '{key}' in section {section} is not a parameter of the "
+                    f"{node} (read by: {', '.join(readers) or 'no node'}); put it under /**")
+            raise ParamsFileError(unknown_key_message(key, section, allowed))
+
+
+def _pattern(section: str) -> re.Pattern[str]:
+    """rcl's match of a section name: ``/**`` any number of tokens, ``/*`` exactly one."""
+    name = section if section.startswith("/") else "/" + section
+    out = []
+    for token in name.strip("/").split("/"):
+        if token == "**":
+            out.append(r"(/[^/]+)*")
+        elif token == "*":
+            out.append(r"/[^/]+")
+        else:
+            out.append("/" + re.escape(token))
+    return re.compile("".join(out))
+
+
+def matches(section: str, fqn: str) -> bool:
+    """Does a section named ``section`` apply to the node ``fqn`` (``/robot1/controller``)?"""
+    return _pattern(section).fullmatch(fqn) is not None
+
+
+def node_params(sections: dict[str, dict[str, Any]], node: str,
+                namespace: str = "/") -> dict[str, Any]:
+    """Effective parameters of ``node`` in ``namespace``, as rclpy gives them.
+
+    Every section matching ``namespace/node`` applies, in file order (a later one wins).
+    """
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    fqn = f"{ns}/{node}"
+    merged: dict[str, Any] = {}
     for name, flat in sections.items():
-        if name != WILDCARD and name.strip("/").split("/")[-1] == node:
+        if matches(name, fqn):
             merged.update(flat)
     return merged
 
