@@ -170,7 +170,8 @@ NAN = float("nan")
     ("lambda", NAN, "value: nan"),
     ("hysteresis.m_r", -3.0, "read-only"),                 # nominal geometry: fixed at start
     ("hysteresis.c_r", 10.0, "read-only"),
-    ("lambda", "fast", "Wrong parameter type"),            # string for a double
+    ("lambda", "fast", "Wrong parameter type"),            # a string that is no number
+    ("lambda", "nan", "value: nan"),                       # a number typed as text: NaN
     ("epsilon", True, "Wrong parameter type"),
     ("law", "bang-bang", "law must be one of theorem, lemma, smc, pd"),
     ("theta_fraction", 1.0, "theta_fraction must be <= 0.999999999"),  # within rclpy's edge
@@ -184,6 +185,77 @@ def test_invalid_values_are_rejected_with_the_reason_and_change_nothing(ctl, nam
     assert ctl.get(name) == before or (isinstance(before[1], float) and math.isnan(before[1]))
     assert ctl.proc.running
     assert ctl.fresh_rows(t, 3)  # still controlling
+
+
+def test_theta_fraction_descriptor_shows_the_bound_it_enforces(ctl):
+    (d,) = ctl.probe.call(ctl.client.describe_parameters(["theta_fraction"])).descriptors
+    hi = experiment.SPECS["theta_fraction"].hi
+    assert d.floating_point_range[0].to_value == hi
+    assert "<= 0.999999999" in d.additional_constraints, d.additional_constraints
+    (res,), _ = ctl.set(("theta_fraction", 1.0))  # inside rclpy's edge tolerance
+    assert not res.successful and "theta_fraction must be <= 0.999999999" in res.reason
+
+
+def test_numbers_typed_as_text_are_accepted_for_doubles(ctl):
+    """``ros2 param set /controller epsilon 1e-3`` sends the STRING '1e-3' (YAML 1.1)."""
+    from rcl_interfaces.msg import ParameterType
+
+    (res,), t = ctl.set(("x_ref", "2e-3"))
+    assert res.successful, res.reason
+    assert ctl.get("x_ref") == (ParameterType.PARAMETER_DOUBLE, 0.002)
+    lam = ctl.get("lambda")[1]
+    rows = ctl.fresh_rows(t, 10)
+    assert all(r["s"] == pytest.approx(lam * (X[0] - 0.002), abs=1e-12) for r in rows)
+    (res,), _ = ctl.set(("x_ref", " 0 "))
+    assert res.successful, res.reason
+    assert ctl.get("x_ref") == (ParameterType.PARAMETER_DOUBLE, 0.0)
+
+
+def test_reloading_unchanged_values_changes_logs_and_rebuilds_nothing(ctl):
+    """What ``ros2 param load`` of an unchanged dump sends: each live value, one by one."""
+    from rclpy.parameter import parameter_value_to_python
+
+    live = sorted(experiment.DYNAMIC & set(experiment.NODE_PARAMS["controller"]))
+    got = ctl.probe.call(ctl.client.get_parameters(live)).values
+    current = [(n, parameter_value_to_python(v)) for n, v in zip(live, got, strict=True)]
+    before = ctl.proc.output().count("parameters changed")
+    results, _ = ctl.set(*current)
+    assert all(r.successful for r in results), [r.reason for r in results]
+    # one real change afterwards: its log line proves the node has logged everything before
+    (res,), _ = ctl.set(("x_ref", 0.001))
+    assert res.successful
+    assert ctl.proc.wait_for_output("parameters changed: x_ref=0.001")
+    assert ctl.proc.output().count("parameters changed") == before + 1
+    (res,), _ = ctl.set(("x_ref", 0.0))
+    assert res.successful
+
+
+def test_one_live_change_builds_the_law_once_and_applies_that_law(monkeypatch):
+    """The on-set check builds the law; post-set hands that very object to the node."""
+    from rclpy.parameter import Parameter
+    from ros_helpers import ensure_rclpy
+
+    from hyst_vsc_ros.nodes.controller_node import ControllerNode
+
+    ensure_rclpy()
+    node = ControllerNode(namespace=unique_ns("once"))
+    try:
+        built = []
+        real = experiment.make_law
+        monkeypatch.setattr(experiment, "make_law",
+                            lambda p: built.append(real(p)) or built[-1])
+        old = node.law
+        assert node.set_parameters([Parameter("lambda", value=5.0)])[0].successful
+        assert len(built) == 1 and node.law is built[0] is node.params.built
+        assert node.law is not old and node.law.surface.lam == 5.0
+        # no-op: nothing built, nothing applied
+        assert node.set_parameters([Parameter("lambda", value=5.0)])[0].successful
+        assert len(built) == 1 and node.law is built[0]
+        # a rejected change builds (to check) but applies nothing
+        res = node.set_parameters([Parameter("rho.m_s", value=1.5)])[0]
+        assert not res.successful and node.law is built[0]
+    finally:
+        node.destroy_node()
 
 
 def test_atomic_batch_with_one_bad_value_changes_nothing(ctl):

@@ -77,7 +77,7 @@ class ControllerNode(Node):
         super().__init__("controller", **node_kwargs)
         self.params = NodeParameters(self, "controller", apply=self._apply)
         p = self.params.values
-        self.law: Any = experiment.make_law(p)
+        self.law: Any = self.params.built  # built once, by the start-up check
         self.v_safe = float(p["initial.v"])
         self.period_ns = round(1e9 / float(p["control_rate_hz"]))
         self.stale_periods = int(p["stale_periods"])
@@ -160,7 +160,7 @@ class ControllerNode(Node):
         if set(changed) <= _LAW_INDEPENDENT:
             return
         try:
-            self.law = experiment.update_law(self.law, values)
+            self.law = experiment.update_law(self.law, values, new=self.params.built)
         except Exception as err:  # validated in on-set; keep the old law if it still fails
             self.get_logger().error(f"could not apply {changed}: {err}; keeping the old law")
 

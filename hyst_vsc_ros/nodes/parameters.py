@@ -6,21 +6,34 @@ a ``FloatingPointRange`` / ``IntegerRange`` from its bounds, the choices in
 ``additional_constraints``, ``read_only`` unless the parameter may change while the node
 runs) and guards live changes with the three rclpy parameter callbacks:
 
-* pre-set: an INTEGER value for a DOUBLE parameter becomes a DOUBLE
-  (``ros2 param set /controller lambda 7`` sets 7.0);
-* on-set (validation only, no side effects): the candidate parameter set (current values
-  with the changes) is checked by ``experiment.check`` (which builds the core objects);
-  a :class:`~hyst_vsc_ros.experiment.ConfigError` rejects the whole request with its text
+* pre-set: for a DOUBLE parameter, an INTEGER value becomes a DOUBLE
+  (``ros2 param set /controller lambda 7`` sets 7.0) and so does a STRING that parses as a
+  number (``ros2 param set /controller epsilon 1e-3``: YAML 1.1 reads ``1e-3`` and ``nan``
+  as strings); the usual range check follows, so ``nan`` gets rclpy's range message.  The
+  same holds for start-up values (``-p epsilon:=1e-3``);
+* on-set (validation, no side effects on the node): values equal to the current ones
+  are skipped (``ros2 param load`` of an unchanged dump changes, logs and rebuilds
+  nothing); the candidate parameter set (current values with the changes) is checked by
+  ``experiment.check``, which builds the core objects and returns them; a
+  :class:`~hyst_vsc_ros.experiment.ConfigError` rejects the whole request with its text
   as the reason, so the service answers *why* (e.g. ``m̂ - rho <= 0`` for a slope bound);
-* post-set: the accepted values are stored and the node's ``apply`` callback rebuilds
-  what depends on them (the controller's law via ``experiment.update_law``).
+* post-set: the accepted values are stored, the object built by the on-set check is
+  kept in :attr:`NodeParameters.built` and the node's ``apply`` callback uses it (the
+  controller's law: one live change builds it once).
+
+Start-up: an override (``--params-file`` / ``-p``) whose name is no parameter of this
+package nor of rclpy (``lamda``) is a :class:`ConfigError` naming the closest valid names,
+and so is a ``-p`` rule whose value does not fit its spec (:func:`check_param_rules`); the
+node then exits 2 (:func:`~hyst_vsc_ros.nodes.spin.run_node`).
 
 rclpy runs type, ``read_only`` and range checks before the on-set callback: their
 reasons are rclpy's (``Wrong parameter type, expected 'Type.DOUBLE' got 'Type.STRING'``,
 ``Trying to set a read-only parameter: hysteresis.m_r.``, ``Parameter lambda out of
 range ...`` -- NaN is out of every range).  ``set_parameters_atomically`` is all or
 nothing; ``set_parameters`` (what ``ros2 param set`` and ``ros2 param load`` call) sets
-each parameter on its own, in order, as in every ROS 2 node.
+each parameter on its own, in order, as in every ROS 2 node.  ``ros2 param set`` prints
+``Setting parameter failed: <reason>`` on a rejection but exits 0: scripts must read its
+output (or ``ros2 param get`` the value back).
 
 ``python -m hyst_vsc_ros.nodes.parameters`` prints the parameter table of the README.
 """
@@ -28,9 +41,10 @@ each parameter on its own, in order, as in every ROS 2 node.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
+import yaml
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -43,8 +57,18 @@ from rclpy.parameter import Parameter
 
 from .. import experiment
 from ..experiment import ConfigError, ParamSpec
+from ..params_spec import format_bound, is_known, number_from_text, unknown_key_message
 
-__all__ = ["LIVE", "NodeParameters", "descriptor", "log_values", "parameter_table"]
+__all__ = [
+    "LIVE",
+    "NodeParameters",
+    "as_double",
+    "check_overrides",
+    "check_param_rules",
+    "descriptor",
+    "log_values",
+    "parameter_table",
+]
 
 #: Parameters each node lets change while it runs.  The plant and the actuator draw their
 #: TRUE parameters once, at start-up, from the boxes: changing ``rho.*`` there afterwards
@@ -72,7 +96,8 @@ def descriptor(spec: ParamSpec, read_only: bool) -> ParameterDescriptor:
     if spec.kind is float and spec.lo is not None and spec.hi is not None:
         desc.floating_point_range = [FloatingPointRange(
             from_value=float(spec.lo), to_value=float(spec.hi), step=0.0)]
-        constraints.append(f"finite, {spec.lo:g} <= value <= {spec.hi:g}")
+        constraints.append(f"finite, {format_bound(spec.lo)} <= value <= "
+                           f"{format_bound(spec.hi)}")
     elif spec.kind is int and spec.lo is not None and spec.hi is not None:
         desc.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi),
                                            step=1)]
@@ -80,25 +105,98 @@ def descriptor(spec: ParamSpec, read_only: bool) -> ParameterDescriptor:
     if spec.choices:
         constraints.append("one of: " + ", ".join(spec.choices))
     if spec.kind is float:
-        constraints.append("an integer value is accepted as a double")
+        constraints.append("an integer, or a string that parses as a number, is accepted "
+                           "as a double")
     desc.additional_constraints = "; ".join(constraints)
     return desc
 
 
+def as_double(prm: Parameter) -> Parameter:
+    """``prm`` as a DOUBLE if it is an INTEGER or a STRING that parses as a number."""
+    if prm.type_ == Parameter.Type.INTEGER:
+        return Parameter(prm.name, Parameter.Type.DOUBLE, float(prm.value))
+    if prm.type_ == Parameter.Type.STRING:
+        value = number_from_text(prm.value)
+        if value is not None:
+            return Parameter(prm.name, Parameter.Type.DOUBLE, value)
+    return prm
+
+
+def _overrides(node: Node) -> dict[str, Parameter]:
+    """rclpy's table of start-up values (``--params-file``, ``-p``; named so since Foxy)."""
+    overrides = getattr(node, "_parameter_overrides", None)
+    return overrides if isinstance(overrides, dict) else {}
+
+
+def check_overrides(node: Node) -> None:
+    """Every start-up override names a parameter of this package or of rclpy.
+
+    Raises
+    ------
+    ConfigError
+        ``unknown parameter 'lamda' for node /controller (--params-file or -p); did you
+        mean 'lambda'?``
+    """
+    for name in _overrides(node):
+        if not is_known(name, experiment.SPECS):
+            where = f"for node {node.get_fully_qualified_name()} (--params-file or -p)"
+            raise ConfigError(unknown_key_message(name, where, experiment.SPECS))
+
+
+def check_param_rules(argv: Sequence[str]) -> None:
+    """Every ``-p name:=value`` rule after ``--ros-args`` names a parameter and fits its spec.
+
+    Needed because rcl keeps the file's value when a later ``-p`` changes its type (after
+    a file with ``lambda: 7.0``, ``-p lambda:=fast`` leaves 7.0, silently).  Values are read
+    as YAML, as rcl reads them; a ``node:name:=value`` rule is checked by ``name``.
+
+    Raises
+    ------
+    ConfigError
+        ``-p lambda:=fast: lambda must be a number, got 'fast'``, or an unknown name.
+    """
+    inside = False
+    for i, arg in enumerate(argv):
+        if arg == "--ros-args":
+            inside = True
+        elif arg == "--":
+            inside = False
+        elif inside and arg in ("-p", "--param") and i + 1 < len(argv):
+            rule = argv[i + 1]
+            name, sep, text = rule.partition(":=")
+            if not sep:
+                continue  # rcl rejects it itself
+            name = name.rsplit(":", 1)[-1]
+            if not is_known(name, experiment.SPECS):
+                raise ConfigError(unknown_key_message(name, f"for {arg} {rule}",
+                                                      experiment.SPECS))
+            if name not in experiment.SPECS:
+                continue  # rclpy's own (use_sim_time, ...)
+            try:
+                value = yaml.safe_load(text)
+            except yaml.YAMLError:
+                value = text
+            try:
+                experiment.checked_value({name: value}, name)
+            except ConfigError as err:
+                raise ConfigError(f"{arg} {rule}: {err}") from None
+
+
 def _coerce_overrides(node: Node, names: Iterable[str]) -> None:
-    """Integer overrides (``-p lambda:=7``, ``lambda: 7`` in a file) of double parameters.
+    """Start-up values of double parameters given as integers or numeric strings.
 
     rclpy would refuse to declare them (wrong type); they are turned into doubles first.
-    Uses rclpy's override table, which has had this name since Foxy.
     """
-    overrides = getattr(node, "_parameter_overrides", None)
-    if not isinstance(overrides, dict):
-        return
+    overrides = _overrides(node)
     for name in names:
         prm = overrides.get(name)
-        if (experiment.SPECS[name].kind is float and prm is not None
-                and prm.type_ == Parameter.Type.INTEGER):
-            overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(prm.value))
+        if experiment.SPECS[name].kind is float and prm is not None:
+            overrides[name] = as_double(prm)
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal values of one type (NaN never reaches here: it fails the range check)."""
+    return type(a) is type(b) and a == b
 
 
 class NodeParameters:
@@ -113,10 +211,19 @@ class NodeParameters:
         Parameters that may change while running (default: ``LIVE[kind]``); every other
         one is declared ``read_only``.
     validate : callable, optional
-        ``validate(candidate)`` raises :class:`ConfigError` for an invalid full set;
-        default ``experiment.check(candidate, kind)``.  Must have no side effects.
+        ``validate(candidate)`` raises :class:`ConfigError` for an invalid full set and
+        returns what it built (kept in :attr:`built`); default
+        ``experiment.check(candidate, kind)``.  Must have no side effects on the node.
     apply : callable, optional
-        ``apply(values, changed)`` after a change was accepted (both are dicts).
+        ``apply(values, changed)`` after a change was accepted (both are dicts);
+        :attr:`built` then holds the object validation built from ``values``.
+
+    Attributes
+    ----------
+    values : dict
+        The current values of the node's parameters.
+    built : object
+        What ``validate`` returned for :attr:`values` (the controller's law).
 
     Raises
     ------
@@ -125,7 +232,7 @@ class NodeParameters:
     """
 
     def __init__(self, node: Node, kind: str, *, dynamic: Iterable[str] | None = None,
-                 validate: Callable[[dict[str, Any]], None] | None = None,
+                 validate: Callable[[dict[str, Any]], Any] | None = None,
                  apply: Callable[[dict[str, Any], dict[str, Any]], None] | None = None
                  ) -> None:
         self.node = node
@@ -134,6 +241,8 @@ class NodeParameters:
         self.dynamic = frozenset(LIVE[kind] if dynamic is None else dynamic) & set(self.names)
         self._validate = validate or (lambda p: experiment.check(p, kind))
         self._apply = apply
+        self._accepted: tuple[dict[str, Any], Any] | None = None
+        check_overrides(node)
         _coerce_overrides(node, self.names)
         for name in self.names:
             spec = experiment.SPECS[name]
@@ -143,7 +252,7 @@ class NodeParameters:
             except Exception as err:  # rclpy: InvalidParameterTypeException / ValueException
                 raise ConfigError(f"{name}: {err}") from None
         self.values: dict[str, Any] = {n: node.get_parameter(n).value for n in self.names}
-        self._validate(dict(self.values))
+        self.built: Any = self._validate(dict(self.values))
         node.add_pre_set_parameters_callback(self._pre_set)
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._post_set)
@@ -153,18 +262,21 @@ class NodeParameters:
         out = []
         for prm in params:
             spec = experiment.SPECS.get(prm.name)
-            if (prm.name in self.names and spec is not None and spec.kind is float
-                    and prm.type_ == Parameter.Type.INTEGER):
-                prm = Parameter(prm.name, Parameter.Type.DOUBLE, float(prm.value))
+            if prm.name in self.names and spec is not None and spec.kind is float:
+                prm = as_double(prm)
             out.append(prm)
         return out
+
+    def changes(self, params: Iterable[Parameter]) -> list[Parameter]:
+        """The parameters of ``params`` that are this node's and differ from their value."""
+        return [p for p in params if p.name in self.values
+                and not (p.type_ != Parameter.Type.NOT_SET
+                         and _same(p.value, self.values[p.name]))]
 
     def candidate(self, params: Iterable[Parameter]) -> dict[str, Any]:
         """The full parameter set if ``params`` were accepted; raises :class:`ConfigError`."""
         cand = dict(self.values)
-        for prm in params:
-            if prm.name not in self.values:
-                continue  # rclpy's own (use_sim_time, ...)
+        for prm in self.changes(params):
             if prm.type_ == Parameter.Type.NOT_SET:
                 raise ConfigError(f"{prm.name} cannot be undeclared")
             if prm.name not in self.dynamic:
@@ -177,8 +289,12 @@ class NodeParameters:
         return cand
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        self._accepted = None
+        if not self.changes(params):
+            return SetParametersResult(successful=True)  # a no-op (or rclpy's own)
         try:
-            self._validate(self.candidate(params))
+            cand = self.candidate(params)
+            self._accepted = (cand, self._validate(dict(cand)))
         except ConfigError as err:
             return SetParametersResult(successful=False, reason=str(err))
         except Exception as err:  # a builder failed in an unforeseen way: still reject
@@ -187,10 +303,15 @@ class NodeParameters:
         return SetParametersResult(successful=True)
 
     def _post_set(self, params: list[Parameter]) -> None:
-        changed = {p.name: p.value for p in params if p.name in self.values}
+        changed = {p.name: p.value for p in self.changes(params)}
+        accepted, self._accepted = self._accepted, None
         if not changed:
             return
         self.values.update(changed)
+        if accepted is not None and accepted[0] == self.values:
+            self.built = accepted[1]
+        else:  # not validated by this object's on-set (another callback's set): build now
+            self.built = self._validate(dict(self.values))
         self.node.get_logger().info(
             "parameters changed: " + ", ".join(f"{k}={v!r}" for k, v in changed.items()))
         if self._apply is not None:

@@ -2,8 +2,9 @@
 
 :func:`run_node` is the body of every node's ``main``: ``rclpy.init(args=args)`` (so
 ``--ros-args`` remapping, ``-p`` and ``--params-file`` work), SIGINT and SIGTERM end the
-spin loop (exit code 0, no traceback), a :class:`ConfigError` at start-up is logged and
-gives exit code 2.  The executor is chosen with the environment variable
+spin loop (exit code 0, no traceback), a :class:`ConfigError` at start-up (an invalid
+value, an unknown parameter in the node's parameter file sections or a bad ``-p`` rule) is
+logged and gives exit code 2.  The executor is chosen with the environment variable
 ``HYST_VSC_EXECUTOR``: ``events`` (default; ``rclpy.experimental.EventsExecutor``, falls
 back to ``single`` where rclpy has none) or ``single`` (``SingleThreadedExecutor``).
 See the README ("Timing (measured)") for the measurements behind the default.
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import threading
 from collections.abc import Callable
 
@@ -22,6 +24,7 @@ from rclpy.logging import get_logger
 from rclpy.node import Node
 
 from ..experiment import ConfigError
+from .parameters import check_param_rules
 
 __all__ = ["EXECUTOR_ENV", "EXECUTORS", "make_executor", "run_node"]
 
@@ -66,6 +69,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
     executor: Executor | None = None
     code = 0
     try:
+        check_param_rules(sys.argv if args is None else args)
         executor = make_executor()
         node = make_node()
         executor.add_node(node)
