@@ -1,4 +1,4 @@
-"""Closed-loop behaviour of the paper's laws on the Section 5 plant (issue 3, item 7).
+"""Closed-loop behaviour of the paper's laws on the Section 5 plant.
 
 Every bound asserted here was measured first (numbers in each docstring), with a
 margin; the expectations are the paper's claims: sliding is reached and kept, x

@@ -1,8 +1,8 @@
 """The extended hysteresis of Section 2.1: parameters, corners, Sigma_B and the map Phi_h.
 
 Every expectation here is written independently of ``hyst_vsc_ros.core.hysteresis``: the
-lines of eq. (3), the corner values published in NOTES.md for Section 5, and the paper's
-intersection formulas v_u, v_g, v_d, v_h (v_h with the sign corrected as in NOTES.md).
+lines of eq. (3), the corner values of docs/paper-and-code.md for Section 5, and the paper's
+intersection formulas v_u, v_g, v_d, v_h (v_h with the sign corrected as in docs/paper-and-code.md).
 """
 
 from __future__ import annotations
@@ -452,7 +452,7 @@ def test_falling_departure_matches_v_d_and_corrected_v_h(data, order):
 
 
 def test_both_departure_kinds_occur_for_each_slope_order():
-    """Concrete cases for the four branches of f_i and f_d (footnote 1 and NOTES.md)."""
+    """Cases for the four branches of f_i and f_d (footnote 1, docs/paper-and-code.md)."""
     f5 = lines(SECTION5)
     p5 = HysteresisParams(**SECTION5)  # m_t > m_b: falling may reach b, rising never t
     ps = HysteresisParams(**SWAPPED)  # m_b > m_t: rising may reach t, falling never b

@@ -88,7 +88,7 @@ def test_f_bar_bounds_the_true_line_error(j):
 
 
 def test_paper_f_bar_r_term_is_not_a_bound_of_the_line_error_but_the_corrected_one_is():
-    """NOTES.md: the paper's |ĉ_k + rho_ck - v_e| term fails when v_e > ĉ_k.
+    """docs/paper-and-code.md: the paper's |ĉ_k + rho_ck - v_e| term fails when v_e > ĉ_k.
 
     The quantity f̄_k must dominate is the error of the nominal line at v_e,
     |m_k (v_e - c_k) - m̂_k (v_e - ĉ_k)|, over the box; it is affine in c_k and in m_k,

@@ -1,7 +1,7 @@
 """Assumption 2.1: the uncertainty box, its exact worst-case corners and its sampling.
 
 The worst cases are checked two independent ways: an enumeration of all 2^10 vertices of
-the box written here (corner formulas from NOTES.md), and dense random sampling of the box
+the box written here (corners of docs/paper-and-code.md), and dense random sampling of the box
 (interior, faces and edges), which must never exceed the bounds and must come close to
 them.
 """
@@ -29,7 +29,7 @@ SWAPPED = SECTION5.replace(m_t=0.5, m_b=0.7)
 
 # ---------------------------------------------------------------- independent formulas
 def corners_and_offsets(q: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """v1..v4 (corners of NOTES.md) and c_s = u3 - m_s v3, c_i = u4 - m_i v4."""
+    """v1..v4 (corners of docs/paper-and-code.md) and c_s = u3 - m_s v3, c_i = u4 - m_i v4."""
     v1 = (q["m_l"] * q["c_l"] + q["c_t"]) / (q["m_l"] - q["m_t"])
     v2 = (q["m_r"] * q["c_r"] + q["c_b"]) / (q["m_r"] - q["m_b"])
     v3 = (q["m_r"] * q["c_r"] + q["c_t"]) / (q["m_r"] - q["m_t"])

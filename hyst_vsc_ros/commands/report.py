@@ -3,7 +3,7 @@
 LOG is a bag directory (or ``.mcap`` file) written by the recorder (a ROS run) or by
 ``hyst-vsc simulate`` (offline).  Writes ``report.png`` (the four panels of Fig. 3:
 states, v, u, and the (v, u) plane with the TRUE characteristic from the log's
-metadata) and ``report.json`` (the metrics of issue 3 and the run's configuration).
+metadata) and ``report.json`` (the metrics of ``core.metrics`` and the run's configuration).
 With ``--compare LOG2`` instead ``compare.png`` and ``compare.json``: both runs overlaid
 and the differences of their states and metrics (e.g. a ROS run vs the offline run).
 """
@@ -26,7 +26,7 @@ from ._common import fail, json_default, output_path
 
 
 def run_metrics(run: RunData) -> dict[str, Any]:
-    """Metrics of issue 3 for a run read from a log."""
+    """The metrics of :mod:`hyst_vsc_ros.core.metrics` for a run read from a log."""
     m = metrics_from_arrays(run.t, run.x[:, 0], run.v, np.nan_to_num(run.u), s=run.s,
                             segment=run.segment, feasible=run.feasible,
                             params_true=run.true_hysteresis(), target=run.target())

@@ -5,7 +5,7 @@ Geometry (eq. 3).  Six lines in the (v, u) plane::
     r: u = m_r (v - c_r)      t: u = m_t v + c_t      s: u = m_s v + c_s   (v >= v3)
     l: u = m_l (v - c_l)      b: u = m_b v + c_b      i: u = m_i v + c_i   (v <= v4)
 
-with corners P1 = l ∩ t, P2 = r ∩ b, P3 = r ∩ t, P4 = l ∩ b (see ``NOTES.md``)::
+with corners P1 = l ∩ t, P2 = r ∩ b, P3 = r ∩ t, P4 = l ∩ b (see ``docs/paper-and-code.md``)::
 
     v1 = (m_l c_l + c_t) / (m_l - m_t)      v2 = (m_r c_r + c_b) / (m_r - m_b)
     v3 = (m_r c_r + c_t) / (m_r - m_t)      v4 = (m_l c_l + c_b) / (m_l - m_b)
@@ -25,7 +25,7 @@ The map Phi_h (eqs. 4-6).  For a monotone move of the input from v0 to v (the st
 
 The inner lines of slope m_b (rising) and m_t (falling) are those of f_i and f_d; the
 clip is where they meet the boundary (the points v_u, v_g and v_d, v_h of the paper,
-with the sign of v_h corrected as in ``NOTES.md``) after which the state follows the
+with the sign of v_h corrected as in ``docs/paper-and-code.md``) after which the state follows the
 boundary.  The path is continuous and rate independent: it depends only on the
 sequence of input values, so a sampled input (each sample a monotone move from the
 previous one) is simulated exactly.
@@ -132,7 +132,7 @@ class HysteresisParams:
     def section5(cls, m_s: float = 1.0, m_i: float = 1.0) -> HysteresisParams:
         """Nominal values of Section 5: m_r=5, m_l=8, m_t=0.7, m_b=0.5, c_r=c_t=1, c_l=c_b=-1.
 
-        The paper does not give m_s and m_i (see NOTES.md); 1.0 is this package's choice.
+        The paper does not give m_s and m_i (docs/paper-and-code.md); 1.0 is this package's choice.
         """
         return cls(m_r=5.0, m_l=8.0, m_t=0.7, m_b=0.5, m_s=m_s, m_i=m_i,
                    c_r=1.0, c_t=1.0, c_l=-1.0, c_b=-1.0)

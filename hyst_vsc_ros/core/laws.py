@@ -16,7 +16,7 @@ and f̄_j bounds the effect of the uncertainties::
     f̄_j = (rho + r rho_cj + r rho_mj |v_e^(j)|) / (r (m̂_j - rho_mj))                 (j = s,i,b,t)
     f̄_k = (rho + r (m̂_k + rho_mk) rho_ck + r rho_mk |ĉ_k - v_e^(k)|) / (r (m̂_k - rho_mk))  (k = r,l)
 
-Correction (see NOTES.md): the paper writes |ĉ_k + rho_ck - v_e^(k)| in f̄_k, which is
+Correction (docs/paper-and-code.md): the paper writes |ĉ_k + rho_ck - v_e^(k)| in f̄_k, which is
 not an upper bound of the true error when v_e^(k) > ĉ_k.  With u = m_k (v - c_k), the
 error of the nominal line at v_e is Δm (v_e - ĉ) - m_k Δc, bounded by
 rho_m |v_e - ĉ| + (m̂ + rho_m) rho_c; that is the numerator used (paper's structure,

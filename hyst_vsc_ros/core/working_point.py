@@ -5,7 +5,7 @@ which a rising (falling) input surely reaches the ascending (descending) boundar
 the loop from the current working point, "with the worst choice" of the parameters.
 The output u is "not available for control", so the controller cannot read it.
 
-Rule used here (documented choice, see NOTES.md): the controller runs a *bank* of
+Rule used here (documented choice, docs/paper-and-code.md): the controller runs a *bank* of
 model actuators driven by its own commands v.  The bank holds the nominal parameters
 plus ``bank_size - 1`` distinct vertices of the uncertainty box, each twice: once
 starting from the lowest and once from the highest output the true actuator could
