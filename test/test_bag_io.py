@@ -37,10 +37,10 @@ from hyst_vsc_ros.io.qos import (
     INFINITE,
     QosProfile,
     as_qos_profile,
-    dump_yaml,
     qos_profiles_from_yaml,
     qos_profiles_to_yaml,
 )
+from hyst_vsc_ros.io.yaml_dump import dump_yaml
 
 REPO = Path(__file__).resolve().parents[1]
 T0 = 1_700_000_000_000_000_000  # a wall-clock-like epoch in ns

@@ -40,7 +40,8 @@ from .. import __version__
 from .bag_directory import FileSink, prepare_directory
 from .cdr import build_message
 from .errors import BagError
-from .qos import QosProfile, as_qos_profile, dump_yaml, qos_profiles_to_yaml
+from .qos import QosProfile, as_qos_profile, qos_profiles_to_yaml
+from .yaml_dump import dump_yaml
 
 #: rosbag2 bag metadata version written by ROS 2 Jazzy.
 METADATA_VERSION = 9
