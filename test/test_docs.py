@@ -6,9 +6,10 @@
 * no tracked text file points outside the repository (the paper's reading notes, the
   shared folder) or mentions an issue number;
 * every ``hyst-vsc <command>`` the README and ``docs/`` show is a command of the CLI, and
-  the user guide shows every command.
+  the user guide shows every command;
+* the parameter table of the ROS guide is the one the parameters' specs generate.
 
-Only files are read (and ``git ls-files`` run); nothing starts ROS.
+Only files are read (and ``git ls-files`` run); rclpy is imported, never initialised.
 """
 
 from __future__ import annotations
@@ -199,3 +200,17 @@ def test_the_readme_shows_commands_and_the_user_guide_shows_every_command():
     guide = _commands(ROOT / "docs" / "user-guide.md")
     missing = sorted(set(COMMANDS) - guide)
     assert not missing, f"docs/user-guide.md does not show hyst-vsc {', '.join(missing)}"
+
+
+def test_the_ros_guide_parameter_table_is_the_generated_one():
+    """docs/ros-guide.md holds the table ``python -m hyst_vsc_ros.nodes.parameters`` prints."""
+    pytest.importorskip("rclpy")
+    from hyst_vsc_ros.nodes.parameters import parameter_table
+
+    table = parameter_table()
+    assert table.count("\n") > 40  # every parameter of the three nodes
+    guide = (ROOT / "docs" / "ros-guide.md").read_text(encoding="utf-8")
+    assert table in guide, (
+        "the parameter table of docs/ros-guide.md differs from the parameters' specs; "
+        "paste the output of `python -m hyst_vsc_ros.nodes.parameters`"
+    )
