@@ -35,7 +35,7 @@ each parameter on its own, in order, as in every ROS 2 node.  ``ros2 param set``
 ``Setting parameter failed: <reason>`` on a rejection but exits 0: scripts must read its
 output (or ``ros2 param get`` the value back).
 
-``python -m hyst_vsc_ros.nodes.parameters`` prints the parameter table of the README.
+``python -m hyst_vsc_ros.nodes.parameters`` prints the parameter table of docs/ros-guide.md.
 """
 
 from __future__ import annotations
