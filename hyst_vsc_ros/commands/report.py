@@ -3,9 +3,16 @@
 LOG is a bag directory (or ``.mcap`` file) written by the recorder (a ROS run) or by
 ``hyst-vsc simulate`` (offline).  Writes ``report.png`` (the four panels of Fig. 3:
 states, v, u, and the (v, u) plane with the TRUE characteristic from the log's
-metadata) and ``report.json`` (the metrics of issue 3 and the run's configuration).
+metadata) and ``report.json`` (the closed-loop metrics and the run's configuration).
 With ``--compare LOG2`` instead ``compare.png`` and ``compare.json``: both runs overlaid
 and the differences of their states and metrics (e.g. a ROS run vs the offline run).
+
+Each command is paired with the actuator state that answered it, at any offset
+between the two topics.  When that pairing fails, u is neither plotted nor reported:
+the metrics that need u are null, ``pairing.ok`` is false in the JSON, the PNG
+carries a red banner, and the exit code is 1.  A recovered (truncated) log is named
+on stderr and in the PNG title.  Exit codes: 0 done, 1 u could not be paired,
+2 bad input (nothing written).
 """
 
 from __future__ import annotations
@@ -24,15 +31,47 @@ from ..io.bag_reader import BagError
 from ..io.runlog import RunData, load_run
 from ._common import fail, json_default, output_path
 
+#: Metrics computed from u: null when the log's u cannot be trusted.
+U_METRICS = ("control_effort", "interior_fraction", "mean_interior_depth")
+
+
+def _metrics(run: RunData, rows: slice | np.ndarray) -> dict[str, Any]:
+    return metrics_from_arrays(
+        run.t[rows], run.x[rows, 0], run.v[rows], run.u[rows], s=run.s[rows],
+        segment=run.segment[rows], feasible=run.feasible[rows],
+        params_true=run.true_hysteresis(), target=run.target()).as_dict()
+
 
 def run_metrics(run: RunData) -> dict[str, Any]:
-    """Metrics of issue 3 for a run read from a log."""
-    m = metrics_from_arrays(run.t, run.x[:, 0], run.v, np.nan_to_num(run.u), s=run.s,
-                            segment=run.segment, feasible=run.feasible,
-                            params_true=run.true_hysteresis(), target=run.target())
-    out = m.as_dict()
+    """Closed-loop metrics of a run read from a log.
+
+    The metrics of u (:data:`U_METRICS`) are null when the pairing of commands and
+    actuator states failed, and are taken over the paired steps only (``u_span_s``)
+    when some steps were logged outside the actuator's recording.
+    """
+    out = _metrics(run, slice(None))
     out["stale_fraction"] = float(np.mean(run.stale)) if len(run.stale) else math.nan
+    paired = run.paired
+    if not run.pairing.get("ok", False) or not paired.any():
+        out.update(dict.fromkeys(U_METRICS))
+    elif not paired.all():
+        rows = np.flatnonzero(paired)
+        span = _metrics(run, slice(int(rows[0]), int(rows[-1]) + 1))
+        out.update({k: span[k] for k in U_METRICS})
+        out["u_span_s"] = [float(run.t[rows[0]]), float(run.t[rows[-1]])]
     return out
+
+
+def _banner(run: RunData) -> str:
+    if run.pairing.get("ok", False):
+        return ""
+    return (f"u NOT SHOWN: commands and actuator states cannot be paired\n"
+            f"({run.pairing.get('reason', 'unknown')})")
+
+
+def _title(run: RunData, title: str) -> str:
+    title = title or f"{run.kind} run: {run.path}"
+    return f"RECOVERED (truncated) log - {title}" if run.recovered else title
 
 
 def report(log: str | Path, out_dir: str | Path, *, force: bool = False,
@@ -40,19 +79,20 @@ def report(log: str | Path, out_dir: str | Path, *, force: bool = False,
     """Write report.png and report.json for ``log`` into ``out_dir``; return the summary."""
     run = load_run(log)
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     png = output_path(out_dir / "report.png", force)
     js = output_path(out_dir / "report.json", force)
-    summary = {"log": str(log), "kind": run.kind, "recovered": run.recovered,
-               "warnings": run.warnings, "metrics": run_metrics(run), "config": run.config}
-    js.write_text(json.dumps(summary, indent=1, default=json_default))
+    out_dir.mkdir(parents=True, exist_ok=True)
     params = run.true_hysteresis()
+    if params is None:
+        run.warnings.append("no TRUE hysteresis in the log: no plot")
+    summary = {"log": str(log), "kind": run.kind, "recovered": run.recovered,
+               "pairing": run.pairing, "warnings": run.warnings,
+               "metrics": run_metrics(run), "config": run.config}
+    js.write_text(json.dumps(summary, indent=1, default=json_default))
     if params is not None:
         from ..plotting.figures import four_panel
 
-        four_panel(run.arrays(), params, png, title=title or f"{run.kind} run: {log}")
-    else:
-        summary["warnings"].append("no TRUE hysteresis in the log: no plot")
+        four_panel(run.arrays(), params, png, title=_title(run, title), banner=_banner(run))
     _print_metrics(summary["metrics"])
     for w in run.warnings:
         print(f"warning: {w}", file=sys.stderr)
@@ -65,9 +105,9 @@ def compare(log_a: str | Path, log_b: str | Path, out_dir: str | Path, *,
     """Side-by-side comparison of two logs: overlaid plot and state/metric differences."""
     a, b = load_run(log_a), load_run(log_b)
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     png = output_path(out_dir / "compare.png", force)
     js = output_path(out_dir / "compare.json", force)
+    out_dir.mkdir(parents=True, exist_ok=True)
     t_end = min(a.t[-1], b.t[-1])
     grid = np.linspace(0.0, t_end, 501)
     diff = {}
@@ -76,8 +116,12 @@ def compare(log_a: str | Path, log_b: str | Path, out_dir: str | Path, *,
         xb = np.interp(grid, b.t, b.x[:, j])
         diff[f"max_abs_diff_{name}"] = float(np.max(np.abs(xa - xb)))
     ma, mb = run_metrics(a), run_metrics(b)
-    keys = [k for k in ma if isinstance(ma[k], (int, float)) and k in mb]
+    keys = [k for k in ma if isinstance(ma[k], (int, float)) or k in U_METRICS]
+    keys = [k for k in keys if k in mb]
     summary = {"a": str(log_a), "b": str(log_b), "compared_until_s": float(t_end), **diff,
+               "pairing": {"a": a.pairing, "b": b.pairing},
+               "recovered": {"a": a.recovered, "b": b.recovered},
+               "warnings": {"a": a.warnings, "b": b.warnings},
                "metrics": {k: {"a": ma[k], "b": mb[k]} for k in keys}}
     js.write_text(json.dumps(summary, indent=1, default=json_default))
     _compare_plot(a, b, png)
@@ -85,10 +129,17 @@ def compare(log_a: str | Path, log_b: str | Path, out_dir: str | Path, *,
     for k in ("settling_time", "final_error", "max_error_tail", "total_variation",
               "control_effort", "interior_fraction"):
         if k in ma:
-            print(f"{k:<20} {ma[k]:>12.5g} {mb[k]:>12.5g}")
+            print(f"{k:<20} {_cell(ma[k]):>12} {_cell(mb[k]):>12}")
     print(f"max |x1_A - x1_B| = {diff['max_abs_diff_x1']:.3g} over {t_end:.2f} s")
+    for side, run in (("A", a), ("B", b)):
+        for w in run.warnings:
+            print(f"warning: {side}: {w}", file=sys.stderr)
     print(f"wrote {js} and {png}")
     return summary
+
+
+def _cell(value: Any) -> str:
+    return "n/a" if value is None else f"{value:.5g}"
 
 
 def _compare_plot(a: RunData, b: RunData, png: Path) -> None:
@@ -107,7 +158,14 @@ def _compare_plot(a: RunData, b: RunData, png: Path) -> None:
         ax.set_xlabel("t [s]")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle("comparison of two runs")
+    recovered = [r.path.name for r in (a, b) if r.recovered]
+    fig.suptitle("comparison of two runs" + (f" - RECOVERED (truncated) log: "
+                                             f"{', '.join(recovered)}" if recovered else ""))
+    banner = "\n".join(f"{r.path.name}: {_banner(r)}" for r in (a, b) if _banner(r))
+    if banner:
+        from ..plotting.figures import add_banner
+
+        add_banner(fig, banner)
     fig.savefig(png, dpi=110)
 
 
@@ -115,7 +173,7 @@ def _print_metrics(m: dict[str, Any]) -> None:
     for k in ("settling_time", "final_error", "max_error_tail", "total_variation",
               "control_effort", "interior_fraction", "reaching_time", "stale_fraction"):
         if k in m:
-            print(f"  {k:<18} {m[k]:.5g}")
+            print(f"  {k:<18} {_cell(m[k])}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -130,11 +188,16 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out) if args.out else log.parent
     try:
         if args.compare:
-            compare(log, args.compare, out, force=args.force)
+            summary = compare(log, args.compare, out, force=args.force)
+            trusted = all(p["ok"] for p in summary["pairing"].values())
         else:
-            report(log, out, force=args.force)
+            trusted = report(log, out, force=args.force)["pairing"]["ok"]
     except (BagError, FileExistsError, ValueError) as err:
         return fail("hyst-vsc report", err)
+    if not trusted:
+        print("hyst-vsc report: u could not be paired with the commands: not reported "
+              "(see the warnings above)", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -30,6 +30,7 @@ from ..core.hysteresis import HysteresisParams
 from ..core.laws import SEGMENT_CODES
 from .bag import BagWriter
 from .bag_reader import BagError, open_bag
+from .pairing import pair_commands
 
 __all__ = ["CONFIG_RECORD", "RunData", "write_sim_log", "load_run", "abs_topic",
            "diag_layout", "SEGMENT_NAMES"]
@@ -105,7 +106,10 @@ class RunData:
     ``x`` (K, 2), ``v`` the command, ``u`` the actuator output that answered it,
     ``s``, ``segment`` (str), ``theta``, ``feasible``, ``stale`` per step; ``config``
     the logged configuration (may be empty for a foreign log); ``kind`` "ros" or
-    "offline"; ``warnings`` what was missing or had to be matched approximately.
+    "offline"; ``warnings`` what was missing; ``paired`` per step whether u is that of
+    the actuator state answering the step's command (:mod:`hyst_vsc_ros.io.pairing`;
+    u is nan where it is not) and ``pairing`` the summary (``ok`` False: u of this log
+    cannot be trusted and must not be reported).
     """
 
     path: Path
@@ -122,6 +126,8 @@ class RunData:
     kind: str = ""
     recovered: bool = False
     warnings: list[str] = field(default_factory=list)
+    paired: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    pairing: dict[str, Any] = field(default_factory=dict)
 
     def true_hysteresis(self) -> HysteresisParams | None:
         """The actuator's TRUE parameters, if the log says."""
@@ -146,8 +152,12 @@ def load_run(path: str | Path) -> RunData:
     """Read a run log (ROS or offline) into per-step arrays.
 
     Raises :class:`BagError` naming the file if it is not a readable bag, or if it has
-    no ``/controller/diagnostics`` (the per-step record of the law); a missing ``/u`` or
-    ``/actuator/state`` is reported in ``warnings`` and u is then nan.
+    no ``/controller/diagnostics`` (the per-step record of the law).  Each command is
+    paired with the actuator state that answered it by content, at any offset between
+    the two topics (:func:`~hyst_vsc_ros.io.pairing.pair_commands`); a missing
+    ``/actuator/state`` or a failed pairing is reported in ``warnings`` and in
+    ``pairing``, and u is then nan.  A recovered (truncated) log says so in
+    ``warnings`` too.
     """
     path = Path(path)
     reader = open_bag(path)
@@ -160,29 +170,34 @@ def load_run(path: str | Path) -> RunData:
     if diag_topic not in present:
         raise BagError(f"{path}: no {diag_topic} topic (topics present: "
                        f"{', '.join(sorted(present)) or 'none'}); not a hyst_vsc_ros run log")
-    warnings: list[str] = []
-    rows = []
+    warnings: list[str] = [f"recovered log: {note}" for note in reader.notes
+                           ] if reader.recovered else []
+    rows, t_rows = [], []
     names = topics.CONTROLLER_DIAG_FIELDS
     for item in reader.messages([diag_topic]):
         label = item.message.layout.dim[0].label if item.message.layout.dim else ""
         names = _fields(label, names)
         rows.append(np.asarray(item.message.data, dtype=float))
+        t_rows.append(item.log_time_ns)
     if not rows:
         raise BagError(f"{path}: {diag_topic} has no messages")
     diag = np.vstack([r[: len(names)] for r in rows])
     col = {n: diag[:, i] for i, n in enumerate(names)}
-    k = len(diag)
-    # the actuator answers each v with one state message, in order
-    u = np.full(k, np.nan)
+    t_log = np.asarray(t_rows, dtype=float) * 1e-9
     act_topic = ns + abs_topic(topics.ACTUATOR_STATE)
+    states, t_states = [], []
     if act_topic in present:
-        states = [np.asarray(m.message.data, dtype=float) for m in reader.messages([act_topic])]
-        if states:
-            a = np.vstack(states)
-            v_cmd = col["v"]
-            u = _match_outputs(v_cmd, a[:, 0], a[:, 1], warnings)
+        for item in reader.messages([act_topic]):
+            states.append(np.asarray(item.message.data, dtype=float))
+            t_states.append(item.log_time_ns)
     else:
         warnings.append(f"no {act_topic} topic: u unknown")
+    a = np.vstack([s_[:4] for s_ in states]) if states else np.empty((0, 4))
+    pairing = pair_commands(col["v"], t_log, a[:, 0], np.asarray(t_states, float) * 1e-9,
+                            a[:, 3] if a.shape[1] > 3 else None)
+    # a failed pairing gives no u at all: a verified pair among wrong ones proves nothing
+    u = pairing.take(a[:, 1]) if pairing.ok else np.full(len(col["v"]), np.nan)
+    paired = pairing.paired & pairing.ok
     meta = reader.metadata().get(CONFIG_RECORD, {})
     config: dict[str, Any] = {}
     if meta.get("config"):
@@ -200,8 +215,15 @@ def load_run(path: str | Path) -> RunData:
         warnings.append(f"{int((~keep).sum())} control steps before the first joint state "
                         f"(held command) left out")
     col = {n: c[keep] for n, c in col.items()}
-    u = u[keep]
+    u, paired = u[keep], paired[keep]
     k = int(keep.sum())
+    if not pairing.ok:
+        if act_topic in present:
+            warnings.append(f"commands and actuator states cannot be paired: "
+                            f"{pairing.reason}")
+    elif not paired.all():
+        warnings.append(f"{int((~paired).sum())} commands logged outside the actuator's "
+                        f"recording: u unknown there")
     t = col["t_state"] - col["t_state"][0]
     seg = np.array([SEGMENT_NAMES.get(int(c), "?") if math.isfinite(c) else "?"
                     for c in col["segment"]], dtype=object)
@@ -210,35 +232,5 @@ def load_run(path: str | Path) -> RunData:
         s=col["s"], segment=seg, theta=col["theta"], feasible=col["feasible"] > 0.5,
         stale=col.get("stale", np.zeros(k)) > 0.5, config=config,
         kind=meta.get("kind", ""), recovered=bool(getattr(reader, "recovered", False)),
-        warnings=warnings)
+        warnings=warnings, paired=paired, pairing=pairing.as_dict())
 
-
-def _match_outputs(v_cmd: np.ndarray, v_act: np.ndarray, u_act: np.ndarray,
-                   warnings: list[str]) -> np.ndarray:
-    """u answering each command: the actuator's states in order, matched on v.
-
-    Commands are matched to actuator states in sequence (each command yields one state,
-    non-finite ones none); a command whose value has no state (lost, or the log ended)
-    gets the previous output.
-    """
-    u = np.full(len(v_cmd), np.nan)
-    j = 0
-    last = np.nan
-    missed = 0
-    for i, v in enumerate(v_cmd):
-        if j < len(v_act) and v_act[j] == v:
-            last = u_act[j]
-            j += 1
-        else:
-            # the actuator may hold duplicates or have skipped: search a little ahead
-            ahead = np.flatnonzero(v_act[j:j + 20] == v)
-            if len(ahead):
-                j += int(ahead[0])
-                last = u_act[j]
-                j += 1
-            else:
-                missed += 1
-        u[i] = last
-    if missed:
-        warnings.append(f"{missed} of {len(v_cmd)} commands had no matching actuator state")
-    return u

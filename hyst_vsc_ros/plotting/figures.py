@@ -22,7 +22,8 @@ from matplotlib.figure import Figure
 
 from ..core.hysteresis import HysteresisParams
 
-__all__ = ["SEGMENT_COLORS", "compare_boundary_layer", "four_panel", "montecarlo_summary"]
+__all__ = ["SEGMENT_COLORS", "add_banner", "compare_boundary_layer", "four_panel",
+           "montecarlo_summary"]
 
 #: Colour of each segment label in the (v, u) panels.
 SEGMENT_COLORS: dict[str, str] = {
@@ -129,12 +130,13 @@ def _save(fig: Figure, out_png: str | Path) -> Path:
 
 
 def four_panel(result_or_arrays: Any, params_true: HysteresisParams, out_png: str | Path,
-               title: str = "", zoom: bool = True) -> Path:
+               title: str = "", zoom: bool = True, banner: str = "") -> Path:
     """The layout of Fig. 3: (a) states, (b) v, (c) u, (d) the (v, u) plane.
 
     Panel (d) draws the TRUE characteristic and marks every (v_k, u_k) used, coloured by
     the segment the law reported (``zoom``: the loop region, with an inset of the whole
-    range when points fall outside it).  Returns the path written.
+    range when points fall outside it).  ``banner``: a warning written in red across
+    the figure (data that cannot be trusted).  Returns the path written.
     """
     d = _arrays(result_or_arrays)
     names = getattr(result_or_arrays, "state_names", None) or ()
@@ -156,7 +158,17 @@ def four_panel(result_or_arrays: Any, params_true: HysteresisParams, out_png: st
     _vu_panel(ax_d, d, params_true, "(d) points of the characteristic used", zoom)
     if title:
         fig.suptitle(title)
+    if banner:
+        add_banner(fig, banner)
     return _save(fig, out_png)
+
+
+def add_banner(fig: Figure, text: str) -> None:
+    """Write ``text`` in red on a white box across the middle of ``fig``."""
+    fig.text(0.5, 0.5, text, ha="center", va="center", fontsize=13, color="red",
+             wrap=True, zorder=10,
+             bbox={"boxstyle": "round", "facecolor": "white", "edgecolor": "red",
+                   "alpha": 0.92})
 
 
 def compare_boundary_layer(res_with: Any, res_without: Any, params_true: HysteresisParams,

@@ -1,0 +1,199 @@
+"""Pairing of commands and actuator states: any offset between the topics, or a loud failure.
+
+The logs are an offline run of ``config/fig3.yaml`` rewritten as a recorder would have
+written them when it matched the two publishers seconds apart: the first seconds of
+one topic missing, the actuator's states logged a little after the commands.  The
+expectation is the simulation itself: every paired u must be exactly the simulated u
+of that control step, and a log whose u cannot be paired must not report any u.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+
+from hyst_vsc_ros.cli import main as cli
+from hyst_vsc_ros.commands import report as report_cmd
+from hyst_vsc_ros.core.metrics import control_effort
+from hyst_vsc_ros.io.bag import BagWriter
+from hyst_vsc_ros.io.bag_reader import open_bag
+from hyst_vsc_ros.io.pairing import pair_commands
+from hyst_vsc_ros.io.runlog import load_run
+from hyst_vsc_ros.offline import Run
+
+FIG3 = Path(__file__).resolve().parent.parent / "config" / "fig3.yaml"
+DURATION = 4.0
+DIAG, STATE = "/controller/diagnostics", "/actuator/state"
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory):
+    """(offline log directory, its SimResult)."""
+    out = tmp_path_factory.mktemp("pairing") / "run"
+    assert cli(["simulate", str(FIG3), "--out", str(out), "--duration", str(DURATION),
+                "--no-report"]) == 0
+    return out / "log", Run.from_file(FIG3).simulate(DURATION)
+
+
+def recorded(src: Path, dst: Path, *, diag_from: float = 0.0, state_from: float = 0.0,
+             lag_ns: int = 300_000, drop_state=None, states_of: Path | None = None) -> Path:
+    """Copy ``src`` as a late-matching recorder would have logged it.
+
+    ``diag_from`` / ``state_from``: seconds of the run before the recorder got the first
+    diagnostics / actuator state; ``lag_ns``: how much later each state is logged than
+    the command it answered; ``drop_state(k)``: lose state k; ``states_of``: take the
+    actuator states from another log (a pairing that cannot be made).
+    """
+    reader = open_bag(src)
+    other = list(open_bag(states_of).messages([STATE], raw=True)) if states_of else None
+    k_state = 0
+    with BagWriter(dst) as bag:
+        for topic, info in reader.topics().items():
+            bag.add_topic(topic, info.msgtype)
+        for name, data in reader.metadata().items():
+            if name != "rosbag2":
+                bag.add_metadata(name, data)
+        for item in reader.messages(raw=True):
+            t = item.log_time_ns
+            raw = bytes(item.message)
+            if item.topic == DIAG and t < diag_from * 1e9:
+                continue
+            if item.topic == STATE:
+                k, k_state = k_state, k_state + 1
+                if t < state_from * 1e9 or (drop_state is not None and drop_state(k)):
+                    continue
+                if other is not None:
+                    raw = bytes(other[k].message)
+                t += lag_ns
+            bag.write(item.topic, raw, t, t)
+    return dst
+
+
+def _red_pixels(png: Path) -> int:
+    """Pixels of the banner's pure red (no other colour of the figures is (1, 0, 0))."""
+    img = imread(png)[..., :3]
+    return int(np.sum((img[..., 0] > 0.95) & (img[..., 1] < 0.05) & (img[..., 2] < 0.05)))
+
+
+def _report(log: Path, out: Path, capsys) -> tuple[int, dict, str]:
+    code = cli(["report", str(log), "--out", str(out)])
+    err = capsys.readouterr().err
+    return code, json.loads((out / "report.json").read_text()), err
+
+
+# ---------------------------------------------------------------------- pair_commands
+def test_any_offset_through_repeated_values_pairs_every_command():
+    rng = np.random.default_rng(1)
+    states = np.repeat(rng.normal(size=400), rng.integers(1, 30, size=400))  # held runs
+    offset = 2700
+    cmds = states[offset:offset + 3000]
+    t_state = np.arange(len(states)) * 1e-3 + 3e-4
+    p = pair_commands(cmds, t_state[offset:offset + 3000] - 3e-4, states, t_state)
+    assert p.ok and p.method == "content" and p.paired.all()
+    np.testing.assert_array_equal(p.index[[0, -1]], [offset, offset + 2999])
+    np.testing.assert_array_equal(states[p.index], cmds)
+
+
+def test_commands_without_unique_values_are_placed_by_their_stamps():
+    t = np.arange(50) * 1e-3
+    p = pair_commands(np.zeros(40), t[10:], np.zeros(50), t + 2e-4)
+    assert p.ok and p.method == "stamp"
+    np.testing.assert_array_equal(p.index, np.arange(10, 50))
+
+
+def test_a_rejected_command_pairs_with_the_state_that_counted_it():
+    v = np.array([0.1, 0.2, np.nan, 0.3])
+    t = np.arange(4) * 1e-3
+    p = pair_commands(v, t, [0.1, 0.2, 0.2, 0.3], t, rejected=[0, 0, 1, 1])
+    assert p.ok and list(p.index) == [0, 1, 2, 3]
+    assert not pair_commands(v, t, [0.1, 0.2, 0.2, 0.3], t).ok  # no count: cannot know
+
+
+def test_matching_values_logged_seconds_apart_are_not_an_answer():
+    v = np.linspace(0, 1, 100)
+    t = np.arange(100) * 1e-3
+    p = pair_commands(v, t, v, t + 5.0)
+    assert not p.ok and "lag" in p.reason
+
+
+# ---------------------------------------------------------------------- report
+def test_actuator_recorded_seconds_before_the_controller(sim, tmp_path, capsys):
+    log, res = sim
+    late = recorded(log, tmp_path / "late_diag", diag_from=2.7)
+    run = load_run(late)
+    k0 = len(res.t) - len(run.t)
+    assert k0 == 2700 and run.pairing["ok"] and run.paired.all()
+    np.testing.assert_array_equal(run.u, res.u[k0:])
+    code, summary, _ = _report(late, tmp_path / "r", capsys)
+    assert code == 0 and summary["pairing"]["ok"]
+    assert summary["metrics"]["control_effort"] == pytest.approx(
+        control_effort(res.t[k0:], res.u[k0:]), rel=1e-12)
+    assert _red_pixels(tmp_path / "r" / "report.png") == 0
+
+
+def test_controller_recorded_seconds_before_the_actuator(sim, tmp_path, capsys):
+    log, res = sim
+    late = recorded(log, tmp_path / "late_state", state_from=3.0)
+    run = load_run(late)
+    assert run.pairing["ok"] and run.pairing["unpaired_outside"] == 3000
+    assert np.isnan(run.u[:3000]).all() and not run.paired[:3000].any()
+    np.testing.assert_array_equal(run.u[3000:], res.u[3000:])
+    code, summary, err = _report(late, tmp_path / "r", capsys)
+    assert code == 0 and "outside the actuator's recording" in err
+    m = summary["metrics"]
+    assert m["u_span_s"] == pytest.approx([3.0, DURATION])
+    assert m["control_effort"] == pytest.approx(control_effort(res.t[3000:], res.u[3000:]),
+                                                rel=1e-12)
+
+
+def test_a_lost_state_inside_the_recording_fails_loudly(sim, tmp_path, capsys):
+    log, _ = sim
+    holed = recorded(log, tmp_path / "holed", diag_from=1.3, drop_state=lambda k: k == 2500)
+    code, summary, err = _report(holed, tmp_path / "r", capsys)
+    assert code == 1 and "cannot be paired" in err
+    assert summary["pairing"]["ok"] is False and summary["pairing"]["unpaired_inside"] >= 1
+    assert all(summary["metrics"][k] is None for k in report_cmd.U_METRICS)
+    assert summary["metrics"]["final_error"] is not None  # x is still known
+    assert _red_pixels(tmp_path / "r" / "report.png") > 500
+
+
+def test_states_of_another_run_cannot_be_paired(sim, tmp_path, capsys):
+    log, _ = sim
+    other = tmp_path / "seed7"
+    assert cli(["simulate", str(FIG3), "--out", str(other), "--duration", str(DURATION),
+                "--set", "seed=7", "--set", "initial.x1=0.5", "--no-report"]) == 0
+    mixed = recorded(log, tmp_path / "mixed", diag_from=3.2, states_of=other / "log")
+    run = load_run(mixed)
+    assert not run.pairing["ok"] and np.isnan(run.u).all()
+    code, summary, _ = _report(mixed, tmp_path / "r", capsys)
+    assert code == 1 and summary["metrics"]["control_effort"] is None
+    assert _red_pixels(tmp_path / "r" / "report.png") > 500
+    code = cli(["report", str(mixed), "--compare", str(log), "--out", str(tmp_path / "c")])
+    assert code == 1
+    cmp_ = json.loads((tmp_path / "c" / "compare.json").read_text())
+    assert cmp_["pairing"]["a"]["ok"] is False and cmp_["pairing"]["b"]["ok"] is True
+    assert cmp_["metrics"]["control_effort"]["a"] is None
+    assert _red_pixels(tmp_path / "c" / "compare.png") > 500
+
+
+def test_recovered_log_is_named_on_stderr_and_in_the_title(sim, tmp_path, capsys,
+                                                           monkeypatch):
+    log, _ = sim
+    cut = recorded(log, tmp_path / "cut")
+    (cut / "metadata.yaml").unlink()
+    mcap = next(cut.glob("*.mcap"))
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
+    from hyst_vsc_ros.plotting import figures
+
+    titles = []
+    original = figures.four_panel
+    monkeypatch.setattr(figures, "four_panel",
+                        lambda *a, **kw: titles.append(kw["title"]) or original(*a, **kw))
+    code, summary, err = _report(cut, tmp_path / "r", capsys)
+    assert code == 0 and summary["recovered"] is True
+    assert "recovered log" in err
+    assert titles and titles[0].startswith("RECOVERED")
