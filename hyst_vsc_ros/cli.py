@@ -12,7 +12,9 @@ Subcommands (each is also ``python -m <module>`` on its own)::
     hyst-vsc plot-loop [--preset ...] --out PNG                  the hysteresis characteristic
     hyst-vsc figures PARAMS.yaml --out PNG                       the paper's four panels
 
-Any subcommand takes ``-h``.
+Any subcommand takes ``-h``.  Exit codes: 0 done, 2 bad input (one line on stderr,
+nothing written), others as each command documents (e.g. 1: ``report`` could not pair
+u, ``sweep`` had failed runs).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("hyst_vsc_ros.commands.simulate", "run a parameter file offline"),
     "sweep": ("hyst_vsc_ros.commands.sweep", "Monte Carlo over the uncertainty boxes"),
     "figures": ("hyst_vsc_ros.commands.figures", "render the paper's Fig. 3 / Fig. 4 panels"),
-    "plot-loop": ("hyst_vsc_ros.plotting.loop", "draw the hysteresis characteristic"),
+    "plot-loop": ("hyst_vsc_ros.commands.plot_loop", "draw the hysteresis characteristic"),
     "record": ("hyst_vsc_ros.nodes.recorder_node", "record a run's topics to MCAP"),
     "play": ("hyst_vsc_ros.nodes.player_node", "republish a log with its timing"),
     "resim": ("hyst_vsc_ros.commands.resim", "feed a log into a fresh actuator/controller"),
@@ -55,7 +57,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"hyst-vsc: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
         return 2
     module = importlib.import_module(COMMANDS[name][0])
-    return int(module.main(rest) or 0)
+    try:
+        return int(module.main(rest) or 0)
+    except SystemExit as done:  # argparse's -h and errors, in-process callers get the code
+        code = done.code
+        if code is None or isinstance(code, int):
+            return int(code or 0)
+        print(code, file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -1,5 +1,5 @@
-"""The loop plot: the command writes a PNG (never over an existing file without --force),
-and the drawn path is the exact path of the actuator."""
+"""The loop plot: ``hyst-vsc plot-loop`` writes a PNG (never over an existing file without
+--force, exit 2 then), and the drawn path is the exact path of the actuator."""
 
 from __future__ import annotations
 
@@ -12,10 +12,12 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
+from hyst_vsc_ros.cli import main as cli
+from hyst_vsc_ros.commands.plot_loop import read_signal_csv
 from hyst_vsc_ros.core.hysteresis import ExtendedHysteresis, HysteresisParams
+from hyst_vsc_ros.core.hysteresis_path import exact_path, make_signal
 from hyst_vsc_ros.core.uncertainty import UncertaintyBox
-from hyst_vsc_ros.plotting import exact_path, plot_characteristic, plot_path
-from hyst_vsc_ros.plotting.loop import main, make_signal, read_signal_csv
+from hyst_vsc_ros.plotting import plot_characteristic, plot_path
 
 REPO = Path(__file__).resolve().parents[1]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -24,8 +26,13 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 def _run(*args: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     env.pop("DISPLAY", None)
-    return subprocess.run([sys.executable, "-m", "hyst_vsc_ros.plotting.loop", *args],
+    return subprocess.run([sys.executable, "-m", "hyst_vsc_ros.cli", "plot-loop", *args],
                           capture_output=True, text=True, env=env, cwd=REPO, timeout=120)
+
+
+def plot_loop(args: list[str]) -> int:
+    """``hyst-vsc plot-loop ARGS`` in this process; its exit code."""
+    return cli(["plot-loop", *args])
 
 
 def _is_png(path: Path) -> bool:
@@ -47,7 +54,7 @@ def test_command_refuses_to_overwrite_without_force(tmp_path):
     out = tmp_path / "loop.png"
     out.write_bytes(b"keep me")
     res = _run("--out", str(out), "--signal", "sine")
-    assert res.returncode == 1
+    assert res.returncode == 2
     assert "exists" in res.stderr and "--force" in res.stderr
     assert out.read_bytes() == b"keep me"
     res = _run("--out", str(out), "--signal", "sine", "--force")
@@ -58,7 +65,7 @@ def test_command_refuses_to_overwrite_without_force(tmp_path):
 @pytest.mark.parametrize("preset", ["section5", "backlash", "deadzone"])
 def test_presets_in_process(tmp_path, preset, capsys):
     out = tmp_path / f"{preset}.png"
-    assert main(["--out", str(out), "--preset", preset, "--samples", "120"]) == 0
+    assert plot_loop(["--out", str(out), "--preset", preset, "--samples", "120"]) == 0
     assert capsys.readouterr().out.strip() == str(out)
     assert _is_png(out)
 
@@ -69,7 +76,7 @@ def test_csv_signal_and_overrides(tmp_path):
     rows = ["t,v"] + [f"{a:.4f},{b:.6f}" for a, b in zip(t, 1.8 * np.sin(2 * t), strict=True)]
     csv.write_text("\n".join(rows) + "\n")
     out = tmp_path / "csv.png"
-    assert main(["--out", str(out), "--signal", str(csv), "--m_t", "0.3", "--m_b", "0.9",
+    assert plot_loop(["--out", str(out), "--signal", str(csv), "--m_t", "0.3", "--m_b", "0.9",
                  "--no-inset"]) == 0
     assert _is_png(out)
     np.testing.assert_allclose(read_signal_csv(csv), np.round(1.8 * np.sin(2 * t), 6))
@@ -77,14 +84,14 @@ def test_csv_signal_and_overrides(tmp_path):
 
 def test_bad_inputs_exit_2_with_a_message(tmp_path, capsys):
     out = tmp_path / "x.png"
-    assert main(["--out", str(out), "--m_s", "0"]) == 2
+    assert plot_loop(["--out", str(out), "--m_s", "0"]) == 2
     assert "m_s must be > 0" in capsys.readouterr().err
-    assert main(["--out", str(out), "--signal", str(tmp_path / "missing.csv")]) == 2
+    assert plot_loop(["--out", str(out), "--signal", str(tmp_path / "missing.csv")]) == 2
     bad = tmp_path / "bad.csv"
     bad.write_text("v\n1.0\noops\n")
-    assert main(["--out", str(out), "--signal", str(bad)]) == 2
+    assert plot_loop(["--out", str(out), "--signal", str(bad)]) == 2
     assert "not a number" in capsys.readouterr().err
-    assert main(["--out", str(tmp_path / "x.jpg")]) == 2
+    assert plot_loop(["--out", str(tmp_path / "x.jpg")]) == 2
     assert not out.exists()
 
 

@@ -1,16 +1,45 @@
-"""Small helpers shared by the subcommands (argument parsing of overrides, output paths)."""
+"""What the subcommands share: the one-line error parser, the arguments of a parameter
+file (one argparse parent), overrides, output paths, JSON of numpy values.
+
+Bad input is reported as ``PROG: error: REASON`` on one line with exit code 2, before
+anything is written (:class:`CommandParser`, :func:`load_run`, :func:`check_outputs`).
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 import yaml
 
-from ..experiment import SPECS
+from ..argtypes import params_file, positive_float
+from ..experiment import SPECS, ConfigError
+
+if TYPE_CHECKING:
+    from ..offline import Run
+
+__all__ = ["BAD_INPUT", "CommandParser", "add_set_argument", "check_outputs", "fail",
+           "json_default", "load_run", "output_path", "params_parent", "parse_set"]
+
+#: Exceptions that mean "the input is wrong" (reported in one line, exit code 2).
+BAD_INPUT: tuple[type[Exception], ...] = (ConfigError, ValueError, FileExistsError,
+                                          argparse.ArgumentTypeError, OSError)
+
+
+class CommandParser(argparse.ArgumentParser):
+    """An :class:`argparse.ArgumentParser` whose errors are one line, exit code 2."""
+
+    def __init__(self, prog: str, doc: str | None, **kwargs: Any) -> None:
+        super().__init__(prog=prog, description=doc,
+                         formatter_class=argparse.RawDescriptionHelpFormatter, **kwargs)
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} -h)\n")
 
 
 def parse_set(items: list[str] | None) -> dict[str, Any]:
@@ -22,7 +51,10 @@ def parse_set(items: list[str] | None) -> dict[str, Any]:
             raise argparse.ArgumentTypeError(f"--set expects NAME=VALUE, got {item!r}")
         if name not in SPECS:
             raise argparse.ArgumentTypeError(f"--set: unknown parameter {name!r}")
-        value = yaml.safe_load(text)
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise argparse.ArgumentTypeError(f"--set {name}: not a value: {text!r}") from None
         if SPECS[name].kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         out[name] = value
@@ -35,12 +67,55 @@ def add_set_argument(parser: argparse.ArgumentParser) -> None:
                              "e.g. --set lambda=5 --set law=lemma")
 
 
+def params_parent(*, force_help: str = "overwrite existing outputs",
+                  duration_help: str = "seconds (default: experiment.duration of the file)"
+                  ) -> argparse.ArgumentParser:
+    """The arguments of every command that runs a parameter file: ``params``,
+    ``--duration``, ``--force`` and ``--set`` (use as ``parents=[params_parent()]``)."""
+    parent = argparse.ArgumentParser(add_help=False)
+    parent.add_argument("params", type=params_file,
+                        help="ROS 2 parameter file, e.g. config/fig3.yaml")
+    parent.add_argument("--duration", type=positive_float, default=None, help=duration_help)
+    parent.add_argument("--force", action="store_true", help=force_help)
+    add_set_argument(parent)
+    return parent
+
+
+def load_run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Run:
+    """The :class:`~hyst_vsc_ros.offline.Run` of ``args.params`` with ``args.set``;
+    bad input ends the command through ``ap.error`` (one line, exit 2)."""
+    from ..offline import Run
+
+    try:
+        run = Run.from_file(args.params, parse_set(args.set))
+        duration = run.value("controller", "experiment.duration")
+        if (isinstance(duration, bool) or not isinstance(duration, (int, float))
+                or not math.isfinite(duration) or duration <= 0):
+            raise ConfigError(f"experiment.duration must be a finite number > 0, "
+                              f"got {duration!r}")
+    except BAD_INPUT as err:
+        message = str(err)
+        if args.params not in message:
+            message = f"{args.params}: {message}"
+        ap.error(message)
+    return run
+
+
 def output_path(path: str | Path, force: bool) -> Path:
     """Refuse to overwrite an existing file or non-empty directory unless ``force``."""
     path = Path(path)
     if path.exists() and not force and (path.is_file() or any(path.iterdir())):
         raise FileExistsError(f"{path} exists; pass --force to overwrite it")
     return path
+
+
+def check_outputs(ap: argparse.ArgumentParser, paths: Iterable[str | Path],
+                  force: bool) -> list[Path]:
+    """:func:`output_path` of each path; an existing one ends the command (exit 2)."""
+    try:
+        return [output_path(p, force) for p in paths]
+    except FileExistsError as err:
+        ap.error(str(err))
 
 
 def fail(prog: str, err: Exception) -> int:

@@ -8,34 +8,30 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 
-from ..experiment import ConfigError
+from ..argtypes import output_file
 from ..offline import Run
-from ._common import add_set_argument, fail, output_path, parse_set
+from ._common import CommandParser, check_outputs, load_run, params_parent
+
+#: File types ``--out`` may name (what the figures are saved as, by suffix).
+SUFFIXES = (".png", ".pdf", ".svg")
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="hyst-vsc figures", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("params", help="ROS 2 parameter file, e.g. config/fig3.yaml")
-    ap.add_argument("--out", required=True, help="PNG to write")
+    """``hyst-vsc figures``; exit code 0, or 2 for bad input (nothing written)."""
+    ap = CommandParser("hyst-vsc figures", __doc__,
+                       parents=[params_parent(force_help="overwrite an existing figure")])
+    ap.add_argument("--out", type=output_file(*SUFFIXES), required=True,
+                    help=f"figure to write ({', '.join(SUFFIXES)})")
     ap.add_argument("--fig4", action="store_true",
                     help="compare with and without boundary layer (Fig. 4)")
-    ap.add_argument("--duration", type=float, default=None, help="seconds (file's default)")
-    ap.add_argument("--force", action="store_true", help="overwrite an existing PNG")
-    add_set_argument(ap)
     args = ap.parse_args(argv)
-    try:
-        out = output_path(args.out, args.force)
-        run = Run.from_file(args.params, parse_set(args.set))
-    except (ConfigError, ValueError, FileExistsError, argparse.ArgumentTypeError) as err:
-        return fail("hyst-vsc figures", err)
+    (out,) = check_outputs(ap, [args.out], args.force)
+    run = load_run(ap, args)
     from ..plotting import figures
 
     print(f"simulating {args.params} offline ...", file=sys.stderr)
-    res = run.simulate(args.duration)
     lam = run.value("controller", "lambda")
     eps = run.value("controller", "epsilon")
     law = run.value("controller", "law")
@@ -48,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
             run.true_hysteresis(), out,
             title=f"{law}, λ = {lam:g}: ε = {eps_on:g} vs ε = 0 (Fig. 4)")
     else:
-        path = figures.four_panel(res, run.true_hysteresis(), out,
+        path = figures.four_panel(run.simulate(args.duration), run.true_hysteresis(), out,
                                   title=f"{law}, λ = {lam:g}, ε = {eps:g} ({args.params})")
     print(path)
     return 0

@@ -13,11 +13,12 @@ import json
 import sys
 from pathlib import Path
 
+from ..argtypes import output_dir, positive_int
 from ..core.metrics import compute_metrics
 from ..core.montecarlo import Draw, monte_carlo
 from ..experiment import ConfigError
 from ..offline import Run
-from ._common import add_set_argument, fail, output_path, parse_set
+from ._common import CommandParser, fail, output_path, params_parent, parse_set
 
 
 class _ConfigRun:
@@ -35,17 +36,14 @@ class _ConfigRun:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="hyst-vsc sweep", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("params", help="ROS 2 parameter file, e.g. config/fig3.yaml")
-    ap.add_argument("-n", "--runs", type=int, default=1000, help="number of draws (1000)")
+    ap = CommandParser("hyst-vsc sweep", __doc__, parents=[params_parent(
+        duration_help="seconds per run (default: experiment.duration of the file)")])
+    ap.add_argument("-n", "--runs", type=positive_int, default=1000,
+                    help="number of draws (1000)")
     ap.add_argument("--seed", type=int, default=0, help="seed of run 0 (then +1 per run)")
-    ap.add_argument("--duration", type=float, default=None,
-                    help="seconds per run (default: experiment.duration of the file)")
-    ap.add_argument("--workers", type=int, default=2, help="processes (2)")
-    ap.add_argument("--out", default=None, help="directory for sweep.json and sweep.png")
-    ap.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    add_set_argument(ap)
+    ap.add_argument("--workers", type=positive_int, default=2, help="processes (2)")
+    ap.add_argument("--out", type=output_dir, default=None,
+                    help="directory for sweep.json and sweep.png")
     args = ap.parse_args(argv)
     try:
         overrides = parse_set(args.set)

@@ -3,6 +3,7 @@
 Modules
 -------
 hysteresis     extended hysteresis characteristic, eqs. (3)-(6), scalar actuator
+hysteresis_path  the exact (v, u) path under a sampled input, test inputs
 batch          the same map for N independent actuators at once
 uncertainty    Assumption 2.1: nominal values, bounds, worst-case corners
 laws           Lemma 3.1 and Theorem 3.1 (sliding-mode laws), boundary layer, Θ rule

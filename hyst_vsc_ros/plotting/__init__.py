@@ -2,12 +2,12 @@
 
 Modules
 -------
-loop     the extended-hysteresis characteristic of Section 2.1 and exact input paths;
-         ``python -m hyst_vsc_ros.plotting.loop --out loop.png`` draws one
+loop     the extended-hysteresis characteristic of Section 2.1 and exact input paths
+         (the command: ``hyst-vsc plot-loop --out loop.png``)
 figures  the Section 5 figures (Fig. 3 panels, Fig. 4 comparison, Monte Carlo summary)
 
-``plot_characteristic``, ``plot_path`` and ``exact_path`` are importable from here; they are
-loaded on first use so that ``python -m hyst_vsc_ros.plotting.loop`` runs cleanly.
+``plot_characteristic`` and ``plot_path`` are importable from here, and ``exact_path``
+(:mod:`hyst_vsc_ros.core.hysteresis_path`); they are loaded on first use.
 """
 
 from __future__ import annotations
@@ -18,6 +18,10 @@ __all__ = ["exact_path", "plot_characteristic", "plot_path"]
 
 
 def __getattr__(name: str) -> Any:
+    if name == "exact_path":
+        from ..core.hysteresis_path import exact_path
+
+        return exact_path
     if name in __all__:
         from . import loop
 

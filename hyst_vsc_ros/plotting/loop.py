@@ -1,65 +1,36 @@
-"""The extended-hysteresis characteristic of Section 2.1 and the exact path of an input.
+"""Drawing of the extended-hysteresis characteristic (Section 2.1) and of exact input paths.
 
-Command::
-
-    python -m hyst_vsc_ros.plotting.loop --out loop.png [--signal sine|decaying|none|FILE.csv]
-        [--preset section5|backlash|deadzone] [--m_r X --c_t Y ...] [--box] [--force]
-
-writes a PNG of the loop (the six lines r, l, t, b, s, i, solid on their segments and
-thin dashed beyond, the corners P1..P4, optionally the worst-case corner intervals of the
-Section 5 uncertainty box) with the path the actuator traces under the input, and
-prints the path of the file.  An existing file is only replaced with ``--force``.
-
-The drawn path is exact: between two samples the input moves monotonically and the output
-of eqs. (4)-(6) is piecewise linear in v, with kinks only where the inner line of slope
-m_b / m_t meets a boundary line (v_u, v_g, v_d, v_h) or where the boundary changes line
-(the corners).  :func:`exact_path` inserts those abscissas, so straight segments between
-the returned points are the true path.
+:func:`plot_characteristic` draws the six lines r, l, t, b, s, i (solid on their segments
+of the loop, thin dashed beyond), the corners P1..P4 and optionally the worst-case
+corner intervals of an uncertainty box; :func:`plot_path` draws the exact path of
+:func:`hyst_vsc_ros.core.hysteresis_path.exact_path`; :func:`time_inset` the samples
+v_k, u_k.  The command is ``hyst-vsc plot-loop`` (:mod:`hyst_vsc_ros.commands.plot_loop`).
 """
 
 from __future__ import annotations
 
-import argparse
-import math
-import sys
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..core.hysteresis import (
-    PARAM_NAMES,
-    SEGMENTS,
-    ExtendedHysteresis,
-    HysteresisError,
-    HysteresisParams,
-)
-from ..core.uncertainty import UncertaintyBox, UncertaintyError
+from ..core.hysteresis import SEGMENTS, ExtendedHysteresis, HysteresisParams
+from ..core.hysteresis_path import exact_path
+from ..core.uncertainty import UncertaintyBox
 
 __all__ = [
-    "PRESETS",
     "SEGMENT_COLORS",
-    "exact_path",
-    "main",
-    "make_signal",
+    "default_v_range",
+    "line_label",
     "plot_characteristic",
     "plot_path",
-    "read_signal_csv",
+    "time_inset",
 ]
 
 #: Colour of each line (the same as the segment colours of ``plotting.figures``).
 SEGMENT_COLORS: dict[str, str] = {
     "i": "tab:purple", "b": "tab:blue", "r": "tab:green",
     "s": "tab:olive", "t": "tab:red", "l": "tab:orange",
-}
-
-#: Parameter sets of ``--preset``.  The backlash uses a small c_t = -c_b so that the flat
-#: top and bottom are visible; the model equals a play operator while |u| < 1.5.
-PRESETS: dict[str, HysteresisParams] = {
-    "section5": HysteresisParams.section5(),
-    "backlash": HysteresisParams.backlash(1.0, -0.5, 0.5, u_max=1.5),
-    "deadzone": HysteresisParams.dead_zone(m_s=1.0, m_i=1.5, c_l=-0.5, c_r=0.5),
 }
 
 _CORNER_OFFSETS = {"P1": (-16, 6), "P2": (8, -14), "P3": (8, -4), "P4": (-20, -12)}
@@ -171,55 +142,6 @@ def plot_characteristic(params: HysteresisParams, ax: Any = None,
     return ax
 
 
-def _breakpoints(p: HysteresisParams, v0: float, u0: float, v: float) -> list[float]:
-    """Abscissas strictly between v0 and v where the path of the move may have a kink."""
-    if v == v0:
-        return []
-    cands = [p.v1, p.v2, p.v3, p.v4]
-    if p.v4 < v0 < p.v3:
-        # inner line u = m v + c0: rising m = m_b (c0 = c_u), falling m = m_t (c0 = c_d);
-        # it leaves at v_u (r) or v_g (t) when rising, v_d (l) or v_h (b) when falling
-        m = p.m_b if v > v0 else p.m_t
-        c0 = u0 - m * v0
-        cands.append((p.m_r * p.c_r + c0) / (p.m_r - m))  # meets r
-        cands.append((p.m_l * p.c_l + c0) / (p.m_l - m))  # meets l
-        if m != p.m_t:
-            cands.append((p.c_t - c0) / (m - p.m_t))  # meets t
-        if m != p.m_b:
-            cands.append((c0 - p.c_b) / (p.m_b - m))  # meets b (v_h, sign corrected)
-    lo, hi = min(v0, v), max(v0, v)
-    inside = sorted({x for x in cands if lo < x < hi and math.isfinite(x)})
-    return inside if v > v0 else inside[::-1]
-
-
-def exact_path(params: HysteresisParams, v_signal: Sequence[float] | np.ndarray,
-               v0: float | None = None, u0: float | None = None, *,
-               project: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Vertices (v, u) of the exact path and the sample index k of each vertex.
-
-    The actuator starts at (v0, u0) (default: the first sample and the midpoint of
-    Sigma_B there; ``project`` as in :class:`ExtendedHysteresis`) and moves to each sample
-    in turn.  Index 0 is the initial state; the vertices of move k carry index k.
-    """
-    vs = np.asarray(v_signal, dtype=float).ravel()
-    if vs.size == 0:
-        raise ValueError("the input signal is empty")
-    act = ExtendedHysteresis(params, v0=float(vs[0]) if v0 is None else v0, u0=u0,
-                             project=project)
-    pv, pu, pk = [act.v], [act.u], [0]
-    for k, v in enumerate(vs.tolist(), start=1):
-        if not math.isfinite(v):
-            raise HysteresisError(f"sample {k} of the input signal is not finite: {v}")
-        for b in _breakpoints(params, act.v, act.u, v):
-            pu.append(act.step(b))
-            pv.append(b)
-            pk.append(k)
-        pu.append(act.step(v))
-        pv.append(v)
-        pk.append(k)
-    return np.array(pv), np.array(pu), np.array(pk)
-
-
 def plot_path(params: HysteresisParams, v_signal: Sequence[float] | np.ndarray, ax: Any = None,
               v0: float | None = None, u0: float | None = None, *, project: bool = False,
               cmap: str | None = "viridis", color: str = "black", label: str = "path",
@@ -254,80 +176,8 @@ def plot_path(params: HysteresisParams, v_signal: Sequence[float] | np.ndarray, 
     return pv, pu
 
 
-# ---------------------------------------------------------------------- signals
-def make_signal(kind: str, params: HysteresisParams, samples: int = 400,
-                cycles: float | None = None) -> np.ndarray:
-    """A test input centred on the loop whose first swing passes both corners P3, P4.
-
-    ``sine``: constant amplitude (2 cycles by default); ``decaying``: the amplitude falls
-    to 1/12 over 6 cycles, so that the path shows nested inner loops.
-    """
-    center = 0.5 * (params.v3 + params.v4)
-    amp = 1.5 * max(0.5 * (params.v3 - params.v4), 0.25)
-    if kind == "sine":
-        t = np.linspace(0.0, 2.0 if cycles is None else cycles, samples)
-        return center + amp * np.sin(2.0 * np.pi * t)
-    if kind == "decaying":
-        n = 6.0 if cycles is None else cycles
-        t = np.linspace(0.0, n, samples)
-        return center + amp * np.exp(-t * math.log(12.0) / n) * np.sin(2.0 * np.pi * t)
-    raise ValueError(f"unknown signal {kind!r}; expected sine, decaying or a CSV file")
-
-
-def read_signal_csv(path: str | Path) -> np.ndarray:
-    """Input samples from a CSV file: the last column of each row (e.g. ``t,v`` or ``v``).
-
-    Blank lines and ``#`` comments are skipped, as are header rows before the first
-    number.
-    """
-    values: list[float] = []
-    for n, raw in enumerate(Path(path).read_text().splitlines(), start=1):
-        line = raw.split("#", 1)[0].strip()
-        if not line:
-            continue
-        field = line.replace(";", ",").replace("\t", ",").split(",")[-1].strip()
-        try:
-            values.append(float(field))
-        except ValueError:
-            if values:
-                raise ValueError(f"{path}:{n}: not a number: {field!r}") from None
-    if not values:
-        raise ValueError(f"{path}: no input samples found")
-    return np.array(values)
-
-
-# ---------------------------------------------------------------------- command
-def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
-        prog="python -m hyst_vsc_ros.plotting.loop",
-        description="Draw the extended-hysteresis loop (Section 2.1) and the exact path "
-                    "of an input signal to a PNG file.")
-    ap.add_argument("--out", required=True, help="PNG file to write")
-    ap.add_argument("--force", action="store_true", help="overwrite an existing file")
-    ap.add_argument("--preset", choices=sorted(PRESETS), default="section5",
-                    help="parameter set (default section5: m_s = m_i = 1)")
-    ap.add_argument("--signal", default="decaying",
-                    help="sine, decaying (default), none, or a CSV file of samples")
-    ap.add_argument("--samples", type=int, default=400, help="samples of sine/decaying")
-    ap.add_argument("--cycles", type=float, default=None, help="cycles of sine/decaying")
-    ap.add_argument("--v0", type=float, default=None, help="initial input (default: 1st sample)")
-    ap.add_argument("--u0", type=float, default=None,
-                    help="initial output (default: middle of Sigma_B; projected onto it)")
-    ap.add_argument("--box", action="store_true",
-                    help="draw the worst-case corner ranges of the uncertainty box")
-    ap.add_argument("--rel-m", type=float, default=0.15, help="box: relative bound on m_j")
-    ap.add_argument("--rel-c", type=float, default=0.35, help="box: relative bound on c_j")
-    ap.add_argument("--no-inset", action="store_true", help="omit the v_k, u_k inset")
-    ap.add_argument("--title", default=None)
-    ap.add_argument("--dpi", type=int, default=130)
-    group = ap.add_argument_group("parameter overrides (applied to the preset)")
-    for name in PARAM_NAMES:
-        group.add_argument(f"--{name}", type=float, default=None, metavar="X")
-    return ap
-
-
-def _time_inset(ax: Any, params: HysteresisParams, signal: np.ndarray,
-                v0: float | None, u0: float | None) -> None:
+def time_inset(ax: Any, params: HysteresisParams, signal: np.ndarray,
+               v0: float | None, u0: float | None) -> None:
     """Small panel (lower right, where a loop has no points) with v_k and u_k."""
     act = ExtendedHysteresis(params, v0=float(signal[0]) if v0 is None else v0, u0=u0,
                              project=True)
@@ -341,79 +191,3 @@ def _time_inset(ax: Any, params: HysteresisParams, signal: np.ndarray,
     inset.grid(True, alpha=0.3)
     inset.legend(fontsize=6, loc="upper right", ncols=2, framealpha=0.8)
     inset.patch.set_alpha(0.92)
-
-
-def _fail(message: str, code: int) -> int:
-    print(f"plot-loop: error: {message}", file=sys.stderr)
-    return code
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line entry point; returns the exit code (0 ok, 1 file exists, 2 bad input)."""
-    args = _parser().parse_args(None if argv is None else list(argv))
-    out = Path(args.out)
-    if out.exists() and not args.force:
-        return _fail(f"{out} exists; pass --force to overwrite it", 1)
-    if out.suffix.lower() != ".png":
-        return _fail(f"--out must name a .png file, got {out}", 2)
-    overrides = {k: getattr(args, k) for k in PARAM_NAMES if getattr(args, k) is not None}
-    try:
-        params = PRESETS[args.preset].replace(**overrides)
-    except HysteresisError as exc:
-        return _fail(f"invalid hysteresis parameters: {exc}", 2)
-    signal: np.ndarray | None
-    try:
-        if args.signal == "none":
-            signal = None
-        elif args.signal in ("sine", "decaying"):
-            if args.samples < 2:
-                return _fail("--samples must be >= 2", 2)
-            signal = make_signal(args.signal, params, args.samples, args.cycles)
-        else:
-            signal = read_signal_csv(args.signal)
-    except (OSError, ValueError) as exc:
-        return _fail(str(exc), 2)
-    box = None
-    if args.box:
-        try:
-            box = UncertaintyBox.relative(params, args.rel_m, args.rel_c)
-        except UncertaintyError as exc:
-            return _fail(f"invalid uncertainty box: {exc}", 2)
-
-    import matplotlib
-
-    matplotlib.use("Agg")  # a file is written: no display needed
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(9.5, 7.0), layout="constrained")
-    try:
-        v_range = default_v_range(params, box)
-        if signal is not None:
-            v_range = (min(v_range[0], float(signal.min())), max(v_range[1], float(signal.max())))
-        plot_characteristic(params, ax, v_range=v_range, box=box, legend=False)
-        if signal is not None:
-            try:
-                plot_path(params, signal, ax, v0=args.v0, u0=args.u0, project=True,
-                          label=f"path ({args.signal if len(args.signal) < 20 else 'CSV'})")
-            except HysteresisError as exc:
-                return _fail(str(exc), 2)
-            if not args.no_inset:
-                _time_inset(ax, params, signal, args.v0, args.u0)
-        source = "" if signal is None else f", {len(signal)} samples of a {args.signal} input"
-        if signal is not None and args.signal not in ("sine", "decaying"):
-            source = f", {len(signal)} samples from {Path(args.signal).name}"
-        preset = args.preset + (" (modified)" if overrides else "")
-        title = args.title or f"Extended hysteresis — {preset}{source}"
-        values = ", ".join(f"{k}={getattr(params, k):.4g}" for k in PARAM_NAMES)
-        ax.set_title(f"{title}\n{values}", fontsize=10)
-        ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, dpi=args.dpi)
-    finally:
-        plt.close(fig)
-    print(out)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,164 @@
+"""``hyst-vsc plot-loop --out loop.png``: the hysteresis characteristic and the exact path
+of an input.
+
+    hyst-vsc plot-loop --out loop.png [--signal sine|decaying|none|FILE.csv]
+        [--preset section5|backlash|deadzone] [--m_r X --c_t Y ...] [--box] [--force]
+
+Writes a PNG of the loop (the six lines r, l, t, b, s, i, the corners P1..P4,
+optionally the worst-case corner intervals of the uncertainty box) with the exact path
+the actuator traces under the input, and prints the path of the file.  A CSV signal
+gives one sample per row (the last column, e.g. ``t,v`` or ``v``).  An existing file
+is only replaced with ``--force``.  Exit codes: 0 written, 2 bad input (nothing
+written).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ..argtypes import finite_float, non_negative_float, output_file, positive_int
+from ..core.hysteresis import PARAM_NAMES, HysteresisError, HysteresisParams
+from ..core.hysteresis_path import make_signal
+from ..core.uncertainty import UncertaintyBox, UncertaintyError
+from ._common import CommandParser, check_outputs
+
+__all__ = ["PRESETS", "main", "read_signal_csv"]
+
+PROG = "hyst-vsc plot-loop"
+
+#: Parameter sets of ``--preset``.  The backlash uses a small c_t = -c_b so that the flat
+#: top and bottom are visible; the model equals a play operator while |u| < 1.5.
+PRESETS: dict[str, HysteresisParams] = {
+    "section5": HysteresisParams.section5(),
+    "backlash": HysteresisParams.backlash(1.0, -0.5, 0.5, u_max=1.5),
+    "deadzone": HysteresisParams.dead_zone(m_s=1.0, m_i=1.5, c_l=-0.5, c_r=0.5),
+}
+
+
+def read_signal_csv(path: str | Path) -> np.ndarray:
+    """Input samples from a CSV file: the last column of each row (e.g. ``t,v`` or ``v``).
+
+    Blank lines and ``#`` comments are skipped, as are header rows before the first
+    number.  Raises ValueError naming the file and line for anything else.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path} is a directory, expected a CSV file")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such file") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a text file (not UTF-8), expected CSV") from None
+    values: list[float] = []
+    for n, raw in enumerate(text.splitlines(), start=1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        field = line.replace(";", ",").replace("\t", ",").split(",")[-1].strip()
+        try:
+            values.append(float(field))
+        except ValueError:
+            if values:
+                raise ValueError(f"{path}:{n}: not a number: {field!r}") from None
+    if not values:
+        raise ValueError(f"{path}: no input samples found")
+    return np.array(values)
+
+
+def _parser() -> CommandParser:
+    ap = CommandParser(PROG, __doc__)
+    ap.add_argument("--out", type=output_file(".png"), required=True, help="PNG file to write")
+    ap.add_argument("--force", action="store_true", help="overwrite an existing file")
+    ap.add_argument("--preset", choices=sorted(PRESETS), default="section5",
+                    help="parameter set (default section5: m_s = m_i = 1)")
+    ap.add_argument("--signal", default="decaying",
+                    help="sine, decaying (default), none, or a CSV file of samples")
+    ap.add_argument("--samples", type=positive_int, default=400,
+                    help="samples of sine/decaying (>= 2)")
+    ap.add_argument("--cycles", type=non_negative_float, default=None,
+                    help="cycles of sine/decaying")
+    ap.add_argument("--v0", type=finite_float, default=None,
+                    help="initial input (default: 1st sample)")
+    ap.add_argument("--u0", type=finite_float, default=None,
+                    help="initial output (default: middle of Sigma_B; projected onto it)")
+    ap.add_argument("--box", action="store_true",
+                    help="draw the worst-case corner ranges of the uncertainty box")
+    ap.add_argument("--rel-m", type=non_negative_float, default=0.15,
+                    help="box: relative bound on m_j")
+    ap.add_argument("--rel-c", type=non_negative_float, default=0.35,
+                    help="box: relative bound on c_j")
+    ap.add_argument("--no-inset", action="store_true", help="omit the v_k, u_k inset")
+    ap.add_argument("--title", default=None)
+    ap.add_argument("--dpi", type=positive_int, default=130)
+    group = ap.add_argument_group("parameter overrides (applied to the preset)")
+    for name in PARAM_NAMES:
+        group.add_argument(f"--{name}", type=finite_float, default=None, metavar="X")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``hyst-vsc plot-loop``; exit code 0, or 2 for bad input (nothing written)."""
+    ap = _parser()
+    args = ap.parse_args(None if argv is None else list(argv))
+    (out,) = check_outputs(ap, [args.out], args.force)
+    overrides = {k: getattr(args, k) for k in PARAM_NAMES if getattr(args, k) is not None}
+    try:
+        params = PRESETS[args.preset].replace(**overrides)
+    except HysteresisError as exc:
+        ap.error(f"invalid hysteresis parameters: {exc}")
+    signal: np.ndarray | None = None
+    try:
+        if args.signal in ("sine", "decaying"):
+            if args.samples < 2:
+                ap.error("argument --samples: must be >= 2")
+            signal = make_signal(args.signal, params, args.samples, args.cycles)
+        elif args.signal != "none":
+            signal = read_signal_csv(args.signal)
+    except ValueError as exc:
+        ap.error(str(exc))
+    box = None
+    if args.box:
+        try:
+            box = UncertaintyBox.relative(params, args.rel_m, args.rel_c)
+        except UncertaintyError as exc:
+            ap.error(f"invalid uncertainty box: {exc}")
+
+    from matplotlib.figure import Figure
+
+    from ..plotting.loop import default_v_range, plot_characteristic, plot_path, time_inset
+
+    fig = Figure(figsize=(9.5, 7.0), layout="constrained")
+    ax = fig.subplots()
+    v_range = default_v_range(params, box)
+    if signal is not None:
+        v_range = (min(v_range[0], float(signal.min())), max(v_range[1], float(signal.max())))
+    plot_characteristic(params, ax, v_range=v_range, box=box, legend=False)
+    if signal is not None:
+        try:
+            plot_path(params, signal, ax, v0=args.v0, u0=args.u0, project=True,
+                      label=f"path ({args.signal if len(args.signal) < 20 else 'CSV'})")
+        except HysteresisError as exc:
+            ap.error(str(exc))
+        if not args.no_inset:
+            time_inset(ax, params, signal, args.v0, args.u0)
+    source = "" if signal is None else f", {len(signal)} samples of a {args.signal} input"
+    if signal is not None and args.signal not in ("sine", "decaying"):
+        source = f", {len(signal)} samples from {Path(args.signal).name}"
+    preset = args.preset + (" (modified)" if overrides else "")
+    title = args.title or f"Extended hysteresis — {preset}{source}"
+    values = ", ".join(f"{k}={getattr(params, k):.4g}" for k in PARAM_NAMES)
+    ax.set_title(f"{title}\n{values}", fontsize=10)
+    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=args.dpi)
+    print(out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
