@@ -12,9 +12,18 @@ import argparse
 import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import NoReturn
 
-__all__ = ["finite_float", "input_file", "non_negative_float", "output_dir",
+__all__ = ["CommandParser", "finite_float", "input_file", "non_negative_float", "output_dir",
            "output_file", "params_file", "positive_float", "positive_int"]
+
+
+class CommandParser(argparse.ArgumentParser):
+    """An :class:`argparse.ArgumentParser` whose errors are one line
+    (``PROG: error: REASON (see PROG -h)``) with exit code 2, without the usage block."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} -h)\n")
 
 
 def _number(text: str, kind: type) -> float | int:

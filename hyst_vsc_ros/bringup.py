@@ -50,6 +50,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from . import experiment, topics
+from .argtypes import CommandParser, finite_float, params_file
 from .io.yaml_config import ParamsFileError, load_params_file, node_params
 
 __all__ = ["NODES", "ProcSpec", "main", "node_command"]
@@ -189,13 +190,16 @@ class _Watcher:
 
 
 def _parse(argv: list[str]) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="hyst-vsc bringup", description=__doc__.split("\n")[0])
-    ap.add_argument("params", help="ROS 2 parameter file (e.g. config/fig3.yaml)")
-    ap.add_argument("--duration", type=float, default=None,
+    ap = CommandParser(prog="hyst-vsc bringup", description=__doc__.split("\n")[0])
+    ap.add_argument("params", type=params_file,
+                    help="ROS 2 parameter file (e.g. config/fig3.yaml)")
+    ap.add_argument("--duration", type=finite_float, default=None,
                     help="closed-loop seconds to run (default: experiment.duration of the "
                          "file); 0 or less: until Ctrl-C")
     ap.add_argument("--record", metavar="OUT_DIR", default=None,
                     help="also run the recorder, writing to OUT_DIR")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="with --record: replace an existing OUT_DIR")
     ap.add_argument("--domain-id", type=int, default=None,
                     help="ROS_DOMAIN_ID for every process (default: env, else from the pid)")
     ap.add_argument("--log-dir", default=None,
@@ -228,6 +232,9 @@ def main(argv: list[str] | None = None) -> int:
         _say(f"error: {err}")
         return 2
     duration = file_duration if args.duration is None else args.duration
+    if args.record and Path(args.record).exists() and not args.overwrite:
+        _say(f"error: {args.record} exists; pass --overwrite to replace it")
+        return 2
     domain = _domain_id(args.domain_id)
     if not 0 <= domain <= 232:
         _say(f"error: ROS_DOMAIN_ID must be in 0..232, got {domain}")
@@ -261,6 +268,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             out = Path(args.record).resolve()
             specs.append(ProcSpec("recorder", [args.python, "-m", RECORDER_MODULE, str(out),
+                                               *(["--overwrite"] if args.overwrite else []),
                                                "--ros-args", "-r", "__node:=recorder"],
                                   last=True))
     specs += [ProcSpec(n, node_command(n, params, args.python)) for n in NODES]

@@ -2,16 +2,26 @@
 # The paper's experiment (Fig. 3 config) as three ROS 2 nodes, recorded to MCAP, with plots;
 # then the same file offline, and a comparison of the two runs.
 # Usage: bash scripts/demo.sh [PARAMS.yaml] [DURATION_S]
+# PARAMS.yaml is taken relative to the directory the script is called from.
 set -euo pipefail
+if [[ $# -ge 1 ]]; then
+    if [[ ! -f $1 ]]; then
+        echo "demo.sh: error: $1: no such parameter file" >&2
+        exit 2
+    fi
+    params=$(cd "$(dirname "$1")" && pwd)/$(basename "$1")
+fi
 cd "$(dirname "$0")/.."
-bash scripts/setup_env.sh
-params=${1:-config/fig3.yaml}
+params=${params:-config/fig3.yaml}
 duration=${2:-5}
+bash scripts/setup_env.sh
 export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( $$ % 90 + 5 ))}
 export MPLBACKEND=Agg
 out=runs/$(basename "$params" .yaml)-$(date +%Y%m%d-%H%M%S)
 mkdir -p "$out"
+# a failed step leaves what it wrote, but no empty run directory
+trap 'status=$?; if [[ $status -ne 0 ]]; then find "$out" -depth -type d -empty -delete 2>/dev/null || true; rmdir runs 2>/dev/null || true; fi' EXIT
 echo "[demo] ROS 2 run: plant, actuator, controller + recorder ($duration s) -> $out/ros"
 .venv/bin/hyst-vsc bringup "$params" --duration "$duration" --record "$out/ros/log"
 .venv/bin/hyst-vsc report "$out/ros/log" --out "$out/ros"

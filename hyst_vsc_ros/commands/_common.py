@@ -2,7 +2,7 @@
 file (one argparse parent), overrides, output paths, JSON of numpy values.
 
 Bad input is reported as ``PROG: error: REASON`` on one line with exit code 2, before
-anything is written (:class:`CommandParser`, :func:`load_run`, :func:`check_outputs`).
+anything is written (:func:`command_parser`, :func:`load_run`, :func:`check_outputs`).
 """
 
 from __future__ import annotations
@@ -12,18 +12,18 @@ import math
 import sys
 from collections.abc import Iterable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NoReturn
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
 
-from ..argtypes import params_file, positive_float
+from ..argtypes import CommandParser, params_file, positive_float
 from ..experiment import SPECS, ConfigError
 
 if TYPE_CHECKING:
     from ..offline import Run
 
-__all__ = ["BAD_INPUT", "CommandParser", "add_set_argument", "check_outputs", "fail",
+__all__ = ["BAD_INPUT", "add_set_argument", "check_outputs", "command_parser", "fail",
            "json_default", "load_run", "output_path", "params_parent", "parse_set"]
 
 #: Exceptions that mean "the input is wrong" (reported in one line, exit code 2).
@@ -31,15 +31,10 @@ BAD_INPUT: tuple[type[Exception], ...] = (ConfigError, ValueError, FileExistsErr
                                           argparse.ArgumentTypeError, OSError)
 
 
-class CommandParser(argparse.ArgumentParser):
-    """An :class:`argparse.ArgumentParser` whose errors are one line, exit code 2."""
-
-    def __init__(self, prog: str, doc: str | None, **kwargs: Any) -> None:
-        super().__init__(prog=prog, description=doc,
+def command_parser(prog: str, doc: str | None, **kwargs: Any) -> CommandParser:
+    """The parser of a subcommand: one-line errors, ``doc`` as the description."""
+    return CommandParser(prog=prog, description=doc,
                          formatter_class=argparse.RawDescriptionHelpFormatter, **kwargs)
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} -h)\n")
 
 
 def parse_set(items: list[str] | None) -> dict[str, Any]:

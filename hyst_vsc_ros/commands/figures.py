@@ -12,7 +12,7 @@ import sys
 
 from ..argtypes import output_file
 from ..offline import Run
-from ._common import CommandParser, check_outputs, load_run, params_parent
+from ._common import check_outputs, command_parser, load_run, params_parent
 
 #: File types ``--out`` may name (what the figures are saved as, by suffix).
 SUFFIXES = (".png", ".pdf", ".svg")
@@ -20,7 +20,7 @@ SUFFIXES = (".png", ".pdf", ".svg")
 
 def main(argv: list[str] | None = None) -> int:
     """``hyst-vsc figures``; exit code 0, or 2 for bad input (nothing written)."""
-    ap = CommandParser("hyst-vsc figures", __doc__,
+    ap = command_parser("hyst-vsc figures", __doc__,
                        parents=[params_parent(force_help="overwrite an existing figure")])
     ap.add_argument("--out", type=output_file(*SUFFIXES), required=True,
                     help=f"figure to write ({', '.join(SUFFIXES)})")

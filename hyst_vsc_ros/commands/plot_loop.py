@@ -20,11 +20,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ..argtypes import finite_float, non_negative_float, output_file, positive_int
+from ..argtypes import (
+    CommandParser,
+    finite_float,
+    non_negative_float,
+    output_file,
+    positive_int,
+)
 from ..core.hysteresis import PARAM_NAMES, HysteresisError, HysteresisParams
 from ..core.hysteresis_path import make_signal
 from ..core.uncertainty import UncertaintyBox, UncertaintyError
-from ._common import CommandParser, check_outputs
+from ._common import check_outputs, command_parser
 
 __all__ = ["PRESETS", "main", "read_signal_csv"]
 
@@ -71,7 +77,7 @@ def read_signal_csv(path: str | Path) -> np.ndarray:
 
 
 def _parser() -> CommandParser:
-    ap = CommandParser(PROG, __doc__)
+    ap = command_parser(PROG, __doc__)
     ap.add_argument("--out", type=output_file(".png"), required=True, help="PNG file to write")
     ap.add_argument("--force", action="store_true", help="overwrite an existing file")
     ap.add_argument("--preset", choices=sorted(PRESETS), default="section5",

@@ -17,7 +17,6 @@ on stderr and in the PNG title.  Exit codes: 0 done, 1 u could not be paired,
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -26,10 +25,11 @@ from typing import Any
 
 import numpy as np
 
+from ..argtypes import output_dir
 from ..core.metrics import metrics_from_arrays
 from ..io.bag_reader import BagError
 from ..io.runlog import RunData, load_run
-from ._common import fail, json_default, output_path
+from ._common import command_parser, json_default, output_path
 
 #: Metrics computed from u: null when the log's u cannot be trusted.
 U_METRICS = ("control_effort", "interior_fraction", "mean_interior_depth")
@@ -177,10 +177,11 @@ def _print_metrics(m: dict[str, Any]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="hyst-vsc report", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    """``hyst-vsc report``; exit code 0, 1 (u could not be paired) or 2 (bad input)."""
+    ap = command_parser("hyst-vsc report", __doc__)
     ap.add_argument("log", help="bag directory or .mcap file")
-    ap.add_argument("--out", default=None, help="output directory (default: beside the log)")
+    ap.add_argument("--out", type=output_dir, default=None,
+                    help="output directory (default: beside the log)")
     ap.add_argument("--compare", metavar="LOG2", default=None, help="second log to compare")
     ap.add_argument("--force", action="store_true", help="overwrite existing outputs")
     args = ap.parse_args(argv)
@@ -192,8 +193,8 @@ def main(argv: list[str] | None = None) -> int:
             trusted = all(p["ok"] for p in summary["pairing"].values())
         else:
             trusted = report(log, out, force=args.force)["pairing"]["ok"]
-    except (BagError, FileExistsError, ValueError) as err:
-        return fail("hyst-vsc report", err)
+    except (BagError, FileExistsError, ValueError, OSError) as err:
+        ap.error(str(err))
     if not trusted:
         print("hyst-vsc report: u could not be paired with the commands: not reported "
               "(see the warnings above)", file=sys.stderr)

@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from .. import experiment, topics
+from ..argtypes import CommandParser
 from ..core.hysteresis import ExtendedHysteresis, HysteresisError, HysteresisParams
 from ..core.laws import SEGMENT_CODES
 from ..experiment import ConfigError
@@ -483,7 +484,7 @@ def _plot(result: dict[str, Any], path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """``hyst-vsc resim``; exit code 0, 1 (``--check`` failed) or 2 (error)."""
-    ap = argparse.ArgumentParser(prog="hyst-vsc resim", description=__doc__,
+    ap = CommandParser(prog="hyst-vsc resim", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("log", help="bag directory or .mcap file")
     mode = ap.add_mutually_exclusive_group(required=True)

@@ -14,12 +14,12 @@ from pathlib import Path
 
 from ..argtypes import output_dir
 from ..io.runlog import write_sim_log
-from ._common import CommandParser, check_outputs, load_run, params_parent
+from ._common import check_outputs, command_parser, load_run, params_parent
 
 
 def main(argv: list[str] | None = None) -> int:
     """``hyst-vsc simulate``; exit code 0, or 2 for bad input (nothing written)."""
-    ap = CommandParser("hyst-vsc simulate", __doc__,
+    ap = command_parser("hyst-vsc simulate", __doc__,
                        parents=[params_parent(force_help="overwrite an existing output")])
     ap.add_argument("--out", type=output_dir, required=True, help="output directory")
     ap.add_argument("--no-report", action="store_true", help="only write the log")

@@ -18,7 +18,7 @@ from ..core.metrics import compute_metrics
 from ..core.montecarlo import Draw, monte_carlo
 from ..experiment import ConfigError
 from ..offline import Run
-from ._common import CommandParser, fail, output_path, params_parent, parse_set
+from ._common import command_parser, fail, output_path, params_parent, parse_set
 
 
 class _ConfigRun:
@@ -36,7 +36,7 @@ class _ConfigRun:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = CommandParser("hyst-vsc sweep", __doc__, parents=[params_parent(
+    ap = command_parser("hyst-vsc sweep", __doc__, parents=[params_parent(
         duration_help="seconds per run (default: experiment.duration of the file)")])
     ap.add_argument("-n", "--runs", type=positive_int, default=1000,
                     help="number of draws (1000)")

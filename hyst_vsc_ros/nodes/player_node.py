@@ -61,7 +61,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
-from ..argtypes import non_negative_float, positive_float
+from ..argtypes import CommandParser, non_negative_float, positive_float
 from ..io.bag_reader import BagError, BagReader, open_bag
 from ..io.qos import QosProfile, qos_profiles_from_yaml
 from .recorder_node import PARAMETER_EVENTS, ROSOUT, message_class
@@ -93,7 +93,7 @@ class PlayerOptions:
 
 def build_parser() -> argparse.ArgumentParser:
     """Options of ``player`` / ``hyst-vsc play`` (ROS arguments are removed first)."""
-    ap = argparse.ArgumentParser(prog="hyst-vsc play", description=__doc__,
+    ap = CommandParser(prog="hyst-vsc play", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("log", type=Path, help="bag directory or .mcap file")
     ap.add_argument("--rate", "-r", type=positive_float, default=1.0,

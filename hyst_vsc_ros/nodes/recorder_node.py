@@ -89,7 +89,7 @@ from rosbags.typesys.base import Nodetype
 from std_msgs.msg import String
 
 from .. import __version__, experiment, topics
-from ..argtypes import non_negative_float, positive_float, positive_int
+from ..argtypes import CommandParser, non_negative_float, positive_float, positive_int
 from ..experiment import ConfigError
 from ..io.bag import BagError, BagWriter
 from ..io.qos import QosProfile, as_qos_profile
@@ -237,7 +237,7 @@ class RecorderOptions:
 
 def build_parser() -> argparse.ArgumentParser:
     """Options of ``recorder`` / ``hyst-vsc record`` (ROS arguments are removed first)."""
-    ap = argparse.ArgumentParser(
+    ap = CommandParser(
         prog="hyst-vsc record", description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("out", type=Path, help="bag directory to create (rosbag2 layout)")
