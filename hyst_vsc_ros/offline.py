@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import __version__, experiment
+from . import experiment
 from .core.hysteresis import HysteresisParams
 from .core.simulate import SimResult, simulate
 from .io.yaml_config import load_params_file, node_params
@@ -78,17 +78,11 @@ class Run:
         }
 
     def effective_config(self) -> dict[str, Any]:
-        """Everything needed to reproduce the run (logged as MCAP metadata)."""
-        objs = self.build()
-        return {
-            "package_version": __version__,
-            "source": self.source,
-            "overrides": self.overrides,
-            "params": self.params,
-            "true_hysteresis": objs["actuator"].params.as_dict(),
-            "true_plant": objs["plant"].params(),
-            "x0": [float(v) for v in objs["x0"]],
-        }
+        """Everything needed to reproduce the run (logged as MCAP metadata): the same
+        record a ROS run logs, :func:`hyst_vsc_ros.io.runlog.run_config`."""
+        from .io.runlog import run_config
+
+        return run_config(self.params, source=self.source, overrides=self.overrides)
 
     def simulate(self, duration: float | None = None) -> SimResult:
         """The closed loop offline (see module docstring)."""

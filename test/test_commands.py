@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +14,7 @@ from mcap.writer import Writer
 from hyst_vsc_ros.cli import main as cli
 from hyst_vsc_ros.core.metrics import compute_metrics
 from hyst_vsc_ros.io.bag_reader import BagError, open_bag
-from hyst_vsc_ros.io.runlog import CONFIG_RECORD, load_run
+from hyst_vsc_ros.io.runlog import CONFIG_RECORD, load_run, run_config
 from hyst_vsc_ros.offline import Run
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
@@ -91,3 +93,30 @@ def test_bad_override_is_reported(capsys, tmp_path):
     assert cli(["simulate", str(CONFIG / "fig3.yaml"), "--out", str(tmp_path / "x"),
                 "--set", "rho.m_s=2"]) == 2
     assert "m̂_s - rho_ms > 0" in capsys.readouterr().err
+
+
+def test_offline_and_ros_runs_log_one_config_function(offline_run):
+    run = Run.from_file(CONFIG / "fig3.yaml", {"lambda": 5.0})
+    config = run.effective_config()
+    assert config == run_config(run.params, source=str(CONFIG / "fig3.yaml"),
+                                overrides={"lambda": 5.0})
+    assert config["true_hysteresis"] == run.true_hysteresis().as_dict()
+    assert config["x0"] == [1.0, 0.0] and config["errors"] == {}
+    assert config["params"]["controller"]["lambda"] == 5.0
+    # a ROS run that reached only the controller: nothing TRUE can be derived
+    ros = run_config({"controller": run.params["controller"]}, source="ros:/")
+    assert "true_hysteresis" not in ros and "x0" not in ros and ros["errors"] == {}
+    bad = dict(run.params["actuator"], **{"hysteresis.m_s": -1.0})
+    broken = run_config({"actuator": bad}, source="ros:/")
+    assert "hysteresis.m_s" in broken["errors"]["true_hysteresis"]
+    logged = json.loads(open_bag(offline_run / "log").metadata()[CONFIG_RECORD]["config"])
+    assert set(logged) == set(Run.from_file(CONFIG / "fig3.yaml").effective_config())
+
+
+def test_sim_result_plots_itself_and_core_imports_no_matplotlib(tmp_path):
+    run = Run.from_file(CONFIG / "fig3.yaml")
+    png = run.simulate(0.2).plot(run.true_hysteresis(), tmp_path / "run.png", title="t")
+    assert png == tmp_path / "run.png" and png.read_bytes()[:4] == b"\x89PNG"
+    code = ("import sys, hyst_vsc_ros.core.simulate, hyst_vsc_ros.core.hysteresis_path; "
+            "sys.exit('matplotlib' in sys.modules)")
+    assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0

@@ -19,13 +19,14 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .. import topics
+from .. import __version__, experiment, topics
 from ..core.hysteresis import HysteresisParams
 from ..core.laws import SEGMENT_CODES
 from .bag import BagWriter
@@ -33,7 +34,7 @@ from .bag_reader import BagError, open_bag
 from .pairing import pair_commands
 
 __all__ = ["CONFIG_RECORD", "RunData", "write_sim_log", "load_run", "abs_topic",
-           "diag_layout", "SEGMENT_NAMES"]
+           "diag_layout", "run_config", "SEGMENT_NAMES"]
 
 CONFIG_RECORD = "hyst_vsc_ros.config"
 SEGMENT_NAMES: dict[int, str] = {code: name for name, code in SEGMENT_CODES.items()}
@@ -52,6 +53,54 @@ def diag_layout(fields: tuple[str, ...]) -> dict[str, Any]:
 
 def _stamp(t_ns: int) -> dict[str, int]:
     return {"sec": int(t_ns // 1_000_000_000), "nanosec": int(t_ns % 1_000_000_000)}
+
+
+def run_config(params: Mapping[str, Mapping[str, Any]], *, source: str,
+               overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The ``config`` of a run's :data:`CONFIG_RECORD`, offline or ROS: one function.
+
+    Parameters
+    ----------
+    params : mapping
+        Node (``plant``, ``actuator``, ``controller``) → its effective parameters (names
+        of ``experiment.NODE_PARAMS``); a node may be missing (a ROS run whose node was
+        not reached).
+    source : str
+        Where the parameters came from: the parameter file of an offline run,
+        ``"ros:<namespace>"`` for a recorded one.
+    overrides : mapping, optional
+        The ``--set`` overrides applied on top of the file.
+
+    Returns
+    -------
+    dict
+        ``package_version``, ``source``, ``overrides``, ``params``, and what the TRUE
+        system derives from them (as the nodes draw it from ``seed`` and the ``rho.*``
+        boxes): ``true_hysteresis`` (from the actuator's parameters), ``true_plant`` and
+        ``x0`` (from the plant's); ``errors``: each of those that could not be derived,
+        with the reason.  A ROS run adds its recorder's fields.
+    """
+    errors: dict[str, str] = {}
+    config: dict[str, Any] = {
+        "package_version": __version__,
+        "source": source,
+        "overrides": dict(overrides or {}),
+        "params": {n: dict(p) for n, p in params.items()},
+    }
+    if "actuator" in params:
+        try:
+            config["true_hysteresis"] = experiment.true_hysteresis(params["actuator"]).as_dict()
+        except ValueError as err:  # ConfigError is a ValueError
+            errors["true_hysteresis"] = str(err)
+    if "plant" in params:
+        try:
+            config["true_plant"] = {k: float(v) for k, v in
+                                    experiment.true_plant(params["plant"]).params().items()}
+            config["x0"] = [float(v) for v in experiment.initial_state(params["plant"])]
+        except ValueError as err:
+            errors["true_plant"] = str(err)
+    config["errors"] = errors
+    return config
 
 
 def write_sim_log(result: Any, path: str | Path, config: dict[str, Any], *,
