@@ -2,8 +2,9 @@
 
 Builds the same objects the three nodes build from the same file, closes the loop in
 one process (RK4 plant, exact hysteresis, the law at the controller's rate) and writes
-``DIR/log/`` (a ROS 2 bag in the run-log layout, simulated time stamps) plus the report
-of :mod:`hyst_vsc_ros.commands.report` (``DIR/report.png``, ``DIR/report.json``).
+``DIR/log/`` (a ROS 2 bag in the run-log layout, simulated time stamps) plus what
+``hyst-vsc report`` writes for it (``DIR/report.png``, ``DIR/report.json``).  Exit
+codes: 0 written, 2 bad input (one line on stderr, nothing written).
 """
 
 from __future__ import annotations
