@@ -89,7 +89,7 @@ def load_run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Run:
             raise ConfigError(f"experiment.duration must be a finite number > 0, "
                               f"got {duration!r}")
     except BAD_INPUT as err:
-        message = str(err)
+        message = " ".join(str(err).split())  # e.g. a YAML error's own line breaks
         if args.params not in message:
             message = f"{args.params}: {message}"
         ap.error(message)
