@@ -18,6 +18,7 @@ from matplotlib.image import imread
 
 from hyst_vsc_ros.cli import main as cli
 from hyst_vsc_ros.commands import report as report_cmd
+from hyst_vsc_ros.core.hysteresis import ExtendedHysteresis, HysteresisParams
 from hyst_vsc_ros.core.metrics import control_effort
 from hyst_vsc_ros.io.bag import BagWriter
 from hyst_vsc_ros.io.bag_reader import open_bag
@@ -86,16 +87,35 @@ def _report(log: Path, out: Path, capsys) -> tuple[int, dict, str]:
 
 
 # ---------------------------------------------------------------------- pair_commands
+def _held_inputs(seed: int, runs: int, longest: int) -> tuple[np.ndarray, np.ndarray]:
+    """A command sequence with held values (runs of equal v) and the TRUE actuator's u."""
+    rng = np.random.default_rng(seed)
+    v = np.repeat(rng.normal(scale=2.0, size=runs), rng.integers(1, longest, size=runs))
+    act = ExtendedHysteresis(HysteresisParams.section5(), v0=float(v[0]))
+    return v, act.run(v)
+
+
 def test_any_offset_through_repeated_values_pairs_every_command():
-    rng = np.random.default_rng(1)
-    states = np.repeat(rng.normal(size=400), rng.integers(1, 30, size=400))  # held runs
+    v, u = _held_inputs(1, 400, 30)
     offset = 2700
-    cmds = states[offset:offset + 3000]
-    t_state = np.arange(len(states)) * 1e-3 + 3e-4
-    p = pair_commands(cmds, t_state[offset:offset + 3000] - 3e-4, states, t_state)
+    t = np.arange(len(v)) * 1e-3
+    cmds = slice(offset, offset + 3000)
+    p = pair_commands(v[cmds], t[cmds], v, t + 3e-4)
     assert p.ok and p.method == "content" and p.paired.all()
-    np.testing.assert_array_equal(p.index[[0, -1]], [offset, offset + 2999])
-    np.testing.assert_array_equal(states[p.index], cmds)
+    np.testing.assert_array_equal(v[p.index], v[cmds])
+    # inside a run of equal commands any state of the run answers: u is the same
+    np.testing.assert_array_equal(p.take(u), u[cmds])
+    assert np.all(np.diff(p.index) > 0)
+
+
+def test_a_lost_command_row_shifts_the_offset_and_every_other_row_pairs():
+    v, u = _held_inputs(2, 300, 8)
+    t = np.arange(len(v)) * 1e-3
+    keep = np.ones(len(v), dtype=bool)
+    keep[[40, 700, 701]] = False  # diagnostics the recorder lost
+    p = pair_commands(v[keep], t[keep], v, t + 2e-4)
+    assert p.ok and p.paired.all()
+    np.testing.assert_array_equal(p.take(u), u[keep])
 
 
 def test_commands_without_unique_values_are_placed_by_their_stamps():
