@@ -121,6 +121,8 @@ ROWS = [
         "lambda must be a number, got [1.0, 2.0]"),
     row("simulate-set-list", SIM + " --set lambda=[1,2]", "lambda must be a number"),
     row("simulate-set-nan", SIM + " --set lambda=.nan", "lambda must be finite"),
+    row("simulate-set-not-yaml", SIM + " --set lambda=[1,", "--set lambda: not a value"),
+    row("simulate-set-no-value", SIM + " --set lambda", "--set expects NAME=VALUE"),
     row("simulate-set-unknown", SIM + " --set lamda=3", "unknown parameter 'lamda'"),
     # until then the typo is ignored: a short run is written to typo_out (the row fails)
     row("simulate-file-unknown", "simulate {w}/typo.yaml --out {w}/typo_out "
