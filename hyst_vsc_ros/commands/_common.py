@@ -82,7 +82,11 @@ def load_run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Run:
     from ..offline import Run
 
     try:
-        run = Run.from_file(args.params, parse_set(args.set))
+        overrides = parse_set(args.set)
+    except argparse.ArgumentTypeError as err:
+        ap.error(str(err))
+    try:
+        run = Run.from_file(args.params, overrides)
         duration = run.value("controller", "experiment.duration")
         if (isinstance(duration, bool) or not isinstance(duration, (int, float))
                 or not math.isfinite(duration) or duration <= 0):
@@ -91,7 +95,8 @@ def load_run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Run:
     except BAD_INPUT as err:
         message = " ".join(str(err).split())  # e.g. a YAML error's own line breaks
         if args.params not in message:
-            message = f"{args.params}: {message}"
+            where = args.params + (f" with --set {' '.join(args.set)}" if args.set else "")
+            message = f"{where}: {message}"
         ap.error(message)
     return run
 
