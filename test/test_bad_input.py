@@ -83,13 +83,10 @@ class Row:
     argv: tuple[str, ...]
     message: str
     subprocess: bool = False
-    xfail: str = ""
 
 
 def row(id: str, argv: str, message: str, **kw) -> pytest.param:
-    r = Row(id, tuple(argv.split()), message, **kw)
-    marks = [pytest.mark.xfail(strict=True, reason=r.xfail)] if r.xfail else []
-    return pytest.param(r, id=id, marks=marks)
+    return pytest.param(Row(id, tuple(argv.split()), message, **kw), id=id)
 
 
 NEW = "{w}/new_out"
@@ -98,7 +95,6 @@ FIG = "figures {fig3} --out {w}/new.png"
 SWEEP = "sweep {fig3} --out " + NEW
 LOG = "{w}/sim/log"
 LOOP = "plot-loop --out {w}/new.png"
-OTHER = "owned by another change"
 
 ROWS = [
     # ---- simulate
@@ -124,9 +120,8 @@ ROWS = [
     row("simulate-set-not-yaml", SIM + " --set lambda=[1,", "--set lambda: not a value"),
     row("simulate-set-no-value", SIM + " --set lambda", "--set expects NAME=VALUE"),
     row("simulate-set-unknown", SIM + " --set lamda=3", "unknown parameter 'lamda'"),
-    # until then the typo is ignored: a short run is written to typo_out (the row fails)
     row("simulate-file-unknown", "simulate {w}/typo.yaml --out {w}/typo_out "
-        "--duration 0.01 --no-report", "unknown parameter 'lamda'", xfail=OTHER),
+        "--duration 0.01 --no-report", "unknown parameter 'lamda'"),
     row("simulate-empty-file", "simulate {w}/empty.yaml --out " + NEW,
         "{w}/empty.yaml: expected a mapping"),
     row("simulate-invalid-yaml", "simulate {w}/invalid.yaml --out " + NEW,
@@ -226,9 +221,9 @@ ROWS = [
     row("bringup-directory-for-file", "bringup {w}/adir", "{w}/adir is a directory"),
     row("bringup-file-nan", "bringup {w}/nan_lambda.yaml", "lambda must be finite"),
     row("bringup-file-list", "bringup {w}/list_lambda.yaml", "lambda must be a number"),
-    # the file is checked first; until then the existing --record directory is reported
+    # the file is checked first, before the existing --record directory
     row("bringup-file-unknown", "bringup {w}/typo.yaml --record {w}/outdir",
-        "unknown parameter 'lamda'", xfail=OTHER),
+        "unknown parameter 'lamda'"),
     row("bringup-nan-duration", "bringup {fig3} --duration nan", "must be a finite number"),
     row("bringup-existing-record", "bringup {fig3} --record {w}/outdir",
         "{w}/outdir exists; pass --overwrite"),
