@@ -45,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import experiment, topics
+from ..argtypes import CommandParser, finite_float, params_file
 from ..io.yaml_config import ParamsFileError, load_params_file, node_params
 from ..offline import check_step_periods
 from ..topics import NODES
@@ -159,14 +160,17 @@ class _Watcher:
 
 
 def _parse(argv: list[str]) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="hyst-vsc bringup", description=__doc__.split("\n")[0])
-    ap.add_argument("params", help="ROS 2 parameter file (e.g. config/fig3.yaml)")
-    ap.add_argument("--duration", type=float, default=None,
+    ap = CommandParser(prog="hyst-vsc bringup", description=__doc__.split("\n")[0])
+    ap.add_argument("params", type=params_file,
+                    help="ROS 2 parameter file (e.g. config/fig3.yaml)")
+    ap.add_argument("--duration", type=finite_float, default=None,
                     help="closed-loop seconds to run (default: experiment.duration of the "
                          "file); 0 or less: until Ctrl-C")
     ap.add_argument("--record", metavar="OUT_DIR", default=None,
                     help="also run the recorder, writing to OUT_DIR; the loop starts once "
                          "it reads every topic (wait_for_recorder)")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="with --record: replace an existing OUT_DIR")
     ap.add_argument("--clock", choices=("sim", "wall"), default=None,
                     help="clock mode of every node (default: the file's 'clock', sim)")
     ap.add_argument("--real-time-factor", type=float, default=None, metavar="F",
@@ -220,6 +224,9 @@ def main(argv: list[str] | None = None) -> int:
     if not math.isfinite(duration):
         _say(f"error: --duration must be finite, got {duration}")
         return 2
+    if args.record and Path(args.record).exists() and not args.overwrite:
+        _say(f"error: {args.record} exists; pass --overwrite to replace it")
+        return 2
     # sim: the plant ends the run at t = duration, as the offline simulation does
     overrides["experiment.duration"] = duration if duration > 0 else (
         experiment.SPECS["experiment.duration"].hi)
@@ -251,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             out = Path(args.record).resolve()
             specs.append(ProcSpec("recorder", [args.python, "-m", RECORDER_MODULE, str(out),
+                                               *(["--overwrite"] if args.overwrite else []),
                                                "--ros-args", "-r", "__node:=recorder"],
                                   last=True))
             overrides["wait_for_recorder"] = True

@@ -24,7 +24,7 @@ from rclpy.executors import Executor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
-from ..argtypes import non_negative_float, positive_float, positive_int
+from ..argtypes import CommandParser, non_negative_float, positive_float, positive_int
 from ..io.bag import BagError
 from ..nodes.recorder_node import DEFAULT_CHUNK_SIZE, RecorderNode, RecorderOptions
 from ..nodes.spin import make_executor
@@ -36,7 +36,7 @@ _DRAIN_S = 5.0
 
 def build_parser() -> argparse.ArgumentParser:
     """Options of ``recorder`` / ``hyst-vsc record`` (ROS arguments are removed first)."""
-    ap = argparse.ArgumentParser(
+    ap = CommandParser(
         prog="hyst-vsc record", description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("out", type=Path, help="bag directory to create (rosbag2 layout)")

@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from .. import experiment, topics
+from ..argtypes import CommandParser
 from ..core.control_step import DIAG_FIELDS, STATUS_CODES, ControlStep
 from ..core.hysteresis import ExtendedHysteresis, HysteresisError, HysteresisParams
 from ..experiment import ConfigError
@@ -365,7 +366,7 @@ def _parameter_value(value: Any) -> Any:
 
 def main(argv: list[str] | None = None) -> int:
     """``hyst-vsc resim``; exit code 0, 1 (``--check`` failed) or 2 (error)."""
-    ap = argparse.ArgumentParser(prog="hyst-vsc resim", description=__doc__,
+    ap = CommandParser(prog="hyst-vsc resim", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("log", help="bag directory or .mcap file")
     mode = ap.add_mutually_exclusive_group(required=True)

@@ -22,7 +22,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
-from .. import experiment, topics
+from .. import topics
 from ..core.control_step import ControlStep, StepOutput
 from .parameters import NodeParameters, log_values
 from .qos import control_qos, diagnostics_qos
@@ -50,7 +50,8 @@ class ControllerNode(Node):
             use_sim_time(self)
         self.event_driven = self.sim or p["control_trigger"] == "event"
         self.period_ns = round(1e9 / float(p["control_rate_hz"]))
-        self.step = ControlStep(experiment.make_law(p), float(p["initial.v"]),
+        # the law was built once, by the start-up check
+        self.step = ControlStep(self.params.built, float(p["initial.v"]),
                                 stale_limit=self._stale_limit(p))
         self.state: tuple[tuple[float, float], float, int] | None = None  # x, stamp, rx ns
         self.rejected_states = 0
@@ -158,7 +159,8 @@ class ControllerNode(Node):
         if set(changed) <= _LAW_INDEPENDENT:
             return
         try:
-            event = self.step.retune(experiment.make_law(values), changed)
+            # built once, by the on-set check of these values
+            event = self.step.retune(self.params.built, changed)
         except Exception as err:  # validated in on-set; keep the old law if it still fails
             self.get_logger().error(f"could not apply {changed}: {err}; keeping the old law")
             return
