@@ -13,6 +13,14 @@
     # clock: read by every node; sim = lockstep on the plant's /clock, a run equals its
     # offline simulation (docs/clock-modes.md)
     clock: sim
+    # read by: plant (sim: at most this many simulated s per wall s; 0: as fast as possible)
+    real_time_factor: 1.0
+    # read by: plant (sim: wall s to wait for the u answering a state, then a late step)
+    step_timeout: 1.0
+    # read by: controller (wall: event = one v per fresh joint state, or timer)
+    control_trigger: event
+    # read by: every node (bringup --record / launch record:=true set it true)
+    wait_for_recorder: false
     # read by: actuator, controller
     hysteresis:
       m_r: 5.0
