@@ -23,6 +23,7 @@ CHECKED: dict[str, tuple[str, str]] = {
     "sensor_msgs": ("jazzy/distribution.yaml", "package of repository common_interfaces"),
     "std_srvs": ("jazzy/distribution.yaml", "package of repository common_interfaces"),
     "rcl_interfaces": ("jazzy/distribution.yaml", "package of repository rcl_interfaces"),
+    "rosgraph_msgs": ("jazzy/distribution.yaml", "package of repository rcl_interfaces"),
     "ament_index_python": ("jazzy/distribution.yaml", "package of repository ament_index"),
     "launch": ("jazzy/distribution.yaml", "package of repository launch"),
     "launch_ros": ("jazzy/distribution.yaml", "package of repository launch_ros"),
@@ -44,6 +45,7 @@ ABSENT = frozenset({"python3-mcap", "python3-zstandard", "python3-lz4", "python3
 IMPORT_KEYS: dict[str, str] = {
     "rclpy": "rclpy", "std_msgs": "std_msgs", "sensor_msgs": "sensor_msgs",
     "std_srvs": "std_srvs", "rcl_interfaces": "rcl_interfaces",
+    "rosgraph_msgs": "rosgraph_msgs",
     "ament_index_python": "ament_index_python", "launch": "launch", "launch_ros": "launch_ros",
     "numpy": "python3-numpy", "yaml": "python3-yaml", "matplotlib": "python3-matplotlib",
     "mcap": "mcap-ros2-support", "lz4": "mcap-ros2-support", "zstandard": "mcap-ros2-support",
