@@ -21,3 +21,13 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 # test helpers (ros_helpers, reference) import as top-level modules
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def pytest_collection_modifyitems(config, items):
+    """Every test that starts rclpy processes (marker ``ros``) is also ``slow``: the quick
+    selection ``-m "not slow"`` stays free of DDS discovery and process start-up."""
+    import pytest
+
+    for item in items:
+        if item.get_closest_marker("ros") is not None:
+            item.add_marker(pytest.mark.slow)

@@ -897,6 +897,7 @@ def sample_bytes(sample_bag):
     return _Sample((mcap_file(sample_bag).read_bytes(), full))
 
 
+@pytest.mark.slow
 @settings(max_examples=80, deadline=None)
 @given(fraction=st.floats(min_value=0.0, max_value=1.0))
 def test_any_truncation_gives_a_prefix_or_bag_error(sample_bytes, fraction):
@@ -916,6 +917,7 @@ def test_any_truncation_gives_a_prefix_or_bag_error(sample_bytes, fraction):
         assert not bag.recovered or str(path) in bag.notes[0]
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(position=st.floats(min_value=0.0, max_value=1.0), value=st.integers(0, 255))
 def test_any_corrupt_byte_gives_data_or_bag_error(sample_bytes, position, value):

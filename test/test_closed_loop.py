@@ -68,6 +68,7 @@ def test_nominal_fig3_reaches_sliding_and_converges():
     assert abs(res.x[-1, 1]) < 0.01
 
 
+@pytest.mark.slow
 def test_fig3_200_random_draws_from_the_box_all_converge():
     """Plant ±25 %, c_j ±35 %, m_j ±15 %, seeds 0..199, 2 s each.
 
@@ -83,6 +84,7 @@ def test_fig3_200_random_draws_from_the_box_all_converge():
     assert s_after.max() <= 0.05  # sliding (within the boundary layer) is kept
 
 
+@pytest.mark.slow
 def test_without_boundary_layer_the_loop_interior_is_never_used_after_reaching():
     """ε = 0 (Fig. 4 d): 50 draws; measured interior fraction after reaching: exactly 0,
     and final |x1(2 s)| <= 2e-4."""

@@ -404,6 +404,7 @@ def _check_departure(p, v0, u0, v_star, inner_slope, boundary, label, eps):
     assert act.region() == label
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(data=st.data(), order=st.sampled_from(["b>t", "t>b"]))
 def test_rising_departure_matches_v_u_and_v_g(data, order):

@@ -240,6 +240,7 @@ def test_order_preservation(data, p):
 
 
 # ---------------------------------------------------------------- batch == N scalars
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(data=st.data(), ps=st.lists(any_params, min_size=1, max_size=8))
 def test_batch_equals_n_scalars(data, ps):

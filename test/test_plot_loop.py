@@ -41,6 +41,7 @@ def _is_png(path: Path) -> bool:
 
 
 # ---------------------------------------------------------------- the command
+@pytest.mark.slow
 def test_command_writes_png_and_prints_its_path(tmp_path):
     out = tmp_path / "sub" / "loop.png"
     res = _run("--out", str(out), "--signal", "decaying", "--box")

@@ -141,6 +141,7 @@ def test_matching_values_logged_seconds_apart_are_not_an_answer():
 
 
 # ---------------------------------------------------------------------- report
+@pytest.mark.slow
 def test_actuator_recorded_seconds_before_the_controller(sim, tmp_path, capsys):
     log, res = sim
     late = recorded(log, tmp_path / "late_diag", diag_from=2.7)
@@ -181,6 +182,7 @@ def test_a_lost_state_inside_the_recording_fails_loudly(sim, tmp_path, capsys):
     assert _red_pixels(tmp_path / "r" / "report.png") > 500
 
 
+@pytest.mark.slow
 def test_states_of_another_run_cannot_be_paired(sim, tmp_path, capsys):
     log, _ = sim
     other = tmp_path / "seed7"

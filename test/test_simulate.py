@@ -399,6 +399,7 @@ def test_progress_bar_output():
 
 
 # ------------------------------------------------------------------ figures
+@pytest.mark.slow
 def test_figures_write_png_files(tmp_path):
     pytest.importorskip("matplotlib")
     from hyst_vsc_ros.plotting.figures import (

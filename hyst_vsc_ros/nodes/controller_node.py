@@ -73,6 +73,11 @@ class ControllerNode(Node):
         self._gate = self.create_timer(_GATE_PERIOD_S, self._on_gate, clock=self._steady)
         log_values(self, "controller (nominal models and bounds)", p)
 
+    @property
+    def law(self) -> Any:
+        """The control law the step uses now."""
+        return self.step.law
+
     @staticmethod
     def _stale_limit(p: dict[str, Any]) -> float:
         return int(p["stale_periods"]) / float(p["control_rate_hz"])
