@@ -13,6 +13,7 @@ from __future__ import annotations
 import itertools
 import math
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -338,26 +339,29 @@ def test_stale_detection_after_n_periods_and_live_stale_periods(probe_ns, tmp_pa
                        params={"stale_periods": 50, **_WALL_TIMER})
     clock = probe.node.get_clock()
 
-    def gap_rows(gap: float) -> list[dict]:
-        """Feed 0.2 s, pause ``gap`` s, feed 0.1 s; the rows computed in the pause."""
+    def gap_rows(gap: float) -> list[tuple[float, dict]]:
+        """Feed 0.2 s, pause ``gap`` s, feed 0.1 s; (seconds into the pause it arrived,
+        row) for the rows computed in the pause from the last state."""
         for _ in range(100):
             js_pub.publish(joint_state(0.1, 0.0, clock.now().nanoseconds))
             probe.spin_for(0.002)
         t_last = clock.now().nanoseconds * 1e-9
         js_pub.publish(joint_state(0.1, 0.0, clock.now().nanoseconds))
         n = len(diag)
-        probe.spin_for(gap)
-        rows = diag_rows(diag[n:])
+        t_pause = time.monotonic()
+        probe.spin_for(gap)  # the stimulus: no state for ``gap`` s
+        got = [(t - t_pause, row) for (t, _), row in zip(diag[n:], diag_rows(diag[n:]),
+                                                          strict=True)]
         for _ in range(50):
             js_pub.publish(joint_state(0.1, 0.0, clock.now().nanoseconds))
             probe.spin_for(0.002)
-        return [r for r in rows if r["t_state"] >= t_last]
+        return [(dt, r) for dt, r in got if r["t_state"] >= t_last]
 
     try:
         _ready(proc, "controller (nominal")
         assert probe.wait_subscribers(js_pub, timeout=30.0)
         client = probe.param_client("controller")
-        rows = gap_rows(0.3)  # 300 periods without a state, limit 50
+        rows = [r for _, r in gap_rows(0.3)]  # 300 periods without a state, limit 50
         stale = [r["stale"] for r in rows]
         assert 1 in stale
         first = stale.index(1)
@@ -368,8 +372,10 @@ def test_stale_detection_after_n_periods_and_live_stale_periods(probe_ns, tmp_pa
         # a live, larger limit: the same pause is no longer stale
         res = probe.call(client.set_parameters([Parameter("stale_periods", value=1000)]))
         assert res.results[0].successful
-        rows = gap_rows(0.3)
-        assert len(rows) > 100 and all(r["stale"] == 0 for r in rows)
+        timed = gap_rows(0.3)
+        # rows well past the old limit (50 periods = 50 ms) were computed, none stale
+        assert any(dt > 0.1 for dt, _ in timed), [dt for dt, _ in timed][-5:]
+        assert all(r["stale"] == 0 for _, r in timed)
     finally:
         assert proc.stop() == 0, proc.output()
 
