@@ -31,7 +31,7 @@ setup(
             "actuator = hyst_vsc_ros.nodes.actuator_node:main",
             "controller = hyst_vsc_ros.nodes.controller_node:main",
             "recorder = hyst_vsc_ros.nodes.recorder_node:main",
-            "player = hyst_vsc_ros.nodes.player_node:main",
+            "player = hyst_vsc_ros.commands.play:main",
             "hyst-vsc = hyst_vsc_ros.cli:main",
         ],
     },

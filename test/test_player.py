@@ -1,29 +1,30 @@
-"""Tests of the player node (hyst_vsc_ros.nodes.player_node): replay timing and options.
+"""Tests of the player (hyst_vsc_ros.commands.play, node in nodes.player_node): timing, delivery.
 
 A bag with a known 0.65 s sequence is written with BagWriter (``/v`` every 2 ms with a
 50 ms pause in the middle, ``/u`` 0.5 ms after each ``/v``, ``/joint_states``, and one
 ``/rosout`` and one ``/parameter_events`` message).  The player runs as a subprocess
-(``python -m hyst_vsc_ros.nodes.player_node BAG --start-paused --ack-timeout 0.5 ...``)
+(``python -m hyst_vsc_ros.commands.play BAG --start-paused --ack-timeout 5 ...``)
 and is resumed through its ``/player/resume`` service only once the readers of this
 process see its publishers (``Subscription.get_publisher_count()``): discovery on this
 machine can lag by seconds, and a VOLATILE reader drops what arrives before it matched.
-(The 0.5 s acknowledgement wait is enough for a paced playback, which arrives complete;
-``--fast`` waits the default 5 s, the lost part of a burst comes with Fast DDS's 3 s
-heartbeat.)  A subscriber in this process stores what arrives with the middleware's
-reception time (``MessageInfo['received_timestamp']``, taken when the sample reaches the
-reader, so the latency of this process's executor does not count) and the source time
-(the player's publish time).
+A player exit code of 0 means every reliable subscriber acknowledged every message, so
+what is asserted about the messages is then waited for as a condition, never slept for.
+A subscriber in this process stores what arrives with the middleware's reception time
+(``MessageInfo['received_timestamp']``) and the source time (the player's publish time,
+carried with the sample).
 
-Timing error of message k: ``|(recv_k - log_k / rate) - median_j(recv_j - log_j / rate)|``
-(the constant latency removed).  Measured on the 2-core test machine while other jobs
-ran (load average 2.4-3.5), 18 runs of 300 ``/v`` messages at each of rate 1 and rate 2:
-median 0.01-0.08 ms, 90th percentile 0.04-1.6 ms, 99th percentile 0.3-7.6 ms, maximum
-0.9-10.6 ms, playback span within 0.1-6.2 ms of the recorded span / rate; in 1 of ~50
-runs a scheduler stall of ~0.27 s (the machine is shared).
-Tolerances: median :data:`MEDIAN_TOL_S` = 1 ms, 90th percentile :data:`P90_TOL_S` = 3 ms,
-99th percentile :data:`P99_TOL_S` = 15 ms, span of the playback within 15 ms of the
-recorded span / rate; a run that misses them is repeated once (a second stall in a row
-would fail the test; a real timing fault fails both runs).
+Timing error of message k, from the publish times (what the player controls; the
+latency of the transport and of this process do not count):
+``|(sent_k - log_k / rate) - median_j(sent_j - log_j / rate)|``.  Measured on the 2-core
+test machine while other jobs ran (load average 2.4-3.5), 18 runs of 300 ``/v`` messages
+at each of rate 1 and rate 2 (reception times, an upper bound): median 0.01-0.08 ms,
+90th percentile 0.04-1.6 ms, maximum 0.9-10.6 ms; in 1 of ~50 runs a scheduler stall of
+~0.27 s (the machine is shared).  So the assertions are robust statistics that a stall
+of less than 10 % of the playback cannot move: the median error (<= :data:`MEDIAN_TOL_S`,
+1 ms) and its 90th percentile (<= :data:`P90_TOL_S`, 3 ms), the playback rate as the
+median of the slopes between message k and k + N/2 (within 0.5 %), the recorded 50 ms
+pause as the difference of the median lags after and before it, and the 0.5 ms /u lag
+as a median: a real timing fault moves all of them, a stall none.
 """
 
 import os
@@ -64,7 +65,7 @@ PERIOD_NS = 2_000_000
 PAUSE_NS = 50_000_000
 MEDIAN_TOL_S = 0.001
 P90_TOL_S = 0.003
-P99_TOL_S = 0.015
+RATE_TOL = 0.005
 
 
 def v_time(k: int) -> int:
@@ -162,7 +163,7 @@ def _env() -> dict[str, str]:
     return env
 
 
-PLAYER = [sys.executable, "-m", "hyst_vsc_ros.nodes.player_node"]
+PLAYER = [sys.executable, "-m", "hyst_vsc_ros.commands.play"]
 
 
 def run_player(bag: Path, *args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
@@ -178,8 +179,8 @@ def start_paused(sink: Sink, bag: Path, *args: str,
     # the player's node also has its own /rosout and /parameter_events publishers
     need = {t: sink.subs[t].get_publisher_count() + (2 if t in ("/rosout",
             "/parameter_events") else 1) for t in topics}
-    proc = subprocess.Popen([*PLAYER, str(bag), "--start-paused", "--ack-timeout", "0.5",
-                             *args], cwd=REPO, env=_env(), stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([*PLAYER, str(bag), "--start-paused", *args], cwd=REPO,
+                            env=_env(), stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 30
     while any(sink.subs[t].get_publisher_count() < n for t, n in need.items()):
         assert proc.poll() is None, proc.communicate()[1]
@@ -208,56 +209,54 @@ def settle(sink: Sink, topic: str, count: int, timeout: float = 5.0) -> None:
         time.sleep(0.02)
 
 
+def lags(sink: Sink, rate: float, topic: str = "/v", first: int = 0) -> np.ndarray:
+    """Publish time minus scheduled time of each message of ``topic``, in s (+ constant)."""
+    sent = sink.times(topic, which=2)
+    log = np.array([v_time(k) for k in range(first, first + len(sent))], dtype=np.int64)
+    if topic == "/u":
+        log += 500_000
+    return (sent - (log - T0) / rate) * 1e-9
+
+
 def timing_errors(sink: Sink, rate: float, first: int = 0) -> np.ndarray:
     """|error| of each /v message in s (module docstring)."""
-    recv = sink.times("/v")
-    sent = np.array([v_time(k) for k in range(first, first + len(recv))], dtype=np.int64)
-    lag = (recv - sent / rate) * 1e-9
+    lag = lags(sink, rate, first=first)
     return np.abs(lag - np.median(lag))
 
 
-def timing_problems(sink: Sink, rate: float, first: int = 0) -> list[str]:
-    """The tolerances of the module docstring that the last playback missed."""
-    err = timing_errors(sink, rate, first)
-    recv = sink.times("/v")
-    span = (recv[-1] - recv[0]) * 1e-9
-    recorded = (v_time(first + len(recv) - 1) - v_time(first)) * 1e-9 / rate
-    stats = (f"median {np.median(err) * 1e3:.3f} ms, p90 {np.percentile(err, 90) * 1e3:.3f} "
-             f"ms, p99 {np.percentile(err, 99) * 1e3:.3f} ms, max {err.max() * 1e3:.3f} ms, "
-             f"span {span:.4f} s for {recorded:.4f} s")
-    print(f"rate {rate}: timing error {stats}")
-    problems = []
-    for name, value, tol in (("median", np.median(err), MEDIAN_TOL_S),
-                             ("p90", np.percentile(err, 90), P90_TOL_S),
-                             ("p99", np.percentile(err, 99), P99_TOL_S),
-                             ("span", abs(span - recorded), P99_TOL_S)):
-        if value > tol:
-            problems.append(f"{name} {value * 1e3:.3f} ms > {tol * 1e3:g} ms ({stats})")
-    return problems
+def played_rate(sink: Sink, first: int = 0) -> float:
+    """Median over k of (log_{k+h} - log_k) / (sent_{k+h} - sent_k), h = half the messages."""
+    sent = sink.times("/v", which=2).astype(np.float64)
+    log = np.array([v_time(k) for k in range(first, first + len(sent))], dtype=np.float64)
+    h = len(sent) // 2
+    return float(np.median((log[h:2 * h] - log[:h]) / (sent[h:2 * h] - sent[:h])))
 
 
 # ---------------------------------------------------------------------- timing
 @pytest.mark.parametrize("rate", [1.0, 2.0])
 def test_replay_keeps_the_recorded_timing(bag, sink, rate):
-    problems: list[str] = []
-    for _attempt in range(2):  # one repeat: the machine is shared (module docstring)
-        sink.reset()
-        out = play(sink, bag, "--rate", str(rate))
-        assert out.returncode == 0, out.stderr
-        settle(sink, "/v", N)
-        assert sink.values("/v") == [v_value(k) for k in range(N)]
-        assert sink.values("/u") == [-v_value(k) for k in range(N)]
-        assert sink.values("/joint_states") == [float(k) for k in range(0, N, 10)]
-        problems = timing_problems(sink, rate)
-        if not problems:
-            break
-    assert not problems
-    # the pause in the middle is reproduced, scaled
-    gap = (sink.times("/v")[N // 2] - sink.times("/v")[N // 2 - 1]) * 1e-9
-    assert gap == pytest.approx((PERIOD_NS + PAUSE_NS) * 1e-9 / rate, abs=P99_TOL_S)
+    sink.reset()
+    out = play(sink, bag, "--rate", str(rate))
+    assert out.returncode == 0, out.stderr
+    settle(sink, "/v", N)
+    settle(sink, "/u", N)
+    assert sink.values("/v") == [v_value(k) for k in range(N)]
+    assert sink.values("/u") == [-v_value(k) for k in range(N)]
+    settle(sink, "/joint_states", N // 10)
+    assert sink.values("/joint_states") == [float(k) for k in range(0, N, 10)]
+    err = timing_errors(sink, rate)
+    print(f"rate {rate}: timing error median {np.median(err) * 1e3:.3f} ms, p90 "
+          f"{np.percentile(err, 90) * 1e3:.3f} ms, max {err.max() * 1e3:.3f} ms")
+    assert np.median(err) <= MEDIAN_TOL_S
+    assert np.percentile(err, 90) <= P90_TOL_S
+    assert played_rate(sink) == pytest.approx(rate, rel=RATE_TOL)
+    # the pause in the middle is reproduced, scaled: the schedule after it is kept
+    lag = lags(sink, rate)
+    assert np.median(lag[N // 2:]) - np.median(lag[:N // 2]) == pytest.approx(
+        0.0, abs=MEDIAN_TOL_S)
     # and the /u messages keep their 0.5 ms lag behind /v
-    lag = np.median(sink.times("/u") - sink.times("/v")) * 1e-9
-    assert lag == pytest.approx(0.5e-3 / rate, abs=MEDIAN_TOL_S)
+    u_lag = np.median(sink.times("/u", which=2) - sink.times("/v", which=2)) * 1e-9
+    assert u_lag == pytest.approx(0.5e-3 / rate, abs=MEDIAN_TOL_S)
 
 
 def test_start_offset_skips_the_beginning(bag, sink):
@@ -268,6 +267,7 @@ def test_start_offset_skips_the_beginning(bag, sink):
     settle(sink, "/v", N - first)
     assert sink.values("/v") == [v_value(k) for k in range(first, N)]
     assert np.median(timing_errors(sink, 1.0, first)) < MEDIAN_TOL_S
+    assert played_rate(sink, first) == pytest.approx(1.0, rel=RATE_TOL)
 
 
 def test_start_offset_beyond_the_end_is_an_error(bag):
@@ -280,9 +280,10 @@ def test_topics_selects(bag, sink):
     sink.reset()
     out = play(sink, bag, "--topics", "/u", "--rate", "4", topics=("/u",))
     assert out.returncode == 0, out.stderr
+    # the player had a publisher for /u only: nothing else can arrive, now or later
+    assert f"player: playing /u from {bag}" in out.stderr, out.stderr
     settle(sink, "/u", N)
     assert sink.values("/u") == [-v_value(k) for k in range(N)]
-    time.sleep(0.2)
     assert sink.values("/v") == [] and sink.values("/joint_states") == []
 
 
@@ -296,12 +297,14 @@ def test_unknown_topic_and_missing_log_are_errors(bag, tmp_path):
 
 def test_fast_is_much_quicker_and_complete(bag, sink):
     sink.reset()
-    # a burst can overflow the transport; Fast DDS resends on its 3 s heartbeat, so the
-    # player must wait for the acknowledgements (its default) for a complete delivery
-    out = play(sink, bag, "--fast", "--ack-timeout", "5")
+    # exit 0: every reliable subscriber acknowledged every message (nodes.player_node,
+    # "Delivery"), so all of it is in this process and only the executor may still lag
+    out = play(sink, bag, "--fast", "--ack-timeout", "10")
     assert out.returncode == 0, out.stderr
-    settle(sink, "/v", N, timeout=10.0)  # a lost sample is resent on the 3 s heartbeat
+    settle(sink, "/v", N)
+    settle(sink, "/u", N)
     assert sink.values("/v") == [v_value(k) for k in range(N)]
+    assert sink.values("/u") == [-v_value(k) for k in range(N)]
     # publish times (source timestamps): the player itself was quick, whatever the
     # transport did with the burst
     sent = sink.times("/v", which=2)
@@ -312,19 +315,24 @@ def test_fast_is_much_quicker_and_complete(bag, sink):
 
 def test_ros_topics_are_skipped_unless_included(bag, sink):
     sink.reset()
-    assert play(sink, bag, "--rate", "4").returncode == 0
+    out = play(sink, bag, "--rate", "4")
+    assert out.returncode == 0, out.stderr
+    # the player created no publisher that could carry the recorded /rosout or
+    # /parameter_events messages (its node's own ones carry only its own log and events)
+    assert f"player: playing /v, /u, /joint_states from {bag}" in out.stderr, out.stderr
     settle(sink, "/v", N)
-    time.sleep(0.2)
     assert ("recorded_node", "recorded line") not in sink.values("/rosout")
     assert "/recorded_node" not in sink.values("/parameter_events")
     sink.reset()
     out = play(sink, bag, "--rate", "4", "--include-ros-topics",
                topics=("/v", "/rosout", "/parameter_events"))
     assert out.returncode == 0, out.stderr
-    settle(sink, "/v", N)
-    time.sleep(0.2)
-    assert ("recorded_node", "recorded line") in sink.values("/rosout")
-    assert "/recorded_node" in sink.values("/parameter_events")
+    deadline = time.monotonic() + 10
+    while not (("recorded_node", "recorded line") in sink.values("/rosout")
+               and "/recorded_node" in sink.values("/parameter_events")):
+        assert time.monotonic() < deadline, (sink.values("/rosout"),
+                                             sink.values("/parameter_events"))
+        time.sleep(0.02)
 
 
 def test_loop_repeats_until_interrupted(bag, sink):
@@ -342,3 +350,48 @@ def test_loop_repeats_until_interrupted(bag, sink):
     assert got[: 2 * N] == cycle + cycle
     assert got[2 * N:] == cycle[: len(got) - 2 * N]
     assert "complete passes" in err
+
+
+STOPPED_READER = """
+import sys, rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64
+rclpy.init()
+node = Node("stopped_reader")
+node.create_subscription(Float64, sys.argv[1], lambda m: None,
+                         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+rclpy.spin(node)
+"""
+
+
+def test_a_subscriber_that_does_not_acknowledge_is_named_with_exit_3(bag, sink):
+    """A reliable reader that is frozen (SIGSTOP) never acknowledges: the player says so."""
+    topic = f"/v_frozen_{os.getpid()}"
+    reader = subprocess.Popen([sys.executable, "-c", STOPPED_READER, topic], env=_env())
+    try:
+        # the player waits until ITS publisher has matched the reader, then pauses
+        proc = subprocess.Popen([*PLAYER, str(bag), "--topics", "/v", "--fast",
+                                 "--wait-for-subscribers", "60", "--start-paused",
+                                 "--ack-timeout", "1", "--ros-args", "-r", f"/v:={topic}"],
+                                cwd=REPO, env=_env(), stderr=subprocess.PIPE, text=True)
+        assert sink.resume.wait_for_service(timeout_sec=60), proc.stderr
+        reader.send_signal(signal.SIGSTOP)
+        sink.resume.call_async(Trigger.Request())
+        _, err = proc.communicate(timeout=60)
+    finally:
+        reader.send_signal(signal.SIGCONT)
+        reader.kill()
+        reader.wait()
+    assert proc.returncode == 3, err
+    assert (f"not acknowledged within --ack-timeout 1 s, so possibly not delivered: "
+            f"{topic} ({N} published, 1 subscriber(s))") in err, err
+
+
+def test_a_topic_without_subscriber_is_named(bag):
+    topic = f"/nobody_{os.getpid()}"
+    out = run_player(bag, "--topics", "/u", "--fast", "--delay", "0",
+                     "--ros-args", "-r", f"/u:={topic}")
+    assert out.returncode == 0, out.stderr
+    assert f"player: warning: {topic} has no subscriber: its messages reached nobody" \
+        in out.stderr, out.stderr
