@@ -60,7 +60,7 @@ import rclpy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
-from ..argtypes import non_negative_float, positive_float
+from ..argtypes import CommandParser, non_negative_float, positive_float
 from ..io.bag_reader import BagError, open_bag
 from ..nodes.player_node import ROS_TOPICS, Player, PlayerOptions
 
@@ -72,8 +72,8 @@ EXIT_NOT_ACKNOWLEDGED = 3
 
 def build_parser() -> argparse.ArgumentParser:
     """Options of ``player`` / ``hyst-vsc play`` (ROS arguments are removed first)."""
-    ap = argparse.ArgumentParser(prog="hyst-vsc play", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = CommandParser(prog="hyst-vsc play", description=__doc__,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("log", type=Path, help="bag directory or .mcap file")
     ap.add_argument("--rate", "-r", type=positive_float, default=1.0,
                     help="playback speed factor (2: twice as fast; default 1)")
