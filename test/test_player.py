@@ -305,12 +305,15 @@ def test_fast_is_much_quicker_and_complete(bag, sink):
     settle(sink, "/u", N)
     assert sink.values("/v") == [v_value(k) for k in range(N)]
     assert sink.values("/u") == [-v_value(k) for k in range(N)]
-    # publish times (source timestamps): the player itself was quick, whatever the
-    # transport did with the burst
-    sent = sink.times("/v", which=2)
-    span = (sent[-1] - sent[0]) * 1e-9
-    recorded = (v_time(N - 1) - v_time(0)) * 1e-9
-    assert span < recorded / 10, span
+    # publish times (source timestamps): the recorded 2 ms spacing is not kept.  Robust
+    # statistics: the pauses between batches (one per FAST_BATCH messages) and scheduler
+    # stalls of the shared machine are a few gaps, they cannot move the 90th percentile
+    # (measured 2026-12-15, load average 4.8: median 12-28 us, 90th percentile 75-80 us)
+    gaps = np.diff(sink.times("/v", which=2))
+    print(f"fast: gaps between /v publishes median {np.median(gaps) / 1e3:.1f} us, p90 "
+          f"{np.percentile(gaps, 90) / 1e3:.1f} us")
+    assert np.percentile(gaps, 90) < PERIOD_NS / 10, np.percentile(gaps, 90)
+    assert np.median(gaps) < PERIOD_NS / 20, np.median(gaps)
 
 
 def test_ros_topics_are_skipped_unless_included(bag, sink):
