@@ -80,6 +80,8 @@ def checked_value(p: Mapping[str, Any], name: str) -> Any:
     elif spec.kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{name} must be an integer, got {value!r}")
+    elif spec.kind is bool and not isinstance(value, bool):
+        raise ConfigError(f"{name} must be true or false, got {value!r}")
     elif spec.kind is str and not isinstance(value, str):
         raise ConfigError(f"{name} must be a string, got {value!r}")
     if spec.choices and value not in spec.choices:
@@ -233,22 +235,14 @@ def check(p: Mapping[str, Any], node: str) -> Any:
 def update_law(old, p: Mapping[str, Any], new: Any = None):
     """A law built from new parameters ``p`` that keeps what ``old`` knows of the actuator.
 
-    Used for live parameter changes: the command history is not lost.  ``new``: the law
-    already built from ``p`` (by :func:`check`), so that a change builds it once.  If the
-    hysteresis box is unchanged the working-point estimator is carried over as it is;
-    otherwise the new estimator restarts at the last command with the whole loop
-    possible (conservative, see :mod:`hyst_vsc_ros.core.working_point`).
+    Used for live parameter changes (the command history is not lost): the new law's
+    own ``carry_state_from(old)``, or ``reset(old.last_v)`` for the baselines
+    (:func:`hyst_vsc_ros.core.control_step.carry_over`, as ``ControlStep.retune``).
+    ``new``: the law already built from ``p`` (by :func:`check`), so that a change builds
+    it once.
     """
+    from .core.control_step import carry_over
+
     new = make_law(p) if new is None else new
-    if isinstance(old, SlidingModeLaw) and isinstance(new, SlidingModeLaw):
-        new._last_v = old._last_v
-        if new.box == old.box and new.bank_size == old.bank_size:
-            new.estimator = old.estimator
-            new.estimator.margin = new.margin
-        else:
-            new.estimator.reset(old._last_v)
-    elif isinstance(new, SlidingModeLaw):
-        last = getattr(old, "last_v", None)
-        if last is not None and math.isfinite(last):
-            new.reset(last)
+    carry_over(new, old)
     return new
