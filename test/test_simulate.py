@@ -13,10 +13,11 @@ from reference import expm
 from hyst_vsc_ros.core.baseline import ClassicSMC, PDController
 from hyst_vsc_ros.core.hysteresis import ExtendedHysteresis, HysteresisParams, classify
 from hyst_vsc_ros.core.laws import LawOutput, SlidingSurface
-from hyst_vsc_ros.core.montecarlo import ProgressBar, default_draws, monte_carlo
+from hyst_vsc_ros.core.montecarlo import default_draws, monte_carlo
 from hyst_vsc_ros.core.plants import MassSpringDamper, OneLinkRobot
 from hyst_vsc_ros.core.simulate import SimResult, simulate
 from hyst_vsc_ros.core.uncertainty import UncertaintyBox
+from hyst_vsc_ros.progress import ProgressBar
 
 NAN = float("nan")
 
@@ -315,18 +316,18 @@ def _same(a, b):
 
 def test_monte_carlo_is_reproducible_and_independent_of_workers():
     buf1, buf2 = io.StringIO(), io.StringIO()
-    one = monte_carlo(_make_run, 6, seed=3, workers=1, stream=buf1)
-    two = monte_carlo(_make_run, 6, seed=3, workers=2, stream=buf2)
+    bar1, bar2 = ProgressBar(6, buf1), ProgressBar(6, buf2)
+    one = monte_carlo(_make_run, 6, seed=3, workers=1, progress=bar1)
+    two = monte_carlo(_make_run, 6, seed=3, workers=2, progress=bar2)
     _same(_strip(one.runs), _strip(two.runs))
-    again = monte_carlo(_make_run, 6, seed=3, workers=2, progress=False)
+    again = monte_carlo(_make_run, 6, seed=3, workers=2)
     _same(_strip(two.runs), _strip(again.runs))
-    other = monte_carlo(_make_run, 6, seed=4, workers=1, progress=False)
+    other = monte_carlo(_make_run, 6, seed=4, workers=1)
     assert one.column("plant.alpha1").tolist() != other.column("plant.alpha1").tolist()
     assert [r["index"] for r in two.runs] == list(range(6))
     for buf in (buf1, buf2):
         text = buf.getvalue()
         assert "6/6" in text and "0/6" in text and "(100%)" in text
-        assert "monte carlo: 6 runs in" in text and "s wall" in text
     assert two.workers == 2 and two.wall_time > 0 and one.n == 6
     # metrics were computed, per run, with the run's own x0 recorded
     assert np.all(np.isfinite(one.column("total_variation")))
@@ -339,10 +340,10 @@ def test_monte_carlo_runs_in_worker_processes():
     def run(draw):
         return {"pid": os.getpid(), "settling_time": 1.0, "final_error": 0.0}
 
-    res = monte_carlo(run, 8, seed=0, workers=2, progress=False)
+    res = monte_carlo(run, 8, seed=0, workers=2, )
     pids = res.column("pid")
     assert np.all(pids != parent)
-    local = monte_carlo(run, 3, seed=0, workers=1, progress=False)
+    local = monte_carlo(run, 3, seed=0, workers=1, )
     assert np.all(local.column("pid") == parent)
 
 
@@ -371,7 +372,7 @@ def test_monte_carlo_records_errors_and_summarises():
         return {"settling_time": math.inf if draw.index == 4 else float(draw.index),
                 "final_error": 0.1 * draw.index, "diverged": False}
 
-    res = monte_carlo(run, 6, seed=1, workers=2, progress=False)
+    res = monte_carlo(run, 6, seed=1, workers=2, )
     assert res.runs[2]["error"] == "RuntimeError: boom" and not res.runs[2]["success"]
     assert [r["success"] for r in res.runs] == [True, True, False, True, False, True]
     assert res.success_rate == pytest.approx(4 / 6)

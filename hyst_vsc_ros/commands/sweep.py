@@ -1,37 +1,147 @@
 """``hyst-vsc sweep PARAMS.yaml``: Monte Carlo over the uncertainty boxes of a parameter file.
 
-Run i uses the file with ``seed = base_seed + i``, so its TRUE plant and actuator are
-drawn exactly as a ROS run with that seed would draw them (plant ±rho.alpha*, actuator
-inside the rho.m_*, rho.c_* box).  Prints a progress bar and the wall time, writes the
-per-run metrics and the summary as JSON, and a PNG of the distributions.
+Run i (i = 0 .. N-1) is the file with ``seed = SEED + i``: its TRUE plant and actuator
+are drawn exactly as a ROS run with that seed draws them (plant ±rho.alpha*, actuator
+inside the rho.m_*, rho.c_* box), from the file's initial state.  Each row of
+sweep.json records what was simulated: ``index`` = i, ``seed`` = SEED + i, every TRUE
+parameter (``plant.*``, ``hyst.*``), the initial state (``initial.x1``, ``initial.x2``,
+``initial.v``, ``initial.u``) and the metrics; ``controller`` holds the law's
+parameters, so a row can be re-simulated on its own.
+
+Engines: ``batch`` (default) advances a chunk of runs together
+(``--chunk-size`` runs per task); ``scalar`` runs them one by one with the reference
+simulator.  Both give the same runs (each batch run equals the scalar one to 1e-9).
+Tasks run on ``--workers`` local processes, or on a Dask cluster with
+``--scheduler tcp://HOST:PORT``.  A progress bar with an ETA goes to stderr; the
+per-run metrics and the summary are written as JSON, and a PNG of the distributions.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
-from ..core.metrics import compute_metrics
-from ..core.montecarlo import Draw, monte_carlo
+from .. import experiment
+from ..core.hysteresis import ExtendedHysteresis
+from ..core.montecarlo import Draw, MonteCarloResult, monte_carlo, monte_carlo_chunks
+from ..core.simulate import SimResult, simulate
 from ..experiment import ConfigError
 from ..offline import Run
-from ._common import add_set_argument, fail, output_path, parse_set
+from ..progress import ProgressBar
+from ._common import add_set_argument, fail, json_default, output_path, parse_set
+
+__all__ = ["SweepSpec", "main"]
 
 
-class _ConfigRun:
-    """Picklable ``make_run`` for :func:`monte_carlo`: one seeded run of a params file."""
+class SweepSpec:
+    """What every run of a sweep shares, and the rule that makes run i (picklable).
 
-    def __init__(self, path: str, overrides: dict, base_seed: int, duration: float | None):
-        self.path, self.overrides = path, overrides
-        self.base_seed, self.duration = base_seed, duration
+    Parameters
+    ----------
+    run : Run
+        The parameter file with its overrides (validated).
+    base_seed : int
+        Run i uses ``seed = base_seed + i``.
+    duration : float, optional
+        Seconds per run (default: ``experiment.duration`` of the file).
+    """
 
-    def __call__(self, draw: Draw):
-        run = Run.from_file(self.path, {**self.overrides, "seed": self.base_seed + draw.index})
-        res = run.simulate(self.duration)
-        target = float(run.value("controller", "x_ref"))
-        return compute_metrics(res, run.true_hysteresis(), target=target)
+    def __init__(self, run: Run, base_seed: int, duration: float | None = None) -> None:
+        self.params = run.params
+        self.base_seed = int(base_seed)
+        self.duration = run.duration if duration is None else float(duration)
+        self.control_period = run.control_period
+        self.dt = run.dt
+        self.controller = dict(run.params["controller"])
+        self.target = float(run.value("controller", "x_ref"))
+
+    def draw(self, i: int) -> Draw:
+        """Run i exactly as the nodes build it with ``seed = base_seed + i``."""
+        seed = self.base_seed + i
+        plant_p = {**self.params["plant"], "seed": seed}
+        act_p = {**self.params["actuator"], "seed": seed}
+        experiment.check(plant_p, "plant")
+        actuator = experiment.make_actuator(act_p)
+        v0, u0 = actuator.state
+        x0 = tuple(float(a) for a in experiment.initial_state(plant_p))
+        return Draw(index=i, seed=seed, plant=experiment.true_plant(plant_p),
+                    hyst=actuator.params, x0=x0, v0=float(v0), u0=float(u0))
+
+    def draws(self, n: int) -> list[Draw]:
+        return [self.draw(i) for i in range(n)]
+
+    def make_law(self) -> Any:
+        return experiment.make_law(self.controller)
+
+    @property
+    def metric_kwargs(self) -> dict[str, float]:
+        return {"target": self.target}
+
+
+class ScalarRun:
+    """``make_run(draw)``: one run with the reference simulator, from the draw alone."""
+
+    def __init__(self, spec: SweepSpec) -> None:
+        self.spec = spec
+
+    def __call__(self, draw: Draw) -> SimResult:
+        spec = self.spec
+        law = spec.make_law()
+        actuator = ExtendedHysteresis(draw.hyst, draw.v0, draw.u0)
+        return simulate(draw.plant, actuator, law, draw.x0, spec.duration,
+                        control_period=spec.control_period, dt=spec.dt,
+                        surface=getattr(law, "surface", None))
+
+
+class BatchRun:
+    """``make_batch(draws)``: a chunk of runs advanced together (batch simulator)."""
+
+    def __init__(self, spec: SweepSpec) -> None:
+        self.spec = spec
+
+    def __call__(self, draws: Sequence[Draw]) -> list[SimResult]:
+        from ..core.batch_sim import simulate_batch
+
+        spec = self.spec
+        res = simulate_batch([d.plant for d in draws],
+                             [ExtendedHysteresis(d.hyst, d.v0, d.u0) for d in draws],
+                             [spec.make_law() for _ in draws], [d.x0 for d in draws],
+                             spec.duration, control_period=spec.control_period, dt=spec.dt)
+        return [res.run(i) for i in range(len(draws))]
+
+
+def run_sweep(spec: SweepSpec, n: int, *, engine: str = "batch", workers: int = 2,
+              chunk_size: int | None = None, scheduler: str | None = None,
+              progress: Any = None) -> MonteCarloResult:
+    """The sweep of ``n`` runs (module docstring); returns the Monte Carlo result."""
+    draws = spec.draws(n)
+    if engine == "scalar" and scheduler is None:
+        return monte_carlo(ScalarRun(spec), len(draws), seed=spec.base_seed, workers=workers,
+                           progress=progress, draws=draws, metric_kwargs=spec.metric_kwargs)
+    from ..distributed import ChunkMapper
+
+    if chunk_size is None:  # enough tasks to balance the workers, batches big enough to pay
+        chunk_size = max(1, min(250, math.ceil(n / (2 * workers)))) if engine == "batch" else 8
+    make_batch = BatchRun(spec) if engine == "batch" else _ScalarChunk(spec)
+    return monte_carlo_chunks(make_batch, draws, chunk_size,
+                              map_chunks=ChunkMapper(scheduler, workers), workers=workers,
+                              seed=spec.base_seed, progress=progress,
+                              metric_kwargs=spec.metric_kwargs)
+
+
+class _ScalarChunk:
+    """The scalar engine as chunks (for a cluster): runs one by one."""
+
+    def __init__(self, spec: SweepSpec) -> None:
+        self.one = ScalarRun(spec)
+
+    def __call__(self, draws: Sequence[Draw]) -> list[SimResult]:
+        return [self.one(d) for d in draws]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -39,28 +149,47 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("params", help="ROS 2 parameter file, e.g. config/fig3.yaml")
     ap.add_argument("-n", "--runs", type=int, default=1000, help="number of draws (1000)")
-    ap.add_argument("--seed", type=int, default=0, help="seed of run 0 (then +1 per run)")
+    ap.add_argument("--seed", type=int, default=0,
+                    help="SEED: run i uses seed = SEED + i (default 0)")
     ap.add_argument("--duration", type=float, default=None,
                     help="seconds per run (default: experiment.duration of the file)")
-    ap.add_argument("--workers", type=int, default=2, help="processes (2)")
+    ap.add_argument("--engine", choices=("batch", "scalar"), default="scalar",
+                    help="batch (default): chunks of runs advanced together; scalar: "
+                         "the reference simulator, one run at a time")
+    ap.add_argument("--workers", type=int, default=2, help="local processes (2)")
+    ap.add_argument("--chunk-size", type=int, default=None,
+                    help="runs per task (default: n / (2 workers), at most 250)")
+    ap.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                    help="run the tasks on this Dask scheduler (default: local processes)")
     ap.add_argument("--out", default=None, help="directory for sweep.json and sweep.png")
     ap.add_argument("--force", action="store_true", help="overwrite existing outputs")
     add_set_argument(ap)
     args = ap.parse_args(argv)
     try:
         overrides = parse_set(args.set)
-        Run.from_file(args.params, overrides)  # validate before forking
+        run = Run.from_file(args.params, overrides)  # validate before forking
+        spec = SweepSpec(run, args.seed, args.duration)
         out = output_path(args.out, args.force) if args.out else None
     except (ConfigError, ValueError, FileExistsError, argparse.ArgumentTypeError) as err:
         return fail("hyst-vsc sweep", err)
-    make_run = _ConfigRun(args.params, overrides, args.seed, args.duration)
-    mc = monte_carlo(make_run, args.runs, seed=args.seed, workers=args.workers)
+    bar = ProgressBar(args.runs, label=f"sweep ({args.engine})")
+    try:
+        mc = run_sweep(spec, args.runs, engine=args.engine, workers=args.workers,
+                       chunk_size=args.chunk_size, scheduler=args.scheduler, progress=bar)
+    except (ConfigError, ValueError, ImportError, OSError) as err:
+        bar.close()
+        return fail("hyst-vsc sweep", err)
+    bar.close()
+    where = args.scheduler or f"{mc.workers} local worker(s)"
     summary = mc.as_dict()
-    summary.update({"params_file": args.params, "overrides": overrides})
+    summary.update({"params_file": args.params, "overrides": overrides,
+                    "engine": args.engine, "duration": spec.duration,
+                    "control_period": spec.control_period, "dt": spec.dt,
+                    "controller": spec.controller})
     keys = ("settling_time", "final_error", "max_error_tail", "total_variation",
             "interior_fraction", "reaching_time")
     print(f"{mc.n} runs, success rate {100 * mc.success_rate:.1f} %, "
-          f"wall time {mc.wall_time:.1f} s ({mc.workers} workers)")
+          f"wall time {mc.wall_time:.1f} s ({args.engine} engine, {where})")
     print(f"{'metric':<18} {'mean':>10} {'p50':>10} {'p95':>10} {'max':>10}")
     for k in keys:
         s = mc.summary.get(k)
@@ -70,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{k:<18} {cells}")
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "sweep.json").write_text(json.dumps(summary, indent=1, default=str))
+        (out / "sweep.json").write_text(json.dumps(summary, indent=1, default=json_default))
         from ..plotting.figures import montecarlo_summary
 
         png = montecarlo_summary(mc, out / "sweep.png",

@@ -1,32 +1,43 @@
-"""Monte Carlo over the uncertainty boxes of Section 5, in parallel processes.
+"""Monte Carlo over uncertainty boxes: one draw, one run, one record of what was run.
 
-Each run i gets a :class:`Draw`: a true plant (each parameter uniform within
-±``plant_rel``·|nominal|, default 25 %), a true actuator drawn uniformly from the
-hysteresis :class:`~hyst_vsc_ros.core.uncertainty.UncertaintyBox` (default: Section 5
-nominal with 35 % on c_j and 15 % on m_j) and an integer seed for whatever else the run
-randomises (initial state, ...).  Draws come from ``SeedSequence(seed).spawn(n)``, so
-run i is the same whatever the number of workers and the completion order.
+Each run i gets a :class:`Draw`: its TRUE plant, its TRUE actuator parameters, its
+initial state (x0, v0, u0; ``None`` where the run's own code decides) and an integer
+``seed``.  :func:`default_draws` makes Section 5 draws (plant ±``plant_rel``, default
+25 %, actuator uniform in the Section 5 box) from ``SeedSequence(seed).spawn(n)``, so
+run i is the same whatever the number of workers and the completion order; callers
+with their own rule (``hyst-vsc sweep``: the parameter file with ``seed = SEED + i``)
+pass ``draws=``.
 
-``make_run(draw)`` builds and runs one closed loop and returns a
-:class:`~hyst_vsc_ros.core.simulate.SimResult` (metrics are then computed against the
-TRUE actuator ``draw.hyst``), a :class:`~hyst_vsc_ros.core.metrics.Metrics`, or a flat
-mapping of numbers.  An exception in a run is recorded in its ``error`` field (the run
-counts as a failure) instead of stopping the batch.
+The record of run i holds ``index``, ``seed``, every TRUE parameter actually simulated
+(``plant.<name>``, ``hyst.<name>``, ``initial.*`` when the draw fixes them), the
+metrics and ``error``; a run must use ``draw.plant`` and ``draw.hyst`` (and the initial
+state when given) so that the record can be re-simulated from the row alone.
 
-Workers are processes (``multiprocessing``, "fork" start method where available, so
-``make_run`` may be a closure; with "spawn" it must be picklable).  ``workers=1`` runs
-in this process.  A small progress bar and the wall time go to stderr.
+Two ways to run the draws:
+
+* :func:`monte_carlo`: ``make_run(draw)`` runs ONE closed loop and returns a
+  :class:`~hyst_vsc_ros.core.simulate.SimResult` (metrics are then computed against the
+  TRUE actuator ``draw.hyst``), a :class:`~hyst_vsc_ros.core.metrics.Metrics`, or a
+  flat mapping of numbers; processes from ``multiprocessing`` ("fork" where available,
+  so ``make_run`` may be a closure), ``workers=1`` runs in this process.
+* :func:`monte_carlo_chunks`: ``make_batch(draws)`` runs a whole chunk of draws at once
+  (e.g. with :func:`~hyst_vsc_ros.core.batch_sim.simulate_batch`) and returns one result
+  per draw; ``map_chunks(fn, chunks, progress)`` decides where chunks run (in this
+  process by default; the command passes a process pool or a Dask cluster).
+
+An exception in a run (or a chunk) is recorded in ``error`` (the run counts as a
+failure) instead of stopping the batch.  Nothing here prints: ``progress(done, total)``
+is called as runs complete.
 """
 
 from __future__ import annotations
 
 import math
 import multiprocessing as mp
-import sys
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, TextIO
+from typing import Any
 
 import numpy as np
 
@@ -38,22 +49,51 @@ from .uncertainty import UncertaintyBox
 __all__ = [
     "Draw",
     "MonteCarloResult",
-    "ProgressBar",
+    "Progress",
     "default_draws",
     "default_success",
+    "draw_record",
+    "evaluate_chunk",
     "monte_carlo",
+    "monte_carlo_chunks",
+    "split",
     "summarize",
 ]
+
+#: Progress callback: ``progress(done, total)``.
+Progress = Callable[[int, int], None]
 
 
 @dataclass(frozen=True)
 class Draw:
-    """The random ingredients of one run."""
+    """The random ingredients of one run (module docstring).
+
+    ``x0`` (plant initial state), ``v0``, ``u0`` (actuator initial input and output)
+    are recorded when given; ``None`` leaves them to ``make_run``.
+    """
 
     index: int
     seed: int
     plant: Plant
     hyst: HysteresisParams
+    x0: tuple[float, ...] | None = None
+    v0: float | None = None
+    u0: float | None = None
+
+
+def draw_record(draw: Draw) -> dict[str, Any]:
+    """The part of a record that says what was simulated (module docstring)."""
+    record: dict[str, Any] = {"index": int(draw.index), "seed": int(draw.seed),
+                              "plant.model": type(draw.plant).__name__}
+    record.update({f"plant.{k}": v for k, v in draw.plant.params().items()})
+    record.update({f"hyst.{k}": v for k, v in draw.hyst.as_dict().items()})
+    if draw.x0 is not None:
+        record.update({f"initial.x{i + 1}": float(a) for i, a in enumerate(draw.x0)})
+    if draw.v0 is not None:
+        record["initial.v"] = float(draw.v0)
+    if draw.u0 is not None:
+        record["initial.u"] = float(draw.u0)
+    return record
 
 
 def default_draws(n: int, seed: int = 0, plant_nominal: Plant | None = None,
@@ -75,49 +115,6 @@ def default_draws(n: int, seed: int = 0, plant_nominal: Plant | None = None,
     return draws
 
 
-class ProgressBar:
-    """A minimal text progress bar (``[#####-----] 50/100 (50%) 3.2 s, eta 3.2 s``).
-
-    Redraws at most every ``min_interval`` seconds (and at the end) on ``stream``.
-    """
-
-    def __init__(self, total: int, stream: TextIO | None = None, label: str = "monte carlo",
-                 width: int = 30, min_interval: float = 0.2) -> None:
-        self.total, self.done = int(total), 0
-        self.stream = stream if stream is not None else sys.stderr
-        self.label, self.width, self.min_interval = label, int(width), float(min_interval)
-        self.start = time.perf_counter()
-        self._last = -math.inf
-        self._shown = -1
-        self._draw(force=True)
-
-    def update(self, k: int = 1) -> None:
-        self.done = min(self.total, self.done + k)
-        self._draw(force=self.done == self.total)
-
-    def _draw(self, force: bool = False) -> None:
-        now = time.perf_counter()
-        if not force and now - self._last < self.min_interval:
-            return
-        self._last = now
-        self._shown = self.done
-        elapsed = now - self.start
-        frac = self.done / self.total if self.total else 1.0
-        filled = round(frac * self.width)
-        eta = elapsed / self.done * (self.total - self.done) if self.done else math.nan
-        eta_txt = f"eta {eta:.1f} s" if math.isfinite(eta) else "eta ?"
-        self.stream.write(f"\r{self.label} [{'#' * filled}{'-' * (self.width - filled)}] "
-                          f"{self.done}/{self.total} ({100 * frac:3.0f}%) "
-                          f"{elapsed:.1f} s, {eta_txt}  ")
-        self.stream.flush()
-
-    def close(self) -> None:
-        if self._shown != self.done:
-            self._draw(force=True)
-        self.stream.write("\n")
-        self.stream.flush()
-
-
 # ---------------------------------------------------------------- workers
 _WORKER: dict[str, Any] = {}
 
@@ -137,32 +134,64 @@ def _scalar(value: Any) -> Any:
     return None
 
 
+def _values(out: Any, draw: Draw, metric_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """Metrics of one run's output (SimResult, Metrics or mapping) as a flat dict."""
+    if isinstance(out, Metrics):
+        return out.as_dict()
+    if isinstance(out, Mapping):
+        return dict(out)
+    if hasattr(out, "t") and hasattr(out, "x"):
+        values = compute_metrics(out, draw.hyst, **metric_kwargs).as_dict()
+        for k, v in getattr(out, "meta", {}).items():
+            if _scalar(v) is not None:
+                values[f"meta.{k}"] = _scalar(v)
+        return values
+    raise TypeError(f"a run returned {type(out).__name__}; expected SimResult, Metrics "
+                    f"or a mapping")
+
+
 def _run_one(draw: Draw) -> dict[str, Any]:
     """One run in a worker: a flat record of the draw, the metrics and any error."""
-    record: dict[str, Any] = {"index": draw.index, "seed": draw.seed}
-    record.update({f"plant.{k}": v for k, v in draw.plant.params().items()})
-    record.update({f"hyst.{k}": v for k, v in draw.hyst.as_dict().items()})
+    record = draw_record(draw)
     start = time.perf_counter()
     try:
-        out = _WORKER["make_run"](draw)
-        if isinstance(out, Metrics):
-            values = out.as_dict()
-        elif isinstance(out, Mapping):
-            values = dict(out)
-        elif hasattr(out, "t") and hasattr(out, "x"):
-            values = compute_metrics(out, draw.hyst, **_WORKER["metric_kwargs"]).as_dict()
-            for k, v in getattr(out, "meta", {}).items():
-                if _scalar(v) is not None:
-                    values[f"meta.{k}"] = _scalar(v)
-        else:
-            raise TypeError(f"make_run returned {type(out).__name__}; expected SimResult, "
-                            f"Metrics or a mapping")
-        record.update(values)
+        record.update(_values(_WORKER["make_run"](draw), draw, _WORKER["metric_kwargs"]))
         record["error"] = ""
     except Exception as exc:  # a failing run is a result, not a crash of the batch
         record["error"] = f"{type(exc).__name__}: {exc}"
     record["run_wall"] = time.perf_counter() - start
     return record
+
+
+def evaluate_chunk(make_batch: Callable[[Sequence[Draw]], Sequence[Any]],
+                   draws: Sequence[Draw],
+                   metric_kwargs: Mapping[str, Any] | None = None) -> list[dict[str, Any]]:
+    """Records of a chunk of draws run together by ``make_batch`` (one task of a pool).
+
+    ``make_batch(draws)`` returns one SimResult / Metrics / mapping per draw, in order.
+    ``run_wall`` is the chunk's wall time divided evenly.  If ``make_batch`` raises,
+    every run of the chunk records the error.
+    """
+    metric_kwargs = dict(metric_kwargs or {})
+    records = [draw_record(d) for d in draws]
+    start = time.perf_counter()
+    try:
+        outs = list(make_batch(draws))
+        if len(outs) != len(draws):
+            raise ValueError(f"make_batch returned {len(outs)} results for {len(draws)} draws")
+        for rec, d, out in zip(records, draws, outs, strict=True):
+            try:
+                rec.update(_values(out, d, metric_kwargs))
+                rec["error"] = ""
+            except Exception as exc:
+                rec["error"] = f"{type(exc).__name__}: {exc}"
+    except Exception as exc:
+        for rec in records:
+            rec["error"] = f"{type(exc).__name__}: {exc}"
+    per_run = (time.perf_counter() - start) / max(1, len(draws))
+    for rec in records:
+        rec["run_wall"] = per_run
+    return records
 
 
 # ---------------------------------------------------------------- summary
@@ -173,7 +202,7 @@ def default_success(record: Mapping[str, Any]) -> bool:
 
 
 _NOT_METRICS = ("index", "seed", "error", "success", "run_wall")
-_NOT_METRIC_PREFIX = ("plant.", "hyst.", "meta.")
+_NOT_METRIC_PREFIX = ("plant.", "hyst.", "meta.", "initial.")
 
 
 def summarize(runs: Iterable[Mapping[str, Any]]) -> dict[str, dict[str, float]]:
@@ -244,38 +273,48 @@ class MonteCarloResult:
                 "summary": self.summary, "runs": self.runs}
 
 
+def _finish(records: list[dict[str, Any]], draws: list[Draw], seed: int, workers: int,
+            wall: float, success: Callable[[Mapping[str, Any]], bool]) -> MonteCarloResult:
+    records.sort(key=lambda r: r["index"])
+    for r in records:
+        r["success"] = bool(success(r))
+    rate = float(np.mean([r["success"] for r in records])) if records else math.nan
+    return MonteCarloResult(runs=records, summary=summarize(records), success_rate=rate,
+                            n=len(records), seed=seed, workers=workers, wall_time=wall,
+                            draws=draws)
+
+
 def monte_carlo(make_run: Callable[[Draw], Any], n: int, seed: int = 0, workers: int = 2,
-                progress: bool = True, *, plant_nominal: Plant | None = None,
+                progress: Progress | None = None, *, plant_nominal: Plant | None = None,
                 plant_rel: float | Mapping[str, float] = 0.25,
                 box: UncertaintyBox | None = None, draws: list[Draw] | None = None,
                 metric_kwargs: Mapping[str, Any] | None = None,
                 success: Callable[[Mapping[str, Any]], bool] = default_success,
-                stream: TextIO | None = None, chunksize: int | None = None
-                ) -> MonteCarloResult:
+                chunksize: int | None = None) -> MonteCarloResult:
     """Run ``make_run`` on ``n`` draws (module docstring) with ``workers`` processes.
 
     ``draws`` overrides the default draws (then ``n`` is ignored).  ``metric_kwargs`` go
     to :func:`~hyst_vsc_ros.core.metrics.compute_metrics` when a run returns a
-    SimResult.  ``success(record)`` decides each run's ``success`` flag.  With
-    ``progress`` a progress bar and the wall time are written to ``stream`` (stderr).
+    SimResult.  ``success(record)`` decides each run's ``success`` flag.
+    ``progress(done, n)`` is called after each run.
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     if draws is None:
         draws = default_draws(n, seed, plant_nominal, plant_rel, box)
     n = len(draws)
-    stream = stream if stream is not None else sys.stderr
-    bar = ProgressBar(n, stream) if progress else None
     metric_kwargs = dict(metric_kwargs or {})
     start = time.perf_counter()
     records: list[dict[str, Any]] = []
+    if progress:
+        progress(0, n)
     if workers == 1 or n <= 1:
         _init_worker(make_run, metric_kwargs)
         try:
             for d in draws:
                 records.append(_run_one(d))
-                if bar:
-                    bar.update()
+                if progress:
+                    progress(len(records), n)
         finally:
             _WORKER.clear()
     else:
@@ -287,18 +326,71 @@ def monte_carlo(make_run: Callable[[Draw], Any], n: int, seed: int = 0, workers:
                       initargs=(make_run, metric_kwargs)) as pool:
             for rec in pool.imap_unordered(_run_one, draws, chunksize=chunksize):
                 records.append(rec)
-                if bar:
-                    bar.update()
-    wall = time.perf_counter() - start
-    records.sort(key=lambda r: r["index"])
-    for r in records:
-        r["success"] = bool(success(r))
-    rate = float(np.mean([r["success"] for r in records])) if records else math.nan
-    if bar:
-        bar.close()
-        per_run = float(np.mean([r["run_wall"] for r in records])) if records else math.nan
-        stream.write(f"monte carlo: {n} runs in {wall:.2f} s wall on {workers} worker(s), "
-                     f"{per_run:.3f} s per run, success rate {100 * rate:.1f} %\n")
-        stream.flush()
-    return MonteCarloResult(runs=records, summary=summarize(records), success_rate=rate,
-                            n=n, seed=seed, workers=workers, wall_time=wall, draws=draws)
+                if progress:
+                    progress(len(records), n)
+    return _finish(records, draws, seed, workers, time.perf_counter() - start, success)
+
+
+#: ``map_chunks(fn, chunks, progress) -> [fn(chunk) for chunk in chunks]`` (any order of
+#: execution, results in chunk order); ``progress(done_chunks, total_chunks)`` or None.
+MapChunks = Callable[[Callable[[Any], Any], Sequence[Any], Progress | None], list[Any]]
+
+
+def _map_here(fn: Callable[[Any], Any], chunks: Sequence[Any],
+              progress: Progress | None) -> list[Any]:
+    out = []
+    for chunk in chunks:
+        out.append(fn(chunk))
+        if progress:
+            progress(len(out), len(chunks))
+    return out
+
+
+class _ChunkTask:
+    """Picklable ``fn(chunk)`` for a pool or a cluster: :func:`evaluate_chunk`."""
+
+    def __init__(self, make_batch: Callable[[Sequence[Draw]], Sequence[Any]],
+                 metric_kwargs: Mapping[str, Any]) -> None:
+        self.make_batch, self.metric_kwargs = make_batch, dict(metric_kwargs)
+
+    def __call__(self, draws: Sequence[Draw]) -> list[dict[str, Any]]:
+        return evaluate_chunk(self.make_batch, draws, self.metric_kwargs)
+
+
+def split(items: Sequence[Any], size: int) -> list[list[Any]]:
+    """Consecutive chunks of at most ``size`` items (size >= 1)."""
+    if size < 1:
+        raise ValueError(f"chunk size must be >= 1, got {size}")
+    return [list(items[i:i + size]) for i in range(0, len(items), size)]
+
+
+def monte_carlo_chunks(make_batch: Callable[[Sequence[Draw]], Sequence[Any]],
+                       draws: list[Draw], chunk_size: int = 100, *,
+                       map_chunks: MapChunks | None = None, workers: int = 1,
+                       seed: int = 0, progress: Progress | None = None,
+                       metric_kwargs: Mapping[str, Any] | None = None,
+                       success: Callable[[Mapping[str, Any]], bool] = default_success
+                       ) -> MonteCarloResult:
+    """Run the draws in chunks of ``chunk_size``, each chunk one ``make_batch`` call.
+
+    ``map_chunks`` (see :data:`MapChunks`) runs the chunks, in this process by default;
+    ``workers`` is only recorded.  ``progress(done_runs, total_runs)`` is called as
+    chunks complete.  The records do not depend on the chunking or on where chunks
+    ran (each run's arithmetic is independent of the others in its batch).
+    """
+    chunks = split(draws, chunk_size) if draws else []
+    sizes = [len(c) for c in chunks]
+    n = len(draws)
+
+    def chunk_progress(done: int, total: int) -> None:
+        if progress:
+            progress(sum(sizes[:done]) if done < total else n, n)
+
+    if progress:
+        progress(0, n)
+    start = time.perf_counter()
+    mapper = map_chunks if map_chunks is not None else _map_here
+    task = _ChunkTask(make_batch, metric_kwargs or {})
+    results = mapper(task, chunks, chunk_progress if progress else None)
+    records = [rec for chunk in results for rec in chunk]
+    return _finish(records, draws, seed, workers, time.perf_counter() - start, success)

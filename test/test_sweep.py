@@ -1,0 +1,108 @@
+"""``hyst-vsc sweep``: every row of sweep.json is exactly the run that was simulated.
+
+A row is re-simulated from the row alone (its TRUE plant and actuator parameters and
+initial state, the law's parameters stored beside the rows) with the scalar reference
+simulator, and must give the same metrics bit for bit (engine ``scalar``) or to the
+batch engine's tolerance.  The recorded truth must also be what the parameter file
+gives with ``seed = SEED + i``, the rule the nodes use.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hyst_vsc_ros import experiment
+from hyst_vsc_ros.commands import sweep
+from hyst_vsc_ros.core.hysteresis import PARAM_NAMES, ExtendedHysteresis, HysteresisParams
+from hyst_vsc_ros.core.metrics import compute_metrics
+from hyst_vsc_ros.core.simulate import simulate
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+
+_NOT_METRICS = {"index", "seed", "error", "success", "run_wall"}
+
+
+def _run_sweep(tmp_path: Path, *extra: str, name: str = "out") -> dict:
+    out = tmp_path / name
+    code = sweep.main([str(CONFIG / "fig3.yaml"), "-n", "5", "--seed", "11",
+                       "--duration", "0.4", "--out", str(out), *extra])
+    assert code in (0, 1)  # 1: not every short run settles
+    return json.loads((out / "sweep.json").read_text())
+
+
+def _resimulate(doc: dict, row: dict):
+    """The run of ``row`` built from the row and the stored law parameters only."""
+    plant_nominal = experiment.plant_nominal(doc["controller"])
+    assert row["plant.model"] == type(plant_nominal).__name__
+    plant = plant_nominal.with_params(**{k: row[f"plant.{k}"]
+                                         for k in plant_nominal.param_names})
+    hyst = HysteresisParams(**{k: row[f"hyst.{k}"] for k in PARAM_NAMES})
+    law = experiment.make_law(doc["controller"])
+    res = simulate(plant, ExtendedHysteresis(hyst, row["initial.v"], row["initial.u"]), law,
+                   [row["initial.x1"], row["initial.x2"]], doc["duration"],
+                   control_period=doc["control_period"], dt=doc["dt"],
+                   surface=getattr(law, "surface", None))
+    target = float(doc["controller"].get("x_ref", 0.0))
+    return compute_metrics(res, hyst, target=target).as_dict()
+
+
+def _metric_keys(row: dict) -> list[str]:
+    return [k for k in row if k not in _NOT_METRICS
+            and not k.startswith(("plant.", "hyst.", "initial."))]
+
+
+def _same(a: float, b: float) -> bool:
+    return (isinstance(a, float) and isinstance(b, float) and math.isnan(a)
+            and math.isnan(b)) or a == b
+
+
+def test_rows_record_the_simulated_truth_and_resimulate_bit_for_bit(tmp_path):
+    doc = _run_sweep(tmp_path, "--engine", "scalar", "--workers", "2")
+    rows = doc["runs"]
+    assert [r["index"] for r in rows] == list(range(5))
+    assert [r["seed"] for r in rows] == [11 + i for i in range(5)]
+    for row in rows:
+        assert row["error"] == ""
+        # the truth recorded is what the file gives with seed = SEED + i (the nodes' rule)
+        p = {**doc["controller"], "seed": row["seed"]}
+        truth = experiment.true_hysteresis(p)
+        assert [row[f"hyst.{k}"] for k in PARAM_NAMES] == list(truth.as_array())
+        assert row["plant.alpha1"] == experiment.true_plant(p).alpha1
+        again = _resimulate(doc, row)
+        keys = _metric_keys(row)
+        assert "settling_time" in keys and "total_variation" in keys
+        assert set(keys) == set(again)
+        for k in keys:
+            assert _same(row[k], again[k]), (row["index"], k, row[k], again[k])
+    # the draws differ from each other and from the nominal actuator
+    m_r = [r["hyst.m_r"] for r in rows]
+    assert len(set(m_r)) == 5 and experiment.hysteresis_nominal({}).m_r not in m_r
+
+
+def test_the_engines_agree_and_the_batch_rows_resimulate(tmp_path):
+    scalar = _run_sweep(tmp_path, "--engine", "scalar", "--workers", "1", name="s")
+    batch = _run_sweep(tmp_path, "--engine", "batch", "--workers", "2", "--chunk-size", "2",
+                       name="b")
+    assert batch["engine"] == "batch"
+    for rs, rb in zip(scalar["runs"], batch["runs"], strict=True):
+        assert {k: rs[k] for k in rs if k.startswith(("plant.", "hyst.", "initial."))} == \
+               {k: rb[k] for k in rb if k.startswith(("plant.", "hyst.", "initial."))}
+        again = _resimulate(batch, rb)
+        for k in _metric_keys(rb):
+            a, b = rb[k], again[k]
+            if isinstance(a, float) and math.isfinite(a):
+                assert b == pytest.approx(a, rel=1e-7, abs=1e-9), (k, a, b)
+            else:
+                assert _same(a, b), (k, a, b)
+
+
+def test_sweep_summary_counts_every_run(tmp_path):
+    doc = _run_sweep(tmp_path, "--engine", "batch", "--workers", "1")
+    assert doc["n"] == 5 and len(doc["runs"]) == 5
+    ok = np.mean([r["success"] for r in doc["runs"]])
+    assert doc["success_rate"] == pytest.approx(ok)
