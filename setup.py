@@ -17,6 +17,14 @@ setup(
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
+    extras_require={
+        # compiled working-point bank for the batch simulator (same numbers, faster)
+        "fast": ["numba>=0.59"],
+        # hyst-vsc sweep --scheduler tcp://HOST:PORT
+        "dask": ["dask[distributed]>=2024.1"],
+        # bench/bench_batch.py compares against python-control
+        "bench": ["control==0.10.*"],
+    },
     zip_safe=True,
     maintainer="hyst_vsc_ros developers",
     maintainer_email="hyst-vsc-ros@example.com",

@@ -108,9 +108,10 @@ class BatchRun:
         from ..core.batch_sim import simulate_batch
 
         spec = self.spec
+        law = spec.make_law()  # every run has the same law: the batch only reads it
         res = simulate_batch([d.plant for d in draws],
                              [ExtendedHysteresis(d.hyst, d.v0, d.u0) for d in draws],
-                             [spec.make_law() for _ in draws], [d.x0 for d in draws],
+                             [law] * len(draws), [d.x0 for d in draws],
                              spec.duration, control_period=spec.control_period, dt=spec.dt)
         return [res.run(i) for i in range(len(draws))]
 
@@ -153,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="SEED: run i uses seed = SEED + i (default 0)")
     ap.add_argument("--duration", type=float, default=None,
                     help="seconds per run (default: experiment.duration of the file)")
-    ap.add_argument("--engine", choices=("batch", "scalar"), default="scalar",
+    ap.add_argument("--engine", choices=("batch", "scalar"), default="batch",
                     help="batch (default): chunks of runs advanced together; scalar: "
                          "the reference simulator, one run at a time")
     ap.add_argument("--workers", type=int, default=2, help="local processes (2)")

@@ -19,7 +19,7 @@ import numpy as np
 
 from .hysteresis import PARAM_NAMES, HysteresisError, HysteresisParams
 
-__all__ = ["BatchHysteresis", "BatchParams"]
+__all__ = ["BatchBank", "BatchHysteresis", "BatchParams", "concat_params"]
 
 
 class BatchParams:
@@ -149,3 +149,224 @@ class BatchHysteresis:
             self.u >= p.upper(self.v) - 1e-9 * (1.0 + np.abs(self.u)))
         v_d = self.v - (p.m_l * (self.v - p.c_l) - self.u) / (p.m_l - p.m_t)
         return np.where(on, self.v, np.maximum(v_d, p.v4))
+
+
+def concat_params(parts: Sequence[BatchParams]) -> BatchParams:
+    """One :class:`BatchParams` holding the sets of ``parts`` in order (no recomputation:
+    the derived corners are concatenated, so they are bit-identical to the parts')."""
+    if not parts:
+        raise HysteresisError("concat_params needs at least one BatchParams")
+    out = BatchParams.__new__(BatchParams)
+    out.sets = tuple(s for p in parts for s in p.sets)
+    for name in (*PARAM_NAMES, "v1", "v2", "v3", "v4", "u3", "u4", "c_s", "c_i"):
+        setattr(out, name, np.concatenate([getattr(p, name) for p in parts]))
+    return out
+
+
+_BANK_FIELDS = (*PARAM_NAMES, "v1", "v2", "v3", "v4", "u3", "u4", "c_s", "c_i")
+#: Rows of the table the compiled bank kernel reads (parameters, corners, 1/(m_r - m_b)...).
+_KERNEL_ROWS = ("m_r", "m_l", "m_t", "m_b", "m_s", "m_i", "c_r", "c_t", "c_l", "c_b",
+                "v3", "v4", "u3", "u4", "c_s", "c_i", "_inv_rb", "_inv_lt")
+
+
+def _bank_step(table: np.ndarray, bv: np.ndarray, bu: np.ndarray, v: np.ndarray,
+               rise_max: np.ndarray, fall_min: np.ndarray) -> None:  # pragma: no cover
+    """Move bank i from bv[i] to v[i] (in place), then its (max rising, min falling) hit.
+
+    The loop form of :meth:`BatchBank.update` and :meth:`BatchBank._hit_extremes`, same
+    operations in the same order; compiled with numba when it is installed (never
+    called uncompiled: the numpy methods are the fallback).
+    """
+    n, width = bu.shape
+    shared = table.shape[1] == 1
+    for i in range(n):
+        vi, b = v[i], bv[i]
+        row = 0 if shared else i
+        rising = vi > b
+        r_best, f_best = -np.inf, np.inf
+        for m in range(width):
+            m_r, m_l, m_t, m_b = table[0, row, m], table[1, row, m], table[2, row, m], \
+                table[3, row, m]
+            c_r, c_t, c_l, c_b = table[6, row, m], table[7, row, m], table[8, row, m], \
+                table[9, row, m]
+            v3, v4 = table[10, row, m], table[11, row, m]
+            u = bu[i, m]
+            if vi != b:
+                if vi <= v4:
+                    u = table[5, row, m] * vi + table[15, row, m]
+                elif vi >= v3:
+                    u = table[4, row, m] * vi + table[14, row, m]
+                else:
+                    if rising:
+                        if b <= v4:
+                            line = table[13, row, m] + m_b * (vi - v4)
+                        else:
+                            line = u + m_b * (vi - b)
+                    elif b >= v3:
+                        line = table[12, row, m] + m_t * (vi - v3)
+                    else:
+                        line = u + m_t * (vi - b)
+                    lo = max(m_b * vi + c_b, m_r * (vi - c_r))
+                    hi = min(m_t * vi + c_t, m_l * (vi - c_l))
+                    u = min(max(line, lo), hi)
+                bu[i, m] = u
+            if vi >= v3 or vi <= v4:
+                rise = fall = vi
+            else:
+                r_v = m_r * (vi - c_r)
+                l_v = m_l * (vi - c_l)
+                lo = max(m_b * vi + c_b, r_v)
+                hi = min(m_t * vi + c_t, l_v)
+                tol = 1e-9 * (1.0 + abs(u))
+                rise = vi if u <= lo + tol else min(vi + (u - r_v) * table[16, row, m], v3)
+                fall = vi if u >= hi - tol else max(vi - (l_v - u) * table[17, row, m], v4)
+            r_best = max(r_best, rise)
+            f_best = min(f_best, fall)
+        bv[i] = vi
+        rise_max[i] = r_best
+        fall_min[i] = f_best
+
+
+try:  # optional accelerator (the "fast" extra); the numpy methods give the same numbers
+    import numba as _numba
+except ImportError:  # pragma: no cover - depends on the installation
+    _BANK_KERNEL = None
+else:
+    _BANK_KERNEL = _numba.njit(cache=True, nogil=True)(_bank_step)
+
+
+
+
+class BatchBank:
+    """The working-point banks of N controllers advanced together (batch protocol).
+
+    The batch form of :class:`~hyst_vsc_ros.core.working_point.WorkingPointEstimator`:
+    bank i is row i of (N, M) arrays (a bank smaller than M is padded with copies of
+    its first member, which changes no maximum or minimum); the parameter arrays are
+    (1, M) when every bank holds the same sets, as in a sweep.  Every formula is the
+    estimator's own, element by element, so bank i gives the same v_r^max, v_l^min as
+    estimator i to the last bit.  Protocol: :meth:`v_r_max`, :meth:`v_l_min` (N,),
+    :meth:`update` (v (N,)), :meth:`reset` (v0 (N,)).
+
+    Build it with ``WorkingPointEstimator.batch(estimators)`` (the estimators' current
+    states are copied; the estimators are not changed).
+    """
+
+    def __init__(self, params: Sequence[BatchParams], margin: Sequence[float],
+                 v: Sequence[float], u: Sequence[np.ndarray], *,
+                 compiled: bool | None = None) -> None:
+        sizes = np.array([len(p) for p in params], dtype=np.intp)
+        width = int(sizes.max())
+        slots = [np.concatenate([np.arange(k), np.zeros(width - k, dtype=np.intp)])
+                 for k in sizes]
+        first = params[0]
+        shared = all(len(p) == width and all(np.array_equal(getattr(p, f), getattr(first, f))
+                                             for f in _BANK_FIELDS) for p in params)
+        for name in _BANK_FIELDS:
+            rows = [getattr(first, name)] if shared else [
+                getattr(p, name)[ix] for p, ix in zip(params, slots, strict=True)]
+            setattr(self, name, np.stack(rows))
+        self.sizes = sizes
+        local = np.stack(slots)
+        self._upper_half = local >= (sizes // 2)[:, None]
+        self._upper_half &= ~(np.arange(width)[None, :] >= sizes[:, None])  # padding: lower
+        self.margin = np.asarray(margin, dtype=float).copy()
+        self._inv_rb = 1.0 / (self.m_r - self.m_b)
+        self._inv_lt = 1.0 / (self.m_l - self.m_t)
+        self.v = np.asarray(v, dtype=float).copy()
+        self.u = np.stack([np.asarray(ui, dtype=float)[ix] for ui, ix in zip(u, slots,
+                                                                              strict=True)])
+        self._hits: tuple[np.ndarray, np.ndarray] | None = None
+        self.compiled = _BANK_KERNEL is not None if compiled is None else bool(compiled)
+        if self.compiled and _BANK_KERNEL is None:
+            raise ImportError("BatchBank(compiled=True) needs numba")
+        if self.compiled:
+            self._table = np.ascontiguousarray(np.stack(
+                [np.broadcast_to(getattr(self, f), self.m_r.shape) for f in _KERNEL_ROWS]))
+
+    @classmethod
+    def from_estimators(cls, estimators: Sequence, *, compiled: bool | None = None
+                        ) -> BatchBank:
+        """From bank estimators (``_params``, ``bank``, ``margin``), at their current state.
+
+        ``compiled``: use the numba kernel (default: when numba is installed).
+        """
+        ests = list(estimators)
+        return cls([e._params for e in ests], [e.margin for e in ests],
+                   [float(e.bank.v[0]) for e in ests], [e.bank.u for e in ests],
+                   compiled=compiled)
+
+    def _kernel(self, v: np.ndarray) -> None:
+        rise, fall = np.empty(len(self.v)), np.empty(len(self.v))
+        _BANK_KERNEL(self._table, self.v, self.u, v, rise, fall)
+        self._hits = (rise, fall)
+
+    def __len__(self) -> int:
+        return len(self.sizes)
+
+    def _bounds(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """BatchParams.lower / upper at the inputs v (N, 1)."""
+        band_lo = np.maximum(self.m_b * v + self.c_b, self.m_r * (v - self.c_r))
+        band_hi = np.minimum(self.m_t * v + self.c_t, self.m_l * (v - self.c_l))
+        out = []
+        for band in (band_lo, band_hi):
+            band = np.where(v >= self.v3, self.m_s * v + self.c_s, band)
+            out.append(np.where(v <= self.v4, self.m_i * v + self.c_i, band))
+        return out[0], out[1]
+
+    def reset(self, v0: float | np.ndarray) -> None:
+        """Each bank restarts at its v0 with both boundaries of Sigma_B (estimator rule)."""
+        self.v = np.broadcast_to(np.asarray(v0, dtype=float), self.sizes.shape).copy()
+        lo, hi = self._bounds(self.v[:, None])
+        self.u = np.where(self._upper_half, hi, lo)
+        self._hits = None
+
+    def update(self, v: np.ndarray) -> None:
+        """Drive bank i with command v[i]; a bank whose v[i] equals its input stays."""
+        v = np.asarray(v, dtype=float)
+        if not np.all(np.isfinite(v)):
+            raise ValueError("working-point estimator: non-finite command")
+        if self.compiled:
+            self._kernel(np.ascontiguousarray(v))
+            return
+        vm, bv, bu = v[:, None], self.v[:, None], self.u
+        rising = vm > bv
+        left = rising & (bv <= self.v4)
+        right = ~rising & (bv >= self.v3)
+        v0 = np.where(left, self.v4, np.where(right, self.v3, bv))
+        u0 = np.where(left, self.u4, np.where(right, self.u3, bu))
+        line = u0 + np.where(rising, self.m_b, self.m_t) * (vm - v0)
+        band_lo = np.maximum(self.m_b * vm + self.c_b, self.m_r * (vm - self.c_r))
+        band_hi = np.minimum(self.m_t * vm + self.c_t, self.m_l * (vm - self.c_l))
+        u = np.minimum(np.maximum(line, band_lo), band_hi)
+        u = np.where(vm >= self.v3, self.m_s * vm + self.c_s, u)
+        u = np.where(vm <= self.v4, self.m_i * vm + self.c_i, u)
+        self.u = np.where(vm == bv, bu, u)
+        self.v = v.copy()
+        self._hits = None
+
+    def _hit_extremes(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._hits is None and self.compiled:
+            self._kernel(self.v.copy())  # no move: only the hits
+        if self._hits is None:
+            v, u = self.v[:, None], self.u
+            outside = (v >= self.v3) | (v <= self.v4)
+            r_v = self.m_r * (v - self.c_r)
+            l_v = self.m_l * (v - self.c_l)
+            lo = np.maximum(self.m_b * v + self.c_b, r_v)
+            hi = np.minimum(self.m_t * v + self.c_t, l_v)
+            tol = 1e-9 * (1.0 + np.abs(u))
+            rise = np.minimum(v + (u - r_v) * self._inv_rb, self.v3)
+            fall = np.maximum(v - (l_v - u) * self._inv_lt, self.v4)
+            rise = np.where(outside | (u <= lo + tol), v, rise)
+            fall = np.where(outside | (u >= hi - tol), v, fall)
+            self._hits = (rise.max(axis=1), fall.min(axis=1))
+        return self._hits
+
+    def v_r_max(self) -> np.ndarray:
+        """Per controller, the worst-case input at which a rising v reaches the boundary."""
+        return self._hit_extremes()[0] + self.margin
+
+    def v_l_min(self) -> np.ndarray:
+        """Per controller, the worst-case input at which a falling v reaches the boundary."""
+        return self._hit_extremes()[1] - self.margin

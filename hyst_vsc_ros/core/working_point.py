@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .batch import BatchHysteresis, BatchParams
+from .batch import BatchBank, BatchHysteresis, BatchParams
 from .uncertainty import UncertaintyBox
 
 __all__ = ["WorkingPointEstimator"]
@@ -139,6 +139,15 @@ class WorkingPointEstimator:
     def v_l_min(self) -> float:
         """Worst-case input at which a falling v reaches the descending boundary."""
         return self._hit_extremes()[1] - self.margin
+
+    # -------------------------------------------------- batch protocol (core.batch_sim)
+    @classmethod
+    def batch(cls, estimators: list[WorkingPointEstimator]) -> BatchBank:
+        """The estimators of N controllers as one batch object (same numbers, see
+        :class:`~hyst_vsc_ros.core.batch.BatchBank`): ``v_r_max()``, ``v_l_min()`` (N,),
+        ``update(v)``, ``reset(v0)``.  Used by :func:`~hyst_vsc_ros.core.batch_sim.
+        simulate_batch`; another estimator class provides its own ``batch``."""
+        return BatchBank.from_estimators(estimators)
 
     def output_range(self) -> tuple[float, float]:
         """Range of outputs the bank considers possible (diagnostics)."""

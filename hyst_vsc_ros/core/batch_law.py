@@ -1,0 +1,352 @@
+"""The control laws of N independent loops evaluated in one pass (numpy, per sample).
+
+:class:`BatchLaws` takes the scalar law objects as built by
+:func:`hyst_vsc_ros.experiment.make_law` (Theorem 3.1 / Lemma 3.1
+:class:`~hyst_vsc_ros.core.laws.SlidingModeLaw`, the baselines
+:class:`~hyst_vsc_ros.core.baseline.ClassicSMC` and
+:class:`~hyst_vsc_ros.core.baseline.PDController`, kinds may differ from run to run),
+reads their settings and computes, for states x (N, 2), what each law's ``compute``
+would return: v, s, the segment code (:data:`~hyst_vsc_ros.core.laws.SEGMENT_CODES`),
+Θ, feasibility, v_r^max and v_l^min.  Every formula is written with the same operations
+in the same order as the scalar code (eqs. 8-10 and Theorem 3.1 in
+:mod:`~hyst_vsc_ros.core.laws`, the baselines in :mod:`~hyst_vsc_ros.core.baseline`),
+so each run gives the scalar numbers; the scalar laws stay the reference and the
+equality is tested.  The working-point estimator of a sliding-mode law is batched by
+its own class: ``type(law.estimator).batch(estimators)`` (see
+:meth:`~hyst_vsc_ros.core.working_point.WorkingPointEstimator.batch`).
+
+Supported nominal plants: :class:`~hyst_vsc_ros.core.plants.OneLinkRobot` and
+:class:`~hyst_vsc_ros.core.plants.MassSpringDamper` with the surface
+s = x2 + λ (x1 - x_ref) (:class:`~hyst_vsc_ros.core.laws.SlidingSurface`).
+The reason strings of the scalar laws are not produced.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .baseline import ClassicSMC, PDController
+from .laws import SEGMENT_CODES, SlidingModeLaw, SlidingSurface
+from .plants import MassSpringDamper, OneLinkRobot
+
+__all__ = ["BatchLawOutput", "BatchLaws"]
+
+_HOLD = SEGMENT_CODES["hold"]
+_BLEND = SEGMENT_CODES["blend"]
+_SEGS = ("i", "b", "r", "s", "t", "l")  # codes 0..5 of SEGMENT_CODES
+_F_MIN = 1e-12
+_NAN = float("nan")
+
+
+@dataclass
+class BatchLawOutput:
+    """One sample of N laws; every field has shape (N,)."""
+
+    v: np.ndarray
+    s: np.ndarray
+    segment: np.ndarray  # int codes, SEGMENT_CODES
+    theta: np.ndarray
+    feasible: np.ndarray
+    v_r_max: np.ndarray
+    v_l_min: np.ndarray
+
+
+class _Nominal:
+    """w = ds/dx h(x), r = ds/dx g(x) and ρ(x) of the nominal plants (batch form)."""
+
+    def __init__(self, plants: Sequence[Any], rho: Sequence[dict[str, float]],
+                 lam: np.ndarray) -> None:
+        kinds = []
+        for p in plants:
+            if type(p) is OneLinkRobot:
+                kinds.append(0)
+            elif type(p) is MassSpringDamper:
+                kinds.append(1)
+            else:
+                raise TypeError(f"batch laws support OneLinkRobot and MassSpringDamper "
+                                f"nominal plants, got {type(p).__name__}")
+        self.kind = np.array(kinds)
+        self.lam = lam
+        bounds = [p._bounds_vector(b) for p, b in zip(plants, rho, strict=True)]
+        col = [[(p.params()[k] if k in p.param_names else 0.0) for p in plants]
+               for k in ("alpha1", "alpha2", "alpha3", "k", "c")]
+        self.a1, self.a2, self.a3, self.k, self.c = (np.array(c, dtype=float) for c in col)
+        self.m = np.array([getattr(p, "m", 1.0) for p in plants], dtype=float)
+        pad = [tuple(b) + (0.0,) * (3 - len(b)) for b in bounds]
+        self.r1, self.r2, self.r3 = (np.array(c, dtype=float) for c in zip(*pad, strict=True))
+        self.one = bool(np.all(self.kind == 0))
+        self.msd = bool(np.all(self.kind == 1))
+
+    def terms(self, x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(w, r, ρ) per run; same operations as Plant.h/g/delta_bound with ds = [λ, 1]."""
+        lam = self.lam
+        if not self.msd:  # OneLinkRobot.h, delta_bound (closed form, |ds2| = 1)
+            cos1, sin1 = np.cos(x1), np.sin(x1)
+            h2 = -self.a1 * x2 + self.a2 * x2 * x2 * cos1 - self.a3 * sin1
+            w0 = lam * x2 + h2
+            r0 = np.ones_like(x1)
+            rho0 = (self.r1 * np.abs(x2) + self.r2 * x2 * x2 * np.abs(cos1)
+                    + self.r3 * np.abs(sin1))
+            if self.one:
+                return w0, r0, rho0
+        m = self.m  # MassSpringDamper.h, g = B, generic delta_bound (regressor)
+        h2 = (-self.k * x1 - self.c * x2) / m
+        w1 = lam * x2 + h2
+        r1 = 1.0 / m
+        rho1 = np.abs(-x1 / m) * self.r1 + np.abs(-x2 / m) * self.r2
+        if self.msd:
+            return w1, r1, rho1
+        sel = self.kind == 0
+        return np.where(sel, w0, w1), np.where(sel, r0, r1), np.where(sel, rho0, rho1)
+
+
+def _surface(laws: Sequence[Any], what: str) -> tuple[np.ndarray, np.ndarray]:
+    lam, ref = [], []
+    for law in laws:
+        surf = law.surface
+        if not isinstance(surf, SlidingSurface):
+            raise TypeError(f"batch {what} needs a SlidingSurface, got {type(surf).__name__}")
+        lam.append(surf.lam)
+        ref.append(surf.x_ref)
+    return np.array(lam, dtype=float), np.array(ref, dtype=float)
+
+
+class _SlidingGroup:
+    """Theorem 3.1 / Lemma 3.1 laws (SlidingModeLaw), one estimator class."""
+
+    def __init__(self, laws: Sequence[SlidingModeLaw]) -> None:
+        self.lam, self.x_ref = _surface(laws, "sliding-mode law")
+        self.nominal = _Nominal([law.plant for law in laws], [law.rho_plant for law in laws],
+                                self.lam)
+        self.eps = np.array([law.epsilon for law in laws], dtype=float)
+        self.rho_d = np.array([law.rho_d for law in laws], dtype=float)
+        self.margin_rule = np.array([law.theta.rule == "margin" for law in laws])
+        self.fraction = np.array([law.theta.fraction for law in laws], dtype=float)
+        self.offset = np.array([law.theta.offset for law in laws], dtype=float)
+        n = len(laws)
+        shape = (n, len(_SEGS))
+        self.m_hat, self.c_hat = np.zeros(shape), np.zeros(shape)
+        self.rho_m, self.rho_c = np.zeros(shape), np.zeros(shape)
+        self.lo_c, self.hi_c = np.zeros(shape), np.zeros(shape)
+        self.shifted, self.usable = np.zeros(shape, bool), np.zeros(shape, bool)
+        for i, law in enumerate(laws):
+            for j, name in enumerate(_SEGS):
+                sg = law._segs[name]
+                self.m_hat[i, j], self.c_hat[i, j] = sg.m_hat, sg.c_hat
+                self.rho_m[i, j], self.rho_c[i, j] = sg.rho_m, sg.rho_c
+                self.shifted[i, j], self.usable[i, j] = sg.kind == "shifted", sg.usable
+                self.lo_c[i, j], self.hi_c[i, j] = law._limits(name)
+        self.up = self._orders([law.segments_up for law in laws])
+        self.down = self._orders([law.segments_down for law in laws])
+        self.rows = np.arange(n)
+        self.last_v = np.array([law._last_v for law in laws], dtype=float)
+        self.estimator = type(laws[0].estimator).batch([law.estimator for law in laws])
+
+    @staticmethod
+    def _orders(orders: Sequence[tuple[str, ...]]) -> np.ndarray:
+        width = max(len(o) for o in orders)
+        out = np.full((len(orders), width), -1, dtype=np.intp)
+        for i, o in enumerate(orders):
+            out[i, :len(o)] = [SEGMENT_CODES[j] for j in o]
+        return out
+
+    def reset(self, v0: np.ndarray) -> None:
+        self.last_v = np.asarray(v0, dtype=float).copy()
+        self.estimator.reset(self.last_v)
+
+    def _pick(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """ThetaRule.pick, element by element."""
+        inner = lo + self.fraction * (hi - lo)
+        inner = np.where(self.margin_rule, np.minimum(lo + self.offset, inner), inner)
+        return np.where(np.isinf(hi), lo + self.offset, inner)
+
+    def _branch(self, up: bool, w: np.ndarray, r: np.ndarray, rho: np.ndarray,
+                v_r_max: np.ndarray, v_l_min: np.ndarray) -> tuple[np.ndarray, ...]:
+        """SlidingModeLaw.branch for every run: (v, segment code, Θ); hold: (nan, 7, nan)."""
+        order = self.up if up else self.down
+        n = len(w)
+        v = np.full(n, _NAN)
+        seg = np.full(n, _HOLD, dtype=np.intp)
+        theta = np.full(n, _NAN)
+        done = np.zeros(n, dtype=bool)
+        for pos in range(order.shape[1]):
+            code = order[:, pos]
+            if pos and not np.any(~done & (code >= 0)):
+                break
+            jj = np.where(code >= 0, code, 0)
+            idx = (self.rows, jj)
+            m_hat, c_hat = self.m_hat[idx], self.c_hat[idx]
+            rho_m, rho_c = self.rho_m[idx], self.rho_c[idx]
+            shifted = self.shifted[idx]
+            v_e = np.where(shifted, c_hat - w / (r * m_hat), -c_hat / m_hat - w / (r * m_hat))
+            num = np.where(
+                shifted,
+                rho + r * (m_hat + rho_m) * rho_c + r * rho_m * np.abs(c_hat - v_e),
+                rho + r * rho_c + r * rho_m * np.abs(v_e))
+            f_bar = np.maximum(num / (r * (m_hat - rho_m)), _F_MIN)
+            if up:
+                lo = np.maximum(np.maximum(v_e + f_bar, v_r_max), self.lo_c[idx])
+                hi = self.hi_c[idx]
+                th = self._pick((lo - v_e) / f_bar, (hi - v_e) / f_bar)
+                v_j = v_e + th * f_bar
+            else:
+                lo = self.lo_c[idx]
+                hi = np.minimum(np.minimum(v_e - f_bar, v_l_min), self.hi_c[idx])
+                th = self._pick((v_e - hi) / f_bar, (v_e - lo) / f_bar)
+                v_j = v_e - th * f_bar
+            ok = ((code >= 0) & ~done & self.usable[idx] & np.isfinite(v_e)
+                  & np.isfinite(f_bar) & (lo < hi))
+            v = np.where(ok, v_j, v)
+            seg = np.where(ok, code, seg)
+            theta = np.where(ok, th, theta)
+            done |= ok
+        return v, seg, theta
+
+    def compute(self, x1: np.ndarray, x2: np.ndarray) -> BatchLawOutput:
+        """SlidingModeLaw.compute for every run (then the estimators are driven)."""
+        s = x2 + self.lam * (x1 - self.x_ref)
+        v_r_max = self.estimator.v_r_max()
+        v_l_min = self.estimator.v_l_min()
+        w, r, rho = self.nominal.terms(x1, x2)
+        rho = rho + self.rho_d * 1.0
+        eps_pos = self.eps > 0
+        sigma = np.where(eps_pos, s / np.where(eps_pos, self.eps, 1.0), np.sign(s))
+        sigma = np.minimum(1.0, np.maximum(-1.0, sigma))
+        v_up, seg_up, th_up = self._branch(True, w, r, rho, v_r_max, v_l_min)
+        v_dn, seg_dn, th_dn = self._branch(False, w, r, rho, v_r_max, v_l_min)
+        low, high = sigma <= -1.0, sigma >= 1.0
+        blend = v_up * (1.0 - sigma) / 2.0 + v_dn * (1.0 + sigma) / 2.0
+        v = np.where(low, v_up, np.where(high, v_dn, blend))
+        seg = np.where(low, seg_up, np.where(high, seg_dn, _BLEND))
+        theta = np.where(low, th_up, np.where(high, th_dn, _NAN))
+        finite_x = np.isfinite(x1) & np.isfinite(x2) & np.isfinite(s)
+        hold = ~finite_x | ~(np.isfinite(r) & (r > 0)) | ~np.isfinite(v)
+        branch_held = (((sigma < 1.0) & (seg_up == _HOLD))
+                       | ((sigma > -1.0) & (seg_dn == _HOLD)))
+        v = np.where(hold, self.last_v, v)
+        self.last_v = v
+        # a held run passes its last command, which is its bank's input: no move
+        self.estimator.update(v)
+        return BatchLawOutput(v=v, s=s, segment=np.where(hold, _HOLD, seg),
+                              theta=np.where(hold, _NAN, theta),
+                              feasible=~hold & ~branch_held, v_r_max=v_r_max,
+                              v_l_min=v_l_min)
+
+
+class _SMCGroup:
+    """ClassicSMC baselines."""
+
+    def __init__(self, laws: Sequence[ClassicSMC]) -> None:
+        self.lam, self.x_ref = _surface(laws, "classic SMC")
+        self.nominal = _Nominal([law.plant for law in laws], [law.rho_plant for law in laws],
+                                self.lam)
+        self.eps = np.array([law.epsilon for law in laws], dtype=float)
+        self.eta = np.array([law.eta for law in laws], dtype=float)
+        self.gain = np.array([law.actuator_gain for law in laws], dtype=float)
+        self.v_max = np.array([np.inf if law.v_max is None else law.v_max for law in laws])
+        self.last_v = np.array([law.last_v for law in laws], dtype=float)
+
+    def reset(self, v0: np.ndarray) -> None:
+        self.last_v = np.asarray(v0, dtype=float).copy()
+
+    def compute(self, x1: np.ndarray, x2: np.ndarray) -> BatchLawOutput:
+        s = x2 + self.lam * (x1 - self.x_ref)
+        w, r, rho = self.nominal.terms(x1, x2)
+        eps_pos = self.eps > 0
+        sat = np.where(eps_pos, np.minimum(1.0, np.maximum(-1.0, s / np.where(
+            eps_pos, self.eps, 1.0))), np.sign(s))
+        v = -(w + (rho + self.eta) * sat) / (r * self.gain)
+        v = np.where(np.isinf(self.v_max), v, np.minimum(self.v_max, np.maximum(-self.v_max, v)))
+        hold = ~(np.isfinite(x1) & np.isfinite(x2) & np.isfinite(s)) | ~(
+            np.isfinite(r) & (r > 0))
+        v = np.where(hold, self.last_v, v)
+        self.last_v = v
+        nan = np.full_like(v, _NAN)
+        return BatchLawOutput(v=v, s=s, segment=np.where(hold, _HOLD, SEGMENT_CODES["smc"]),
+                              theta=nan, feasible=~hold, v_r_max=nan, v_l_min=nan.copy())
+
+
+class _PDGroup:
+    """PDController baselines."""
+
+    def __init__(self, laws: Sequence[PDController]) -> None:
+        self.kp = np.array([law.kp for law in laws], dtype=float)
+        self.kd = np.array([law.kd for law in laws], dtype=float)
+        self.x_ref = np.array([law.x_ref for law in laws], dtype=float)
+        self.v_bias = np.array([law.v_bias for law in laws], dtype=float)
+        self.v_max = np.array([np.inf if law.v_max is None else law.v_max for law in laws])
+        has = [law.surface is not None for law in laws]
+        self.has_surface = np.array(has)
+        surf = [law if h else None for law, h in zip(laws, has, strict=True)]
+        self.s_lam = np.array([s.surface.lam if s else 0.0 for s in surf], dtype=float)
+        self.s_ref = np.array([s.surface.x_ref if s else 0.0 for s in surf], dtype=float)
+        for law in laws:
+            if law.surface is not None and not isinstance(law.surface, SlidingSurface):
+                raise TypeError("batch PD reports s only for a SlidingSurface")
+
+    def reset(self, v0: np.ndarray) -> None:
+        pass
+
+    def compute(self, x1: np.ndarray, x2: np.ndarray) -> BatchLawOutput:
+        v = self.v_bias - self.kp * (x1 - self.x_ref) - self.kd * x2
+        v = np.where(np.isinf(self.v_max), v, np.minimum(self.v_max, np.maximum(-self.v_max, v)))
+        s = np.where(self.has_surface, x2 + self.s_lam * (x1 - self.s_ref), _NAN)
+        nan = np.full_like(v, _NAN)
+        return BatchLawOutput(v=v, s=s, segment=np.full(len(v), SEGMENT_CODES["pd"]),
+                              theta=nan, feasible=np.ones(len(v), dtype=bool), v_r_max=nan,
+                              v_l_min=nan.copy())
+
+
+class BatchLaws:
+    """N scalar laws evaluated together (module docstring); grouped by kind internally.
+
+    Parameters
+    ----------
+    laws : sequence
+        SlidingModeLaw, ClassicSMC or PDController objects (read, not modified).
+    """
+
+    def __init__(self, laws: Sequence[Any]) -> None:
+        keys: dict[Any, list[int]] = {}
+        for i, law in enumerate(laws):
+            if isinstance(law, SlidingModeLaw):
+                key: Any = (SlidingModeLaw, type(law.estimator))
+            elif isinstance(law, ClassicSMC | PDController):
+                key = type(law)
+            else:
+                raise TypeError(f"batch laws support SlidingModeLaw, ClassicSMC and "
+                                f"PDController, got {type(law).__name__}")
+            keys.setdefault(key, []).append(i)
+        self.n = len(laws)
+        self.groups = []
+        for key, idx in keys.items():
+            members = [laws[i] for i in idx]
+            kind = key[0] if isinstance(key, tuple) else key
+            group = {SlidingModeLaw: _SlidingGroup, ClassicSMC: _SMCGroup,
+                     PDController: _PDGroup}[kind](members)
+            self.groups.append((np.array(idx, dtype=np.intp), group))
+        self.single = len(self.groups) == 1
+
+    def reset(self, v0: np.ndarray) -> None:
+        """``law.reset(v0[i])`` for every law (the simulator's start)."""
+        v0 = np.asarray(v0, dtype=float)
+        for idx, group in self.groups:
+            group.reset(v0 if self.single else v0[idx])
+
+    def compute(self, x1: np.ndarray, x2: np.ndarray) -> BatchLawOutput:
+        """``law.compute(x[i])`` for every law."""
+        if self.single:
+            return self.groups[0][1].compute(x1, x2)
+        n = self.n
+        out = BatchLawOutput(v=np.empty(n), s=np.empty(n), segment=np.empty(n, np.intp),
+                             theta=np.empty(n), feasible=np.empty(n, bool),
+                             v_r_max=np.empty(n), v_l_min=np.empty(n))
+        for idx, group in self.groups:
+            part = group.compute(x1[idx], x2[idx])
+            for name in ("v", "s", "segment", "theta", "feasible", "v_r_max", "v_l_min"):
+                getattr(out, name)[idx] = getattr(part, name)
+        return out
