@@ -5,7 +5,8 @@ point margin, another bank size, a set point), Lemma 3.1, the classic SMC (ε > 
 ε = 0) and PD baselines, the backlash and dead-zone configs, the mass-spring-damper,
 and runs that diverge; every run has its own TRUE plant and actuator (seed), and is
 compared sample by sample with :func:`hyst_vsc_ros.core.simulate.simulate` of the same
-objects: max |Δx|, |Δv|, |Δu| <= 1e-9 and the same labels, divergence and metrics.
+objects: max |Δx|, |Δv|, |Δu| <= 1e-9 and the same labels, divergence and metrics,
+with the numpy path and with the compiled (numba) kernels.
 """
 
 from __future__ import annotations
@@ -68,8 +69,10 @@ def _cases():
     return out
 
 
-@pytest.fixture(scope="module")
-def mixed():
+@pytest.fixture(scope="module", params=[False, True], ids=["numpy", "numba"])
+def mixed(request):
+    if request.param:
+        pytest.importorskip("numba")
     built = _cases()
     plants = [b["plant"] for _, b in built]
     acts = [b["actuator"] for _, b in built]
@@ -84,7 +87,8 @@ def mixed():
     states = [a.state for a in acts]
     calls = []
     res = simulate_batch(plants, acts, laws, x0, DURATION, 1e-3, 1e-4, max_state=MAX_STATE,
-                         progress=lambda done, total: calls.append((done, total)))
+                         progress=lambda done, total: calls.append((done, total)),
+                         compiled=request.param)
     # the inputs were read, not changed
     assert [a.state for a in acts] == states
     return plants, acts, x0, res, calls

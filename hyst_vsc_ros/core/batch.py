@@ -17,6 +17,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .batch_kernels import KERNELS
 from .hysteresis import PARAM_NAMES, HysteresisError, HysteresisParams
 
 __all__ = ["BatchBank", "BatchHysteresis", "BatchParams", "concat_params"]
@@ -164,81 +165,17 @@ def concat_params(parts: Sequence[BatchParams]) -> BatchParams:
 
 
 _BANK_FIELDS = (*PARAM_NAMES, "v1", "v2", "v3", "v4", "u3", "u4", "c_s", "c_i")
-#: Rows of the table the compiled bank kernel reads (parameters, corners, 1/(m_r - m_b)...).
+#: Rows of the table the compiled bank kernel reads (see batch_kernels.bank_step).
 _KERNEL_ROWS = ("m_r", "m_l", "m_t", "m_b", "m_s", "m_i", "c_r", "c_t", "c_l", "c_b",
                 "v3", "v4", "u3", "u4", "c_s", "c_i", "_inv_rb", "_inv_lt")
 
 
-def _bank_step(table: np.ndarray, bv: np.ndarray, bu: np.ndarray, v: np.ndarray,
-               rise_max: np.ndarray, fall_min: np.ndarray) -> None:  # pragma: no cover
-    """Move bank i from bv[i] to v[i] (in place), then its (max rising, min falling) hit.
-
-    The loop form of :meth:`BatchBank.update` and :meth:`BatchBank._hit_extremes`, same
-    operations in the same order; compiled with numba when it is installed (never
-    called uncompiled: the numpy methods are the fallback).
-    """
-    n, width = bu.shape
-    shared = table.shape[1] == 1
-    for i in range(n):
-        vi, b = v[i], bv[i]
-        row = 0 if shared else i
-        rising = vi > b
-        r_best, f_best = -np.inf, np.inf
-        for m in range(width):
-            m_r, m_l, m_t, m_b = table[0, row, m], table[1, row, m], table[2, row, m], \
-                table[3, row, m]
-            c_r, c_t, c_l, c_b = table[6, row, m], table[7, row, m], table[8, row, m], \
-                table[9, row, m]
-            v3, v4 = table[10, row, m], table[11, row, m]
-            u = bu[i, m]
-            if vi != b:
-                if vi <= v4:
-                    u = table[5, row, m] * vi + table[15, row, m]
-                elif vi >= v3:
-                    u = table[4, row, m] * vi + table[14, row, m]
-                else:
-                    if rising:
-                        if b <= v4:
-                            line = table[13, row, m] + m_b * (vi - v4)
-                        else:
-                            line = u + m_b * (vi - b)
-                    elif b >= v3:
-                        line = table[12, row, m] + m_t * (vi - v3)
-                    else:
-                        line = u + m_t * (vi - b)
-                    lo = max(m_b * vi + c_b, m_r * (vi - c_r))
-                    hi = min(m_t * vi + c_t, m_l * (vi - c_l))
-                    u = min(max(line, lo), hi)
-                bu[i, m] = u
-            if vi >= v3 or vi <= v4:
-                rise = fall = vi
-            else:
-                r_v = m_r * (vi - c_r)
-                l_v = m_l * (vi - c_l)
-                lo = max(m_b * vi + c_b, r_v)
-                hi = min(m_t * vi + c_t, l_v)
-                tol = 1e-9 * (1.0 + abs(u))
-                rise = vi if u <= lo + tol else min(vi + (u - r_v) * table[16, row, m], v3)
-                fall = vi if u >= hi - tol else max(vi - (l_v - u) * table[17, row, m], v4)
-            r_best = max(r_best, rise)
-            f_best = min(f_best, fall)
-        bv[i] = vi
-        rise_max[i] = r_best
-        fall_min[i] = f_best
-
-
-try:  # optional accelerator (the "fast" extra); the numpy methods give the same numbers
-    import numba as _numba
-except ImportError:  # pragma: no cover - depends on the installation
-    _BANK_KERNEL = None
-else:
-    _BANK_KERNEL = _numba.njit(cache=True, nogil=True)(_bank_step)
-
-
-
-
 class BatchBank:
     """The working-point banks of N controllers advanced together (batch protocol).
+
+    With numba installed the update and the hits run in one compiled pass
+    (:func:`~hyst_vsc_ros.core.batch_kernels.bank_step`, same numbers); ``compiled``
+    False forces the numpy methods.
 
     The batch form of :class:`~hyst_vsc_ros.core.working_point.WorkingPointEstimator`:
     bank i is row i of (N, M) arrays (a bank smaller than M is padded with copies of
@@ -277,8 +214,8 @@ class BatchBank:
         self.u = np.stack([np.asarray(ui, dtype=float)[ix] for ui, ix in zip(u, slots,
                                                                               strict=True)])
         self._hits: tuple[np.ndarray, np.ndarray] | None = None
-        self.compiled = _BANK_KERNEL is not None if compiled is None else bool(compiled)
-        if self.compiled and _BANK_KERNEL is None:
+        self.compiled = KERNELS is not None if compiled is None else bool(compiled)
+        if self.compiled and KERNELS is None:
             raise ImportError("BatchBank(compiled=True) needs numba")
         if self.compiled:
             self._table = np.ascontiguousarray(np.stack(
@@ -298,7 +235,7 @@ class BatchBank:
 
     def _kernel(self, v: np.ndarray) -> None:
         rise, fall = np.empty(len(self.v)), np.empty(len(self.v))
-        _BANK_KERNEL(self._table, self.v, self.u, v, rise, fall)
+        KERNELS.bank_step(self._table, self.v, self.u, v, rise, fall)
         self._hits = (rise, fall)
 
     def __len__(self) -> int:

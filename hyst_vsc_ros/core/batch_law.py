@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from .baseline import ClassicSMC, PDController
+from .batch_kernels import KERNELS
 from .laws import SEGMENT_CODES, SlidingModeLaw, SlidingSurface
 from .plants import MassSpringDamper, OneLinkRobot
 
@@ -118,7 +119,8 @@ def _surface(laws: Sequence[Any], what: str) -> tuple[np.ndarray, np.ndarray]:
 class _SlidingGroup:
     """Theorem 3.1 / Lemma 3.1 laws (SlidingModeLaw), one estimator class."""
 
-    def __init__(self, laws: Sequence[SlidingModeLaw]) -> None:
+    def __init__(self, laws: Sequence[SlidingModeLaw], compiled: bool = False) -> None:
+        self.compiled = compiled
         self.lam, self.x_ref = _surface(laws, "sliding-mode law")
         self.nominal = _Nominal([law.plant for law in laws], [law.rho_plant for law in laws],
                                 self.lam)
@@ -145,6 +147,18 @@ class _SlidingGroup:
         self.rows = np.arange(n)
         self.last_v = np.array([law._last_v for law in laws], dtype=float)
         self.estimator = type(laws[0].estimator).batch([law.estimator for law in laws])
+        if not compiled and getattr(self.estimator, "compiled", False):
+            self.estimator.compiled = False  # numpy everywhere when asked
+        if compiled:
+            nom = self.nominal
+            self._plant = np.ascontiguousarray(np.stack([
+                self.lam, self.x_ref, nom.kind.astype(float), nom.a1, nom.a2, nom.a3, nom.k,
+                nom.c, nom.m, nom.r1, nom.r2, nom.r3, self.rho_d, self.eps]))
+            self._seg = np.ascontiguousarray(np.stack([
+                self.m_hat, self.c_hat, self.rho_m, self.rho_c, self.lo_c, self.hi_c,
+                self.shifted.astype(float), self.usable.astype(float)]))
+            self._theta = np.ascontiguousarray(np.stack([
+                self.margin_rule.astype(float), self.fraction, self.offset]))
 
     @staticmethod
     def _orders(orders: Sequence[tuple[str, ...]]) -> np.ndarray:
@@ -206,11 +220,26 @@ class _SlidingGroup:
             done |= ok
         return v, seg, theta
 
+    def _compute_compiled(self, x1: np.ndarray, x2: np.ndarray, v_r_max: np.ndarray,
+                          v_l_min: np.ndarray) -> BatchLawOutput:
+        n = len(x1)
+        out = BatchLawOutput(v=np.empty(n), s=np.empty(n), segment=np.empty(n, np.intp),
+                             theta=np.empty(n), feasible=np.empty(n, bool),
+                             v_r_max=v_r_max, v_l_min=v_l_min)
+        KERNELS.sliding_law(np.ascontiguousarray(x1), np.ascontiguousarray(x2),
+                            np.ascontiguousarray(v_r_max), np.ascontiguousarray(v_l_min),
+                            self._plant, self._seg, self._theta, self.up, self.down,
+                            self.last_v, out.v, out.s, out.segment, out.theta, out.feasible)
+        self.estimator.update(out.v)
+        return out
+
     def compute(self, x1: np.ndarray, x2: np.ndarray) -> BatchLawOutput:
         """SlidingModeLaw.compute for every run (then the estimators are driven)."""
-        s = x2 + self.lam * (x1 - self.x_ref)
         v_r_max = self.estimator.v_r_max()
         v_l_min = self.estimator.v_l_min()
+        if self.compiled:
+            return self._compute_compiled(x1, x2, v_r_max, v_l_min)
+        s = x2 + self.lam * (x1 - self.x_ref)
         w, r, rho = self.nominal.terms(x1, x2)
         rho = rho + self.rho_d * 1.0
         eps_pos = self.eps > 0
@@ -308,9 +337,12 @@ class BatchLaws:
     ----------
     laws : sequence
         SlidingModeLaw, ClassicSMC or PDController objects (read, not modified).
+    compiled : bool
+        Sliding-mode laws by :func:`~hyst_vsc_ros.core.batch_kernels.sliding_law`
+        (numba; same numbers), else numpy.
     """
 
-    def __init__(self, laws: Sequence[Any]) -> None:
+    def __init__(self, laws: Sequence[Any], *, compiled: bool = False) -> None:
         keys: dict[Any, list[int]] = {}
         for i, law in enumerate(laws):
             if isinstance(law, SlidingModeLaw):
@@ -326,8 +358,10 @@ class BatchLaws:
         for key, idx in keys.items():
             members = [laws[i] for i in idx]
             kind = key[0] if isinstance(key, tuple) else key
-            group = {SlidingModeLaw: _SlidingGroup, ClassicSMC: _SMCGroup,
-                     PDController: _PDGroup}[kind](members)
+            if kind is SlidingModeLaw:
+                group: Any = _SlidingGroup(members, compiled=compiled)
+            else:
+                group = {ClassicSMC: _SMCGroup, PDController: _PDGroup}[kind](members)
             self.groups.append((np.array(idx, dtype=np.intp), group))
         self.single = len(self.groups) == 1
 

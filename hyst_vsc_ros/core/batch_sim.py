@@ -17,28 +17,27 @@ practice bit for bit: the same IEEE operations in the same order), tested on run
 covering ε = 0, the Lemma law, both baselines, backlash, dead zone and the
 mass-spring-damper, diverging runs included.
 
-Numpy, with one compiled piece, chosen by measurement (2026-12-15, this 2-core machine,
-load average 2-5 from other jobs, N = 1000 Fig. 3 runs, per control sample):
+Numpy or numba, chosen by measurement (2026-12-15, this 2-core x86_64 machine, load
+average 4-5 from other jobs, N = 1000 Fig. 3 runs, cost per control sample):
 
-=========================================  ==========  ==========================
-part                                       numpy       numba (``_bank_step``)
-=========================================  ==========  ==========================
-working-point banks (1000 x 64 members)    2.96 ms     0.46 ms (bit-identical)
-plant RK4, 10 sub-steps (sin/cos)          0.8-1.5 ms  not faster: numpy's sin/cos
-                                                       are vectorised
-law branches (Theorem 3.1, both signs)     ~1 ms       not tried: see below
-=========================================  ==========  ==========================
+=========================================  ==========  ===========================
+part                                       numpy       numba (core.batch_kernels)
+=========================================  ==========  ===========================
+working-point banks (1000 x 64 members)    2.96 ms     0.46 ms
+plant RK4, 10 sub-steps (sin/cos)          2.08 ms     1.17 ms
+law (Theorem 3.1 branches, both signs)     ~1.1 ms     (folded into one pass)
+whole loop, 1000 runs x 5 s, one process   ~27 s       13.7 s (scalar: 608 s)
+=========================================  ==========  ===========================
 
-The banks were 60 % of a numpy step, so they get a numba kernel
-(:class:`~hyst_vsc_ros.core.batch.BatchBank`, used when numba is installed, the
-``fast`` extra; the numpy methods are the fallback and give the same numbers).  The
-rest stays numpy: the working-point estimator must stay pluggable by its class
-(another estimator provides its own ``batch``), which one monolithic compiled loop
-could not call without a Python round trip per sample, and numpy's float64
-elementwise arithmetic and sin/cos give the scalar simulator's numbers bit for bit
-here, which keeps the equality test exact.  Whole loop: 1000 runs of 5 s in ~25 s in
-one process under load (scalar: ~0.5 s per run); ``bench/bench_batch.py`` prints the
-ratios measured side by side.
+Every numba kernel gives the numpy path's numbers bit for bit, and both give the
+scalar simulator's (same IEEE operations in the same order; numpy's and libm's float64
+sin/cos agree here, and the tolerance 1e-9 would absorb an ulp elsewhere).  So: numba
+for the loops (used when installed, the ``fast`` extra, 2x faster overall), numpy as
+the always-available fallback and as the readable form.  The per-sample driver stays
+in Python, between the kernels, so the working-point estimator is pluggable by its
+class: the law asks ``estimator.v_r_max()``, ``v_l_min()`` and calls
+``update(v)`` through the batch protocol, which another estimator implements in its
+own way.  ``bench/bench_batch.py`` prints the ratios measured side by side.
 """
 
 from __future__ import annotations
@@ -52,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from .batch import BatchHysteresis, BatchParams
+from .batch_kernels import KERNELS
 from .batch_law import BatchLaws
 from .hysteresis import ExtendedHysteresis, HysteresisParams
 from .laws import SEGMENT_CODES
@@ -125,7 +125,9 @@ class BatchResult:
 class _Plants:
     """TRUE plants of the batch, grouped by model, with their ZOH RK4 (scalar formulas)."""
 
-    def __init__(self, plants: Sequence[Plant], steps: Sequence[float]) -> None:
+    def __init__(self, plants: Sequence[Plant], steps: Sequence[float],
+                 compiled: bool) -> None:
+        self.compiled = compiled
         kind = []
         for p in plants:
             if type(p) is OneLinkRobot:
@@ -149,11 +151,16 @@ class _Plants:
         self.c = np.array([p.c for p in msd], dtype=float)
         self.inv_m = np.array([1.0 / p.m for p in msd], dtype=float)
         self.plan = tuple((h, 0.5 * h, h / 6.0) for h in steps)
+        self.plan_arr = np.array(self.plan, dtype=float)
 
     def _one_link(self, x1: np.ndarray, x2: np.ndarray, u: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
         """OneLinkRobot.zoh_kernel, eq. (11), element by element."""
         a1, a2, a3 = self.a1, self.a2, self.a3
+        if self.compiled:
+            o1, o2 = np.empty_like(x1), np.empty_like(x2)
+            KERNELS.rk4_one_link(a1, a2, a3, self.plan_arr, x1, x2, u, o1, o2)
+            return o1, o2
         cos, sin = np.cos, np.sin
         for h, hh, h6 in self.plan:
             b1 = -a1 * x2 + a2 * x2 * x2 * cos(x1) - a3 * sin(x1) + u
@@ -171,6 +178,10 @@ class _Plants:
                      ) -> tuple[np.ndarray, np.ndarray]:
         """plants.rk4_steps2 with MassSpringDamper.rhs2, element by element."""
         k, c, inv_m = self.k, self.c, self.inv_m
+        if self.compiled:
+            o1, o2 = np.empty_like(x1), np.empty_like(x2)
+            KERNELS.rk4_mass_spring(k, c, inv_m, self.plan_arr, x1, x2, u, o1, o2)
+            return o1, o2
         for h, hh, h6 in self.plan:
             a1, b1 = x2, (u - k * x1 - c * x2) * inv_m
             p1, p2 = x1 + hh * a1, x2 + hh * b1
@@ -201,7 +212,8 @@ def simulate_batch(plants: Sequence[Plant], actuators: Sequence[ExtendedHysteres
                    laws: Sequence[Any], x0: Any, duration: float,
                    control_period: float = 1e-3, dt: float = 1e-4, *,
                    max_state: float = 1e6,
-                   progress: Callable[[int, int], None] | None = None) -> BatchResult:
+                   progress: Callable[[int, int], None] | None = None,
+                   compiled: bool | None = None) -> BatchResult:
     """Run N closed loops together (module docstring).
 
     Parameters
@@ -220,7 +232,14 @@ def simulate_batch(plants: Sequence[Plant], actuators: Sequence[ExtendedHysteres
         A run stops (diverged) when any |x_i| exceeds it or is not finite.
     progress : callable(done_steps, total_steps), optional
         Called about every 1 % of the samples.
+    compiled : bool, optional
+        Use the numba kernels of :mod:`~hyst_vsc_ros.core.batch_kernels` (default: when
+        numba is installed); False: numpy only (same numbers).
     """
+    if compiled is None:
+        compiled = KERNELS is not None
+    elif compiled and KERNELS is None:
+        raise ImportError("simulate_batch(compiled=True) needs numba")
     n = len(plants)
     if not (len(actuators) == len(laws) == n) or n == 0:
         raise ValueError(f"need as many plants, actuators and laws (>= 1), got {n}, "
@@ -237,13 +256,13 @@ def simulate_batch(plants: Sequence[Plant], actuators: Sequence[ExtendedHysteres
     for a in actuators:
         if not isinstance(a, ExtendedHysteresis):
             raise TypeError(f"actuators must be ExtendedHysteresis, got {type(a).__name__}")
-    truth = _Plants(plants, substeps(control_period, dt))
+    truth = _Plants(plants, substeps(control_period, dt), compiled)
     n_steps = round(duration / control_period)
     big = n_steps + 1
     states = np.array([a.state for a in actuators], dtype=float)
     hyst = BatchHysteresis(BatchParams([a.params for a in actuators]), states[:, 0],
                            states[:, 1])
-    law = BatchLaws(laws)
+    law = BatchLaws(laws, compiled=compiled)
     v_hold = hyst.v.copy()
     law.reset(v_hold)
     rec = {name: np.empty((big, n)) for name in
