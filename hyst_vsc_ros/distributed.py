@@ -11,7 +11,11 @@ of completion, so the outcome does not depend on where or how the chunks ran:
   submitted to that Dask scheduler.  Dask is optional (``pip install
   'hyst_vsc_ros[dask]'``); the workers need this package installed (same version).
 
-``progress(done_chunks, total_chunks)`` is called as chunks complete.
+``progress(done_chunks, total_chunks)`` is called as chunks complete.  Finer progress
+from inside the tasks: a task calls :func:`work_done` (units of its choosing, e.g.
+run-samples); ``units_progress(total_units_so_far)`` then reports them, in this
+process and from a local pool (a shared counter, polled every 0.25 s).  Tasks on a
+Dask cluster report by chunk only.
 """
 
 from __future__ import annotations
@@ -20,9 +24,35 @@ import multiprocessing as mp
 from collections.abc import Callable, Sequence
 from typing import Any
 
-__all__ = ["ChunkMapper", "run_chunks"]
+__all__ = ["ChunkMapper", "check_scheduler", "run_chunks", "work_done"]
 
 Progress = Callable[[int, int], None]
+
+#: Where :func:`work_done` reports: set in this process by :func:`run_chunks`, and in
+#: local pool workers by their initializer.
+_SINK: dict[str, Any] = {}
+
+
+def work_done(units: int) -> None:
+    """Report ``units`` of work done by the current task (no-op outside run_chunks)."""
+    sink = _SINK.get("sink")
+    if sink is not None:
+        sink(int(units))
+
+
+class _Counter:
+    """Shared counter of a local pool (a ``multiprocessing.Value``)."""
+
+    def __init__(self, value: Any) -> None:
+        self.value = value
+
+    def __call__(self, units: int) -> None:
+        with self.value.get_lock():
+            self.value.value += units
+
+
+def _init_pool(value: Any) -> None:
+    _SINK["sink"] = _Counter(value)
 
 
 def _indexed(job: tuple[Callable[[Any], Any], int, Any]) -> tuple[int, Any]:
@@ -31,14 +61,24 @@ def _indexed(job: tuple[Callable[[Any], Any], int, Any]) -> tuple[int, Any]:
 
 
 def _run_pool(fn: Callable[[Any], Any], chunks: Sequence[Any], workers: int,
-              progress: Progress | None) -> list[Any]:
+              progress: Progress | None, units_progress: Callable[[int], None] | None
+              ) -> list[Any]:
     methods = mp.get_all_start_methods()
     ctx = mp.get_context("fork" if "fork" in methods else None)
     out: list[Any] = [None] * len(chunks)
     done = 0
-    with ctx.Pool(min(workers, len(chunks))) as pool:
+    counter = ctx.Value("q", 0)
+    with ctx.Pool(min(workers, len(chunks)), initializer=_init_pool,
+                  initargs=(counter,)) as pool:
         jobs = [(fn, i, c) for i, c in enumerate(chunks)]
-        for i, res in pool.imap_unordered(_indexed, jobs, chunksize=1):
+        results = pool.imap_unordered(_indexed, jobs, chunksize=1)
+        while done < len(chunks):
+            try:
+                i, res = results.next(timeout=0.25)
+            except mp.TimeoutError:
+                if units_progress:
+                    units_progress(counter.value)
+                continue
             out[i] = res
             done += 1
             if progress:
@@ -46,18 +86,38 @@ def _run_pool(fn: Callable[[Any], Any], chunks: Sequence[Any], workers: int,
     return out
 
 
-def _run_dask(fn: Callable[[Any], Any], chunks: Sequence[Any], scheduler: Any,
-              progress: Progress | None) -> list[Any]:
+#: Seconds to wait for a Dask scheduler to answer.
+CONNECT_TIMEOUT = 10.0
+
+
+def _client(scheduler: Any) -> tuple[Any, bool]:
+    """(client, whether we own it) for an address or an existing Client."""
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError as err:
         raise ImportError("--scheduler needs Dask: pip install 'dask[distributed]' "
                           f"({err})") from None
-    own = not isinstance(scheduler, Client)
+    if isinstance(scheduler, Client):
+        return scheduler, False
     try:
-        client = Client(scheduler, timeout="30s") if own else scheduler
-    except OSError as err:
-        raise OSError(f"cannot reach the Dask scheduler {scheduler}: {err}") from None
+        return Client(scheduler, timeout=f"{CONNECT_TIMEOUT}s"), True
+    except (OSError, ValueError) as err:
+        first = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise OSError(f"cannot reach the Dask scheduler {scheduler}: {first}") from None
+
+
+def check_scheduler(scheduler: Any) -> None:
+    """Raise ImportError / OSError (one line) unless the scheduler answers."""
+    client, own = _client(scheduler)
+    if own:
+        client.close()
+
+
+def _run_dask(fn: Callable[[Any], Any], chunks: Sequence[Any], scheduler: Any,
+              progress: Progress | None) -> list[Any]:
+    from distributed import as_completed
+
+    client, own = _client(scheduler)
     try:
         futures = client.map(fn, list(chunks), pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
@@ -75,7 +135,8 @@ def _run_dask(fn: Callable[[Any], Any], chunks: Sequence[Any], scheduler: Any,
 
 
 def run_chunks(chunks: Sequence[Any], fn: Callable[[Any], Any], scheduler: Any = None,
-               progress: Progress | None = None, workers: int = 1) -> list[Any]:
+               progress: Progress | None = None, workers: int = 1,
+               units_progress: Callable[[int], None] | None = None) -> list[Any]:
     """``[fn(c) for c in chunks]`` here, on a local pool or on Dask (module docstring).
 
     Parameters
@@ -89,6 +150,8 @@ def run_chunks(chunks: Sequence[Any], fn: Callable[[Any], Any], scheduler: Any =
     progress : callable(done, total), optional
     workers : int
         Local processes when ``scheduler`` is None (>= 1).
+    units_progress : callable(units), optional
+        Work reported by the tasks with :func:`work_done` (module docstring).
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
@@ -97,22 +160,36 @@ def run_chunks(chunks: Sequence[Any], fn: Callable[[Any], Any], scheduler: Any =
     if scheduler is not None:
         return _run_dask(fn, chunks, scheduler, progress)
     if workers == 1 or len(chunks) == 1:
+        total = [0]
+
+        def sink(units: int) -> None:
+            total[0] += units
+            if units_progress:
+                units_progress(total[0])
+
         out = []
-        for c in chunks:
-            out.append(fn(c))
-            if progress:
-                progress(len(out), len(chunks))
+        _SINK["sink"] = sink
+        try:
+            for c in chunks:
+                out.append(fn(c))
+                if progress:
+                    progress(len(out), len(chunks))
+        finally:
+            _SINK.pop("sink", None)
         return out
-    return _run_pool(fn, chunks, workers, progress)
+    return _run_pool(fn, chunks, workers, progress, units_progress)
 
 
 class ChunkMapper:
     """``map_chunks(fn, chunks, progress)`` for :func:`~hyst_vsc_ros.core.montecarlo.
     monte_carlo_chunks`, bound to a scheduler and a number of local workers."""
 
-    def __init__(self, scheduler: Any = None, workers: int = 1) -> None:
+    def __init__(self, scheduler: Any = None, workers: int = 1,
+                 units_progress: Callable[[int], None] | None = None) -> None:
         self.scheduler, self.workers = scheduler, int(workers)
+        self.units_progress = units_progress
 
     def __call__(self, fn: Callable[[Any], Any], chunks: Sequence[Any],
                  progress: Progress | None) -> list[Any]:
-        return run_chunks(chunks, fn, self.scheduler, progress, self.workers)
+        return run_chunks(chunks, fn, self.scheduler, progress, self.workers,
+                          self.units_progress)

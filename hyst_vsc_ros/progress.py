@@ -35,9 +35,9 @@ class ProgressBar:
 
     def __call__(self, done: int, total: int | None = None) -> None:
         """Progress callback: ``done`` of ``total`` (total may change, e.g. steps vs runs)."""
-        if total is not None:
-            self.total = int(total)
-        self.done = min(self.total, int(done))
+        if total is not None and int(total) != self.total:
+            self.total, self.done = int(total), 0
+        self.done = min(self.total, max(self.done, int(done)))  # sources may lag
         self._draw(force=self.done == self.total)
 
     def update(self, k: int = 1) -> None:

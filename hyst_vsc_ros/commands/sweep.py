@@ -106,13 +106,21 @@ class BatchRun:
 
     def __call__(self, draws: Sequence[Draw]) -> list[SimResult]:
         from ..core.batch_sim import simulate_batch
+        from ..distributed import work_done
 
         spec = self.spec
         law = spec.make_law()  # every run has the same law: the batch only reads it
+        reported = [0]
+
+        def progress(done: int, total: int) -> None:  # run-samples, for the ETA
+            work_done((done - reported[0]) * len(draws))
+            reported[0] = done
+
         res = simulate_batch([d.plant for d in draws],
                              [ExtendedHysteresis(d.hyst, d.v0, d.u0) for d in draws],
                              [law] * len(draws), [d.x0 for d in draws],
-                             spec.duration, control_period=spec.control_period, dt=spec.dt)
+                             spec.duration, control_period=spec.control_period, dt=spec.dt,
+                             progress=progress)
         return [res.run(i) for i in range(len(draws))]
 
 
@@ -126,11 +134,18 @@ def run_sweep(spec: SweepSpec, n: int, *, engine: str = "batch", workers: int = 
                            progress=progress, draws=draws, metric_kwargs=spec.metric_kwargs)
     from ..distributed import ChunkMapper
 
-    if chunk_size is None:  # enough tasks to balance the workers, batches big enough to pay
-        chunk_size = max(1, min(250, math.ceil(n / (2 * workers)))) if engine == "batch" else 8
+    if chunk_size is None:  # a batch's cost per sample is mostly fixed: one chunk a worker
+        chunk_size = max(1, min(1000, math.ceil(n / workers))) if engine == "batch" else 8
     make_batch = BatchRun(spec) if engine == "batch" else _ScalarChunk(spec)
+    samples = max(1, round(spec.duration / spec.control_period))
+
+    def units(done: int) -> None:  # run-samples reported by the tasks -> runs
+        if progress:
+            progress(min(n, done // samples), n)
+
     return monte_carlo_chunks(make_batch, draws, chunk_size,
-                              map_chunks=ChunkMapper(scheduler, workers), workers=workers,
+                              map_chunks=ChunkMapper(scheduler, workers, units),
+                              workers=workers,
                               seed=spec.base_seed, progress=progress,
                               metric_kwargs=spec.metric_kwargs)
 
@@ -159,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
                          "the reference simulator, one run at a time")
     ap.add_argument("--workers", type=int, default=2, help="local processes (2)")
     ap.add_argument("--chunk-size", type=int, default=None,
-                    help="runs per task (default: n / (2 workers), at most 250)")
+                    help="runs per task (default: n / workers, at most 1000)")
     ap.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                     help="run the tasks on this Dask scheduler (default: local processes)")
     ap.add_argument("--out", default=None, help="directory for sweep.json and sweep.png")
@@ -171,7 +186,12 @@ def main(argv: list[str] | None = None) -> int:
         run = Run.from_file(args.params, overrides)  # validate before forking
         spec = SweepSpec(run, args.seed, args.duration)
         out = output_path(args.out, args.force) if args.out else None
-    except (ConfigError, ValueError, FileExistsError, argparse.ArgumentTypeError) as err:
+        if args.scheduler:
+            from ..distributed import check_scheduler
+
+            check_scheduler(args.scheduler)
+    except (ConfigError, ValueError, FileExistsError, argparse.ArgumentTypeError,
+            ImportError, OSError) as err:
         return fail("hyst-vsc sweep", err)
     bar = ProgressBar(args.runs, label=f"sweep ({args.engine})")
     try:
