@@ -27,13 +27,14 @@ from pathlib import Path
 from typing import Any
 
 from .. import experiment
+from ..argtypes import output_dir, positive_int
 from ..core.hysteresis import ExtendedHysteresis
 from ..core.montecarlo import Draw, MonteCarloResult, monte_carlo, monte_carlo_chunks
 from ..core.simulate import SimResult, simulate
 from ..experiment import ConfigError
 from ..offline import Run
 from ..progress import ProgressBar
-from ._common import add_set_argument, fail, json_default, output_path, parse_set
+from ._common import command_parser, fail, json_default, output_path, params_parent, parse_set
 
 __all__ = ["SweepSpec", "main"]
 
@@ -161,30 +162,28 @@ class _ScalarChunk:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="hyst-vsc sweep", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("params", help="ROS 2 parameter file, e.g. config/fig3.yaml")
-    ap.add_argument("-n", "--runs", type=int, default=1000, help="number of draws (1000)")
+    ap = command_parser("hyst-vsc sweep", __doc__, parents=[params_parent(
+        duration_help="seconds per run (default: experiment.duration of the file)")])
+    ap.add_argument("-n", "--runs", type=positive_int, default=1000,
+                    help="number of draws (1000)")
     ap.add_argument("--seed", type=int, default=0,
                     help="SEED: run i uses seed = SEED + i (default 0)")
-    ap.add_argument("--duration", type=float, default=None,
-                    help="seconds per run (default: experiment.duration of the file)")
     ap.add_argument("--engine", choices=("batch", "scalar"), default="batch",
                     help="batch (default): chunks of runs advanced together; scalar: "
                          "the reference simulator, one run at a time")
-    ap.add_argument("--workers", type=int, default=2, help="local processes (2)")
-    ap.add_argument("--chunk-size", type=int, default=None,
+    ap.add_argument("--workers", type=positive_int, default=2, help="local processes (2)")
+    ap.add_argument("--chunk-size", type=positive_int, default=None,
                     help="runs per task (default: n / workers, at most 1000)")
     ap.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                     help="run the tasks on this Dask scheduler (default: local processes)")
-    ap.add_argument("--out", default=None, help="directory for sweep.json and sweep.png")
-    ap.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    add_set_argument(ap)
+    ap.add_argument("--out", type=output_dir, default=None,
+                    help="directory for sweep.json and sweep.png")
     args = ap.parse_args(argv)
     try:
         overrides = parse_set(args.set)
         run = Run.from_file(args.params, overrides)  # validate before forking
         spec = SweepSpec(run, args.seed, args.duration)
+        spec.draw(args.runs - 1)  # the last seed is valid too
         out = output_path(args.out, args.force) if args.out else None
         if args.scheduler:
             from ..distributed import check_scheduler
