@@ -146,7 +146,12 @@ class _SlidingGroup:
         self.down = self._orders([law.segments_down for law in laws])
         self.rows = np.arange(n)
         self.last_v = np.array([law._last_v for law in laws], dtype=float)
-        self.estimator = type(laws[0].estimator).batch([law.estimator for law in laws])
+        est_cls = type(laws[0].estimator)
+        if not callable(getattr(est_cls, "batch", None)):
+            raise TypeError(f"{est_cls.__name__} has no batch(estimators) classmethod: the "
+                            f"batch simulator needs its batch protocol (v_r_max, v_l_min, "
+                            f"update, reset)")
+        self.estimator = est_cls.batch([law.estimator for law in laws])
         if not compiled and getattr(self.estimator, "compiled", False):
             self.estimator.compiled = False  # numpy everywhere when asked
         if compiled:
