@@ -90,13 +90,19 @@ def _run_pool(fn: Callable[[Any], Any], chunks: Sequence[Any], workers: int,
 CONNECT_TIMEOUT = 10.0
 
 
-def _client(scheduler: Any) -> tuple[Any, bool]:
-    """(client, whether we own it) for an address or an existing Client."""
+def _dask() -> Any:
+    """The ``distributed`` module, or a one-line ImportError saying how to install it."""
     try:
-        from distributed import Client
+        import distributed
     except ImportError as err:
         raise ImportError("--scheduler needs Dask: pip install 'dask[distributed]' "
                           f"({err})") from None
+    return distributed
+
+
+def _client(scheduler: Any) -> tuple[Any, bool]:
+    """(client, whether we own it) for an address or an existing Client."""
+    Client = _dask().Client
     if isinstance(scheduler, Client):
         return scheduler, False
     try:
@@ -115,9 +121,8 @@ def check_scheduler(scheduler: Any) -> None:
 
 def _run_dask(fn: Callable[[Any], Any], chunks: Sequence[Any], scheduler: Any,
               progress: Progress | None) -> list[Any]:
-    from distributed import as_completed
-
     client, own = _client(scheduler)
+    as_completed = _dask().as_completed
     try:
         futures = client.map(fn, list(chunks), pure=False)
         index = {f.key: i for i, f in enumerate(futures)}

@@ -106,6 +106,7 @@ def _law_factories():
     return out
 
 
+@pytest.mark.slow
 def test_every_run_equals_the_scalar_simulator(mixed):
     plants, acts, x0, res, _ = mixed
     assert len(res) == len(CASES) * len(SEEDS) + 4 >= 50
@@ -142,6 +143,7 @@ def test_every_run_equals_the_scalar_simulator(mixed):
     assert max(worst.values()) <= 1e-9, worst
 
 
+@pytest.mark.slow
 def test_the_batch_covers_what_it_claims(mixed):
     _, _, _, res, calls = mixed
     labels = set()

@@ -15,6 +15,8 @@ from hyst_vsc_ros.distributed import run_chunks  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 
+pytestmark = pytest.mark.slow  # a cluster start and a 10 s connection timeout
+
 
 def _square_chunk(chunk: list[int]) -> list[int]:
     return [c * c for c in chunk]

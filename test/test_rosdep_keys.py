@@ -5,6 +5,8 @@ key of ``package.xml`` must be one of :data:`CHECKED`: each entry names the file
 public ros/rosdistro repository where it was looked up and what that file says for it
 (checked 2026-12-15 against ros/rosdistro at commit 8468e88ccd52, committed 2026-08-22).
 A new key fails this test until it is checked the same way and added here.
+Imports guarded by ``try: ... except ImportError`` are optional extras (setup.py
+``extras_require``: numba, dask), not rosdep keys.
 """
 
 from __future__ import annotations
@@ -58,11 +60,31 @@ def _keys(tags: tuple[str, ...]) -> set[str]:
     return {el.text.strip() for tag in tags for el in root.iter(tag)}
 
 
+def _catches_import_error(handler: ast.ExceptHandler) -> bool:
+    names = handler.type.elts if isinstance(handler.type, ast.Tuple) else [handler.type]
+    return any(isinstance(n, ast.Name) and n.id in ("ImportError", "ModuleNotFoundError")
+               for n in names)
+
+
+def _optional(tree: ast.AST) -> set[int]:
+    """ids of the nodes inside a ``try`` whose handlers catch ImportError."""
+    out: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Try) and any(_catches_import_error(h) for h in node.handlers):
+            out |= {id(sub) for stmt in node.body for sub in ast.walk(stmt)}
+    return out
+
+
 def _imports(paths: list[Path]) -> set[str]:
-    """Top-level modules imported by ``paths`` (also inside functions)."""
+    """Top-level modules imported by ``paths`` (also inside functions; not the optional
+    ones guarded by ``except ImportError``)."""
     out: set[str] = set()
     for path in paths:
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        tree = ast.parse(path.read_text(), str(path))
+        optional = _optional(tree)
+        for node in ast.walk(tree):
+            if id(node) in optional:
+                continue
             if isinstance(node, ast.Import):
                 out |= {a.name.split(".")[0] for a in node.names}
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:

@@ -24,6 +24,8 @@ from hyst_vsc_ros.core.simulate import simulate
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 
+pytestmark = pytest.mark.slow  # three sweeps of five runs
+
 _NOT_METRICS = {"index", "seed", "error", "success", "run_wall"}
 
 
