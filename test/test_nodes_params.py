@@ -37,10 +37,11 @@ class Harness:
     def __init__(self, log_dir, params: dict) -> None:
         self.ns = unique_ns("par")
         self.proc = NodeProcess("controller", log_dir, ns=self.ns, params=params)
-        self.probe = Probe(self.ns)
+        self.probe = Probe(self.ns, name="actuator")  # the controller waits for its reader
         from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64MultiArray
+        from std_msgs.msg import Float64, Float64MultiArray
 
+        self.probe.subscribe(Float64, "v")
         self.diag = self.probe.subscribe(Float64MultiArray, "controller/diagnostics")
         self._parsed: list[dict] = []
 
@@ -244,16 +245,16 @@ def test_one_live_change_builds_the_law_once_and_applies_that_law(monkeypatch):
         real = experiment.make_law
         monkeypatch.setattr(experiment, "make_law",
                             lambda p: built.append(real(p)) or built[-1])
-        old = node.law
+        old = node.step.law
         assert node.set_parameters([Parameter("lambda", value=5.0)])[0].successful
-        assert len(built) == 1 and node.law is built[0] is node.params.built
-        assert node.law is not old and node.law.surface.lam == 5.0
+        assert len(built) == 1 and node.step.law is built[0] is node.params.built
+        assert node.step.law is not old and node.step.law.surface.lam == 5.0
         # no-op: nothing built, nothing applied
         assert node.set_parameters([Parameter("lambda", value=5.0)])[0].successful
-        assert len(built) == 1 and node.law is built[0]
+        assert len(built) == 1 and node.step.law is built[0]
         # a rejected change builds (to check) but applies nothing
         res = node.set_parameters([Parameter("rho.m_s", value=1.5)])[0]
-        assert not res.successful and node.law is built[0]
+        assert not res.successful and node.step.law is built[0]
     finally:
         node.destroy_node()
 
