@@ -17,6 +17,14 @@ setup(
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
+    extras_require={
+        # compiled working-point bank for the batch simulator (same numbers, faster)
+        "fast": ["numba>=0.59"],
+        # hyst-vsc sweep --scheduler tcp://HOST:PORT
+        "dask": ["dask[distributed]>=2024.1"],
+        # bench/bench_batch.py compares against python-control
+        "bench": ["control==0.10.*"],
+    },
     zip_safe=True,
     maintainer="hyst_vsc_ros developers",
     maintainer_email="hyst-vsc-ros@example.com",
@@ -31,7 +39,7 @@ setup(
             "actuator = hyst_vsc_ros.nodes.actuator_node:main",
             "controller = hyst_vsc_ros.nodes.controller_node:main",
             "recorder = hyst_vsc_ros.nodes.recorder_node:main",
-            "player = hyst_vsc_ros.nodes.player_node:main",
+            "player = hyst_vsc_ros.commands.play:main",
             "hyst-vsc = hyst_vsc_ros.cli:main",
         ],
     },

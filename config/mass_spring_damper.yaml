@@ -11,16 +11,15 @@
 # (plant ±25%, m_j ±15%, c_j ±35% as in Section 5); seed: -1 means true = nominal.
 /**:
   ros__parameters:
-    # clock: read by every node; sim = lockstep on the plant's /clock, a run equals its
-    # offline simulation (docs/clock-modes.md)
+    # sim: lockstep on the plant's /clock, a run equals its offline simulation (docs/clock-modes.md)
     clock: sim
-    # read by: plant (sim: at most this many simulated s per wall s; 0: as fast as possible)
+    # sim: at most real_time_factor simulated s per wall s (0: as fast as possible); a u
+    # later than step_timeout wall seconds is a late step (the held u is applied)
     real_time_factor: 1.0
-    # read by: plant (sim: wall s to wait for the u answering a state, then a late step)
     step_timeout: 1.0
-    # read by: controller (wall: event = one v per fresh joint state, or timer)
+    # wall: the controller computes on each fresh joint state (event) or on a timer
     control_trigger: event
-    # read by: every node (bringup --record / launch record:=true set it true)
+    # start once the recorder reads every topic (bringup --record / record:=true set it)
     wait_for_recorder: false
     # read by: actuator, controller
     hysteresis:

@@ -241,6 +241,8 @@ def update_law(old, p: Mapping[str, Any], new: Any = None):
     estimator is kept when the box is unchanged, else restarted at the last command),
     or ``reset(old.last_v)`` for the baselines
     (:func:`hyst_vsc_ros.core.control_step.carry_over`, as ``ControlStep.retune``).
+    ``new``: the law already built from ``p`` (by :func:`check`), so that a change builds
+    it once.
     """
     from .core.control_step import carry_over
 

@@ -20,8 +20,8 @@ from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
-from .. import __version__, experiment
-from ..experiment import ConfigError
+from .. import experiment
+from ..io import runlog
 from ..topics import NODES
 
 __all__ = ["RUN_NODES", "RunParameters", "run_config"]
@@ -171,25 +171,7 @@ def run_config(params: dict[str, dict[str, Any]], *, start_ns: int, namespace: s
         ``namespace``, ``nodes``, ``missing_nodes``, ``ros_params_extra``, ``revision``
         and ``errors`` (what could not be derived, and why).
     """
-    errors: dict[str, str] = {}
-    config: dict[str, Any] = {
-        "package_version": __version__,
-        "source": f"ros:{namespace}",
-        "overrides": {},
-        "params": {n: dict(p) for n, p in params.items()},
-    }
-    if "actuator" in params:
-        try:
-            config["true_hysteresis"] = experiment.true_hysteresis(params["actuator"]).as_dict()
-        except (ConfigError, ValueError) as err:
-            errors["true_hysteresis"] = str(err)
-    if "plant" in params:
-        try:
-            config["true_plant"] = {k: float(v) for k, v in
-                                    experiment.true_plant(params["plant"]).params().items()}
-            config["x0"] = [float(v) for v in experiment.initial_state(params["plant"])]
-        except (ConfigError, ValueError) as err:
-            errors["true_plant"] = str(err)
+    config = runlog.run_config(params, source=f"ros:{namespace}")
     start = datetime.fromtimestamp(start_ns / 1e9, tz=UTC)
     config.update({
         "recorder_start_time": start.isoformat(),
@@ -199,7 +181,6 @@ def run_config(params: dict[str, dict[str, Any]], *, start_ns: int, namespace: s
         "missing_nodes": [n for n in RUN_NODES if n not in params],
         "ros_params_extra": {n: dict(p) for n, p in (extra or {}).items()},
         "revision": int(revision),
-        "errors": errors,
     })
     return config
 
