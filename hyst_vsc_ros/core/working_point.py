@@ -3,11 +3,16 @@
 The laws of Section 3 need v_r^max (resp. v_l^min): the largest (smallest) input at
 which a rising (falling) input surely reaches the ascending (descending) boundary of
 the loop from the current working point, "with the worst choice" of the parameters.
-The output u is "not available for control", so the controller cannot read it.
+The output u is "not available for control", so the controller cannot read it.  Two
+estimators are provided, chosen by ``working_point.method``:
 
-Rule used here (documented choice, see NOTES.md): the controller runs a *bank* of
-model actuators driven by its own commands v.  The bank holds the nominal parameters
-plus ``bank_size - 1`` distinct vertices of the uncertainty box, each twice: once
+``bound`` (:class:`WorkingPointBound`, the default) -- a guaranteed bound, proved in
+its docstring: for EVERY parameter set of the box and EVERY initial output in
+Sigma_B, the true hit points stay inside [v_l^min, v_r^max] at every step.
+
+``bank`` (:class:`WorkingPointEstimator`) -- a bank of model actuators driven by the
+controller's own commands.  The bank holds the nominal parameters plus
+``bank_size - 1`` distinct vertices of the uncertainty box, each twice: once
 starting from the lowest and once from the highest output the true actuator could
 have at the initial input (the lower and upper boundary of Sigma_B).  Because the
 hysteresis map is order preserving in the initial output, every true actuator with
@@ -17,10 +22,11 @@ hit abscissa is monotone in u.  So::
     v_r^max = max over the bank of rising_hit()  + margin
     v_l^min = min over the bank of falling_hit() - margin
 
-exact for the parameter sets in the bank and an approximation of the worst case over
-the whole box (whose extreme is generally at a vertex).  ``margin`` >= 0 adds safety.
-When the uncertainty bounds change while running the bank is rebuilt at the current
-input with the full initial uncertainty (both boundaries), which is conservative.
+exact for the parameter sets in the bank, but NOT a bound over the box: actuators
+with parameters between the bank's vertices can hit later (measured: 2.8 % of the
+steps of a Section 5 run, by up to 0.056).  ``margin`` >= 0 adds safety.  When the
+uncertainty bounds change while running the bank is rebuilt at the current input
+with the full initial uncertainty (both boundaries), which is conservative.
 """
 
 from __future__ import annotations
@@ -29,8 +35,18 @@ import numpy as np
 
 from .batch import BatchHysteresis, BatchParams
 from .uncertainty import UncertaintyBox
+from .working_point_bound import BatchWorkingPointBound, WorkingPointBound
 
-__all__ = ["WorkingPointEstimator"]
+__all__ = [
+    "METHODS",
+    "BatchWorkingPointBound",
+    "WorkingPointBound",
+    "WorkingPointEstimator",
+    "make_estimator",
+]
+
+#: Estimator choices of ``working_point.method``.
+METHODS: tuple[str, ...] = ("bound", "bank")
 
 
 class WorkingPointEstimator:
@@ -143,3 +159,15 @@ class WorkingPointEstimator:
     def output_range(self) -> tuple[float, float]:
         """Range of outputs the bank considers possible (diagnostics)."""
         return float(self.bank.u.min()), float(self.bank.u.max())
+
+
+
+def make_estimator(method: str, box: UncertaintyBox, *, bank_size: int = 32,
+                   bank_seed: int = 0, margin: float = 0.0, v0: float = 0.0
+                   ) -> WorkingPointBound | WorkingPointEstimator:
+    """The estimator of ``working_point.method``: ``bound`` (default) or ``bank``."""
+    if method == "bound":
+        return WorkingPointBound(box, margin, v0)
+    if method == "bank":
+        return WorkingPointEstimator(box, bank_size, bank_seed, margin, v0)
+    raise ValueError(f"working_point.method must be one of {', '.join(METHODS)}; got {method!r}")

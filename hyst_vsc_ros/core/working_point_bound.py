@@ -1,0 +1,349 @@
+"""A working-point estimate that is a bound: v_r^max, v_l^min for the whole box.
+
+For one parameter set p of the box (Assumption 2.1) write L_p, U_p for the ascending
+and descending boundaries of Sigma_B, r, l, t, b for the lines of eq. (3).  The hit
+points of a state (v, u), read geometrically (a state exactly on a boundary hits it
+at once)::
+
+    h_r = v                                           u <= L(v), or v outside (v4, v3)
+    h_r = max(v, min(v + (u - r(v))/(m_r - m_b), v3)) otherwise                    (a)
+    h_f = v                                           u >= U(v), or v outside (v4, v3)
+    h_f = min(v, max(v - (l(v) - u)/(m_l - m_t), v4)) otherwise
+
+:meth:`ExtendedHysteresis.rising_hit` is <= h_r and ``falling_hit`` >= h_f (they
+also count states within 1e-9 of a boundary as on it).  h_r and h_f are
+nondecreasing in u at fixed v, so they commute with the clip of the exact map
+(eqs. 4-6).  The estimator keeps four numbers with, for EVERY p of the box and
+EVERY initial output in Sigma_B::
+
+    H_lo <= h_r <= H,        G <= h_f <= G_hi,
+
+and reports v_r^max = H + margin, v_l^min = G - margin.
+
+**Boundary hits.**  H_p(v) = h_r(v, U_p(v)) and G_p(v) = h_f(v, L_p(v)).  With
+barred = max, underlined = min over the box::
+
+    H_p(v) <= H̄(v) = max(v, min(v + min(A_tr⁺, A_lr⁺), v̄3))   (= v if v <= v̲4)    (b)
+    H_p(v) >= H̲(v) = max(v, min(v + min(A_tr⁻, A_lr⁻), v̲3))   (= v if v <= v̄4)
+    G_p(v) >= G̲(v) = min(v, max(v - min(B_lb⁺, B_lr⁺), v̲4))   (= v if v >= v̄3)
+    G_p(v) <= Ḡ(v) = min(v, max(v - min(B_lb⁻, B_lr⁻), v̄4))   (= v if v >= v̲3)
+
+where A_tr⁺/⁻ is the max/min over the box of (t - r)/(m_r - m_b) at v, A_lr of
+(l - r)/(m_r - m_b), B_lb of (l - b)/(m_l - m_t), B_lr of (l - r)/(m_l - m_t).  This
+uses U = min(t, l), L = max(b, r) in the band, min/max commuting with (a), and
+max min <= min max.  (H̲, Ḡ also fall back to v, always a valid bound, where some
+loop of the box may be degenerate, U = L: min (t - b) or min (l - b), resp.
+min (t - r), <= 0.)  At fixed v each ratio is, in every single parameter, affine
+or a ratio of affine functions without a pole in the box (min m_r > max m_b,
+min m_l > max m_t there), hence monotone; so its extremes over the box are at
+vertices, and the 2^8 vertices of (m_r, m_l, m_t, m_b, c_r, c_t, c_l, c_b) give
+them exactly.  Each is a line in v at a vertex: only the upper (lower) convex hull
+of those lines is kept and evaluated per step.
+
+**Step** from v to v' (δ = |v' - v|), for a fixed p, case by case (interior, on
+r, l, b, t, from s, into i; the same checks as in ``_move``):
+
+* rising: the inner line has slope m_b, parallel to the one defining h_r, so
+  h_r' = max(h_r, v'): **H' = max(H, v'), H_lo' = max(H_lo, v')** (exact).  For
+  the falling hit, (a) gives h_f' = clip(h_f + δ μ_p, G_p(v'), v') with
+  μ_p = (m_b - m_t)/(m_l - m_t), so::
+
+      G' = clip(G + δ μ̲, G̲(v'), v'),      G_hi' = clip(G_hi + δ μ̄, Ḡ(v'), v')     (c)
+
+  except for a state exactly on t when m_b < m_t: the rising inner line leaves t
+  and h_f jumps from v down to about v1 (the line is parallel to t and meets l
+  near P1).  This can only happen if G_hi >= v (someone may be on U) and v > v̲1;
+  then G' starts from min(G, v̲1).
+* falling: mirror image, κ_p = (m_b - m_t)/(m_r - m_b)::
+
+      G' = min(G, v'), G_hi' = min(G_hi, v'),
+      H' = clip(H + δ κ̄, v', H̄(v')),      H_lo' = clip(H_lo + δ κ̲, v', H̲(v'))     (d)
+
+  with the lift-off of a state exactly on b when m_t < m_b (h_r jumps up to about
+  v2): if H_lo <= v and v < v̄2, H' starts from max(H, v̄2).
+
+**All on b, all on t** (e).  If H <= v and v < v̲2, every state is on L and there
+L = b (a state strictly above b has h_r >= v2); when no m_t < m_b is possible the
+falling line goes below b, so every state stays on b: **H' = v'**.  Mirror: if
+G >= v, v > v̄1 and no m_b < m_t is possible, rising keeps every state on t: G' = v'.
+
+From s (v >= v3), falling: h_r = v and v + δ κ_p - [v3 + (v3 - v') κ_p] =
+(v - v3)(m_r - m_t)/(m_r - m_b) >= 0, so the clip returns H_p(v'), the true value;
+rising from i is the mirror.  Every right side is nondecreasing in the previous
+bound, in κ_p (μ_p) and in the boundary hit, so the extremes over the box (κ̄ etc.,
+vertices of (m_b, m_t, m_r) resp. (m_b, m_t, m_l)) keep the inequalities.
+
+**Start**: u0 anywhere in Sigma_B(v0) gives h_r in [v0, H_p(v0)] and h_f in
+[G_p(v0), v0]: H = H̄(v0), H_lo = v0, G = G̲(v0), G_hi = v0.  By induction every
+actuator of the box, whatever its initial output, has its hit points inside
+[v_l^min, v_r^max] at every step.  A relative allowance of 1e-12 covers rounding.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .uncertainty import UncertaintyBox
+
+__all__ = ["BatchWorkingPointBound", "WorkingPointBound"]
+
+#: Round-off allowance of the reported bounds, relative.
+_ROUND = 1e-12
+#: Tolerance of the "may be exactly on a boundary" and degeneracy tests, relative.
+_ON = 1e-9
+
+_VERTEX_NAMES = ("m_r", "m_l", "m_t", "m_b", "c_r", "c_t", "c_l", "c_b")
+_RATIOS = ("tr", "lr_r", "lb", "lr_l")
+_GUARDS = ("tb", "lb_raw", "tr_raw")
+
+
+def _upper_hull(lines: np.ndarray) -> np.ndarray:
+    """The lines (slope, intercept) that reach max_k (a_k v + b_k) for some v."""
+    order = np.lexsort((lines[:, 1], lines[:, 0]))
+    hull: list[tuple[float, float]] = []
+    for a, b in lines[order]:
+        if hull and hull[-1][0] == a:  # same slope: the higher intercept wins
+            hull.pop()
+        while len(hull) >= 2:
+            (a1, b1), (a2, b2) = hull[-2], hull[-1]
+            # line 2 is never the maximum if line 3 overtakes line 1 before line 2 does
+            if (b - b1) * (a2 - a1) >= (b2 - b1) * (a - a1):
+                hull.pop()
+            else:
+                break
+        hull.append((float(a), float(b)))
+    return np.array(hull)
+
+
+def _tables(box: UncertaintyBox) -> dict[str, object]:
+    """Everything the bound needs, from the 2^8 vertices of the box (see (b))."""
+    lo, hi = box.interval
+    grid = np.array(np.meshgrid(*[(lo[n], hi[n]) for n in _VERTEX_NAMES],
+                                indexing="ij")).reshape(len(_VERTEX_NAMES), -1)
+    q = dict(zip(_VERTEX_NAMES, grid, strict=True))
+    m_r, m_l, m_t, m_b = q["m_r"], q["m_l"], q["m_t"], q["m_b"]
+    c_r, c_t, c_l, c_b = q["c_r"], q["c_t"], q["c_l"], q["c_b"]
+    drb, dlt = m_r - m_b, m_l - m_t
+    raw = {
+        "tr": ((m_t - m_r) / drb, (c_t + m_r * c_r) / drb),
+        "lr_r": ((m_l - m_r) / drb, (m_r * c_r - m_l * c_l) / drb),
+        "lb": ((m_l - m_b) / dlt, (-m_l * c_l - c_b) / dlt),
+        "lr_l": ((m_l - m_r) / dlt, (m_r * c_r - m_l * c_l) / dlt),
+        "tb": (m_t - m_b, c_t - c_b),
+        "lb_raw": (m_l - m_b, -m_l * c_l - c_b),
+        "tr_raw": (m_t - m_r, c_t + m_r * c_r),
+    }
+    out: dict[str, object] = {}
+    for name, (a, b) in raw.items():
+        lines = np.unique(np.column_stack([a, b]), axis=0)
+        out[name + "+"] = _upper_hull(lines)
+        out[name + "-"] = _upper_hull(-lines) * -1.0  # min_k = -max_k of the negated
+    kappa, mu = (m_b - m_t) / drb, (m_b - m_t) / dlt
+    corners = box.corner_bounds()
+    out.update(
+        kappa=(float(kappa.min()), float(kappa.max())), mu=(float(mu.min()), float(mu.max())),
+        v1=corners["v1"], v2=corners["v2"], v3=corners["v3"], v4=corners["v4"],
+        # can a state leave b by falling (some m_t < m_b) / leave t by rising (m_b < m_t)?
+        lift_b=hi["m_b"] > lo["m_t"], lift_t=lo["m_b"] < hi["m_t"])
+    return out
+
+
+def _pad_stack(hulls: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(N, K) slopes and intercepts; shorter hulls repeat their first line."""
+    k = max(len(h) for h in hulls)
+    table = np.stack([np.vstack([h, np.repeat(h[:1], k - len(h), axis=0)]) for h in hulls])
+    return table[:, :, 0], table[:, :, 1]
+
+
+class BatchWorkingPointBound:
+    """N guaranteed working-point bounds advanced together, arrays of shape (N,).
+
+    The implementation of (b)-(d) of the module docstring; :class:`WorkingPointBound`
+    is the one-run view of it.  Each run has its own box, margin and state.
+
+    Parameters
+    ----------
+    boxes : sequence of UncertaintyBox
+        One box per run (Assumption 2.1).
+    margin : float or array (N,)
+        Added to v_r^max and subtracted from v_l^min (>= 0).
+    v0 : float or array (N,)
+        Inputs the actuators start from.
+    """
+
+    def __init__(self, boxes: Sequence[UncertaintyBox], margin: float | np.ndarray = 0.0,
+                 v0: float | np.ndarray = 0.0) -> None:
+        if len(boxes) == 0:
+            raise ValueError("BatchWorkingPointBound needs at least one box")
+        cache: dict[int, dict[str, object]] = {}
+        tables = [cache.setdefault(id(b), _tables(b)) for b in boxes]
+        n = len(boxes)
+        self._lines = {f"{k}{s}": _pad_stack([t[f"{k}{s}"] for t in tables])
+                       for k in (*_RATIOS, *_GUARDS) for s in "+-"}
+        col = lambda key, j=None: np.array(  # noqa: E731
+            [t[key] if j is None else t[key][j] for t in tables], dtype=float)
+        self.kappa_min, self.kappa_max = col("kappa", 0), col("kappa", 1)
+        self.mu_min, self.mu_max = col("mu", 0), col("mu", 1)
+        self._v1_lo, self._v1_hi = col("v1", 0), col("v1", 1)
+        self._v2_lo, self._v2_hi = col("v2", 0), col("v2", 1)
+        self._v3_lo, self._v3_hi = col("v3", 0), col("v3", 1)
+        self._v4_lo, self._v4_hi = col("v4", 0), col("v4", 1)
+        self.lift_b = col("lift_b").astype(bool)
+        self.lift_t = col("lift_t").astype(bool)
+        self.margin = np.broadcast_to(np.asarray(margin, dtype=float), (n,)).copy()
+        if not np.all(self.margin >= 0):
+            raise ValueError(f"margin must be >= 0, got {margin}")
+        self.v = np.zeros(n)
+        self.h_hi, self.h_lo, self.g_lo, self.g_hi = (np.zeros(n) for _ in range(4))
+        self.reset(v0)
+
+    def __len__(self) -> int:
+        return len(self.v)
+
+    # ------------------------------------------------------------------ (b)
+    def _env(self, key: str, v: np.ndarray) -> np.ndarray:
+        a, b = self._lines[key]
+        values = a * v[:, None] + b
+        return values.max(axis=1) if key.endswith("+") else values.min(axis=1)
+
+    def boundary_hits(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                    np.ndarray, np.ndarray]:
+        """(H̄, H̲, G̲, Ḡ) at v (N,): bounds of the hits of the boundary points, eq. (b)."""
+        env = self._env
+        tol = _ON * (1.0 + np.abs(v))
+        thin_r = (env("tb-", v) <= tol) | (env("lb_raw-", v) <= tol)
+        thin_f = (env("tb-", v) <= tol) | (env("tr_raw-", v) <= tol)
+        a_hi = np.minimum(env("tr+", v), env("lr_r+", v))
+        a_lo = np.minimum(env("tr-", v), env("lr_r-", v))
+        b_hi = np.minimum(env("lb+", v), env("lr_l+", v))
+        b_lo = np.minimum(env("lb-", v), env("lr_l-", v))
+        h_hi = np.where(v <= self._v4_lo, v, np.maximum(v, np.minimum(v + a_hi, self._v3_hi)))
+        h_lo = np.where((v <= self._v4_hi) | thin_r, v,
+                        np.maximum(v, np.minimum(v + a_lo, self._v3_lo)))
+        g_lo = np.where(v >= self._v3_hi, v, np.minimum(v, np.maximum(v - b_hi, self._v4_lo)))
+        g_hi = np.where((v >= self._v3_lo) | thin_f, v,
+                        np.minimum(v, np.maximum(v - b_lo, self._v4_hi)))
+        return h_hi, h_lo, g_lo, g_hi
+
+    # ------------------------------------------------------------------ protocol
+    def reset(self, v0: float | np.ndarray) -> None:
+        """Start again at ``v0`` (scalar or (N,)) with the outputs anywhere in Sigma_B."""
+        v0 = np.broadcast_to(np.asarray(v0, dtype=float), self.v.shape).copy()
+        if not np.all(np.isfinite(v0)):
+            raise ValueError("working-point estimator: non-finite input")
+        self.v = v0
+        self.h_hi, _, self.g_lo, _ = self.boundary_hits(v0)
+        self.h_lo, self.g_hi = v0.copy(), v0.copy()
+
+    def update(self, v: float | np.ndarray) -> None:
+        """Advance every run by its move to ``v`` (scalar or (N,)): steps (c), (d)."""
+        v = np.broadcast_to(np.asarray(v, dtype=float), self.v.shape).copy()
+        if not np.all(np.isfinite(v)):
+            raise ValueError("working-point estimator: non-finite command")
+        v_old = self.v
+        up, down = v > v_old, v < v_old
+        delta = np.abs(v - v_old)
+        h_hi_cap, h_lo_cap, g_lo_cap, g_hi_cap = self.boundary_hits(v)
+        on = _ON * (1.0 + np.abs(v_old))
+        # rising: (c), with the lift-off of a state exactly on t, and (e)
+        lift = self.lift_t & (v_old > self._v1_lo) & (self.g_hi >= v_old - on)
+        g0 = np.where(lift, np.minimum(self.g_lo, self._v1_lo), self.g_lo)
+        g_lo_up = np.maximum(np.minimum(g0 + delta * self.mu_min, v), g_lo_cap)
+        on_t = ~self.lift_t & (self.g_lo >= v_old - on) & (v_old - on > self._v1_hi)
+        g_lo_up = np.where(on_t, v, g_lo_up)
+        g_hi_up = np.maximum(np.minimum(self.g_hi + delta * self.mu_max, v), g_hi_cap)
+        # falling: (d), with the lift-off of a state exactly on b
+        lift = self.lift_b & (v_old < self._v2_hi) & (self.h_lo <= v_old + on)
+        h0 = np.where(lift, np.maximum(self.h_hi, self._v2_hi), self.h_hi)
+        h_hi_dn = np.minimum(np.maximum(h0 + delta * self.kappa_max, v), h_hi_cap)
+        on_b = ~self.lift_b & (self.h_hi <= v_old + on) & (v_old + on < self._v2_lo)
+        h_hi_dn = np.where(on_b, v, h_hi_dn)
+        h_lo_dn = np.minimum(np.maximum(self.h_lo + delta * self.kappa_min, v), h_lo_cap)
+        self.h_hi = np.where(up, np.maximum(self.h_hi, v), np.where(down, h_hi_dn, self.h_hi))
+        self.h_lo = np.where(up, np.maximum(self.h_lo, v), np.where(down, h_lo_dn, self.h_lo))
+        self.g_lo = np.where(up, g_lo_up, np.where(down, np.minimum(self.g_lo, v), self.g_lo))
+        self.g_hi = np.where(up, g_hi_up, np.where(down, np.minimum(self.g_hi, v), self.g_hi))
+        self.v = v
+
+    def v_r_max(self) -> np.ndarray:
+        """(N,) input beyond which a rising v surely reaches the ascending boundary."""
+        return self.h_hi + _ROUND * (1.0 + np.abs(self.h_hi)) + self.margin
+
+    def v_l_min(self) -> np.ndarray:
+        """(N,) input below which a falling v surely reaches the descending boundary."""
+        return self.g_lo - _ROUND * (1.0 + np.abs(self.g_lo)) - self.margin
+
+
+class WorkingPointBound:
+    """v_r^max and v_l^min guaranteed for every parameter set of the box and every
+    initial output in Sigma_B (proof in the module docstring).
+
+    Same interface as the bank (:class:`~.working_point.WorkingPointEstimator`):
+    ``v_r_max()``, ``v_l_min()``, ``update(v)``, ``reset(v0)``, ``margin``.
+
+    Parameters
+    ----------
+    box : UncertaintyBox
+        Nominal hysteresis and bounds (Assumption 2.1).
+    margin : float
+        Added to v_r^max and subtracted from v_l^min (>= 0).
+    v0 : float
+        Input the actuator starts from.
+    """
+
+    def __init__(self, box: UncertaintyBox, margin: float = 0.0, v0: float = 0.0) -> None:
+        if not margin >= 0:
+            raise ValueError(f"margin must be >= 0, got {margin}")
+        self.box = box
+        self._core = BatchWorkingPointBound([box], margin, v0)
+
+    @property
+    def margin(self) -> float:
+        return float(self._core.margin[0])
+
+    @margin.setter
+    def margin(self, value: float) -> None:
+        if not value >= 0:
+            raise ValueError(f"margin must be >= 0, got {value}")
+        self._core.margin[:] = float(value)
+
+    @property
+    def v(self) -> float:
+        """The last input the estimator was driven with."""
+        return float(self._core.v[0])
+
+    def reset(self, v0: float) -> None:
+        """Start again at input ``v0`` with the output anywhere in Sigma_B."""
+        self._core.reset(float(v0))
+
+    def update(self, v: float) -> None:
+        """Account for the command just sent to the actuator."""
+        v = float(v)
+        if not np.isfinite(v):
+            raise ValueError(f"working-point estimator: non-finite command {v}")
+        self._core.update(v)
+
+    def v_r_max(self) -> float:
+        return float(self._core.v_r_max()[0])
+
+    def v_l_min(self) -> float:
+        return float(self._core.v_l_min()[0])
+
+    def hit_bounds(self) -> tuple[float, float, float, float]:
+        """(H_lo, H, G, G_hi): the enclosures of the rising and falling hits."""
+        c = self._core
+        return float(c.h_lo[0]), float(c.h_hi[0]), float(c.g_lo[0]), float(c.g_hi[0])
+
+    @classmethod
+    def batch(cls, estimators: Sequence[WorkingPointBound]) -> BatchWorkingPointBound:
+        """The estimators as one batch over N runs, their current states kept."""
+        if len(estimators) == 0:
+            raise ValueError("batch needs at least one estimator")
+        out = BatchWorkingPointBound([e.box for e in estimators],
+                                     np.array([e.margin for e in estimators]),
+                                     np.array([e.v for e in estimators]))
+        for name in ("h_hi", "h_lo", "g_lo", "g_hi"):
+            setattr(out, name, np.array([getattr(e._core, name)[0] for e in estimators]))
+        return out
