@@ -156,6 +156,10 @@ def _specs() -> list[ParamSpec]:
                   lo=1e-9, hi=1.0 - 1e-9, dynamic=True),
         ParamSpec("theta_offset", 0.1, "δ: Θ = Θ_lo + δ on unbounded intervals, δ > 0",
                   lo=1e-9, hi=_BIG, dynamic=True),
+        ParamSpec("working_point.method", "bound", "how v_r^max / v_l^min are estimated: "
+                  "bound (guaranteed for every parameter set of the box and every initial "
+                  "output) or bank (nominal + box vertices; not a bound)",
+                  choices=("bound", "bank")),
         ParamSpec("working_point.bank_size", 32, "model actuators (nominal + box vertices) "
                   "used to bound v_r^max, v_l^min", lo=1, hi=4096),
         ParamSpec("working_point.margin", 0.0, "safety margin added to v_r^max / v_l^min",
@@ -187,7 +191,8 @@ NODE_PARAMS: dict[str, list[str]] = {
     "actuator": _HYST + _RHO_H + ["seed", "initial.v", "initial.u_mode"],
     "controller": _HYST + _RHO_H + _PLANT + _RHO_P + [
         "rho.d", "initial.v", "control_rate_hz", "law", "lambda", "epsilon", "x_ref",
-        "theta_rule", "theta_fraction", "theta_offset", "working_point.bank_size",
+        "theta_rule", "theta_fraction", "theta_offset", "working_point.method",
+        "working_point.bank_size",
         "working_point.margin", "baseline.kp", "baseline.kd", "baseline.eta", "stale_periods"],
 }
 
@@ -325,7 +330,8 @@ def make_law(p: Mapping[str, Any]):
             theta=_wrap(ThetaRule, _get(p, "theta_rule"), _get(p, "theta_fraction"),
                         _get(p, "theta_offset")),
             rho_d=_get(p, "rho.d"), bank_size=_get(p, "working_point.bank_size"),
-            margin=_get(p, "working_point.margin"), v0=_get(p, "initial.v"))
+            margin=_get(p, "working_point.margin"), v0=_get(p, "initial.v"),
+            wp_method=_get(p, "working_point.method"))
         if law == "lemma":
             return _wrap(lambda: SlidingModeLaw.lemma(**kwargs))
         return _wrap(lambda: SlidingModeLaw(**kwargs))
@@ -362,7 +368,8 @@ def update_law(old, p: Mapping[str, Any]):
     new = make_law(p)
     if isinstance(old, SlidingModeLaw) and isinstance(new, SlidingModeLaw):
         new._last_v = old._last_v
-        if new.box == old.box and new.bank_size == old.bank_size:
+        if (new.box == old.box and new.bank_size == old.bank_size
+                and new.wp_method == old.wp_method):
             new.estimator = old.estimator
             new.estimator.margin = new.margin
         else:

@@ -188,3 +188,29 @@ def test_second_plant_mass_spring_damper_is_stabilised_by_the_same_law(seed):
     assert m.reaching_time < 0.3
     assert m.settling_time < 1.5
     assert m.max_error_tail < 0.01
+
+
+@pytest.mark.parametrize("config", ["fig3.yaml", "backlash.yaml", "fig4_switching.yaml"])
+def test_both_working_point_methods_stabilise_and_the_bound_encloses_the_bank(config):
+    """The default ``working_point.method: bound`` and the ``bank`` give the same
+    qualitative result (measured 2026-12-15, 2 s, seed 3: final errors within 1e-3 of
+    each other, e.g. fig3 0.0036 both); along the bound's run, a bank fed with the same
+    commands never reports a later hit than the bound (its members lie in the box)."""
+    from hyst_vsc_ros.core.working_point import WorkingPointEstimator
+
+    results = {}
+    for method in ("bank", "bound"):
+        run = Run.from_file(CONFIG / config, {"seed": 3, "working_point.method": method})
+        res = run.simulate(2.0)
+        results[method] = (res, compute_metrics(res, run.true_hysteresis()))
+        assert not results[method][1].diverged
+        assert results[method][1].final_error < 0.02
+    assert abs(results["bank"][1].final_error - results["bound"][1].final_error) < 1e-3
+    res = results["bound"][0]
+    law = run.build()["law"]
+    bank = WorkingPointEstimator(law.box, 32, 0, 0.0, float(run.value("controller",
+                                                                      "initial.v")))
+    for k in range(len(res.v)):  # v_r_max[k] is what the law saw before command v[k]
+        assert bank.v_r_max() <= res.v_r_max[k] + 1e-12
+        assert bank.v_l_min() >= res.v_l_min[k] - 1e-12
+        bank.update(res.v[k])

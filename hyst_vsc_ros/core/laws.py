@@ -67,7 +67,7 @@ from typing import Protocol
 import numpy as np
 
 from .uncertainty import UncertaintyBox
-from .working_point import WorkingPointEstimator
+from .working_point import make_estimator
 
 __all__ = [
     "LawOutput",
@@ -198,6 +198,9 @@ class SlidingModeLaw:
         Segments tried for s < 0 and s > 0, in the theorem's order.
     rho_d : float
         Bound on |ds/dx d(x)| (exogenous disturbance), added to rho(x).
+    wp_method : str
+        Working-point estimator: ``bound`` (guaranteed over the box, the default) or
+        ``bank`` (see :mod:`.working_point`).
     bank_size, bank_seed, margin : working-point estimator settings.
     """
 
@@ -214,6 +217,7 @@ class SlidingModeLaw:
     bank_seed: int = 0
     margin: float = 0.0
     v0: float = 0.0
+    wp_method: str = "bound"
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.epsilon) and self.epsilon >= 0):
@@ -249,8 +253,9 @@ class SlidingModeLaw:
         self._corners = box.corner_bounds()
         v_now = getattr(self, "_last_v", self.v0)
         self.box = box
-        self.estimator = WorkingPointEstimator(box, self.bank_size, self.bank_seed,
-                                               self.margin, v_now)
+        self.estimator = make_estimator(self.wp_method, box, bank_size=self.bank_size,
+                                        bank_seed=self.bank_seed, margin=self.margin,
+                                        v0=v_now)
 
     def reset(self, v0: float = 0.0) -> None:
         self._last_v = float(v0)

@@ -33,7 +33,8 @@ where A_tr⁺/⁻ is the max/min over the box of (t - r)/(m_r - m_b) at v, A_lr 
 uses U = min(t, l), L = max(b, r) in the band, min/max commuting with (a), and
 max min <= min max.  (H̲, Ḡ also fall back to v, always a valid bound, where some
 loop of the box may be degenerate, U = L: min (t - b) or min (l - b), resp.
-min (t - r), <= 0.)  At fixed v each ratio is, in every single parameter, affine
+min (t - r), <= 0; and H̄ = G̲ = v where max (t - b) <= 0: every loop of the box is
+a segment there, the dead zone of Remark 2.1, and every state is on both boundaries.)  At fixed v each ratio is, in every single parameter, affine
 or a ratio of affine functions without a pole in the box (min m_r > max m_b,
 min m_l > max m_t there), hence monotone; so its extremes over the box are at
 vertices, and the 2^8 vertices of (m_r, m_l, m_t, m_b, c_r, c_t, c_l, c_b) give
@@ -219,10 +220,13 @@ class BatchWorkingPointBound:
         a_lo = np.minimum(env("tr-", v), env("lr_r-", v))
         b_hi = np.minimum(env("lb+", v), env("lr_l+", v))
         b_lo = np.minimum(env("lb-", v), env("lr_l-", v))
-        h_hi = np.where(v <= self._v4_lo, v, np.maximum(v, np.minimum(v + a_hi, self._v3_hi)))
+        flat = env("tb+", v) <= 0.0  # t <= b for every p: the loop is a segment (dead zone)
+        h_hi = np.where((v <= self._v4_lo) | flat, v,
+                        np.maximum(v, np.minimum(v + a_hi, self._v3_hi)))
         h_lo = np.where((v <= self._v4_hi) | thin_r, v,
                         np.maximum(v, np.minimum(v + a_lo, self._v3_lo)))
-        g_lo = np.where(v >= self._v3_hi, v, np.minimum(v, np.maximum(v - b_hi, self._v4_lo)))
+        g_lo = np.where((v >= self._v3_hi) | flat, v,
+                        np.minimum(v, np.maximum(v - b_hi, self._v4_lo)))
         g_hi = np.where((v >= self._v3_lo) | thin_f, v,
                         np.minimum(v, np.maximum(v - b_lo, self._v4_hi)))
         return h_hi, h_lo, g_lo, g_hi
