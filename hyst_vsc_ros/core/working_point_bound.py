@@ -34,7 +34,8 @@ uses U = min(t, l), L = max(b, r) in the band, min/max commuting with (a), and
 max min <= min max.  (H̲, Ḡ also fall back to v, always a valid bound, where some
 loop of the box may be degenerate, U = L: min (t - b) or min (l - b), resp.
 min (t - r), <= 0; and H̄ = G̲ = v where max (t - b) <= 0: every loop of the box is
-a segment there, the dead zone of Remark 2.1, and every state is on both boundaries.)  At fixed v each ratio is, in every single parameter, affine
+a segment there, the dead zone of Remark 2.1, and every state is on both boundaries.)
+At fixed v each ratio is, in every single parameter, affine
 or a ratio of affine functions without a pole in the box (min m_r > max m_b,
 min m_l > max m_t there), hence monotone; so its extremes over the box are at
 vertices, and the 2^8 vertices of (m_r, m_l, m_t, m_b, c_r, c_t, c_l, c_b) give
