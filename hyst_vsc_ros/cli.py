@@ -33,6 +33,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "play": ("hyst_vsc_ros.nodes.player_node", "republish a log with its timing"),
     "resim": ("hyst_vsc_ros.commands.resim", "feed a log into a fresh actuator/controller"),
     "report": ("hyst_vsc_ros.commands.report", "metrics, four-panel PNG and JSON of a log"),
+    "certify": ("hyst_vsc_ros.commands.certify", "robustness certificate over the whole box"),
 }
 
 

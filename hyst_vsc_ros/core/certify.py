@@ -24,7 +24,8 @@ estimators (``bound`` and ``bank``), all from the same TRUE actuator state
 (``initial.v``, ``initial.u_mode`` of the file).
 
 Success of a run: not diverged, no non-finite command, and the error |x1 - x_ref| stays
-below ``tail_tol`` over the last second (``max_error_tail``).  Per group (law,
+below ``tail_tol`` over the tail window, the last second or the last half of a shorter
+run (``max_error_tail``).  Per group (law,
 estimator) the certificate gives the success rate and, for every metric, the worst run
 with its parameters and initial state.  The runs are simulated by ``engine``: a
 callable with the signature of :func:`hyst_vsc_ros.core.batch_sim.simulate_batch`.
@@ -258,6 +259,7 @@ def certify(run: Run, plan: Plan, engine: Callable[..., Any], *, duration: float
     """
     start = time.perf_counter()
     cases = plan.cases
+    tail_window = min(1.0, duration / 2.0)
     n_samples = round(duration / run.control_period) + 1
     total = len(cases) * n_samples
     groups: dict[str, Group] = {}
@@ -277,7 +279,7 @@ def certify(run: Run, plan: Plan, engine: Callable[..., Any], *, duration: float
         for i, case in enumerate(part):
             sim = result.run(i)
             m = compute_metrics(sim, case.hysteresis, target=case.x_ref, band=settle_band,
-                                absolute_band=True).as_dict()
+                                absolute_band=True, tail_window=tail_window).as_dict()
             ok = (not m["diverged"] and m["nonfinite_v"] == 0
                   and m["max_error_tail"] <= tail_tol)
             gap = sim.v_r_max - sim.v

@@ -1,0 +1,144 @@
+"""``hyst-vsc certify PARAMS.yaml``: robustness certificate over the box of a parameter file.
+
+Runs the closed loop for every vertex of the hysteresis and plant boxes (all 2^k
+combinations, or a strength-3 covering design when 2^k > 256), N random draws and the
+nominal parameters, from every initial state of the grid --x1 x --x2 and every set
+point --x-ref, for each law of --law (the sliding-mode laws with both working-point
+estimators of --methods).  Prints the success rate and worst case per group; writes
+certificate.json (every run, the worst case per metric with its TRUE parameters and
+initial state, bound-vs-bank differences) and certificate.png (the worst
+trajectories).  Exit code 1 if a run of Theorem 3.1 or Lemma 3.1 fails, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ..core.certify import SLIDING, certify, plan_cases, scalar_engine
+from ..core.montecarlo import ProgressBar
+from ..experiment import ConfigError
+from ..offline import Run
+from ._common import add_set_argument, fail, json_default, output_path, parse_set
+
+LAWS = ("theorem", "lemma", "smc", "pd")
+METHODS = ("bound", "bank")
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}") from None
+    if not values:
+        raise argparse.ArgumentTypeError("expected at least one number")
+    return values
+
+
+def _names(allowed: tuple[str, ...]):
+    def parse(text: str) -> tuple[str, ...]:
+        names = tuple(x.strip() for x in text.split(",") if x.strip())
+        bad = [n for n in names if n not in allowed]
+        if bad or not names:
+            raise argparse.ArgumentTypeError(
+                f"expected a comma-separated subset of {','.join(allowed)}, got {text!r}")
+        return names
+    return parse
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="hyst-vsc certify", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("params", help="ROS 2 parameter file, e.g. config/fig3.yaml")
+    ap.add_argument("-n", "--runs", type=_positive_int, default=20,
+                    help="random draws from the boxes, besides the vertices (20)")
+    ap.add_argument("--law", type=_names(LAWS), default=LAWS,
+                    help="laws, comma-separated (theorem,lemma,smc,pd)")
+    ap.add_argument("--methods", type=_names(METHODS), default=METHODS,
+                    help="working-point estimators for theorem and lemma (bound,bank)")
+    ap.add_argument("--x1", type=_floats, default=(-1.0, 1.0), help="initial x1 grid (-1,1)")
+    ap.add_argument("--x2", type=_floats, default=(-1.0, 1.0), help="initial x2 grid (-1,1)")
+    ap.add_argument("--x-ref", type=_floats, default=(0.0, 0.5), help="set points (0,0.5)")
+    ap.add_argument("--duration", type=float, default=3.0, help="seconds per run (3)")
+    ap.add_argument("--tail-tol", type=float, default=0.02,
+                    help="success: |x1 - x_ref| <= this over the last second (0.02 rad)")
+    ap.add_argument("--max-full", type=_positive_int, default=256,
+                    help="largest full factorial over the vertices; beyond it the "
+                         "strength-3 design (256)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the random draws (0)")
+    ap.add_argument("--chunk", type=_positive_int, default=256, help="runs per batch (256)")
+    ap.add_argument("--out", default=None, help="directory for certificate.json and .png")
+    ap.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    add_set_argument(ap)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    prog = "hyst-vsc certify"
+    try:
+        if not (args.duration > 0 and args.tail_tol > 0):
+            raise ValueError("--duration and --tail-tol must be > 0")
+        if args.chunk < 1:
+            raise ValueError("--chunk must be >= 1")
+        run = Run.from_file(args.params, parse_set(args.set))
+        out = output_path(args.out, args.force) if args.out else None
+        plan = plan_cases(run, n_random=args.runs, laws=args.law, methods=args.methods,
+                          x1=args.x1, x2=args.x2, x_ref=args.x_ref, seed=args.seed,
+                          max_full=args.max_full)
+    except (ConfigError, ValueError, FileExistsError, OSError,
+            argparse.ArgumentTypeError) as err:
+        return fail(prog, err)
+    print(f"{len(plan.cases)} runs: {plan.design} design over {len(plan.factors)} factors "
+          f"({plan.n_vertices} vertices, {plan.n_skipped_vertices} skipped: no loop), "
+          f"{plan.n_random} random draws, nominal; {len(args.x1) * len(args.x2)} initial "
+          f"states x {len(args.x_ref)} set points", file=sys.stderr)
+    bar = ProgressBar(len(plan.cases), label="certify")
+
+    def progress(done: int, total: int) -> None:
+        bar.update(done * len(plan.cases) // max(total, 1) - bar.done)
+
+    cert = certify(run, plan, scalar_engine, duration=args.duration, tail_tol=args.tail_tol,
+                   chunk=args.chunk, progress=progress)
+    bar.close()
+    print(f"{'group':<16} {'success':>9} {'worst tail':>11} {'worst final':>12} "
+          f"{'worst settle':>13}  worst case (by tail error)")
+    for g in cert.groups.values():
+        w = g.worst["max_error_tail"]
+        print(f"{g.label:<16} {100 * g.success_rate:8.1f}% {w['value']:11.4g} "
+              f"{g.worst['final_error']['value']:12.4g} "
+              f"{g.worst['settling_time']['value']:13.4g}  run {w['case']} ({w['source']}, "
+              f"x0={tuple(w['x0'])}, x_ref={w['x_ref']:g})")
+    for law, d in cert.comparison().items():
+        print(f"{law}: bound - bank over {int(d['n_pairs'])} paired runs: success differs in "
+              f"{int(d['success_differs'])}, max |d final error| "
+              f"{d['final_error.max_abs_diff']:.3g}, mean d(v_r^max - v) "
+              f"{d['v_r_max_minus_v.mean_diff']:.3g}")
+    print(f"wall time {cert.wall_time:.1f} s ({cert.engine})", file=sys.stderr)
+    if out is not None:
+        from ..plotting.certify import certificate_figure
+
+        out.mkdir(parents=True, exist_ok=True)
+        data = cert.as_dict()
+        data.update({"params_file": str(args.params), "overrides": run.overrides})
+        (out / "certificate.json").write_text(json.dumps(data, indent=1, default=json_default))
+        png = certificate_figure(cert, out / "certificate.png",
+                                 title=f"{Path(args.params).name}: robustness certificate")
+        print(f"wrote {out / 'certificate.json'} and {png}", file=sys.stderr)
+    paper_failed = [r for r in cert.failures() if r["law"] in SLIDING]
+    return 1 if paper_failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
