@@ -3,8 +3,9 @@
 One column per group (law / working-point estimator).  Top: the envelope
 max |x1 - x_ref| over ALL runs of the group (grey) and the error of its worst runs (by
 ``max_error_tail``), floored at 1e-3 of the success tolerance (the dashed line).
-Bottom: the actuator input v and output u of the worst run.  A red banner names the groups of Theorem 3.1
-and Lemma 3.1 with failures (the baselines' failures show as red column titles).
+Bottom: the actuator input v and output u of the worst run.  A red banner names the
+groups of Theorem 3.1 and Lemma 3.1 with failures (the baselines' failures show as red
+column titles).
 """
 
 from __future__ import annotations
