@@ -80,7 +80,7 @@ def small_certificate():
 
 
 def test_certificate_numbers_agree_with_its_runs(small_certificate):
-    run, plan, cert = small_certificate
+    _, plan, cert = small_certificate
     assert plan.design == "full" and plan.n_vertices == 4
     assert len(cert.rows) == len(plan.cases) == (4 + 1 + 1) * 2 * 3
     for label, g in cert.groups.items():
