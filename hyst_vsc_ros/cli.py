@@ -34,6 +34,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "resim": ("hyst_vsc_ros.commands.resim", "feed a log into a fresh actuator/controller"),
     "report": ("hyst_vsc_ros.commands.report", "metrics, four-panel PNG and JSON of a log"),
     "certify": ("hyst_vsc_ros.commands.certify", "robustness certificate over the whole box"),
+    "design-map": ("hyst_vsc_ros.commands.design_map", "metrics over a (lambda, epsilon) grid"),
 }
 
 
