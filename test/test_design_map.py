@@ -1,0 +1,91 @@
+"""Design map over (λ, ε): grid parsing, the Pareto front, the numbers and the command.
+
+Independent expectations: numpy.linspace, the definition of dominance checked pair by
+pair, a grid point re-simulated with the scalar simulator and the metric functions, and
+the paper's claim that the boundary layer reduces chattering.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hyst_vsc_ros import experiment
+from hyst_vsc_ros.commands import design_map as design_map_cmd
+from hyst_vsc_ros.core.certify import scalar_engine
+from hyst_vsc_ros.core.design_map import design_map, grid, pareto_front
+from hyst_vsc_ros.core.metrics import final_error, total_variation
+from hyst_vsc_ros.core.simulate import simulate
+from hyst_vsc_ros.offline import Run
+
+CONFIG = Path(__file__).resolve().parent.parent / "config"
+
+
+def test_grid_is_linspace_or_one_number():
+    np.testing.assert_array_equal(grid("2:12:11"), np.linspace(2, 12, 11))
+    np.testing.assert_array_equal(grid("0.05"), [0.05])
+    for bad in ("2:12", "a:b:3", "0:1:0", "1:inf:3"):
+        with pytest.raises(ValueError, match="START:STOP:NUM|NUM >= 1"):
+            grid(bad)
+
+
+def test_pareto_front_is_the_set_of_non_dominated_points():
+    rng = np.random.default_rng(0)
+    a, b = rng.uniform(size=(6, 7)), rng.uniform(size=(6, 7))
+    a[0, 0] = np.inf
+    front = pareto_front(a, b)
+    fa, fb = a.ravel(), b.ravel()
+    for i, on in enumerate(front.ravel()):
+        dominated = any(fa[k] <= fa[i] and fb[k] <= fb[i] and (fa[k] < fa[i] or fb[k] < fb[i])
+                        for k in range(len(fa)) if np.isfinite(fa[k]))
+        assert on == (np.isfinite(fa[i]) and not dominated)
+    assert pareto_front(np.array([1.0, 2.0, 3.0]), np.array([3.0, 2.0, 1.0])).all()
+    assert pareto_front(np.array([1.0, 2.0]), np.array([1.0, 2.0])).tolist() == [True, False]
+
+
+@pytest.fixture(scope="module")
+def small_map():
+    run = Run.from_file(CONFIG / "fig3.yaml")
+    return run, design_map(run, "theorem", [4.0, 8.0], [0.0, 0.1], scalar_engine,
+                           duration=1.5)
+
+
+def test_a_grid_point_equals_its_scalar_run(small_map):
+    run, dm = small_map
+    p = run.params
+    law = experiment.make_law({**p["controller"], "lambda": 8.0, "epsilon": 0.1})
+    res = simulate(experiment.true_plant(p["plant"]), experiment.make_actuator(p["actuator"]),
+                   law, experiment.initial_state(p["plant"]), 1.5, run.control_period,
+                   run.dt, surface=law.surface)
+    assert dm.values["final_error"][1, 1] == final_error(res.x[:, 0])
+    assert dm.values["chattering"][1, 1] == total_variation(res.u)
+    assert dm.values["final_error"].shape == (2, 2) and not dm.diverged.any()
+
+
+def test_the_boundary_layer_reduces_chattering(small_map):
+    """Measured 2026-12-15 (1.5 s): TV of u about 1.5e4 with ε = 0 against 2e2-4e2 with
+    ε = 0.1, at both λ; the front holds both kinds of point."""
+    _, dm = small_map
+    ch = dm.values["chattering"]
+    assert (ch[0] > 5 * ch[1]).all()
+    assert dm.values["final_error"][0].min() < dm.values["final_error"][1].min()
+    assert dm.pareto[0].any() and dm.pareto[1].any()
+
+
+def test_command_writes_json_and_png_and_rejects_bad_grids(tmp_path, capsys):
+    args = [str(CONFIG / "fig3.yaml"), "--lambda", "5", "--epsilon", "0.05:0.1:2",
+            "--duration", "1"]
+    assert design_map_cmd.main([*args, "--out", str(tmp_path / "m")]) == 0
+    data = json.loads((tmp_path / "m" / "design_map.json").read_text())
+    assert data["epsilon"] == [0.05, 0.1] and len(data["metrics"]["chattering"]) == 2
+    assert data["pareto_front"]
+    assert (tmp_path / "m" / "design_map.png").stat().st_size > 10_000
+    capsys.readouterr()
+    assert design_map_cmd.main([*args, "--lambda", "0:1:2", "--out",
+                                str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "lambda > 0" in err[0]
+    assert not (tmp_path / "bad").exists()
