@@ -28,7 +28,7 @@ def test_grid_is_linspace_or_one_number():
     np.testing.assert_array_equal(grid("2:12:11"), np.linspace(2, 12, 11))
     np.testing.assert_array_equal(grid("0.05"), [0.05])
     for bad in ("2:12", "a:b:3", "0:1:0", "1:inf:3"):
-        with pytest.raises(ValueError, match="START:STOP:NUM|NUM >= 1"):
+        with pytest.raises(ValueError, match=r"START:STOP:NUM|NUM >= 1"):
             grid(bad)
 
 
