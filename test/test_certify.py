@@ -150,3 +150,24 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, bad):
     err = capsys.readouterr().err.strip().splitlines()
     assert err and "Traceback" not in "\n".join(err)
     assert not out.exists()
+
+
+def test_chunks_run_elsewhere_give_the_same_certificate(small_certificate):
+    """Chunks sent through pickle (as to another process or a Dask worker), in a
+    different chunking, give the same rows, worst cases and envelopes."""
+    import pickle
+
+    run, plan, cert = small_certificate
+
+    def mapper(fn, chunks, progress):
+        return [pickle.loads(pickle.dumps(fn(pickle.loads(pickle.dumps(c))))) for c in chunks]
+
+    other = certify(run, plan, scalar_engine, duration=1.5, chunk=7, mapper=mapper)
+    assert other.rows == cert.rows
+    for label, g in cert.groups.items():
+        h = other.groups[label]
+        assert (h.n, h.n_success) == (g.n, g.n_success)
+        assert {k: w["case"] for k, w in h.worst.items()} == {
+            k: w["case"] for k, w in g.worst.items()}
+        np.testing.assert_array_equal(h.envelope, g.envelope)
+        assert [w["index"] for w in h.worst_runs] == [w["index"] for w in g.worst_runs]

@@ -249,58 +249,116 @@ def _objects(run: Run, case: Case) -> tuple[Any, Any, Any]:
     return plant, actuator, experiment.make_law(ctrl)
 
 
+@dataclass
+class Chunk:
+    """One task of a certificate: some cases, simulated together by ``engine``
+    (picklable, so a chunk can run in another process or on a Dask worker)."""
+
+    run: Run
+    cases: list[Case]
+    engine: Callable[..., Any]
+    duration: float
+    tail_tol: float
+    settle_band: float
+    keep: int
+    max_state: float
+
+
+def run_chunk(chunk: Chunk, progress: Callable[[int, int], None] | None = None
+              ) -> tuple[list[dict[str, Any]], dict[str, Group]]:
+    """Simulate the cases of ``chunk``; their rows and their partial groups."""
+    run, part = chunk.run, chunk.cases
+    tail_window = min(1.0, chunk.duration / 2.0)
+    objs = [_objects(run, c) for c in part]
+    t_full = np.arange(round(chunk.duration / run.control_period) + 1) * run.control_period
+    result = chunk.engine([o[0] for o in objs], [o[1] for o in objs], [o[2] for o in objs],
+                          np.array([c.x0 for c in part]), chunk.duration, run.control_period,
+                          run.dt, max_state=chunk.max_state, progress=progress)
+    rows: list[dict[str, Any]] = []
+    groups: dict[str, Group] = {}
+    for i, case in enumerate(part):
+        sim = result.run(i)
+        m = compute_metrics(sim, case.hysteresis, target=case.x_ref, band=chunk.settle_band,
+                            absolute_band=True, tail_window=tail_window).as_dict()
+        ok = (not m["diverged"] and m["nonfinite_v"] == 0
+              and m["max_error_tail"] <= chunk.tail_tol)
+        gap = sim.v_r_max - sim.v
+        row = {**case.describe(), "success": bool(ok),
+               **{k: float(m[k]) for k in METRICS}, "diverged": bool(m["diverged"]),
+               "mean_v_r_gap": float(np.nanmean(np.where(np.isfinite(gap), gap, np.nan)))
+               if np.isfinite(gap).any() else math.nan}
+        del row["hysteresis"], row["plant"]
+        row["true"] = {**case.hysteresis.as_dict(), **case.plant}
+        rows.append(row)
+        _account(groups, case, row, sim, chunk.keep, t_full)
+    return rows, groups
+
+
+#: ``mapper(fn, chunks, progress) -> [fn(chunk) for chunk in chunks]`` in chunk order,
+#: wherever it runs them (e.g. a process pool or a Dask cluster).
+Mapper = Callable[[Callable[[Chunk], Any], list[Chunk], Callable[[int, int], None] | None],
+                  list[Any]]
+
+
 def certify(run: Run, plan: Plan, engine: Callable[..., Any], *, duration: float = 3.0,
             tail_tol: float = 0.02, settle_band: float = 0.02, keep: int = 3,
-            chunk: int = 256, max_state: float = 1e6,
+            chunk: int = 256, max_state: float = 1e6, mapper: Mapper | None = None,
             progress: Callable[[int, int], None] | None = None) -> Certificate:
     """Run every case of ``plan`` with ``engine`` in chunks; collect the certificate.
 
-    ``progress(done, total)`` counts simulated samples over all runs.
+    Without ``mapper`` the chunks run here, one after the other, and
+    ``progress(done, total)`` counts simulated run-samples; with one, ``progress``
+    counts chunks.  The result does not depend on where the chunks ran.
     """
     start = time.perf_counter()
     cases = plan.cases
-    tail_window = min(1.0, duration / 2.0)
-    n_samples = round(duration / run.control_period) + 1
-    total = len(cases) * n_samples
-    groups: dict[str, Group] = {}
+    chunks = [Chunk(run, cases[c0:c0 + chunk], engine, duration, tail_tol, settle_band, keep,
+                    max_state) for c0 in range(0, len(cases), chunk)]
+    if mapper is None:
+        n_samples = round(duration / run.control_period) + 1
+        total = len(cases) * n_samples
+        results = []
+        for k, ch in enumerate(chunks):
+            done0 = k * chunk * n_samples
+
+            def chunk_progress(done: int, tot: int, done0: int = done0,
+                               n: int = len(ch.cases)) -> None:
+                if progress is not None:
+                    progress(done0 + round(done / max(tot, 1) * n * n_samples), total)
+
+            results.append(run_chunk(ch, chunk_progress))
+        if progress is not None:
+            progress(total, total)
+    else:
+        results = mapper(run_chunk, chunks, progress)
     rows: list[dict[str, Any]] = []
-    for c0 in range(0, len(cases), chunk):
-        part = cases[c0:c0 + chunk]
-        objs = [_objects(run, c) for c in part]
-        done0 = c0 * n_samples
-
-        def chunk_progress(done: int, tot: int, done0: int = done0, n: int = len(part)) -> None:
-            if progress is not None:
-                progress(done0 + round(done / max(tot, 1) * n * n_samples), total)
-
-        result = engine([o[0] for o in objs], [o[1] for o in objs], [o[2] for o in objs],
-                        np.array([c.x0 for c in part]), duration, run.control_period,
-                        run.dt, max_state=max_state, progress=chunk_progress)
-        for i, case in enumerate(part):
-            sim = result.run(i)
-            m = compute_metrics(sim, case.hysteresis, target=case.x_ref, band=settle_band,
-                                absolute_band=True, tail_window=tail_window).as_dict()
-            ok = (not m["diverged"] and m["nonfinite_v"] == 0
-                  and m["max_error_tail"] <= tail_tol)
-            gap = sim.v_r_max - sim.v
-            row = {**case.describe(), "success": bool(ok),
-                   **{k: float(m[k]) for k in METRICS},
-                   "diverged": bool(m["diverged"]),
-                   "mean_v_r_gap": float(np.nanmean(np.where(np.isfinite(gap), gap, np.nan)))
-                   if np.isfinite(gap).any() else math.nan}
-            del row["hysteresis"], row["plant"]
-            row["true"] = {**case.hysteresis.as_dict(), **case.plant}
-            rows.append(row)
-            _account(groups, case, row, sim, keep)
-    if progress is not None:
-        progress(total, total)
+    groups: dict[str, Group] = {}
+    for part_rows, part_groups in results:
+        rows += part_rows
+        for label, g in part_groups.items():
+            _merge(groups.setdefault(label, Group(g.law, g.method)), g, keep)
     engine_name = getattr(engine, "__qualname__", type(engine).__name__)
     return Certificate(plan, groups, rows, duration, tail_tol,
                        time.perf_counter() - start, f"{engine.__module__}.{engine_name}")
 
 
+def _merge(into: Group, part: Group, keep: int) -> None:
+    """Fold the partial group ``part`` into ``into`` (sums, maxima, worst runs)."""
+    into.n += part.n
+    into.n_success += part.n_success
+    for k, w in part.worst.items():
+        if k not in into.worst or w["_rank"] > into.worst[k]["_rank"]:
+            into.worst[k] = w
+    if part.t is not None:
+        into.t = part.t
+        into.envelope = (part.envelope.copy() if into.envelope is None
+                         else np.fmax(into.envelope, part.envelope))
+    into.worst_runs = sorted(into.worst_runs + part.worst_runs, key=lambda r: -r["score"])
+    del into.worst_runs[keep:]
+
+
 def _account(groups: dict[str, Group], case: Case, row: dict[str, Any], sim: Any,
-             keep: int) -> None:
+             keep: int, t_full: np.ndarray) -> None:
     label = f"{case.law}/{case.method}" if case.method else case.law
     g = groups.setdefault(label, Group(case.law, case.method))
     g.n += 1
@@ -315,12 +373,11 @@ def _account(groups: dict[str, Group], case: Case, row: dict[str, Any], sim: Any
                           "true": row["true"]}
     err = np.abs(sim.x[:, 0] - case.x_ref)
     if g.t is None:
-        g.t = np.asarray(sim.t, dtype=float)
-        g.envelope = np.zeros(len(g.t))
+        g.t = t_full
+        g.envelope = np.zeros(len(t_full))
     n = min(len(err), len(g.envelope))
     g.envelope[:n] = np.fmax(g.envelope[:n], err[:n])
-    if len(err) < len(g.envelope):  # a diverged run: unbounded from there on
-        g.envelope[len(err):] = math.inf
+    g.envelope[n:] = math.inf  # a diverged run: unbounded from its end on
     score = row["max_error_tail"] if not math.isnan(row["max_error_tail"]) else math.inf
     g.worst_runs.append({"score": score, "index": row["index"], "x0": row["x0"],
                          "x_ref": row["x_ref"], "source": row["source"],
