@@ -163,7 +163,7 @@ def test_chunks_run_elsewhere_give_the_same_certificate(small_certificate):
         return [pickle.loads(pickle.dumps(fn(pickle.loads(pickle.dumps(c))))) for c in chunks]
 
     other = certify(run, plan, scalar_engine, duration=1.5, chunk=7, mapper=mapper)
-    assert other.rows == cert.rows
+    assert json.dumps(other.rows) == json.dumps(cert.rows)  # nan-safe equality
     for label, g in cert.groups.items():
         h = other.groups[label]
         assert (h.n, h.n_success) == (g.n, g.n_success)
