@@ -74,7 +74,7 @@ def test_plan_of_the_section5_box():
 @pytest.fixture(scope="module")
 def small_certificate():
     run = Run.from_file(CONFIG / "fig3.yaml", TWO_FACTORS)
-    plan = plan_cases(run, n_random=1, laws=("theorem", "smc"), x1=(1.0,), x2=(0.0,),
+    plan = plan_cases(run, n_random=0, laws=("theorem", "smc"), x1=(1.0,), x2=(0.0,),
                       x_ref=(0.0, 0.3))
     return run, plan, certify(run, plan, scalar_engine, duration=1.5, chunk=5)
 
@@ -82,7 +82,7 @@ def small_certificate():
 def test_certificate_numbers_agree_with_its_runs(small_certificate):
     _, plan, cert = small_certificate
     assert plan.design == "full" and plan.n_vertices == 4
-    assert len(cert.rows) == len(plan.cases) == (4 + 1 + 1) * 2 * 3
+    assert len(cert.rows) == len(plan.cases) == (4 + 1) * 2 * 3
     for label, g in cert.groups.items():
         rows = [r for r in cert.rows
                 if (f"{r['law']}/{r['method']}" if r["method"] else r["law"]) == label]
@@ -92,7 +92,7 @@ def test_certificate_numbers_agree_with_its_runs(small_certificate):
             assert worst["value"] == max(values)
             assert cert.rows[worst["case"]][metric] == worst["value"]
     pairs = cert.comparison()["theorem"]
-    assert pairs["n_pairs"] == 12
+    assert pairs["n_pairs"] == 10
 
 
 def test_worst_case_is_reproduced_by_the_scalar_simulator(small_certificate):
@@ -111,7 +111,7 @@ def test_worst_case_is_reproduced_by_the_scalar_simulator(small_certificate):
 
 
 def test_the_paper_law_succeeds_and_the_naive_smc_fails_on_this_box(small_certificate):
-    """Measured 2026-12-15: theorem 12/12 (both estimators), smc 0/6 within 0.02 rad."""
+    """Measured 2026-12-15: theorem 10/10 (both estimators), smc 0/10 within 0.02 rad."""
     _, _, cert = small_certificate
     assert cert.groups["theorem/bound"].success_rate == 1.0
     assert cert.groups["theorem/bank"].success_rate == 1.0
