@@ -7,8 +7,9 @@ The output u is "not available for control", so the controller cannot read it.  
 estimators are provided, chosen by ``working_point.method``:
 
 ``bound`` (:class:`WorkingPointBound`, the default) -- a guaranteed bound, proved in
-its docstring: for EVERY parameter set of the box and EVERY initial output in
-Sigma_B, the true hit points stay inside [v_l^min, v_r^max] at every step.
+:mod:`.working_point_bound` (see also docs/paper-and-code.md): for EVERY parameter set
+of the box and EVERY initial output in Sigma_B, the true hit points stay inside
+[v_l^min, v_r^max] at every step.
 
 ``bank`` (:class:`WorkingPointEstimator`) -- a bank of model actuators driven by the
 controller's own commands.  The bank holds the nominal parameters plus
