@@ -121,8 +121,8 @@ def test_without_the_lift_off_rules_the_bound_would_fail(fig3_inputs):
         v0 = float(vs[0])
         for lift in (True, False):
             est = WorkingPointBound(box, v0=v0)
-            assert getattr(est._core, flag)[0]
-            getattr(est._core, flag)[:] = lift
+            assert getattr(est, flag)
+            setattr(est, flag, lift)
             excess = _violations(box, vs, v0, est, 30, 30, 5)
             assert (excess.max() <= 0.0) if lift else (excess.max() > 0.1), (name, lift)
 

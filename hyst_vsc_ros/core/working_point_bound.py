@@ -83,6 +83,7 @@ actuator of the box, whatever its initial output, has its hit points inside
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -302,44 +303,104 @@ class WorkingPointBound:
         if not margin >= 0:
             raise ValueError(f"margin must be >= 0, got {margin}")
         self.box = box
-        self._core = BatchWorkingPointBound([box], margin, v0)
+        self.margin = float(margin)
+        core = BatchWorkingPointBound([box], margin, v0)
+        # plain floats and tuples: the same operations as the batch class, without numpy's
+        # per-call overhead (tested equal)
+        self._lines = {k: tuple(zip(a[0].tolist(), b[0].tolist(), strict=True))
+                       for k, (a, b) in core._lines.items()}
+        names = ("kappa_min", "kappa_max", "mu_min", "mu_max", "_v1_lo", "_v1_hi", "_v2_lo",
+                 "_v2_hi", "_v3_lo", "_v3_hi", "_v4_lo", "_v4_hi")
+        for name in names:
+            setattr(self, name, float(getattr(core, name)[0]))
+        self.lift_b, self.lift_t = bool(core.lift_b[0]), bool(core.lift_t[0])
+        self.v = 0.0
+        self.h_hi = self.h_lo = self.g_lo = self.g_hi = 0.0
+        self.reset(v0)
 
-    @property
-    def margin(self) -> float:
-        return float(self._core.margin[0])
+    def _env(self, key: str, v: float) -> float:
+        values = [a * v + b for a, b in self._lines[key]]
+        return max(values) if key.endswith("+") else min(values)
 
-    @margin.setter
-    def margin(self, value: float) -> None:
-        if not value >= 0:
-            raise ValueError(f"margin must be >= 0, got {value}")
-        self._core.margin[:] = float(value)
+    def _rising_caps(self, v: float) -> tuple[float, float]:
+        """(H̄, H̲) at v, eq. (b)."""
+        env = self._env
+        tol = _ON * (1.0 + abs(v))
+        if v <= self._v4_lo or env("tb+", v) <= 0.0:
+            h_hi = v
+        else:
+            h_hi = max(v, min(v + min(env("tr+", v), env("lr_r+", v)), self._v3_hi))
+        if v <= self._v4_hi or env("tb-", v) <= tol or env("lb_raw-", v) <= tol:
+            h_lo = v
+        else:
+            h_lo = max(v, min(v + min(env("tr-", v), env("lr_r-", v)), self._v3_lo))
+        return h_hi, h_lo
 
-    @property
-    def v(self) -> float:
-        """The last input the estimator was driven with."""
-        return float(self._core.v[0])
+    def _falling_caps(self, v: float) -> tuple[float, float]:
+        """(G̲, Ḡ) at v, eq. (b)."""
+        env = self._env
+        tol = _ON * (1.0 + abs(v))
+        if v >= self._v3_hi or env("tb+", v) <= 0.0:
+            g_lo = v
+        else:
+            g_lo = min(v, max(v - min(env("lb+", v), env("lr_l+", v)), self._v4_lo))
+        if v >= self._v3_lo or env("tb-", v) <= tol or env("tr_raw-", v) <= tol:
+            g_hi = v
+        else:
+            g_hi = min(v, max(v - min(env("lb-", v), env("lr_l-", v)), self._v4_hi))
+        return g_lo, g_hi
 
     def reset(self, v0: float) -> None:
         """Start again at input ``v0`` with the output anywhere in Sigma_B."""
-        self._core.reset(float(v0))
+        v0 = float(v0)
+        if not math.isfinite(v0):
+            raise ValueError(f"working-point estimator: non-finite input {v0}")
+        self.v = v0
+        self.h_hi, _ = self._rising_caps(v0)
+        self.g_lo, _ = self._falling_caps(v0)
+        self.h_lo = self.g_hi = v0
 
     def update(self, v: float) -> None:
-        """Account for the command just sent to the actuator."""
+        """Account for the command just sent to the actuator: steps (c), (d), (e)."""
         v = float(v)
-        if not np.isfinite(v):
+        if not math.isfinite(v):
             raise ValueError(f"working-point estimator: non-finite command {v}")
-        self._core.update(v)
+        v_old = self.v
+        delta = abs(v - v_old)
+        on = _ON * (1.0 + abs(v_old))
+        if v > v_old:
+            g_lo_cap, g_hi_cap = self._falling_caps(v)
+            lift = self.lift_t and v_old > self._v1_lo and self.g_hi >= v_old - on
+            g0 = min(self.g_lo, self._v1_lo) if lift else self.g_lo
+            g_lo = max(min(g0 + delta * self.mu_min, v), g_lo_cap)
+            if not self.lift_t and self.g_lo >= v_old - on and v_old - on > self._v1_hi:
+                g_lo = v
+            self.g_hi = max(min(self.g_hi + delta * self.mu_max, v), g_hi_cap)
+            self.g_lo = g_lo
+            self.h_hi, self.h_lo = max(self.h_hi, v), max(self.h_lo, v)
+        elif v < v_old:
+            h_hi_cap, h_lo_cap = self._rising_caps(v)
+            lift = self.lift_b and v_old < self._v2_hi and self.h_lo <= v_old + on
+            h0 = max(self.h_hi, self._v2_hi) if lift else self.h_hi
+            h_hi = min(max(h0 + delta * self.kappa_max, v), h_hi_cap)
+            if not self.lift_b and self.h_hi <= v_old + on and v_old + on < self._v2_lo:
+                h_hi = v
+            self.h_lo = min(max(self.h_lo + delta * self.kappa_min, v), h_lo_cap)
+            self.h_hi = h_hi
+            self.g_lo, self.g_hi = min(self.g_lo, v), min(self.g_hi, v)
+        self.v = v
 
     def v_r_max(self) -> float:
-        return float(self._core.v_r_max()[0])
+        """Input beyond which a rising v surely reaches the ascending boundary."""
+        return self.h_hi + _ROUND * (1.0 + abs(self.h_hi)) + self.margin
 
     def v_l_min(self) -> float:
-        return float(self._core.v_l_min()[0])
+        """Input below which a falling v surely reaches the descending boundary."""
+        return self.g_lo - _ROUND * (1.0 + abs(self.g_lo)) - self.margin
 
     def hit_bounds(self) -> tuple[float, float, float, float]:
         """(H_lo, H, G, G_hi): the enclosures of the rising and falling hits."""
-        c = self._core
-        return float(c.h_lo[0]), float(c.h_hi[0]), float(c.g_lo[0]), float(c.g_hi[0])
+        return self.h_lo, self.h_hi, self.g_lo, self.g_hi
 
     @classmethod
     def batch(cls, estimators: Sequence[WorkingPointBound]) -> BatchWorkingPointBound:
@@ -350,5 +411,5 @@ class WorkingPointBound:
                                      np.array([e.margin for e in estimators]),
                                      np.array([e.v for e in estimators]))
         for name in ("h_hi", "h_lo", "g_lo", "g_hi"):
-            setattr(out, name, np.array([getattr(e._core, name)[0] for e in estimators]))
+            setattr(out, name, np.array([getattr(e, name) for e in estimators]))
         return out
