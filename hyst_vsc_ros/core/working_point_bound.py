@@ -163,8 +163,9 @@ def _pad_stack(hulls: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 class BatchWorkingPointBound:
     """N guaranteed working-point bounds advanced together, arrays of shape (N,).
 
-    The implementation of (b)-(d) of the module docstring; :class:`WorkingPointBound`
-    is the one-run view of it.  Each run has its own box, margin and state.
+    (b)-(e) of the module docstring on arrays, operation for operation as
+    :class:`WorkingPointBound` does them on floats (tested equal).  Each run has its
+    own box, margin and state.
 
     Parameters
     ----------
