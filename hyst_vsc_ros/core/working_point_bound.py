@@ -43,7 +43,9 @@ them exactly.  Each is a line in v at a vertex: only the upper (lower) convex hu
 of those lines is kept and evaluated per step.
 
 **Step** from v to v' (δ = |v' - v|), for a fixed p, case by case (interior, on
-r, l, b, t, from s, into i; the same checks as in ``_move``):
+r, l, b, t, from s, into i; the same checks as in ``_move``; where the cap at v3
+(v4) binds, i.e. the inner line meets t before r, the formula over-estimates, which
+keeps the bound):
 
 * rising: the inner line has slope m_b, parallel to the one defining h_r, so
   h_r' = max(h_r, v'): **H' = max(H, v'), H_lo' = max(H_lo, v')** (exact).  For
