@@ -17,7 +17,8 @@ import pytest
 
 from hyst_vsc_ros import experiment
 from hyst_vsc_ros.commands import certify as certify_cmd
-from hyst_vsc_ros.core.certify import certify, covering_design, plan_cases, scalar_engine
+from hyst_vsc_ros.core.batch_sim import simulate_batch
+from hyst_vsc_ros.core.certify import certify, covering_design, plan_cases
 from hyst_vsc_ros.core.metrics import compute_metrics
 from hyst_vsc_ros.core.simulate import simulate
 from hyst_vsc_ros.offline import Run
@@ -76,7 +77,7 @@ def small_certificate():
     run = Run.from_file(CONFIG / "fig3.yaml", TWO_FACTORS)
     plan = plan_cases(run, n_random=0, laws=("theorem", "smc"), x1=(1.0,), x2=(0.0,),
                       x_ref=(0.0, 0.3))
-    return run, plan, certify(run, plan, scalar_engine, duration=1.5, chunk=5)
+    return run, plan, certify(run, plan, simulate_batch, duration=1.5, chunk=5)
 
 
 def test_certificate_numbers_agree_with_its_runs(small_certificate):
@@ -162,7 +163,7 @@ def test_chunks_run_elsewhere_give_the_same_certificate(small_certificate):
     def mapper(fn, chunks, progress):
         return [pickle.loads(pickle.dumps(fn(pickle.loads(pickle.dumps(c))))) for c in chunks]
 
-    other = certify(run, plan, scalar_engine, duration=1.5, chunk=7, mapper=mapper)
+    other = certify(run, plan, simulate_batch, duration=1.5, chunk=7, mapper=mapper)
     assert json.dumps(other.rows) == json.dumps(cert.rows)  # nan-safe equality
     for label, g in cert.groups.items():
         h = other.groups[label]
@@ -171,3 +172,22 @@ def test_chunks_run_elsewhere_give_the_same_certificate(small_certificate):
             k: w["case"] for k, w in g.worst.items()}
         np.testing.assert_array_equal(h.envelope, g.envelope)
         assert [w["index"] for w in h.worst_runs] == [w["index"] for w in g.worst_runs]
+
+
+def test_certificate_on_local_processes_and_on_dask_equals_the_local_run(small_certificate):
+    """The chunks on a local pool of 2 processes and on a Dask LocalCluster (loopback)
+    give the certificate of the in-process run."""
+    distributed = pytest.importorskip(
+        "distributed", reason="dask[distributed] is not installed (optional extra 'dask')")
+    from hyst_vsc_ros.distributed import ChunkMapper
+
+    run, plan, cert = small_certificate
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  protocol="tcp", host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        for mapper in (ChunkMapper(None, workers=2), ChunkMapper(cluster.scheduler_address)):
+            other = certify(run, plan, simulate_batch, duration=1.5, chunk=8, mapper=mapper)
+            assert json.dumps(other.rows) == json.dumps(cert.rows)
+            assert {k: (g.n, g.n_success) for k, g in other.groups.items()} == {
+                k: (g.n, g.n_success) for k, g in cert.groups.items()}
+

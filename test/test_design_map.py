@@ -15,7 +15,7 @@ import pytest
 
 from hyst_vsc_ros import experiment
 from hyst_vsc_ros.commands import design_map as design_map_cmd
-from hyst_vsc_ros.core.certify import scalar_engine
+from hyst_vsc_ros.core.batch_sim import simulate_batch
 from hyst_vsc_ros.core.design_map import design_map, grid, pareto_front
 from hyst_vsc_ros.core.metrics import final_error, total_variation
 from hyst_vsc_ros.core.simulate import simulate
@@ -49,7 +49,7 @@ def test_pareto_front_is_the_set_of_non_dominated_points():
 @pytest.fixture(scope="module")
 def small_map():
     run = Run.from_file(CONFIG / "fig3.yaml")
-    return run, design_map(run, "theorem", [4.0, 8.0], [0.0, 0.1], scalar_engine,
+    return run, design_map(run, "theorem", [4.0, 8.0], [0.0, 0.1], simulate_batch,
                            duration=1.5)
 
 

@@ -4,7 +4,9 @@ Runs the closed loop for every vertex of the hysteresis and plant boxes (all 2^k
 combinations, or a strength-3 covering design when 2^k > 256), N random draws and the
 nominal parameters, from every initial state of the grid --x1 x --x2 and every set
 point --x-ref, for each law of --law (the sliding-mode laws with both working-point
-estimators of --methods).  Prints the success rate and worst case per group; writes
+estimators of --methods), with the batch simulator in tasks of --chunk runs (here,
+on --workers local processes or on the Dask scheduler --scheduler).  Prints the
+success rate and worst case per group; writes
 certificate.json (every run, the worst case per metric with its TRUE parameters and
 initial state, bound-vs-bank differences) and certificate.png (the worst
 trajectories).  Exit code 1 if a run of Theorem 3.1 or Lemma 3.1 fails, 2 on bad input.
@@ -17,10 +19,11 @@ import json
 import sys
 from pathlib import Path
 
-from ..core.certify import SLIDING, certify, plan_cases, scalar_engine
-from ..core.montecarlo import ProgressBar
+from ..core.batch_sim import simulate_batch
+from ..core.certify import SLIDING, certify, plan_cases
 from ..experiment import ConfigError
 from ..offline import Run
+from ..progress import ProgressBar
 from ._common import add_set_argument, fail, json_default, output_path, parse_set
 
 LAWS = ("theorem", "lemma", "smc", "pd")
@@ -76,7 +79,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="largest full factorial over the vertices; beyond it the "
                          "strength-3 design (256)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the random draws (0)")
-    ap.add_argument("--chunk", type=_positive_int, default=256, help="runs per batch (256)")
+    ap.add_argument("--chunk", type=_positive_int, default=256,
+                    help="runs per batch, one task each (256)")
+    ap.add_argument("--workers", type=_positive_int, default=1,
+                    help="local processes for the tasks (1: this process)")
+    ap.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                    help="run the tasks on this Dask scheduler (see docs/batch-and-dask.md)")
     ap.add_argument("--out", default=None, help="directory for certificate.json and .png")
     ap.add_argument("--force", action="store_true", help="overwrite existing outputs")
     add_set_argument(ap)
@@ -90,27 +98,37 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if not (args.duration > 0 and args.tail_tol > 0):
             raise ValueError("--duration and --tail-tol must be > 0")
-        if args.chunk < 1:
-            raise ValueError("--chunk must be >= 1")
+        if args.chunk < 1 or args.workers < 1:
+            raise ValueError("--chunk and --workers must be >= 1")
+        if args.scheduler:
+            from ..distributed import check_scheduler
+
+            check_scheduler(args.scheduler)
         run = Run.from_file(args.params, parse_set(args.set))
         out = output_path(args.out, args.force) if args.out else None
         plan = plan_cases(run, n_random=args.runs, laws=args.law, methods=args.methods,
                           x1=args.x1, x2=args.x2, x_ref=args.x_ref, seed=args.seed,
                           max_full=args.max_full)
-    except (ConfigError, ValueError, FileExistsError, OSError,
+    except (ConfigError, ValueError, FileExistsError, OSError, ImportError,
             argparse.ArgumentTypeError) as err:
         return fail(prog, err)
     print(f"{len(plan.cases)} runs: {plan.design} design over {len(plan.factors)} factors "
           f"({plan.n_vertices} vertices, {plan.n_skipped_vertices} skipped: no loop), "
           f"{plan.n_random} random draws, nominal; {len(args.x1) * len(args.x2)} initial "
           f"states x {len(args.x_ref)} set points", file=sys.stderr)
-    bar = ProgressBar(len(plan.cases), label="certify")
+    n = len(plan.cases)
+    bar = ProgressBar(n, label="certify")
+    mapper = None
+    if args.scheduler or args.workers > 1:
+        from ..distributed import ChunkMapper
 
-    def progress(done: int, total: int) -> None:
-        bar.update(done * len(plan.cases) // max(total, 1) - bar.done)
+        mapper = ChunkMapper(args.scheduler, args.workers)
 
-    cert = certify(run, plan, scalar_engine, duration=args.duration, tail_tol=args.tail_tol,
-                   chunk=args.chunk, progress=progress)
+    def progress(done: int, total: int) -> None:  # run-samples here, chunks elsewhere
+        bar(done * n // max(total, 1), n)
+
+    cert = certify(run, plan, simulate_batch, duration=args.duration, tail_tol=args.tail_tol,
+                   chunk=args.chunk, mapper=mapper, progress=progress)
     bar.close()
     print(f"{'group':<16} {'success':>9} {'worst tail':>11} {'worst final':>12} "
           f"{'worst settle':>13}  worst case (by tail error)")
@@ -125,7 +143,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{int(d['success_differs'])}, max |d final error| "
               f"{d['final_error.max_abs_diff']:.3g}, mean d(v_r^max - v) "
               f"{d['v_r_max_minus_v.mean_diff']:.3g}")
-    print(f"wall time {cert.wall_time:.1f} s ({cert.engine})", file=sys.stderr)
+    where = args.scheduler or f"{args.workers} local process(es)"
+    print(f"wall time {cert.wall_time:.1f} s ({cert.engine}, {where})", file=sys.stderr)
     if out is not None:
         from ..plotting.certify import certificate_figure
 

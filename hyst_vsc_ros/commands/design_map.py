@@ -15,11 +15,11 @@ import json
 import sys
 from pathlib import Path
 
-from ..core.certify import scalar_engine
+from ..core.batch_sim import simulate_batch
 from ..core.design_map import design_map, grid
-from ..core.montecarlo import ProgressBar
 from ..experiment import ConfigError
 from ..offline import Run
+from ..progress import ProgressBar
 from ._common import add_set_argument, fail, json_default, output_path, parse_set
 
 
@@ -65,9 +65,9 @@ def main(argv: list[str] | None = None) -> int:
     bar = ProgressBar(n, label="design map")
 
     def progress(done: int, total: int) -> None:
-        bar.update(done * n // max(total, 1) - bar.done)
+        bar(done * n // max(total, 1), n)
 
-    dm = design_map(run, args.law, lambdas, epsilons, scalar_engine, duration=args.duration,
+    dm = design_map(run, args.law, lambdas, epsilons, simulate_batch, duration=args.duration,
                     n_draws=args.draws, seed=args.seed, band=args.band, progress=progress)
     bar.close()
     print(f"Pareto front of final error against chattering ({args.law}):")

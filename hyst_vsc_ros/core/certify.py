@@ -46,8 +46,8 @@ from ..offline import Run
 from .hysteresis import PARAM_NAMES, HysteresisError, HysteresisParams
 from .metrics import compute_metrics
 
-__all__ = ["METRICS", "Case", "Certificate", "Group", "Plan", "certify", "covering_design",
-           "plan_cases", "scalar_engine"]
+__all__ = ["METRICS", "Case", "Certificate", "Chunk", "Group", "Plan", "certify",
+           "covering_design", "plan_cases", "run_chunk"]
 
 #: Metrics reported per group, all "larger is worse".
 METRICS: tuple[str, ...] = ("max_error_tail", "final_error", "settling_time", "reaching_time",
@@ -387,31 +387,3 @@ def _account(groups: dict[str, Group], case: Case, row: dict[str, Any], sim: Any
     del g.worst_runs[keep:]
 
 
-
-class _ScalarBatch:
-    """Result of :func:`scalar_engine`: ``run(i)`` is the i-th SimResult."""
-
-    def __init__(self, runs: list[Any]) -> None:
-        self._runs = runs
-
-    def run(self, i: int) -> Any:
-        return self._runs[i]
-
-
-def scalar_engine(plants: Sequence[Any], actuators: Sequence[Any], laws: Sequence[Any],
-                  x0: Any, duration: float, control_period: float = 1e-3, dt: float = 1e-4,
-                  *, max_state: float = 1e6,
-                  progress: Callable[[int, int], None] | None = None) -> _ScalarBatch:
-    """The runs one by one with :func:`~hyst_vsc_ros.core.simulate.simulate` (the
-    reference simulator), with the signature of the batch engine."""
-    from .simulate import simulate
-
-    x0 = np.asarray(x0, dtype=float)
-    n_steps = round(duration / control_period) + 1
-    out = []
-    for i, (plant, act, law) in enumerate(zip(plants, actuators, laws, strict=True)):
-        out.append(simulate(plant, act, law, x0[i], duration, control_period, dt,
-                            surface=getattr(law, "surface", None), max_state=max_state))
-        if progress is not None:
-            progress((i + 1) * n_steps, len(plants) * n_steps)
-    return _ScalarBatch(out)
