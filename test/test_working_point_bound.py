@@ -209,3 +209,24 @@ def test_hull_reduction_equals_the_brute_force_envelope():
         brute = (lines[:, :1] * v + lines[:, 1:]).max(axis=0)
         np.testing.assert_allclose((hull[:, :1] * v + hull[:, 1:]).max(axis=0), brute,
                                    rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("law", ["theorem", "lemma"])
+def test_batch_simulator_with_either_estimator_equals_the_scalar_simulator(law):
+    """simulate_batch drives WorkingPointBound.batch (and the bank's batch) exactly as the
+    scalar simulator drives the scalar estimators: the same x, v, u, v_r^max."""
+    from hyst_vsc_ros.core.batch_sim import simulate_batch
+
+    runs = [Run.from_file(CONFIG / name, {"seed": seed, "law": law,
+                                          "working_point.method": method})
+            for name in ("fig3.yaml", "fig4_switching.yaml", "backlash.yaml")
+            for seed, method in ((1, "bound"), (2, "bank"), (3, "bound"))]
+    objs = [r.build() for r in runs]
+    batch = simulate_batch([o["plant"] for o in objs], [o["actuator"] for o in objs],
+                           [o["law"] for o in objs], np.array([o["x0"] for o in objs]),
+                           0.6, runs[0].control_period, runs[0].dt)
+    for i, r in enumerate(runs):
+        ref = r.simulate(0.6)
+        got = batch.run(i)
+        for name in ("x", "v", "u", "v_r_max", "v_l_min"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(ref, name), err_msg=name)
