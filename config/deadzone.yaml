@@ -83,6 +83,7 @@
     theta_fraction: 0.5
     theta_offset: 0.1
     working_point:
+      method: bound
       bank_size: 32
       margin: 0.0
     baseline:

@@ -151,6 +151,10 @@ def _specs() -> list[ParamSpec]:
                   lo=1e-9, hi=1.0 - 1e-9, dynamic=True),
         ParamSpec("theta_offset", 0.1, "δ: Θ = Θ_lo + δ on unbounded intervals, δ > 0",
                   lo=1e-9, hi=BOUND_MAX, dynamic=True),
+        ParamSpec("working_point.method", "bound", "how v_r^max / v_l^min are estimated: "
+                  "bound (guaranteed for every parameter set of the box and every initial "
+                  "output) or bank (nominal + box vertices; not a bound)",
+                  choices=("bound", "bank")),
         ParamSpec("working_point.bank_size", 32, "model actuators (nominal + box vertices) "
                   "used to bound v_r^max, v_l^min", lo=1, hi=4096),
         ParamSpec("working_point.margin", 0.0, "safety margin added to v_r^max / v_l^min",
@@ -184,9 +188,9 @@ NODE_PARAMS: dict[str, list[str]] = {
                                   "wait_for_recorder"],
     "controller": _HYST + _RHO_H + _PLANT + _RHO_P + [
         "rho.d", "initial.v", "control_rate_hz", "law", "lambda", "epsilon", "x_ref",
-        "theta_rule", "theta_fraction", "theta_offset", "working_point.bank_size",
-        "working_point.margin", "baseline.kp", "baseline.kd", "baseline.eta", "stale_periods",
-        "clock", "control_trigger", "wait_for_recorder"],
+        "theta_rule", "theta_fraction", "theta_offset", "working_point.method",
+        "working_point.bank_size", "working_point.margin", "baseline.kp", "baseline.kd",
+        "baseline.eta", "stale_periods", "clock", "control_trigger", "wait_for_recorder"],
 }
 
 #: Parameters that may change while running.
