@@ -11,6 +11,16 @@
 # (plant ±25%, m_j ±15%, c_j ±35% as in Section 5); seed: -1 means true = nominal.
 /**:
   ros__parameters:
+    # sim: lockstep on the plant's /clock, a run equals its offline simulation (docs/clock-modes.md)
+    clock: sim
+    # sim: at most real_time_factor simulated s per wall s (0: as fast as possible); a u
+    # later than step_timeout wall seconds is a late step (the held u is applied)
+    real_time_factor: 1.0
+    step_timeout: 1.0
+    # wall: the controller computes on each fresh joint state (event) or on a timer
+    control_trigger: event
+    # start once the recorder reads every topic (bringup --record / record:=true set it)
+    wait_for_recorder: false
     # read by: actuator, controller
     hysteresis:
       m_r: 5.0
