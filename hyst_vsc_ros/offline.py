@@ -9,7 +9,6 @@ at the controller's rate with the plant's RK4 step.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,11 +56,6 @@ class Run:
         if unknown:
             raise experiment.ConfigError(f"unknown parameter(s) {unknown}")
         run = cls(params, str(path), overrides)
-        duration = run.value("controller", "experiment.duration")
-        if (isinstance(duration, bool) or not isinstance(duration, (int, float))
-                or not math.isfinite(duration) or duration <= 0):
-            raise experiment.ConfigError(f"experiment.duration must be a finite number > 0, "
-                                         f"got {duration!r}")
         for node in NODES:
             experiment.check(params[node], node)
         check_step_periods(params["plant"], params["controller"])

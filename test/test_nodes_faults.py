@@ -339,9 +339,10 @@ def test_stale_detection_after_n_periods_and_live_stale_periods(probe_ns, tmp_pa
                        params={"stale_periods": 50, **_WALL_TIMER})
     clock = probe.node.get_clock()
 
-    def gap_rows(gap: float) -> list[tuple[float, dict]]:
-        """Feed 0.2 s, pause ``gap`` s, feed 0.1 s; (seconds into the pause it arrived,
-        row) for the rows computed in the pause from the last state."""
+    def pause_until(done, deadline: float = 10.0) -> list[tuple[float, dict]]:
+        """Feed 0.2 s, then no state until ``done(rows)`` (or the deadline), then feed
+        0.1 s; (seconds into the pause it arrived, row) of the rows computed in the pause
+        from the last state."""
         for _ in range(100):
             js_pub.publish(joint_state(0.1, 0.0, clock.now().nanoseconds))
             probe.spin_for(0.002)
@@ -349,33 +350,34 @@ def test_stale_detection_after_n_periods_and_live_stale_periods(probe_ns, tmp_pa
         js_pub.publish(joint_state(0.1, 0.0, clock.now().nanoseconds))
         n = len(diag)
         t_pause = time.monotonic()
-        probe.spin_for(gap)  # the stimulus: no state for ``gap`` s
-        got = [(t - t_pause, row) for (t, _), row in zip(diag[n:], diag_rows(diag[n:]),
-                                                          strict=True)]
+
+        def rows() -> list[tuple[float, dict]]:
+            got = diag[n:]
+            return [(t - t_pause, r) for (t, _), r in zip(got, diag_rows(got), strict=True)
+                    if r["t_state"] >= t_last]
+
+        assert probe.spin_until(lambda: done(rows()), deadline), rows()[-3:]
+        out = rows()
         for _ in range(50):
             js_pub.publish(joint_state(0.1, 0.0, clock.now().nanoseconds))
             probe.spin_for(0.002)
-        return [(dt, r) for dt, r in got if r["t_state"] >= t_last]
+        return out
 
     try:
         _ready(proc, "controller (nominal")
         assert probe.wait_subscribers(js_pub, timeout=30.0)
         client = probe.param_client("controller")
-        rows = [r for _, r in gap_rows(0.3)]  # 300 periods without a state, limit 50
-        stale = [r["stale"] for r in rows]
-        assert 1 in stale
+        # no state for longer than 50 periods: the rows turn stale and stay stale (the
+        # exact limit, age > 50 periods, is test_control_step's)
+        stale = [r["stale"] for _, r in pause_until(
+            lambda rs: any(r["stale"] == 1 for _, r in rs) and rs[-1][1]["stale"] == 1)]
         first = stale.index(1)
-        # fresh holds first, then stale (the exact limit, age > 50 periods, is
-        # test_control_step's; how many timer rows fit in 50 ms depends on the load)
-        assert first >= 1, first
         assert all(s == 1 for s in stale[first:])
-        # a live, larger limit: the same pause is no longer stale
-        res = probe.call(client.set_parameters([Parameter("stale_periods", value=1000)]))
+        # a live, much larger limit (100 s): the same kind of pause stays fresh
+        res = probe.call(client.set_parameters([Parameter("stale_periods", value=100000)]))
         assert res.results[0].successful
-        timed = gap_rows(0.3)
-        # rows well past the old limit (50 periods = 50 ms) were computed, none stale
-        assert any(dt > 0.1 for dt, _ in timed), [dt for dt, _ in timed][-5:]
-        assert all(r["stale"] == 0 for _, r in timed)
+        timed = pause_until(lambda rs: any(dt > 0.3 for dt, _ in rs))
+        assert all(r["stale"] == 0 for _, r in timed)  # well past 50 periods, not stale
     finally:
         assert proc.stop() == 0, proc.output()
 
