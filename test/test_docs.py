@@ -154,7 +154,7 @@ def test_the_link_checker_sees_links_and_headings():
     assert "docs/user-guide.md" in _links(README)
     assert _slug("What `ros2 bag info` shows") == "what-ros2-bag-info-shows"
     assert _slug("5. Section 5, reproduced") == "5-section-5-reproduced"
-    assert _slug("Node timing at 1 kHz") == "node-timing-at-1-khz"
+    assert _slug("Node timing at 1 kHz") == "node-timing-at-1-khz"  # digits and units kept
     assert _links(README) and all(_links(p) for p in DOC_PAGES if p.name == "user-guide.md")
 
 

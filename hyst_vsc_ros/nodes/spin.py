@@ -7,7 +7,7 @@ value, an unknown parameter in the node's parameter file sections or a bad ``-p`
 logged and gives exit code 2.  The executor is chosen with the environment variable
 ``HYST_VSC_EXECUTOR``: ``events`` (default; ``rclpy.experimental.EventsExecutor``, falls
 back to ``single`` where rclpy has none) or ``single`` (``SingleThreadedExecutor``).
-See docs/benchmarks.md ("Node timing at 1 kHz") for the measurements behind the default.
+See docs/benchmarks.md ("Before the clock modes") for the measurements behind the default.
 """
 
 from __future__ import annotations
