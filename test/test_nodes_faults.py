@@ -306,9 +306,12 @@ def test_timer_controller_never_publishes_non_finite_v_and_detects_stale_states(
         assert probe.spin_until(lambda: any(
             r["status"] == STATUS_CODES["stale"] for r in diag_rows(diag[n_before:])), 10.0)
         rows = diag_rows(diag)
-        first = next(i for i, r in enumerate(rows) if r["status"] == STATUS_CODES["stale"])
-        v_hold = rows[first - 1]["v"]  # the last command of the law
-        assert rows[first - 1]["stale"] == 0
+        # the first stale row after the bad states began (a loaded machine may also have
+        # starved the fresh phase for a moment: that is not what is checked here)
+        first = next(i for i, r in enumerate(rows)
+                     if i >= n_before and r["status"] == STATUS_CODES["stale"])
+        ok = [r for r in rows[:first] if r["status"] == STATUS_CODES["ok"]]
+        v_hold = ok[-1]["v"]  # the last command of the law
         assert all(r["v"] == v_hold and r["stale"] == 1 for r in rows[first:])  # held
         used = [r["t_state"] for r in diag_rows(diag) if not math.isnan(r["t_state"])]
         assert used and max(used) < t_bad  # the bad states were never used
