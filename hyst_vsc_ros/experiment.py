@@ -197,7 +197,8 @@ def make_law(p: Mapping[str, Any]):
                                   checked_value(p, "theta_offset")),
             rho_d=checked_value(p, "rho.d"),
             bank_size=checked_value(p, "working_point.bank_size"),
-            margin=checked_value(p, "working_point.margin"), v0=checked_value(p, "initial.v"))
+            margin=checked_value(p, "working_point.margin"), v0=checked_value(p, "initial.v"),
+            wp_method=checked_value(p, "working_point.method"))
         if law == "lemma":
             return as_config_error(lambda: SlidingModeLaw.lemma(**kwargs))
         return as_config_error(lambda: SlidingModeLaw(**kwargs))
