@@ -33,12 +33,12 @@ def exact_zoh(plant: MassSpringDamper, x0, u: float, period: float) -> np.ndarra
 class NoFastPath(MassSpringDamper):
     """The same plant without the scalar fast path (exercises the generic integrator)."""
 
-    def rhs2(self):
+    def two_state_rhs(self):
         return None
 
 
 class NoKernel(OneLinkRobot):
-    """Eq. (11) without the inlined kernel (exercises the rhs2 path)."""
+    """Eq. (11) without the inlined kernel (exercises the two_state_rhs path)."""
 
     def zoh_kernel(self, steps):
         return None
@@ -185,7 +185,7 @@ def test_one_link_equations_at_chosen_points(x, u, expected):
     np.testing.assert_allclose(p.f(x, u), expected, atol=1e-12)
     np.testing.assert_allclose(p.h(x) + p.g(x) * u, expected, atol=1e-12)
     np.testing.assert_array_equal(p.g(x), [0.0, 1.0])
-    np.testing.assert_allclose(p.rhs2()(x[0], x[1], u), expected, atol=1e-12)
+    np.testing.assert_allclose(p.two_state_rhs()(x[0], x[1], u), expected, atol=1e-12)
 
 
 def test_f_uses_this_instances_parameters():

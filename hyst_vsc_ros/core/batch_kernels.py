@@ -226,7 +226,7 @@ def rk4_one_link(a1, a2, a3, plan, x1, x2, u, o1, o2):  # pragma: no cover - com
 
 @_compiled
 def rk4_mass_spring(k, c, inv_m, plan, x1, x2, u, o1, o2):  # pragma: no cover - compiled
-    """plants.rk4_steps2 with MassSpringDamper.rhs2 for every run."""
+    """plants.rk4_two_state with MassSpringDamper.two_state_rhs for every run."""
     for i in range(x1.shape[0]):
         kk, cc, im, X1, X2, U = k[i], c[i], inv_m[i], x1[i], x2[i], u[i]
         for j in range(plan.shape[0]):

@@ -176,7 +176,7 @@ class _Plants:
 
     def _mass_spring(self, x1: np.ndarray, x2: np.ndarray, u: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray]:
-        """plants.rk4_steps2 with MassSpringDamper.rhs2, element by element."""
+        """plants.rk4_two_state with MassSpringDamper.two_state_rhs, element by element."""
         k, c, inv_m = self.k, self.c, self.inv_m
         if self.compiled:
             o1, o2 = np.empty_like(x1), np.empty_like(x2)

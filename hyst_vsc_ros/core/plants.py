@@ -45,7 +45,7 @@ __all__ = [
 ]
 
 #: Scalar right-hand side of a 2-state plant: (x1, x2, u) -> (x1', x2').
-Rhs2 = Callable[[float, float, float], tuple[float, float]]
+TwoStateRhs = Callable[[float, float, float], tuple[float, float]]
 
 
 class PlantError(ValueError):
@@ -155,7 +155,7 @@ class Plant(ABC):
         return out
 
     # ------------------------------------------------------------ fast paths
-    def rhs2(self) -> Rhs2 | None:
+    def two_state_rhs(self) -> TwoStateRhs | None:
         """Scalar (x1, x2, u) -> (x1', x2') for a 2-state plant, or None (use :meth:`f`).
 
         The closure binds the current parameter values: call it again after changing them.
@@ -237,7 +237,7 @@ class OneLinkRobot(Plant):
         return abs(float(ds_dx[1])) * (r1 * abs(x2) + r2 * x2 * x2 * abs(math.cos(x1))
                                        + r3 * abs(math.sin(x1)))
 
-    def rhs2(self) -> Rhs2:
+    def two_state_rhs(self) -> TwoStateRhs:
         a1, a2, a3 = self.alpha1, self.alpha2, self.alpha3
         cos, sin = math.cos, math.sin
 
@@ -310,7 +310,7 @@ class MassSpringDamper(Plant):
         x1, x2 = float(x[0]), float(x[1])
         return np.array([[0.0, 0.0], [-x1 / self.m, -x2 / self.m]])
 
-    def rhs2(self) -> Rhs2:
+    def two_state_rhs(self) -> TwoStateRhs:
         k, c, inv_m = self.k, self.c, 1.0 / self.m
 
         def rhs(x1: float, x2: float, u: float) -> tuple[float, float]:
@@ -365,7 +365,7 @@ def make_zoh(plant: Plant, period: float, dt: float
     """Fast ZOH integrator ``advance(x, u) -> x_next`` over one period (tuples of floats).
 
     Same scheme as :func:`integrate_zoh`; uses :meth:`Plant.zoh_kernel` if the plant has
-    one, else :meth:`Plant.rhs2` for 2-state plants (scalar math, no arrays), else
+    one, else :meth:`Plant.two_state_rhs` for 2-state plants (scalar math, no arrays), else
     :meth:`Plant.f`.  Parameters are
     bound when called: build a new one if the plant's parameters change.
     """
@@ -373,7 +373,7 @@ def make_zoh(plant: Plant, period: float, dt: float
     kernel = plant.zoh_kernel(steps)
     if kernel is not None:
         return kernel
-    rhs = plant.rhs2() if plant.n == 2 else None
+    rhs = plant.two_state_rhs() if plant.n == 2 else None
     if rhs is None:
         f = plant.f
 
@@ -386,13 +386,13 @@ def make_zoh(plant: Plant, period: float, dt: float
         return advance_generic
 
     def advance2(x: tuple[float, ...], u: float) -> tuple[float, float]:
-        return rk4_steps2(rhs, x[0], x[1], u, steps)
+        return rk4_two_state(rhs, x[0], x[1], u, steps)
 
     return advance2
 
 
-def rk4_steps2(rhs: Rhs2, x1: float, x2: float, u: float,
-               steps: Sequence[float]) -> tuple[float, float]:
+def rk4_two_state(rhs: TwoStateRhs, x1: float, x2: float, u: float,
+                  steps: Sequence[float]) -> tuple[float, float]:
     """Classic RK4 of a 2-state plant over the sub-steps ``steps`` with u held (scalar math).
 
     The fast path shared by the simulator (:func:`make_zoh`) and the plant node.

@@ -29,7 +29,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
 from .. import experiment, topics
-from ..core.plants import integrate_zoh, make_zoh, rk4_steps2, substeps
+from ..core.plants import integrate_zoh, make_zoh, rk4_two_state, substeps
 from .parameters import NodeParameters, log_values
 from .qos import control_qos
 from .spin import run_node
@@ -112,7 +112,7 @@ class PlantNode(Node):
         self._gate_start = time.monotonic()
         self._last_clock_pub = 0.0
         self.timing = PeriodStats(self.period)
-        self._rhs = self.plant.rhs2() if self.plant.n == 2 else None
+        self._rhs = self.plant.two_state_rhs() if self.plant.n == 2 else None
         self.timer = self.create_timer(_GATE_PERIOD_S, self._on_timer, clock=self._steady)
         log_values(self, f"TRUE plant {type(self.plant).__name__}", self.plant.params())
         log_values(self, "initial state and timing",
@@ -296,7 +296,7 @@ class PlantNode(Node):
                 y = tuple(float(a) for a in integrate_zoh(self.plant, np.array(self.x),
                                                            self.u, span, self.dt))
             else:
-                y = rk4_steps2(self._rhs, self.x[0], self.x[1], self.u,
+                y = rk4_two_state(self._rhs, self.x[0], self.x[1], self.u,
                                substeps(span, self.dt))
         except (ValueError, OverflowError) as err:  # e.g. cos(inf)
             raise DivergenceError(f"the state diverged from x = {self.x}: {err}") from None
