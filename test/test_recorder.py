@@ -471,11 +471,25 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
     out = tmp_path / "act"
     run = Run.from_file(FIG3)
     rec = Recorder(out, "--config-timeout", "30")
+    # wall clock (no plant publishes /clock here); wait_for_recorder: the actuator opens
+    # its input only once u and actuator/state have matched the recorder and the plant
     actuator = subprocess.Popen(
         [sys.executable, "-m", "hyst_vsc_ros.nodes.actuator_node", "--ros-args",
-         "--params-file", str(FIG3)], cwd=REPO, env=_env(), stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL)
+         "--params-file", str(FIG3), "-p", "clock:=wall", "-p", "wait_for_recorder:=true"],
+        cwd=REPO, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     nodes = {k: FakeNode(k, run.params[k]) for k in ("plant", "controller")}
+    # the plant's readers of the actuator's outputs: what the actuator's start gate
+    # waits for, and a count of what the actuator published
+    got: dict[str, int] = {topics.U: 0, topics.ACTUATOR_STATE: 0}
+
+    def count(topic: str):
+        return lambda msg: got.__setitem__(topic, got[topic] + 1)
+
+    nodes["plant"].create_subscription(Float64, topics.U, count(topics.U),
+                                       _qos(topics.DEPTH_CONTROL))
+    nodes["plant"].create_subscription(Float64MultiArray, topics.ACTUATOR_STATE,
+                                       count(topics.ACTUATOR_STATE),
+                                       _qos(topics.DEPTH_DIAGNOSTICS))
     for node in nodes.values():
         ros.add_node(node)
     pub = Node("test_v_publisher")
@@ -485,22 +499,27 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
     try:
         for topic in ("/v", "/u", "/actuator/state"):
             rec.wait_for(f"{topic}: publisher matched")
-        deadline = time.monotonic() + 20
-        while v_pub.get_subscription_count() < 2:  # the recorder and the actuator
-            assert time.monotonic() < deadline
+        # the actuator subscribes v only once its outputs reach the recorder and the plant
+        deadline = time.monotonic() + 30
+        while v_pub.get_subscription_count() < 2 or got[topics.ACTUATOR_STATE] < 1:
+            assert actuator.poll() is None, "the actuator exited"
+            assert time.monotonic() < deadline, "the actuator never opened its input"
             time.sleep(0.02)
-        time.sleep(1.0)
         t0 = time.perf_counter()
         for k, v in enumerate(inputs):
             v_pub.publish(Float64(data=v))
             delay = t0 + (k + 1) / RATE_HZ - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
+        # every output published (399 u: none for the NaN; 400 rows after the initial one)
+        deadline = time.monotonic() + 30
+        while got[topics.U] < 399 or got[topics.ACTUATOR_STATE] < 401:
+            assert time.monotonic() < deadline, got
+            time.sleep(0.02)
         rec.wait_for(f"wrote {CONFIG_RECORD}")
-        time.sleep(0.5)
+        assert rec.stop(signal.SIGINT) == 0, rec.text()  # drains what reached it
         actuator.send_signal(signal.SIGINT)
         assert actuator.wait(20) == 0
-        assert rec.stop(signal.SIGINT) == 0, rec.text()
     finally:
         if actuator.poll() is None:
             actuator.kill()
@@ -512,10 +531,10 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
     bag = open_bag(out)
     assert bag.topics()["/v"].count == 400
     assert bag.topics()["/u"].count == 399  # no u for the NaN
-    assert bag.topics()["/actuator/state"].count == 400
+    assert bag.topics()["/actuator/state"].count == 401  # the initial state, then one a v
     config = json.loads(bag.metadata()[CONFIG_RECORD]["config"])
     assert config["true_hysteresis"] == run.true_hysteresis().as_dict()
-    for source, steps in (("state", 400), ("topics", 399)):
+    for source, steps in (("state", 401), ("topics", 399)):  # state: with the initial row
         result = resim_actuator(out, source=source)
         stats = result["comparisons"]["u"]
         assert result["kind"] == "ros" and result["initial_state"] == "config"
