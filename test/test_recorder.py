@@ -38,7 +38,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 from hyst_vsc_ros import experiment, topics  # noqa: E402
 from hyst_vsc_ros.io.bag_reader import open_bag  # noqa: E402
 from hyst_vsc_ros.io.runlog import CONFIG_RECORD  # noqa: E402
-from hyst_vsc_ros.nodes.recorder_node import header_stamp_ns  # noqa: E402
+from hyst_vsc_ros.nodes.messages import header_stamp_ns  # noqa: E402
 from hyst_vsc_ros.offline import Run  # noqa: E402
 
 pytestmark = pytest.mark.ros

@@ -50,7 +50,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..io.bag_reader import BagError, BagReader
 from ..io.qos import QosProfile, qos_profiles_from_yaml
-from .recorder_node import PARAMETER_EVENTS, ROSOUT, message_class
+from .messages import PARAMETER_EVENTS, ROSOUT, message_class
 
 __all__ = ["FAST_BATCH", "FAST_PAUSE_S", "PLAYER_DEPTH", "Player", "PlayerOptions",
            "publisher_qos", "recorded_qos"]

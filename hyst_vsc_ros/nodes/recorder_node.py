@@ -28,9 +28,7 @@ SIGKILL loses little and :func:`hyst_vsc_ros.io.bag_reader.open_bag` recovers th
 
 from __future__ import annotations
 
-import importlib
 import json
-import struct
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -48,64 +46,30 @@ from .. import topics
 from ..io.bag import BagError, BagWriter
 from ..io.qos import QosProfile, as_qos_profile
 from ..io.runlog import CONFIG_RECORD
+from .messages import PARAMETER_EVENTS, ROSOUT, STAMP_TYPES, header_stamp_ns, message_class
 from .run_parameters import RUN_NODES, RunParameters, run_config
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
-    "PARAMETER_EVENTS",
-    "ROSOUT",
     "RUN_NODES",
     "STATUS_TOPIC",
     "RecorderNode",
     "RecorderOptions",
-    "header_stamp_ns",
     "main",
-    "message_class",
     "run_config",
 ]
 
 #: Uncompressed bytes per MCAP chunk: ~0.12 s of a run at its default rates.
 DEFAULT_CHUNK_SIZE = 64 * 1024
-PARAMETER_EVENTS = "/parameter_events"
 #: The recorder's status (std_msgs/String, JSON, TRANSIENT_LOCAL depth 1), node-private.
 STATUS_TOPIC = "~/status"
-ROSOUT = "/rosout"
 _ROS_TYPES = {
     PARAMETER_EVENTS: "rcl_interfaces/msg/ParameterEvent",
     ROSOUT: "rcl_interfaces/msg/Log",
 }
-#: A first field of one of these types puts the stamp at CDR offset 4.
-_STAMP_TYPES = ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")
-_STAMP_LE = struct.Struct("<iI").unpack_from
-_STAMP_BE = struct.Struct(">iI").unpack_from
 _SERVICE_TIMEOUT_S = 5.0
 _GRAPH_PERIOD_S = 0.25
 _DRAIN_S = 0.5
-
-
-def header_stamp_ns(data: bytes, fallback: int) -> int:
-    """The ``header.stamp`` of a CDR message whose first field is a ``std_msgs/Header``.
-
-    Parameters
-    ----------
-    data : bytes
-        The serialized message with its 4-byte encapsulation header; the stamp
-        (``int32 sec``, ``uint32 nanosec``) follows at offset 4 (aligned, no padding).
-    fallback : int
-        Returned for a short buffer, a negative or out-of-range stamp, or a zero stamp
-        (never set by the publisher).
-
-    Returns
-    -------
-    int
-        Nanoseconds since the epoch.
-    """
-    if len(data) < 12:
-        return fallback
-    sec, nsec = (_STAMP_LE if data[1] & 1 else _STAMP_BE)(data, 4)
-    if sec < 0 or nsec >= 1_000_000_000 or (sec == 0 and nsec == 0):
-        return fallback
-    return sec * 1_000_000_000 + nsec
 
 
 # ---------------------------------------------------------------------- options
@@ -233,7 +197,7 @@ class RecorderNode(Node):
             return
         fields = self._typestore.fielddefs[msgtype][1]
         channel.has_header = bool(fields) and fields[0][1][0] == Nodetype.NAME and (
-            fields[0][1][1] in _STAMP_TYPES)
+            fields[0][1][1] in STAMP_TYPES)
         try:
             cls = message_class(msgtype)
         except (ImportError, AttributeError, ValueError) as err:
@@ -440,23 +404,6 @@ class RecorderNode(Node):
     def _error(self, text: str) -> None:
         self.errors.append(text)
         self.get_logger().error(text)
-
-
-def message_class(msgtype: str) -> type:
-    """The rclpy message class of ``pkg/msg/Type`` (its Python package must be installed).
-
-    Raises
-    ------
-    ImportError, AttributeError
-        No such package or type.
-    ValueError
-        ``msgtype`` is not of the form ``pkg/msg/Type``.
-    """
-    parts = msgtype.split("/")
-    if len(parts) != 3 or not all(parts):
-        raise ValueError(f"message type must look like 'pkg/msg/Type', got {msgtype!r}")
-    pkg, kind, name = parts
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
 def main(args: list[str] | None = None) -> int:
