@@ -92,6 +92,25 @@ class Recorder:
             assert time.monotonic() < deadline, f"no {needle!r} in:\n{self.text()}"
             time.sleep(0.05)
 
+    def counts(self) -> dict[str, int]:
+        """Messages per topic in the recorder's latest progress line (every 0.5 s)."""
+        lines = [ln for ln in self.text().splitlines()
+                 if ln.startswith("recorder: ") and " messages in " in ln]
+        if not lines:
+            return {}
+        inside = lines[-1].rsplit("(", 1)[-1].rstrip(")")
+        return {name: int(n) for name, n in
+                (item.rsplit(" ", 1) for item in inside.split(", ") if " " in item)}
+
+    def wait_counts(self, at_least: dict[str, int], timeout: float = 30.0) -> dict[str, int]:
+        """Wait until the recorder has written ``at_least`` messages of each topic."""
+        deadline = time.monotonic() + timeout
+        while any(self.counts().get(t, 0) < n for t, n in at_least.items()):
+            assert self.proc.poll() is None, f"recorder exited:\n{self.text()}"
+            assert time.monotonic() < deadline, f"{self.counts()} < {at_least}"
+            time.sleep(0.05)
+        return self.counts()
+
     def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
         if self.proc.poll() is None:
             self.proc.send_signal(sig)
@@ -252,9 +271,10 @@ def recorded(ros, tmp_path_factory):
         pub.wait_matched(rec)
         pub.run(300)
         rec.wait_for(f"wrote {CONFIG_RECORD}")
+        before = rec.wait_counts(dict.fromkeys(RUN_TOPICS, 300))["/parameter_events"]
         result = nodes["controller"].set_parameters([Parameter("lambda", value=5.0)])
         assert result[0].successful
-        time.sleep(0.5)
+        rec.wait_counts({"/parameter_events": before + 1})  # the change is written
         code = rec.stop(signal.SIGINT)
     finally:
         rec.stop(signal.SIGKILL)
@@ -410,7 +430,7 @@ def test_sigterm_finalizes_and_namespace_and_config_timeout(ros, tmp_path):
         pub.wait_matched(rec)
         pub.run(100)
         rec.wait_for(f"wrote {CONFIG_RECORD}")
-        time.sleep(0.3)
+        rec.wait_counts({"/t_ns" + t: 100 for t in RUN_TOPICS})
         code = rec.stop(signal.SIGTERM)
     finally:
         rec.stop(signal.SIGKILL)
