@@ -28,8 +28,6 @@ from hyst_vsc_ros.cli import main as cli
 
 ROOT = Path(__file__).resolve().parent.parent
 FIG3 = ROOT / "config" / "fig3.yaml"
-ROS_ENV = {"ROS_DOMAIN_ID": os.environ.get("ROS_DOMAIN_ID", "0"),
-           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
 
 
 def _params(body: str) -> str:
@@ -257,7 +255,7 @@ def _run(r: Row, argv: list[str], cwd: Path, capsys) -> tuple[int, str, str]:
     if r.subprocess:
         exe = Path(sys.executable).with_name("hyst-vsc")
         done = subprocess.run([str(exe), *argv], cwd=cwd, capture_output=True, text=True,
-                              timeout=120, env={**os.environ, **ROS_ENV})
+                              timeout=120, env=os.environ)  # the network rule: conftest.py
         return done.returncode, done.stdout, done.stderr
     code = cli(argv)
     out = capsys.readouterr()

@@ -8,11 +8,6 @@ the file: profile, schemas, channels, metadata records, summary, chunks), with `
 
 import json
 import os
-
-# Network rule for anything that might start rclpy in this process.
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 90 + 5))
-
 import random
 import signal
 import subprocess

@@ -29,11 +29,6 @@ median: a wrong schedule (rate, offset, pause, order) moves them, a stall does n
 """
 
 import os
-
-# Network rule: loopback only, and a domain of our own for this test run.
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 90 + 5))
-
 import signal
 import subprocess
 import sys
