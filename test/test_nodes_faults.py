@@ -262,6 +262,25 @@ def test_sim_controller_answers_each_state_once_and_drops_bad_ones(probe_ns, tmp
 _WALL_TIMER = {"clock": "wall", "control_trigger": "timer"}
 
 
+def _feed(probe, js_pub, x1: float, x2: float, seconds: float, done=None,
+          timeout: float = 30.0) -> None:
+    """Publish joint states (x1, x2) every ~2 ms for at least ``seconds`` of wall time and
+    until ``done()`` holds.  A writer that sees the controller's reader matched does not
+    mean the reader has matched the writer yet (a loaded machine: up to seconds), and
+    samples sent before that are lost for it: so fresh states are fed until they are
+    used, not for a fixed time."""
+    clock = probe.node.get_clock()
+    start = time.monotonic()
+    k = 0
+    while True:
+        if time.monotonic() - start >= seconds and k % 25 == 0 and (done is None or done()):
+            return
+        assert time.monotonic() - start < timeout, "the controller never used the states"
+        js_pub.publish(joint_state(x1, x2, clock.now().nanoseconds))
+        probe.spin_for(0.002)
+        k += 1
+
+
 @pytest.mark.parametrize("probe_ns", ["actuator"], indirect=True)
 def test_timer_controller_never_publishes_non_finite_v_and_detects_stale_states(
         probe_ns, tmp_path):
@@ -285,14 +304,11 @@ def test_timer_controller_never_publishes_non_finite_v_and_detects_stale_states(
         assert all(r["segment"] == SEGMENT_CODES["hold"] for r in rows)
         assert all(r["status"] == STATUS_CODES["no_state"] for r in rows)
 
-        def feed(x1, x2, seconds):
-            end = probe.node.get_clock().now().nanoseconds + int(seconds * 1e9)
-            while clock.now().nanoseconds < end:
-                js_pub.publish(joint_state(x1, x2, clock.now().nanoseconds))
-                probe.spin_for(0.002)
+        def fresh_rows(start: int = 0) -> list[dict]:
+            return [r for r in diag_rows(diag[start:]) if r["stale"] == 0]
 
-        feed(0.3, -0.5, 0.3)  # fresh: the law runs
-        fresh = [r for r in diag_rows(diag) if r["stale"] == 0]
+        _feed(probe, js_pub, 0.3, -0.5, 0.3, lambda: len(fresh_rows()) > 50)  # the law runs
+        fresh = fresh_rows()
         assert len(fresh) > 50
         assert all(r["segment"] != SEGMENT_CODES["hold"] for r in fresh[-10:])
         # non-finite and malformed joint states are dropped: the state goes stale
@@ -317,7 +333,7 @@ def test_timer_controller_never_publishes_non_finite_v_and_detects_stale_states(
         assert used and max(used) < t_bad  # the bad states were never used
         # recovery with fresh states
         n = len(diag)
-        feed(0.3, -0.5, 0.3)
+        _feed(probe, js_pub, 0.3, -0.5, 0.3, lambda: len(fresh_rows(n)) > 20)
         rec = diag_rows(diag[n:])
         assert rec[-1]["stale"] == 0 and any(r["stale"] == 0 for r in rec[-20:])
         assert len(vs) > 500
@@ -369,6 +385,9 @@ def test_stale_detection_after_n_periods_and_live_stale_periods(probe_ns, tmp_pa
     try:
         _ready(proc, "controller (nominal")
         assert probe.wait_subscribers(js_pub, timeout=30.0)
+        # fresh states until the controller has used one (its reader has matched ours)
+        _feed(probe, js_pub, 0.1, 0.0, 0.0,
+              lambda: any(r["stale"] == 0 for r in diag_rows(diag[-50:])))
         client = probe.param_client("controller")
         # no state for longer than 50 periods: the rows turn stale and stay stale (the
         # exact limit, age > 50 periods, is test_control_step's)
