@@ -31,8 +31,10 @@ QoS (chosen on purpose):
   a restarted node must not act on old states.
 * the controller's ``joint_states`` reader in wall mode with the timer trigger: depth 1
   (only the newest state matters; a backlog would be stale).
-* ``/clock``: RELIABLE, KEEP_LAST 1 (rclpy's own time source reads it BEST_EFFORT, which
-  is compatible); the actuator reads it RELIABLE because it stamps its rows with it.
+* ``/clock``: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1, so a reader that matches late
+  (``hyst-vsc bringup``'s watcher, ``ros2 topic echo``, after a fast run has ended) still
+  gets the current time; rclpy's own time source reads it BEST_EFFORT, VOLATILE, which is
+  compatible.  The actuator reads it RELIABLE because it stamps its rows with it.
 * the recorder subscribes RELIABLE with depth :data:`DEPTH_RECORDER`.
 """
 

@@ -176,6 +176,40 @@ def test_sim_plant_steps_on_the_matching_answer_and_goes_on_when_late(probe_ns, 
 
 
 @pytest.mark.parametrize("probe_ns", ["controller"], indirect=True)
+def test_sim_clock_reaches_a_reader_that_matches_after_the_run_ended(probe_ns, tmp_path):
+    """/clock is transient local: ``hyst-vsc bringup``'s watcher, matching only after a
+    fast run has ended (nothing more is published), still gets its final time."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from hyst_vsc_ros.commands.bringup import _Watcher
+
+    probe, ns = probe_ns
+    js = probe.subscribe(JointState, "joint_states")
+    state_pub = probe.publisher(Float64MultiArray, "actuator/state")
+    proc = NodeProcess("plant", tmp_path, ns=ns, params={"experiment.duration": 0.005,
+                                                         "real_time_factor": 0.0})
+    try:
+        _ready(proc, "initial state")
+        _start_plant(probe, proc, state_pub, js)
+        for k in range(6):  # states 0..5, t = 0 .. duration; each answered
+            assert probe.spin_until(lambda k=k: len(js) > k, 10.0), proc.output()
+            state_pub.publish(_row(0.0, k * 1e-3))
+        assert proc.wait_for_output("run complete", 20.0), proc.output()
+        assert len(js) == 6
+        watcher = _Watcher(sim=True)  # a reader that matches only now
+        try:
+            end = time.monotonic() + 20.0
+            while round(watcher.sim_time * 1e9) != 6_000_000 and time.monotonic() < end:
+                watcher.spin(0.05)
+            assert round(watcher.sim_time * 1e9) == 6_000_000  # /clock one step on
+        finally:
+            watcher.close()
+    finally:
+        assert proc.stop() == 0, proc.output()
+
+
+@pytest.mark.parametrize("probe_ns", ["controller"], indirect=True)
 def test_wall_plant_integrates_true_plant_and_ignores_non_finite_u(probe_ns, tmp_path):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, Float64MultiArray

@@ -115,7 +115,12 @@ class _Watcher:
         if sim:
             from rosgraph_msgs.msg import Clock
 
-            self._sub = self.node.create_subscription(Clock, topics.CLOCK, self._on_clock, 1)
+            from ..nodes.qos import clock_qos
+
+            # transient local, as the plant writes it: matching after a fast run ended
+            # still gives its final time
+            self._sub = self.node.create_subscription(Clock, topics.CLOCK, self._on_clock,
+                                                      clock_qos())
         else:
             from sensor_msgs.msg import JointState
 

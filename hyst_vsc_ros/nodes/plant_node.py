@@ -31,7 +31,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 from .. import experiment, topics
 from ..core.plants import integrate_zoh, make_zoh, rk4_two_state, substeps
 from .parameters import NodeParameters, log_values
-from .qos import control_qos
+from .qos import clock_qos, control_qos
 from .spin import run_node
 from .start_gate import RECORDER_NODE, outputs_ready, required_readers, use_sim_time
 from .start_gate import late_note as _late_note
@@ -93,7 +93,7 @@ class PlantNode(Node):
         self._diag_layout = [MultiArrayDimension(
             label=",".join(topics.PLANT_DIAG_FIELDS), size=len(topics.PLANT_DIAG_FIELDS),
             stride=len(topics.PLANT_DIAG_FIELDS))]
-        self.clock_publisher = (self.create_publisher(ClockMsg, topics.CLOCK, control_qos(1))
+        self.clock_publisher = (self.create_publisher(ClockMsg, topics.CLOCK, clock_qos())
                                 if self.sim else None)
         self.state_sub = self.create_subscription(
             Float64MultiArray, topics.ACTUATOR_STATE, self._on_actuator_state, control_qos())

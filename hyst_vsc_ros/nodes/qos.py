@@ -6,7 +6,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from .. import topics
 
-__all__ = ["control_qos", "diagnostics_qos"]
+__all__ = ["clock_qos", "control_qos", "diagnostics_qos"]
 
 
 def control_qos(depth: int = topics.DEPTH_CONTROL) -> QoSProfile:
@@ -21,3 +21,15 @@ def diagnostics_qos() -> QoSProfile:
     return QoSProfile(depth=topics.DEPTH_DIAGNOSTICS, history=HistoryPolicy.KEEP_LAST,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+
+
+def clock_qos() -> QoSProfile:
+    """``/clock`` as the plant writes it: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1.
+
+    Transient local: a reader that matches late (a watcher, ``ros2 topic echo``, a run
+    that already ended) still gets the current simulated time; VOLATILE readers, such
+    as rclpy's own time source, are compatible and get only new ticks.
+    """
+    return QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
