@@ -178,7 +178,8 @@ def test_sim_plant_steps_on_the_matching_answer_and_goes_on_when_late(probe_ns, 
 @pytest.mark.parametrize("probe_ns", ["controller"], indirect=True)
 def test_sim_clock_reaches_a_reader_that_matches_after_the_run_ended(probe_ns, tmp_path):
     """/clock is transient local: ``hyst-vsc bringup``'s watcher, matching only after a
-    fast run has ended (nothing more is published), still gets its final time."""
+    fast run has ended (nothing more is published), still gets its final time; it is no
+    standing reader of /clock (it polls), so it costs the plant nothing per step."""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
@@ -197,12 +198,20 @@ def test_sim_clock_reaches_a_reader_that_matches_after_the_run_ended(probe_ns, t
             state_pub.publish(_row(0.0, k * 1e-3))
         assert proc.wait_for_output("run complete", 20.0), proc.output()
         assert len(js) == 6
+        readers = probe.node.count_subscribers("/clock")  # the plant's own time source
         watcher = _Watcher(sim=True)  # a reader that matches only now
         try:
             end = time.monotonic() + 20.0
             while round(watcher.sim_time * 1e9) != 6_000_000 and time.monotonic() < end:
                 watcher.spin(0.05)
             assert round(watcher.sim_time * 1e9) == 6_000_000  # /clock one step on
+            watcher.spin(0.05)  # between polls it reads nothing
+
+            def gone() -> bool:
+                watcher.spin(0.01)
+                return probe.node.count_subscribers("/clock") == readers
+
+            assert probe.spin_until(gone, 10.0)
         finally:
             watcher.close()
     finally:

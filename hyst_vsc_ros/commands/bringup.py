@@ -55,6 +55,8 @@ from .processes import say as _say
 __all__ = ["NODES", "ProcSpec", "main", "node_command"]
 
 RECORDER_MODULE = "hyst_vsc_ros.commands.record"
+#: Sim mode: seconds between the watcher's readings of ``/clock``.
+POLL_S = 0.25
 #: Seconds to wait for the loop to close (first joint state) before giving up.
 LOOP_TIMEOUT = 60.0
 
@@ -96,7 +98,14 @@ class _Stop:
 
 
 class _Watcher:
-    """A minimal rclpy node: follows ``/clock`` (sim) or the first joint state (wall)."""
+    """A minimal rclpy node: polls ``/clock`` (sim) or waits for the first joint state (wall).
+
+    Sim: the watcher is no reader of every tick (each one would wake this process and
+    cost the plant one more delivery per step).  Every :data:`POLL_S` it subscribes to
+    ``/clock``, which the plant writes TRANSIENT_LOCAL, takes the current time and
+    unsubscribes; the run's final tick (one step after ``experiment.duration``) stays
+    readable after the run, so the end is never missed.
+    """
 
     def __init__(self, sim: bool) -> None:
         import rclpy
@@ -112,22 +121,33 @@ class _Watcher:
         self.executor.add_node(self.node)
         self.first_state: float | None = None  # monotonic time the loop closed
         self.sim_time = 0.0  # latest /clock [s]
-        if sim:
-            from rosgraph_msgs.msg import Clock
-
-            from ..nodes.qos import clock_qos
-
-            # transient local, as the plant writes it: matching after a fast run ended
-            # still gives its final time
-            self._sub = self.node.create_subscription(Clock, topics.CLOCK, self._on_clock,
-                                                      clock_qos())
-        else:
+        self._sub: Any = None
+        self._got = False
+        self._next_poll = 0.0
+        if not sim:
             from sensor_msgs.msg import JointState
 
             self._sub = self.node.create_subscription(JointState, topics.JOINT_STATES,
                                                       self._on_state, 10)
 
+    def _poll(self) -> None:
+        """Sim: unsubscribe once a tick arrived; subscribe again every POLL_S."""
+        if self._sub is not None and self._got:
+            self.node.destroy_subscription(self._sub)
+            self._sub = None
+        now = time.monotonic()
+        if self._sub is None and now >= self._next_poll:
+            from rosgraph_msgs.msg import Clock
+
+            from ..nodes.qos import clock_qos
+
+            self._next_poll = now + POLL_S
+            self._got = False
+            self._sub = self.node.create_subscription(Clock, topics.CLOCK, self._on_clock,
+                                                      clock_qos())
+
     def _on_clock(self, msg: Any) -> None:
+        self._got = True
         self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
         if self.first_state is None and self.sim_time > 0:
             self.first_state = time.monotonic()
@@ -151,6 +171,8 @@ class _Watcher:
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
         while True:
+            if self.sim:
+                self._poll()
             left = end - time.monotonic()
             if left <= 0:
                 return
