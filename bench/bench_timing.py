@@ -8,6 +8,12 @@ Floors (bare rclpy processes, std_msgs/Float64, RELIABLE, no compute):
 * ring of three: one message passed A -> B -> C -> A; round trips per second (a
   sim-mode step is such a ring: plant -> controller -> actuator -> plant).
 
+The loop's message skeleton (:mod:`loop_skeleton`): three bare processes with the
+nodes' executor, topics, types, QoS and readers and no compute -- sim mode without and
+with the recorder's readers, wall mode at 1 kHz with the probe's readers.  It is the
+floor of this message set: a target the skeleton misses is out of reach here for any
+work in the nodes; a target only the nodes miss is theirs to close.
+
 Sim mode (``hyst-vsc bringup --real-time-factor 0``, ``--steps`` steps): steps per
 second between the plant's "connected" and "run complete" log lines, without and with
 the recorder, and their ratio to the ring.
@@ -15,15 +21,19 @@ the recorder, and their ratio to the ring.
 Wall mode at ``plant_rate_hz`` (1 kHz) for ``--duration`` s: the plant's rate, missed
 periods and p99 period (its ``timing:`` line), the joint state -> u latency p50 / p99
 (``actuator/state`` row time - the stamp of the state the controller used, one host,
-one clock) and its ratio to the ping-pong RTT p50, CPU per node.  Figures only; nothing
-is asserted.  Every process uses ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the
-environment's ROS_DOMAIN_ID (else one derived from the pid).
+one clock) and its ratio to the ping-pong RTT p50, CPU per node.  Last, the targets
+(sim steps/s with the recorder >= 0.70 x ring; wall missed periods <= 1 %, latency p50
+<= 1.5 x RTT p50, p99 period <= 2 ms) with the nodes' figure, the skeleton's and a
+verdict.  Figures only; nothing is asserted.  Every process uses
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the environment's ROS_DOMAIN_ID (else one
+derived from the pid).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import re
 import signal
@@ -37,6 +47,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import loop_skeleton  # noqa: E402  (the bench folder is not a package)
+
 DOMAIN = os.environ.get("ROS_DOMAIN_ID", "").strip()
 os.environ["ROS_DOMAIN_ID"] = DOMAIN if DOMAIN.isdigit() else str(os.getpid() % 90 + 5)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -223,6 +236,17 @@ def main(argv: list[str] | None = None) -> int:
             out[key] = bench_sim(args.params, args.steps, record, tmp)
             out[key]["ratio_to_ring"] = (out[key]["steps_per_s"]
                                          / out["ring3"]["round_trips_per_s"])
+        for sink in ("none", "recorder"):
+            key = "skeleton_sim" + ("_recorded" if sink == "recorder" else "")
+            _say(f"floor: message skeleton, sim, {args.steps} steps"
+                 + (" + the recorder's readers" if sink == "recorder" else ""))
+            out[key] = loop_skeleton.run("sim", args.steps, sink=sink)
+            out[key]["ratio_to_ring"] = (out[key]["steps_per_s"]
+                                         / out["ring3"]["round_trips_per_s"])
+        _say(f"floor: message skeleton, wall, {args.duration:g} s")
+        out["skeleton_wall"] = loop_skeleton.run("wall", duration=args.duration, sink="probe")
+        out["skeleton_wall"]["latency_p50_over_rtt_p50"] = (
+            out["skeleton_wall"]["latency_ms_p50"] / out["pingpong"]["rtt_ms_p50"])
         _say(f"wall mode, {args.duration:g} s")
         wall_dir = tmp / "wall"
         wall_dir.mkdir()
@@ -230,8 +254,36 @@ def main(argv: list[str] | None = None) -> int:
         p50 = out["wall"]["latency_ms_p50"]
         out["wall"]["latency_p50_over_rtt_p50"] = (
             p50 / out["pingpong"]["rtt_ms_p50"] if p50 is not None else None)
+    out["targets"] = targets(out)
     print(json.dumps(out, indent=1))
     return 0
+
+
+def _verdict(nodes: float, floor: float, limit: float, higher_is_better: bool) -> str:
+    ok = (lambda x: x >= limit) if higher_is_better else (lambda x: x <= limit)
+    if ok(nodes):
+        return "met"
+    if not ok(floor):
+        return "not met; the message skeleton misses it too: out of reach here"
+    return "not met; the skeleton meets it: the nodes' own work"
+
+
+def targets(out: dict) -> list[dict]:
+    """Each target: the nodes' figure, the skeleton's, the limit and the verdict."""
+    rtt = out["pingpong"]["rtt_ms_p50"]
+    wall, skel = out["wall"], out["skeleton_wall"]
+    missed = wall["plant"]["missed_periods"] / max(wall["plant"]["steps"], 1)
+    lat = wall["latency_ms_p50"] / rtt if wall["latency_ms_p50"] is not None else math.inf
+    rows = [
+        ("sim steps/s with the recorder / ring", out["sim_recorded"]["ratio_to_ring"],
+         out["skeleton_sim_recorded"]["ratio_to_ring"], 0.70, True),
+        ("wall missed periods (fraction)", missed, skel["missed_fraction"], 0.01, False),
+        ("wall latency p50 / RTT p50", lat, skel["latency_ms_p50"] / rtt, 1.5, False),
+        ("wall period p99 [ms]", wall["plant"]["period_ms_p99"], skel["period_ms_p99"], 2.0,
+         False),
+    ]
+    return [{"target": name, "nodes": round(a, 4), "skeleton": round(b, 4), "limit": lim,
+             "verdict": _verdict(a, b, lim, hi)} for name, a, b, lim, hi in rows]
 
 
 if __name__ == "__main__":
