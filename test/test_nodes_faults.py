@@ -110,6 +110,38 @@ def test_actuator_ignores_non_finite_v_keeps_state_and_counts(probe_ns, tmp_path
         assert proc.stop() == 0, proc.output()
 
 
+@pytest.mark.parametrize("executor", ["events", "single"])
+@pytest.mark.parametrize("probe_ns", ["plant"], indirect=True)
+def test_actuator_stamps_each_answer_with_the_clock_sent_before_its_v(probe_ns, executor,
+                                                                      tmp_path):
+    """Sim mode: a v that arrives together with the /clock tick sent just before it is
+    stamped with that tick, with either executor (the tick is handled first)."""
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64, Float64MultiArray
+
+    probe, ns = probe_ns
+    states = probe.subscribe(Float64MultiArray, "actuator/state")
+    v_pub = probe.publisher(Float64, "v")
+    clock_pub = probe.publisher(Clock, "/clock")
+    proc = NodeProcess("actuator", tmp_path, ns=ns, env={"HYST_VSC_EXECUTOR": executor})
+    try:
+        _ready(proc, "initial state")
+        assert probe.spin_until(lambda: (clock_pub.publish(Clock()), bool(states))[1],
+                                30.0), proc.output()
+        for k in range(1, 31):
+            tick = Clock()
+            tick.clock.nanosec = k * 1_000_000
+            clock_pub.publish(tick)  # the tick, then at once the v that answers it
+            v_pub.publish(Float64(data=0.01 * k))
+            assert probe.spin_until(lambda k=k: len(states) > k, 10.0), proc.output()
+        rows = [dict(zip(topics.ACTUATOR_STATE_FIELDS, m.data, strict=True))
+                for _, m in states[1:]]
+        assert [round(r["t_state"] * 1e9) for r in rows] == [
+            k * 1_000_000 for k in range(1, 31)]
+    finally:
+        assert proc.stop() == 0, proc.output()
+
+
 # ------------------------------------------------------------------ plant
 def _start_plant(probe, proc, state_pub, js, u0: float = 0.0) -> None:
     """Play the actuator's start announcement until the plant publishes x0."""

@@ -57,8 +57,6 @@ class ActuatorNode(Node):
         self.u_publisher = self.create_publisher(Float64, topics.U, control_qos())
         self.state_publisher = self.create_publisher(Float64MultiArray, topics.ACTUATOR_STATE,
                                                      control_qos())
-        self.subscription = self.create_subscription(Float64, topics.V, self._on_v,
-                                                     control_qos())
         self._layout = [MultiArrayDimension(label=",".join(topics.ACTUATOR_STATE_FIELDS),
                                             size=len(topics.ACTUATOR_STATE_FIELDS),
                                             stride=len(topics.ACTUATOR_STATE_FIELDS))]
@@ -70,6 +68,10 @@ class ActuatorNode(Node):
         self._clock_sub = (self.create_subscription(ClockMsg, topics.CLOCK, self._on_clock,
                                                     control_qos(depth=1))
                            if self.sim else None)
+        # after the /clock reader: an executor that serves ready entities in creation
+        # order (SingleThreadedExecutor) then takes the tick before the v that answers it
+        self.subscription = self.create_subscription(Float64, topics.V, self._on_v,
+                                                     control_qos())
         self._gate_start = time.monotonic()
         self._gate = self.create_timer(_GATE_PERIOD_S, self._on_gate,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
