@@ -23,7 +23,8 @@ periods and p99 period (its ``timing:`` line), the joint state -> u latency p50 
 (``actuator/state`` row time - the stamp of the state the controller used, one host,
 one clock) and its ratio to the ping-pong RTT p50, CPU per node.  Last, the targets
 (sim steps/s with the recorder >= 0.70 x ring; wall missed periods <= 1 %, latency p50
-<= 1.5 x RTT p50, p99 period <= 2 ms) with the nodes' figure, the skeleton's and a
+<= 1.5 x RTT p50, p99 period <= 2 ms) with the nodes' figure, the floor (the skeleton's,
+plus the warm compute on the step's path for the sim rate and the latency) and a
 verdict.  Figures only; nothing is asserted.  Every process uses
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the environment's ROS_DOMAIN_ID (else one
 derived from the pid).
@@ -122,6 +123,50 @@ def bench_ring(size: int, count: int) -> dict:
     for p in procs[1:]:
         p.wait(timeout=60)
     return json.loads(out.strip().splitlines()[-1])
+
+
+# ---------------------------------------------------------------------- compute
+def path_compute(params: Path, n: int = 3000) -> dict:
+    """Warm per-call cost [us] of the work on the path of one step, offline, in this
+    process: the plant's ZOH RK4 over one period, one ``ControlStep.update`` and one
+    hysteresis step (the same objects the nodes build from the file).  The least any
+    node adds to the skeleton's figures: in the nodes each callback starts cold."""
+    from hyst_vsc_ros import experiment
+    from hyst_vsc_ros.core.control_step import ControlStep
+    from hyst_vsc_ros.core.plants import make_zoh
+    from hyst_vsc_ros.io.yaml_config import load_params_file, node_params
+
+    doc = load_params_file(params)
+    pp, pc, pa = (node_params(doc, n_) for n_ in ("plant", "controller", "actuator"))
+    period = 1.0 / float(pp["plant_rate_hz"])
+    advance = make_zoh(experiment.true_plant(pp), period, float(pp["integration_step"]))
+    step = ControlStep(experiment.make_law(pc), float(pc["initial.v"]), stale_limit=1.0)
+    actuator = experiment.make_actuator(pa)
+    xs, vs = [], []
+    x = tuple(float(a) for a in experiment.initial_state(pp))
+    u = actuator.state[1]
+    for k in range(n):  # a closed-loop trajectory, so each part sees realistic inputs
+        xs.append(x)
+        v = step.update(x, k * period).v
+        vs.append(v)
+        u = actuator.step(v)
+        x = advance(x, u)
+    step = ControlStep(experiment.make_law(pc), float(pc["initial.v"]), stale_limit=1.0)
+    actuator = experiment.make_actuator(pa)
+    t0 = time.perf_counter()
+    for x in xs:
+        advance(x, u)
+    t1 = time.perf_counter()
+    for k, x in enumerate(xs):
+        step.update(x, k * period)
+    t2 = time.perf_counter()
+    for v in vs:
+        actuator.step(v)
+    t3 = time.perf_counter()
+    us = {"plant_rk4": 1e6 * (t1 - t0) / n, "control_step": 1e6 * (t2 - t1) / n,
+          "hysteresis": 1e6 * (t3 - t2) / n}
+    us["total"] = sum(us.values())
+    return us
 
 
 # ---------------------------------------------------------------------- sim mode
@@ -230,6 +275,8 @@ def main(argv: list[str] | None = None) -> int:
         out["pingpong"] = bench_ring(2, args.count)
         _say("floor: ring of three")
         out["ring3"] = bench_ring(3, args.count)
+        _say("the work on a step's path, offline")
+        out["path_compute_us"] = path_compute(args.params)
         for record in (False, True):
             _say(f"sim mode, {args.steps} steps" + (" + recorder" if record else ""))
             key = "sim_recorded" if record else "sim"
@@ -264,25 +311,34 @@ def _verdict(nodes: float, floor: float, limit: float, higher_is_better: bool) -
     if ok(nodes):
         return "met"
     if not ok(floor):
-        return "not met; the message skeleton misses it too: out of reach here"
-    return "not met; the skeleton meets it: the nodes' own work"
+        return "not met; out of reach here: the floor misses it too"
+    return "not met; the floor meets it: the nodes' own overhead"
 
 
 def targets(out: dict) -> list[dict]:
-    """Each target: the nodes' figure, the skeleton's, the limit and the verdict."""
+    """Each target: the nodes' figure, the floor, the limit and the verdict.
+
+    The floor is the message skeleton's figure plus the warm compute on the step's path
+    (:func:`path_compute`) where the target is a time along that path (sim steps/s,
+    wall latency); for the wall timer's missed periods and p99 it is the skeleton's.
+    """
     rtt = out["pingpong"]["rtt_ms_p50"]
+    ring = out["ring3"]["round_trips_per_s"]
+    work_s = 1e-6 * out["path_compute_us"]["total"]
     wall, skel = out["wall"], out["skeleton_wall"]
     missed = wall["plant"]["missed_periods"] / max(wall["plant"]["steps"], 1)
     lat = wall["latency_ms_p50"] / rtt if wall["latency_ms_p50"] is not None else math.inf
+    sim_floor = 1.0 / (1.0 / out["skeleton_sim_recorded"]["steps_per_s"] + work_s) / ring
     rows = [
         ("sim steps/s with the recorder / ring", out["sim_recorded"]["ratio_to_ring"],
-         out["skeleton_sim_recorded"]["ratio_to_ring"], 0.70, True),
+         sim_floor, 0.70, True),
         ("wall missed periods (fraction)", missed, skel["missed_fraction"], 0.01, False),
-        ("wall latency p50 / RTT p50", lat, skel["latency_ms_p50"] / rtt, 1.5, False),
+        ("wall latency p50 / RTT p50", lat,
+         (skel["latency_ms_p50"] + 1e3 * work_s) / rtt, 1.5, False),
         ("wall period p99 [ms]", wall["plant"]["period_ms_p99"], skel["period_ms_p99"], 2.0,
          False),
     ]
-    return [{"target": name, "nodes": round(a, 4), "skeleton": round(b, 4), "limit": lim,
+    return [{"target": name, "nodes": round(a, 4), "floor": round(b, 4), "limit": lim,
              "verdict": _verdict(a, b, lim, hi)} for name, a, b, lim, hi in rows]
 
 
