@@ -100,16 +100,20 @@ class ActuatorNode(Node):
                                f"initial state published")
 
     def _on_v(self, msg: Float64) -> None:
+        u: float | None = None
         try:
             u = self.actuator.step(msg.data)
         except HysteresisError as err:
             self.rejected += 1
             self.get_logger().warn(f"ignoring input: {err} ({self.rejected} rejected so far)",
                                    throttle_duration_sec=1.0)
-        else:
+        # what the plant waits for goes first: the row in sim mode, u in wall mode
+        if self.sim:
+            self._publish_state(self._sim_ns * 1e-9)
+        if u is not None:
             self.u_publisher.publish(Float64(data=u))
-        now_ns = self._sim_ns if self.sim else self.get_clock().now().nanoseconds
-        self._publish_state(now_ns * 1e-9)
+        if not self.sim:
+            self._publish_state(self.get_clock().now().nanoseconds * 1e-9)
 
     def _publish_state(self, t_state: float) -> None:
         v, u = self.actuator.state
