@@ -58,7 +58,10 @@ def _metric_keys(row: dict) -> list[str]:
             and not k.startswith(("plant.", "hyst.", "initial."))]
 
 
-def _same(a: float, b: float) -> bool:
+def _same(a: float | None, b: float) -> bool:
+    """sweep.json (strict JSON) writes a non-finite metric as null."""
+    if a is None:
+        return isinstance(b, float) and not math.isfinite(b)
     return (isinstance(a, float) and isinstance(b, float) and math.isnan(a)
             and math.isnan(b)) or a == b
 

@@ -8,6 +8,7 @@ anything is written (:func:`command_parser`, :func:`load_run`, :func:`check_outp
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 from collections.abc import Iterable
@@ -24,7 +25,7 @@ if TYPE_CHECKING:
     from ..offline import Run
 
 __all__ = ["BAD_INPUT", "add_set_argument", "check_outputs", "command_parser", "fail",
-           "json_default", "load_run", "output_path", "params_parent", "parse_set"]
+           "json_default", "json_text", "load_run", "output_path", "params_parent", "parse_set"]
 
 #: Exceptions that mean "the input is wrong" (reported in one line, exit code 2).
 BAD_INPUT: tuple[type[Exception], ...] = (ConfigError, ValueError, FileExistsError,
@@ -130,3 +131,23 @@ def json_default(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     return str(obj)
+
+
+def _finite_or_none(obj: Any) -> Any:
+    """``obj`` with every non-finite float (NaN, ±inf) replaced by None, recursively."""
+    if isinstance(obj, np.ndarray | np.generic):
+        obj = obj.tolist() if isinstance(obj, np.ndarray) else obj.item()
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite_or_none(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite_or_none(v) for v in obj]
+    return obj
+
+
+def json_text(data: Any) -> str:
+    """Strict JSON (RFC 8259) of a command's result: a non-finite number (a metric a run
+    did not reach, an unbounded interval) is written as ``null``, never as the
+    ``NaN``/``Infinity`` that strict parsers (jq, JavaScript, serde) refuse."""
+    return json.dumps(_finite_or_none(data), indent=1, default=json_default, allow_nan=False)

@@ -15,7 +15,6 @@ trajectories).  Exit code 1 if a run of Theorem 3.1 or Lemma 3.1 fails, 2 on bad
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -24,7 +23,7 @@ from ..core.certify import SLIDING, certify, plan_cases
 from ..experiment import ConfigError
 from ..offline import Run
 from ..progress import ProgressBar
-from ._common import add_set_argument, fail, json_default, output_path, parse_set
+from ._common import add_set_argument, fail, json_text, output_path, parse_set
 
 LAWS = ("theorem", "lemma", "smc", "pd")
 METHODS = ("bound", "bank")
@@ -151,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         out.mkdir(parents=True, exist_ok=True)
         data = cert.as_dict()
         data.update({"params_file": str(args.params), "overrides": run.overrides})
-        (out / "certificate.json").write_text(json.dumps(data, indent=1, default=json_default))
+        (out / "certificate.json").write_text(json_text(data))
         png = certificate_figure(cert, out / "certificate.png",
                                  title=f"{Path(args.params).name}: robustness certificate")
         print(f"wrote {out / 'certificate.json'} and {png}", file=sys.stderr)

@@ -11,7 +11,6 @@ diverged, 2 on bad input.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -20,7 +19,7 @@ from ..core.design_map import design_map, grid
 from ..experiment import ConfigError
 from ..offline import Run
 from ..progress import ProgressBar
-from ._common import add_set_argument, fail, json_default, output_path, parse_set
+from ._common import add_set_argument, fail, json_text, output_path, parse_set
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -82,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         out.mkdir(parents=True, exist_ok=True)
         data = dm.as_dict()
         data.update({"params_file": str(args.params), "overrides": run.overrides})
-        (out / "design_map.json").write_text(json.dumps(data, indent=1, default=json_default))
+        (out / "design_map.json").write_text(json_text(data))
         png = design_map_figure(dm, out / "design_map.png",
                                 title=f"{Path(args.params).name}: design map of {args.law}")
         print(f"wrote {out / 'design_map.json'} and {png}", file=sys.stderr)

@@ -17,7 +17,6 @@ on stderr and in the PNG title.  Exit codes: 0 done, 1 u could not be paired,
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 from pathlib import Path
@@ -29,7 +28,7 @@ from ..argtypes import output_dir
 from ..core.metrics import metrics_from_arrays
 from ..io.bag_reader import BagError
 from ..io.runlog import RunData, load_run
-from ._common import command_parser, json_default, output_path
+from ._common import command_parser, json_text, output_path
 
 #: Metrics computed from u: null when the log's u cannot be trusted.
 U_METRICS = ("control_effort", "interior_fraction", "mean_interior_depth")
@@ -88,7 +87,7 @@ def report(log: str | Path, out_dir: str | Path, *, force: bool = False,
     summary = {"log": str(log), "kind": run.kind, "recovered": run.recovered,
                "pairing": run.pairing, "warnings": run.warnings,
                "metrics": run_metrics(run), "config": run.config}
-    js.write_text(json.dumps(summary, indent=1, default=json_default))
+    js.write_text(json_text(summary))
     if params is not None:
         from ..plotting.figures import four_panel
 
@@ -123,7 +122,7 @@ def compare(log_a: str | Path, log_b: str | Path, out_dir: str | Path, *,
                "recovered": {"a": a.recovered, "b": b.recovered},
                "warnings": {"a": a.warnings, "b": b.warnings},
                "metrics": {k: {"a": ma[k], "b": mb[k]} for k in keys}}
-    js.write_text(json.dumps(summary, indent=1, default=json_default))
+    js.write_text(json_text(summary))
     _compare_plot(a, b, png)
     print(f"{'metric':<20} {'A':>12} {'B':>12}")
     for k in ("settling_time", "final_error", "max_error_tail", "total_variation",

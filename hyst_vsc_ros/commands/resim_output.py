@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ._common import json_default
+from ._common import json_text
 
 __all__ = ["compare", "plot", "write_json"]
 
@@ -51,7 +51,7 @@ def write_json(result: dict[str, Any], path: Path, force: bool) -> None:
             raise FileExistsError(f"{path} exists and is not the resim.json of "
                                   f"{result['log']}; pass --force to overwrite it")
     doc[result["mode"]] = {k: v for k, v in result.items() if k not in ("series", "log")}
-    path.write_text(json.dumps(doc, indent=1, default=json_default))
+    path.write_text(json_text(doc))
 
 
 def plot(result: dict[str, Any], path: Path) -> None:

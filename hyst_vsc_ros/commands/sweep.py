@@ -19,7 +19,6 @@ per-run metrics and the summary are written as JSON, and a PNG of the distributi
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from collections.abc import Sequence
@@ -34,7 +33,7 @@ from ..core.simulate import SimResult, simulate
 from ..experiment import ConfigError
 from ..offline import Run
 from ..progress import ProgressBar
-from ._common import command_parser, fail, json_default, output_path, params_parent, parse_set
+from ._common import command_parser, fail, json_text, output_path, params_parent, parse_set
 
 __all__ = ["SweepSpec", "main"]
 
@@ -219,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{k:<18} {cells}")
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "sweep.json").write_text(json.dumps(summary, indent=1, default=json_default))
+        (out / "sweep.json").write_text(json_text(summary))
         from ..plotting.figures import montecarlo_summary
 
         png = montecarlo_summary(mc, out / "sweep.png",
