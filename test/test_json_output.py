@@ -8,11 +8,14 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from hyst_vsc_ros.commands._common import json_text
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
 
 
 def _strict(text: str):
@@ -39,10 +42,13 @@ def test_plain_json_dumps_would_not_be_strict():
 
 
 def test_sweep_json_is_strict_with_its_unreached_metrics_null(tmp_path):
-    from test_sweep import _run_sweep
+    from hyst_vsc_ros.commands import sweep
 
-    _run_sweep(tmp_path, "--engine", "scalar", "--workers", "1")
-    doc = _strict((tmp_path / "out" / "sweep.json").read_text())
+    out = tmp_path / "out"
+    code = sweep.main([str(CONFIG / "fig3.yaml"), "-n", "5", "--seed", "11",
+                       "--duration", "0.4", "--out", str(out), "--engine", "scalar"])
+    assert code in (0, 1)  # 1: not every short run settles
+    doc = _strict((out / "sweep.json").read_text())
     values = [v for row in doc["runs"] for v in row.values()]
     assert all(not isinstance(v, float) or math.isfinite(v) for v in values)
     assert None in values  # 0.4 s runs do not all settle: their settling time is null
