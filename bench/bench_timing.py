@@ -1,6 +1,7 @@
 """Timing of the loop in both clock modes, against floors measured in the same run.
 
     python bench/bench_timing.py [--duration 10] [--steps 3000] [--params config/fig3.yaml]
+                                 [--repeat N]
 
 Floors (bare rclpy processes, std_msgs/Float64, RELIABLE, no compute):
 
@@ -25,7 +26,9 @@ one clock) and its ratio to the ping-pong RTT p50, CPU per node.  Last, the targ
 (sim steps/s with the recorder >= 0.70 x ring; wall missed periods <= 1 %, latency p50
 <= 1.5 x RTT p50, p99 period <= 2 ms) with the nodes' figure, the floor (the skeleton's,
 plus the warm compute on the step's path for the sim rate and the latency) and a
-verdict.  Figures only; nothing is asserted.  Every process uses
+verdict.  ``--repeat N`` makes N whole runs in a row and adds, per target, the medians
+and ranges of the nodes and the floor, the runs that met it and the verdict of the
+medians.  Figures only; nothing is asserted.  Every process uses
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the environment's ROS_DOMAIN_ID (else one
 derived from the pid).
 """
@@ -261,6 +264,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=3000, help="sim-mode steps")
     ap.add_argument("--params", type=Path, default=ROOT / "config" / "fig3.yaml")
     ap.add_argument("--count", type=int, default=3000, help="floor round trips")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="whole runs in a row; > 1 adds a summary of medians per target")
     ap.add_argument("--role", help=argparse.SUPPRESS)
     ap.add_argument("--ns", help=argparse.SUPPRESS)
     ap.add_argument("--ring", type=int, default=2, help=argparse.SUPPRESS)
@@ -268,6 +273,20 @@ def main(argv: list[str] | None = None) -> int:
     if args.role is not None:
         _role(args.role, args.ns, args.count, args.ring)
         return 0
+    runs = []
+    for i in range(args.repeat):
+        if args.repeat > 1:
+            _say(f"run {i + 1} of {args.repeat}")
+        runs.append(one_run(args))
+    if args.repeat == 1:
+        print(json.dumps(runs[0], indent=1))
+    else:
+        print(json.dumps({"runs": runs, "summary": summarize(runs)}, indent=1))
+    return 0
+
+
+def one_run(args: argparse.Namespace) -> dict:
+    """Every figure of one run (module docstring), the targets' verdicts included."""
     out: dict = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
@@ -302,8 +321,28 @@ def main(argv: list[str] | None = None) -> int:
         out["wall"]["latency_p50_over_rtt_p50"] = (
             p50 / out["pingpong"]["rtt_ms_p50"] if p50 is not None else None)
     out["targets"] = targets(out)
-    print(json.dumps(out, indent=1))
-    return 0
+    return out
+
+
+def summarize(runs: list[dict]) -> list[dict]:
+    """Per target over the runs: the nodes' and the floor's median and range, how many
+    runs met the limit, and the verdict of the medians (one run decides nothing alone
+    on a shared machine)."""
+    out = []
+    for i, first in enumerate(runs[0]["targets"]):
+        nodes = [r["targets"][i]["nodes"] for r in runs]
+        floor = [r["targets"][i]["floor"] for r in runs]
+        hi = first["target"].startswith("sim")
+        lim = first["limit"]
+        met = sum(1 for v in nodes if (v >= lim if hi else v <= lim))
+        out.append({"target": first["target"], "limit": lim, "runs": len(runs),
+                    "nodes_median": float(np.median(nodes)),
+                    "nodes_range": [min(nodes), max(nodes)], "nodes_met_in": met,
+                    "floor_median": float(np.median(floor)),
+                    "floor_range": [min(floor), max(floor)],
+                    "verdict_of_medians": _verdict(float(np.median(nodes)),
+                                                   float(np.median(floor)), lim, hi)})
+    return out
 
 
 def _verdict(nodes: float, floor: float, limit: float, higher_is_better: bool) -> str:
