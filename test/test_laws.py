@@ -287,3 +287,38 @@ def test_working_point_bank_update_equals_the_general_batch_step():
         ref.step(v)
         np.testing.assert_array_equal(est.bank.u, ref.u)
         np.testing.assert_array_equal(est.bank.v, ref.v)
+
+
+@pytest.mark.parametrize("config", ["fig3.yaml", "fig4_switching.yaml",
+                                    "mass_spring_damper.yaml"])
+def test_scalar_path_gives_the_array_path_bit_for_bit(config):
+    """compute() on (λ, 1) surfaces with hg2 plants skips numpy; every output field is
+    the array path's, along a closed-loop-like sequence (the estimator is stateful),
+    with non-finite states and the hold fallbacks included."""
+    from pathlib import Path
+
+    from hyst_vsc_ros import experiment
+    from hyst_vsc_ros.io.yaml_config import load_params_file, node_params
+
+    p = node_params(load_params_file(Path(__file__).parents[1] / "config" / config),
+                    "controller")
+    fast, slow = experiment.make_law(p), experiment.make_law(p)
+    assert fast._scalar
+    slow._scalar = False
+    import dataclasses
+
+    def same(a: object, b: object) -> bool:  # NaN equals NaN, nothing else is loosened
+        return a == b or (isinstance(a, float) and math.isnan(a) and math.isnan(b))
+
+    rng = np.random.default_rng(5)
+    states = [tuple(float(v) for v in rng.normal(0.0, sd, 2))
+              for sd in (0.01, 0.3, 2.0) for _ in range(700)]
+    states[100] = (math.nan, 0.1)
+    states[900] = (0.2, math.inf)
+    holds = 0
+    for x in states:
+        a, b = fast.compute(x), slow.compute(np.array(x))
+        holds += a.segment == "hold"
+        for f in dataclasses.fields(a):
+            assert same(getattr(a, f.name), getattr(b, f.name)), (x, f.name, a, b)
+    assert holds >= 2 and fast.last_v == slow.last_v

@@ -155,6 +155,14 @@ class Plant(ABC):
         return out
 
     # ------------------------------------------------------------ fast paths
+    #: True where :meth:`hg2` is implemented (2-state plants).
+    SCALAR_HG: bool = False
+
+    def hg2(self, x1: float, x2: float) -> tuple[float, float, float, float]:
+        """``(h1, h2, g1, g2)`` at the state (x1, x2) in scalar math: the same floats as
+        :meth:`h` and :meth:`g`, without arrays (the control law calls it every step)."""
+        raise NotImplementedError(f"{type(self).__name__} has no scalar h and g")
+
     def two_state_rhs(self) -> TwoStateRhs | None:
         """Scalar (x1, x2, u) -> (x1', x2') for a 2-state plant, or None (use :meth:`f`).
 
@@ -224,6 +232,12 @@ class OneLinkRobot(Plant):
 
     def g(self, x: np.ndarray) -> np.ndarray:
         return np.array([0.0, 1.0])
+
+    SCALAR_HG = True
+
+    def hg2(self, x1: float, x2: float) -> tuple[float, float, float, float]:
+        return (x2, -self.alpha1 * x2 + self.alpha2 * x2 * x2 * math.cos(x1)
+                - self.alpha3 * math.sin(x1), 0.0, 1.0)
 
     def regressor(self, x: np.ndarray) -> np.ndarray:
         x1, x2 = float(x[0]), float(x[1])
@@ -305,6 +319,11 @@ class MassSpringDamper(Plant):
 
     def g(self, x: np.ndarray) -> np.ndarray:
         return self.B()
+
+    SCALAR_HG = True
+
+    def hg2(self, x1: float, x2: float) -> tuple[float, float, float, float]:
+        return x2, (-self.k * x1 - self.c * x2) / self.m, 0.0, 1.0 / self.m
 
     def regressor(self, x: np.ndarray) -> np.ndarray:
         x1, x2 = float(x[0]), float(x[1])
