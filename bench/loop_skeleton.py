@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -208,11 +209,16 @@ def run(mode: str, steps: int = 3000, duration: float = 10.0, sink: str = "none"
         for r in reversed(roles)}
     try:
         text = procs["P"].communicate(timeout=duration + 900)[0]
-    finally:
+    finally:  # SIGINT first: a killed process leaves its Fast DDS shared memory behind
         for p in procs.values():
             if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in procs.values():
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
                 p.kill()
-            p.wait()
+                p.wait()
     if procs["P"].returncode != 0:
         raise RuntimeError(f"loop skeleton ({mode}) failed: exit code {procs['P'].returncode}")
     return json.loads(text.strip().splitlines()[-1])
