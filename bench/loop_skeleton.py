@@ -238,7 +238,10 @@ def main(argv: list[str] | None = None) -> int:
         os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 90 + 5))
         print(json.dumps(run(args.mode, args.steps, args.duration, args.sink)))
         return 0
-    _role(args.role, args.ns, args.mode, args.steps, args.duration, args.sink)
+    try:
+        _role(args.role, args.ns, args.mode, args.steps, args.duration, args.sink)
+    except KeyboardInterrupt:  # how run() stops the helpers
+        pass
     return 0
 
 
