@@ -221,9 +221,9 @@ class SlidingModeLaw:
 
     def __post_init__(self) -> None:
         # scalar path of compute(): the surface's gradient is (λ, 1) and the plant gives
-        # h and g as floats (the same floats as the array path, without arrays)
+        # h and g as floats, ``hg2`` (the same floats as the array path, without arrays)
         self._scalar = (type(self.surface) is SlidingSurface
-                        and bool(getattr(self.plant, "SCALAR_HG", False)))
+                        and callable(getattr(self.plant, "hg2", None)))
         if not (math.isfinite(self.epsilon) and self.epsilon >= 0):
             raise ValueError(f"epsilon must be finite and >= 0, got {self.epsilon}")
         if not (math.isfinite(self.rho_d) and self.rho_d >= 0):
@@ -364,26 +364,20 @@ class SlidingModeLaw:
     # ------------------------------------------------------------------ step
     def compute(self, x: np.ndarray) -> LawOutput:
         """The command v for state x; the working-point estimator is driven with it."""
-        if self._scalar and len(x) == 2:
-            x1, x2 = float(x[0]), float(x[1])
+        scalar = self._scalar and len(x) == 2
+        x = (float(x[0]), float(x[1])) if scalar else np.asarray(x, dtype=float)
+        s = self.surface.value(x)
+        v_r_max = self.estimator.v_r_max()
+        v_l_min = self.estimator.v_l_min()
+        if not (all(math.isfinite(a) for a in x) and math.isfinite(s)):
+            return self._hold(s, v_r_max, v_l_min, "non-finite state")
+        if scalar:
+            h1, h2, g1, g2 = self.plant.hg2(*x)
             lam = self.surface.lam
-            s = x2 + lam * (x1 - self.surface.x_ref)  # SlidingSurface.value
-            v_r_max = self.estimator.v_r_max()
-            v_l_min = self.estimator.v_l_min()
-            if not (math.isfinite(x1) and math.isfinite(x2) and math.isfinite(s)):
-                return self._hold(s, v_r_max, v_l_min, "non-finite state")
-            h1, h2, g1, g2 = self.plant.hg2(x1, x2)
             ds: Any = (lam, 1.0)  # SlidingSurface.grad
             w = lam * h1 + 1.0 * h2  # ds @ h: two products, one sum (as numpy computes it)
             r = lam * g1 + 1.0 * g2
-            x = (x1, x2)
         else:
-            x = np.asarray(x, dtype=float)
-            s = self.surface.value(x)
-            v_r_max = self.estimator.v_r_max()
-            v_l_min = self.estimator.v_l_min()
-            if not (np.all(np.isfinite(x)) and math.isfinite(s)):
-                return self._hold(s, v_r_max, v_l_min, "non-finite state")
             ds = self.surface.grad(x)
             w = float(ds @ self.plant.h(x))
             r = float(ds @ self.plant.g(x))

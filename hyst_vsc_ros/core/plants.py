@@ -155,13 +155,9 @@ class Plant(ABC):
         return out
 
     # ------------------------------------------------------------ fast paths
-    #: True where :meth:`hg2` is implemented (2-state plants).
-    SCALAR_HG: bool = False
-
-    def hg2(self, x1: float, x2: float) -> tuple[float, float, float, float]:
-        """``(h1, h2, g1, g2)`` at the state (x1, x2) in scalar math: the same floats as
-        :meth:`h` and :meth:`g`, without arrays (the control law calls it every step)."""
-        raise NotImplementedError(f"{type(self).__name__} has no scalar h and g")
+    # A 2-state plant may define ``hg2(x1, x2) -> (h1, h2, g1, g2)``: h and g in scalar
+    # math, the same floats as :meth:`h` and :meth:`g`; the control law then takes its
+    # scalar path every step (``SlidingModeLaw.compute``).
 
     def two_state_rhs(self) -> TwoStateRhs | None:
         """Scalar (x1, x2, u) -> (x1', x2') for a 2-state plant, or None (use :meth:`f`).
@@ -226,16 +222,13 @@ class OneLinkRobot(Plant):
         return cls(alpha1=1.0 / T, alpha2=m * a, alpha3=m * g * a)
 
     def h(self, x: np.ndarray) -> np.ndarray:
-        x1, x2 = float(x[0]), float(x[1])
-        return np.array([x2, -self.alpha1 * x2 + self.alpha2 * x2 * x2 * math.cos(x1)
-                         - self.alpha3 * math.sin(x1)])
+        return np.array(self.hg2(float(x[0]), float(x[1]))[:2])
 
     def g(self, x: np.ndarray) -> np.ndarray:
         return np.array([0.0, 1.0])
 
-    SCALAR_HG = True
-
     def hg2(self, x1: float, x2: float) -> tuple[float, float, float, float]:
+        """h and g of eq. (11) in scalar math (see :class:`Plant`, fast paths)."""
         return (x2, -self.alpha1 * x2 + self.alpha2 * x2 * x2 * math.cos(x1)
                 - self.alpha3 * math.sin(x1), 0.0, 1.0)
 
@@ -314,15 +307,13 @@ class MassSpringDamper(Plant):
         return np.array([0.0, 1.0 / self.m])
 
     def h(self, x: np.ndarray) -> np.ndarray:
-        x1, x2 = float(x[0]), float(x[1])
-        return np.array([x2, (-self.k * x1 - self.c * x2) / self.m])
+        return np.array(self.hg2(float(x[0]), float(x[1]))[:2])
 
     def g(self, x: np.ndarray) -> np.ndarray:
         return self.B()
 
-    SCALAR_HG = True
-
     def hg2(self, x1: float, x2: float) -> tuple[float, float, float, float]:
+        """h and g in scalar math (see :class:`Plant`, fast paths)."""
         return x2, (-self.k * x1 - self.c * x2) / self.m, 0.0, 1.0 / self.m
 
     def regressor(self, x: np.ndarray) -> np.ndarray:
