@@ -122,7 +122,6 @@ class _Watcher:
         self.first_state: float | None = None  # monotonic time the loop closed
         self.sim_time = 0.0  # latest /clock [s]
         self._sub: Any = None
-        self._got = False
         self._next_poll = 0.0
         if not sim:
             from sensor_msgs.msg import JointState
@@ -131,10 +130,7 @@ class _Watcher:
                                                       self._on_state, 10)
 
     def _poll(self) -> None:
-        """Sim: unsubscribe once a tick arrived; subscribe again every POLL_S."""
-        if self._sub is not None and self._got:
-            self.node.destroy_subscription(self._sub)
-            self._sub = None
+        """Sim: subscribe again every POLL_S (:meth:`_on_clock` unsubscribes)."""
         now = time.monotonic()
         if self._sub is None and now >= self._next_poll:
             from rosgraph_msgs.msg import Clock
@@ -142,12 +138,12 @@ class _Watcher:
             from ..nodes.qos import clock_qos
 
             self._next_poll = now + POLL_S
-            self._got = False
             self._sub = self.node.create_subscription(Clock, topics.CLOCK, self._on_clock,
                                                       clock_qos())
 
     def _on_clock(self, msg: Any) -> None:
-        self._got = True
+        self.node.destroy_subscription(self._sub)  # one tick per poll
+        self._sub = None
         self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
         if self.first_state is None and self.sim_time > 0:
             self.first_state = time.monotonic()
