@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from ..offline import Run
 
 __all__ = ["BAD_INPUT", "add_set_argument", "check_outputs", "command_parser", "fail",
-           "json_default", "json_text", "load_run", "output_path", "params_parent", "parse_set"]
+           "json_text", "load_run", "output_path", "params_parent", "parse_set"]
 
 #: Exceptions that mean "the input is wrong" (reported in one line, exit code 2).
 BAD_INPUT: tuple[type[Exception], ...] = (ConfigError, ValueError, FileExistsError,
@@ -124,17 +124,9 @@ def fail(prog: str, err: Exception) -> int:
     return 2
 
 
-def json_default(obj: Any) -> Any:
-    """``json.dumps(default=...)`` for numpy scalars and arrays (anything else: str)."""
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    return str(obj)
-
-
 def _finite_or_none(obj: Any) -> Any:
-    """``obj`` with every non-finite float (NaN, ±inf) replaced by None, recursively."""
+    """``obj`` with numpy scalars and arrays as Python values and every non-finite float
+    (NaN, ±inf) replaced by None, recursively."""
     if isinstance(obj, np.ndarray | np.generic):
         obj = obj.tolist() if isinstance(obj, np.ndarray) else obj.item()
     if isinstance(obj, float):
@@ -150,4 +142,4 @@ def json_text(data: Any) -> str:
     """Strict JSON (RFC 8259) of a command's result: a non-finite number (a metric a run
     did not reach, an unbounded interval) is written as ``null``, never as the
     ``NaN``/``Infinity`` that strict parsers (jq, JavaScript, serde) refuse."""
-    return json.dumps(_finite_or_none(data), indent=1, default=json_default, allow_nan=False)
+    return json.dumps(_finite_or_none(data), indent=1, default=str, allow_nan=False)
