@@ -332,7 +332,7 @@ def summarize(runs: list[dict]) -> list[dict]:
     for i, first in enumerate(runs[0]["targets"]):
         nodes = [r["targets"][i]["nodes"] for r in runs]
         floor = [r["targets"][i]["floor"] for r in runs]
-        hi = first["target"].startswith("sim")
+        hi = first["higher_is_better"]
         lim = first["limit"]
         met = sum(1 for v in nodes if (v >= lim if hi else v <= lim))
         out.append({"target": first["target"], "limit": lim, "runs": len(runs),
@@ -378,7 +378,8 @@ def targets(out: dict) -> list[dict]:
          False),
     ]
     return [{"target": name, "nodes": round(a, 4), "floor": round(b, 4), "limit": lim,
-             "verdict": _verdict(a, b, lim, hi)} for name, a, b, lim, hi in rows]
+             "higher_is_better": hi, "verdict": _verdict(a, b, lim, hi)}
+            for name, a, b, lim, hi in rows]
 
 
 if __name__ == "__main__":
