@@ -1,42 +1,38 @@
-"""Tests of the player (hyst_vsc_ros.commands.play, node in nodes.player_node): timing, delivery.
+"""Tests of the player (hyst_vsc_ros.commands.play, node in nodes.player_node): schedule, delivery.
 
 A bag with a known 0.65 s sequence is written with BagWriter (``/v`` every 2 ms with a
 50 ms pause in the middle, ``/u`` 0.5 ms after each ``/v``, ``/joint_states``, and one
-``/rosout`` and one ``/parameter_events`` message).  The player runs as a subprocess
-(``python -m hyst_vsc_ros.commands.play BAG --start-paused --ack-timeout 5 ...``)
-and is resumed through its ``/player/resume`` service only once the readers of this
-process see its publishers (``Subscription.get_publisher_count()``): discovery on this
-machine can lag by seconds, and a VOLATILE reader drops what arrives before it matched.
+``/rosout`` and one ``/parameter_events`` message).
+
+Schedule.  When each message goes out is checked exactly, in this process, with a
+simulated clock: :class:`~hyst_vsc_ros.nodes.player_node.Player` plays the bag through
+publishers that note the simulated time (``test_the_player_publishes_each_message_when_due``;
+the schedule itself is tested in ``test_playback.py``).  How closely a real playback keeps
+that schedule on a loaded machine measures the machine's scheduler, not the player, so it
+is a benchmark (``bench/bench_player.py``, against a bare publisher loop measured in the
+same run), not an assertion here.
+
+Delivery.  The player runs as a subprocess (``python -m hyst_vsc_ros.commands.play BAG
+--start-paused ...``) and is resumed through its ``~/resume`` service only once the
+readers of this process see its publishers (``Subscription.get_publisher_count()``):
+discovery can lag by seconds, and a VOLATILE reader drops what arrives before it matched.
 A player exit code of 0 means every reliable subscriber acknowledged every message, so
 what is asserted about the messages is then waited for as a condition, never slept for.
-A subscriber in this process stores what arrives with the middleware's reception time
-(``MessageInfo['received_timestamp']``) and the source time (the player's publish time,
-carried with the sample).
-
-Timing error of message k, from the publish times (what the player controls; the
-latency of the transport and of this process do not count):
-``|(sent_k - log_k / rate) - median_j(sent_j - log_j / rate)|``.  Measured on the 2-core
-test machine while other jobs ran (load average 2.4-3.5), 18 runs of 300 ``/v`` messages
-at each of rate 1 and rate 2 (reception times, an upper bound): median 0.01-0.08 ms,
-90th percentile 0.04-1.6 ms, maximum 0.9-10.6 ms; in 1 of ~50 runs a scheduler stall of
-~0.27 s, and at a load average of 5 a 90th percentile of 5.7 ms (the machine is shared:
-the tail of the distribution measures the scheduler, so it is printed, not asserted).
-The assertions are robust statistics that stalls of less than half the playback cannot
-move: the median error (<= :data:`MEDIAN_TOL_S`, 1 ms), the playback rate as the median
-of the slopes between message k and k + N/2 (within 0.5 %), the recorded 50 ms pause as
-the difference of the median lags after and before it, and the 0.5 ms /u lag as a
-median: a wrong schedule (rate, offset, pause, order) moves them, a stall does not.
+Every test has its own namespace: the player's node and service are in it and its
+topics are remapped into it (``-r /v:=<ns>/v``...), so that no other player, alive or
+left over, can feed this test's reader or answer its resume call.
 """
 
+import contextlib
 import os
 import signal
 import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
@@ -45,7 +41,7 @@ from rcl_interfaces.msg import Log, ParameterEvent  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from ros_helpers import ensure_rclpy  # noqa: E402
+from ros_helpers import ensure_rclpy, unique_ns  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -59,8 +55,6 @@ T0 = 1_700_000_000_000_000_000
 N = 300
 PERIOD_NS = 2_000_000
 PAUSE_NS = 50_000_000
-MEDIAN_TOL_S = 0.001
-RATE_TOL = 0.005
 
 
 def v_time(k: int) -> int:
@@ -93,17 +87,19 @@ def bag(tmp_path_factory) -> Path:
     return path
 
 
+RECORDED_TOPICS = ("/v", "/u", "/joint_states", "/rosout", "/parameter_events")
+
+
 class Sink(Node):
-    """Stores (value, reception time, source time) per topic, times in ns.
+    """Stores (value, reception time, source time) per topic, times in ns, of the topics
+    under ``prefix``; ``resume`` calls the player's ``<prefix>/player/resume``."""
 
-    The reception time is taken by the middleware when the sample arrives; the source
-    time is the player's publish time, carried with the sample."""
-
-    def __init__(self) -> None:
-        super().__init__("play_sink")
+    def __init__(self, prefix: str) -> None:
+        super().__init__("play_sink", namespace=prefix)
         qos = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
+        self.prefix = prefix
         self.lock = threading.Lock()
         self.got: dict[str, list] = {}
         self.subs = {}
@@ -112,9 +108,9 @@ class Sink(Node):
                                 ("/joint_states", JointState, lambda m: m.position[0]),
                                 ("/rosout", Log, lambda m: (m.name, m.msg)),
                                 ("/parameter_events", ParameterEvent, lambda m: m.node)):
-            self.subs[topic] = self.create_subscription(cls, topic,
+            self.subs[topic] = self.create_subscription(cls, prefix + topic,
                                                         self._callback(topic, key), qos)
-        self.resume = self.create_client(Trigger, "/player/resume")
+        self.resume = self.create_client(Trigger, f"{prefix}/player/resume")
 
     def _callback(self, topic, key):
         def on_message(msg, info):
@@ -131,17 +127,20 @@ class Sink(Node):
         with self.lock:
             return [item[0] for item in self.got.get(topic, [])]
 
-    def times(self, topic: str, which: int = 1) -> np.ndarray:
-        """Reception times (``which=1``) or source times (``which=2``)."""
-        with self.lock:
-            return np.array([item[which] for item in self.got.get(topic, [])],
-                            dtype=np.int64)
+    def ros_args(self) -> list[str]:
+        """The player's ``--ros-args``: its node in this namespace, the bag's topics
+        remapped into it."""
+        args = ["--ros-args", "-r", f"__ns:={self.prefix}"]
+        for topic in RECORDED_TOPICS:
+            args += ["-r", f"{topic}:={self.prefix}{topic}"]
+        return args
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def sink():
+    """A sink of its own for each test, in a namespace no other test uses."""
     ensure_rclpy()  # once per pytest process, shared with the other ROS tests
-    node = Sink()
+    node = Sink(unique_ns("play"))
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     thread = threading.Thread(target=executor.spin, daemon=True)
@@ -167,34 +166,43 @@ def run_player(bag: Path, *args: str, timeout: float = 60.0) -> subprocess.Compl
                           capture_output=True, text=True, timeout=timeout)
 
 
-def start_paused(sink: Sink, bag: Path, *args: str,
-                 topics: tuple[str, ...] = ("/v", "/u", "/joint_states")) -> subprocess.Popen:
-    """Start the player paused and resume it once this side's readers have matched its
-    publishers of ``topics`` (then no message is lost to discovery)."""
+@contextlib.contextmanager
+def started_paused(sink: Sink, bag: Path, *args: str,
+                   topics: tuple[str, ...] = ("/v", "/u", "/joint_states")
+                   ) -> Iterator[subprocess.Popen]:
+    """The player, started paused and resumed once this side's readers have matched its
+    publishers of ``topics`` (then no message is lost to discovery); killed on the way
+    out if it is still running, whatever happened."""
     # the player's node also has its own /rosout and /parameter_events publishers
     need = {t: sink.subs[t].get_publisher_count() + (2 if t in ("/rosout",
             "/parameter_events") else 1) for t in topics}
-    proc = subprocess.Popen([*PLAYER, str(bag), "--start-paused", *args], cwd=REPO,
-                            env=_env(), stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 30
-    while any(sink.subs[t].get_publisher_count() < n for t, n in need.items()):
-        assert proc.poll() is None, proc.communicate()[1]
-        assert time.monotonic() < deadline, "the player's publishers never matched"
-        time.sleep(0.02)
-    assert sink.resume.wait_for_service(timeout_sec=30)
-    future = sink.resume.call_async(Trigger.Request())
-    while not future.done():
-        assert time.monotonic() < deadline, "no answer from /player/resume"
-        time.sleep(0.01)
-    assert future.result().success
-    return proc
+    proc = subprocess.Popen([*PLAYER, str(bag), "--start-paused", *args, *sink.ros_args()],
+                            cwd=REPO, env=_env(), stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while any(sink.subs[t].get_publisher_count() < n for t, n in need.items()):
+            assert proc.poll() is None, proc.communicate()[1]
+            assert time.monotonic() < deadline, "the player's publishers never matched"
+            time.sleep(0.02)
+        assert sink.resume.wait_for_service(timeout_sec=30)
+        future = sink.resume.call_async(Trigger.Request())
+        while not future.done():
+            assert proc.poll() is None, proc.communicate()[1]
+            assert time.monotonic() < deadline, "no answer from the player's resume service"
+            time.sleep(0.01)
+        assert future.result().success
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate()
 
 
 def play(sink: Sink, bag: Path, *args: str, topics: tuple[str, ...] = ("/v", "/u",
          "/joint_states"), timeout: float = 60.0) -> subprocess.CompletedProcess:
-    """Play ``bag`` into ``sink`` (paused start, see :func:`start_paused`) to the end."""
-    proc = start_paused(sink, bag, *args, topics=topics)
-    _, err = proc.communicate(timeout=timeout)
+    """Play ``bag`` into ``sink`` (paused start, see :func:`started_paused`) to the end."""
+    with started_paused(sink, bag, *args, topics=topics) as proc:
+        _, err = proc.communicate(timeout=timeout)
     return subprocess.CompletedProcess(proc.args, proc.returncode, "", err)
 
 
@@ -204,33 +212,77 @@ def settle(sink: Sink, topic: str, count: int, timeout: float = 5.0) -> None:
         time.sleep(0.02)
 
 
-def lags(sink: Sink, rate: float, topic: str = "/v", first: int = 0) -> np.ndarray:
-    """Publish time minus scheduled time of each message of ``topic``, in s (+ constant)."""
-    sent = sink.times(topic, which=2)
-    log = np.array([v_time(k) for k in range(first, first + len(sent))], dtype=np.int64)
-    if topic == "/u":
-        log += 500_000
-    return (sent - (log - T0) / rate) * 1e-9
+# ---------------------------------------------------------------------- schedule
+class SimClock:
+    """Simulated monotonic clock [ns]: only a sleep moves it, by exactly what it asks."""
+
+    def __init__(self) -> None:
+        self.t = 0
+
+    def __call__(self) -> int:
+        return self.t
+
+    def sleep(self, seconds: float) -> None:
+        self.t += round(seconds * 1e9)
 
 
-def timing_errors(sink: Sink, rate: float, first: int = 0) -> np.ndarray:
-    """|error| of each /v message in s (module docstring)."""
-    lag = lags(sink, rate, first=first)
-    return np.abs(lag - np.median(lag))
+class NotingPublisher:
+    """Stands in for an rclpy publisher: notes (simulated time, CDR bytes) per publish."""
+
+    def __init__(self, clock: SimClock) -> None:
+        self.clock = clock
+        self.sent: list[tuple[int, bytes]] = []
+
+    def publish(self, data: bytes) -> None:
+        self.sent.append((self.clock.t, data))
 
 
-def played_rate(sink: Sink, first: int = 0) -> float:
-    """Median over k of (log_{k+h} - log_k) / (sent_{k+h} - sent_k), h = half the messages."""
-    sent = sink.times("/v", which=2).astype(np.float64)
-    log = np.array([v_time(k) for k in range(first, first + len(sent))], dtype=np.float64)
-    h = len(sent) // 2
-    return float(np.median((log[h:2 * h] - log[:h]) / (sent[h:2 * h] - sent[:h])))
+@pytest.mark.parametrize(("rate", "start_offset", "fast"),
+                         [(1.0, 0.0, False), (2.0, 0.0, False), (0.5, 0.4, False),
+                          (1.0, 0.0, True)])
+def test_the_player_publishes_each_message_when_due(bag, rate, start_offset, fast):
+    """Player.play_once against a simulated clock: message k (log time t_k) goes out at
+    (t_k - origin) / rate after the start, origin = first log time + start offset; with
+    ``fast``, at once but for a 1 ms pause after every FAST_BATCH messages."""
+    from rclpy.serialization import deserialize_message
+
+    from hyst_vsc_ros.io.bag_reader import open_bag
+    from hyst_vsc_ros.nodes.player_node import FAST_BATCH, FAST_PAUSE_S, Player, PlayerOptions
+
+    ensure_rclpy()
+    clock = SimClock()
+    reader = open_bag(bag)
+    player = Player(reader, PlayerOptions(log=bag, rate=rate, start_offset=start_offset,
+                                          fast=fast))
+    try:
+        assert player.topics == ["/v", "/u", "/joint_states"]  # no ROS topics by default
+        fakes = {t: NotingPublisher(clock) for t in player.topics}
+        player.publishers_by_topic.update(fakes)
+        origin = T0 + round(start_offset * 1e9)
+        count = player.play_once(clock=clock, sleep=clock.sleep)
+    finally:
+        player.destroy_node()
+    kept = [k for k in range(N) if v_time(k) >= origin]
+    v_sent = fakes["/v"].sent
+    u_sent = fakes["/u"].sent
+    assert [deserialize_message(d, Float64).data for _, d in v_sent] == [
+        v_value(k) for k in kept]
+    assert [deserialize_message(d, Float64).data for _, d in u_sent] == [
+        -v_value(k) for k in kept]
+    assert count == 2 * len(kept) + len([k for k in kept if k % 10 == 0])
+    if not fast:
+        assert [t for t, _ in v_sent] == [round((v_time(k) - origin) / rate) for k in kept]
+        assert [t for t, _ in u_sent] == [round((v_time(k) + 500_000 - origin) / rate)
+                                          for k in kept]
+    else:  # every message at once, with a pause after each batch of the file order
+        order = sorted((t, name) for name, f in fakes.items() for t, _ in f.sent)
+        pauses = [round(i // FAST_BATCH * FAST_PAUSE_S * 1e9) for i in range(count)]
+        assert [t for t, _ in order] == pauses
 
 
-# ---------------------------------------------------------------------- timing
+# ---------------------------------------------------------------------- delivery
 @pytest.mark.parametrize("rate", [1.0, 2.0])
-def test_replay_keeps_the_recorded_timing(bag, sink, rate):
-    sink.reset()
+def test_replay_delivers_every_message_in_order(bag, sink, rate):
     out = play(sink, bag, "--rate", str(rate))
     assert out.returncode == 0, out.stderr
     settle(sink, "/v", N)
@@ -239,29 +291,15 @@ def test_replay_keeps_the_recorded_timing(bag, sink, rate):
     assert sink.values("/u") == [-v_value(k) for k in range(N)]
     settle(sink, "/joint_states", N // 10)
     assert sink.values("/joint_states") == [float(k) for k in range(0, N, 10)]
-    err = timing_errors(sink, rate)
-    print(f"rate {rate}: timing error median {np.median(err) * 1e3:.3f} ms, p90 "
-          f"{np.percentile(err, 90) * 1e3:.3f} ms, max {err.max() * 1e3:.3f} ms")
-    assert np.median(err) <= MEDIAN_TOL_S
-    assert played_rate(sink) == pytest.approx(rate, rel=RATE_TOL)
-    # the pause in the middle is reproduced, scaled: the schedule after it is kept
-    lag = lags(sink, rate)
-    assert np.median(lag[N // 2:]) - np.median(lag[:N // 2]) == pytest.approx(
-        0.0, abs=MEDIAN_TOL_S)
-    # and the /u messages keep their 0.5 ms lag behind /v
-    u_lag = np.median(sink.times("/u", which=2) - sink.times("/v", which=2)) * 1e-9
-    assert u_lag == pytest.approx(0.5e-3 / rate, abs=MEDIAN_TOL_S)
+    assert f"rate {rate:g})" in out.stderr, out.stderr
 
 
 def test_start_offset_skips_the_beginning(bag, sink):
-    sink.reset()
     out = play(sink, bag, "--start-offset", "0.4")
     assert out.returncode == 0, out.stderr
     first = next(k for k in range(N) if v_time(k) >= T0 + 400_000_000)
     settle(sink, "/v", N - first)
     assert sink.values("/v") == [v_value(k) for k in range(first, N)]
-    assert np.median(timing_errors(sink, 1.0, first)) < MEDIAN_TOL_S
-    assert played_rate(sink, first) == pytest.approx(1.0, rel=RATE_TOL)
 
 
 def test_start_offset_beyond_the_end_is_an_error(bag):
@@ -289,28 +327,20 @@ def test_unknown_topic_and_missing_log_are_errors(bag, tmp_path):
     assert out.returncode == 2 and str(tmp_path / "absent") in out.stderr
 
 
-def test_fast_is_much_quicker_and_complete(bag, sink):
-    sink.reset()
+def test_fast_is_complete(bag, sink):
     # exit 0: every reliable subscriber acknowledged every message (nodes.player_node,
-    # "Delivery"), so all of it is in this process and only the executor may still lag
+    # "Delivery"), so all of it is in this process and only the executor may still lag.
+    # That it does not wait for the recorded times: test_the_player_publishes_each_...
     out = play(sink, bag, "--fast", "--ack-timeout", "10")
     assert out.returncode == 0, out.stderr
     settle(sink, "/v", N)
     settle(sink, "/u", N)
     assert sink.values("/v") == [v_value(k) for k in range(N)]
     assert sink.values("/u") == [-v_value(k) for k in range(N)]
-    # publish times (source timestamps): the recorded 2 ms spacing is not kept.  The
-    # median gap is robust to the pauses between batches (one per FAST_BATCH messages) and
-    # to scheduler stalls of the shared machine (measured 2026-12-15 at load averages of
-    # 4.8-5: median 12-36 us, 90th percentile 75-100 us, printed)
-    gaps = np.diff(sink.times("/v", which=2))
-    print(f"fast: gaps between /v publishes median {np.median(gaps) / 1e3:.1f} us, p90 "
-          f"{np.percentile(gaps, 90) / 1e3:.1f} us")
-    assert np.median(gaps) < PERIOD_NS / 4, np.median(gaps)
+    assert "fast" in out.stderr
 
 
 def test_ros_topics_are_skipped_unless_included(bag, sink):
-    sink.reset()
     out = play(sink, bag, "--rate", "4")
     assert out.returncode == 0, out.stderr
     # the player created no publisher that could carry the recorded /rosout or
@@ -332,11 +362,9 @@ def test_ros_topics_are_skipped_unless_included(bag, sink):
 
 
 def test_loop_repeats_until_interrupted(bag, sink):
-    sink.reset()
-    proc = start_paused(sink, bag, "--loop", "--rate", "4", "--topics", "/v", topics=("/v",))
-    try:
+    with started_paused(sink, bag, "--loop", "--rate", "4", "--topics", "/v",
+                        topics=("/v",)) as proc:
         settle(sink, "/v", int(2.5 * N), timeout=30)
-    finally:
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=20)
     assert proc.returncode == 0, err
@@ -365,13 +393,15 @@ def test_a_subscriber_that_does_not_acknowledge_is_named_with_exit_3(bag, sink):
     """A reliable reader that is frozen (SIGSTOP) never acknowledges: the player says so."""
     topic = f"/v_frozen_{os.getpid()}"
     reader = subprocess.Popen([sys.executable, "-c", STOPPED_READER, topic], env=_env())
+    proc = None
     try:
         # the player waits until ITS publisher has matched the reader, then pauses
         proc = subprocess.Popen([*PLAYER, str(bag), "--topics", "/v", "--fast",
                                  "--wait-for-subscribers", "60", "--start-paused",
-                                 "--ack-timeout", "1", "--ros-args", "-r", f"/v:={topic}"],
+                                 "--ack-timeout", "1", "--ros-args", "-r",
+                                 f"__ns:={sink.prefix}", "-r", f"/v:={topic}"],
                                 cwd=REPO, env=_env(), stderr=subprocess.PIPE, text=True)
-        assert sink.resume.wait_for_service(timeout_sec=60), proc.stderr
+        assert sink.resume.wait_for_service(timeout_sec=60)
         reader.send_signal(signal.SIGSTOP)
         sink.resume.call_async(Trigger.Request())
         _, err = proc.communicate(timeout=60)
@@ -379,6 +409,9 @@ def test_a_subscriber_that_does_not_acknowledge_is_named_with_exit_3(bag, sink):
         reader.send_signal(signal.SIGCONT)
         reader.kill()
         reader.wait()
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == 3, err
     assert (f"not acknowledged within --ack-timeout 1 s, so possibly not delivered: "
             f"{topic} ({N} published, 1 subscriber(s))") in err, err

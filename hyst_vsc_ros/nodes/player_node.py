@@ -9,7 +9,8 @@ Timing.  Message k is published at ``wall_0 + (log_time_k - origin) / rate``, wi
 ``origin`` = the log's first log time + ``start_offset`` and ``wall_0`` the start of
 the playback; messages before ``origin`` are skipped.  ``fast`` ignores the timing: the
 messages go out in batches of :data:`FAST_BATCH` with a pause of :data:`FAST_PAUSE_S`
-between batches (see Delivery).
+between batches (see Delivery).  The schedule itself is
+:func:`hyst_vsc_ros.io.playback.paced` (no ROS; checked with a simulated clock).
 
 QoS.  Reliability and durability as recorded (the channel's ``offered_qos_profiles``),
 KEEP_LAST with a depth of at least the number of messages of the topic in the log
@@ -35,9 +36,9 @@ give it a deeper history).
 
 from __future__ import annotations
 
-import itertools
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -49,6 +50,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..io.bag_reader import BagError, BagReader
+from ..io.playback import paced
 from ..io.qos import QosProfile, qos_profiles_from_yaml
 from .messages import PARAMETER_EVENTS, ROSOUT, message_class
 
@@ -80,6 +82,10 @@ class PlayerOptions:
     wait_for_subscribers: float = 0.0
     ack_timeout: float = 5.0
     start_paused: bool = False
+
+
+def _log_time(item: Any) -> int:
+    return item.log_time_ns
 
 
 def recorded_qos(reader: BagReader) -> dict[str, QosProfile]:
@@ -176,31 +182,23 @@ class Player(Node):
             time.sleep(0.02)
         return True
 
-    def play_once(self) -> int:
-        """Publish the selection once with the recorded timing; returns the count."""
+    def play_once(self, clock: Callable[[], int] = time.perf_counter_ns,
+                  sleep: Callable[[float], object] = time.sleep) -> int:
+        """Publish the selection once with the recorded timing; returns the count.
+
+        ``clock`` [ns] and ``sleep`` [s] are the schedule's (:func:`..io.playback.paced`).
+        """
         start = self.reader.start_ns
         if start is None or not self.publishers_by_topic:
             return 0
         origin = start + round(self.options.start_offset * 1e9)
-        rate = self.options.rate
-        fast = self.options.fast
         pubs = self.publishers_by_topic
         per_topic = self.published_by_topic
-        clock = time.perf_counter_ns
-        sleep = time.sleep
         count = 0
         items = self.reader.messages(list(pubs), start_ns=origin, raw=True)
-        first = next(items, None)  # opening the file and the first chunk takes a few ms
-        if first is None:
-            return 0
-        wall0 = clock()
-        for item in itertools.chain((first,), items):
-            if not fast:
-                delay_ns = wall0 + (item.log_time_ns - origin) / rate - clock()
-                if delay_ns > 0:
-                    sleep(delay_ns * 1e-9)
-            elif count and count % FAST_BATCH == 0:
-                sleep(FAST_PAUSE_S)
+        for item in paced(items, _log_time, origin, self.options.rate,
+                          fast=self.options.fast, batch=FAST_BATCH, pause_s=FAST_PAUSE_S,
+                          clock=clock, sleep=sleep):
             pubs[item.topic].publish(bytes(item.message))
             per_topic[item.topic] += 1
             count += 1
