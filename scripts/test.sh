@@ -4,13 +4,13 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup_env.sh
-# DDS discovery stays on loopback; every run gets its own domain.
+# DDS discovery stays on loopback; every run gets its own domain: the environment's
+# ROS_DOMAIN_ID if set, else test/conftest.py claims one no process here uses.
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( $$ % 90 + 5 ))}
 export MPLBACKEND=Agg
 echo "[test] ruff"
 .venv/bin/ruff check .
-echo "[test] pytest (ROS_DOMAIN_ID=$ROS_DOMAIN_ID)"
+echo "[test] pytest"
 set +e
 .venv/bin/python -m pytest "$@"
 rc=$?

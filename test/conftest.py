@@ -3,18 +3,70 @@
 Network rule: every rclpy process of a test run -- this one and every subprocess, which
 inherit the environment -- keeps DDS discovery on this machine
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) and uses the run's ``ROS_DOMAIN_ID``: the
-outer environment's if it sets one, else one derived from the pytest pid, so that
-parallel runs do not see each other.  Plots render off-screen.
+outer environment's if it sets one, else one this run claims (:func:`claim_domain`), so
+that runs on the same machine, even started at the same moment, do not see each other.
+Plots render off-screen.
 """
 
 from __future__ import annotations
 
 import os
+import random
+import signal
+import socket
 import sys
+import warnings
 from pathlib import Path
 
+import pytest
+
+#: Fast DDS's ports of domain d are 7400 + 250 d + 0..249 (RTPS port mapping: PB 7400,
+#: DG 250); domains up to 100 stay below Linux's ephemeral ports (32768 and up).
+_PORT_BASE, _PORTS_PER_DOMAIN, _DOMAINS = 7400, 250, range(1, 101)
+
+
+def _bound_udp_ports() -> set[int]:
+    ports = set()
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            with open(table) as f:
+                next(f)
+                ports.update(int(line.split()[1].rsplit(":", 1)[1], 16) for line in f)
+        except (OSError, StopIteration, IndexError, ValueError):
+            continue
+    return ports
+
+
+def claim_domain() -> tuple[int, socket.socket | None]:
+    """A ROS domain that no process on this machine uses, and a socket that holds it.
+
+    A domain is free when no UDP port of its range is bound.  It is claimed by binding
+    the last port of its range (a participant index no DDS run here reaches): that bind
+    is atomic, so two test runs that look at the same moment cannot both claim it, and the
+    claim ends with this process.  Candidates start at a random domain.
+    """
+    used = _bound_udp_ports()
+    domains = list(_DOMAINS)
+    start = random.SystemRandom().randrange(len(domains))
+    for d in domains[start:] + domains[:start]:
+        lo = _PORT_BASE + _PORTS_PER_DOMAIN * d
+        if any(lo <= p < lo + _PORTS_PER_DOMAIN for p in used):
+            continue
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.bind(("0.0.0.0", lo + _PORTS_PER_DOMAIN - 1))
+        except OSError:
+            sock.close()
+            continue
+        return d, sock
+    return os.getpid() % 90 + 5, None  # every domain busy: fall back to the old rule
+
+
 _DOMAIN = os.environ.get("ROS_DOMAIN_ID", "").strip()
-DOMAIN_ID = int(_DOMAIN) if _DOMAIN.isdigit() else os.getpid() % 90 + 5
+if _DOMAIN.isdigit():
+    DOMAIN_ID, _DOMAIN_CLAIM = int(_DOMAIN), None
+else:
+    DOMAIN_ID, _DOMAIN_CLAIM = claim_domain()
 os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -23,11 +75,69 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
+def pytest_report_header(config):
+    how = "from the environment" if _DOMAIN.isdigit() else (
+        "claimed: no other process on this machine uses it" if _DOMAIN_CLAIM is not None
+        else "every domain looked busy: from the pid")
+    return f"ROS_DOMAIN_ID={DOMAIN_ID} ({how}), ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"
+
+
 def pytest_collection_modifyitems(config, items):
     """Every test that starts rclpy processes (marker ``ros``) is also ``slow``: the quick
     selection ``-m "not slow"`` stays free of DDS discovery and process start-up."""
-    import pytest
-
     for item in items:
         if item.get_closest_marker("ros") is not None:
             item.add_marker(pytest.mark.slow)
+
+
+def _children() -> dict[int, int]:
+    """pid -> parent pid of every process on the machine (from /proc)."""
+    parents = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat", "rb") as f:
+                    stat = f.read()
+            except OSError:
+                continue
+            # "pid (comm) state ppid ...": comm may hold spaces and parentheses
+            parents[int(entry)] = int(stat[stat.rindex(b")") + 2:].split()[1])
+    return parents
+
+
+def _descendants(root: int) -> list[int]:
+    parents = _children()
+    found, frontier = [], [root]
+    while frontier:
+        kids = [pid for pid, ppid in parents.items() if ppid in frontier]
+        found += kids
+        frontier = kids
+    return found
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return f.read().replace(b"\0", b" ").decode(errors="replace").strip()
+    except OSError:
+        return ""
+
+
+@pytest.fixture(autouse=True, scope="module")
+def no_process_outlives_its_module(request):
+    """After a test file, no process it started may still run: a node or player left
+    behind by a failed test would publish into the next files' tests.  Leftovers are
+    killed and named in a warning (multiprocessing's helper processes excepted)."""
+    yield
+    if not os.path.isdir("/proc"):
+        return
+    left = [(pid, _cmdline(pid)) for pid in _descendants(os.getpid())]
+    left = [(pid, cmd) for pid, cmd in left if "multiprocessing" not in cmd]
+    for pid, _ in left:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    if left:
+        warnings.warn(f"{request.module.__name__} left {len(left)} process(es) running, "
+                      f"killed: {'; '.join(cmd[:120] for _, cmd in left)}", stacklevel=1)

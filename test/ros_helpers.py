@@ -29,6 +29,10 @@ DOMAIN_ID = int(os.environ["ROS_DOMAIN_ID"])  # set by conftest.py
 
 _ns_counter = itertools.count(1)
 
+#: What a server prints when Fast DDS drops its reply (see :meth:`Probe.param_client`);
+#: ``ros_env`` makes Python print that warning every time, not once.
+LOST_REPLY = "failed to send response"
+
 
 def unique_ns(prefix: str = "t") -> str:
     """A namespace no other test of this run uses, e.g. ``/t3_1234``."""
@@ -42,6 +46,8 @@ def ros_env(extra: dict[str, str] | None = None) -> dict[str, str]:
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
     env["PYTHONUNBUFFERED"] = "1"
+    env["PYTHONWARNINGS"] = ",".join(
+        filter(None, [env.get("PYTHONWARNINGS"), f"always:{LOST_REPLY}:RuntimeWarning"]))
     env.update(extra or {})
     return env
 
@@ -203,12 +209,35 @@ class Probe:
             raise TimeoutError("service call did not complete")
         return future.result()
 
-    def param_client(self, node_name: str) -> Any:
+    def param_client(self, node_name: str, server_output: Callable[[], str] | None = None,
+                     timeout: float = 30.0) -> Any:
+        """A parameter client of ``<probe ns>/<node_name>`` whose replies reach this probe.
+
+        ``services_are_ready()`` only says that THIS side matched the server.  Fast DDS
+        sends a reply only if the server's reply writer has matched the client's reply
+        reader within 100 ms of the request (rmw_fastrtps ``__rmw_send_response``);
+        otherwise the reply is dropped, the server warns "failed to send response
+        (timeout): client will not receive response", and the caller waits for ever.
+        So the client's first request is a read-only one (``list_parameters``, depth 1):
+        once a reply to it has arrived, the reply path is matched and stays matched.  If
+        the server's output (``server_output``) reports the dropped reply, the same
+        read-only request is sent again; nothing that changes a parameter is ever re-sent.
+        """
         from rclpy.parameter_client import AsyncParameterClient
 
-        client = AsyncParameterClient(self.node, f"{self.ns}/{node_name}")
-        if not self.spin_until(client.services_are_ready, 30.0):
+        client = AsyncParameterClient(self.node, f"{self.ns.rstrip('/')}/{node_name}")
+        deadline = time.monotonic() + timeout
+        if not self.spin_until(client.services_are_ready, timeout):
             raise TimeoutError(f"parameter services of {self.ns}/{node_name} not ready")
+        lost = server_output().count(LOST_REPLY) if server_output else 0
+        future = client.list_parameters(depth=1)
+        while not self.spin_until(future.done, 0.2):
+            if server_output and (now := server_output().count(LOST_REPLY)) > lost:
+                lost = now  # the server says this reply never left: ask again
+                future = client.list_parameters(depth=1)
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no reply from the parameter services of "
+                                   f"{self.ns}/{node_name}")
         return client
 
     def close(self) -> None:

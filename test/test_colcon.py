@@ -95,7 +95,7 @@ def test_installed_nodes_come_up_answer_parameters_and_exit_on_sigint(install, t
             procs[node] = NodeProcess(node, tmp_path, ns=ns, argv=argv,
                                       env=_prefix_env(install))
         for node, p in procs.items():
-            client = probe.param_client(f"my_{node}")  # its parameter services answer
+            client = probe.param_client(f"my_{node}", p.output)  # its parameter services answer
             name, expected = {"controller": ("rho.d", 0.5)}.get(node, ("seed", 7))
             values = probe.call(client.get_parameters([name])).values
             assert len(values) == 1, (node, p.output())

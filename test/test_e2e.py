@@ -89,7 +89,6 @@ def _offline_with_change(j: int, x_ref: float, steps: int):
 @pytest.mark.slow
 def test_recorded_sim_run_equals_offline_bit_for_bit_with_a_live_change(tmp_path, busy_core):
     from rclpy.parameter import Parameter
-    from rclpy.parameter_client import AsyncParameterClient
     from rosgraph_msgs.msg import Clock
 
     duration, t_change, x_ref = 2.0, 1.0, 0.2
@@ -99,13 +98,15 @@ def test_recorded_sim_run_equals_offline_bit_for_bit_with_a_live_change(tmp_path
     probe = Probe("/", name="e2e_probe", fresh=True)
     try:
         clock = probe.subscribe(Clock, "/clock")
-        client = AsyncParameterClient(probe.node, "/controller")
+        log = tmp_path / "logs" / "controller.log"
+        # a client whose replies are known to reach the probe (Probe.param_client)
+        client = probe.param_client("controller",
+                                    lambda: log.read_text() if log.exists() else "", 60.0)
         future = None
         deadline = time.monotonic() + 120
         while proc.poll() is None and time.monotonic() < deadline:
             probe.spin_for(0.01)
-            if (future is None and clock and clock[-1][1].clock.sec >= t_change
-                    and client.services_are_ready()):
+            if future is None and clock and clock[-1][1].clock.sec >= t_change:
                 future = client.set_parameters([Parameter("x_ref", value=x_ref)])
         assert future is not None, "the set point was never changed"
         result = probe.call(future)

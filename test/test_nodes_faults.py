@@ -463,7 +463,7 @@ def test_stale_detection_after_n_periods_and_live_stale_periods(probe_ns, tmp_pa
         # fresh states until the controller has used one (its reader has matched ours)
         _feed(probe, js_pub, 0.1, 0.0, 0.0,
               lambda: any(r["stale"] == 0 for r in diag_rows(diag[-50:])))
-        client = probe.param_client("controller")
+        client = probe.param_client("controller", proc.output)
         # no state for longer than 50 periods: the rows turn stale and stay stale (the
         # exact limit, age > 50 periods, is test_control_step's)
         stale = [r["stale"] for _, r in pause_until(

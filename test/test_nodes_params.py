@@ -49,7 +49,7 @@ class Harness:
         clock = self.probe.node.get_clock()
         self.probe.node.create_timer(
             0.005, lambda: pub.publish(joint_state(*X, stamp_ns=clock.now().nanoseconds)))
-        self.client = self.probe.param_client("controller")
+        self.client = self.probe.param_client("controller", self.proc.output)
         ok = self.probe.spin_until(lambda: any(r["stale"] == 0 for r in diag_rows(self.diag)),
                                    30.0)
         assert ok, self.proc.output()
@@ -334,7 +334,7 @@ def test_plant_and_actuator_parameters_are_fixed_at_start_up(tmp_path):
     proc = NodeProcess("actuator", tmp_path, ns=ns)
     probe = Probe(ns)
     try:
-        client = probe.param_client("actuator")
+        client = probe.param_client("actuator", proc.output)
         desc = probe.call(client.describe_parameters(["rho.m_r", "seed"])).descriptors
         assert all(d.read_only for d in desc)
         res = probe.call(client.set_parameters([Parameter("rho.m_r", value=0.1)])).results[0]

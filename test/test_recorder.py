@@ -5,9 +5,10 @@ The recorder runs as a subprocess (``python -m hyst_vsc_ros.nodes.recorder_node 
 publishes known sequences on the run topics at ~500 Hz and hosts fake ``plant``,
 ``actuator`` and ``controller`` nodes that only declare their parameters (from
 ``config/fig3.yaml``), so the configuration record can be checked against values derived
-independently here.  The bag is read back three ways: with the ``mcap`` library (file
-layout), with ``rosbags.highlevel.AnyReader`` (what rosbag2-compatible tools see) and with
-our own ``open_bag``.
+independently here.  Each recording has a namespace of its own (``-r __ns:=...``), so
+no other process of the machine can publish into it.  The bag is read back three ways:
+with the ``mcap`` library (file layout), with ``rosbags.highlevel.AnyReader`` (what
+rosbag2-compatible tools see) and with our own ``open_bag``.
 """
 
 import itertools
@@ -31,7 +32,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from ros_helpers import ensure_rclpy  # noqa: E402
+from ros_helpers import ensure_rclpy, unique_ns  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String  # noqa: E402
 
@@ -214,8 +215,8 @@ def expected(topic: str, n: int) -> list[tuple]:
 class FakeNode(Node):
     """A run node that only declares its parameters (values of config/fig3.yaml)."""
 
-    def __init__(self, kind: str, params: dict) -> None:
-        super().__init__(kind)
+    def __init__(self, kind: str, params: dict, namespace: str = "/") -> None:
+        super().__init__(kind, namespace=namespace)
         for name in experiment.NODE_PARAMS[kind]:
             self.declare_parameter(name, params.get(name, experiment.SPECS[name].default))
         self.get_logger().info(f"fake {kind} up")
@@ -259,19 +260,20 @@ def recorded(ros, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("rec")
     out = tmp / "run"
     run = Run.from_file(FIG3)
-    rec = Recorder(out, "--config-timeout", "30")
+    ns = unique_ns("rec")
+    rec = Recorder(out, "--config-timeout", "30", ros_args=("-r", f"__ns:={ns}"))
     nodes = {}
-    pub = Publisher()
-    status = StatusListener("/recorder/status")
+    pub = Publisher(namespace=ns)
+    status = StatusListener(f"{ns}/recorder/status")
     ros.add_node(status)
     try:
         for kind in ("plant", "actuator", "controller"):
-            nodes[kind] = FakeNode(kind, run.params[kind])
+            nodes[kind] = FakeNode(kind, run.params[kind], namespace=ns)
             ros.add_node(nodes[kind])
         pub.wait_matched(rec)
         pub.run(300)
         rec.wait_for(f"wrote {CONFIG_RECORD}")
-        before = rec.wait_counts(dict.fromkeys(RUN_TOPICS, 300))["/parameter_events"]
+        before = rec.wait_counts({ns + t: 300 for t in RUN_TOPICS})["/parameter_events"]
         result = nodes["controller"].set_parameters([Parameter("lambda", value=5.0)])
         assert result[0].successful
         rec.wait_counts({"/parameter_events": before + 1})  # the change is written
@@ -283,7 +285,7 @@ def recorded(ros, tmp_path_factory):
             ros.remove_node(node)
             node.destroy_node()
     return {"out": out, "code": code, "sent": dict(pub.sent), "log": rec.text(), "run": run,
-            "status": list(status.got)}
+            "status": list(status.got), "ns": ns}
 
 
 def test_sigint_finalizes_a_complete_bag(recorded):
@@ -294,9 +296,10 @@ def test_sigint_finalizes_a_complete_bag(recorded):
     assert "messages in" in recorded["log"]  # progress lines
     bag = open_bag(out)
     assert not bag.recovered
-    assert set(bag.topics()) == {*RUN_TOPICS, "/parameter_events", "/rosout"}
+    ns = recorded["ns"]
+    assert set(bag.topics()) == {*(ns + t for t in RUN_TOPICS), "/parameter_events", "/rosout"}
     for topic in RUN_TOPICS:
-        assert bag.topics()[topic].count == recorded["sent"][topic] == 300
+        assert bag.topics()[ns + topic].count == recorded["sent"][topic] == 300
 
 
 def test_status_topic_says_ready_once_every_publisher_matched(recorded):
@@ -304,7 +307,7 @@ def test_status_topic_says_ready_once_every_publisher_matched(recorded):
     assert states, "no /recorder/status message"
     last = states[-1]  # TRANSIENT_LOCAL: a late subscriber gets the latest one first
     assert last["ready"] is True
-    assert set(RUN_TOPICS) <= set(last["matched"])
+    assert {recorded["ns"] + t for t in RUN_TOPICS} <= set(last["matched"])
     assert last["unmatched"] == [] and last["pending"] == []
     assert last["config_revision"] == 1
     assert "ready: every run topic has a matched publisher" in recorded["log"]
@@ -326,8 +329,9 @@ def test_mcap_layout_is_rosbag2s(recorded):
     assert "=" * 80 + "\nMSG: std_msgs/Header\n" in js
     assert "=" * 80 + "\nMSG: builtin_interfaces/Time\n" in js
     channels = {c.topic: c for c in summary.channels.values()}
+    ns = recorded["ns"]
     for topic in RUN_TOPICS:
-        channel = channels[topic]
+        channel = channels[ns + topic]
         assert channel.message_encoding == "cdr"
         assert summary.schemas[channel.schema_id].name == topics.TYPES[topic[1:]]
         qos = yaml.safe_load(channel.metadata["offered_qos_profiles"])
@@ -346,7 +350,7 @@ def test_mcap_layout_is_rosbag2s(recorded):
     assert CONFIG_RECORD in names
     stats = summary.statistics
     for topic in RUN_TOPICS:
-        assert stats.channel_message_counts[channels[topic].id] == 300
+        assert stats.channel_message_counts[channels[ns + topic].id] == 300
     assert stats.message_count == sum(stats.channel_message_counts.values())
     assert len(summary.chunk_indexes) >= 2
 
@@ -355,19 +359,22 @@ def test_rosbags_anyreader_sees_what_was_published(recorded):
     from rosbags.highlevel import AnyReader
 
     seen: dict[str, list] = {}
+    base = {recorded["ns"] + t: t for t in RUN_TOPICS}
     with AnyReader([recorded["out"]]) as reader:
         for conn, _t, raw in reader.messages():
-            if conn.topic in RUN_TOPICS:
+            if conn.topic in base:
                 msg = reader.deserialize(raw, conn.msgtype)
-                seen.setdefault(conn.topic, []).append(values(conn.topic, msg))
+                topic = base[conn.topic]
+                seen.setdefault(topic, []).append(values(topic, msg))
     for topic in RUN_TOPICS:
         assert seen[topic] == expected(topic, 300), topic
 
 
 def test_open_bag_values_and_timestamps(recorded):
     bag = open_bag(recorded["out"])
+    ns = recorded["ns"]
     for topic in RUN_TOPICS:
-        items = list(bag.messages([topic]))
+        items = list(bag.messages([ns + topic]))
         assert [values(topic, m.message) for m in items] == expected(topic, 300)
         logs = [m.log_time_ns for m in items]
         assert all(b > a for a, b in itertools.pairwise(logs))
@@ -378,7 +385,7 @@ def test_open_bag_values_and_timestamps(recorded):
         else:
             assert all(m.publish_time_ns == m.log_time_ns for m in items)
     # receive times are wall clock, spread like the 500 Hz publication (0.6 s)
-    v = [m.log_time_ns for m in bag.messages(["/v"])]
+    v = [m.log_time_ns for m in bag.messages([ns + "/v"])]
     assert abs(v[0] / 1e9 - time.time()) < 120
     assert 0.5 < (v[-1] - v[0]) / 1e9 < 3.0
 
@@ -401,6 +408,7 @@ def test_config_record_has_the_true_parameters(recorded):
     assert config["true_plant"] == pytest.approx(truth, rel=0, abs=0)
     assert config["x0"] == [1.0, 0.0]
     assert config["missing_nodes"] == []
+    assert config["namespace"] == recorded["ns"]
     assert config["revision"] == 1
     assert "use_sim_time" in config["ros_params_extra"]["controller"]
     assert config["recorder_start_time_ns"] < bag.start_ns
@@ -413,9 +421,11 @@ def test_parameter_change_and_rosout_are_recorded(recorded):
         for m in bag.messages(["/parameter_events"])
         for p in m.message.changed_parameters
     ]
-    assert ("/controller", "lambda", 5.0) in changes
+    ns = recorded["ns"]
+    assert (f"{ns}/controller", "lambda", 5.0) in changes
     logs = [(m.message.name, m.message.msg, m) for m in bag.messages(["/rosout"])]
-    assert any(name == "controller" and text == "fake controller up" for name, text, _ in logs)
+    logger = f"{ns[1:]}.controller"  # the logger of node <ns>/controller
+    assert any(name == logger and text == "fake controller up" for name, text, _ in logs)
     for _, _, m in logs:  # Log.stamp is the publish time
         st = m.message.stamp
         assert m.publish_time_ns == st.sec * 1_000_000_000 + st.nanosec
@@ -424,37 +434,39 @@ def test_parameter_change_and_rosout_are_recorded(recorded):
 # ---------------------------------------------------------------------- SIGTERM, namespace
 def test_sigterm_finalizes_and_namespace_and_config_timeout(ros, tmp_path):
     out = tmp_path / "ns_run"
-    rec = Recorder(out, "--config-timeout", "0.5", ros_args=("-r", "__ns:=/t_ns"))
-    pub = Publisher(namespace="/t_ns")
+    ns = unique_ns("t_ns")
+    rec = Recorder(out, "--config-timeout", "0.5", ros_args=("-r", f"__ns:={ns}"))
+    pub = Publisher(namespace=ns)
     try:
         pub.wait_matched(rec)
         pub.run(100)
         rec.wait_for(f"wrote {CONFIG_RECORD}")
-        rec.wait_counts({"/t_ns" + t: 100 for t in RUN_TOPICS})
+        rec.wait_counts({ns + t: 100 for t in RUN_TOPICS})
         code = rec.stop(signal.SIGTERM)
     finally:
         rec.stop(signal.SIGKILL)
         pub.destroy()
     assert code == 0, rec.text()
-    assert "no parameters from /t_ns/plant, /t_ns/actuator, /t_ns/controller" in rec.text()
+    assert f"no parameters from {ns}/plant, {ns}/actuator, {ns}/controller" in rec.text()
     assert (out / "metadata.yaml").is_file()
     bag = open_bag(out)
     assert not bag.recovered
     for topic in RUN_TOPICS:
-        assert bag.topics()["/t_ns" + topic].count == 100
+        assert bag.topics()[ns + topic].count == 100
     config = json.loads(bag.metadata()[CONFIG_RECORD]["config"])
-    assert config["namespace"] == "/t_ns"
+    assert config["namespace"] == ns
     assert config["missing_nodes"] == ["plant", "actuator", "controller"]
     assert config["params"] == {} and "true_hysteresis" not in config
-    items = list(bag.messages(["/t_ns/v"]))
+    items = list(bag.messages([ns + "/v"]))
     assert [values("/v", m.message) for m in items] == expected("/v", 100)
 
 
 # ---------------------------------------------------------------------- SIGKILL
 def test_sigkill_leaves_a_prefix_that_reads_back(ros, tmp_path):
     out = tmp_path / "killed"
-    rec = Recorder(out, "--config-timeout", "0")
-    pub = Publisher()
+    ns = unique_ns("kill")
+    rec = Recorder(out, "--config-timeout", "0", ros_args=("-r", f"__ns:={ns}"))
+    pub = Publisher(namespace=ns)
     try:
         pub.wait_matched(rec)
         pub.run(600)  # 1.2 s
@@ -470,7 +482,7 @@ def test_sigkill_leaves_a_prefix_that_reads_back(ros, tmp_path):
     assert bag.notes and str(mcap_path(out)) in bag.notes[0]
     total = 0
     for topic in RUN_TOPICS:
-        got = [values(topic, m.message) for m in bag.messages([topic])]
+        got = [values(topic, m.message) for m in bag.messages([ns + topic])]
         n = len(got)
         total += n
         # all valid and in order: exactly the first n messages published
@@ -490,14 +502,16 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
 
     out = tmp_path / "act"
     run = Run.from_file(FIG3)
-    rec = Recorder(out, "--config-timeout", "30")
+    ns = unique_ns("act")
+    rec = Recorder(out, "--config-timeout", "30", ros_args=("-r", f"__ns:={ns}"))
     # wall clock (no plant publishes /clock here); wait_for_recorder: the actuator opens
     # its input only once u and actuator/state have matched the recorder and the plant
     actuator = subprocess.Popen(
         [sys.executable, "-m", "hyst_vsc_ros.nodes.actuator_node", "--ros-args",
-         "--params-file", str(FIG3), "-p", "clock:=wall", "-p", "wait_for_recorder:=true"],
+         "-r", f"__ns:={ns}", "--params-file", str(FIG3), "-p", "clock:=wall",
+         "-p", "wait_for_recorder:=true"],
         cwd=REPO, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    nodes = {k: FakeNode(k, run.params[k]) for k in ("plant", "controller")}
+    nodes = {k: FakeNode(k, run.params[k], namespace=ns) for k in ("plant", "controller")}
     # the plant's readers of the actuator's outputs: what the actuator's start gate
     # waits for, and a count of what the actuator published
     got: dict[str, int] = {topics.U: 0, topics.ACTUATOR_STATE: 0}
@@ -512,13 +526,13 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
                                        _qos(topics.DEPTH_DIAGNOSTICS))
     for node in nodes.values():
         ros.add_node(node)
-    pub = Node("test_v_publisher")
+    pub = Node("test_v_publisher", namespace=ns)
     v_pub = pub.create_publisher(Float64, topics.V, _qos(topics.DEPTH_CONTROL))
     inputs = [2.5 * math.sin(k / 25.0) * (1 + k / 200.0) for k in range(400)]
     inputs[150] = float("nan")
     try:
         for topic in ("/v", "/u", "/actuator/state"):
-            rec.wait_for(f"{topic}: publisher matched")
+            rec.wait_for(f"{ns}{topic}: publisher matched")
         # the actuator subscribes v only once its outputs reach the recorder and the plant
         deadline = time.monotonic() + 30
         while v_pub.get_subscription_count() < 2 or got[topics.ACTUATOR_STATE] < 1:
@@ -549,9 +563,9 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
             ros.remove_node(node)
             node.destroy_node()
     bag = open_bag(out)
-    assert bag.topics()["/v"].count == 400
-    assert bag.topics()["/u"].count == 399  # no u for the NaN
-    assert bag.topics()["/actuator/state"].count == 401  # the initial state, then one a v
+    assert bag.topics()[ns + "/v"].count == 400
+    assert bag.topics()[ns + "/u"].count == 399  # no u for the NaN
+    assert bag.topics()[ns + "/actuator/state"].count == 401  # the initial state, then one a v
     config = json.loads(bag.metadata()[CONFIG_RECORD]["config"])
     assert config["true_hysteresis"] == run.true_hysteresis().as_dict()
     for source, steps in (("state", 401), ("topics", 399)):  # state: with the initial row
@@ -563,4 +577,4 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
     # and the recorded outputs are those of the TRUE actuator, computed here
     actuator_model = experiment.make_actuator(run.params["actuator"])
     expected_u = [actuator_model.step(v) for v in inputs if v == v]
-    assert [m.message.data for m in bag.messages(["/u"])] == expected_u
+    assert [m.message.data for m in bag.messages([ns + "/u"])] == expected_u
