@@ -41,13 +41,15 @@ def sim(tmp_path_factory):
 
 
 def recorded(src: Path, dst: Path, *, diag_from: float = 0.0, state_from: float = 0.0,
-             lag_ns: int = 300_000, drop_state=None, states_of: Path | None = None) -> Path:
+             lag_ns: int = 300_000, drop_state=None, states_of: Path | None = None,
+             late_steps: tuple[float, ...] = ()) -> Path:
     """Copy ``src`` as a late-matching recorder would have logged it.
 
     ``diag_from`` / ``state_from``: seconds of the run before the recorder got the first
     diagnostics / actuator state; ``lag_ns``: how much later each state is logged than
     the command it answered; ``drop_state(k)``: lose state k; ``states_of``: take the
-    actuator states from another log (a pairing that cannot be made).
+    actuator states from another log (a pairing that cannot be made); ``late_steps``:
+    times of the states the plant got no answer for (its ``/plant/diagnostics`` rows).
     """
     reader = open_bag(src)
     other = list(open_bag(states_of).messages([STATE], raw=True)) if states_of else None
@@ -71,6 +73,11 @@ def recorded(src: Path, dst: Path, *, diag_from: float = 0.0, state_from: float 
                     raw = bytes(other[k].message)
                 t += lag_ns
             bag.write(item.topic, raw, t, t)
+        if late_steps:
+            bag.add_topic("/plant/diagnostics", "std_msgs/msg/Float64MultiArray")
+            for n, t_state in enumerate(late_steps, start=1):
+                bag.write_msg("/plant/diagnostics", {"data": [t_state, float(n), 0.0]},
+                              round(t_state * 1e9) + 1)
     return dst
 
 
@@ -219,3 +226,18 @@ def test_recovered_log_is_named_on_stderr_and_in_the_title(sim, tmp_path, capsys
     assert code == 0 and summary["recovered"] is True
     assert "recovered log" in err
     assert titles and titles[0].startswith("RECOVERED")
+
+
+def test_late_steps_of_a_sim_run_are_named(sim, tmp_path):
+    """A sim run whose plant went on with the held u is not the lockstep run of its
+    file: the log says so, and the report prints it; a run without late steps is quiet."""
+    src, _ = sim
+    quiet = load_run(recorded(src, tmp_path / "on_time"))
+    assert not any("late step" in w for w in quiet.warnings)
+    late = load_run(recorded(src, tmp_path / "late", late_steps=(0.25, 1.5)))
+    (warning,) = [w for w in late.warnings if "late step" in w]
+    assert warning.startswith("2 late step(s), first at t = 0.250000 s")
+    assert "not the lockstep run of its file" in warning
+    summary = report_cmd.report(tmp_path / "late", tmp_path / "rep")
+    assert warning in summary["warnings"]
+    assert warning in json.loads((tmp_path / "rep" / "report.json").read_text())["warnings"]

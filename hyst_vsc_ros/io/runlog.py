@@ -277,6 +277,15 @@ def load_run(path: str | Path) -> RunData:
     elif not paired.all():
         warnings.append(f"{int((~paired).sum())} commands logged outside the actuator's "
                         f"recording: u unknown there")
+    plant_topic = ns + abs_topic(topics.PLANT_DIAGNOSTICS)
+    if plant_topic in present:
+        late = [float(item.message.data[0]) for item in reader.messages([plant_topic])
+                if len(item.message.data) >= 2 and item.message.data[1] >= 1]
+        if late:
+            warnings.append(
+                f"{len(late)} late step(s), first at t = {late[0]:.6f} s: the plant got no "
+                f"u within step_timeout and applied the held u, so this sim run is not "
+                f"the lockstep run of its file")
     t = col["t_state"] - col["t_state"][0]
     seg = np.array([SEGMENT_NAMES.get(int(c), "?") if math.isfinite(c) else "?"
                     for c in col["segment"]], dtype=object)
