@@ -52,6 +52,20 @@ def ros_env(extra: dict[str, str] | None = None) -> dict[str, str]:
     return env
 
 
+def lockstep_config(tmp_path: Path, source: Path = FIG3) -> Path:
+    """``source`` with ``step_timeout: 60``, for the tests that compare a sim run with the
+    offline run bit for bit.  The lockstep does not depend on wall time; only the plant's
+    way out of a dead loop does (a late step after ``step_timeout`` wall seconds, tested
+    in test_nodes_faults).  With the file's 1 s, a stall of one process for a second on a
+    loaded machine would be a late step and a different run (``hyst-vsc report`` then
+    names it), which is not what those tests are about."""
+    text = source.read_text()
+    assert text.count("step_timeout: 1.0") == 1, source
+    path = Path(tmp_path) / f"lockstep_{source.name}"
+    path.write_text(text.replace("step_timeout: 1.0", "step_timeout: 60.0"))
+    return path
+
+
 class NodeProcess:
     """``python -m hyst_vsc_ros.nodes.<kind>_node --ros-args ...`` with its output in a file."""
 

@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 import pytest
-from ros_helpers import CONFIG, DOMAIN_ID, FIG3, PY, ROOT, Probe, ros_env
+from ros_helpers import CONFIG, DOMAIN_ID, FIG3, PY, ROOT, Probe, lockstep_config, ros_env
 
 from hyst_vsc_ros import experiment
 from hyst_vsc_ros.commands.resim import resim_controller
@@ -93,7 +93,8 @@ def test_recorded_sim_run_equals_offline_bit_for_bit_with_a_live_change(tmp_path
 
     duration, t_change, x_ref = 2.0, 1.0, 0.2
     bag = tmp_path / "bag"
-    proc = _bringup([str(FIG3), "--duration", str(duration), "--real-time-factor", "0",
+    proc = _bringup([str(lockstep_config(tmp_path)), "--duration", str(duration),
+                     "--real-time-factor", "0",
                      "--record", str(bag), "--log-dir", str(tmp_path / "logs")])
     probe = Probe("/", name="e2e_probe", fresh=True)
     try:

@@ -3,7 +3,8 @@
 ``hyst-vsc bringup config/fig3.yaml --record`` (sim mode, the default) leaves a log
 that starts at x0 and ends at t = experiment.duration, step for step the offline run of
 the same file: its report gives exactly the offline metrics and the comparison of the
-two logs shows no difference at all.
+two logs shows no difference at all.  The file is run with ``step_timeout`` raised
+(:func:`ros_helpers.lockstep_config`): the lockstep must not hang on wall time.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import subprocess
 
 import numpy as np
 import pytest
-from ros_helpers import DOMAIN_ID, FIG3, PY, ROOT, ros_env
+from ros_helpers import DOMAIN_ID, FIG3, PY, ROOT, lockstep_config, ros_env
 
 from hyst_vsc_ros.io.runlog import load_run
 
@@ -27,7 +28,8 @@ def _cli(*args: str, timeout: float = 180) -> subprocess.CompletedProcess:
 
 def test_recorded_ros_run_reports_exactly_like_the_offline_run(tmp_path):
     ros_log = tmp_path / "ros" / "log"
-    done = _cli("bringup", str(FIG3), "--duration", "2", "--real-time-factor", "0",
+    done = _cli("bringup", str(lockstep_config(tmp_path)), "--duration", "2",
+                "--real-time-factor", "0",
                 "--record", str(ros_log), "--domain-id", str(DOMAIN_ID),
                 "--log-dir", str(tmp_path / "logs"))
     assert done.returncode == 0, done.stderr[-3000:]
