@@ -21,6 +21,8 @@
     control_trigger: event
     # start once the recorder reads every topic (bringup --record / record:=true set it)
     wait_for_recorder: false
+    # wall mode on a loaded machine: SCHED_FIFO priority 1-99 of each node (0: normal)
+    rt_priority: 0
     # read by: actuator, controller
     hysteresis:
       m_r: 2.0

@@ -134,6 +134,9 @@ def _specs() -> list[ParamSpec]:
         ParamSpec("control_trigger", "event", "clock wall: compute on each fresh joint "
                   "state (event) or on a timer at control_rate_hz (timer); sim: always event",
                   choices=("event", "timer")),
+        ParamSpec("rt_priority", 0, "SCHED_FIFO priority of the node's process, 1-99, for "
+                  "wall mode on a loaded machine (needs CAP_SYS_NICE or an rtprio limit); "
+                  "0: the normal scheduler", lo=0, hi=99),
         ParamSpec("wait_for_recorder", False, "start only once the recorder (node "
                   "'recorder' in this namespace) is subscribed, so the log begins at x0"),
         # the law
@@ -183,14 +186,16 @@ _RHO_P = [f"rho.{n}" for n in _PLANT_DEFAULTS]
 NODE_PARAMS: dict[str, list[str]] = {
     "plant": _PLANT + _RHO_P + ["seed", "initial.x1", "initial.x2", "plant_rate_hz",
                                 "integration_step", "clock", "real_time_factor",
-                                "step_timeout", "wait_for_recorder", "experiment.duration"],
+                                "step_timeout", "wait_for_recorder", "experiment.duration",
+                                "rt_priority"],
     "actuator": _HYST + _RHO_H + ["seed", "initial.v", "initial.u_mode", "clock",
-                                  "wait_for_recorder"],
+                                  "wait_for_recorder", "rt_priority"],
     "controller": _HYST + _RHO_H + _PLANT + _RHO_P + [
         "rho.d", "initial.v", "control_rate_hz", "law", "lambda", "epsilon", "x_ref",
         "theta_rule", "theta_fraction", "theta_offset", "working_point.method",
         "working_point.bank_size", "working_point.margin", "baseline.kp", "baseline.kd",
-        "baseline.eta", "stale_periods", "clock", "control_trigger", "wait_for_recorder"],
+        "baseline.eta", "stale_periods", "clock", "control_trigger", "wait_for_recorder",
+        "rt_priority"],
 }
 
 #: Parameters that may change while running.

@@ -223,6 +223,7 @@ ROWS = [
     row("bringup-file-unknown", "bringup {w}/typo.yaml --record {w}/outdir",
         "unknown parameter 'lamda'"),
     row("bringup-nan-duration", "bringup {fig3} --duration nan", "must be a finite number"),
+    row("bringup-rt-priority", "bringup {fig3} --rt-priority 120", "rt_priority must be <= 99"),
     row("bringup-existing-record", "bringup {fig3} --record {w}/outdir",
         "{w}/outdir exists; pass --overwrite"),
     # ---- record (a subprocess: the recorder starts rclpy before it opens the bag)

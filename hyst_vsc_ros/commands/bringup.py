@@ -9,10 +9,10 @@ Usage::
 Each node runs as ``python -m hyst_vsc_ros.nodes.<x>_node --ros-args --params-file
 PARAMS -r __node:=<x>`` in its own process group, all with the same ``ROS_DOMAIN_ID``
 (``--domain-id``, else the environment's, else derived from the pid) and
-``ROS_AUTOMATIC_DISCOVERY_RANGE`` (default ``LOCALHOST``).  ``--clock`` and
-``--real-time-factor`` override the file (``-p clock:=...``); ``--executor`` sets
-``HYST_VSC_EXECUTOR``.  With ``--record OUT_DIR`` the recorder is started first and
-every node gets ``-p wait_for_recorder:=true``: they start the loop only once the
+``ROS_AUTOMATIC_DISCOVERY_RANGE`` (default ``LOCALHOST``).  ``--clock``,
+``--real-time-factor`` and ``--rt-priority`` override the file (``-p clock:=...``);
+``--executor`` sets ``HYST_VSC_EXECUTOR``.  With ``--record OUT_DIR`` the recorder is
+started first and every node gets ``-p wait_for_recorder:=true``: they start the loop only once the
 recorder reads their topics, so the log begins at x0 (the same parameter the launch
 file's ``record:=true`` sets; docs/clock-modes.md).
 
@@ -199,6 +199,10 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--real-time-factor", type=float, default=None, metavar="F",
                     help="sim mode: at most F simulated seconds per wall second (0: as "
                          "fast as possible; default: the file's, 1)")
+    ap.add_argument("--rt-priority", type=int, default=None, metavar="N",
+                    help="SCHED_FIFO priority 1-99 of every node (rt_priority; for wall "
+                         "mode on a loaded machine; 0: the normal scheduler; default: the "
+                         "file's, 0)")
     ap.add_argument("--domain-id", type=int, default=None,
                     help="ROS_DOMAIN_ID for every process (default: env, else from the pid)")
     ap.add_argument("--log-dir", default=None,
@@ -238,6 +242,8 @@ def main(argv: list[str] | None = None) -> int:
         overrides["clock"] = args.clock
     if args.real_time_factor is not None:
         overrides["real_time_factor"] = float(args.real_time_factor)
+    if args.rt_priority is not None:
+        overrides["rt_priority"] = args.rt_priority
     try:
         file_duration, clock, period = _check_params(params, overrides)
     except (ParamsFileError, experiment.ConfigError) as err:

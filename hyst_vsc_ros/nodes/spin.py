@@ -7,6 +7,8 @@ value, an unknown parameter in the node's parameter file sections or a bad ``-p`
 logged and gives exit code 2.  The executor is chosen with the environment variable
 ``HYST_VSC_EXECUTOR``: ``events`` (default; ``rclpy.experimental.EventsExecutor``, falls
 back to ``single`` where rclpy has none) or ``single`` (``SingleThreadedExecutor``).
+A node's ``rt_priority`` parameter, if > 0, is applied once the node exists
+(:mod:`.scheduling`).
 See docs/benchmarks.md ("Before the clock modes") for the measurements behind the default.
 """
 
@@ -25,6 +27,7 @@ from rclpy.node import Node
 
 from ..experiment import ConfigError
 from .parameters import check_param_rules
+from .scheduling import set_fifo_priority
 
 __all__ = ["EXECUTOR_ENV", "EXECUTORS", "make_executor", "run_node"]
 
@@ -46,6 +49,20 @@ def make_executor(name: str | None = None) -> Executor:
             return SingleThreadedExecutor()
         return EventsExecutor()
     return SingleThreadedExecutor()
+
+
+def _apply_rt_priority(node: Node) -> None:
+    """The node's ``rt_priority`` (:mod:`.scheduling`): applied, or a warning why not."""
+    if not node.has_parameter("rt_priority"):
+        return
+    priority = int(node.get_parameter("rt_priority").value)
+    if priority <= 0:
+        return
+    why = set_fifo_priority(priority)
+    if why is None:
+        node.get_logger().info(f"SCHED_FIFO priority {priority} for every thread")
+    else:
+        node.get_logger().warn(f"{why}; running with the normal scheduler")
 
 
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
@@ -72,6 +89,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
         check_param_rules(sys.argv if args is None else args)
         executor = make_executor()
         node = make_node()
+        _apply_rt_priority(node)
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok() and not getattr(node, "exit_code", 0):
             executor.spin_once(timeout_sec=0.1)

@@ -1,0 +1,101 @@
+"""The ``rt_priority`` parameter (hyst_vsc_ros.nodes.scheduling): SCHED_FIFO for a node.
+
+The policy is checked with a fake ``sched_setscheduler`` (no privilege needed); a live
+controller process with ``rt_priority: 7`` is then read back from ``/proc``: every one
+of its threads under SCHED_FIFO at 7 where this machine lets a process do that (a child
+process tries first), else a warning and the normal scheduler.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from hyst_vsc_ros.nodes.scheduling import set_fifo_priority
+
+FIFO = getattr(os, "SCHED_FIFO", 1)
+OTHER = getattr(os, "SCHED_OTHER", 0)
+
+
+class FakeScheduler:
+    def __init__(self, fail_on: int | None = None, gone: frozenset[int] = frozenset()) -> None:
+        self.calls: list[tuple[int, int, int]] = []
+        self.fail_on = fail_on
+        self.gone = gone
+
+    def __call__(self, tid: int, policy: int, param) -> None:
+        if tid in self.gone:
+            raise ProcessLookupError(3, "No such process")
+        if tid == self.fail_on and policy == FIFO:
+            raise PermissionError(1, "Operation not permitted")
+        self.calls.append((tid, policy, param.sched_priority))
+
+
+needs_fifo = pytest.mark.skipif(not hasattr(os, "SCHED_FIFO"), reason="no SCHED_FIFO")
+
+
+@needs_fifo
+def test_every_thread_gets_the_priority():
+    fake = FakeScheduler(gone=frozenset({12}))
+    assert set_fifo_priority(5, threads=lambda: [10, 11, 12, 13], setscheduler=fake) is None
+    assert fake.calls == [(10, FIFO, 5), (11, FIFO, 5), (13, FIFO, 5)]  # 12 had ended
+
+
+@needs_fifo
+def test_without_permission_nothing_stays_half_real_time():
+    fake = FakeScheduler(fail_on=12)
+    why = set_fifo_priority(5, threads=lambda: [10, 11, 12, 13], setscheduler=fake)
+    assert why.startswith("cannot use SCHED_FIFO priority 5: Operation not permitted")
+    assert "CAP_SYS_NICE" in why
+    assert fake.calls == [(10, FIFO, 5), (11, FIFO, 5), (10, OTHER, 0), (11, OTHER, 0)]
+
+
+@pytest.mark.parametrize("bad", [0, 100, -3])
+def test_a_priority_outside_1_to_99_is_an_error(bad):
+    with pytest.raises(ValueError, match=r"rt_priority must be in 1\.\.99"):
+        set_fifo_priority(bad, threads=lambda: [1], setscheduler=FakeScheduler())
+
+
+TRY_FIFO = ("import os\ntry:\n    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(7))\n"
+            "    print('yes')\nexcept OSError:\n    print('no')\n")
+
+
+@pytest.mark.ros
+@needs_fifo
+def test_a_node_with_rt_priority_runs_every_thread_under_sched_fifo(tmp_path):
+    pytest.importorskip("rclpy")
+    from ros_helpers import NodeProcess, unique_ns
+
+    allowed = subprocess.run([sys.executable, "-c", TRY_FIFO], capture_output=True,
+                             text=True, check=True).stdout.strip() == "yes"
+    proc = NodeProcess("controller", tmp_path, ns=unique_ns("rt"), params={"rt_priority": 7})
+    try:
+        if allowed:
+            assert proc.wait_for_output("SCHED_FIFO priority 7 for every thread", 30.0), \
+                proc.output()
+            tids = [int(t) for t in os.listdir(f"/proc/{proc.popen.pid}/task")]
+            assert len(tids) > 1  # the executor's thread and the middleware's
+            for tid in tids:
+                assert os.sched_getscheduler(tid) == os.SCHED_FIFO, tid
+                assert os.sched_getparam(tid).sched_priority == 7, tid
+        else:
+            assert proc.wait_for_output("cannot use SCHED_FIFO priority 7", 30.0), \
+                proc.output()
+            assert os.sched_getscheduler(proc.popen.pid) == os.SCHED_OTHER
+        assert proc.wait_for_output("controller (nominal", 30.0), proc.output()
+    finally:
+        assert proc.stop() == 0, proc.output()
+
+
+@pytest.mark.ros
+def test_rt_priority_out_of_range_is_refused_at_start(tmp_path):
+    pytest.importorskip("rclpy")
+    from ros_helpers import NodeProcess, unique_ns
+
+    proc = NodeProcess("actuator", tmp_path, ns=unique_ns("rt"), params={"rt_priority": 100})
+    assert proc.popen.wait(timeout=60) == 2, proc.output()
+    out = proc.output()
+    assert "rt_priority" in out and "99" in out and "Traceback" not in out, out
