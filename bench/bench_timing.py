@@ -1,7 +1,7 @@
 """Timing of the loop in both clock modes, against floors measured in the same run.
 
     python bench/bench_timing.py [--duration 10] [--steps 3000] [--params config/fig3.yaml]
-                                 [--repeat N]
+                                 [--repeat N] [--rt-priority P]
 
 Floors (bare rclpy processes, std_msgs/Float64, RELIABLE, no compute):
 
@@ -28,7 +28,10 @@ one clock) and its ratio to the ping-pong RTT p50, CPU per node.  Last, the targ
 plus the warm compute on the step's path for the sim rate and the latency) and a
 verdict.  ``--repeat N`` makes N whole runs in a row and adds, per target, the medians
 and ranges of the nodes and the floor, the runs that met it and the verdict of the
-medians.  Figures only; nothing is asserted.  Every process uses
+medians.  ``--rt-priority P``: this process and so every process it starts (floors,
+skeleton, nodes, probe) runs under SCHED_FIFO at P, and the nodes get ``rt_priority``
+P as well (``hyst_vsc_ros.nodes.scheduling``); the figures are then those of a
+real-time set-up, floors included.  Figures only; nothing is asserted.  Every process uses
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the environment's ROS_DOMAIN_ID (else one
 derived from the pid).
 """
@@ -186,10 +189,12 @@ def _summary(log: str) -> dict:
     return json.loads("{" + log.rsplit("timing: {", 1)[1].splitlines()[0])
 
 
-def bench_sim(params: Path, steps: int, record: bool, tmp: Path) -> dict:
+def bench_sim(params: Path, steps: int, record: bool, tmp: Path, rt_priority: int = 0
+              ) -> dict:
     logs = tmp / ("sim_rec" if record else "sim")
     args = [PY, "-m", "hyst_vsc_ros.cli", "bringup", str(params), "--duration",
-            str(steps / 1000), "--real-time-factor", "0", "--log-dir", str(logs)]
+            str(steps / 1000), "--real-time-factor", "0", "--log-dir", str(logs),
+            "--rt-priority", str(rt_priority)]
     if record:
         args += ["--record", str(logs / "bag")]
     done = subprocess.run(args, env=_env(), capture_output=True, text=True, timeout=600)
@@ -203,7 +208,7 @@ def bench_sim(params: Path, steps: int, record: bool, tmp: Path) -> dict:
 
 
 # ---------------------------------------------------------------------- wall mode
-def bench_wall(params: Path, duration: float, tmp: Path) -> dict:
+def bench_wall(params: Path, duration: float, tmp: Path, rt_priority: int = 0) -> dict:
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
@@ -213,7 +218,8 @@ def bench_wall(params: Path, duration: float, tmp: Path) -> dict:
     ns = f"/wall_{os.getpid()}"
     procs = {n: subprocess.Popen([PY, "-m", f"hyst_vsc_ros.nodes.{n}_node", "--ros-args",
                                   "--params-file", str(params), "-r", f"__ns:={ns}", "-p",
-                                  "clock:=wall", "-p", "experiment.duration:=1000000.0"],
+                                  "clock:=wall", "-p", "experiment.duration:=1000000.0",
+                                  "-p", f"rt_priority:={rt_priority}"],
                                  env=_env(), stdout=open(tmp / f"{n}.log", "w"),
                                  stderr=subprocess.STDOUT) for n in topics.NODES}
     rclpy.init()
@@ -266,6 +272,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--count", type=int, default=3000, help="floor round trips")
     ap.add_argument("--repeat", type=int, default=1,
                     help="whole runs in a row; > 1 adds a summary of medians per target")
+    ap.add_argument("--rt-priority", type=int, default=0, metavar="P",
+                    help="SCHED_FIFO priority 1-99 for every process of the run (0: none)")
     ap.add_argument("--role", help=argparse.SUPPRESS)
     ap.add_argument("--ns", help=argparse.SUPPRESS)
     ap.add_argument("--ring", type=int, default=2, help=argparse.SUPPRESS)
@@ -273,6 +281,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.role is not None:
         _role(args.role, args.ns, args.count, args.ring)
         return 0
+    if args.rt_priority:
+        from hyst_vsc_ros.nodes.scheduling import set_fifo_priority
+
+        why = set_fifo_priority(args.rt_priority)
+        if why is not None:
+            print(f"bench_timing: error: {why}", file=sys.stderr)
+            return 2
     runs = []
     for i in range(args.repeat):
         if args.repeat > 1:
@@ -287,7 +302,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def one_run(args: argparse.Namespace) -> dict:
     """Every figure of one run (module docstring), the targets' verdicts included."""
-    out: dict = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
+    out: dict = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+                 "rt_priority": args.rt_priority}
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         _say("floor: ping-pong")
@@ -299,7 +315,7 @@ def one_run(args: argparse.Namespace) -> dict:
         for record in (False, True):
             _say(f"sim mode, {args.steps} steps" + (" + recorder" if record else ""))
             key = "sim_recorded" if record else "sim"
-            out[key] = bench_sim(args.params, args.steps, record, tmp)
+            out[key] = bench_sim(args.params, args.steps, record, tmp, args.rt_priority)
             out[key]["ratio_to_ring"] = (out[key]["steps_per_s"]
                                          / out["ring3"]["round_trips_per_s"])
         for sink in ("none", "recorder"):
@@ -316,7 +332,7 @@ def one_run(args: argparse.Namespace) -> dict:
         _say(f"wall mode, {args.duration:g} s")
         wall_dir = tmp / "wall"
         wall_dir.mkdir()
-        out["wall"] = bench_wall(args.params, args.duration, wall_dir)
+        out["wall"] = bench_wall(args.params, args.duration, wall_dir, args.rt_priority)
         p50 = out["wall"]["latency_ms_p50"]
         out["wall"]["latency_p50_over_rtt_p50"] = (
             p50 / out["pingpong"]["rtt_ms_p50"] if p50 is not None else None)
