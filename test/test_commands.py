@@ -120,3 +120,31 @@ def test_sim_result_plots_itself_and_core_imports_no_matplotlib(tmp_path):
     code = ("import sys, hyst_vsc_ros.core.simulate, hyst_vsc_ros.core.hysteresis_path; "
             "sys.exit('matplotlib' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0
+
+
+def test_bringup_reports_each_whole_second_once_even_when_a_poll_skips_one(capsys):
+    """The progress of a run comes from polls of /clock that may skip a second on a
+    loaded machine (0.9 s, then 2.3 s): each whole second reached is reported once."""
+    from hyst_vsc_ros.commands import bringup
+
+    stop = bringup._Stop()
+
+    class Watcher:  # the simulated times the polls return, then Ctrl-C
+        sim = True
+        first_state = 0.0
+
+        def __init__(self) -> None:
+            self.times = [0.2, 0.9, 2.3, 2.4, 2.9, 3.0, 5.5, 5.6]
+
+        def elapsed(self) -> float:
+            if len(self.times) == 1:
+                stop.event.set()
+            return self.times.pop(0) if len(self.times) > 1 else self.times[0]
+
+        def spin(self, seconds: float) -> None:
+            pass
+
+    assert bringup._run([], [], {}, None, 0.0, stop, Watcher(), 1e-3) == 0
+    err = capsys.readouterr().err
+    reports = [line.split("] ", 1)[1] for line in err.splitlines() if "] t = " in line]
+    assert reports == ["t = 2 s", "t = 3 s", "t = 5 s", "t = 5.6 s: stopping on signal 0"]

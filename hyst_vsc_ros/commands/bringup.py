@@ -350,9 +350,10 @@ def _run(specs: list[ProcSpec], procs: list[Proc], env: dict[str, str],
             return 0
         if (bad := crashed(procs)) is not None:
             return report_crash(bad)
-        if elapsed >= next_report:
-            _say(f"t = {elapsed:.0f} s" + (f" / {duration:g} s" if duration > 0 else ""))
-            next_report += 1.0
+        if elapsed >= next_report:  # each whole second reached, once (a poll may skip one)
+            _say(f"t = {math.floor(elapsed):.0f} s"
+                 + (f" / {duration:g} s" if duration > 0 else ""))
+            next_report = math.floor(elapsed) + 1.0
         watcher.spin(0.05)
 
 
