@@ -115,6 +115,16 @@ def _descendants(root: int) -> list[int]:
     return found
 
 
+def _running(pid: int) -> bool:
+    """Alive and not a zombie (a finished child that its Popen object has not reaped)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            stat = f.read()
+    except OSError:
+        return False
+    return stat[stat.rindex(b")") + 2:stat.rindex(b")") + 3] != b"Z"
+
+
 def _cmdline(pid: int) -> str:
     try:
         with open(f"/proc/{pid}/cmdline", "rb") as f:
@@ -131,7 +141,7 @@ def no_process_outlives_its_module(request):
     yield
     if not os.path.isdir("/proc"):
         return
-    left = [(pid, _cmdline(pid)) for pid in _descendants(os.getpid())]
+    left = [(pid, _cmdline(pid)) for pid in _descendants(os.getpid()) if _running(pid)]
     left = [(pid, cmd) for pid, cmd in left if "multiprocessing" not in cmd]
     for pid, _ in left:
         try:

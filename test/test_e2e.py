@@ -39,10 +39,31 @@ def busy_core():
     hog.wait()
 
 
+_STARTED: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def _stop_bringups():
+    """A bringup a failed test leaves running is stopped as a user would (SIGINT: it
+    stops its nodes in order), else killed."""
+    yield
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
 def _bringup(args: list[str], **kw) -> subprocess.Popen:
-    return subprocess.Popen([PY, "-m", "hyst_vsc_ros.cli", "bringup", *args,
+    proc = subprocess.Popen([PY, "-m", "hyst_vsc_ros.cli", "bringup", *args,
                              "--domain-id", str(DOMAIN_ID)],
                             env=ros_env(), cwd=ROOT, stderr=subprocess.PIPE, text=True, **kw)
+    _STARTED.append(proc)
+    return proc
 
 
 def _read_until(proc: subprocess.Popen, pattern: str, timeout: float = 90.0
@@ -200,7 +221,7 @@ def test_bringup_records_and_stops_on_sigint_in_order(tmp_path):
     out = tmp_path / "bag"
     proc = _bringup([str(FIG3), "--duration", "0", "--record", str(out),
                      "--log-dir", str(tmp_path / "logs")])
-    lines, m = _read_until(proc, r"t = 1 s")
+    lines, m = _read_until(proc, r"t = [1-9]\d* s")  # a second of sim time has passed
     assert m, "".join(lines)
     proc.send_signal(signal.SIGINT)
     rc = proc.wait(timeout=60)
