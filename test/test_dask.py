@@ -63,11 +63,37 @@ def test_sweep_on_the_cluster_equals_the_local_sweep(cluster, tmp_path):
     assert remote["success_rate"] == local["success_rate"]
 
 
+def test_design_map_on_the_cluster_equals_the_local_map(cluster, tmp_path):
+    from hyst_vsc_ros.commands import design_map as design_map_cmd
+
+    common = [str(CONFIG / "fig3.yaml"), "--lambda", "4:8:2", "--epsilon", "0.05",
+              "--duration", "0.3", "--chunk", "1"]
+    assert design_map_cmd.main([*common, "--out", str(tmp_path / "local")]) == 0
+    assert design_map_cmd.main([*common, "--scheduler", cluster.scheduler_address,
+                                "--out", str(tmp_path / "dask")]) == 0
+    local = json.loads((tmp_path / "local" / "design_map.json").read_text())
+    remote = json.loads((tmp_path / "dask" / "design_map.json").read_text())
+    assert local["metrics"] == remote["metrics"] and local["lambda"] == [4.0, 8.0]
+
+
 def test_unreachable_scheduler_is_one_line_exit_2(tmp_path, capsys):
     code = sweep.main([str(CONFIG / "fig3.yaml"), "-n", "2", "--duration", "0.1",
                        "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "x")])
     err = capsys.readouterr().err
     assert code == 2
     assert "hyst-vsc sweep: error: cannot reach the Dask scheduler" in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "x").exists()
+
+
+def test_design_map_with_an_unreachable_scheduler_is_one_line_exit_2(tmp_path, capsys):
+    from hyst_vsc_ros.commands import design_map as design_map_cmd
+
+    code = design_map_cmd.main([str(CONFIG / "fig3.yaml"), "--lambda", "5", "--epsilon",
+                                "0.05", "--duration", "0.1", "--scheduler",
+                                "tcp://127.0.0.1:9", "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "hyst-vsc design-map: error: cannot reach the Dask scheduler" in err
     assert "Traceback" not in err
     assert not (tmp_path / "x").exists()

@@ -89,3 +89,34 @@ def test_command_writes_json_and_png_and_rejects_bad_grids(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "lambda > 0" in err[0]
     assert not (tmp_path / "bad").exists()
+
+
+def test_the_map_is_the_same_in_chunks_on_local_processes(small_map):
+    """Chunks of 1 run on 2 worker processes give the very same map as one chunk here."""
+    from hyst_vsc_ros.distributed import ChunkMapper
+
+    run, here = small_map
+    calls = []
+    spread = design_map(run, "theorem", [4.0, 8.0], [0.0, 0.1], simulate_batch,
+                        duration=1.5, chunk=1, mapper=ChunkMapper(None, 2),
+                        progress=lambda done, total: calls.append((done, total)))
+    for name in here.values:
+        np.testing.assert_array_equal(spread.values[name], here.values[name])
+    np.testing.assert_array_equal(spread.diverged, here.diverged)
+    assert calls and calls[-1] == (4, 4)  # with a mapper, progress counts the 4 chunks
+
+
+def test_command_runs_on_workers_and_checks_its_options(tmp_path, capsys):
+    args = [str(CONFIG / "fig3.yaml"), "--lambda", "5", "--epsilon", "0.05:0.1:2",
+            "--duration", "0.5"]
+    assert design_map_cmd.main([*args, "--out", str(tmp_path / "one")]) == 0
+    assert design_map_cmd.main([*args, "--chunk", "1", "--workers", "2",
+                                "--out", str(tmp_path / "two")]) == 0
+    assert "2 local process(es)" in capsys.readouterr().err
+    one = json.loads((tmp_path / "one" / "design_map.json").read_text())["metrics"]
+    two = json.loads((tmp_path / "two" / "design_map.json").read_text())["metrics"]
+    assert one == two
+    for bad in (["--workers", "0"], ["--chunk", "-1"]):
+        with pytest.raises(SystemExit) as exc:
+            design_map_cmd.main([*args, *bad])
+        assert exc.value.code == 2

@@ -4,8 +4,10 @@ over a (λ, ε) grid for one law, with the Pareto front of accuracy against chat
 Example: ``hyst-vsc design-map config/fig3.yaml --law theorem --lambda 2:12:11
 --epsilon 0:0.2:11 --out map/`` runs 121 closed loops of the file (its TRUE parameters;
 ``--draws N`` takes the worst of N draws) and writes design_map.json and design_map.png.
-Grids are START:STOP:NUM (numpy.linspace) or one number.  Exit code 1 if a run
-diverged, 2 on bad input.
+Grids are START:STOP:NUM (numpy.linspace) or one number.  The runs go in batches of
+``--chunk``, one task each, here or on ``--workers`` local processes or on the Dask
+scheduler ``--scheduler`` (the map does not depend on where they ran).  Exit code 1 if a
+run diverged, 2 on bad input.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..argtypes import positive_int
 from ..core.batch_sim import simulate_batch
 from ..core.design_map import design_map, grid
 from ..experiment import ConfigError
@@ -38,6 +41,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int, default=0, help="first seed when --draws > 1 (0)")
     ap.add_argument("--band", type=float, default=0.02,
                     help="settling band |x1 - x_ref| [rad] (0.02)")
+    ap.add_argument("--chunk", type=positive_int, default=256,
+                    help="runs per batch, one task each (256)")
+    ap.add_argument("--workers", type=positive_int, default=1,
+                    help="local processes for the tasks (1: this process)")
+    ap.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                    help="run the tasks on this Dask scheduler (see docs/batch-and-dask.md)")
     ap.add_argument("--out", default=None, help="directory for design_map.json and .png")
     ap.add_argument("--force", action="store_true", help="overwrite existing outputs")
     add_set_argument(ap)
@@ -53,9 +62,13 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError("need lambda > 0 and epsilon >= 0 on the whole grid")
         if not (args.duration > 0 and args.band > 0 and args.draws >= 1):
             raise ValueError("--duration and --band must be > 0, --draws >= 1")
+        if args.scheduler:
+            from ..distributed import check_scheduler
+
+            check_scheduler(args.scheduler)
         run = Run.from_file(args.params, parse_set(args.set))
         out = output_path(args.out, args.force) if args.out else None
-    except (ConfigError, ValueError, FileExistsError, OSError,
+    except (ConfigError, ValueError, FileExistsError, OSError, ImportError,
             argparse.ArgumentTypeError) as err:
         return fail(prog, err)
     n = len(lambdas) * len(epsilons) * args.draws
@@ -66,15 +79,22 @@ def main(argv: list[str] | None = None) -> int:
     def progress(done: int, total: int) -> None:
         bar(done * n // max(total, 1), n)
 
+    mapper = None
+    if args.scheduler or args.workers > 1:
+        from ..distributed import ChunkMapper
+
+        mapper = ChunkMapper(args.scheduler, args.workers)
     dm = design_map(run, args.law, lambdas, epsilons, simulate_batch, duration=args.duration,
-                    n_draws=args.draws, seed=args.seed, band=args.band, progress=progress)
+                    n_draws=args.draws, seed=args.seed, band=args.band, chunk=args.chunk,
+                    mapper=mapper, progress=progress)
     bar.close()
     print(f"Pareto front of final error against chattering ({args.law}):")
     print(f"{'lambda':>8} {'epsilon':>8} {'final error':>12} {'chattering':>11}")
     for p in dm.front_points():
         print(f"{p['lambda']:8.3g} {p['epsilon']:8.3g} {p['final_error']:12.4g} "
               f"{p['chattering']:11.4g}")
-    print(f"wall time {dm.wall_time:.1f} s", file=sys.stderr)
+    where = args.scheduler or f"{args.workers} local process(es)"
+    print(f"wall time {dm.wall_time:.1f} s ({where})", file=sys.stderr)
     if out is not None:
         from ..plotting.design_map import design_map_figure
 

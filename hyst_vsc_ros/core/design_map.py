@@ -31,7 +31,8 @@ from .. import experiment
 from ..offline import Run
 from .metrics import control_effort, final_error, settling_time, total_variation
 
-__all__ = ["MAP_METRICS", "DesignMap", "design_map", "grid", "pareto_front"]
+__all__ = ["MAP_METRICS", "DesignMap", "MapChunk", "design_map", "grid", "pareto_front",
+           "run_map_chunk"]
 
 #: The four maps, in drawing order (all "smaller is better").
 MAP_METRICS: tuple[str, ...] = ("final_error", "settling_time", "chattering", "control_effort")
@@ -105,61 +106,111 @@ class DesignMap:
                 "layout": "metrics[name][i][j]: epsilon[i], lambda[j]"}
 
 
+@dataclass
+class MapChunk:
+    """One task of a design map: some (ε index, λ index, seed) jobs, simulated together
+    by ``engine`` (picklable, so it can run in another process or on a Dask worker)."""
+
+    run: Run
+    law: str
+    lambdas: np.ndarray
+    epsilons: np.ndarray
+    jobs: list[tuple[int, int, int]]
+    engine: Callable[..., Any]
+    duration: float
+    band: float
+    max_state: float
+
+
+def run_map_chunk(chunk: MapChunk, progress: Callable[[int, int], None] | None = None
+                  ) -> list[tuple[int, int, bool, dict[str, float]]]:
+    """Simulate the jobs of ``chunk``: (i, j, diverged, metrics) per job, in order."""
+    run = chunk.run
+    x_ref = float(run.value("controller", "x_ref"))
+    plants, acts, laws, x0 = [], [], [], []
+    for i, j, s in chunk.jobs:
+        p = {n: {**run.params[n], "seed": s} for n in run.params}
+        ctrl = {**p["controller"], "law": chunk.law, "lambda": float(chunk.lambdas[j]),
+                "epsilon": float(chunk.epsilons[i])}
+        plants.append(experiment.true_plant(p["plant"]))
+        acts.append(experiment.make_actuator(p["actuator"]))
+        laws.append(experiment.make_law(ctrl))
+        x0.append(experiment.initial_state(p["plant"]))
+    result = chunk.engine(plants, acts, laws, np.array(x0), chunk.duration,
+                          run.control_period, run.dt, max_state=chunk.max_state,
+                          progress=progress)
+    out = []
+    for k, (i, j, _) in enumerate(chunk.jobs):
+        sim = result.run(k)
+        e = sim.x[:, 0] - x_ref
+        if sim.diverged:
+            got = dict.fromkeys(MAP_METRICS, math.inf)
+        else:
+            got = {"final_error": final_error(e),
+                   "settling_time": settling_time(sim.t, e, chunk.band, absolute=True),
+                   "chattering": total_variation(sim.u),
+                   "control_effort": control_effort(sim.t, sim.u)}
+        out.append((i, j, bool(sim.diverged), got))
+    return out
+
+
+#: ``mapper(fn, chunks, progress) -> [fn(chunk) for chunk in chunks]`` in chunk order,
+#: wherever it runs them (a process pool, a Dask cluster: ``distributed.ChunkMapper``).
+Mapper = Callable[[Callable[[MapChunk], Any], list[MapChunk],
+                   Callable[[int, int], None] | None], list[Any]]
+
+
 def design_map(run: Run, law: str, lambdas: Sequence[float], epsilons: Sequence[float],
                engine: Callable[..., Any], *, duration: float = 3.0, n_draws: int = 1,
                seed: int = 0, band: float = 0.02, chunk: int = 256, max_state: float = 1e6,
+               mapper: Mapper | None = None,
                progress: Callable[[int, int], None] | None = None) -> DesignMap:
     """Run the grid (module docstring).  ``n_draws = 1``: the file's own TRUE parameters
-    (its ``seed``); more: ``seed``, ``seed + 1``, ... as the file's seed, worst kept."""
+    (its ``seed``); more: ``seed``, ``seed + 1``, ... as the file's seed, worst kept.
+
+    Without ``mapper`` the chunks of ``chunk`` jobs run here, one after the other, and
+    ``progress(done, total)`` counts simulated run-samples; with one, ``progress`` counts
+    chunks.  The map does not depend on where the chunks ran.
+    """
     lambdas = np.asarray(lambdas, dtype=float)
     epsilons = np.asarray(epsilons, dtype=float)
     if np.any(lambdas <= 0) or np.any(epsilons < 0):
         raise ValueError("need lambda > 0 and epsilon >= 0 on the whole grid")
     if n_draws < 1:
         raise ValueError(f"n_draws must be >= 1, got {n_draws}")
+    if chunk < 1:
+        raise ValueError(f"chunk must be >= 1, got {chunk}")
     start = time.perf_counter()
     file_seed = int(run.value("actuator", "seed"))
     seeds = [file_seed] if n_draws == 1 else [seed + k for k in range(n_draws)]
-    x_ref = float(run.value("controller", "x_ref"))
     jobs = [(i, j, s) for i in range(len(epsilons)) for j in range(len(lambdas))
             for s in seeds]
+    chunks = [MapChunk(run, law, lambdas, epsilons, jobs[c0:c0 + chunk], engine, duration,
+                       band, max_state) for c0 in range(0, len(jobs), chunk)]
+    if mapper is None:
+        n_samples = round(duration / run.control_period) + 1
+        total = len(jobs) * n_samples
+        results = []
+        for k, ch in enumerate(chunks):
+            done0 = k * chunk * n_samples
+
+            def chunk_progress(done: int, tot: int, done0: int = done0,
+                               n: int = len(ch.jobs)) -> None:
+                if progress is not None:
+                    progress(done0 + round(done / max(tot, 1) * n * n_samples), total)
+
+            results.append(run_map_chunk(ch, chunk_progress))
+        if progress is not None:
+            progress(total, total)
+    else:
+        results = mapper(run_map_chunk, chunks, progress)
     shape = (len(epsilons), len(lambdas))
     values = {k: np.full(shape, -math.inf) for k in MAP_METRICS}
     diverged = np.zeros(shape, dtype=bool)
-    n_samples = round(duration / run.control_period) + 1
-    total = len(jobs) * n_samples
-    for c0 in range(0, len(jobs), chunk):
-        part = jobs[c0:c0 + chunk]
-        plants, acts, laws, x0 = [], [], [], []
-        for i, j, s in part:
-            p = {n: {**run.params[n], "seed": s} for n in run.params}
-            ctrl = {**p["controller"], "law": law, "lambda": float(lambdas[j]),
-                    "epsilon": float(epsilons[i])}
-            plants.append(experiment.true_plant(p["plant"]))
-            acts.append(experiment.make_actuator(p["actuator"]))
-            laws.append(experiment.make_law(ctrl))
-            x0.append(experiment.initial_state(p["plant"]))
-
-        def chunk_progress(done: int, tot: int, c0: int = c0, n: int = len(part)) -> None:
-            if progress is not None:
-                progress(c0 * n_samples + round(done / max(tot, 1) * n * n_samples), total)
-
-        result = engine(plants, acts, laws, np.array(x0), duration, run.control_period,
-                        run.dt, max_state=max_state, progress=chunk_progress)
-        for k, (i, j, _) in enumerate(part):
-            sim = result.run(k)
-            e = sim.x[:, 0] - x_ref
-            if sim.diverged:
-                diverged[i, j] = True
-                got = dict.fromkeys(MAP_METRICS, math.inf)
-            else:
-                got = {"final_error": final_error(e),
-                       "settling_time": settling_time(sim.t, e, band, absolute=True),
-                       "chattering": total_variation(sim.u),
-                       "control_effort": control_effort(sim.t, sim.u)}
+    for part in results:
+        for i, j, div, got in part:
+            diverged[i, j] |= div
             for name, value in got.items():
                 values[name][i, j] = max(values[name][i, j], value)
-    if progress is not None:
-        progress(total, total)
     return DesignMap(law, lambdas, epsilons, values, len(seeds), duration, band,
                      time.perf_counter() - start, diverged)
