@@ -34,6 +34,18 @@ _ns_counter = itertools.count(1)
 LOST_REPLY = "failed to send response"
 
 
+def poll(condition: Callable[[], bool], timeout: float, interval: float = 0.02) -> bool:
+    """Check ``condition`` every ``interval`` s until it holds (True) or ``timeout`` s have
+    passed (its last value).  The one wait of the test helpers: every wait in the tests is
+    on a condition with a deadline, never a fixed sleep."""
+    end = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() >= end:
+            return condition()
+        time.sleep(interval)
+    return True
+
+
 def unique_ns(prefix: str = "t") -> str:
     """A namespace no other test of this run uses, e.g. ``/t3_1234``."""
     return f"/{prefix}{next(_ns_counter)}_{os.getpid()}"
@@ -98,14 +110,10 @@ class NodeProcess:
         return self.log_path.read_text(errors="replace")
 
     def wait_for_output(self, text: str, timeout: float = 20.0) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if text in self.output():
-                return True
-            if not self.running:
-                return text in self.output()
-            time.sleep(0.05)
-        return False
+        """Until ``text`` is in the output (True), or the process ended or ``timeout``
+        s passed without it (False)."""
+        poll(lambda: text in self.output() or not self.running, timeout, 0.05)
+        return text in self.output()
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int | None:
         """Send ``sig`` and wait; the exit code, or None if it had to be killed."""

@@ -14,7 +14,6 @@ import subprocess
 import sys
 import tempfile
 import textwrap
-import time
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +24,7 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
+from ros_helpers import poll
 
 from hyst_vsc_ros.io.bag import BagError, BagWriter
 from hyst_vsc_ros.io.bag_reader import open_bag
@@ -584,12 +584,13 @@ def test_sigkill_leaves_recoverable_bag(tmp_path):
     try:
         line = proc.stdout.readline()
         assert line.strip() == "ready", proc.stderr.read()
-        deadline = time.monotonic() + 60
         target = mcap_file(path)
-        while target.stat().st_size < 64 * 1024:  # a few dozen chunks
-            assert time.monotonic() < deadline, "writer too slow"
-            assert proc.poll() is None, proc.stderr.read()
-            time.sleep(0.01)
+
+        def big() -> bool:
+            return target.stat().st_size >= 64 * 1024  # a few dozen chunks
+
+        assert poll(lambda: big() or proc.poll() is not None, 60, 0.01), "writer too slow"
+        assert big(), proc.stderr.read()  # else the writer died first
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)

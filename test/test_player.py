@@ -41,7 +41,7 @@ from rcl_interfaces.msg import Log, ParameterEvent  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from ros_helpers import ensure_rclpy, unique_ns  # noqa: E402
+from ros_helpers import ensure_rclpy, poll, unique_ns  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -180,16 +180,16 @@ def started_paused(sink: Sink, bag: Path, *args: str,
                             cwd=REPO, env=_env(), stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 30
-        while any(sink.subs[t].get_publisher_count() < n for t, n in need.items()):
-            assert proc.poll() is None, proc.communicate()[1]
-            assert time.monotonic() < deadline, "the player's publishers never matched"
-            time.sleep(0.02)
+        matched = poll(lambda: proc.poll() is not None or all(
+            sink.subs[t].get_publisher_count() >= n for t, n in need.items()), 30)
+        assert proc.poll() is None, proc.communicate()[1]
+        assert matched, "the player's publishers never matched"
         assert sink.resume.wait_for_service(timeout_sec=30)
         future = sink.resume.call_async(Trigger.Request())
-        while not future.done():
-            assert proc.poll() is None, proc.communicate()[1]
-            assert time.monotonic() < deadline, "no answer from the player's resume service"
-            time.sleep(0.01)
+        answered = poll(lambda: future.done() or proc.poll() is not None,
+                        max(0.0, deadline - time.monotonic()), 0.01)
+        assert proc.poll() is None, proc.communicate()[1]
+        assert answered, "no answer from the player's resume service"
         assert future.result().success
         yield proc
     finally:
@@ -207,9 +207,7 @@ def play(sink: Sink, bag: Path, *args: str, topics: tuple[str, ...] = ("/v", "/u
 
 
 def settle(sink: Sink, topic: str, count: int, timeout: float = 5.0) -> None:
-    deadline = time.monotonic() + timeout
-    while len(sink.values(topic)) < count and time.monotonic() < deadline:
-        time.sleep(0.02)
+    poll(lambda: len(sink.values(topic)) >= count, timeout)
 
 
 # ---------------------------------------------------------------------- schedule
@@ -353,12 +351,9 @@ def test_ros_topics_are_skipped_unless_included(bag, sink):
     out = play(sink, bag, "--rate", "4", "--include-ros-topics",
                topics=("/v", "/rosout", "/parameter_events"))
     assert out.returncode == 0, out.stderr
-    deadline = time.monotonic() + 10
-    while not (("recorded_node", "recorded line") in sink.values("/rosout")
-               and "/recorded_node" in sink.values("/parameter_events")):
-        assert time.monotonic() < deadline, (sink.values("/rosout"),
-                                             sink.values("/parameter_events"))
-        time.sleep(0.02)
+    assert poll(lambda: ("recorded_node", "recorded line") in sink.values("/rosout")
+                and "/recorded_node" in sink.values("/parameter_events"), 10), (
+        sink.values("/rosout"), sink.values("/parameter_events"))
 
 
 def test_loop_repeats_until_interrupted(bag, sink):

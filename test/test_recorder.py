@@ -32,12 +32,13 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from ros_helpers import ensure_rclpy, unique_ns  # noqa: E402
+from ros_helpers import ensure_rclpy, poll, unique_ns  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String  # noqa: E402
 
 from hyst_vsc_ros import experiment, topics  # noqa: E402
 from hyst_vsc_ros.io.bag_reader import open_bag  # noqa: E402
+from hyst_vsc_ros.io.playback import paced  # noqa: E402
 from hyst_vsc_ros.io.runlog import CONFIG_RECORD  # noqa: E402
 from hyst_vsc_ros.nodes.messages import header_stamp_ns  # noqa: E402
 from hyst_vsc_ros.offline import Run  # noqa: E402
@@ -87,11 +88,10 @@ class Recorder:
         return self.log.read_text()
 
     def wait_for(self, needle: str, timeout: float = 30.0) -> None:
-        deadline = time.monotonic() + timeout
-        while needle not in self.text():
-            assert self.proc.poll() is None, f"recorder exited:\n{self.text()}"
-            assert time.monotonic() < deadline, f"no {needle!r} in:\n{self.text()}"
-            time.sleep(0.05)
+        poll(lambda: needle in self.text() or self.proc.poll() is not None, timeout, 0.05)
+        assert needle in self.text() or self.proc.poll() is None, \
+            f"recorder exited:\n{self.text()}"
+        assert needle in self.text(), f"no {needle!r} in:\n{self.text()}"
 
     def counts(self) -> dict[str, int]:
         """Messages per topic in the recorder's latest progress line (every 0.5 s)."""
@@ -105,11 +105,12 @@ class Recorder:
 
     def wait_counts(self, at_least: dict[str, int], timeout: float = 30.0) -> dict[str, int]:
         """Wait until the recorder has written ``at_least`` messages of each topic."""
-        deadline = time.monotonic() + timeout
-        while any(self.counts().get(t, 0) < n for t, n in at_least.items()):
-            assert self.proc.poll() is None, f"recorder exited:\n{self.text()}"
-            assert time.monotonic() < deadline, f"{self.counts()} < {at_least}"
-            time.sleep(0.05)
+        def enough() -> bool:
+            return all(self.counts().get(t, 0) >= n for t, n in at_least.items())
+
+        poll(lambda: enough() or self.proc.poll() is not None, timeout, 0.05)
+        assert enough() or self.proc.poll() is None, f"recorder exited:\n{self.text()}"
+        assert enough(), f"{self.counts()} < {at_least}"
         return self.counts()
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
@@ -149,10 +150,8 @@ class Publisher:
     def wait_matched(self, recorder: Recorder, timeout: float = 20.0) -> None:
         """Until both sides matched: this side sees the subscriptions, and the recorder
         says its readers see every publisher (data sent earlier would be dropped)."""
-        deadline = time.monotonic() + timeout
-        while any(p.get_subscription_count() == 0 for p in self.pubs.values()):
-            assert time.monotonic() < deadline, "the recorder never subscribed"
-            time.sleep(0.02)
+        assert poll(lambda: all(p.get_subscription_count() > 0 for p in self.pubs.values()),
+                    timeout), "the recorder never subscribed"
         recorder.wait_for("ready: every run topic has a matched publisher", timeout)
 
     def publish_step(self, k: int) -> None:
@@ -161,12 +160,9 @@ class Publisher:
             self.sent[topic] += 1
 
     def run(self, n: int, rate: float = RATE_HZ, start: int = 0) -> None:
-        t0 = time.perf_counter()
-        for i in range(n):
-            self.publish_step(start + i)
-            delay = t0 + (i + 1) / rate - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
+        for k in paced(range(start, start + n), lambda k: round((k - start) * 1e9 / rate),
+                       0, 1.0):  # step k at (k - start) / rate s, as the player paces
+            self.publish_step(k)
 
     def destroy(self) -> None:
         self.node.destroy_node()
@@ -534,22 +530,18 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
         for topic in ("/v", "/u", "/actuator/state"):
             rec.wait_for(f"{ns}{topic}: publisher matched")
         # the actuator subscribes v only once its outputs reach the recorder and the plant
-        deadline = time.monotonic() + 30
-        while v_pub.get_subscription_count() < 2 or got[topics.ACTUATOR_STATE] < 1:
-            assert actuator.poll() is None, "the actuator exited"
-            assert time.monotonic() < deadline, "the actuator never opened its input"
-            time.sleep(0.02)
-        t0 = time.perf_counter()
-        for k, v in enumerate(inputs):
-            v_pub.publish(Float64(data=v))
-            delay = t0 + (k + 1) / RATE_HZ - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
+        def input_open() -> bool:
+            return v_pub.get_subscription_count() >= 2 and got[topics.ACTUATOR_STATE] >= 1
+
+        poll(lambda: input_open() or actuator.poll() is not None, 30)
+        assert input_open() or actuator.poll() is None, "the actuator exited"
+        assert input_open(), "the actuator never opened its input"
+        period_ns = round(1e9 / RATE_HZ)
+        for k in paced(range(len(inputs)), lambda k: k * period_ns, 0, 1.0):
+            v_pub.publish(Float64(data=inputs[k]))
         # every output published (399 u: none for the NaN; 400 rows after the initial one)
-        deadline = time.monotonic() + 30
-        while got[topics.U] < 399 or got[topics.ACTUATOR_STATE] < 401:
-            assert time.monotonic() < deadline, got
-            time.sleep(0.02)
+        assert poll(lambda: got[topics.U] >= 399 and got[topics.ACTUATOR_STATE] >= 401,
+                    30), got
         rec.wait_for(f"wrote {CONFIG_RECORD}")
         assert rec.stop(signal.SIGINT) == 0, rec.text()  # drains what reached it
         actuator.send_signal(signal.SIGINT)
