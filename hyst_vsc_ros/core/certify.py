@@ -43,6 +43,7 @@ import numpy as np
 
 from .. import experiment
 from ..offline import Run
+from .chunked import Mapper, run_chunked
 from .hysteresis import PARAM_NAMES, HysteresisError, HysteresisParams
 from .metrics import compute_metrics
 
@@ -294,12 +295,6 @@ def run_chunk(chunk: Chunk, progress: Callable[[int, int], None] | None = None
     return rows, groups
 
 
-#: ``mapper(fn, chunks, progress) -> [fn(chunk) for chunk in chunks]`` in chunk order,
-#: wherever it runs them (e.g. a process pool or a Dask cluster).
-Mapper = Callable[[Callable[[Chunk], Any], list[Chunk], Callable[[int, int], None] | None],
-                  list[Any]]
-
-
 def certify(run: Run, plan: Plan, engine: Callable[..., Any], *, duration: float = 3.0,
             tail_tol: float = 0.02, settle_band: float = 0.02, keep: int = 3,
             chunk: int = 256, max_state: float = 1e6, mapper: Mapper | None = None,
@@ -314,23 +309,8 @@ def certify(run: Run, plan: Plan, engine: Callable[..., Any], *, duration: float
     cases = plan.cases
     chunks = [Chunk(run, cases[c0:c0 + chunk], engine, duration, tail_tol, settle_band, keep,
                     max_state) for c0 in range(0, len(cases), chunk)]
-    if mapper is None:
-        n_samples = round(duration / run.control_period) + 1
-        total = len(cases) * n_samples
-        results = []
-        for k, ch in enumerate(chunks):
-            done0 = k * chunk * n_samples
-
-            def chunk_progress(done: int, tot: int, done0: int = done0,
-                               n: int = len(ch.cases)) -> None:
-                if progress is not None:
-                    progress(done0 + round(done / max(tot, 1) * n * n_samples), total)
-
-            results.append(run_chunk(ch, chunk_progress))
-        if progress is not None:
-            progress(total, total)
-    else:
-        results = mapper(run_chunk, chunks, progress)
+    results = run_chunked(run_chunk, chunks, [len(ch.cases) for ch in chunks],
+                          round(duration / run.control_period) + 1, mapper, progress)
     rows: list[dict[str, Any]] = []
     groups: dict[str, Group] = {}
     for part_rows, part_groups in results:

@@ -29,6 +29,7 @@ import numpy as np
 
 from .. import experiment
 from ..offline import Run
+from .chunked import Mapper, run_chunked
 from .metrics import control_effort, final_error, settling_time, total_variation
 
 __all__ = ["MAP_METRICS", "DesignMap", "MapChunk", "design_map", "grid", "pareto_front",
@@ -154,12 +155,6 @@ def run_map_chunk(chunk: MapChunk, progress: Callable[[int, int], None] | None =
     return out
 
 
-#: ``mapper(fn, chunks, progress) -> [fn(chunk) for chunk in chunks]`` in chunk order,
-#: wherever it runs them (a process pool, a Dask cluster: ``distributed.ChunkMapper``).
-Mapper = Callable[[Callable[[MapChunk], Any], list[MapChunk],
-                   Callable[[int, int], None] | None], list[Any]]
-
-
 def design_map(run: Run, law: str, lambdas: Sequence[float], epsilons: Sequence[float],
                engine: Callable[..., Any], *, duration: float = 3.0, n_draws: int = 1,
                seed: int = 0, band: float = 0.02, chunk: int = 256, max_state: float = 1e6,
@@ -187,23 +182,8 @@ def design_map(run: Run, law: str, lambdas: Sequence[float], epsilons: Sequence[
             for s in seeds]
     chunks = [MapChunk(run, law, lambdas, epsilons, jobs[c0:c0 + chunk], engine, duration,
                        band, max_state) for c0 in range(0, len(jobs), chunk)]
-    if mapper is None:
-        n_samples = round(duration / run.control_period) + 1
-        total = len(jobs) * n_samples
-        results = []
-        for k, ch in enumerate(chunks):
-            done0 = k * chunk * n_samples
-
-            def chunk_progress(done: int, tot: int, done0: int = done0,
-                               n: int = len(ch.jobs)) -> None:
-                if progress is not None:
-                    progress(done0 + round(done / max(tot, 1) * n * n_samples), total)
-
-            results.append(run_map_chunk(ch, chunk_progress))
-        if progress is not None:
-            progress(total, total)
-    else:
-        results = mapper(run_map_chunk, chunks, progress)
+    results = run_chunked(run_map_chunk, chunks, [len(ch.jobs) for ch in chunks],
+                          round(duration / run.control_period) + 1, mapper, progress)
     shape = (len(epsilons), len(lambdas))
     values = {k: np.full(shape, -math.inf) for k in MAP_METRICS}
     diverged = np.zeros(shape, dtype=bool)
