@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
-from ..argtypes import CommandParser, params_file, positive_float
+from ..argtypes import CommandParser, params_file, positive_float, positive_int
 from ..experiment import SPECS, ConfigError
 
 if TYPE_CHECKING:
@@ -100,6 +100,36 @@ def load_run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Run:
             message = f"{where}: {message}"
         ap.error(message)
     return run
+
+
+def add_task_arguments(parser: argparse.ArgumentParser,
+                       count: Any = positive_int) -> None:
+    """``--chunk``, ``--workers`` and ``--scheduler``: where the batches of runs go
+    (certify, design-map); ``count`` parses the two counts."""
+    parser.add_argument("--chunk", type=count, default=256,
+                        help="runs per batch, one task each (256)")
+    parser.add_argument("--workers", type=count, default=1,
+                        help="local processes for the tasks (1: this process)")
+    parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                        help="run the tasks on this Dask scheduler (see "
+                             "docs/batch-and-dask.md)")
+
+
+def check_scheduler_argument(args: argparse.Namespace) -> None:
+    """A ``--scheduler`` that cannot be reached raises (before anything is written)."""
+    if args.scheduler:
+        from ..distributed import check_scheduler
+
+        check_scheduler(args.scheduler)
+
+
+def task_mapper(args: argparse.Namespace) -> Any:
+    """The mapper of ``--scheduler`` / ``--workers``, or None: the tasks run here."""
+    if args.scheduler or args.workers > 1:
+        from ..distributed import ChunkMapper
+
+        return ChunkMapper(args.scheduler, args.workers)
+    return None
 
 
 def output_path(path: str | Path, force: bool) -> Path:

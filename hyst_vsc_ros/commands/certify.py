@@ -23,7 +23,16 @@ from ..core.certify import SLIDING, certify, plan_cases
 from ..experiment import ConfigError
 from ..offline import Run
 from ..progress import ProgressBar
-from ._common import add_set_argument, fail, json_text, output_path, parse_set
+from ._common import (
+    add_set_argument,
+    add_task_arguments,
+    check_scheduler_argument,
+    fail,
+    json_text,
+    output_path,
+    parse_set,
+    task_mapper,
+)
 
 LAWS = ("theorem", "lemma", "smc", "pd")
 METHODS = ("bound", "bank")
@@ -78,12 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="largest full factorial over the vertices; beyond it the "
                          "strength-3 design (256)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the random draws (0)")
-    ap.add_argument("--chunk", type=_positive_int, default=256,
-                    help="runs per batch, one task each (256)")
-    ap.add_argument("--workers", type=_positive_int, default=1,
-                    help="local processes for the tasks (1: this process)")
-    ap.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                    help="run the tasks on this Dask scheduler (see docs/batch-and-dask.md)")
+    add_task_arguments(ap, _positive_int)
     ap.add_argument("--out", default=None, help="directory for certificate.json and .png")
     ap.add_argument("--force", action="store_true", help="overwrite existing outputs")
     add_set_argument(ap)
@@ -99,10 +103,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError("--duration and --tail-tol must be > 0")
         if args.chunk < 1 or args.workers < 1:
             raise ValueError("--chunk and --workers must be >= 1")
-        if args.scheduler:
-            from ..distributed import check_scheduler
-
-            check_scheduler(args.scheduler)
+        check_scheduler_argument(args)
         run = Run.from_file(args.params, parse_set(args.set))
         out = output_path(args.out, args.force) if args.out else None
         plan = plan_cases(run, n_random=args.runs, laws=args.law, methods=args.methods,
@@ -117,11 +118,7 @@ def main(argv: list[str] | None = None) -> int:
           f"states x {len(args.x_ref)} set points", file=sys.stderr)
     n = len(plan.cases)
     bar = ProgressBar(n, label="certify")
-    mapper = None
-    if args.scheduler or args.workers > 1:
-        from ..distributed import ChunkMapper
-
-        mapper = ChunkMapper(args.scheduler, args.workers)
+    mapper = task_mapper(args)
 
     def progress(done: int, total: int) -> None:  # run-samples here, chunks elsewhere
         bar(done * n // max(total, 1), n)

@@ -16,13 +16,21 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..argtypes import positive_int
 from ..core.batch_sim import simulate_batch
 from ..core.design_map import design_map, grid
 from ..experiment import ConfigError
 from ..offline import Run
 from ..progress import ProgressBar
-from ._common import add_set_argument, fail, json_text, output_path, parse_set
+from ._common import (
+    add_set_argument,
+    add_task_arguments,
+    check_scheduler_argument,
+    fail,
+    json_text,
+    output_path,
+    parse_set,
+    task_mapper,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -41,12 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int, default=0, help="first seed when --draws > 1 (0)")
     ap.add_argument("--band", type=float, default=0.02,
                     help="settling band |x1 - x_ref| [rad] (0.02)")
-    ap.add_argument("--chunk", type=positive_int, default=256,
-                    help="runs per batch, one task each (256)")
-    ap.add_argument("--workers", type=positive_int, default=1,
-                    help="local processes for the tasks (1: this process)")
-    ap.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                    help="run the tasks on this Dask scheduler (see docs/batch-and-dask.md)")
+    add_task_arguments(ap)
     ap.add_argument("--out", default=None, help="directory for design_map.json and .png")
     ap.add_argument("--force", action="store_true", help="overwrite existing outputs")
     add_set_argument(ap)
@@ -62,10 +65,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError("need lambda > 0 and epsilon >= 0 on the whole grid")
         if not (args.duration > 0 and args.band > 0 and args.draws >= 1):
             raise ValueError("--duration and --band must be > 0, --draws >= 1")
-        if args.scheduler:
-            from ..distributed import check_scheduler
-
-            check_scheduler(args.scheduler)
+        check_scheduler_argument(args)
         run = Run.from_file(args.params, parse_set(args.set))
         out = output_path(args.out, args.force) if args.out else None
     except (ConfigError, ValueError, FileExistsError, OSError, ImportError,
@@ -79,11 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     def progress(done: int, total: int) -> None:
         bar(done * n // max(total, 1), n)
 
-    mapper = None
-    if args.scheduler or args.workers > 1:
-        from ..distributed import ChunkMapper
-
-        mapper = ChunkMapper(args.scheduler, args.workers)
+    mapper = task_mapper(args)
     dm = design_map(run, args.law, lambdas, epsilons, simulate_batch, duration=args.duration,
                     n_draws=args.draws, seed=args.seed, band=args.band, chunk=args.chunk,
                     mapper=mapper, progress=progress)
