@@ -17,8 +17,11 @@ publish, to the same readers, and do nothing else:
 In sim mode every node runs with ``use_sim_time`` (rclpy's own ``/clock`` reader), as
 the nodes do.  Sim figures: steps per second.  Wall figures: the timer's rate, missed
 periods and p99 (:class:`~hyst_vsc_ros.nodes.timing.PeriodStats`, as the plant counts
-them) and the joint state -> row latency (``A`` stamps the row with ``time.time()`` when
-the v arrives, ``P`` knows when it sent that state).  What the nodes reach above these
+them) and the joint state -> u latency measured as the nodes' is: ``P`` takes the state's time
+on entering its timer callback (before it builds the message, as the plant stamps
+before it integrates and publishes), ``A`` publishes u first and then the row, stamped
+with ``time.time()`` once u is published (the actuator's order and stamp in wall
+mode).  What the nodes reach above these
 figures is their own work; what is below them is out of reach for this message set on
 the machine it ran on.  Run by ``bench_timing.py``; by hand::
 
@@ -116,12 +119,20 @@ def _role(role: str, ns: str, mode: str, steps: int, duration: float, sink: str)
 
             node.create_subscription(Clock, topics.CLOCK, on_clock, control_qos(1))
 
-        def on_v(m: Float64) -> None:
-            t = sim_ns[0] * 1e-9 if sim else time.time()
-            row = Float64MultiArray(data=[m.data, m.data, -1.0, 0.0, t])
+        def publish_row(v: float, t: float) -> None:
+            row = Float64MultiArray(data=[v, v, -1.0, 0.0, t])
             row.layout.dim = layout
             s_pub.publish(row)
-            u_pub.publish(Float64(data=m.data))
+
+        def on_v(m: Float64) -> None:
+            # the actuator's order and stamps: what the plant waits for goes first (sim:
+            # the row; wall: u), a wall row is stamped once u is published
+            if sim:
+                publish_row(m.data, sim_ns[0] * 1e-9)
+                u_pub.publish(Float64(data=m.data))
+            else:
+                u_pub.publish(Float64(data=m.data))
+                publish_row(m.data, time.time())
 
         node.create_subscription(Float64, topics.V, on_v, qos)
         spin_until(lambda: False, duration + 120)
@@ -134,7 +145,7 @@ def _role(role: str, ns: str, mode: str, steps: int, duration: float, sink: str)
     answered = [0]
     k = [0]
 
-    def publish_state(i: int) -> None:
+    def publish_state(i: int, t_sent: float | None = None) -> None:
         if clk_pub is not None:
             clk_pub.publish(Clock(clock=Time(nanoseconds=max(i, 0) * 1_000_000,
                                              clock_type=ClockType.ROS_TIME).to_msg()))
@@ -145,7 +156,7 @@ def _role(role: str, ns: str, mode: str, steps: int, duration: float, sink: str)
         m.position = [float(i)]
         m.velocity = [0.0]
         m.effort = [0.0]
-        sent[i] = time.time()
+        sent[i] = time.time() if t_sent is None else t_sent
         js_pub.publish(m)
 
     def on_row(m: Float64MultiArray) -> None:
@@ -180,10 +191,11 @@ def _role(role: str, ns: str, mode: str, steps: int, duration: float, sink: str)
         stats = PeriodStats(1e-3)
         latency.clear()
 
-        def on_timer() -> None:
+        def on_timer() -> None:  # as the plant: the state's time is the timer's entry
+            t = time.time()
             stats.tick(time.monotonic_ns())
             k[0] += 1
-            publish_state(k[0])
+            publish_state(k[0], t)
 
         node.create_timer(1e-3, on_timer)
         spin_until(lambda: False, duration)
