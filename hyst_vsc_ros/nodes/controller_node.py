@@ -1,6 +1,8 @@
 """``controller``: the sliding-mode law (nominal models and bounds only) as a node.
 
-Subscribes ``joint_states``, publishes ``v`` (std_msgs/Float64) and one
+Subscribes ``joint_states`` (taken raw and read by :mod:`hyst_vsc_ros.io.joint_state_cdr`:
+only the stamp and the joint's position and velocity; a state without them is
+dropped with a warning), publishes ``v`` (std_msgs/Float64) and one
 ``controller/diagnostics`` row per step (std_msgs/Float64MultiArray, fields
 ``topics.CONTROLLER_DIAG_FIELDS``).  What a step does -- hold before the first state,
 on a stale state, on a non-finite or failing law; live retune -- is
@@ -24,6 +26,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
 from .. import topics
 from ..core.control_step import ControlStep, StepOutput
+from ..io.joint_state_cdr import WireError, read_joint
 from .parameters import NodeParameters, log_values
 from .qos import control_qos, diagnostics_qos
 from .spin import run_node
@@ -95,7 +98,8 @@ class ControllerNode(Node):
         # state matters -- answering a backlog of old ones would add their delay
         depth = topics.DEPTH_CONTROL if self.sim else 1
         self.subscription = self.create_subscription(
-            JointState, topics.JOINT_STATES, self._on_joint_state, control_qos(depth=depth))
+            JointState, topics.JOINT_STATES, self._on_joint_state, control_qos(depth=depth),
+            raw=True)
         if not self.event_driven:
             self.timer = self.create_timer(self.period_ns * 1e-9, self._on_timer)
         self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited)}; "
@@ -103,18 +107,18 @@ class ControllerNode(Node):
                                   f"timer at {1e9 / self.period_ns:g} Hz"))
 
     # -------------------------------------------------------------- callbacks
-    def _on_joint_state(self, msg: JointState) -> None:
+    def _on_joint_state(self, raw: bytes) -> None:
+        # raw CDR: the three numbers a step needs, without building the whole message
         try:
-            i = list(msg.name).index(topics.JOINT_NAME) if len(msg.name) else 0
-            x1, x2 = float(msg.position[i]), float(msg.velocity[i])
-        except (ValueError, IndexError):
-            self._reject_state(f"no position/velocity for joint {topics.JOINT_NAME!r}")
+            stamp_ns, x1, x2 = read_joint(raw, topics.JOINT_NAME)
+        except WireError as err:
+            self._reject_state(str(err))
             return
         if not (math.isfinite(x1) and math.isfinite(x2)):
             self._reject_state(f"non-finite state x=({x1}, {x2})")
             return
         # integer ns, then seconds: the same float as the offline log's stamp
-        stamp = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) * 1e-9
+        stamp = stamp_ns * 1e-9
         if self.event_driven:
             self._publish(self.step.update((x1, x2), stamp))
         else:
