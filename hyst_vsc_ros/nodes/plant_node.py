@@ -88,6 +88,9 @@ class PlantNode(Node):
         self._t0_wall = 0.0
         self._t_last: int | None = None  # wall mode: node clock of the state
         self.publisher = self.create_publisher(JointState, topics.JOINT_STATES, control_qos())
+        self._state_msg = JointState(name=[topics.JOINT_NAME], position=[0.0],
+                                     velocity=[0.0], effort=[0.0])
+        self._clock_msg = ClockMsg()
         self.diag_publisher = self.create_publisher(
             Float64MultiArray, topics.PLANT_DIAGNOSTICS, control_qos())
         self._diag_layout = [MultiArrayDimension(
@@ -238,8 +241,9 @@ class PlantNode(Node):
     def _publish_step(self) -> None:
         self._pending = False
         t_ns = self.k * self.period_ns
-        stamp = Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME).to_msg()
-        self.clock_publisher.publish(ClockMsg(clock=stamp))
+        tick = self._clock_msg.clock
+        tick.sec, tick.nanosec = divmod(t_ns, 1_000_000_000)
+        self.clock_publisher.publish(self._clock_msg)
         self._publish(t_ns)
         self._waiting = True
         self._sent = time.monotonic()
@@ -311,13 +315,14 @@ class PlantNode(Node):
         self._waiting = self._pending = False  # run_node ends the spin on exit_code
 
     def _publish(self, t_ns: int) -> None:
-        msg = JointState()
-        msg.header.stamp = Time(nanoseconds=t_ns,
-                                clock_type=self.get_clock().clock_type).to_msg()
-        msg.name = [topics.JOINT_NAME]
-        msg.position = [self.x[0]]
-        msg.velocity = [self.x[1]]
-        msg.effort = [self.u]
+        # one message, refilled: a publish serializes it before it returns, and building
+        # a JointState (header, name list, three arrays) is on the path to the next u
+        msg = self._state_msg
+        stamp = msg.header.stamp
+        stamp.sec, stamp.nanosec = divmod(t_ns, 1_000_000_000)
+        msg.position[0] = self.x[0]
+        msg.velocity[0] = self.x[1]
+        msg.effort[0] = self.u
         self.publisher.publish(msg)
 
     def destroy_node(self) -> None:
