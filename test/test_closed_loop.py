@@ -110,6 +110,11 @@ class _Recorder:
         self.outputs.append(out)
         return out
 
+    def decide(self, x):  # what ControlStep calls (then the law's commit)
+        out = self.law.decide(x)
+        self.outputs.append(out)
+        return out
+
 
 @pytest.mark.parametrize("seed", [-1, 0, 1, 2])
 def test_backlash_uses_only_the_l_and_r_segments(seed):

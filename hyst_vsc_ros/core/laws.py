@@ -255,6 +255,7 @@ class SlidingModeLaw:
                                kind, box.law_segment_usable(j))
         self._segs = segs
         self._corners = box.corner_bounds()
+        self._limit_table = self._limit_table_of(self._corners)
         v_now = getattr(self, "_last_v", self.v0)
         self.box = box
         self.estimator = make_estimator(self.wp_method, box, bank_size=self.bank_size,
@@ -306,9 +307,13 @@ class SlidingModeLaw:
 
     def _limits(self, j: str) -> tuple[float, float]:
         """Robust abscissa range of segment j: (largest lower corner, smallest upper corner)."""
-        c = self._corners
+        return self._limit_table[j]
+
+    @staticmethod
+    def _limit_table_of(c: Mapping[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
+        """:meth:`_limits` of every segment from the box's corner bounds (once per box)."""
         inf = math.inf
-        table = {
+        return {
             "i": (-inf, c["v4"][0]),
             "b": (c["v4"][1], c["v2"][0]),
             "r": (c["v2"][1], c["v3"][0]),
@@ -316,7 +321,6 @@ class SlidingModeLaw:
             "t": (c["v1"][1], c["v3"][0]),
             "l": (c["v4"][1], c["v1"][0]),
         }
-        return table[j]
 
     def branch(self, up: bool, w: float, r: float, rho: float, v_r_max: float,
                v_l_min: float) -> tuple[float, str, float, str]:
@@ -363,7 +367,30 @@ class SlidingModeLaw:
 
     # ------------------------------------------------------------------ step
     def compute(self, x: np.ndarray) -> LawOutput:
-        """The command v for state x; the working-point estimator is driven with it."""
+        """The command v for state x; the working-point estimator is driven with it.
+
+        :meth:`decide` then :meth:`commit`: a caller that sends v in between (the
+        controller node, through :meth:`ControlStep.update`'s ``send``) gives the same
+        outputs and the same estimator states as one that does not.
+        """
+        out = self.decide(x)
+        self.commit(out)
+        return out
+
+    def commit(self, out: LawOutput) -> None:
+        """Account for the command of :meth:`decide`'s ``out``, once it is sent: it is
+        the last command, and the working-point estimator is driven with it.  A hold
+        (segment ``"hold"``, v the last command) changes nothing."""
+        if out.segment != "hold":
+            self._last_v = out.v
+            self.estimator.update(out.v)
+
+    def decide(self, x: np.ndarray) -> LawOutput:
+        """The command v for state x (Theorem 3.1), without :meth:`commit`'s bookkeeping.
+
+        A finite v comes with a segment other than ``"hold"``; otherwise the output is the
+        fallback (:meth:`_hold`).
+        """
         scalar = self._scalar and len(x) == 2
         x = (float(x[0]), float(x[1])) if scalar else np.asarray(x, dtype=float)
         s = self.surface.value(x)
@@ -411,8 +438,6 @@ class SlidingModeLaw:
             out = self._hold(s, v_r_max, v_l_min, "; ".join(why) or "non-finite command")
             out.segment_up, out.segment_down, out.sigma = seg_up, seg_down, sigma
             return out
-        self._last_v = v
-        self.estimator.update(v)
         feasible = seg != "hold" and "hold" not in (seg_up, seg_down)
         return LawOutput(v=v, s=s, segment=seg, theta=theta, feasible=feasible,
                          reason="; ".join(why), v_r_max=v_r_max, v_l_min=v_l_min,
