@@ -127,3 +127,83 @@ def test_bad_construction_is_rejected():
         ControlStep(ScriptedLaw([]), v0=math.nan)
     with pytest.raises(ValueError):
         ControlStep(ScriptedLaw([]), stale_limit=0.0)
+
+
+class TwoPhaseLaw(ScriptedLaw):
+    """A scripted law with ``decide``/``commit``; every call goes into ``log`` in order."""
+
+    def __init__(self, script, log, fail_commit=False):
+        super().__init__(script)
+        self.log = log
+        self.fail_commit = fail_commit
+
+    def decide(self, x):
+        out = self.compute(x)
+        self.log.append(("decide", out.v))
+        return out
+
+    def commit(self, out):
+        self.log.append(("commit", out.v))
+        if self.fail_commit:
+            raise RuntimeError("estimator broke")
+
+
+@pytest.mark.parametrize("x, age, script, status", [
+    (None, 0.0, [], "no_state"),
+    ((0.1, 0.2), 5.0, [], "stale"),
+    ((0.1, 0.2), 0.0, [math.nan], "nonfinite"),
+    ((0.1, 0.2), 0.0, [ZeroDivisionError("boom")], "law_failed"),
+    ((0.1, 0.2), 0.0, [0.75], "ok"),
+])
+def test_send_gets_the_command_once_and_before_the_commit(x, age, script, status):
+    log = []
+    step = ControlStep(TwoPhaseLaw(script, log), v0=-0.5, stale_limit=1.0)
+    out = step.update(x, 0.0, age, send=lambda v: log.append(("send", v)))
+    assert out.status == status
+    expected_v = 0.75 if status == "ok" else -0.5
+    assert out.v == expected_v
+    sends = [e for e in log if e[0] == "send"]
+    assert sends == [("send", expected_v)]
+    if status == "ok":  # decided, sent, then accounted for, in that order
+        assert log == [("decide", 0.75), ("send", 0.75), ("commit", 0.75)]
+    else:
+        assert ("commit", 0.75) not in log and all(e[0] != "commit" for e in log)
+
+
+def test_a_commit_that_fails_after_the_send_is_reported_with_the_sent_command():
+    log = []
+    step = ControlStep(TwoPhaseLaw([0.75, 0.5], log, fail_commit=True), v0=0.0)
+    out = step.update((0.1, 0.2), send=lambda v: log.append(("send", v)))
+    assert out.status == "law_failed" and out.v == 0.75 and ("send", 0.75) in log
+    assert "after its command v=0.75 was sent" in out.message
+    assert step.v_safe == 0.75  # it is what the actuator got
+
+
+def test_sending_early_changes_nothing_in_the_sliding_mode_law():
+    """Along a closed loop (fig. 3's file), a step that sends each v before the law's
+    commit gives the same rows bit for bit, and its law the same estimator states, as
+    one that does not; what was sent is the step's v."""
+    from pathlib import Path
+
+    from hyst_vsc_ros.core.plants import make_zoh
+    from hyst_vsc_ros.io.yaml_config import load_params_file, node_params
+
+    doc = load_params_file(Path(__file__).resolve().parents[1] / "config" / "fig3.yaml")
+    pp, pc, pa = (node_params(doc, n) for n in ("plant", "controller", "actuator"))
+    period = 1.0 / float(pp["plant_rate_hz"])
+    advance = make_zoh(experiment.true_plant(pp), period, float(pp["integration_step"]))
+    actuator = experiment.make_actuator(pa)
+    early = ControlStep(experiment.make_law(pc), float(pc["initial.v"]))
+    plain = ControlStep(experiment.make_law(pc), float(pc["initial.v"]))
+    sent = []
+    x = tuple(float(a) for a in experiment.initial_state(pp))
+    segments = set()
+    for k in range(1500):
+        a = early.update(x, k * period, send=sent.append)
+        b = plain.update(x, k * period)
+        assert np.array(a.row()).tobytes() == np.array(b.row()).tobytes()  # NaNs too
+        assert sent[-1] == a.v and len(sent) == k + 1
+        assert early.law.estimator.hit_bounds() == plain.law.estimator.hit_bounds()
+        segments.add(a.out.segment)
+        x = advance(x, actuator.step(a.v))
+    assert len(segments) > 1  # the loop moved through more than one branch of the law

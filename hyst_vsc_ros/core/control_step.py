@@ -16,6 +16,11 @@ status         what happens                                                   co
 ``law_failed`` the law raised: the last safe command held                     4
 =============  =============================================================  ======
 
+A law with ``decide(x)`` and ``commit(out)`` (``SlidingModeLaw``: ``compute`` is the two
+in a row) is called as the two, with the command handed to the optional ``send`` in
+between: a node publishes v before the law's bookkeeping is done, and the outputs
+are the same whether or not v is sent early.
+
 The last safe command starts at ``v0`` (``initial.v``) and is the last v that was
 published, so ``v`` is never NaN or inf, and a state that is not fresh never reaches
 the law.  A live parameter change goes through :meth:`ControlStep.retune`: the new law
@@ -31,7 +36,7 @@ The diagnostics schema is defined here once: :data:`DIAG_FIELDS` (the order of a
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -142,7 +147,8 @@ class ControlStep:
             self.law.reset(self.v0)
 
     def update(self, x: Sequence[float] | None, t_state: float = _NAN,
-               age: float = 0.0) -> StepOutput:
+               age: float = 0.0, send: Callable[[float], object] | None = None
+               ) -> StepOutput:
         """One step: the command for state ``x`` (None: no state yet).
 
         Parameters
@@ -154,32 +160,53 @@ class ControlStep:
             Its stamp [s] (recorded in the row).
         age : float
             Seconds since it was received (0 for an event-driven step).
+        send : callable, optional
+            Called once with the command, as soon as it is decided: before the law's
+            bookkeeping (its ``commit``, e.g. the working-point estimator) and before the
+            diagnostics are built, so that a node's publish of v waits for neither.
+            The outputs and the law's state are the same with or without it.
         """
         k = self.steps
         self.steps = k + 1
         n = len(self.retunes)
         if x is None:
-            return StepOutput(self.v_safe, _NAN, "no_state",
-                              f"no state yet; holding v={self.v_safe:.6g}", None, t_state,
-                              None, k, n)
+            return self._held(send, "no_state", f"no state yet; holding v={self.v_safe:.6g}",
+                              _NAN, None, t_state, None, k, n)
         if age > self.stale_limit:
-            return StepOutput(self.v_safe, _NAN, "stale",
-                              f"state is stale ({age * 1e3:.1f} ms old, limit "
-                              f"{self.stale_limit * 1e3:.1f} ms); holding "
-                              f"v={self.v_safe:.6g}", None, t_state, x, k, n)
+            return self._held(send, "stale", f"state is stale ({age * 1e3:.1f} ms old, "
+                              f"limit {self.stale_limit * 1e3:.1f} ms); holding "
+                              f"v={self.v_safe:.6g}", _NAN, None, t_state, x, k, n)
+        law = self.law
+        commit = getattr(law, "commit", None)
         try:
-            out = self.law.compute(x)
+            out = law.decide(x) if commit is not None else law.compute(x)
             v_raw = float(out.v)
         except Exception as err:  # never let a law failure stop the loop
-            return StepOutput(self.v_safe, _NAN, "law_failed",
-                              f"law failed: {type(err).__name__}: {err}; holding "
-                              f"v={self.v_safe:.6g}", None, t_state, x, k, n)
+            return self._held(send, "law_failed", f"law failed: {type(err).__name__}: {err}; "
+                              f"holding v={self.v_safe:.6g}", _NAN, None, t_state, x, k, n)
         if not math.isfinite(v_raw):
-            return StepOutput(self.v_safe, v_raw, "nonfinite",
-                              f"law gave v={v_raw}; holding v={self.v_safe:.6g}", out,
+            return self._held(send, "nonfinite",
+                              f"law gave v={v_raw}; holding v={self.v_safe:.6g}", v_raw, out,
                               t_state, x, k, n)
         self.v_safe = v_raw
+        if send is not None:
+            send(v_raw)
+        if commit is not None:
+            try:
+                commit(out)
+            except Exception as err:  # v is out: say so, and keep it as the safe command
+                return StepOutput(v_raw, v_raw, "law_failed",
+                                  f"law failed after its command v={v_raw:.6g} was sent: "
+                                  f"{type(err).__name__}: {err}", None, t_state, x, k, n)
         return StepOutput(v_raw, v_raw, "ok", "", out, t_state, x, k, n)
+
+    def _held(self, send: Callable[[float], object] | None, status: str, message: str,
+              v_raw: float, out: LawOutput | None, t_state: float,
+              x: Sequence[float] | None, k: int, n: int) -> StepOutput:
+        """A step that holds the last safe command (sent first, if there is ``send``)."""
+        if send is not None:
+            send(self.v_safe)
+        return StepOutput(self.v_safe, v_raw, status, message, out, t_state, x, k, n)
 
     def retune(self, new_law: Any, changes: Mapping[str, Any] | None = None) -> Retune:
         """Use ``new_law`` from the next step on, keeping what the old law knows.

@@ -120,7 +120,7 @@ class ControllerNode(Node):
         # integer ns, then seconds: the same float as the offline log's stamp
         stamp = stamp_ns * 1e-9
         if self.event_driven:
-            self._publish(self.step.update((x1, x2), stamp))
+            self._publish(self.step.update((x1, x2), stamp, send=self._send_v))
         else:
             self.state = ((x1, x2), stamp, self._steady.now().nanoseconds)
 
@@ -134,12 +134,17 @@ class ControllerNode(Node):
         self.timing.tick(now)
         st = self.state
         if st is None:
-            self._publish(self.step.update(None))
+            self._publish(self.step.update(None, send=self._send_v))
         else:
-            self._publish(self.step.update(st[0], st[1], (now - st[2]) * 1e-9))
+            self._publish(self.step.update(st[0], st[1], (now - st[2]) * 1e-9,
+                                           send=self._send_v))
+
+    def _send_v(self, v: float) -> None:
+        """v goes out as soon as the step decided it (``ControlStep.update``'s ``send``)."""
+        self.v_publisher.publish(Float64(data=v))
 
     def _publish(self, out: StepOutput) -> None:
-        self.v_publisher.publish(Float64(data=out.v))
+        """After v is out: the diagnostics row and the log lines of the step."""
         diag = Float64MultiArray(data=out.row())
         diag.layout.dim = self._layout
         self.diag_publisher.publish(diag)
