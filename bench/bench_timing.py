@@ -134,9 +134,10 @@ def bench_ring(size: int, count: int) -> dict:
 # ---------------------------------------------------------------------- compute
 def path_compute(params: Path, n: int = 3000) -> dict:
     """Warm per-call cost [us] of the work on the path of one step, offline, in this
-    process: the plant's ZOH RK4 over one period, one ``ControlStep.update`` and one
-    hysteresis step (the same objects the nodes build from the file).  The least any
-    node adds to the skeleton's figures: in the nodes each callback starts cold."""
+    process: the plant's ZOH RK4 over one period, one ``ControlStep.update`` up to the
+    send of v (the law's commit and the diagnostics come after it) and one hysteresis
+    step (the same objects the nodes build from the file).  The least any node adds to
+    the skeleton's figures: in the nodes each callback starts cold."""
     from hyst_vsc_ros import experiment
     from hyst_vsc_ros.core.control_step import ControlStep
     from hyst_vsc_ros.core.plants import make_zoh
@@ -163,13 +164,17 @@ def path_compute(params: Path, n: int = 3000) -> dict:
     for x in xs:
         advance(x, u)
     t1 = time.perf_counter()
-    for k, x in enumerate(xs):
-        step.update(x, k * period)
+    marks: list[float] = []
+    mark = marks.append
+    for k, x in enumerate(xs):  # up to the send of v: the law's commit comes after it
+        mark(time.perf_counter())
+        step.update(x, k * period, send=lambda _v: mark(time.perf_counter()))
+    to_send = sum(marks[1::2]) - sum(marks[0::2])
     t2 = time.perf_counter()
     for v in vs:
         actuator.step(v)
     t3 = time.perf_counter()
-    us = {"plant_rk4": 1e6 * (t1 - t0) / n, "control_step": 1e6 * (t2 - t1) / n,
+    us = {"plant_rk4": 1e6 * (t1 - t0) / n, "control_step_to_send": 1e6 * to_send / n,
           "hysteresis": 1e6 * (t3 - t2) / n}
     us["total"] = sum(us.values())
     return us

@@ -6,7 +6,8 @@ publish, to the same readers, and do nothing else:
 
 * ``P`` (plant): ``/clock`` (sim) and ``joint_states``; reads ``actuator/state``
   (sim: the next step starts on the row; wall: a 1 kHz timer) and ``u`` (wall);
-* ``C`` (controller): reads ``joint_states``; publishes ``v`` and a diagnostics row;
+* ``C`` (controller): reads ``joint_states`` (raw, with ``io.joint_state_cdr``, as the
+  controller does); publishes ``v`` and a diagnostics row;
 * ``A`` (actuator): reads ``v`` (and, in sim, ``/clock`` through its own reliable reader);
   publishes ``actuator/state`` and ``u``;
 * ``S`` (optional): the readers the bench adds, taking messages and doing nothing:
@@ -17,13 +18,13 @@ publish, to the same readers, and do nothing else:
 In sim mode every node runs with ``use_sim_time`` (rclpy's own ``/clock`` reader), as
 the nodes do.  Sim figures: steps per second.  Wall figures: the timer's rate, missed
 periods and p99 (:class:`~hyst_vsc_ros.nodes.timing.PeriodStats`, as the plant counts
-them) and the joint state -> u latency measured as the nodes' is: ``P`` takes the state's time
-on entering its timer callback (before it builds the message, as the plant stamps
-before it integrates and publishes), ``A`` publishes u first and then the row, stamped
-with ``time.time()`` once u is published (the actuator's order and stamp in wall
-mode).  What the nodes reach above these
-figures is their own work; what is below them is out of reach for this message set on
-the machine it ran on.  Run by ``bench_timing.py``; by hand::
+them) and the joint state -> u latency, measured as the nodes' is: ``P`` takes the
+state's time on entering its timer callback (before it fills the message, as the plant
+stamps before it integrates and publishes); ``A`` publishes u first and then the row,
+stamped with ``time.time()`` once u is out (the actuator's order and stamp in wall
+mode).  What the nodes reach above these figures is their own work; what is below
+them is out of reach for this message set on the machine it ran on.  Run by
+``bench_timing.py``; by hand::
 
     python bench/loop_skeleton.py --mode sim --steps 3000 [--sink recorder]
     python bench/loop_skeleton.py --mode wall --duration 10 [--sink probe]
@@ -52,15 +53,14 @@ _ROW_LEN = 5
 def _role(role: str, ns: str, mode: str, steps: int, duration: float, sink: str) -> None:
     import numpy as np
     import rclpy
-    from rclpy.clock import ClockType
     from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
-    from rclpy.time import Time
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
     from hyst_vsc_ros import topics
+    from hyst_vsc_ros.io.joint_state_cdr import read_joint
     from hyst_vsc_ros.nodes.qos import clock_qos, control_qos, diagnostics_qos
     from hyst_vsc_ros.nodes.timing import PeriodStats
 
@@ -98,13 +98,14 @@ def _role(role: str, ns: str, mode: str, steps: int, duration: float, sink: str)
         layout = [MultiArrayDimension(label=",".join(topics.CONTROLLER_DIAG_FIELDS),
                                       size=_DIAG_LEN, stride=_DIAG_LEN)]
 
-        def on_state(m: JointState) -> None:
-            v_pub.publish(Float64(data=m.position[0]))
-            d = Float64MultiArray(data=[m.position[0]] * _DIAG_LEN)
+        def on_state(raw: bytes) -> None:  # read as the controller reads it
+            position = read_joint(raw, topics.JOINT_NAME).position
+            v_pub.publish(Float64(data=position))
+            d = Float64MultiArray(data=[position] * _DIAG_LEN)
             d.layout.dim = layout
             d_pub.publish(d)
 
-        node.create_subscription(JointState, topics.JOINT_STATES, on_state, qos)
+        node.create_subscription(JointState, topics.JOINT_STATES, on_state, qos, raw=True)
         spin_until(lambda: False, duration + 120)
         return
     if role == "A":
@@ -145,17 +146,17 @@ def _role(role: str, ns: str, mode: str, steps: int, duration: float, sink: str)
     answered = [0]
     k = [0]
 
+    tick = Clock()
+    m = JointState(name=[topics.JOINT_NAME], position=[0.0], velocity=[0.0], effort=[0.0])
+
     def publish_state(i: int, t_sent: float | None = None) -> None:
+        # the plant's messages, refilled as the plant refills them
+        sec_ns = divmod(max(i, 0) * 1_000_000, 1_000_000_000)
         if clk_pub is not None:
-            clk_pub.publish(Clock(clock=Time(nanoseconds=max(i, 0) * 1_000_000,
-                                             clock_type=ClockType.ROS_TIME).to_msg()))
-        m = JointState()
-        m.header.stamp = Time(nanoseconds=max(i, 0) * 1_000_000,
-                              clock_type=ClockType.ROS_TIME).to_msg()
-        m.name = [topics.JOINT_NAME]
-        m.position = [float(i)]
-        m.velocity = [0.0]
-        m.effort = [0.0]
+            tick.clock.sec, tick.clock.nanosec = sec_ns
+            clk_pub.publish(tick)
+        m.header.stamp.sec, m.header.stamp.nanosec = sec_ns
+        m.position[0] = float(i)
         sent[i] = time.time() if t_sent is None else t_sent
         js_pub.publish(m)
 
