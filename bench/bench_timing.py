@@ -1,7 +1,7 @@
 """Timing of the loop in both clock modes, against floors measured in the same run.
 
     python bench/bench_timing.py [--duration 10] [--steps 3000] [--params config/fig3.yaml]
-                                 [--repeat N] [--rt-priority P]
+                                 [--repeat N] [--rt-priority P] [--cpu-dma-latency US]
 
 Floors (bare rclpy processes, std_msgs/Float64, RELIABLE, no compute):
 
@@ -31,9 +31,12 @@ and ranges of the nodes and the floor, the runs that met it and the verdict of t
 medians.  ``--rt-priority P``: this process and so every process it starts (floors,
 skeleton, nodes, probe) runs under SCHED_FIFO at P, and the nodes get ``rt_priority``
 P as well (``hyst_vsc_ros.nodes.scheduling``); the figures are then those of a
-real-time set-up, floors included.  Figures only; nothing is asserted.  Every process uses
-ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the environment's ROS_DOMAIN_ID (else one
-derived from the pid).
+real-time set-up, floors included.  ``--cpu-dma-latency US`` holds
+``/dev/cpu_dma_latency`` at US µs for the run (PM QoS, as cyclictest does; with 0 an idle
+CPU polls instead of halting, so a woken process need not wait for its CPU to wake; it
+applies to the whole machine while the bench runs).  Figures only; nothing is asserted.
+Every process uses ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and the environment's
+ROS_DOMAIN_ID (else one derived from the pid).
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ import math
 import os
 import re
 import signal
+import struct
 import subprocess
 import sys
 import tempfile
@@ -279,6 +283,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="whole runs in a row; > 1 adds a summary of medians per target")
     ap.add_argument("--rt-priority", type=int, default=0, metavar="P",
                     help="SCHED_FIFO priority 1-99 for every process of the run (0: none)")
+    ap.add_argument("--cpu-dma-latency", type=int, default=None, metavar="US",
+                    help="hold /dev/cpu_dma_latency at US microseconds for the run (0: "
+                         "idle CPUs poll instead of halting; needs root)")
     ap.add_argument("--role", help=argparse.SUPPRESS)
     ap.add_argument("--ns", help=argparse.SUPPRESS)
     ap.add_argument("--ring", type=int, default=2, help=argparse.SUPPRESS)
@@ -290,6 +297,11 @@ def main(argv: list[str] | None = None) -> int:
         from hyst_vsc_ros.nodes.scheduling import set_fifo_priority
 
         why = set_fifo_priority(args.rt_priority)
+        if why is not None:
+            print(f"bench_timing: error: {why}", file=sys.stderr)
+            return 2
+    if args.cpu_dma_latency is not None:
+        why = _hold_cpu_dma_latency(args.cpu_dma_latency)
         if why is not None:
             print(f"bench_timing: error: {why}", file=sys.stderr)
             return 2
@@ -305,10 +317,27 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+_DMA_FD: list[int] = []  # kept open: the kernel's request lasts as long as the file
+
+
+def _hold_cpu_dma_latency(us: int) -> str | None:
+    """Ask the kernel (PM QoS) for at most ``us`` µs of CPU wake-up latency, for the
+    life of this process, as cyclictest does; None, or why not."""
+    if us < 0:
+        return f"--cpu-dma-latency must be >= 0, got {us}"
+    try:
+        fd = os.open("/dev/cpu_dma_latency", os.O_WRONLY)
+        os.write(fd, struct.pack("i", us))
+    except OSError as err:
+        return f"cannot hold /dev/cpu_dma_latency at {us} us: {err.strerror}"
+    _DMA_FD.append(fd)
+    return None
+
+
 def one_run(args: argparse.Namespace) -> dict:
     """Every figure of one run (module docstring), the targets' verdicts included."""
     out: dict = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-                 "rt_priority": args.rt_priority}
+                 "rt_priority": args.rt_priority, "cpu_dma_latency_us": args.cpu_dma_latency}
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         _say("floor: ping-pong")
