@@ -130,9 +130,24 @@ def bench_ring(size: int, count: int) -> dict:
                                str(count), "--ring", str(size)], env=_env(),
                               stdout=subprocess.PIPE, text=True) for i in range(size)]
     out = procs[0].communicate(timeout=300)[0]
-    for p in procs[1:]:
-        p.wait(timeout=60)
+    for i, p in enumerate(procs[1:], start=1):
+        _reap(p, 60, f"ring of {size}, process {i}")
     return json.loads(out.strip().splitlines()[-1])
+
+
+def _reap(proc: subprocess.Popen, timeout: float, what: str) -> None:
+    """Wait for a helper that has done its part; kill it if it does not exit in time.
+
+    A helper stuck on its way out (seen once: a ring process under SCHED_FIFO spinning
+    in its shutdown) must not stay behind, least of all at a real-time priority; the
+    figures come from the processes that finished, so they stand.
+    """
+    try:
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        _say(f"{what} had not exited {timeout:g} s after its part was done: killed")
 
 
 # ---------------------------------------------------------------------- compute
@@ -253,8 +268,8 @@ def bench_wall(params: Path, duration: float, tmp: Path, rt_priority: int = 0) -
     cpu = {n: (_cpu(p.pid) - cpu0[n]) / duration for n, p in procs.items()}
     for p in procs.values():
         p.send_signal(signal.SIGINT)
-    for p in procs.values():
-        p.wait(timeout=30)
+    for n, p in procs.items():
+        _reap(p, 30, f"the {n} node (wall mode)")
     node.destroy_node()
     rclpy.try_shutdown()
     d = diag[n0:]
