@@ -84,8 +84,17 @@ def _say(text: str) -> None:
 
 
 # ---------------------------------------------------------------------- floors
+_PROBE, _DONE = -1.0, -2.0  # ring messages that are not timed: connection probe, end
+
+
 def _role(role: str, ns: str, count: int, ring: int) -> None:
-    """One bare process: index ``role`` of a ring of ``ring`` (0 starts and times)."""
+    """One bare process: index ``role`` of a ring of ``ring`` (0 starts and times).
+
+    Process 0 first sends probes until one comes back around (every reader of the ring
+    has then matched its writer: a sample sent earlier may be lost for a reader that
+    has not), then times ``count`` round trips one at a time, then sends ``_DONE``,
+    on which the others stop after passing it on.
+    """
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64
@@ -95,31 +104,52 @@ def _role(role: str, ns: str, count: int, ring: int) -> None:
     node = rclpy.create_node(f"r{i}", namespace=ns)
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(Float64, f"hop{(i + 1) % ring}", qos)
-    got: list[float] = []
-    node.create_subscription(Float64, f"hop{i}",
-                             lambda m: got.append(time.perf_counter()) or (
-                                 i != 0 and pub.publish(m)), qos)
-    while pub.get_subscription_count() < 1 or node.count_publishers(f"hop{i}") < 1:
-        rclpy.spin_once(node, timeout_sec=0.05)
+    got: list[tuple[float, float]] = []  # (arrival, data)
+
+    def on_message(m: Float64) -> None:
+        got.append((time.perf_counter(), m.data))
+        if i != 0:
+            pub.publish(m)
+
+    node.create_subscription(Float64, f"hop{i}", on_message, qos)
+
+    def spin_until(condition, seconds: float, what: str) -> None:
+        end = time.monotonic() + seconds
+        while not condition():
+            if time.monotonic() > end:
+                raise SystemExit(f"ring of {ring}, process {i}: {what} within {seconds:g} s")
+            rclpy.spin_once(node, timeout_sec=0.05)
+
+    spin_until(lambda: pub.get_subscription_count() >= 1
+               and node.count_publishers(f"hop{i}") >= 1, 60, "not matched")
     if i == 0:
-        time.sleep(1.0)  # the others finish matching (this is a benchmark, not a test)
+        last = [0.0]
+
+        def probe_returned() -> bool:
+            if time.monotonic() - last[0] > 0.05:
+                last[0] = time.monotonic()
+                pub.publish(Float64(data=_PROBE))
+            return any(d == _PROBE for _, d in got)
+
+        spin_until(probe_returned, 60, "no probe came back")
+        spin_until(lambda: time.monotonic() - last[0] >= 0.5, 5, "late probes")
+        got.clear()  # late probes are in; from here every message is timed
         rtt = []
         start = time.perf_counter()
         for _ in range(count):
             t = time.perf_counter()
             pub.publish(Float64(data=t))
             n = len(got)
-            while len(got) == n:
-                rclpy.spin_once(node, timeout_sec=1.0)
-            rtt.append(got[-1] - t)
+            spin_until(lambda n=n: len(got) > n, 10, "a round trip did not come back")
+            rtt.append(got[-1][0] - t)
         total = time.perf_counter() - start
+        pub.publish(Float64(data=_DONE))
+        spin_until(lambda: got[-1][1] == _DONE, 10, "the end did not come back")
         print(json.dumps({"rtt_ms_p50": 1e3 * float(np.percentile(rtt, 50)),
                           "rtt_ms_p99": 1e3 * float(np.percentile(rtt, 99)),
                           "round_trips_per_s": count / total}), flush=True)
     else:
-        end = time.monotonic() + 120
-        while time.monotonic() < end and len(got) < count:
-            rclpy.spin_once(node, timeout_sec=0.1)
+        spin_until(lambda: bool(got) and got[-1][1] == _DONE, 300, "no end")
     node.destroy_node()
     rclpy.try_shutdown()
 
