@@ -92,8 +92,8 @@ def _role(role: str, ns: str, count: int, ring: int) -> None:
 
     Process 0 first sends probes until one comes back around (every reader of the ring
     has then matched its writer: a sample sent earlier may be lost for a reader that
-    has not), then times ``count`` round trips one at a time, then sends ``_DONE``,
-    on which the others stop after passing it on.
+    has not), then times ``count`` round trips one at a time, then sends ``_DONE``.
+    The others stop once they passed on ``count`` timed messages, or ``_DONE``.
     """
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -143,13 +143,17 @@ def _role(role: str, ns: str, count: int, ring: int) -> None:
             spin_until(lambda n=n: len(got) > n, 10, "a round trip did not come back")
             rtt.append(got[-1][0] - t)
         total = time.perf_counter() - start
-        pub.publish(Float64(data=_DONE))
-        spin_until(lambda: got[-1][1] == _DONE, 10, "the end did not come back")
+        pub.publish(Float64(data=_DONE))  # the others may stop (not awaited: a process
+        # that stops right after passing it on may take it along)
         print(json.dumps({"rtt_ms_p50": 1e3 * float(np.percentile(rtt, 50)),
                           "rtt_ms_p99": 1e3 * float(np.percentile(rtt, 99)),
                           "round_trips_per_s": count / total}), flush=True)
     else:
-        spin_until(lambda: bool(got) and got[-1][1] == _DONE, 300, "no end")
+        def finished() -> bool:
+            return bool(got) and (got[-1][1] == _DONE
+                                  or sum(1 for _, d in got if d >= 0.0) >= count)
+
+        spin_until(finished, 300, "no end")
     node.destroy_node()
     rclpy.try_shutdown()
 
