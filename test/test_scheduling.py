@@ -1,9 +1,10 @@
 """The ``rt_priority`` parameter (hyst_vsc_ros.nodes.scheduling): SCHED_FIFO for a node.
 
 The policy is checked with a fake ``sched_setscheduler`` (no privilege needed); a live
-controller process with ``rt_priority: 7`` is then read back from ``/proc``: every one
-of its threads under SCHED_FIFO at 7 where this machine lets a process do that (a child
-process tries first), else a warning and the normal scheduler.
+controller process with ``rt_priority: 7`` is then read back from ``/proc``: its
+executor's (main) thread under SCHED_FIFO at 7 and the middleware's threads under the
+normal scheduler where this machine lets a process do that (a child process tries
+first), else a warning and the normal scheduler.
 """
 
 from __future__ import annotations
@@ -21,15 +22,12 @@ OTHER = getattr(os, "SCHED_OTHER", 0)
 
 
 class FakeScheduler:
-    def __init__(self, fail_on: int | None = None, gone: frozenset[int] = frozenset()) -> None:
+    def __init__(self, fail: bool = False) -> None:
         self.calls: list[tuple[int, int, int]] = []
-        self.fail_on = fail_on
-        self.gone = gone
+        self.fail = fail
 
     def __call__(self, tid: int, policy: int, param) -> None:
-        if tid in self.gone:
-            raise ProcessLookupError(3, "No such process")
-        if tid == self.fail_on and policy == FIFO:
+        if self.fail:
             raise PermissionError(1, "Operation not permitted")
         self.calls.append((tid, policy, param.sched_priority))
 
@@ -38,25 +36,29 @@ needs_fifo = pytest.mark.skipif(not hasattr(os, "SCHED_FIFO"), reason="no SCHED_
 
 
 @needs_fifo
-def test_every_thread_gets_the_priority():
-    fake = FakeScheduler(gone=frozenset({12}))
-    assert set_fifo_priority(5, threads=lambda: [10, 11, 12, 13], setscheduler=fake) is None
-    assert fake.calls == [(10, FIFO, 5), (11, FIFO, 5), (13, FIFO, 5)]  # 12 had ended
+def test_the_calling_thread_only_gets_the_priority():
+    fake = FakeScheduler()
+    assert set_fifo_priority(5, setscheduler=fake) is None
+    assert fake.calls == [(0, FIFO, 5)]  # 0: the calling thread, no other
 
 
 @needs_fifo
-def test_without_permission_nothing_stays_half_real_time():
-    fake = FakeScheduler(fail_on=12)
-    why = set_fifo_priority(5, threads=lambda: [10, 11, 12, 13], setscheduler=fake)
+def test_without_permission_the_reason_is_given():
+    fake = FakeScheduler(fail=True)
+    why = set_fifo_priority(5, setscheduler=fake)
     assert why.startswith("cannot use SCHED_FIFO priority 5: Operation not permitted")
-    assert "CAP_SYS_NICE" in why
-    assert fake.calls == [(10, FIFO, 5), (11, FIFO, 5), (10, OTHER, 0), (11, OTHER, 0)]
+    assert "CAP_SYS_NICE" in why and fake.calls == []
 
 
 @pytest.mark.parametrize("bad", [0, 100, -3])
 def test_a_priority_outside_1_to_99_is_an_error(bad):
     with pytest.raises(ValueError, match=r"rt_priority must be in 1\.\.99"):
-        set_fifo_priority(bad, threads=lambda: [1], setscheduler=FakeScheduler())
+        set_fifo_priority(bad, setscheduler=FakeScheduler())
+
+
+def _comm(pid: int, tid: object) -> str:
+    with open(f"/proc/{pid}/task/{tid}/comm") as f:
+        return f.read().strip()
 
 
 TRY_FIFO = ("import os\ntry:\n    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(7))\n"
@@ -65,7 +67,7 @@ TRY_FIFO = ("import os\ntry:\n    os.sched_setscheduler(0, os.SCHED_FIFO, os.sch
 
 @pytest.mark.ros
 @needs_fifo
-def test_a_node_with_rt_priority_runs_every_thread_under_sched_fifo(tmp_path):
+def test_a_node_with_rt_priority_runs_its_executor_thread_under_sched_fifo(tmp_path):
     pytest.importorskip("rclpy")
     from ros_helpers import NodeProcess, unique_ns
 
@@ -74,13 +76,17 @@ def test_a_node_with_rt_priority_runs_every_thread_under_sched_fifo(tmp_path):
     proc = NodeProcess("controller", tmp_path, ns=unique_ns("rt"), params={"rt_priority": 7})
     try:
         if allowed:
-            assert proc.wait_for_output("SCHED_FIFO priority 7 for every thread", 30.0), \
-                proc.output()
-            tids = [int(t) for t in os.listdir(f"/proc/{proc.popen.pid}/task")]
-            assert len(tids) > 1  # the executor's thread and the middleware's
-            for tid in tids:
-                assert os.sched_getscheduler(tid) == os.SCHED_FIFO, tid
-                assert os.sched_getparam(tid).sched_priority == 7, tid
+            assert proc.wait_for_output("SCHED_FIFO priority 7 for the executor's thread",
+                                        30.0), proc.output()
+            pid = proc.popen.pid  # the main thread's id: it runs the executor
+            assert os.sched_getscheduler(pid) == os.SCHED_FIFO
+            assert os.sched_getparam(pid).sched_priority == 7
+            dds = [int(t) for t in os.listdir(f"/proc/{pid}/task")
+                   if _comm(pid, t).startswith("dds.")]  # Fast DDS names its threads
+            if os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp":
+                assert dds  # the middleware's threads (receive, discovery, writer)...
+            for tid in dds:  # ...keep the normal scheduler
+                assert os.sched_getscheduler(tid) == os.SCHED_OTHER, _comm(pid, tid)
         else:
             assert proc.wait_for_output("cannot use SCHED_FIFO priority 7", 30.0), \
                 proc.output()

@@ -60,7 +60,8 @@ def _apply_rt_priority(node: Node) -> None:
         return
     why = set_fifo_priority(priority)
     if why is None:
-        node.get_logger().info(f"SCHED_FIFO priority {priority} for every thread")
+        node.get_logger().info(f"SCHED_FIFO priority {priority} for the executor's thread "
+                               "(the middleware's threads keep the normal scheduler)")
     else:
         node.get_logger().warn(f"{why}; running with the normal scheduler")
 
