@@ -28,9 +28,10 @@ one clock) and its ratio to the ping-pong RTT p50, CPU per node.  Last, the targ
 plus the warm compute on the step's path for the sim rate and the latency) and a
 verdict.  ``--repeat N`` makes N whole runs in a row and adds, per target, the medians
 and ranges of the nodes and the floor, the runs that met it and the verdict of the
-medians.  ``--rt-priority P``: this process and so every process it starts (floors,
-skeleton, nodes, probe) runs under SCHED_FIFO at P, and the nodes get ``rt_priority``
-P as well (``hyst_vsc_ros.nodes.scheduling``); the figures are then those of a
+medians.  ``--rt-priority P``: every process of the loop (floors, skeleton, nodes; not
+the probe) runs its executor's thread under SCHED_FIFO at P once its node exists, as a
+node's ``rt_priority`` does (``hyst_vsc_ros.nodes.scheduling``: the middleware's threads
+keep the normal scheduler); the figures are then those of a
 real-time set-up, floors included.  ``--cpu-dma-latency US`` holds
 ``/dev/cpu_dma_latency`` at US µs for the run (PM QoS, as cyclictest does; with 0 an idle
 CPU polls instead of halting, so a woken process need not wait for its CPU to wake; it
@@ -87,7 +88,7 @@ def _say(text: str) -> None:
 _PROBE, _DONE = -1.0, -2.0  # ring messages that are not timed: connection probe, end
 
 
-def _role(role: str, ns: str, count: int, ring: int) -> None:
+def _role(role: str, ns: str, count: int, ring: int, rt_priority: int = 0) -> None:
     """One bare process: index ``role`` of a ring of ``ring`` (0 starts and times).
 
     Process 0 first sends probes until one comes back around (every reader of the ring
@@ -122,6 +123,10 @@ def _role(role: str, ns: str, count: int, ring: int) -> None:
 
     spin_until(lambda: pub.get_subscription_count() >= 1
                and node.count_publishers(f"hop{i}") >= 1, 60, "not matched")
+    if rt_priority:  # this thread only, as a node's rt_priority (nodes.scheduling)
+        from hyst_vsc_ros.nodes.scheduling import set_fifo_priority
+
+        set_fifo_priority(rt_priority)
     if i == 0:
         last = [0.0]
 
@@ -158,10 +163,11 @@ def _role(role: str, ns: str, count: int, ring: int) -> None:
     rclpy.try_shutdown()
 
 
-def bench_ring(size: int, count: int) -> dict:
+def bench_ring(size: int, count: int, rt_priority: int = 0) -> dict:
     ns = f"/ring{size}_{os.getpid()}"
     procs = [subprocess.Popen([PY, __file__, "--role", str(i), "--ns", ns, "--count",
-                               str(count), "--ring", str(size)], env=_env(),
+                               str(count), "--ring", str(size), "--rt-priority",
+                               str(rt_priority)], env=_env(),
                               stdout=subprocess.PIPE, text=True) for i in range(size)]
     out = procs[0].communicate(timeout=300)[0]
     for i, p in enumerate(procs[1:], start=1):
@@ -331,7 +337,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=1,
                     help="whole runs in a row; > 1 adds a summary of medians per target")
     ap.add_argument("--rt-priority", type=int, default=0, metavar="P",
-                    help="SCHED_FIFO priority 1-99 for every process of the run (0: none)")
+                    help="SCHED_FIFO priority 1-99 for the executor thread of every "
+                         "process of the loop, floors included (0: none)")
     ap.add_argument("--cpu-dma-latency", type=int, default=None, metavar="US",
                     help="hold /dev/cpu_dma_latency at US microseconds for the run (0: "
                          "idle CPUs poll instead of halting; needs root)")
@@ -340,15 +347,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ring", type=int, default=2, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.role is not None:
-        _role(args.role, args.ns, args.count, args.ring)
+        _role(args.role, args.ns, args.count, args.ring, args.rt_priority)
         return 0
-    if args.rt_priority:
+    if args.rt_priority:  # may this machine? (then back: children must not inherit it)
         from hyst_vsc_ros.nodes.scheduling import set_fifo_priority
 
         why = set_fifo_priority(args.rt_priority)
         if why is not None:
             print(f"bench_timing: error: {why}", file=sys.stderr)
             return 2
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     if args.cpu_dma_latency is not None:
         why = _hold_cpu_dma_latency(args.cpu_dma_latency)
         if why is not None:
@@ -390,9 +398,9 @@ def one_run(args: argparse.Namespace) -> dict:
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         _say("floor: ping-pong")
-        out["pingpong"] = bench_ring(2, args.count)
+        out["pingpong"] = bench_ring(2, args.count, args.rt_priority)
         _say("floor: ring of three")
-        out["ring3"] = bench_ring(3, args.count)
+        out["ring3"] = bench_ring(3, args.count, args.rt_priority)
         _say("the work on a step's path, offline")
         out["path_compute_us"] = path_compute(args.params)
         for record in (False, True):
@@ -405,11 +413,13 @@ def one_run(args: argparse.Namespace) -> dict:
             key = "skeleton_sim" + ("_recorded" if sink == "recorder" else "")
             _say(f"floor: message skeleton, sim, {args.steps} steps"
                  + (" + the recorder's readers" if sink == "recorder" else ""))
-            out[key] = loop_skeleton.run("sim", args.steps, sink=sink)
+            out[key] = loop_skeleton.run("sim", args.steps, sink=sink,
+                                         rt_priority=args.rt_priority)
             out[key]["ratio_to_ring"] = (out[key]["steps_per_s"]
                                          / out["ring3"]["round_trips_per_s"])
         _say(f"floor: message skeleton, wall, {args.duration:g} s")
-        out["skeleton_wall"] = loop_skeleton.run("wall", duration=args.duration, sink="probe")
+        out["skeleton_wall"] = loop_skeleton.run("wall", duration=args.duration, sink="probe",
+                                                 rt_priority=args.rt_priority)
         out["skeleton_wall"]["latency_p50_over_rtt_p50"] = (
             out["skeleton_wall"]["latency_ms_p50"] / out["pingpong"]["rtt_ms_p50"])
         _say(f"wall mode, {args.duration:g} s")

@@ -50,7 +50,8 @@ _DIAG_LEN = 12
 _ROW_LEN = 5
 
 
-def _role(role: str, ns: str, mode: str, steps: int, duration: float, sink: str) -> None:
+def _role(role: str, ns: str, mode: str, steps: int, duration: float, sink: str,
+          rt_priority: int = 0) -> None:
     import numpy as np
     import rclpy
     from rclpy.experimental import EventsExecutor
@@ -71,6 +72,10 @@ def _role(role: str, ns: str, mode: str, steps: int, duration: float, sink: str)
         node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
     executor = EventsExecutor()
     executor.add_node(node)
+    if rt_priority and role != "S":  # as the nodes' rt_priority: this thread only
+        from hyst_vsc_ros.nodes.scheduling import set_fifo_priority
+
+        set_fifo_priority(rt_priority)
     qos = control_qos()
     out: dict = {}
 
@@ -208,7 +213,8 @@ def _role(role: str, ns: str, mode: str, steps: int, duration: float, sink: str)
     print(json.dumps(out), flush=True)
 
 
-def run(mode: str, steps: int = 3000, duration: float = 10.0, sink: str = "none") -> dict:
+def run(mode: str, steps: int = 3000, duration: float = 10.0, sink: str = "none",
+        rt_priority: int = 0) -> dict:
     """Start the skeleton's processes, return P's figures (the others are then stopped)."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
@@ -217,7 +223,8 @@ def run(mode: str, steps: int = 3000, duration: float = 10.0, sink: str = "none"
     roles = [r for r in ROLES if r != "S" or sink != "none"]
     procs = {r: subprocess.Popen(
         [sys.executable, __file__, "--role", r, "--ns", ns, "--mode", mode, "--steps",
-         str(steps), "--duration", str(duration), "--sink", sink], env=env,
+         str(steps), "--duration", str(duration), "--sink", sink, "--rt-priority",
+         str(rt_priority)], env=env,
         stdout=subprocess.PIPE if r == "P" else subprocess.DEVNULL, text=True)
         for r in reversed(roles)}
     try:
@@ -244,15 +251,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=10.0, help="wall-mode seconds")
     ap.add_argument("--sink", choices=SINKS, default="none",
                     help="add the recorder's or the wall probe's readers")
+    ap.add_argument("--rt-priority", type=int, default=0, metavar="P",
+                    help="SCHED_FIFO priority of P, C and A's executor thread (0: none)")
     ap.add_argument("--role", choices=ROLES, help=argparse.SUPPRESS)
     ap.add_argument("--ns", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.role is None:
         os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 90 + 5))
-        print(json.dumps(run(args.mode, args.steps, args.duration, args.sink)))
+        print(json.dumps(run(args.mode, args.steps, args.duration, args.sink,
+                             args.rt_priority)))
         return 0
     try:
-        _role(args.role, args.ns, args.mode, args.steps, args.duration, args.sink)
+        _role(args.role, args.ns, args.mode, args.steps, args.duration, args.sink,
+              args.rt_priority)
     except KeyboardInterrupt:  # how run() stops the helpers
         pass
     return 0
