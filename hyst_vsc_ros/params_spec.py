@@ -134,7 +134,7 @@ def _specs() -> list[ParamSpec]:
         ParamSpec("control_trigger", "event", "clock wall: compute on each fresh joint "
                   "state (event) or on a timer at control_rate_hz (timer); sim: always event",
                   choices=("event", "timer")),
-        ParamSpec("rt_priority", 0, "SCHED_FIFO priority of the node's process, 1-99, for "
+        ParamSpec("rt_priority", 0, "SCHED_FIFO priority of the node's executor thread, 1-99, for "
                   "wall mode on a loaded machine (needs CAP_SYS_NICE or an rtprio limit); "
                   "0: the normal scheduler", lo=0, hi=99),
         ParamSpec("wait_for_recorder", False, "start only once the recorder (node "
