@@ -207,3 +207,13 @@ def test_sending_early_changes_nothing_in_the_sliding_mode_law():
         segments.add(a.out.segment)
         x = advance(x, actuator.step(a.v))
     assert len(segments) > 1  # the loop moved through more than one branch of the law
+
+
+def test_a_law_with_commit_but_no_decide_is_called_through_compute():
+    class HalfLaw(ScriptedLaw):
+        def commit(self, out):  # without decide: not a two-phase law
+            raise AssertionError("commit of a one-phase law must not be called")
+
+    step = ControlStep(HalfLaw([0.25]), v0=0.0)
+    out = step.update((0.1, 0.2))
+    assert out.status == "ok" and out.v == 0.25

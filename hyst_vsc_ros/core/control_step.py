@@ -177,9 +177,11 @@ class ControlStep:
                               f"limit {self.stale_limit * 1e3:.1f} ms); holding "
                               f"v={self.v_safe:.6g}", _NAN, None, t_state, x, k, n)
         law = self.law
-        commit = getattr(law, "commit", None)
+        decide, commit = getattr(law, "decide", None), getattr(law, "commit", None)
+        if decide is None or commit is None:  # a one-phase law: compute does both
+            decide, commit = law.compute, None
         try:
-            out = law.decide(x) if commit is not None else law.compute(x)
+            out = decide(x)
             v_raw = float(out.v)
         except Exception as err:  # never let a law failure stop the loop
             return self._held(send, "law_failed", f"law failed: {type(err).__name__}: {err}; "
