@@ -42,18 +42,19 @@ def sim(tmp_path_factory):
 
 def recorded(src: Path, dst: Path, *, diag_from: float = 0.0, state_from: float = 0.0,
              lag_ns: int = 300_000, drop_state=None, states_of: Path | None = None,
-             late_steps: tuple[float, ...] = ()) -> Path:
+             late_steps: tuple[float, ...] = (), drop_rows=None) -> Path:
     """Copy ``src`` as a late-matching recorder would have logged it.
 
     ``diag_from`` / ``state_from``: seconds of the run before the recorder got the first
     diagnostics / actuator state; ``lag_ns``: how much later each state is logged than
     the command it answered; ``drop_state(k)``: lose state k; ``states_of``: take the
     actuator states from another log (a pairing that cannot be made); ``late_steps``:
-    times of the states the plant got no answer for (its ``/plant/diagnostics`` rows).
+    times of the states the plant got no answer for (its ``/plant/diagnostics`` rows);
+    ``drop_rows(k)``: lose diagnostics row k (and nothing else).
     """
     reader = open_bag(src)
     other = list(open_bag(states_of).messages([STATE], raw=True)) if states_of else None
-    k_state = 0
+    k_state = k_diag = 0
     with BagWriter(dst) as bag:
         for topic, info in reader.topics().items():
             bag.add_topic(topic, info.msgtype)
@@ -63,8 +64,10 @@ def recorded(src: Path, dst: Path, *, diag_from: float = 0.0, state_from: float 
         for item in reader.messages(raw=True):
             t = item.log_time_ns
             raw = bytes(item.message)
-            if item.topic == DIAG and t < diag_from * 1e9:
-                continue
+            if item.topic == DIAG:
+                k, k_diag = k_diag, k_diag + 1
+                if t < diag_from * 1e9 or (drop_rows is not None and drop_rows(k)):
+                    continue
             if item.topic == STATE:
                 k, k_state = k_state, k_state + 1
                 if t < state_from * 1e9 or (drop_state is not None and drop_state(k)):
@@ -241,3 +244,20 @@ def test_late_steps_of_a_sim_run_are_named(sim, tmp_path):
     summary = report_cmd.report(tmp_path / "late", tmp_path / "rep")
     assert warning in summary["warnings"]
     assert warning in json.loads((tmp_path / "rep" / "report.json").read_text())["warnings"]
+
+
+def test_control_steps_missing_inside_a_log_are_named(sim, tmp_path):
+    """Rows the recorder never got (two gaps: 50 and 10 steps) are counted from the
+    rows' own step numbers, and the report says so; a log that merely starts late (the
+    recorder matched after the first rows) has no gap inside."""
+    src, _ = sim
+    late_start = load_run(recorded(src, tmp_path / "late_start", diag_from=0.2))
+    assert not any("missing from the log" in w for w in late_start.warnings)
+    holes = load_run(recorded(src, tmp_path / "holes",
+                              drop_rows=lambda k: 200 <= k < 250 or 700 <= k < 710))
+    (warning,) = [w for w in holes.warnings if "missing from the log" in w]
+    assert warning.startswith("60 control step(s) missing from the log in 2 gap(s), the "
+                              "first after step 199 (t = 0.199000 s)")
+    assert "not the whole run" in warning
+    summary = report_cmd.report(tmp_path / "holes", tmp_path / "rep")
+    assert warning in summary["warnings"]

@@ -270,6 +270,9 @@ def load_run(path: str | Path) -> RunData:
     col = {n: c[keep] for n, c in col.items()}
     u, paired = u[keep], paired[keep]
     k = int(keep.sum())
+    gap = _step_gaps(col.get("step"), col["t_state"])
+    if gap:
+        warnings.append(gap)
     if not pairing.ok:
         if act_topic in present:
             warnings.append(f"commands and actuator states cannot be paired: "
@@ -295,6 +298,25 @@ def load_run(path: str | Path) -> RunData:
         stale=col.get("stale", np.zeros(k)) > 0.5, config=config,
         kind=meta.get("kind", ""), recovered=bool(getattr(reader, "recovered", False)),
         warnings=warnings, paired=paired, pairing=pairing.as_dict())
+
+
+def _step_gaps(step: np.ndarray | None, t_state: np.ndarray) -> str:
+    """'' or a warning naming the control steps missing between logged rows.
+
+    Each diagnostics row counts its step; a jump of more than one means rows the
+    recorder never got (a jump back is a restarted controller, not a gap).
+    """
+    if step is None or len(step) < 2:
+        return ""
+    d = np.diff(step)
+    jumps = np.flatnonzero(d > 1)
+    if not jumps.size:
+        return ""
+    first = int(jumps[0])
+    return (f"{int(np.sum(d[jumps] - 1))} control step(s) missing from the log in "
+            f"{jumps.size} gap(s), the first after step {int(step[first])} (t = "
+            f"{t_state[first]:.6f} s): the recorder did not get them, so this log is not "
+            f"the whole run")
 
 
 def _match_outputs(v_cmd: np.ndarray, v_act: np.ndarray, u_act: np.ndarray,
