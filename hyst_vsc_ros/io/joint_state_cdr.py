@@ -62,13 +62,14 @@ def read_joint(raw: bytes, joint: str) -> JointSample:
         (count,) = u32.unpack_from(raw, _align(off, 4))
         off = _align(off, 4) + 4
         index = 0 if count == 0 else -1
+        wanted = joint.encode()
         for i in range(count):
             off = _align(off, 4)
             (size,) = u32.unpack_from(raw, off)
             end = off + 4 + size
             if end > len(raw):
                 raise WireError("a name runs past the end of the message")
-            if index < 0 and raw[off + 4:end - 1] == joint.encode():
+            if index < 0 and raw[off + 4:end - 1] == wanted:
                 index = i
             off = end
         if index < 0:
