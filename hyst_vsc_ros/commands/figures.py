@@ -35,6 +35,8 @@ def main(argv: list[str] | None = None) -> int:
     lam = run.value("controller", "lambda")
     eps = run.value("controller", "epsilon")
     law = run.value("controller", "law")
+    marks = figures.Marks(x_ref=float(run.value("controller", "x_ref")), lam=lam,
+                          epsilon=eps, plant=str(run.value("plant", "plant.model")))
     if args.fig4:
         eps_on = eps if eps > 0 else 0.05
         with_bl = Run.from_file(args.params, {**run.overrides, "epsilon": eps_on})
@@ -42,10 +44,13 @@ def main(argv: list[str] | None = None) -> int:
         path = figures.compare_boundary_layer(
             with_bl.simulate(args.duration), without.simulate(args.duration),
             run.true_hysteresis(), out,
-            title=f"{law}, λ = {lam:g}: ε = {eps_on:g} vs ε = 0 (Fig. 4)")
+            title=f"{law}, λ = {lam:g}: ε = {eps_on:g} vs ε = 0 (Fig. 4)",
+            labels=(f"ε = {eps_on:g} (boundary layer)", "ε = 0 (pure switching)"),
+            marks=marks)
     else:
         path = figures.four_panel(run.simulate(args.duration), run.true_hysteresis(), out,
-                                  title=f"{law}, λ = {lam:g}, ε = {eps:g} ({args.params})")
+                                  title=f"{law}, λ = {lam:g}, ε = {eps:g} ({args.params})",
+                                  marks=marks)
     print(path)
     return 0
 

@@ -68,8 +68,26 @@ def _banner(run: RunData) -> str:
             f"({run.pairing.get('reason', 'unknown')})")
 
 
+def _overrides(run: RunData) -> str:
+    """The run's ``--set`` overrides as ``--set k=v ...`` ("" when none)."""
+    sets = run.config.get("overrides") or {}
+    return " ".join(f"--set {k}={v}" for k, v in sets.items())
+
+
+def _label(run: RunData) -> str:
+    """How a run is named in a plot: its log, ROS or offline, its file and overrides."""
+    source = str(run.config.get("source", ""))
+    what = ", ".join(x for x in (run.kind or "log", Path(source).name if source and
+                                 not source.startswith("ros:") else source,
+                                 _overrides(run)) if x)
+    return f"{run.path} ({what})"
+
+
 def _title(run: RunData, title: str) -> str:
     title = title or f"{run.kind} run: {run.path}"
+    sets = _overrides(run)
+    if sets and sets not in title:
+        title += f" {sets}"
     return f"RECOVERED (truncated) log - {title}" if run.recovered else title
 
 
@@ -89,9 +107,10 @@ def report(log: str | Path, out_dir: str | Path, *, force: bool = False,
                "metrics": run_metrics(run), "config": run.config}
     js.write_text(json_text(summary))
     if params is not None:
-        from ..plotting.figures import four_panel
+        from ..plotting.figures import Marks, four_panel
 
-        four_panel(run.arrays(), params, png, title=_title(run, title), banner=_banner(run))
+        four_panel(run.arrays(), params, png, title=_title(run, title), banner=_banner(run),
+                   marks=Marks.from_config(run.config))
     _print_metrics(summary["metrics"])
     for w in run.warnings:
         print(f"warning: {w}", file=sys.stderr)
@@ -142,30 +161,18 @@ def _cell(value: Any) -> str:
 
 
 def _compare_plot(a: RunData, b: RunData, png: Path) -> None:
-    from matplotlib.figure import Figure
+    from ..plotting.figures import compare_runs
 
-    fig = Figure(figsize=(11, 7), layout="constrained")
-    axes = fig.subplots(2, 2).ravel()
-    for run, style in ((a, "-"), (b, "--")):
-        lab = f"{run.kind or 'log'}: {run.path.name}"
-        axes[0].plot(run.t, run.x[:, 0], style, label=lab)
-        axes[1].plot(run.t, run.x[:, 1], style, label=lab)
-        axes[2].plot(run.t, run.v, style, lw=0.7, label=lab)
-        axes[3].plot(run.t, run.u, style, lw=0.7, label=lab)
-    for ax, title in zip(axes, ("(a) x1", "(b) x2", "(c) v", "(d) u"), strict=True):
-        ax.set_title(title)
-        ax.set_xlabel("t [s]")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
     recovered = [r.path.name for r in (a, b) if r.recovered]
-    fig.suptitle("comparison of two runs" + (f" - RECOVERED (truncated) log: "
-                                             f"{', '.join(recovered)}" if recovered else ""))
+    title = "comparison of two runs" + (f" - RECOVERED (truncated) log: "
+                                        f"{', '.join(recovered)}" if recovered else "")
+    sets = [f"{side}: {_overrides(r)}" for side, r in (("A", a), ("B", b)) if _overrides(r)]
+    if sets:
+        title += " (" + "; ".join(sets) + ")"
     banner = "\n".join(f"{r.path.name}: {_banner(r)}" for r in (a, b) if _banner(r))
-    if banner:
-        from ..plotting.figures import add_banner
-
-        add_banner(fig, banner)
-    fig.savefig(png, dpi=110)
+    plant = a.config.get("params", {}).get("plant", {}).get("plant.model")
+    compare_runs(a.arrays(), b.arrays(), png, labels=(_label(a), _label(b)), title=title,
+                 banner=banner, plant=plant, x_ref=a.target())
 
 
 def _print_metrics(m: dict[str, Any]) -> None:

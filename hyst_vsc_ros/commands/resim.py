@@ -324,12 +324,36 @@ def resim_controller(log: str | Path, edits: dict[str, Any] | None = None) -> di
     if applied:
         ctx.warnings.append(f"applied {applied} recorded parameter change(s) of the "
                             "controller from /parameter_events")
+    t = _state_time(t, items, index, period)
     v_cmp = Comparison("v", t, v_rec, v_new)
     seg_cmp = Comparison("segment", t, seg_rec, seg_new)
     return {"mode": "controller", "log": str(ctx.path), "kind": ctx.kind, "edits": edits,
             "warnings": ctx.warnings,
             "comparisons": {"v": v_cmp.stats(), "segment": seg_cmp.stats()},
             "series": {"v": v_cmp, "segment": seg_cmp}}
+
+
+def _state_time(t_log: np.ndarray, items: list[Any], index: dict[str, int],
+                period: float) -> np.ndarray:
+    """Time of each step on the run's own clock: the stamp of the state it used (the
+    simulated time in sim mode), from the first; a step without a state is placed one
+    control period per step before the next step that has one.  Logs without
+    ``t_state`` keep the log time ``t_log``."""
+    if "t_state" not in index:
+        return t_log
+    ts = np.array([float(item.message.data[index["t_state"]]) for item in items])
+    have = np.isfinite(ts)
+    if not have.any():
+        return t_log
+    out = np.empty(len(ts))
+    k_next = len(ts)
+    for k in range(len(ts) - 1, -1, -1):
+        if have[k]:
+            out[k], k_next = ts[k], k
+        else:
+            out[k] = (ts[k_next] if k_next < len(ts) else ts[have][-1]) - (
+                k_next - k) * period
+    return out - ts[have][0]
 
 
 def _due_by_count(changes: dict[str, Any], done: int, recorded: float) -> bool:

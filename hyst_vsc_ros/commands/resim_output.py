@@ -6,6 +6,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ._common import json_text
 
 __all__ = ["compare", "plot", "write_json"]
@@ -54,23 +56,47 @@ def write_json(result: dict[str, Any], path: Path, force: bool) -> None:
     path.write_text(json_text(doc))
 
 
+#: Axis label of each re-simulated quantity.
+_QUANTITY = {"v": "v, commanded torque [N·m]", "u": "u, actuator torque [N·m]"}
+
+
 def plot(result: dict[str, Any], path: Path) -> None:
-    from matplotlib.figure import Figure
+    """Recorded and re-simulated series (left) and their difference (right), against
+    the run's own time (the stamps of the states used: simulated time in sim mode)."""
+    from ..plotting import style
 
     series = [c for c in result["series"].values() if c.name != "segment"]
-    fig = Figure(figsize=(10, 3.2 * len(series) + 0.5), layout="constrained")
-    axes = fig.subplots(len(series), 2, squeeze=False)
-    for row, comp in zip(axes, series, strict=True):
-        row[0].plot(comp.t, comp.recorded, lw=1.0, label=f"recorded {comp.name}")
-        row[0].plot(comp.t, comp.resim, "--", lw=1.0, label=f"re-simulated {comp.name}")
-        row[0].legend(fontsize=8)
-        row[1].plot(comp.t, comp.resim - comp.recorded, lw=0.8)
-        row[1].set_title(f"{comp.name}: re-simulated - recorded")
-        for ax in row:
-            ax.set_xlabel("t [s] (log time)")
-            ax.grid(True, alpha=0.3)
-    title = f"resim --{result['mode']}: {result['log']}"
-    if result.get("edits"):
-        title += f" ({_edits(result['edits'])})"
-    fig.suptitle(title, fontsize=10)
-    fig.savefig(path, dpi=110)
+    xlabel = ("t [s] (stamp of the state used, from the first)"
+              if result["mode"] == "controller" else "t [s] (log time, from the first)")
+
+    @style.styled
+    def draw() -> Path:
+        fig = style.new_figure(2.9 * len(series) + 0.9)
+        axes = fig.subplots(len(series), 2, squeeze=False)
+        for row, comp in zip(axes, series, strict=True):
+            label = _QUANTITY.get(comp.name, comp.name)
+            row[0].plot(comp.t, comp.recorded, lw=1.0, label=f"recorded {comp.name}")
+            row[0].plot(comp.t, comp.resim, "--", lw=1.0, label=f"re-simulated {comp.name}")
+            row[0].set_ylabel(label)
+            row[0].set_title(f"{comp.name}: recorded and re-simulated")
+            row[0].legend(loc="upper right")
+            diff = comp.resim - comp.recorded
+            row[1].plot(comp.t, diff, lw=0.8, color="tab:red")
+            row[1].axhline(0.0, color="black", lw=0.6)
+            if not np.any(np.abs(diff[np.isfinite(diff)]) > 0):
+                row[1].set_ylim(-1.0, 1.0)
+                row[1].text(0.5, 0.62, "difference = 0 at every step", ha="center",
+                            transform=row[1].transAxes, color="0.25")
+            row[1].set_ylabel(f"re-simulated - recorded {label[label.index('['):]}"
+                              if "[" in label else "re-simulated - recorded")
+            row[1].set_title(f"{comp.name}: re-simulated - recorded")
+            for ax in row:
+                ax.set_xlabel(xlabel)
+        title = f"resim --{result['mode']}: {result['log']}"
+        if result.get("edits"):
+            title += f" (--set {_edits(result['edits'])})"
+        fig.suptitle(title)
+        style.tidy_legends(fig)
+        return style.save(fig, path)
+
+    draw()
