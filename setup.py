@@ -1,10 +1,27 @@
 """ament_python package setup for hyst_vsc_ros (works with colcon and with pip)."""
 
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 package_name = "hyst_vsc_ros"
+HERE = Path(__file__).resolve().parent
+
+
+def requirements(ros: bool) -> list[str]:
+    """The runtime set of requirements.txt: the ROS 2 wheels (``ros``) or the rest.
+
+    On a ROS 2 install rclpy and the messages come from ROS itself, so they are an extra
+    (``pip install .[ros]`` in a plain virtualenv); the rest is required.
+    """
+    out = []
+    for line in (HERE / "requirements.txt").read_text().splitlines():
+        req = line.split("#", 1)[0].strip()
+        if req and not req.startswith("-") and req.startswith("ros-") == ros:
+            out.append(req)
+    return out
+
 
 setup(
     name=package_name,
@@ -15,9 +32,13 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+        ("share/" + package_name + "/layouts", glob("layouts/*.json")),
     ],
-    install_requires=["setuptools"],
+    python_requires=">=3.11",
+    install_requires=["setuptools", *requirements(ros=False)],
     extras_require={
+        # the ROS 2 Jazzy wheels: nodes and bringup in a virtualenv without a ROS install
+        "ros": requirements(ros=True),
         # compiled working-point bank for the batch simulator (same numbers, faster)
         "fast": ["numba>=0.59"],
         # hyst-vsc sweep --scheduler tcp://HOST:PORT
@@ -32,7 +53,16 @@ setup(
         "Robust sliding-mode control of nonlinear plants with uncertain hysteresis "
         "actuators (Corradini, Orlando, Parlangeli) as ROS 2 nodes"
     ),
+    long_description=(HERE / "README.md").read_text(encoding="utf-8"),
+    long_description_content_type="text/markdown",
     license="Apache-2.0",
+    classifiers=[
+        "Programming Language :: Python :: 3",
+        "Programming Language :: Python :: 3.11",
+        "Programming Language :: Python :: 3.12",
+        "Operating System :: POSIX :: Linux",
+        "Topic :: Scientific/Engineering",
+    ],
     entry_points={
         "console_scripts": [
             "plant = hyst_vsc_ros.nodes.plant_node:main",

@@ -1,8 +1,19 @@
 #!/usr/bin/env bash
-# Create (or update) the project virtualenv .venv with everything the package needs.
-# Idempotent: re-running only installs what is missing.
+# Create (or update) the project virtualenv .venv and install one set of dependencies:
+#   bash scripts/setup_env.sh          the runtime set (requirements.txt): the nodes, every
+#                                      hyst-vsc command, scripts/demo.sh
+#   bash scripts/setup_env.sh test     the runtime set + the test set (requirements-dev.txt)
+# Idempotent: a set already installed from the same files is not installed again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+set_name=${1:-runtime}
+case "$set_name" in
+  runtime) req=requirements.txt;
+           what="the runtime set (ROS 2 Jazzy wheels, numpy, matplotlib, mcap, rosbags; ~45 packages, ~150 MB download, ~400 MB installed)" ;;
+  test)    req=requirements-dev.txt;
+           what="the test set on top of the runtime set (pytest, hypothesis, ruff, colcon, numba, dask, build, twine; ~100 more packages, ~150 MB download)" ;;
+  *) echo "[setup] unknown set '$set_name' (runtime or test)" >&2; exit 2 ;;
+esac
 PY=${PYTHON:-}
 if [ -z "$PY" ]; then
   # the ROS 2 Jazzy wheels exist for CPython 3.11 and 3.12
@@ -16,12 +27,13 @@ if [ ! -x .venv/bin/python ]; then
   echo "[setup] creating .venv with $($PY --version)"
   "$PY" -m venv .venv
 fi
-stamp=.venv/.hyst_vsc_ros-installed
-want=$(cat requirements.txt requirements-dev.txt setup.py | sha256sum | cut -d' ' -f1)
+stamp=.venv/.hyst_vsc_ros-installed-$set_name
+want=$(cat requirements.txt "$req" setup.py | sha256sum | cut -d' ' -f1)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
-  echo "[setup] installing dependencies into .venv (ROS 2 Jazzy wheels, numpy, mcap, ...)"
+  echo "[setup] installing $what into .venv (first time only; pip's progress follows)"
   .venv/bin/python -m pip install -q --upgrade pip
-  .venv/bin/python -m pip install -q -r requirements-dev.txt
+  .venv/bin/python -m pip install --progress-bar on -r "$req"
   .venv/bin/python -m pip install -q --no-deps -e .
   echo "$want" > "$stamp"
+  echo "[setup] done: .venv has $set_name set"
 fi

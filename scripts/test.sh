@@ -3,7 +3,7 @@
 # Extra arguments go to pytest, e.g. `bash scripts/test.sh -k hysteresis`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup_env.sh
+bash scripts/setup_env.sh test
 # DDS discovery stays on loopback; every run gets its own domain: the environment's
 # ROS_DOMAIN_ID if set, else test/conftest.py claims one no process here uses.
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST

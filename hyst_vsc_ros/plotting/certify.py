@@ -78,7 +78,7 @@ def certificate_figure_object(cert: Certificate, title: str = "") -> Figure:
                       label=f"success tolerance {cert.tail_tol:g} rad"),
                Line2D([], [], color="0.15", lw=0.9, label="v, command of the worst run"),
                Line2D([], [], color="tab:red", lw=0.9, label="u, actuator output of it")]
-    style.fixed_legend(fig.legend(handles=handles, loc="outside lower center", ncols=3))
+    style.figure_legend(fig, handles, ncols=3)
     failed = [f"{g.label} ({g.n - g.n_success}/{g.n})" for g in groups
               if g.n_success < g.n and g.law in SLIDING]
     head = title or "robustness certificate"

@@ -111,8 +111,7 @@ def design_map_figure_object(dm: DesignMap, title: str = "") -> Figure:
     if any_diverged:
         handles.append(Line2D([], [], marker="x", ls="none", color="tab:red", mew=2.0, ms=7,
                               label="inf: diverged"))
-    style.fixed_legend(fig.legend(handles=handles, loc="outside lower center",
-                                  ncols=len(handles)))
+    style.figure_legend(fig, handles, ncols=len(handles))
     head = title or f"design map of law {dm.law}"
     draws = "the file's TRUE parameters" if dm.n_draws == 1 else f"worst of {dm.n_draws} draws"
     fig.suptitle(f"{head}: {len(dm.epsilons)} x {len(dm.lambdas)} grid, {dm.duration:g} s "

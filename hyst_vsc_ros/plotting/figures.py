@@ -179,8 +179,7 @@ def _vu_legend(fig: Figure, axes: Sequence[Axes]) -> None:
     labels = [h.get_label() for h in handles]
     if len(axes) > 1:  # step counts differ per panel: say which panel
         labels = [lab.rsplit(" (", 1)[0] if " steps)" in lab else lab for lab in labels]
-    style.fixed_legend(fig.legend(handles, labels, loc="outside lower center", ncols=2,
-                                  markerscale=1.5))
+    style.figure_legend(fig, handles, labels, ncols=2)
 
 
 def _time_panel(ax: Axes, t: np.ndarray, series: Sequence[tuple[np.ndarray, dict[str, Any]]],
@@ -424,8 +423,7 @@ def compare_runs_figure(a: Mapping[str, Any], b: Mapping[str, Any],
             ax.set_title(f"({letter}) {name}")
             ax.set_ylabel(quantity(units, name))
     handles = axes[0, 0].get_lines()[:2]
-    style.fixed_legend(fig.legend(handles, [h.get_label() for h in handles],
-                                  loc="outside lower center", ncols=1))
+    style.figure_legend(fig, handles)
     t_end = min(da["t"][-1], db["t"][-1])
     keep = da["t"] <= t_end
     t = da["t"][keep]

@@ -20,7 +20,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 __all__ = ["DPI", "RC", "SEGMENT_COLORS", "SEGMENT_MEANING", "WIDTH", "new_figure",
-           "plant_units", "quantity", "save", "segment_legend_label", "styled",
+           "figure_legend", "plant_units", "quantity", "save", "segment_legend_label", "styled",
            "tidy_legends", "zoom_steady"]
 
 #: Figure width [in]: 10 pt text prints at ~8 pt on an A4 page (8.27 in).
@@ -277,16 +277,35 @@ def tidy_legends(fig: Figure, passes: int = 3) -> None:
                 continue
             changed = True
             for loc in _INSIDE:
-                leg.set_loc(loc)
+                _set_loc(leg, loc)
                 if not covered(fig, leg.get_window_extent()):
                     break
             else:
                 leg.set_bbox_to_anchor((1.02, 1.0), transform=ax.transAxes)
-                leg.set_loc("upper left")
+                _set_loc(leg, "upper left")
                 fixed_legend(leg)
                 outside = True
         if not changed or not outside:
             return
+
+
+def _set_loc(leg: Any, loc: str) -> None:
+    if hasattr(leg, "set_loc"):  # matplotlib >= 3.8
+        leg.set_loc(loc)
+    else:  # the python3-matplotlib of Ubuntu 24.04 (3.6)
+        leg._loc = leg.codes[loc]
+
+
+def figure_legend(fig: Figure, handles: Sequence[Any], labels: Sequence[str] | None = None,
+                  where: str = "lower center", ncols: int = 1) -> Any:
+    """A legend of the whole figure outside the axes (``"outside lower center"``, which
+    constrained layout makes room for; matplotlib < 3.7 puts it at the figure's edge)."""
+    labels = [h.get_label() for h in handles] if labels is None else list(labels)
+    try:
+        leg = fig.legend(handles, labels, loc=f"outside {where}", ncols=ncols)
+    except ValueError:  # no "outside" locations before matplotlib 3.7
+        leg = fig.legend(handles, labels, loc=where, ncols=ncols)
+    return fixed_legend(leg)
 
 
 def fixed_legend(leg: Any) -> Any:
