@@ -134,32 +134,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         except UncertaintyError as exc:
             ap.error(f"invalid uncertainty box: {exc}")
 
-    from matplotlib.figure import Figure
+    from ..plotting.loop import loop_figure
 
-    from ..plotting.loop import default_v_range, plot_characteristic, plot_path, time_inset
-
-    fig = Figure(figsize=(9.5, 7.0), layout="constrained")
-    ax = fig.subplots()
-    v_range = default_v_range(params, box)
-    if signal is not None:
-        v_range = (min(v_range[0], float(signal.min())), max(v_range[1], float(signal.max())))
-    plot_characteristic(params, ax, v_range=v_range, box=box, legend=False)
-    if signal is not None:
-        try:
-            plot_path(params, signal, ax, v0=args.v0, u0=args.u0, project=True,
-                      label=f"path ({args.signal if len(args.signal) < 20 else 'CSV'})")
-        except HysteresisError as exc:
-            ap.error(str(exc))
-        if not args.no_inset:
-            time_inset(ax, params, signal, args.v0, args.u0)
     source = "" if signal is None else f", {len(signal)} samples of a {args.signal} input"
     if signal is not None and args.signal not in ("sine", "decaying"):
         source = f", {len(signal)} samples from {Path(args.signal).name}"
     preset = args.preset + (" (modified)" if overrides else "")
     title = args.title or f"Extended hysteresis — {preset}{source}"
     values = ", ".join(f"{k}={getattr(params, k):.4g}" for k in PARAM_NAMES)
-    ax.set_title(f"{title}\n{values}", fontsize=10)
-    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
+    label = f"path ({args.signal if len(args.signal) < 20 else 'CSV'})"
+    try:
+        fig = loop_figure(params, signal, box=box, v0=args.v0, u0=args.u0, label=label,
+                          inset=not args.no_inset, title=f"{title}\n{values}",
+                          unit="N·m" if args.preset == "section5" else "plant input unit")
+    except HysteresisError as exc:
+        ap.error(str(exc))
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=args.dpi)
     print(out)

@@ -77,9 +77,11 @@ def _overrides(run: RunData) -> str:
 def _label(run: RunData) -> str:
     """How a run is named in a plot: its log, ROS or offline, its file and overrides."""
     source = str(run.config.get("source", ""))
-    what = ", ".join(x for x in (run.kind or "log", Path(source).name if source and
-                                 not source.startswith("ros:") else source,
-                                 _overrides(run)) if x)
+    if source.startswith("ros:"):  # the namespace of a recorded run; the root says nothing
+        source = "" if source in ("ros:", "ros:/") else f"namespace {source[4:]}"
+    else:
+        source = Path(source).name
+    what = ", ".join(x for x in (run.kind or "log", source, _overrides(run)) if x)
     return f"{run.path} ({what})"
 
 

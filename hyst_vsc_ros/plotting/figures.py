@@ -352,10 +352,9 @@ def compare_boundary_layer_figure(res_with: Any, res_without: Any,
                                          "label": labels[1], "zorder": 2}),
                                (a["v"], {"color": "tab:blue", "lw": 1.4, "label": labels[0],
                                          "zorder": 3})],
-                quantity(units, "v"), "(b) v", _settling(a, marks))
-    for ax in (ax_a, ax_b):
-        ax.set_xlabel("t [s]")
-        ax.legend(loc="upper right")
+                quantity(units, "v"), "(b) v (curves as in (a))", _settling(a, marks))
+    ax_a.set_xlabel("t [s]")
+    ax_a.legend(loc="upper right")  # (b) has the same two curves: one legend for both
     _vu_panel(ax_c, a, params_true, f"(c) {labels[0]}", units, zoom)
     _vu_panel(ax_d, b, params_true, f"(d) {labels[1]}", units, zoom)
     _vu_legend(fig, [ax_c, ax_d])

@@ -22,6 +22,7 @@ __all__ = [
     "SEGMENT_COLORS",
     "default_v_range",
     "line_label",
+    "loop_figure",
     "plot_characteristic",
     "plot_path",
     "time_inset",
@@ -191,3 +192,39 @@ def time_inset(ax: Any, params: HysteresisParams, signal: np.ndarray,
     inset.grid(True, alpha=0.3)
     inset.legend(fontsize=6, loc="upper right", ncols=2, framealpha=0.8)
     inset.patch.set_alpha(0.92)
+
+
+def loop_figure(params: HysteresisParams, signal: np.ndarray | None = None, *,
+                box: UncertaintyBox | None = None, v0: float | None = None,
+                u0: float | None = None, label: str = "path", inset: bool = True,
+                title: str = "", unit: str = "N·m") -> Any:
+    """The figure of ``hyst-vsc plot-loop``: the characteristic (with ``box``), the exact
+    path under ``signal`` coloured by sample and, with ``inset``, v_k and u_k over k;
+    ``unit`` of v and u (N·m for the Section 5 robot).
+
+    Raises :class:`~hyst_vsc_ros.core.hysteresis.HysteresisError` for a signal the
+    actuator cannot take.
+    """
+    from . import style
+
+    @style.styled
+    def draw() -> Any:
+        fig = style.new_figure(7.0)
+        ax = fig.subplots()
+        v_range = default_v_range(params, box)
+        if signal is not None:
+            v_range = (min(v_range[0], float(np.min(signal))),
+                       max(v_range[1], float(np.max(signal))))
+        ax.set_xlabel(f"v, actuator input [{unit}]")
+        ax.set_ylabel(f"u, actuator output [{unit}]")
+        plot_characteristic(params, ax, v_range=v_range, box=box, legend=False)
+        if signal is not None:
+            plot_path(params, signal, ax, v0=v0, u0=u0, project=True, label=label)
+            if inset:
+                time_inset(ax, params, signal, v0, u0)
+        ax.set_title(title)
+        ax.legend(loc="upper left", framealpha=0.9)
+        style.tidy_legends(fig)
+        return fig
+
+    return draw()
