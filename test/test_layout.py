@@ -43,10 +43,25 @@ def offline_log(tmp_path_factory) -> Path:
     return out / "log"
 
 
+def _scripts(doc: dict) -> tuple[set[str], set[str]]:
+    """(inputs, outputs) of the layout's user scripts, read from their source."""
+    ins, outs = set(), set()
+    for node in doc.get("userNodes", {}).values():
+        src = node["sourceCode"]
+        ins |= set(re.findall(r'"(/[^"]+)"', re.search(r"inputs = \[(.*?)\]", src).group(1)))
+        outs.add(re.search(r'output = "([^"]+)"', src).group(1))
+    return ins, outs
+
+
 def test_every_topic_of_the_layout_is_recorded(offline_log):
     doc = json.loads(LAYOUT.read_text())
     assert set(doc) >= {"configById", "layout"}
-    topics = {_topic(p) for p in _paths(doc["configById"])}
+    ins, outs = _scripts(doc)
+    assert outs == {"/studio_script/x_ref"} and all(o.startswith("/studio_script/")
+                                                    for o in outs)
+    plotted = {_topic(p) for p in _paths(doc["configById"])}
+    assert "/studio_script/x_ref" in plotted  # x1 with x_ref
+    topics = (plotted - outs) | ins
     assert {"/controller/diagnostics", "/actuator/state", "/v", "/u"} <= topics
     recorded = set(open_bag(offline_log).topics())
     assert topics <= recorded, f"not in a recording: {sorted(topics - recorded)}"
@@ -62,6 +77,8 @@ def test_the_layout_panels_are_all_placed_and_plot_the_named_fields():
             m = re.fullmatch(r"/controller/diagnostics\.data\[(\d+)\]", p["value"])
             if m:
                 diag[p["label"].split(" ")[0]] = int(m.group(1))
+    (script,) = doc["userNodes"].values()  # the script reads x1 where DIAG_FIELDS has it
+    assert f"data[{DIAG_FIELDS.index('x1')}]; // DIAG_FIELDS" in script["sourceCode"]
     assert diag == {name: DIAG_FIELDS.index(name) for name in ("x1", "s", "x2", "status",
                                                                 "segment")} | {
         "Θ": DIAG_FIELDS.index("theta")}
