@@ -15,6 +15,7 @@ import random
 import signal
 import socket
 import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -133,6 +134,21 @@ def _cmdline(pid: int) -> str:
         return ""
 
 
+@pytest.fixture(autouse=True)
+def no_half_created_dds_segment():
+    """Before each test: remove the Fast DDS shared-memory segments that a killed
+    process left half-created (:mod:`hyst_vsc_ros.nodes.fastdds_shm`): a participant
+    given such a segment's port waits for it for ever inside ``rmw_create_node``."""
+    from hyst_vsc_ros.nodes.fastdds_shm import remove_stale_segments
+
+    removed = remove_stale_segments()
+    if removed:
+        warnings.warn(f"removed {len(removed)} half-created Fast DDS shared-memory "
+                      f"segment(s) left by a killed process: "
+                      f"{', '.join(p.name for p in removed)}", stacklevel=1)
+    yield
+
+
 @pytest.fixture(autouse=True, scope="module")
 def no_process_outlives_its_module(request):
     """After a test file, no process it started may still run: a node or player left
@@ -143,11 +159,22 @@ def no_process_outlives_its_module(request):
         return
     left = [(pid, _cmdline(pid)) for pid in _descendants(os.getpid()) if _running(pid)]
     left = [(pid, cmd) for pid, cmd in left if "multiprocessing" not in cmd]
+    # SIGTERM first: a process killed while it creates its DDS participant leaves a
+    # half-created shared-memory segment behind (hyst_vsc_ros.nodes.fastdds_shm)
     for pid, _ in left:
         try:
-            os.kill(pid, signal.SIGKILL)
+            os.kill(pid, signal.SIGTERM)
         except ProcessLookupError:
             pass
+    deadline = time.monotonic() + 10
+    while any(_running(pid) for pid, _ in left) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    for pid, _ in left:
+        if _running(pid):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
     if left:
         warnings.warn(f"{request.module.__name__} left {len(left)} process(es) running, "
                       f"killed: {'; '.join(cmd[:120] for _, cmd in left)}", stacklevel=1)

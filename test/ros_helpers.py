@@ -134,11 +134,27 @@ class NodeProcess:
 _LIVE: set[NodeProcess] = set()
 
 
+def end_process(popen: subprocess.Popen, timeout: float = 10.0) -> None:
+    """End a process that may still run: SIGTERM, then SIGKILL after ``timeout`` s.
+
+    Not SIGKILL first: a process killed while it creates its DDS participant leaves a
+    half-created shared-memory segment, on which the next participant given its port
+    waits for ever (:mod:`hyst_vsc_ros.nodes.fastdds_shm`).  SIGTERM is acted on
+    between Python bytecodes, so the participant is whole by then.
+    """
+    if popen.poll() is None:
+        popen.terminate()
+        try:
+            popen.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            popen.kill()
+            popen.wait()
+
+
 @atexit.register
 def _kill_leftovers() -> None:
     for proc in list(_LIVE):
-        if proc.running:
-            proc.popen.kill()
+        end_process(proc.popen)
 
 
 # ------------------------------------------------------------------ in-process rclpy

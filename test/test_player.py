@@ -41,7 +41,7 @@ from rcl_interfaces.msg import Log, ParameterEvent  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from ros_helpers import ensure_rclpy, poll, unique_ns  # noqa: E402
+from ros_helpers import end_process, ensure_rclpy, poll, unique_ns  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -193,8 +193,7 @@ def started_paused(sink: Sink, bag: Path, *args: str,
         assert future.result().success
         yield proc
     finally:
-        if proc.poll() is None:
-            proc.kill()
+        end_process(proc)
         proc.communicate()
 
 
@@ -402,10 +401,9 @@ def test_a_subscriber_that_does_not_acknowledge_is_named_with_exit_3(bag, sink):
         _, err = proc.communicate(timeout=60)
     finally:
         reader.send_signal(signal.SIGCONT)
-        reader.kill()
-        reader.wait()
-        if proc is not None and proc.poll() is None:
-            proc.kill()
+        end_process(reader)
+        if proc is not None:
+            end_process(proc)
             proc.communicate()
     assert proc.returncode == 3, err
     assert (f"not acknowledged within --ack-timeout 1 s, so possibly not delivered: "
