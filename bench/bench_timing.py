@@ -3,11 +3,17 @@
     python bench/bench_timing.py [--duration 10] [--steps 3000] [--params config/fig3.yaml]
                                  [--repeat N] [--rt-priority P] [--cpu-dma-latency US]
 
-Floors (bare rclpy processes, std_msgs/Float64, RELIABLE, no compute):
+Floors (bare rclpy processes, std_msgs/Float64, RELIABLE depth 10, no compute, every
+hop done in the subscription's callback):
 
 * ping-pong: two processes bounce one message; round-trip time p50 / p99;
 * ring of three: one message passed A -> B -> C -> A; round trips per second (a
   sim-mode step is such a ring: plant -> controller -> actuator -> plant).
+
+Each floor is measured with every executor of ``FLOOR_EXECUTORS`` (the nodes' own
+EventsExecutor and the SingleThreadedExecutor) and is the fastest of them; the output
+names the one that won (``won``) and gives all (``by_executor``).  A node figure better
+than its floor is reported as a bug in the floor.
 
 The loop's message skeleton (:mod:`loop_skeleton`): three bare processes with the
 nodes' executor, topics, types, QoS and readers and no compute -- sim mode without and
@@ -88,29 +94,56 @@ def _say(text: str) -> None:
 _PROBE, _DONE = -1.0, -2.0  # ring messages that are not timed: connection probe, end
 
 
-def _role(role: str, ns: str, count: int, ring: int, rt_priority: int = 0) -> None:
+#: Executor configurations a floor is measured with; the floor is the fastest of them
+#: (``events`` is the nodes' own: :func:`hyst_vsc_ros.nodes.spin.make_executor`).
+FLOOR_EXECUTORS: tuple[str, ...] = ("events", "single")
+
+
+def _role(role: str, ns: str, count: int, ring: int, rt_priority: int = 0,
+          executor_name: str = "events") -> None:
     """One bare process: index ``role`` of a ring of ``ring`` (0 starts and times).
 
     Process 0 first sends probes until one comes back around (every reader of the ring
     has then matched its writer: a sample sent earlier may be lost for a reader that
     has not), then times ``count`` round trips one at a time, then sends ``_DONE``.
     The others stop once they passed on ``count`` timed messages, or ``_DONE``.
+    Every hop is done inside the subscription's callback (process 0 sends the next
+    message from the callback that took the last one back), and the loop spins the
+    executor ``executor_name`` as a node's ``main`` does (``spin_once`` calls): the
+    least a process of this message set can do per message.
     """
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64
 
+    from hyst_vsc_ros.nodes.spin import make_executor
+
     rclpy.init()
     i = int(role)
     node = rclpy.create_node(f"r{i}", namespace=ns)
+    executor = make_executor(executor_name)
+    executor.add_node(node)
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(Float64, f"hop{(i + 1) % ring}", qos)
-    got: list[tuple[float, float]] = []  # (arrival, data)
+    got: list[float] = []  # data of what came in (process 0: before timing only)
+    rtt: list[float] = []  # process 0, timing: one round trip each
+    timing = [False]
+    sent = [0.0]
+    msg = Float64()
+    clock = time.perf_counter
 
     def on_message(m: Float64) -> None:
-        got.append((time.perf_counter(), m.data))
         if i != 0:
+            got.append(m.data)
             pub.publish(m)
+        elif timing[0] and m.data >= 0.0:
+            now = clock()
+            rtt.append(now - sent[0])
+            if len(rtt) < count:
+                sent[0] = msg.data = clock()
+                pub.publish(msg)
+        else:
+            got.append(m.data)
 
     node.create_subscription(Float64, f"hop{i}", on_message, qos)
 
@@ -119,7 +152,7 @@ def _role(role: str, ns: str, count: int, ring: int, rt_priority: int = 0) -> No
         while not condition():
             if time.monotonic() > end:
                 raise SystemExit(f"ring of {ring}, process {i}: {what} within {seconds:g} s")
-            rclpy.spin_once(node, timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.05)
 
     spin_until(lambda: pub.get_subscription_count() >= 1
                and node.count_publishers(f"hop{i}") >= 1, 60, "not matched")
@@ -134,45 +167,72 @@ def _role(role: str, ns: str, count: int, ring: int, rt_priority: int = 0) -> No
             if time.monotonic() - last[0] > 0.05:
                 last[0] = time.monotonic()
                 pub.publish(Float64(data=_PROBE))
-            return any(d == _PROBE for _, d in got)
+            return _PROBE in got
 
         spin_until(probe_returned, 60, "no probe came back")
         spin_until(lambda: time.monotonic() - last[0] >= 0.5, 5, "late probes")
-        got.clear()  # late probes are in; from here every message is timed
-        rtt = []
-        start = time.perf_counter()
-        for _ in range(count):
-            t = time.perf_counter()
-            pub.publish(Float64(data=t))
-            n = len(got)
-            spin_until(lambda n=n: len(got) > n, 10, "a round trip did not come back")
-            rtt.append(got[-1][0] - t)
-        total = time.perf_counter() - start
+        timing[0] = True  # late probes are in; from here every message is timed
+        start = clock()
+        sent[0] = msg.data = clock()
+        pub.publish(msg)
+        spin_until(lambda: len(rtt) >= count, 10 + count * 0.01,
+                   f"{count} round trips did not come back")
+        total = clock() - start
         pub.publish(Float64(data=_DONE))  # the others may stop (not awaited: a process
         # that stops right after passing it on may take it along)
-        print(json.dumps({"rtt_ms_p50": 1e3 * float(np.percentile(rtt, 50)),
+        print(json.dumps({"executor": executor_name,
+                          "rtt_ms_p50": 1e3 * float(np.percentile(rtt, 50)),
                           "rtt_ms_p99": 1e3 * float(np.percentile(rtt, 99)),
                           "round_trips_per_s": count / total}), flush=True)
     else:
         def finished() -> bool:
-            return bool(got) and (got[-1][1] == _DONE
-                                  or sum(1 for _, d in got if d >= 0.0) >= count)
+            return bool(got) and (got[-1] == _DONE
+                                  or sum(1 for d in got if d >= 0.0) >= count)
 
         spin_until(finished, 300, "no end")
+    executor.shutdown()
     node.destroy_node()
     rclpy.try_shutdown()
 
 
-def bench_ring(size: int, count: int, rt_priority: int = 0) -> dict:
-    ns = f"/ring{size}_{os.getpid()}"
+def bench_ring(size: int, count: int, rt_priority: int = 0,
+               executor_name: str = "events") -> dict:
+    ns = f"/ring{size}_{executor_name}_{os.getpid()}"
     procs = [subprocess.Popen([PY, __file__, "--role", str(i), "--ns", ns, "--count",
                                str(count), "--ring", str(size), "--rt-priority",
-                               str(rt_priority)], env=_env(),
+                               str(rt_priority), "--executor", executor_name], env=_env(),
                               stdout=subprocess.PIPE, text=True) for i in range(size)]
     out = procs[0].communicate(timeout=300)[0]
     for i, p in enumerate(procs[1:], start=1):
         _reap(p, 60, f"ring of {size}, process {i}")
-    return json.loads(out.strip().splitlines()[-1])
+    lines = out.strip().splitlines()
+    if procs[0].returncode != 0 or not lines:
+        raise RuntimeError(f"ring of {size} ({executor_name}) failed: exit code "
+                           f"{procs[0].returncode} (its stderr says why)")
+    return json.loads(lines[-1])
+
+
+def best_floor(size: int, count: int, rt_priority: int = 0) -> dict:
+    """The ring of ``size`` with every configuration of :data:`FLOOR_EXECUTORS`, and the
+    fastest of them (``size`` 2: the lowest RTT p50; else the most round trips per s).
+
+    A floor is the fastest bare configuration of rclpy here: one slower than the
+    nodes' own loop would flatter the nodes.
+    """
+    tried, failed = {}, {}
+    for name in FLOOR_EXECUTORS:
+        try:
+            tried[name] = bench_ring(size, count, rt_priority, name)
+        except RuntimeError as err:  # a configuration that fails is no floor; say so
+            failed[name] = str(err)
+            _say(str(err))
+    if not tried:
+        raise RuntimeError(f"every configuration of the ring of {size} failed: {failed}")
+    if size == 2:
+        won = min(tried, key=lambda n: tried[n]["rtt_ms_p50"])
+    else:
+        won = max(tried, key=lambda n: tried[n]["round_trips_per_s"])
+    return {**tried[won], "won": won, "by_executor": tried, "failed": failed}
 
 
 def _reap(proc: subprocess.Popen, timeout: float, what: str) -> None:
@@ -345,9 +405,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--role", help=argparse.SUPPRESS)
     ap.add_argument("--ns", help=argparse.SUPPRESS)
     ap.add_argument("--ring", type=int, default=2, help=argparse.SUPPRESS)
+    ap.add_argument("--executor", default="events", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.role is not None:
-        _role(args.role, args.ns, args.count, args.ring, args.rt_priority)
+        _role(args.role, args.ns, args.count, args.ring, args.rt_priority, args.executor)
         return 0
     if args.rt_priority:  # may this machine? (then back: children must not inherit it)
         from hyst_vsc_ros.nodes.scheduling import set_fifo_priority
@@ -397,10 +458,12 @@ def one_run(args: argparse.Namespace) -> dict:
                  "rt_priority": args.rt_priority, "cpu_dma_latency_us": args.cpu_dma_latency}
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
-        _say("floor: ping-pong")
-        out["pingpong"] = bench_ring(2, args.count, args.rt_priority)
-        _say("floor: ring of three")
-        out["ring3"] = bench_ring(3, args.count, args.rt_priority)
+        _say("floor: ping-pong, " + " and ".join(FLOOR_EXECUTORS) + " executors")
+        out["pingpong"] = best_floor(2, args.count, args.rt_priority)
+        _say(f"floor: ping-pong: {out['pingpong']['won']} won")
+        _say("floor: ring of three, " + " and ".join(FLOOR_EXECUTORS) + " executors")
+        out["ring3"] = best_floor(3, args.count, args.rt_priority)
+        _say(f"floor: ring of three: {out['ring3']['won']} won")
         _say("the work on a step's path, offline")
         out["path_compute_us"] = path_compute(args.params)
         for record in (False, True):
@@ -456,10 +519,14 @@ def summarize(runs: list[dict]) -> list[dict]:
 
 def _verdict(nodes: float, floor: float, limit: float, higher_is_better: bool) -> str:
     ok = (lambda x: x >= limit) if higher_is_better else (lambda x: x <= limit)
+    if (nodes > floor) if higher_is_better else (nodes < floor):
+        beaten = "; the nodes beat their floor: a bug in the floor"
+    else:
+        beaten = ""
     if ok(nodes):
-        return "met"
+        return "met" + beaten
     if not ok(floor):
-        return "not met; out of reach here: the floor misses it too"
+        return "not met; out of reach here: the floor misses it too" + beaten
     return "not met; the floor meets it: the nodes' own overhead"
 
 
