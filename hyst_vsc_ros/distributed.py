@@ -186,7 +186,7 @@ def run_chunks(chunks: Sequence[Any], fn: Callable[[Any], Any], scheduler: Any =
 
 
 class ChunkMapper:
-    """``map_chunks(fn, chunks, progress)`` for :func:`~hyst_vsc_ros.core.montecarlo.
+    """``map_chunks(fn, chunks, progress)`` for :func:`~hyst_vsc_ros.studies.montecarlo.
     monte_carlo_chunks`, bound to a scheduler and a number of local workers."""
 
     def __init__(self, scheduler: Any = None, workers: int = 1,

@@ -18,10 +18,10 @@ import pytest
 from hyst_vsc_ros import experiment
 from hyst_vsc_ros.commands import certify as certify_cmd
 from hyst_vsc_ros.core.batch_sim import simulate_batch
-from hyst_vsc_ros.core.certify import certify, covering_design, plan_cases
 from hyst_vsc_ros.core.metrics import compute_metrics
 from hyst_vsc_ros.core.simulate import simulate
 from hyst_vsc_ros.offline import Run
+from hyst_vsc_ros.studies.certify import certify, covering_design, plan_cases
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 

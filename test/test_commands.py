@@ -113,9 +113,11 @@ def test_offline_and_ros_runs_log_one_config_function(offline_run):
     assert set(logged) == set(Run.from_file(CONFIG / "fig3.yaml").effective_config())
 
 
-def test_sim_result_plots_itself_and_core_imports_no_matplotlib(tmp_path):
+def test_four_panel_draws_a_sim_result_and_core_imports_no_matplotlib(tmp_path):
+    from hyst_vsc_ros.plotting.figures import four_panel
+
     run = Run.from_file(CONFIG / "fig3.yaml")
-    png = run.simulate(0.2).plot(run.true_hysteresis(), tmp_path / "run.png", title="t")
+    png = four_panel(run.simulate(0.2), run.true_hysteresis(), tmp_path / "run.png", title="t")
     assert png == tmp_path / "run.png" and png.read_bytes()[:4] == b"\x89PNG"
     code = ("import sys, hyst_vsc_ros.core.simulate, hyst_vsc_ros.core.hysteresis_path; "
             "sys.exit('matplotlib' in sys.modules)")

@@ -16,10 +16,10 @@ import pytest
 from hyst_vsc_ros import experiment
 from hyst_vsc_ros.commands import design_map as design_map_cmd
 from hyst_vsc_ros.core.batch_sim import simulate_batch
-from hyst_vsc_ros.core.design_map import design_map, grid, pareto_front
 from hyst_vsc_ros.core.metrics import final_error, total_variation
 from hyst_vsc_ros.core.simulate import simulate
 from hyst_vsc_ros.offline import Run
+from hyst_vsc_ros.studies.design_map import design_map, grid, pareto_front
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 

@@ -13,11 +13,11 @@ from reference import expm
 from hyst_vsc_ros.core.baseline import ClassicSMC, PDController
 from hyst_vsc_ros.core.hysteresis import ExtendedHysteresis, HysteresisParams, classify
 from hyst_vsc_ros.core.laws import LawOutput, SlidingSurface
-from hyst_vsc_ros.core.montecarlo import default_draws, monte_carlo
 from hyst_vsc_ros.core.plants import MassSpringDamper, OneLinkRobot
 from hyst_vsc_ros.core.simulate import SimResult, simulate
 from hyst_vsc_ros.core.uncertainty import UncertaintyBox
 from hyst_vsc_ros.progress import ProgressBar
+from hyst_vsc_ros.studies.montecarlo import default_draws, monte_carlo
 
 NAN = float("nan")
 

@@ -19,10 +19,10 @@ import sys
 from pathlib import Path
 
 from ..core.batch_sim import simulate_batch
-from ..core.certify import SLIDING, certify, plan_cases
 from ..experiment import ConfigError
 from ..offline import Run
 from ..progress import ProgressBar
+from ..studies.certify import SLIDING, certify, plan_cases
 from ._common import (
     add_set_argument,
     add_task_arguments,

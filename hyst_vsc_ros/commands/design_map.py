@@ -17,10 +17,10 @@ import sys
 from pathlib import Path
 
 from ..core.batch_sim import simulate_batch
-from ..core.design_map import design_map, grid
 from ..experiment import ConfigError
 from ..offline import Run
 from ..progress import ProgressBar
+from ..studies.design_map import design_map, grid
 from ._common import (
     add_set_argument,
     add_task_arguments,

@@ -28,11 +28,11 @@ from typing import Any
 from .. import experiment
 from ..argtypes import output_dir, positive_int
 from ..core.hysteresis import ExtendedHysteresis
-from ..core.montecarlo import Draw, MonteCarloResult, monte_carlo, monte_carlo_chunks
 from ..core.simulate import SimResult, simulate
 from ..experiment import ConfigError
 from ..offline import Run
 from ..progress import ProgressBar
+from ..studies.montecarlo import Draw, MonteCarloResult, monte_carlo, monte_carlo_chunks
 from ._common import command_parser, fail, json_text, output_path, params_parent, parse_set
 
 __all__ = ["SweepSpec", "main"]

@@ -14,5 +14,4 @@ simulate       offline sampled closed loop
 batch_law      the laws of N loops in one pass (same arithmetic as laws, baseline)
 batch_sim      N closed loops advanced together, each equal to simulate
 metrics        settling time, errors, chattering, effort, loop-interior use, segments
-montecarlo     seeded Monte Carlo over the uncertainty boxes, in parallel
 """

@@ -87,18 +87,6 @@ class SimResult:
     def x_final(self) -> np.ndarray:
         return self.x[-1]
 
-    def plot(self, params_true: Any, out_png: Any, **kwargs: Any) -> Any:
-        """Draw the run in the layout of Fig. 3 into ``out_png``; return the path.
-
-        ``params_true``: the TRUE :class:`~hyst_vsc_ros.core.hysteresis.HysteresisParams`
-        drawn in the (v, u) panel; keywords as
-        :func:`hyst_vsc_ros.plotting.figures.four_panel` (``title``, ``zoom``).
-        Matplotlib is imported here, on first use, never by this module.
-        """
-        from ..plotting.figures import four_panel
-
-        return four_panel(self, params_true, out_png, **kwargs)
-
     def to_dict(self) -> dict[str, Any]:
         """Arrays and scalars as a flat dict (``np.savez(**r.to_dict())`` works).
 

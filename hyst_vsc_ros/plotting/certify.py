@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..core.certify import SLIDING, Certificate
+from ..studies.certify import SLIDING, Certificate
 
 __all__ = ["certificate_figure"]
 

@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 
-from ..core.design_map import MAP_METRICS, DesignMap
+from ..studies.design_map import MAP_METRICS, DesignMap
 
 __all__ = ["design_map_figure"]
 

@@ -28,9 +28,9 @@ from typing import Any
 import numpy as np
 
 from .. import experiment
+from ..core.metrics import control_effort, final_error, settling_time, total_variation
 from ..offline import Run
 from .chunked import Mapper, run_chunked
-from .metrics import control_effort, final_error, settling_time, total_variation
 
 __all__ = ["MAP_METRICS", "DesignMap", "MapChunk", "design_map", "grid", "pareto_front",
            "run_map_chunk"]

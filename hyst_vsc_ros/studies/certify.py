@@ -42,10 +42,10 @@ from typing import Any
 import numpy as np
 
 from .. import experiment
+from ..core.hysteresis import PARAM_NAMES, HysteresisError, HysteresisParams
+from ..core.metrics import compute_metrics
 from ..offline import Run
 from .chunked import Mapper, run_chunked
-from .hysteresis import PARAM_NAMES, HysteresisError, HysteresisParams
-from .metrics import compute_metrics
 
 __all__ = ["METRICS", "Case", "Certificate", "Chunk", "Group", "Plan", "certify",
            "covering_design", "plan_cases", "run_chunk"]

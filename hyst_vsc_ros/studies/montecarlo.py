@@ -41,10 +41,10 @@ from typing import Any
 
 import numpy as np
 
-from .hysteresis import HysteresisParams
-from .metrics import Metrics, compute_metrics
-from .plants import OneLinkRobot, Plant
-from .uncertainty import UncertaintyBox
+from ..core.hysteresis import HysteresisParams
+from ..core.metrics import Metrics, compute_metrics
+from ..core.plants import OneLinkRobot, Plant
+from ..core.uncertainty import UncertaintyBox
 
 __all__ = [
     "Draw",
