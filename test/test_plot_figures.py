@@ -9,27 +9,23 @@ here on its own, not with the placement helper of ``plotting.style`` it checks.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 import pytest
-
-pytest.importorskip("matplotlib")
-
-import itertools
-
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import PathCollection, QuadMesh
 from matplotlib.figure import Figure
 from matplotlib.lines import AxLine
 
-from hyst_vsc_ros.core.certify import Certificate, Group, Plan
-from hyst_vsc_ros.core.design_map import DesignMap
 from hyst_vsc_ros.offline import Run
 from hyst_vsc_ros.plotting import figures
 from hyst_vsc_ros.plotting.certify import certificate_figure_object
 from hyst_vsc_ros.plotting.design_map import design_map_figure_object
+from hyst_vsc_ros.studies.certify import Certificate, Group, Plan
+from hyst_vsc_ros.studies.design_map import DesignMap
 
 
 # ---------------------------------------------------------------------- the checks

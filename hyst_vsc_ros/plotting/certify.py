@@ -17,7 +17,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from ..core.certify import SLIDING, Certificate
+from ..studies.certify import SLIDING, Certificate
 from . import style
 
 __all__ = ["certificate_figure", "certificate_figure_object"]

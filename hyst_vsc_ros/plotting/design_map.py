@@ -18,7 +18,7 @@ from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from ..core.design_map import MAP_METRICS, DesignMap
+from ..studies.design_map import MAP_METRICS, DesignMap
 from . import style
 
 __all__ = ["design_map_figure", "design_map_figure_object"]
