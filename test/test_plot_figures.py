@@ -211,6 +211,10 @@ def test_sweep_summary_has_units_and_a_count_axis():
         boxes = [t.get_window_extent() for t in labels]
         assert not any(a.overlaps(b) for a, b in itertools.pairwise(boxes))
     assert "1 not finite" in fig.axes[0].get_title()
+    assert fig.axes[1].get_xlabel() == "final error |x1(T) - x_ref| [rad]"
+    msd = figures.montecarlo_summary_figure(runs, plant="mass_spring_damper")
+    assert msd.axes[1].get_xlabel() == "final error |x1(T) - x_ref| [m]"
+    assert msd.axes[3].get_xlabel().endswith("[N]")
 
 
 def _design_map(diverged: bool) -> DesignMap:

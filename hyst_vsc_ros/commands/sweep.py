@@ -222,7 +222,8 @@ def main(argv: list[str] | None = None) -> int:
         from ..plotting.figures import montecarlo_summary
 
         png = montecarlo_summary(mc, out / "sweep.png",
-                                 title=f"{Path(args.params).name}: {mc.n} draws")
+                                 title=f"{Path(args.params).name}: {mc.n} draws",
+                                 plant=str(run.value("plant", "plant.model")))
         print(f"wrote {out / 'sweep.json'} and {png}")
     return 0 if mc.success_rate == 1.0 else 1
 

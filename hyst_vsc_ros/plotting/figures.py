@@ -469,17 +469,28 @@ def _column(runs: Any, name: str) -> np.ndarray:
     return np.array(out)
 
 
-#: Axis label of each Monte Carlo metric (one-link robot units).
-METRIC_LABELS: dict[str, str] = {
-    "settling_time": "settling time (2 % band) [s]",
-    "final_error": "final error |x1(T) - x_ref| [rad]",
-    "max_error_tail": "max |x1 - x_ref| over the last 1 s [rad]",
-    "interior_fraction": "steps with (v, u) inside the loop [fraction]",
-    "total_variation": "chattering: total variation of v, Σ|Δv| [N·m]",
-    "control_effort": "control effort ∫|u| dt [N·m·s]",
-    "reaching_time": "reaching time of s = 0 [s]",
-    "mean_interior_depth": "mean depth inside the loop [N·m]",
+#: Axis label of each Monte Carlo metric: its quantity and its unit, or the quantity
+#: (x1, v, u) of :func:`~hyst_vsc_ros.plotting.style.plant_units` whose unit it has.
+METRIC_LABELS: dict[str, tuple[str, str]] = {
+    "settling_time": ("settling time (2 % band)", "s"),
+    "final_error": ("final error |x1(T) - x_ref|", "x1"),
+    "max_error_tail": ("max |x1 - x_ref| over the last 1 s", "x1"),
+    "interior_fraction": ("steps with (v, u) inside the loop", "fraction"),
+    "total_variation": ("chattering: total variation of v, Σ|Δv|", "v"),
+    "control_effort": ("control effort ∫|u| dt", "u·s"),
+    "reaching_time": ("reaching time of s = 0", "s"),
+    "mean_interior_depth": ("mean depth inside the loop", "u"),
 }
+
+
+def metric_label(name: str, units: Mapping[str, tuple[str, str]]) -> str:
+    """Axis label "quantity [unit]" of a metric, in the units of a plant."""
+    what, key = METRIC_LABELS.get(name, (name, ""))
+    if key == "u·s":
+        unit = f"{units['u'][1]}·s"
+    else:
+        unit = units[key][1] if key in ("x1", "v", "u") else key
+    return f"{what} [{unit}]" if unit else what
 
 
 @styled
@@ -488,8 +499,10 @@ def montecarlo_summary_figure(mc_or_runs: Any, title: str = "",
                                                         "interior_fraction",
                                                         "total_variation"),
                               bins: int = 30,
-                              log: Sequence[str] = ("total_variation",)) -> Figure:
+                              log: Sequence[str] = ("total_variation",),
+                              plant: str | None = None) -> Figure:
     """The figure of :func:`montecarlo_summary`."""
+    units = style.plant_units(plant)
     cols = max(1, min(2, len(metrics)))
     rows = math.ceil(len(metrics) / cols)
     fig = style.new_figure(3.3 * rows + 0.6)
@@ -513,7 +526,7 @@ def montecarlo_summary_figure(mc_or_runs: Any, title: str = "",
         bad = len(vals) - len(fin)
         ax.set_title(f"{name} (n = {len(vals)}" + (f", {bad} not finite: not binned)"
                                                     if bad else ")"))
-        ax.set_xlabel(METRIC_LABELS.get(name, name))
+        ax.set_xlabel(metric_label(name, units))
         ax.set_ylabel("runs [count]")
     for ax in axes[len(metrics):]:
         ax.set_visible(False)
@@ -527,13 +540,15 @@ def montecarlo_summary_figure(mc_or_runs: Any, title: str = "",
 def montecarlo_summary(mc_or_runs: Any, out_png: str | Path, title: str = "",
                        metrics: Sequence[str] = ("settling_time", "final_error",
                                                  "interior_fraction", "total_variation"),
-                       bins: int = 30, log: Sequence[str] = ("total_variation",)) -> Path:
+                       bins: int = 30, log: Sequence[str] = ("total_variation",),
+                       plant: str | None = None) -> Path:
     """Histograms of Monte Carlo metrics (a MonteCarloResult or a list of run records).
 
     Non-finite values (e.g. runs that never settle) are not binned; their count is given
     in the panel title.  The success rate is in the figure title when known.  Metrics
     named in ``log`` get log-spaced bins and a log axis when their values are > 0 and
-    span more than a decade.
+    span more than a decade.  ``plant``: the plant model, for the units (default the
+    one-link robot).
     """
-    fig = montecarlo_summary_figure(mc_or_runs, title, metrics, bins, log)
+    fig = montecarlo_summary_figure(mc_or_runs, title, metrics, bins, log, plant)
     return style.save(fig, out_png)

@@ -19,7 +19,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-__all__ = ["DPI", "RC", "SEGMENT_COLORS", "SEGMENT_MEANING", "WIDTH", "new_figure",
+__all__ = ["DPI", "RC", "SEGMENT_COLORS", "SEGMENT_MEANING", "WIDTH", "covered",
+           "data_extents", "fixed_legend", "new_figure",
            "figure_legend", "plant_units", "quantity", "save", "segment_legend_label", "styled",
            "tidy_legends", "zoom_steady"]
 
