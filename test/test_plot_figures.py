@@ -287,3 +287,32 @@ def test_resim_plot_is_labelled(tmp_path):
     assert "state used" in fig.axes[0].get_xlabel()
     assert any("= 0 at every step" in t.get_text() for t in fig.axes[1].texts)
     assert (tmp_path / "r.png").stat().st_size > 10_000
+
+
+def test_resim_controller_runs_on_the_states_clock_not_the_log_clock(tmp_path):
+    """A sim-mode ROS run is logged on the wall clock, slower than simulated time: the
+    re-simulation is drawn against the stamps of the states (the transient where the
+    offline run has it), not against when the recorder wrote the rows."""
+    from hyst_vsc_ros.cli import main as cli
+    from hyst_vsc_ros.commands.resim import resim_controller
+    from hyst_vsc_ros.io.bag import BagWriter
+    from hyst_vsc_ros.io.bag_reader import open_bag
+
+    assert cli(["simulate", "config/fig3.yaml", "--duration", "0.1", "--out",
+                str(tmp_path / "run"), "--no-report"]) == 0
+    src = open_bag(tmp_path / "run" / "log")
+    slow = tmp_path / "slow"
+    with BagWriter(slow) as bag:  # every row logged 5 times later than its sim stamp
+        for topic, info in src.topics().items():
+            bag.add_topic(topic, info.msgtype)
+        for name, data in src.metadata().items():
+            if name != "rosbag2":
+                bag.add_metadata(name, data)
+        for item in src.messages(raw=True):
+            bag.write(item.topic, bytes(item.message), 5 * item.log_time_ns,
+                      5 * item.log_time_ns)
+    (t_state,) = [np.array([m.message.data[0] for m in src.messages(
+        ["/controller/diagnostics"])])]
+    t = resim_controller(slow)["series"]["v"].t
+    np.testing.assert_allclose(t, t_state - t_state[0], atol=1e-12)
+    assert t[-1] == pytest.approx(0.1, abs=2e-3)  # not 0.5 s of log time
