@@ -2,9 +2,14 @@
 
 Modules
 -------
-loop     the extended-hysteresis characteristic of Section 2.1 and exact input paths
-         (the command: ``hyst-vsc plot-loop --out loop.png``)
-figures  the Section 5 figures (Fig. 3 panels, Fig. 4 comparison, Monte Carlo summary)
+style       one look for every figure (rcParams through ``rc_context``, sizes for print,
+            units, legends kept off the data)
+loop        the extended-hysteresis characteristic of Section 2.1 and exact input paths
+            (the command: ``hyst-vsc plot-loop --out loop.png``)
+figures     the Section 5 figures (Fig. 3 panels, Fig. 4 comparison), the comparison of
+            two runs, the Monte Carlo summary
+certify     the robustness certificate
+design_map  the (λ, ε) design map
 
 ``plot_characteristic`` and ``plot_path`` are importable from here, and ``exact_path``
 (:mod:`hyst_vsc_ros.core.hysteresis_path`); they are loaded on first use.
