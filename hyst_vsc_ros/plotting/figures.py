@@ -96,12 +96,15 @@ def _draw_characteristic(params: HysteresisParams, ax: Axes,
         artist.set_label("_nolegend_")
     if not letters:
         return
+    reach = 0.4 * (params.v3 - params.v4)  # half lines: named this far from their corner
     for seg in SEGMENTS:
         (va, ua), (vb, ub) = _segment_points(params, seg, *v_lim)
-        if seg in ("s", "i"):  # half lines: name them near their corner
-            va, ua = (0.8 * va + 0.2 * vb, 0.8 * ua + 0.2 * ub) if seg == "s" else (
-                0.2 * va + 0.8 * vb, 0.2 * ua + 0.8 * ub)
-            vb, ub = va, ua
+        if seg == "s":
+            va = vb = params.v3 + reach
+            ua = ub = params.line("s", va)
+        elif seg == "i":
+            va = vb = params.v4 - reach
+            ua = ub = params.line("i", va)
         ax.annotate(seg, (0.5 * (va + vb), 0.5 * (ua + ub)), xytext=(-9, 3),
                     textcoords="offset points", fontsize=9, fontstyle="italic",
                     color=SEGMENT_COLORS[seg], fontweight="bold", annotation_clip=True)
@@ -179,7 +182,7 @@ def _vu_legend(fig: Figure, axes: Sequence[Axes]) -> None:
     labels = [h.get_label() for h in handles]
     if len(axes) > 1:  # step counts differ per panel: say which panel
         labels = [lab.rsplit(" (", 1)[0] if " steps)" in lab else lab for lab in labels]
-    style.figure_legend(fig, handles, labels, ncols=2)
+    style.figure_legend(fig, handles, labels, ncols=2, markerscale=1.5)
 
 
 def _time_panel(ax: Axes, t: np.ndarray, series: Sequence[tuple[np.ndarray, dict[str, Any]]],

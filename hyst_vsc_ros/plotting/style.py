@@ -298,14 +298,14 @@ def _set_loc(leg: Any, loc: str) -> None:
 
 
 def figure_legend(fig: Figure, handles: Sequence[Any], labels: Sequence[str] | None = None,
-                  where: str = "lower center", ncols: int = 1) -> Any:
+                  where: str = "lower center", ncols: int = 1, **kwargs: Any) -> Any:
     """A legend of the whole figure outside the axes (``"outside lower center"``, which
     constrained layout makes room for; matplotlib < 3.7 puts it at the figure's edge)."""
     labels = [h.get_label() for h in handles] if labels is None else list(labels)
     try:
-        leg = fig.legend(handles, labels, loc=f"outside {where}", ncols=ncols)
+        leg = fig.legend(handles, labels, loc=f"outside {where}", ncols=ncols, **kwargs)
     except ValueError:  # no "outside" locations before matplotlib 3.7
-        leg = fig.legend(handles, labels, loc=where, ncols=ncols)
+        leg = fig.legend(handles, labels, loc=where, ncols=ncols, **kwargs)
     return fixed_legend(leg)
 
 
