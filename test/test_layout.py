@@ -86,3 +86,24 @@ def test_the_layout_panels_are_all_placed_and_plot_the_named_fields():
     assert plane["xAxisVal"] == "custom"
     assert plane["xAxisPath"]["value"] == "/actuator/state.data[0]"  # input v
     assert plane["paths"][0]["value"] == "/actuator/state.data[1]"  # output u
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_every_topic_of_the_layout_is_in_a_ros_recording(tmp_path):
+    """The same on a short real ``hyst-vsc bringup --record`` (a ROS run)."""
+    import subprocess
+
+    from ros_helpers import DOMAIN_ID, FIG3, PY, ROOT, ros_env
+
+    out = tmp_path / "log"
+    res = subprocess.run([PY, "-m", "hyst_vsc_ros.cli", "bringup", str(FIG3), "--duration",
+                          "0.2", "--record", str(out), "--domain-id", str(DOMAIN_ID),
+                          "--log-dir", str(tmp_path / "logs")],
+                         env=ros_env(), cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    doc = json.loads(LAYOUT.read_text())
+    ins, outs = _scripts(doc)
+    topics = ({_topic(p) for p in _paths(doc["configById"])} - outs) | ins
+    recorded = set(open_bag(out).topics())
+    assert topics <= recorded, f"not in a ROS recording: {sorted(topics - recorded)}"
