@@ -54,7 +54,7 @@ def certificate_figure_object(cert: Certificate, title: str = "") -> Figure:
             n_worst = max(n_worst, k + 1)
         ax.axhline(cert.tail_tol, color="k", ls="--", lw=0.8)
         ax.set_yscale("log")
-        ax.set_title(f"{g.label}: {100 * g.success_rate:.1f} % of {g.n} succeed",
+        ax.set_title(f"{g.label}: {100 * g.success_rate:.3g} % of {g.n} succeed",
                      color="tab:red" if g.n_success < g.n else "black")
         ax.set_xlabel("t [s]")
         ax.set_ylabel("|x1 - x_ref| [rad]")
