@@ -316,3 +316,26 @@ def test_resim_controller_runs_on_the_states_clock_not_the_log_clock(tmp_path):
     t = resim_controller(slow)["series"]["v"].t
     np.testing.assert_allclose(t, t_state - t_state[0], atol=1e-12)
     assert t[-1] == pytest.approx(0.1, abs=2e-3)  # not 0.5 s of log time
+
+
+def test_report_names_runs_and_overrides_in_labels_and_titles(tmp_path, monkeypatch):
+    """A --set override is in the run's label and in the titles; ROS/offline is said."""
+    from hyst_vsc_ros.cli import main as cli
+    from hyst_vsc_ros.commands import report as report_cmd
+
+    for name, sets in (("a", []), ("b", ["--set", "law=lemma"])):
+        assert cli(["simulate", "config/fig3.yaml", "--duration", "0.2", "--out",
+                    str(tmp_path / name), "--no-report", *sets]) == 0
+    seen = {}
+    monkeypatch.setattr(figures, "compare_runs",
+                        lambda a, b, png, **kw: seen.setdefault("compare", kw))
+    monkeypatch.setattr(figures, "four_panel",
+                        lambda run, params, png, **kw: seen.setdefault("report", kw))
+    report_cmd.compare(tmp_path / "a" / "log", tmp_path / "b" / "log", tmp_path / "c")
+    report_cmd.report(tmp_path / "b" / "log", tmp_path / "r")
+    kw = seen["compare"]
+    assert kw["labels"] == (f"{tmp_path / 'a' / 'log'} (offline, fig3.yaml)",
+                            f"{tmp_path / 'b' / 'log'} (offline, fig3.yaml, --set law=lemma)")
+    assert kw["title"] == "comparison of two runs (B: --set law=lemma)"
+    assert seen["report"]["title"].endswith("--set law=lemma")
+    assert seen["report"]["marks"].epsilon == 0.05 and seen["report"]["marks"].lam == 7.0
