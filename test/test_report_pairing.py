@@ -163,7 +163,10 @@ def test_actuator_recorded_seconds_before_the_controller(sim, tmp_path, capsys):
     assert code == 0 and summary["pairing"]["ok"]
     assert summary["metrics"]["control_effort"] == pytest.approx(
         control_effort(res.t[k0:], res.u[k0:]), rel=1e-12)
-    assert _red_pixels(tmp_path / "r" / "report.png") == 0
+    # u is paired; the first 2.7 s of the 4 s run are not in the log: said, not hidden
+    assert not summary["complete"]
+    assert summary["completeness"]["missing_s"] == pytest.approx(2.7, abs=1e-6)
+    assert _red_pixels(tmp_path / "r" / "report.png") > 0
 
 
 def test_controller_recorded_seconds_before_the_actuator(sim, tmp_path, capsys):

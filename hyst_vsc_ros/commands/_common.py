@@ -10,7 +10,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
+import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -25,7 +27,8 @@ if TYPE_CHECKING:
     from ..offline import Run
 
 __all__ = ["BAD_INPUT", "add_set_argument", "check_outputs", "command_parser", "fail",
-           "json_text", "load_run", "output_path", "params_parent", "parse_set"]
+           "json_text", "load_run", "output_path", "params_parent", "parse_set",
+           "probe_writable"]
 
 #: Exceptions that mean "the input is wrong" (reported in one line, exit code 2).
 BAD_INPUT: tuple[type[Exception], ...] = (ConfigError, ValueError, FileExistsError,
@@ -86,6 +89,8 @@ def load_run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Run:
         overrides = parse_set(args.set)
     except argparse.ArgumentTypeError as err:
         ap.error(str(err))
+    if getattr(args, "duration", None) is not None:  # the run's duration, as logged
+        overrides["experiment.duration"] = float(args.duration)
     try:
         run = Run.from_file(args.params, overrides)
         duration = run.value("controller", "experiment.duration")
@@ -132,20 +137,43 @@ def task_mapper(args: argparse.Namespace) -> Any:
     return None
 
 
+def probe_writable(path: str | Path) -> None:
+    """Raise :class:`OSError` (naming ``path``) if ``path`` could not be written: a file
+    cannot be created in it (an existing directory) or beside it (its nearest existing
+    ancestor).  Tried with a temporary file that is removed at once: nothing stays."""
+    path = Path(path)
+    where = path if path.is_dir() else path.parent
+    where = Path(os.path.abspath(where))
+    while not where.exists():
+        where = where.parent
+    if not where.is_dir():
+        raise NotADirectoryError(f"{path}: cannot be created, {where} is a file")
+    try:
+        fd, name = tempfile.mkstemp(prefix=".hyst-vsc-probe-", dir=where)
+    except OSError as err:
+        raise PermissionError(f"{path}: cannot write there ({where}: "
+                              f"{err.strerror or err})") from None
+    os.close(fd)
+    os.unlink(name)
+
+
 def output_path(path: str | Path, force: bool) -> Path:
-    """Refuse to overwrite an existing file or non-empty directory unless ``force``."""
+    """Refuse to overwrite an existing file or non-empty directory unless ``force``, and
+    a path that cannot be written (:func:`probe_writable`), before any work is done."""
     path = Path(path)
     if path.exists() and not force and (path.is_file() or any(path.iterdir())):
         raise FileExistsError(f"{path} exists; pass --force to overwrite it")
+    probe_writable(path)
     return path
 
 
 def check_outputs(ap: argparse.ArgumentParser, paths: Iterable[str | Path],
                   force: bool) -> list[Path]:
-    """:func:`output_path` of each path; an existing one ends the command (exit 2)."""
+    """:func:`output_path` of each path; an existing or unwritable one ends the command
+    (exit 2)."""
     try:
         return [output_path(p, force) for p in paths]
-    except FileExistsError as err:
+    except OSError as err:  # FileExistsError, PermissionError, NotADirectoryError
         ap.error(str(err))
 
 

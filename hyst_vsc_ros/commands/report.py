@@ -11,7 +11,10 @@ Each command is paired with the actuator state that answered it, at any offset
 between the two topics.  When that pairing fails, u is neither plotted nor reported:
 the metrics that need u are null, ``pairing.ok`` is false in the JSON, the PNG
 carries a red banner, and the exit code is 1.  A recovered (truncated) log is named
-on stderr and in the PNG title.  Exit codes: 0 done, 1 u could not be paired,
+on stderr and in the PNG title.  A run that is incomplete (its steps span less than its
+planned duration, or the recorder's run-end record says it was interrupted or a node
+failed) or degraded is named on stderr, in the JSON (``complete``, ``completeness``)
+and in a banner of the PNG.  Exit codes: 0 done, 1 u could not be paired,
 2 bad input (nothing written).
 """
 
@@ -62,10 +65,14 @@ def run_metrics(run: RunData) -> dict[str, Any]:
 
 
 def _banner(run: RunData) -> str:
-    if run.pairing.get("ok", False):
-        return ""
-    return (f"u NOT SHOWN: commands and actuator states cannot be paired\n"
-            f"({run.pairing.get('reason', 'unknown')})")
+    """The plot's warning: u not paired, an incomplete or degraded run ("" if none)."""
+    parts = []
+    if not run.pairing.get("ok", False):
+        parts.append(f"u NOT SHOWN: commands and actuator states cannot be paired\n"
+                     f"({run.pairing.get('reason', 'unknown')})")
+    if run.completeness.get("banner"):
+        parts.append(run.completeness["banner"])
+    return "\n".join(parts)
 
 
 def _title(run: RunData, title: str) -> str:
@@ -85,6 +92,8 @@ def report(log: str | Path, out_dir: str | Path, *, force: bool = False,
     if params is None:
         run.warnings.append("no TRUE hysteresis in the log: no plot")
     summary = {"log": str(log), "kind": run.kind, "recovered": run.recovered,
+               "complete": run.completeness.get("complete", True),
+               "completeness": run.completeness,
                "pairing": run.pairing, "warnings": run.warnings,
                "metrics": run_metrics(run), "config": run.config}
     js.write_text(json_text(summary))
@@ -120,6 +129,9 @@ def compare(log_a: str | Path, log_b: str | Path, out_dir: str | Path, *,
     summary = {"a": str(log_a), "b": str(log_b), "compared_until_s": float(t_end), **diff,
                "pairing": {"a": a.pairing, "b": b.pairing},
                "recovered": {"a": a.recovered, "b": b.recovered},
+               "complete": {"a": a.completeness.get("complete", True),
+                            "b": b.completeness.get("complete", True)},
+               "completeness": {"a": a.completeness, "b": b.completeness},
                "warnings": {"a": a.warnings, "b": b.warnings},
                "metrics": {k: {"a": ma[k], "b": mb[k]} for k in keys}}
     js.write_text(json_text(summary))

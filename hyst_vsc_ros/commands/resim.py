@@ -45,7 +45,6 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -53,14 +52,14 @@ from typing import Any
 import numpy as np
 
 from .. import experiment, topics
-from ..argtypes import CommandParser
+from ..argtypes import non_negative_float, output_dir
 from ..core.control_step import DIAG_FIELDS, STATUS_CODES, ControlStep
 from ..core.hysteresis import ExtendedHysteresis, HysteresisError, HysteresisParams
 from ..experiment import ConfigError
 from ..io.bag_reader import BagError
 from ..io.runlog import CONFIG_RECORD, LogContext
-from ._common import add_set_argument, fail, parse_set
-from .resim_output import compare, plot, write_json
+from ._common import add_set_argument, command_parser, fail, output_path, parse_set
+from .resim_output import check_existing, compare, plot, write_json
 
 __all__ = ["Comparison", "compare", "main", "resim_actuator", "resim_controller"]
 
@@ -153,8 +152,9 @@ def resim_actuator(log: str | Path, source: str = "auto") -> dict[str, Any]:
         ctx.require(topics.V, "as the actuator's input")
         ctx.require(topics.U, "as the recorded actuator output")
         comparison, initial = _actuator_from_topics(ctx, actuator)
+    complete = ctx.completeness()
     return {"mode": "actuator", "log": str(ctx.path), "kind": ctx.kind, "source": source,
-            "initial_state": initial, "true_hysteresis": params.as_dict(),
+            "completeness": complete, "initial_state": initial, "true_hysteresis": params.as_dict(),
             "warnings": ctx.warnings, "comparisons": {"u": comparison.stats()},
             "series": {"u": comparison}}
 
@@ -285,31 +285,34 @@ def resim_controller(log: str | Path, edits: dict[str, Any] | None = None) -> di
         raise BagError(f"{ctx.path}: {diag_topic} has no field(s) {missing} "
                        f"(its fields: {', '.join(names)})")
     index = {n: i for i, n in enumerate(names)}
-    events = _controller_events(ctx, set(edits))
+    events = _controller_events(ctx)
+    recorded_values = ctx.node_params("controller")  # the node's values, without edits
     start = ctx.reader.start_ns or 0
     t = np.empty(len(items))
     v_rec = np.empty(len(items))
     v_new = np.empty(len(items))
     seg_rec = np.full(len(items), np.nan)
     seg_new = np.full(len(items), np.nan)
-    applied = 0
+    ret_rec = np.full(len(items), np.nan)
+    ret_new = np.full(len(items), np.nan)
+    tally = {"retunes": 0, "other": 0, "no-op": 0, "edited": 0}
     by_count = "retunes" in index
     for k, item in enumerate(items):
         row = np.asarray(item.message.data, dtype=float)
         # a change takes effect at the step whose row first counts it (by log time for
-        # logs without the count)
-        while events and (_due_by_count(events[0][1], len(step.retunes),
-                                        row[index["retunes"]]) if by_count
-                          else events[0][0] <= item.log_time_ns):
+        # logs without the count); a no-op or law-independent change is no retune
+        while events and (_due_by_count(_effective(events[0][1], recorded_values),
+                                        tally["retunes"], row[index["retunes"]])
+                          if by_count else events[0][0] <= item.log_time_ns):
             _, changes = events.pop(0)
-            p.update(changes)
-            if not set(changes) <= _LAW_INDEPENDENT:
-                step.retune(experiment.make_law(p), changes)
-            applied += 1
+            _apply_recorded(changes, recorded_values, p, set(edits), step, tally)
         t[k] = (item.log_time_ns - start) * 1e-9
         v_rec[k] = row[index["v"]]
         if "segment" in index:
             seg_rec[k] = row[index["segment"]]
+        if by_count:
+            ret_rec[k] = row[index["retunes"]]
+            ret_new[k] = tally["retunes"]
         x = (row[index["x1"]], row[index["x2"]])
         if "status" in index:
             held = row[index["status"]] in (STATUS_CODES["no_state"], STATUS_CODES["stale"])
@@ -321,15 +324,84 @@ def resim_controller(log: str | Path, edits: dict[str, Any] | None = None) -> di
             out = step.update(np.array(x), age=math.inf if held else 0.0)
         v_new[k] = out.v
         seg_new[k] = out.row()[_SEGMENT]
-    if applied:
-        ctx.warnings.append(f"applied {applied} recorded parameter change(s) of the "
-                            "controller from /parameter_events")
+    ctx.warnings += _change_notes(tally, events, ret_rec, edits)
+    complete = ctx.completeness()
     v_cmp = Comparison("v", t, v_rec, v_new)
     seg_cmp = Comparison("segment", t, seg_rec, seg_new)
+    comparisons = {"v": v_cmp.stats(), "segment": seg_cmp.stats()}
+    series = {"v": v_cmp, "segment": seg_cmp}
+    if by_count:
+        ret_cmp = Comparison("retunes", t, ret_rec, ret_new)
+        comparisons["retunes"] = ret_cmp.stats()
+        series["retunes"] = ret_cmp
     return {"mode": "controller", "log": str(ctx.path), "kind": ctx.kind, "edits": edits,
-            "warnings": ctx.warnings,
-            "comparisons": {"v": v_cmp.stats(), "segment": seg_cmp.stats()},
-            "series": {"v": v_cmp, "segment": seg_cmp}}
+            "completeness": complete, "warnings": ctx.warnings, "live_changes": tally,
+            "comparisons": comparisons, "series": series}
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Whether a recorded value equals the current one, as the node compares them (a
+    number of either type against a number; booleans and strings by type too)."""
+    numbers = (int, float)
+    if isinstance(a, bool) or isinstance(b, bool) or not (isinstance(a, numbers)
+                                                          and isinstance(b, numbers)):
+        return type(a) is type(b) and a == b
+    return float(a) == float(b)
+
+
+def _effective(changes: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
+    """The changes that change a value: the node skips the others (a no-op set)."""
+    return {k: v for k, v in changes.items() if k not in values or not _same(v, values[k])}
+
+
+def _apply_recorded(changes: dict[str, Any], recorded_values: dict[str, Any],
+                    p: dict[str, Any], edited: set[str], step: ControlStep,
+                    tally: dict[str, int]) -> None:
+    """One recorded parameter event, as the controller applied it.
+
+    ``recorded_values`` follows the node's own values (what decides a no-op and whether
+    the node retuned); ``p`` are the re-simulation's (with the ``--set`` edits, which
+    the recorded changes of the same names do not override).
+    """
+    effective = _effective(changes, recorded_values)
+    if not effective:
+        tally["no-op"] += 1
+        return
+    recorded_values.update(effective)
+    retune = not set(effective) <= _LAW_INDEPENDENT
+    tally["retunes" if retune else "other"] += 1
+    mine = {k: v for k, v in effective.items() if k not in edited}
+    if len(mine) < len(effective):
+        tally["edited"] += 1
+    p.update(mine)
+    if mine and not set(mine) <= _LAW_INDEPENDENT:
+        step.retune(experiment.make_law(p), mine)
+
+
+def _change_notes(tally: dict[str, int], left: list[tuple[int, dict]],
+                  ret_rec: np.ndarray, edits: dict[str, Any]) -> list[str]:
+    """Warnings on the recorded live changes: what was applied, skipped, or does not
+    agree with the retunes the controller counted."""
+    notes = []
+    applied = tally["retunes"] + tally["other"]
+    if applied or tally["no-op"]:
+        notes.append(f"recorded parameter changes of the controller (/parameter_events): "
+                     f"{tally['retunes']} retune(s), {tally['other']} other change(s) "
+                     f"applied, {tally['no-op']} no-op set(s) (value unchanged) skipped")
+    if tally["edited"]:
+        notes.append(f"{tally['edited']} recorded change(s) of a parameter given with "
+                     f"--set not applied (the edit wins)")
+    finite = ret_rec[np.isfinite(ret_rec)]
+    recorded = int(finite[-1]) if len(finite) else None
+    if recorded is not None and recorded != tally["retunes"]:
+        notes.append(f"the controller counted {recorded} retune(s) but the log's "
+                     f"/parameter_events hold {tally['retunes'] + len(left)} change(s) "
+                     f"that retune, {tally['retunes']} of them before the last logged "
+                     f"step: the re-simulation cannot be the recorded run")
+    elif left:
+        notes.append(f"{len(left)} recorded parameter change(s) after the last logged "
+                     f"step not applied")
+    return notes
 
 
 def _due_by_count(changes: dict[str, Any], done: int, recorded: float) -> bool:
@@ -338,19 +410,19 @@ def _due_by_count(changes: dict[str, Any], done: int, recorded: float) -> bool:
     return set(changes) <= _LAW_INDEPENDENT or recorded > done
 
 
-def _controller_events(ctx: LogContext, skip: Iterable[str]) -> list[tuple[int, dict]]:
-    """(log time, changes) of the controller's recorded parameter changes."""
+def _controller_events(ctx: LogContext) -> list[tuple[int, dict]]:
+    """(log time, changes) of the controller's recorded parameter events (a set that
+    rclpy accepted, the no-ops included: rclpy publishes every accepted set)."""
     if "/parameter_events" not in ctx.reader.topics():
         return []
     node = ctx.config.get("nodes", {}).get("controller", ctx.prefix + "/controller")
-    skip = set(skip)
     own = set(experiment.NODE_PARAMS["controller"])
     out = []
     for item in ctx.reader.messages(["/parameter_events"]):
         if item.message.node != node:
             continue
         changes = {prm.name: _parameter_value(prm.value) for prm in
-                   item.message.changed_parameters if prm.name in own and prm.name not in skip}
+                   item.message.changed_parameters if prm.name in own}
         if changes:
             out.append((item.log_time_ns, changes))
     return out
@@ -364,10 +436,15 @@ def _parameter_value(value: Any) -> Any:
     return got.tolist() if isinstance(got, np.ndarray) else got
 
 
+def _check_only(args: argparse.Namespace, edits: dict[str, Any]) -> bool:
+    """Whether the difference is checked against ``--tolerance``: with ``--check``, and
+    always for a re-simulation without edits, which claims the recorded run."""
+    return args.check or not edits
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``hyst-vsc resim``; exit code 0, 1 (``--check`` failed) or 2 (error)."""
-    ap = CommandParser(prog="hyst-vsc resim", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    """``hyst-vsc resim``; exit code 0, 1 (not reproduced within the tolerance) or 2."""
+    ap = command_parser("hyst-vsc resim", __doc__)
     ap.add_argument("log", help="bag directory or .mcap file")
     mode = ap.add_mutually_exclusive_group(required=True)
     mode.add_argument("--actuator", action="store_true",
@@ -379,33 +456,44 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--source", choices=("auto", "state", "topics"), default="auto",
                     help="--actuator: the /actuator/state rows (state), /v and /u (topics) "
                          "or state if the log has it (auto, default)")
-    ap.add_argument("--out", default=None, help="output directory (default: beside the log)")
+    ap.add_argument("--out", type=output_dir, default=None,
+                    help="output directory (default: beside the log)")
     ap.add_argument("--plot", action="store_true", help="also write resim_<mode>.png")
     ap.add_argument("--force", action="store_true",
-                    help="overwrite a resim.json that belongs to another log")
+                    help="overwrite earlier results of this mode (resim.json entry, PNG) "
+                         "or a resim.json of another log")
     ap.add_argument("--check", action="store_true",
-                    help="exit 1 if the largest difference exceeds --tolerance")
-    ap.add_argument("--tolerance", type=float, default=0.0,
-                    help="for --check (default 0: exactly equal)")
+                    help="with --set: exit 1 if the largest difference exceeds --tolerance "
+                         "(without --set the check is always made)")
+    ap.add_argument("--tolerance", type=non_negative_float, default=0.0,
+                    help="largest |difference| accepted (default 0: exactly equal)")
     args = ap.parse_args(argv)
     prog = "hyst-vsc resim"
-    try:
+    mode_name = "actuator" if args.actuator else "controller"
+    log = Path(args.log)
+    out = Path(args.out) if args.out else log.parent
+    png = out / f"resim_{mode_name}.png"
+    try:  # the edits and every output checked before the work
         edits = parse_set(args.set)
         if args.actuator and edits:
             raise ConfigError("--set edits the controller (with --controller); the "
                               "actuator's parameters are the recorded truth")
+        check_existing(out / "resim.json", str(log), mode_name, args.force)
+        output_path(out / "resim.json", force=True)
+        if args.plot:
+            output_path(png, args.force)
+    except (ConfigError, OSError, argparse.ArgumentTypeError) as err:
+        return fail(prog, err)
+    try:
         if args.actuator:
             result = resim_actuator(args.log, args.source)
         else:
             result = resim_controller(args.log, edits)
-        log = Path(args.log)
-        out = Path(args.out) if args.out else log.parent
         out.mkdir(parents=True, exist_ok=True)
         write_json(result, out / "resim.json", args.force)
         written = [out / "resim.json"]
         if args.plot:
-            png = out / f"resim_{result['mode']}.png"
-            plot(result, png)
+            plot(result, png, banner=result["completeness"]["banner"])
             written.append(png)
     except (BagError, ConfigError, ValueError, FileExistsError, OSError,
             argparse.ArgumentTypeError) as err:
@@ -414,12 +502,18 @@ def main(argv: list[str] | None = None) -> int:
     for warning in result["warnings"]:
         print(f"warning: {warning}", file=sys.stderr)
     print("wrote " + " and ".join(str(p) for p in written))
-    if args.check:
-        worst = max(s["max_abs_diff"] + (math.inf if s["nonfinite_mismatch"] else 0.0)
-                    for name, s in result["comparisons"].items() if name != "segment")
-        if worst > args.tolerance:
-            print(f"{prog}: check failed: max |diff| {worst:.4g} > {args.tolerance:g}",
-                  file=sys.stderr)
+    if _check_only(args, edits):
+        failed = []
+        for name, st in result["comparisons"].items():
+            worst = st["max_abs_diff"] + (math.inf if st["nonfinite_mismatch"] else 0.0)
+            if name == "retunes" and st["differing_steps"]:  # counts: exactly or not at all
+                failed.append(f"the retunes counted differ in {st['differing_steps']} steps")
+            elif name not in ("segment", "retunes") and worst > args.tolerance:
+                failed.append(f"{name}: max |diff| {worst:.4g} > tolerance "
+                              f"{args.tolerance:g}")
+        if failed:
+            what = "check failed" if edits else "the recorded run is not reproduced"
+            print(f"{prog}: {what}: {'; '.join(failed)}", file=sys.stderr)
             return 1
     return 0
 

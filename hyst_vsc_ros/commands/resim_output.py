@@ -8,7 +8,7 @@ from typing import Any
 
 from ._common import json_text
 
-__all__ = ["compare", "plot", "write_json"]
+__all__ = ["check_existing", "compare", "plot", "write_json"]
 
 
 def compare(result: dict[str, Any]) -> str:
@@ -38,26 +38,43 @@ def _edits(edits: dict[str, Any]) -> str:
     return ", ".join(f"{k}={v}" for k, v in edits.items())
 
 
+def _old(path: Path) -> dict[str, Any] | None:
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return old if isinstance(old, dict) else None
+
+
+def check_existing(path: Path, log: str, mode: str, force: bool) -> None:
+    """Refuse (FileExistsError) to replace, without ``force``, a ``resim.json`` of
+    another log or one that holds a result of ``mode`` already (adding the other mode
+    of the same log replaces nothing)."""
+    if force or not path.exists():
+        return
+    old = _old(path)
+    if old is None or old.get("log") != str(log):
+        raise FileExistsError(f"{path} exists and is not the resim.json of {log}; pass "
+                              f"--force to overwrite it")
+    if mode in old:
+        raise FileExistsError(f"{path} already holds the --{mode} result of {log}; pass "
+                              f"--force to overwrite it")
+
+
 def write_json(result: dict[str, Any], path: Path, force: bool) -> None:
-    doc: dict[str, Any] = {"log": result["log"]}
-    if path.exists():
-        try:
-            old = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError):
-            old = None
-        if isinstance(old, dict) and old.get("log") == result["log"]:
-            doc = old
-        elif not force:
-            raise FileExistsError(f"{path} exists and is not the resim.json of "
-                                  f"{result['log']}; pass --force to overwrite it")
+    """Write (or add this mode to) ``path``; see :func:`check_existing` for ``force``."""
+    check_existing(path, result["log"], result["mode"], force)
+    old = _old(path) if path.exists() else None
+    doc: dict[str, Any] = old if old is not None and old.get("log") == result["log"] else {
+        "log": result["log"]}
     doc[result["mode"]] = {k: v for k, v in result.items() if k not in ("series", "log")}
     path.write_text(json_text(doc))
 
 
-def plot(result: dict[str, Any], path: Path) -> None:
+def plot(result: dict[str, Any], path: Path, banner: str = "") -> None:
     from matplotlib.figure import Figure
 
-    series = [c for c in result["series"].values() if c.name != "segment"]
+    series = [c for c in result["series"].values() if c.name not in ("segment", "retunes")]
     fig = Figure(figsize=(10, 3.2 * len(series) + 0.5), layout="constrained")
     axes = fig.subplots(len(series), 2, squeeze=False)
     for row, comp in zip(axes, series, strict=True):
@@ -73,4 +90,8 @@ def plot(result: dict[str, Any], path: Path) -> None:
     if result.get("edits"):
         title += f" ({_edits(result['edits'])})"
     fig.suptitle(title, fontsize=10)
+    if banner:
+        from ..plotting.figures import add_banner
+
+        add_banner(fig, banner)
     fig.savefig(path, dpi=110)

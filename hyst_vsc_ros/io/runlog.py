@@ -12,7 +12,9 @@ Metadata: an MCAP metadata record ``hyst_vsc_ros.config`` with keys ``kind``
 (``"ros"`` or ``"offline"``) and ``config`` (JSON: the effective parameters of every
 node, the TRUE plant and actuator parameters, initial state, package version), enough
 to reproduce and analyse the run from the log alone.  Parameter changes of a ROS run
-are in ``/parameter_events``.
+are in ``/parameter_events``.  A ROS run's recorder adds ``hyst_vsc_ros.run_end`` when
+it stops (why the run ended, its planned duration, whether it was degraded): see
+:func:`run_completeness` and docs/log-format.md.
 """
 
 from __future__ import annotations
@@ -34,10 +36,12 @@ from .bag import BagWriter
 from .bag_reader import BagError, BagReader, open_bag
 from .pairing import pair_commands
 
-__all__ = ["CONFIG_RECORD", "LogContext", "RunData", "write_sim_log", "load_run", "abs_topic",
-           "diag_layout", "run_config", "SEGMENT_NAMES"]
+__all__ = ["CONFIG_RECORD", "RUN_END_RECORD", "LogContext", "RunData", "write_sim_log",
+           "load_run", "abs_topic", "diag_layout", "run_completeness", "run_config",
+           "SEGMENT_NAMES"]
 
 CONFIG_RECORD = "hyst_vsc_ros.config"
+RUN_END_RECORD = "hyst_vsc_ros.run_end"
 SEGMENT_NAMES: dict[int, str] = {code: name for name, code in SEGMENT_CODES.items()}
 _REGION_CODES = {**SEGMENT_CODES, "interior": topics.INTERIOR_CODE}
 
@@ -151,6 +155,107 @@ def write_sim_log(result: Any, path: str | Path, config: dict[str, Any], *,
     return Path(path)
 
 
+def _planned_duration(config: Mapping[str, Any], run_end: Mapping[str, str]
+                      ) -> tuple[float | None, str]:
+    """(planned seconds or None for open-ended/unknown, where it came from)."""
+    if run_end.get("planned_duration_s"):
+        try:
+            planned = float(run_end["planned_duration_s"])
+        except ValueError:
+            planned = math.nan
+        if math.isfinite(planned) and planned >= 0:
+            return (planned if planned > 0 else None), RUN_END_RECORD
+    params = config.get("params", {}) if isinstance(config, Mapping) else {}
+    for node in ("plant", "controller", "actuator"):
+        value = params.get(node, {}).get("experiment.duration")
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            planned = float(value)
+            # 0 and the top of the range are how an open-ended run is configured
+            if not math.isfinite(planned) or planned <= 0 or planned >= _OPEN_ENDED:
+                return None, f"{node} experiment.duration"
+            return planned, f"{node} experiment.duration"
+    return None, ""
+
+
+_OPEN_ENDED = float(experiment.SPECS["experiment.duration"].hi)
+
+
+def run_completeness(config: Mapping[str, Any], metadata: Mapping[str, Mapping[str, str]],
+                     t_state: np.ndarray, period: float | None = None) -> dict[str, Any]:
+    """Whether a log holds its whole run: the span of its control steps against the
+    planned duration, and the recorder's :data:`RUN_END_RECORD` (why the run stopped,
+    whether it was degraded).
+
+    Parameters
+    ----------
+    config : mapping
+        The :data:`CONFIG_RECORD` configuration (its ``experiment.duration``).
+    metadata : mapping
+        All metadata records of the log (``BagReader.metadata()``).
+    t_state : ndarray
+        The stamps [s] of the joint states the control steps used (finite ones count).
+    period : float, optional
+        The control period [s] (default: from the controller's ``control_rate_hz``).
+
+    Returns
+    -------
+    dict
+        ``complete`` (bool), ``planned_duration_s`` (None: open-ended or unknown),
+        ``span_s``, ``missing_s``, ``missing_fraction``, ``stop_reason`` and
+        ``stop_detail`` (None/"" without a run-end record), ``degraded`` (list of
+        sentences), ``warnings`` (one sentence each for an incomplete or degraded run)
+        and ``banner`` (the same for a plot; "" when all is well).
+    """
+    run_end = dict(metadata.get(RUN_END_RECORD, {}) or {})
+    planned, source = _planned_duration(config, run_end)
+    if period is None:
+        rate = (config.get("params", {}).get("controller", {}).get("control_rate_hz")
+                if isinstance(config, Mapping) else None)
+        period = 1.0 / float(rate) if isinstance(rate, (int, float)) and rate > 0 else 1e-3
+    t = np.asarray(t_state, dtype=float)
+    t = t[np.isfinite(t)]
+    span = float(t[-1] - t[0]) if len(t) else 0.0
+    missing = None if planned is None else max(0.0, planned - span)
+    # the last step may fall one period short of the end (and wall timing jitters)
+    allowed = max(1.5 * period, 0.01 * planned) if planned else 0.0
+    short = missing is not None and missing > allowed
+    reason = run_end.get("reason") or None
+    detail = str(run_end.get("detail", "") or "")
+    degraded = _degraded(run_end.get("degraded"))
+    stopped_early = reason is not None and reason != "completed"
+    warnings: list[str] = []
+    if short or stopped_early:
+        parts = []
+        if short:
+            parts.append(f"the log spans {span:.4g} s of the {planned:.4g} s planned "
+                         f"({source}): {missing:.4g} s ({100 * missing / planned:.3g} %) "
+                         f"missing")
+        if stopped_early:
+            parts.append(f"the run ended: {reason}" + (f" ({detail})" if detail else ""))
+        warnings.append("INCOMPLETE run: " + "; ".join(parts)
+                        + "; metrics cover only the part that exists")
+    if degraded:
+        warnings.append("DEGRADED run: " + "; ".join(degraded))
+    return {"complete": not (short or stopped_early),
+            "planned_duration_s": planned, "planned_from": source, "span_s": span,
+            "missing_s": missing,
+            "missing_fraction": (missing / planned) if missing is not None else None,
+            "stop_reason": reason, "stop_detail": detail, "degraded": degraded,
+            "warnings": warnings, "banner": "\n".join(warnings)}
+
+
+def _degraded(text: Any) -> list[str]:
+    if not text:
+        return []
+    try:
+        items = json.loads(text) if isinstance(text, str) else text
+    except json.JSONDecodeError:
+        return [str(text)]
+    if isinstance(items, str):
+        return [items]
+    return [str(i) for i in items] if isinstance(items, list) else [str(items)]
+
+
 @dataclass
 class RunData:
     """A run read back from a log, aligned per control sample.
@@ -181,6 +286,7 @@ class RunData:
     warnings: list[str] = field(default_factory=list)
     paired: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     pairing: dict[str, Any] = field(default_factory=dict)
+    completeness: dict[str, Any] = field(default_factory=dict)
 
     def true_hysteresis(self) -> HysteresisParams | None:
         """The actuator's TRUE parameters, if the log says."""
@@ -289,6 +395,8 @@ def load_run(path: str | Path) -> RunData:
                 f"{len(late)} late step(s), first at t = {late[0]:.6f} s: the plant got no "
                 f"u within step_timeout and applied the held u, so this sim run is not "
                 f"the lockstep run of its file")
+    complete = run_completeness(config, reader.metadata(), col["t_state"])
+    warnings += complete["warnings"]
     t = col["t_state"] - col["t_state"][0]
     seg = np.array([SEGMENT_NAMES.get(int(c), "?") if math.isfinite(c) else "?"
                     for c in col["segment"]], dtype=object)
@@ -297,7 +405,7 @@ def load_run(path: str | Path) -> RunData:
         s=col["s"], segment=seg, theta=col["theta"], feasible=col["feasible"] > 0.5,
         stale=col.get("stale", np.zeros(k)) > 0.5, config=config,
         kind=meta.get("kind", ""), recovered=bool(getattr(reader, "recovered", False)),
-        warnings=warnings, paired=paired, pairing=pairing.as_dict())
+        warnings=warnings, paired=paired, pairing=pairing.as_dict(), completeness=complete)
 
 
 def _step_gaps(step: np.ndarray | None, t_state: np.ndarray) -> str:
@@ -404,6 +512,22 @@ class LogContext:
             raise BagError(f"{self.path}: the {CONFIG_RECORD} record has no parameters of "
                            f"the {node} (missing_nodes: {self.config.get('missing_nodes')})")
         return dict(params[node])
+
+    def completeness(self) -> dict[str, Any]:
+        """:func:`run_completeness` of this log (from its diagnostics rows' stamps); the
+        warnings it has are added to :attr:`warnings`."""
+        t_state: list[float] = []
+        diag = self.topic(topics.CONTROLLER_DIAGNOSTICS)
+        if diag in self.reader.topics():
+            names = topics.CONTROLLER_DIAG_FIELDS
+            for item in self.reader.messages([diag]):
+                label = item.message.layout.dim[0].label if item.message.layout.dim else ""
+                names = _fields(label, names)
+                if "t_state" in names and len(item.message.data) > names.index("t_state"):
+                    t_state.append(float(item.message.data[names.index("t_state")]))
+        out = run_completeness(self.config, self.reader.metadata(), np.array(t_state))
+        self.warnings += out["warnings"]
+        return out
 
     def series(self, name: str) -> tuple[np.ndarray, list[Any]]:
         """Log times (s from the log's start) and decoded messages of run topic ``name``."""
