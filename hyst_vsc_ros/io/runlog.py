@@ -109,12 +109,14 @@ def run_config(params: Mapping[str, Mapping[str, Any]], *, source: str,
 
 
 def write_sim_log(result: Any, path: str | Path, config: dict[str, Any], *,
-                  overwrite: bool = False) -> Path:
+                  overwrite: bool = False,
+                  metadata: Mapping[str, Mapping[str, str]] | None = None) -> Path:
     """Write an offline run as a bag in the run-log layout (module docstring).
 
     Time stamps are simulated time (t = 0 at the start of the run).  Per control
     sample k: the plant's joint state at t_k (effort = the u applied before t_k), the
-    controller's v and diagnostics, the actuator's u and state.
+    controller's v and diagnostics, the actuator's u and state.  ``metadata``: more
+    MCAP metadata records (name → string values), e.g. a :data:`RUN_END_RECORD`.
     """
     order = [topics.JOINT_STATES, topics.V, topics.U, topics.CONTROLLER_DIAGNOSTICS,
              topics.ACTUATOR_STATE]
@@ -127,6 +129,8 @@ def write_sim_log(result: Any, path: str | Path, config: dict[str, Any], *,
             bag.add_topic(abs_topic(name), topics.TYPES[name])
         bag.add_metadata(CONFIG_RECORD, {"kind": "offline",
                                          "config": json.dumps(config, default=str)})
+        for name, values in (metadata or {}).items():
+            bag.add_metadata(name, dict(values))
         u_prev = 0.0
         for k in range(len(result.t)):
             t_ns = round(float(result.t[k]) * 1e9)
