@@ -14,8 +14,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import NoReturn
 
-__all__ = ["CommandParser", "finite_float", "input_file", "non_negative_float", "output_dir",
-           "output_file", "params_file", "positive_float", "positive_int"]
+__all__ = ["CommandParser", "finite_float", "input_file", "non_negative_float",
+           "non_negative_int", "output_dir", "output_file", "params_file", "positive_float",
+           "positive_int", "worker_count"]
 
 
 class CommandParser(argparse.ArgumentParser):
@@ -39,6 +40,27 @@ def positive_int(text: str) -> int:
     value = int(_number(text, int))
     if value <= 0:
         raise argparse.ArgumentTypeError(f"must be an integer > 0, got {text}")
+    return value
+
+
+#: Local worker processes a command may start.
+MAX_WORKERS = 256
+
+
+def worker_count(text: str) -> int:
+    """A number of local processes: an integer in [1, :data:`MAX_WORKERS`]."""
+    value = positive_int(text)
+    if value > MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"must be <= {MAX_WORKERS} local processes, "
+                                         f"got {text}")
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    """An integer >= 0."""
+    value = int(_number(text, int))
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text}")
     return value
 
 
@@ -80,7 +102,14 @@ def params_file(text: str) -> str:
     """An existing, readable UTF-8 text file (a ROS 2 parameter file; its content is
     checked by :func:`hyst_vsc_ros.io.yaml_config.load_params_file`)."""
     input_file(text)
+    from .io.yaml_config import MAX_FILE_BYTES
+
     try:
+        size = Path(text).stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise argparse.ArgumentTypeError(
+                f"{text}: {size:,} bytes; a parameter file may have at most "
+                f"{MAX_FILE_BYTES:,}")
         Path(text).read_bytes().decode("utf-8")
     except OSError as err:
         raise argparse.ArgumentTypeError(f"{text}: cannot be read ({err.strerror})") from None

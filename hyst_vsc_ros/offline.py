@@ -66,8 +66,8 @@ class Run:
 
     @property
     def duration(self) -> float:
-        """``experiment.duration`` of the file (a /** parameter)."""
-        return float(self.value("controller", "experiment.duration"))
+        """``experiment.duration`` of the plant (a /** parameter: the plant ends the run)."""
+        return float(self.value("plant", "experiment.duration"))
 
     @property
     def control_period(self) -> float:

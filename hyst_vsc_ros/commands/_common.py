@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
-from ..argtypes import CommandParser, params_file, positive_float, positive_int
+from ..argtypes import CommandParser, params_file, positive_float, positive_int, worker_count
 from ..experiment import SPECS, ConfigError
 
 if TYPE_CHECKING:
@@ -93,7 +93,7 @@ def load_run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Run:
         overrides["experiment.duration"] = float(args.duration)
     try:
         run = Run.from_file(args.params, overrides)
-        duration = run.value("controller", "experiment.duration")
+        duration = run.value("plant", "experiment.duration")
         if (isinstance(duration, bool) or not isinstance(duration, (int, float))
                 or not math.isfinite(duration) or duration <= 0):
             raise ConfigError(f"experiment.duration must be a finite number > 0, "
@@ -104,16 +104,23 @@ def load_run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Run:
             where = args.params + (f" with --set {' '.join(args.set)}" if args.set else "")
             message = f"{where}: {message}"
         ap.error(message)
+    from .limits import SINGLE_BYTES_PER_STEP, check_memory, steps
+
+    n = steps(run.duration, 1.0 / run.control_period)
+    try:
+        check_memory(f"a run of {run.duration:g} s ({n:,} control steps)",
+                     n * SINGLE_BYTES_PER_STEP, "shorten --duration / experiment.duration")
+    except ValueError as err:
+        ap.error(str(err))
     return run
 
 
-def add_task_arguments(parser: argparse.ArgumentParser,
-                       count: Any = positive_int) -> None:
+def add_task_arguments(parser: argparse.ArgumentParser) -> None:
     """``--chunk``, ``--workers`` and ``--scheduler``: where the batches of runs go
-    (certify, design-map); ``count`` parses the two counts."""
-    parser.add_argument("--chunk", type=count, default=256,
+    (certify, design-map)."""
+    parser.add_argument("--chunk", type=positive_int, default=256,
                         help="runs per batch, one task each (256)")
-    parser.add_argument("--workers", type=count, default=1,
+    parser.add_argument("--workers", type=worker_count, default=1,
                         help="local processes for the tasks (1: this process)")
     parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                         help="run the tasks on this Dask scheduler (see "

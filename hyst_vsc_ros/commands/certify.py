@@ -15,24 +15,30 @@ trajectories).  Exit code 1 if a run of Theorem 3.1 or Lemma 3.1 fails, 2 on bad
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
+from ..argtypes import non_negative_int, output_dir, params_file, positive_float
 from ..core.batch_sim import simulate_batch
 from ..core.certify import SLIDING, certify, plan_cases
+from ..core.hysteresis import PARAM_NAMES
 from ..experiment import ConfigError
 from ..offline import Run
+from ..params_spec import BOUND_MAX
 from ..progress import ProgressBar
 from ._common import (
     add_set_argument,
     add_task_arguments,
     check_scheduler_argument,
+    command_parser,
     fail,
     json_text,
     output_path,
     parse_set,
     task_mapper,
 )
+from .limits import BATCH_BYTES_PER_STEP, RUN_SUMMARY_BYTES, check_duration, check_memory, steps
 
 LAWS = ("theorem", "lemma", "smc", "pd")
 METHODS = ("bound", "bank")
@@ -46,6 +52,9 @@ def _floats(text: str) -> tuple[float, ...]:
             f"expected comma-separated numbers, got {text!r}") from None
     if not values:
         raise argparse.ArgumentTypeError("expected at least one number")
+    if not all(math.isfinite(v) and abs(v) <= BOUND_MAX for v in values):
+        raise argparse.ArgumentTypeError(
+            f"must be finite numbers of magnitude <= {BOUND_MAX:g}, got {text}")
     return values
 
 
@@ -60,18 +69,11 @@ def _names(allowed: tuple[str, ...]):
     return parse
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="hyst-vsc certify", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("params", help="ROS 2 parameter file, e.g. config/fig3.yaml")
-    ap.add_argument("-n", "--runs", type=_positive_int, default=20,
+    ap = command_parser("hyst-vsc certify", __doc__)
+    ap.add_argument("params", type=params_file,
+                    help="ROS 2 parameter file, e.g. config/fig3.yaml")
+    ap.add_argument("-n", "--runs", type=non_negative_int, default=20,
                     help="random draws from the boxes, besides the vertices (20)")
     ap.add_argument("--law", type=_names(LAWS), default=LAWS,
                     help="laws, comma-separated (theorem,lemma,smc,pd)")
@@ -80,18 +82,37 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--x1", type=_floats, default=(-1.0, 1.0), help="initial x1 grid (-1,1)")
     ap.add_argument("--x2", type=_floats, default=(-1.0, 1.0), help="initial x2 grid (-1,1)")
     ap.add_argument("--x-ref", type=_floats, default=(0.0, 0.5), help="set points (0,0.5)")
-    ap.add_argument("--duration", type=float, default=3.0, help="seconds per run (3)")
-    ap.add_argument("--tail-tol", type=float, default=0.02,
+    ap.add_argument("--duration", type=positive_float, default=3.0,
+                    help="seconds per run (3)")
+    ap.add_argument("--tail-tol", type=positive_float, default=0.02,
                     help="success: |x1 - x_ref| <= this over the last second (0.02 rad)")
-    ap.add_argument("--max-full", type=_positive_int, default=256,
+    ap.add_argument("--max-full", type=non_negative_int, default=256,
                     help="largest full factorial over the vertices; beyond it the "
                          "strength-3 design (256)")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the random draws (0)")
-    add_task_arguments(ap, _positive_int)
-    ap.add_argument("--out", default=None, help="directory for certificate.json and .png")
+    ap.add_argument("--seed", type=non_negative_int, default=0,
+                    help="seed of the random draws (0)")
+    add_task_arguments(ap)
+    ap.add_argument("--out", type=output_dir, default=None,
+                    help="directory for certificate.json and .png")
     ap.add_argument("--force", action="store_true", help="overwrite existing outputs")
     add_set_argument(ap)
     return ap
+
+
+def _check_size(args: argparse.Namespace, run: Run) -> None:
+    """Refuse a plan whose runs would not fit in memory (an upper estimate: every vertex
+    of the largest design, the draws, the nominal, per law, initial state and set point)."""
+    factors = len(PARAM_NAMES) + 8  # the hysteresis box and at most 8 plant bounds
+    vertices = max(min(2 ** factors, args.max_full), 4 * factors)
+    variants = sum(len(args.methods) if law in SLIDING else 1 for law in args.law)
+    n = ((vertices + args.runs + 1) * variants * len(args.x1) * len(args.x2)
+         * len(args.x_ref))
+    n_steps = steps(args.duration, 1.0 / run.control_period)
+    per_task = min(args.chunk, n) * n_steps * BATCH_BYTES_PER_STEP
+    check_memory(f"up to {n:,} runs of {n_steps:,} steps", n * RUN_SUMMARY_BYTES
+                 + per_task * max(1, args.workers),
+                 "fewer runs (-n, --x1, --x2, --x-ref), a shorter --duration or a "
+                 "smaller --chunk")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -99,13 +120,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     prog = "hyst-vsc certify"
     try:
-        if not (args.duration > 0 and args.tail_tol > 0):
-            raise ValueError("--duration and --tail-tol must be > 0")
-        if args.chunk < 1 or args.workers < 1:
-            raise ValueError("--chunk and --workers must be >= 1")
-        check_scheduler_argument(args)
+        check_duration(args.duration)
         run = Run.from_file(args.params, parse_set(args.set))
         out = output_path(args.out, args.force) if args.out else None
+        _check_size(args, run)
+        check_scheduler_argument(args)
         plan = plan_cases(run, n_random=args.runs, laws=args.law, methods=args.methods,
                           x1=args.x1, x2=args.x2, x_ref=args.x_ref, seed=args.seed,
                           max_full=args.max_full)

@@ -16,41 +16,82 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
+from ..argtypes import (
+    non_negative_int,
+    output_dir,
+    params_file,
+    positive_float,
+    positive_int,
+)
 from ..core.batch_sim import simulate_batch
 from ..core.design_map import design_map, grid
 from ..experiment import ConfigError
 from ..offline import Run
+from ..params_spec import BOUND_MAX
 from ..progress import ProgressBar
 from ._common import (
     add_set_argument,
     add_task_arguments,
     check_scheduler_argument,
+    command_parser,
     fail,
     json_text,
     output_path,
     parse_set,
     task_mapper,
 )
+from .limits import BATCH_BYTES_PER_STEP, RUN_SUMMARY_BYTES, check_duration, check_memory, steps
+
+
+def _grid(spec: str) -> np.ndarray:
+    """A grid option, its size and values checked before any array is made."""
+    parts = spec.split(":")
+    if len(parts) == 3:
+        try:
+            num = int(parts[2])
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected START:STOP:NUM (e.g. 2:12:11) or a number, got {spec!r}") from None
+        if not 1 <= num <= MAX_GRID:
+            raise argparse.ArgumentTypeError(
+                f"NUM must be in [1, {MAX_GRID:,}] points, got {num:,} ({spec!r})")
+    try:
+        values = grid(spec)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    if not np.isfinite(values).all() or np.abs(values).max() > BOUND_MAX:
+        raise argparse.ArgumentTypeError(
+            f"needs finite values of magnitude <= {BOUND_MAX:g}, got {spec!r}")
+    return values
+
+
+#: Points of one grid axis at most (a map of 10^4 x 10^4 runs is already 10^8 runs).
+MAX_GRID = 10_000
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="hyst-vsc design-map", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("params", help="ROS 2 parameter file, e.g. config/fig3.yaml")
+    ap = command_parser("hyst-vsc design-map", __doc__)
+    ap.add_argument("params", type=params_file,
+                    help="ROS 2 parameter file, e.g. config/fig3.yaml")
     ap.add_argument("--law", default="theorem", choices=("theorem", "lemma", "smc"),
                     help="law whose λ and ε are mapped (theorem)")
-    ap.add_argument("--lambda", dest="lambdas", default="2:12:11",
+    ap.add_argument("--lambda", dest="lambdas", type=_grid, default="2:12:11",
                     help="λ grid START:STOP:NUM (2:12:11)")
-    ap.add_argument("--epsilon", dest="epsilons", default="0:0.2:11",
+    ap.add_argument("--epsilon", dest="epsilons", type=_grid, default="0:0.2:11",
                     help="ε grid START:STOP:NUM (0:0.2:11)")
-    ap.add_argument("--duration", type=float, default=3.0, help="seconds per run (3)")
-    ap.add_argument("--draws", type=int, default=1,
+    ap.add_argument("--duration", type=positive_float, default=3.0,
+                    help="seconds per run (3)")
+    ap.add_argument("--draws", type=positive_int, default=1,
                     help="TRUE parameter draws per grid point, worst kept (1: the file's)")
-    ap.add_argument("--seed", type=int, default=0, help="first seed when --draws > 1 (0)")
-    ap.add_argument("--band", type=float, default=0.02,
+    ap.add_argument("--seed", type=non_negative_int, default=0,
+                    help="first seed when --draws > 1 (0)")
+    ap.add_argument("--band", type=positive_float, default=0.02,
                     help="settling band |x1 - x_ref| [rad] (0.02)")
     add_task_arguments(ap)
-    ap.add_argument("--out", default=None, help="directory for design_map.json and .png")
+    ap.add_argument("--out", type=output_dir, default=None,
+                    help="directory for design_map.json and .png")
     ap.add_argument("--force", action="store_true", help="overwrite existing outputs")
     add_set_argument(ap)
     return ap
@@ -60,18 +101,22 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     prog = "hyst-vsc design-map"
     try:
-        lambdas, epsilons = grid(args.lambdas), grid(args.epsilons)
+        lambdas, epsilons = args.lambdas, args.epsilons
         if (lambdas <= 0).any() or (epsilons < 0).any():
             raise ValueError("need lambda > 0 and epsilon >= 0 on the whole grid")
-        if not (args.duration > 0 and args.band > 0 and args.draws >= 1):
-            raise ValueError("--duration and --band must be > 0, --draws >= 1")
-        check_scheduler_argument(args)
+        check_duration(args.duration)
         run = Run.from_file(args.params, parse_set(args.set))
         out = output_path(args.out, args.force) if args.out else None
+        n = len(lambdas) * len(epsilons) * args.draws
+        n_steps = steps(args.duration, 1.0 / run.control_period)
+        check_memory(f"{n:,} runs of {n_steps:,} steps", n * RUN_SUMMARY_BYTES
+                     + min(args.chunk, n) * n_steps * BATCH_BYTES_PER_STEP * args.workers,
+                     "a coarser grid, fewer --draws, a shorter --duration or a smaller "
+                     "--chunk")
+        check_scheduler_argument(args)
     except (ConfigError, ValueError, FileExistsError, OSError, ImportError,
             argparse.ArgumentTypeError) as err:
         return fail(prog, err)
-    n = len(lambdas) * len(epsilons) * args.draws
     print(f"{n} runs: {len(epsilons)} ε x {len(lambdas)} λ x {args.draws} draw(s)",
           file=sys.stderr)
     bar = ProgressBar(n, label="design map")

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import experiment
-from ..argtypes import output_dir, positive_int
+from ..argtypes import output_dir, positive_int, worker_count
 from ..core.hysteresis import ExtendedHysteresis
 from ..core.montecarlo import Draw, MonteCarloResult, monte_carlo, monte_carlo_chunks
 from ..core.simulate import SimResult, simulate
@@ -34,6 +34,14 @@ from ..experiment import ConfigError
 from ..offline import Run
 from ..progress import ProgressBar
 from ._common import command_parser, fail, json_text, output_path, params_parent, parse_set
+from .limits import (
+    BATCH_BYTES_PER_STEP,
+    RUN_SUMMARY_BYTES,
+    SINGLE_BYTES_PER_STEP,
+    check_duration,
+    check_memory,
+    steps,
+)
 
 __all__ = ["SweepSpec", "main"]
 
@@ -160,6 +168,19 @@ class _ScalarChunk:
         return [self.one(d) for d in draws]
 
 
+def _check_size(args: argparse.Namespace, spec: SweepSpec) -> None:
+    """Refuse a sweep whose draws, records and tasks would not fit in memory."""
+    n_steps = steps(spec.duration, 1.0 / spec.control_period)
+    if args.engine == "batch":
+        chunk = args.chunk_size or max(1, min(1000, math.ceil(args.runs / args.workers)))
+        per_task = min(chunk, args.runs) * n_steps * BATCH_BYTES_PER_STEP
+    else:
+        per_task = n_steps * SINGLE_BYTES_PER_STEP
+    check_memory(f"{args.runs:,} runs of {n_steps:,} steps",
+                 args.runs * RUN_SUMMARY_BYTES + per_task * args.workers,
+                 "fewer runs (-n), a shorter --duration or a smaller --chunk-size")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = command_parser("hyst-vsc sweep", __doc__, parents=[params_parent(
         duration_help="seconds per run (default: experiment.duration of the file)")])
@@ -170,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--engine", choices=("batch", "scalar"), default="batch",
                     help="batch (default): chunks of runs advanced together; scalar: "
                          "the reference simulator, one run at a time")
-    ap.add_argument("--workers", type=positive_int, default=2, help="local processes (2)")
+    ap.add_argument("--workers", type=worker_count, default=2, help="local processes (2)")
     ap.add_argument("--chunk-size", type=positive_int, default=None,
                     help="runs per task (default: n / workers, at most 1000)")
     ap.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
@@ -182,6 +203,8 @@ def main(argv: list[str] | None = None) -> int:
         overrides = parse_set(args.set)
         run = Run.from_file(args.params, overrides)  # validate before forking
         spec = SweepSpec(run, args.seed, args.duration)
+        check_duration(spec.duration)
+        _check_size(args, spec)
         spec.draw(args.runs - 1)  # the last seed is valid too
         out = output_path(args.out, args.force) if args.out else None
         if args.scheduler:
