@@ -20,7 +20,9 @@ Dask cluster report by chunk only.
 
 from __future__ import annotations
 
+import asyncio
 import multiprocessing as mp
+import socket
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -112,11 +114,59 @@ def _client(scheduler: Any) -> tuple[Any, bool]:
         raise OSError(f"cannot reach the Dask scheduler {scheduler}: {first}") from None
 
 
-def check_scheduler(scheduler: Any) -> None:
-    """Raise ImportError / OSError (one line) unless the scheduler answers."""
-    client, own = _client(scheduler)
-    if own:
-        client.close()
+def check_scheduler(scheduler: Any, timeout: float = CONNECT_TIMEOUT) -> None:
+    """Raise ImportError / OSError (one line) unless a Dask scheduler answers at
+    ``scheduler`` within ``timeout`` seconds.
+
+    The address is probed before any client is made: a TCP connection (refused or
+    unreachable: "cannot reach"), then Dask's own ``identity`` request; a peer that
+    accepts but does not answer it as a scheduler (a web server, a silent listener)
+    is "not a Dask scheduler".  A ``distributed.Client`` is taken as it is.
+    """
+    distributed = _dask()
+    if isinstance(scheduler, distributed.Client):
+        return
+    address = str(scheduler)
+    host, port = _host_port(address)
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as err:
+        raise OSError(f"cannot reach the Dask scheduler {address}: "
+                      f"{err.strerror or type(err).__name__}") from None
+    try:
+        reply = asyncio.run(asyncio.wait_for(_identity(address, timeout), timeout))
+    except Exception as err:  # a timeout, a protocol error, a closed connection
+        why = (f"no Dask answer within {timeout:g} s"
+               if isinstance(err, (asyncio.TimeoutError, TimeoutError))
+               else f"its answer is not Dask's protocol: {type(err).__name__}")
+        raise OSError(f"{address} answers but is not a Dask scheduler ({why})") from None
+    if not (isinstance(reply, dict) and reply.get("type") == "Scheduler"):
+        kind = reply.get("type") if isinstance(reply, dict) else type(reply).__name__
+        raise OSError(f"{address} answers but is not a Dask scheduler (it is a {kind})")
+
+
+def _host_port(address: str) -> tuple[str, int]:
+    """``tcp://HOST:PORT`` → (HOST, PORT); ValueError naming the expected form."""
+    rest = address.split("://", 1)[1] if "://" in address else address
+    if address.count("://") > 1 or ("://" in address and not address.startswith(
+            ("tcp://", "tls://"))):
+        raise ValueError(f"--scheduler must be tcp://HOST:PORT, got {address!r}")
+    host, sep, port = rest.rpartition(":")
+    if not (sep and host and port.isdigit() and 0 < int(port) < 65536):
+        raise ValueError(f"--scheduler must be tcp://HOST:PORT, got {address!r}")
+    return host.strip("[]"), int(port)
+
+
+async def _identity(address: str, timeout: float) -> Any:
+    """Dask's ``identity`` request: a scheduler answers ``{"type": "Scheduler", ...}``."""
+    from distributed.comm import connect
+
+    comm = await connect(address, timeout=timeout)
+    try:
+        await comm.write({"op": "identity", "reply": True})
+        return await comm.read()
+    finally:
+        comm.abort()
 
 
 def _run_dask(fn: Callable[[Any], Any], chunks: Sequence[Any], scheduler: Any,

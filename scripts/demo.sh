@@ -12,9 +12,20 @@ if [[ $# -ge 1 ]]; then
     fi
     params=$(cd "$(dirname "$1")" && pwd)/$(basename "$1")
 fi
+duration=${2:-5}
+# a run of the demo ends: DURATION_S is a number of seconds > 0 (within experiment.duration's
+# range), checked before anything is installed or started
+if ! [[ $duration =~ ^([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?$ ]] \
+        || ! awk -v d="$duration" 'BEGIN { exit !(d > 0 && d <= 1e6) }'; then
+    echo "demo.sh: error: DURATION_S must be a number of seconds > 0 and <= 1e6, got '$duration'" >&2
+    exit 2
+fi
+if [[ $# -gt 2 ]]; then
+    echo "demo.sh: error: expected [PARAMS.yaml] [DURATION_S], got $# arguments" >&2
+    exit 2
+fi
 cd "$(dirname "$0")/.."
 params=${params:-config/fig3.yaml}
-duration=${2:-5}
 bash scripts/setup_env.sh
 export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( $$ % 90 + 5 ))}
