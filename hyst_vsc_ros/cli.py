@@ -12,15 +12,19 @@ Subcommands (each is also ``python -m <module>`` on its own)::
     hyst-vsc plot-loop [--preset ...] --out PNG                  the hysteresis characteristic
     hyst-vsc figures PARAMS.yaml --out PNG                       the paper's four panels
 
-Any subcommand takes ``-h``.  Exit codes: 0 done, 2 bad input (one line on stderr,
-nothing written), others as each command documents (e.g. 1: ``report`` could not pair
-u, ``sweep`` had failed runs).
+Any subcommand takes ``-h``; ``hyst-vsc --version`` prints the version.  Exit codes: 0
+done, 2 bad input (one line on stderr, nothing written; also no command at all), others
+as each command documents (e.g. 1: ``report`` could not pair u, ``sweep`` had failed
+runs).
 """
 
 from __future__ import annotations
 
+import difflib
 import importlib
 import sys
+
+from . import __version__
 
 __all__ = ["main", "COMMANDS"]
 
@@ -50,14 +54,27 @@ def _usage() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Dispatch to a subcommand's ``main``; returns its exit code."""
+    """Dispatch to a subcommand's ``main``; returns its exit code.
+
+    ``-h`` prints the commands (exit 0), ``--version`` the version; no command at all
+    prints the commands on stderr with exit code 2, as a command line that is wrong.
+    """
     argv = sys.argv[1:] if argv is None else list(argv)
-    if not argv or argv[0] in ("-h", "--help", "help"):
+    if not argv:
+        print(_usage(), file=sys.stderr)
+        return 2
+    if argv[0] in ("-h", "--help", "help"):
         print(_usage())
+        return 0
+    if argv[0] in ("--version", "-V"):
+        print(f"hyst-vsc {__version__}")
         return 0
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:
-        print(f"hyst-vsc: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
+        near = difflib.get_close_matches(name, COMMANDS, n=2, cutoff=0.6)
+        hint = "; did you mean " + " or ".join(repr(m) for m in near) + "?" if near else ""
+        print(f"hyst-vsc: error: unknown command {name!r}{hint} (hyst-vsc -h lists the "
+              f"commands)", file=sys.stderr)
         return 2
     module = importlib.import_module(COMMANDS[name][0])
     try:

@@ -22,6 +22,7 @@ import yaml
 
 from ..argtypes import CommandParser, params_file, positive_float, positive_int, worker_count
 from ..experiment import SPECS, ConfigError
+from ..params_spec import closest
 
 if TYPE_CHECKING:
     from ..offline import Run
@@ -49,7 +50,10 @@ def parse_set(items: list[str] | None) -> dict[str, Any]:
         if not sep:
             raise argparse.ArgumentTypeError(f"--set expects NAME=VALUE, got {item!r}")
         if name not in SPECS:
-            raise argparse.ArgumentTypeError(f"--set: unknown parameter {name!r}")
+            near = closest(name, SPECS)
+            hint = ("; did you mean " + " or ".join(repr(m) for m in near) + "?"
+                    if near else " (docs/parameters.md lists them)")
+            raise argparse.ArgumentTypeError(f"--set: unknown parameter {name!r}{hint}")
         try:
             value = yaml.safe_load(text)
         except yaml.YAMLError:

@@ -291,8 +291,21 @@ def _resolve_files(path: Path) -> list[Path]:
         return _files_from_metadata(meta_path)
     files = sorted(path.glob("*.mcap"), key=_split_index)
     if not files:
-        raise BagError(f"{path}: not a bag directory (no metadata.yaml and no .mcap file)")
+        raise BagError(f"{path}: not a bag directory (no metadata.yaml and no .mcap file)"
+                       + _bag_hint(path))
     return files
+
+
+def _bag_hint(path: Path) -> str:
+    """'; did you mean DIR/log?' when a subdirectory of ``path`` is a bag (a run
+    directory of ``hyst-vsc simulate`` or ``bringup --record``), else ''."""
+    try:
+        subdirs = sorted(p for p in path.iterdir() if p.is_dir())
+    except OSError:
+        return ""
+    bags = [p for p in subdirs if (p / "metadata.yaml").is_file() or any(p.glob("*.mcap"))]
+    bags.sort(key=lambda p: p.name != "log")  # the run layout's own name first
+    return f"; did you mean {bags[0]}?" if bags else ""
 
 
 def _files_from_metadata(meta_path: Path) -> list[Path]:
