@@ -9,15 +9,23 @@ at its output, and a few others run as a subprocess of the installed command.
 
 Categories: non-finite, negative, zero, wrong type, list for a scalar, unknown key,
 empty file, binary file, directory for a file, truncated or corrupt log, existing
-output (and an output of the wrong kind).
+output (and an output of the wrong kind); sizes beyond the parameter table's ranges or
+the memory (durations, run counts, grids, workers); parameter files too large, alias
+bombs, duplicate keys; outputs that cannot be written; a Dask address that refuses or
+answers without being a scheduler; ``scripts/demo.sh`` with a duration that would never
+end.  No row may take longer than 60 s.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
+import socket
 import subprocess
 import sys
+import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,6 +55,14 @@ FILES = {
     "empty.yaml": "",
     "empty.mcap": "",
     "empty.csv": "",
+    "dup_key.yaml": _params("    lambda: 3.0\n    epsilon: 0.1\n    lambda: 5.0\n"),
+    "dup_section.yaml": _params("    lambda: 3.0\n") + _params("    lambda: 5.0\n"),
+    "dup_nested.yaml": _params("    hysteresis:\n      m_r: 5.0\n      m_r: 6.0\n"),
+    "recursive.yaml": "/**: &a\n  ros__parameters:\n    x: *a\n",
+    "deep.yaml": "/**: " + "[" * 3000 + "]" * 3000 + "\n",
+    # 9 ** 12 (2.8e11) nodes once expanded, 300 bytes on disk
+    "bomb.yaml": "".join(f"a{i}: &a{i} [" + ",".join([f"*a{i - 1}" if i else "x"] * 9)
+                         + "]\n" for i in range(13)),
 }
 
 
@@ -72,7 +88,49 @@ def world(tmp_path_factory) -> Path:
     corrupt = bytearray(mcap)
     corrupt[len(mcap) // 3: len(mcap) // 3 + 200] = b"\xff" * 200
     (w / "corrupt.mcap").write_bytes(bytes(corrupt))
+    (w / "big.yaml").write_text(FILES["neg_lambda.yaml"] + "# padding\n" * 200_000)
+    (w / "resim_done").mkdir()  # this log's --controller result is there already
+    (w / "resim_done" / "resim.json").write_text(json.dumps(
+        {"log": str(w / "sim" / "log"), "controller": {}}))
+    (w / "resim_other").mkdir()  # a resim.json of another log
+    (w / "resim_other" / "resim.json").write_text(json.dumps({"log": "/elsewhere/log"}))
     return w
+
+
+@pytest.fixture(scope="module")
+def ports():
+    """Three local TCP ports: ``silent`` accepts connections and never answers,
+    ``garbage`` answers anything with an HTTP error, ``closed`` has no listener."""
+    silent = socket.create_server(("127.0.0.1", 0))
+    garbage = socket.create_server(("127.0.0.1", 0))
+    closed = socket.create_server(("127.0.0.1", 0))
+    closed_port = closed.getsockname()[1]
+    closed.close()
+    stop = threading.Event()
+
+    def answer() -> None:
+        garbage.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                conn, _ = garbage.accept()
+            except TimeoutError:
+                continue
+            with conn:
+                conn.settimeout(2.0)
+                try:
+                    conn.recv(1024)
+                    conn.sendall(b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\n\r\n")
+                except OSError:
+                    pass
+
+    thread = threading.Thread(target=answer, daemon=True)
+    thread.start()
+    yield {"silent": silent.getsockname()[1], "garbage": garbage.getsockname()[1],
+           "closed": closed_port}
+    stop.set()
+    thread.join(timeout=5)
+    silent.close()
+    garbage.close()
 
 
 @dataclass(frozen=True)
@@ -93,6 +151,8 @@ FIG = "figures {fig3} --out {w}/new.png"
 SWEEP = "sweep {fig3} --out " + NEW
 LOG = "{w}/sim/log"
 LOOP = "plot-loop --out {w}/new.png"
+CERT = "certify {fig3} --duration 0.1 -n 1"
+DMAP = "design-map {fig3} --lambda 7 --epsilon 0.05 --duration 0.1"
 
 ROWS = [
     # ---- simulate
@@ -232,6 +292,123 @@ ROWS = [
     row("record-zero-chunk", "record {w}/new_bag --chunk-size 0", "must be an integer > 0"),
     row("record-nan-flush", "record {w}/new_bag --flush-period nan",
         "must be a finite number > 0"),
+    # ---- sizes beyond the parameter table's ranges or the memory
+    row("simulate-duration-beyond-range", SIM + " --duration 1e9",
+        "experiment.duration must be <= 1000000"),
+    row("simulate-duration-beyond-memory", SIM + " --duration 999999",
+        "would need about"),
+    row("figures-duration-beyond-range", FIG + " --duration 1e7",
+        "experiment.duration must be <= 1000000"),
+    row("sweep-runs-beyond-memory", SWEEP + " -n 100000000000", "would need about"),
+    row("sweep-duration-beyond-range", SWEEP + " --duration 1e7",
+        "--duration must be <= 1e+06 s (the range of experiment.duration)"),
+    row("sweep-workers-beyond-limit", SWEEP + " --workers 100000", "must be <= 256"),
+    # ---- certify
+    row("certify-nan-duration", CERT + " --duration nan", "must be a finite number > 0"),
+    row("certify-duration-beyond-range", CERT + " --duration 1e9",
+        "--duration must be <= 1e+06 s"),
+    row("certify-inf-tail-tol", CERT + " --tail-tol inf", "must be a finite number > 0"),
+    row("certify-zero-tail-tol", CERT + " --tail-tol 0", "must be a finite number > 0"),
+    row("certify-nan-x1", CERT + " --x1 nan,1", "must be finite numbers"),
+    row("certify-inf-x-ref", CERT + " --x-ref 0,inf", "must be finite numbers"),
+    row("certify-text-x2", CERT + " --x2 a,b", "expected comma-separated numbers"),
+    row("certify-negative-runs", CERT + " -n -1", "must be an integer >= 0, got -1"),
+    row("certify-runs-beyond-memory", CERT + " -n 1000000000", "would need about"),
+    row("certify-zero-chunk", CERT + " --chunk 0", "must be an integer > 0"),
+    row("certify-workers-beyond-limit", CERT + " --workers 100000", "must be <= 256"),
+    row("certify-negative-seed", CERT + " --seed -1", "must be an integer >= 0"),
+    row("certify-unknown-law", CERT + " --law theorem,magic", "expected a comma-separated"),
+    row("certify-set-typo", CERT + " --set lamda=3", "did you mean 'lambda'"),
+    row("certify-duplicate-key", "certify {w}/dup_key.yaml", "duplicate key 'lambda'"),
+    row("certify-existing-output", CERT + " --out {w}/outdir", "{w}/outdir exists"),
+    row("certify-output-under-a-file", CERT + " --out {w}/existing.png/sub",
+        "{w}/existing.png is a file"),
+    row("certify-unwritable-output", CERT + " --out /proc/hyst_vsc_out",
+        "/proc/hyst_vsc_out: cannot write there"),
+    row("certify-silent-scheduler", CERT + " --scheduler tcp://127.0.0.1:{silent}",
+        "answers but is not a Dask scheduler"),
+    row("certify-closed-scheduler", CERT + " --scheduler tcp://127.0.0.1:{closed}",
+        "cannot reach the Dask scheduler"),
+    # ---- design-map
+    row("design-map-nan-epsilon", DMAP + " --epsilon nan", "needs finite values"),
+    row("design-map-inf-lambda", DMAP + " --lambda 1:inf:3", "need finite bounds"),
+    row("design-map-billion-grid", DMAP + " --lambda 1:2:1000000000",
+        "NUM must be in [1, 10,000] points"),
+    row("design-map-beyond-memory", DMAP + " --lambda 1:10:10000 --epsilon 0:1:10000",
+        "would need about"),
+    row("design-map-text-grid", DMAP + " --lambda 1:2", "expected START:STOP:NUM"),
+    row("design-map-negative-lambda", DMAP + " --lambda=-1:2:3", "need lambda > 0"),
+    row("design-map-nan-duration", DMAP + " --duration nan", "must be a finite number > 0"),
+    row("design-map-inf-band", DMAP + " --band inf", "must be a finite number > 0"),
+    row("design-map-zero-draws", DMAP + " --draws 0", "must be an integer > 0"),
+    row("design-map-big-file", "design-map {w}/big.yaml", "a parameter file may have at most"),
+    row("design-map-garbage-scheduler", DMAP + " --scheduler tcp://127.0.0.1:{garbage}",
+        "answers but is not a Dask scheduler"),
+    row("design-map-scheduler-not-tcp", DMAP + " --scheduler http://127.0.0.1:80",
+        "--scheduler must be tcp://HOST:PORT"),
+    row("design-map-unwritable-output", DMAP + " --out /proc/hyst_vsc_out",
+        "cannot write there"),
+    # ---- parameter files: size, aliases, duplicate keys
+    row("simulate-file-too-large", "simulate {w}/big.yaml --out " + NEW,
+        "bytes; a parameter file may have at most 1,048,576"),
+    row("simulate-alias-bomb", "simulate {w}/bomb.yaml --out " + NEW,
+        "expands to more than 100,000 YAML nodes"),
+    row("simulate-recursive-alias", "simulate {w}/recursive.yaml --out " + NEW,
+        "an alias refers to a node that contains it"),
+    row("simulate-nested-too-deeply", "simulate {w}/deep.yaml --out " + NEW,
+        "nested too deeply"),
+    row("simulate-duplicate-key", "simulate {w}/dup_key.yaml --out " + NEW,
+        "duplicate key 'lambda' at line 5"),
+    row("simulate-duplicate-nested-key", "simulate {w}/dup_nested.yaml --out " + NEW,
+        "duplicate key 'm_r'"),
+    row("simulate-duplicate-section", "simulate {w}/dup_section.yaml --out " + NEW,
+        "duplicate key '/**'"),
+    row("figures-alias-bomb", "figures {w}/bomb.yaml --out {w}/new.png",
+        "expands to more than"),
+    row("sweep-duplicate-key", "sweep {w}/dup_key.yaml", "duplicate key 'lambda'"),
+    # ---- outputs that cannot be written (tried before the work)
+    row("simulate-unwritable-output", SIM.replace(NEW, "/proc/hyst_vsc_out"),
+        "/proc/hyst_vsc_out: cannot write there"),
+    row("simulate-output-under-a-file", "simulate {fig3} --out {w}/existing.png/sub",
+        "{w}/existing.png is a file"),
+    row("sweep-unwritable-output", "sweep {fig3} -n 2 --out /proc/hyst_vsc_out",
+        "cannot write there"),
+    row("report-unwritable-output", "report " + LOG + " --out /proc/hyst_vsc_out",
+        "cannot write there"),
+    row("report-run-directory", "report {w}/sim --out " + NEW,
+        "did you mean {w}/sim/log?"),
+    row("plot-loop-unwritable-output", "plot-loop --out /proc/hyst_vsc_loop.png",
+        "cannot write there"),
+    row("figures-unwritable-output", "figures {fig3} --out /proc/hyst_vsc_fig.png",
+        "cannot write there"),
+    # ---- resim: tolerance, outputs
+    row("resim-nan-tolerance", "resim " + LOG + " --controller --tolerance nan --out " + NEW,
+        "must be a finite number >= 0, got nan"),
+    row("resim-negative-tolerance", "resim " + LOG + " --actuator --tolerance -1 --out " + NEW,
+        "must be a finite number >= 0, got -1"),
+    row("resim-inf-tolerance", "resim " + LOG + " --controller --check --tolerance inf",
+        "must be a finite number >= 0, got inf"),
+    row("resim-existing-result", "resim " + LOG + " --controller --out {w}/resim_done",
+        "already holds the --controller result"),
+    row("resim-existing-png", "resim " + LOG + " --actuator --plot --out {w}/adir"
+        " --set lambda=3", "--set edits the controller"),
+    row("resim-other-log", "resim " + LOG + " --controller --out {w}/resim_other",
+        "is not the resim.json of"),
+    row("resim-unwritable-output", "resim " + LOG + " --controller --out /proc/hyst_vsc_out",
+        "cannot write there"),
+    row("resim-run-directory", "resim {w}/sim --controller --out " + NEW,
+        "did you mean {w}/sim/log?"),
+    row("resim-set-typo", "resim " + LOG + " --controller --set lamda=3 --out " + NEW,
+        "did you mean 'lambda'"),
+    # ---- the command itself
+    row("cli-unknown-command", "simulat {fig3}", "did you mean 'simulate'"),
+    row("cli-set-typo", SIM + " --set epsilom=0.1", "did you mean 'epsilon'"),
+    row("cli-certify-nan", CERT + " --tail-tol nan", "must be a finite number > 0",
+        subprocess=True),
+    row("cli-design-map-billion", DMAP + " --epsilon 0:1:1000000000", "NUM must be in",
+        subprocess=True),
+    row("cli-silent-scheduler", DMAP + " --scheduler tcp://127.0.0.1:{silent}",
+        "not a Dask scheduler", subprocess=True),
     # ---- a few rows through the installed command, as a user runs them
     row("cli-simulate-nan-duration", SIM + " --duration nan", "must be a finite number > 0",
         subprocess=True),
@@ -264,13 +441,15 @@ def _run(r: Row, argv: list[str], cwd: Path, capsys) -> tuple[int, str, str]:
 
 
 @pytest.mark.parametrize("r", ROWS)
-def test_bad_input_is_one_line_exit_2_and_writes_nothing(r: Row, world: Path, capsys,
-                                                         monkeypatch):
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(r: Row, world: Path, ports,
+                                                         capsys, monkeypatch):
     monkeypatch.chdir(world)
-    fill = {"w": str(world), "fig3": str(FIG3)}
+    fill = {"w": str(world), "fig3": str(FIG3), **ports}
     argv = [a.format(**fill) for a in r.argv]
     before = _tree(world)
+    start = time.monotonic()
     code, out, err = _run(r, argv, world, capsys)
+    assert time.monotonic() - start < 60, "refused, but only after a minute"
     assert "Traceback" not in out + err
     assert code == 2, f"exit {code}\n{out}\n{err}"
     lines = [line for line in err.splitlines() if line.strip()]
@@ -278,3 +457,15 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(r: Row, world: Path, ca
     assert r.message.format(**fill) in lines[0]
     assert argv[0] in lines[0] or lines[0].startswith(("[bringup]", "player:", "recorder:"))
     assert _tree(world) == before  # nothing written, nothing changed
+
+
+@pytest.mark.parametrize("duration", ["-1", "0", "nan", "inf", "1e7", "five", "5s"])
+def test_demo_refuses_a_duration_that_would_not_end(duration, tmp_path):
+    """``scripts/demo.sh config/fig3.yaml -1`` ran for ever (an open-ended bring-up)."""
+    done = subprocess.run(["bash", str(ROOT / "scripts" / "demo.sh"), str(FIG3), duration],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert done.stderr.strip().splitlines() == [
+        f"demo.sh: error: DURATION_S must be a number of seconds > 0 and <= 1e6, "
+        f"got '{duration}'"]
+    assert not done.stdout and not any(tmp_path.iterdir())

@@ -83,10 +83,10 @@ def _title(run: RunData, title: str) -> str:
 def report(log: str | Path, out_dir: str | Path, *, force: bool = False,
            title: str = "") -> dict[str, Any]:
     """Write report.png and report.json for ``log`` into ``out_dir``; return the summary."""
-    run = load_run(log)
     out_dir = Path(out_dir)
-    png = output_path(out_dir / "report.png", force)
+    png = output_path(out_dir / "report.png", force)  # checked before the log is read
     js = output_path(out_dir / "report.json", force)
+    run = load_run(log)
     out_dir.mkdir(parents=True, exist_ok=True)
     params = run.true_hysteresis()
     if params is None:
@@ -111,10 +111,10 @@ def report(log: str | Path, out_dir: str | Path, *, force: bool = False,
 def compare(log_a: str | Path, log_b: str | Path, out_dir: str | Path, *,
             force: bool = False) -> dict[str, Any]:
     """Side-by-side comparison of two logs: overlaid plot and state/metric differences."""
-    a, b = load_run(log_a), load_run(log_b)
     out_dir = Path(out_dir)
-    png = output_path(out_dir / "compare.png", force)
+    png = output_path(out_dir / "compare.png", force)  # checked before the logs are read
     js = output_path(out_dir / "compare.json", force)
+    a, b = load_run(log_a), load_run(log_b)
     out_dir.mkdir(parents=True, exist_ok=True)
     t_end = min(a.t[-1], b.t[-1])
     grid = np.linspace(0.0, t_end, 501)
