@@ -92,6 +92,8 @@ def world(tmp_path_factory) -> Path:
     (w / "resim_done").mkdir()  # this log's --controller result is there already
     (w / "resim_done" / "resim.json").write_text(json.dumps(
         {"log": str(w / "sim" / "log"), "controller": {}}))
+    (w / "resim_png").mkdir()  # a plot of an earlier resim, no resim.json
+    (w / "resim_png" / "resim_actuator.png").write_bytes(b"an earlier plot")
     (w / "resim_other").mkdir()  # a resim.json of another log
     (w / "resim_other" / "resim.json").write_text(json.dumps({"log": "/elsewhere/log"}))
     return w
@@ -390,8 +392,10 @@ ROWS = [
         "must be a finite number >= 0, got inf"),
     row("resim-existing-result", "resim " + LOG + " --controller --out {w}/resim_done",
         "already holds the --controller result"),
-    row("resim-existing-png", "resim " + LOG + " --actuator --plot --out {w}/adir"
-        " --set lambda=3", "--set edits the controller"),
+    row("resim-existing-png", "resim " + LOG + " --actuator --plot --out {w}/resim_png",
+        "{w}/resim_png/resim_actuator.png exists; pass --force"),
+    row("resim-actuator-edit", "resim " + LOG + " --actuator --set lambda=3 --out " + NEW,
+        "--set edits the controller"),
     row("resim-other-log", "resim " + LOG + " --controller --out {w}/resim_other",
         "is not the resim.json of"),
     row("resim-unwritable-output", "resim " + LOG + " --controller --out /proc/hyst_vsc_out",
