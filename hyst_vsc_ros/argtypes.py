@@ -14,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import NoReturn
 
-__all__ = ["CommandParser", "finite_float", "input_file", "non_negative_float",
+__all__ = ["CommandParser", "finite_float", "input_file", "int_in", "non_negative_float",
            "non_negative_int", "output_dir", "output_file", "params_file", "positive_float",
            "positive_int", "worker_count"]
 
@@ -41,6 +41,20 @@ def positive_int(text: str) -> int:
     if value <= 0:
         raise argparse.ArgumentTypeError(f"must be an integer > 0, got {text}")
     return value
+
+
+def int_in(lo: int, hi: int, what: str = "") -> Callable[[str], int]:
+    """A converter for an integer in [lo, hi] (``what``: its unit, for the message)."""
+    def convert(text: str) -> int:
+        value = int(_number(text, int))
+        if not lo <= value <= hi:
+            unit = f" {what}" if what else ""
+            raise argparse.ArgumentTypeError(
+                f"must be an integer in [{lo:,}, {hi:,}]{unit}, got {text}")
+        return value
+
+    convert.__name__ = f"integer in [{lo}, {hi}]"
+    return convert
 
 
 #: Local worker processes a command may start.

@@ -23,9 +23,9 @@ import numpy as np
 from ..argtypes import (
     CommandParser,
     finite_float,
+    int_in,
     non_negative_float,
     output_file,
-    positive_int,
 )
 from ..core.hysteresis import PARAM_NAMES, HysteresisError, HysteresisParams
 from ..core.hysteresis_path import make_signal
@@ -35,6 +35,8 @@ from ._common import check_outputs, command_parser
 __all__ = ["PRESETS", "main", "read_signal_csv"]
 
 PROG = "hyst-vsc plot-loop"
+#: Most samples of a generated input (a figure shows a few thousand at most).
+MAX_SAMPLES = 10_000_000
 
 #: Parameter sets of ``--preset``.  The backlash uses a small c_t = -c_b so that the flat
 #: top and bottom are visible; the model equals a play operator while |u| < 1.5.
@@ -84,8 +86,8 @@ def _parser() -> CommandParser:
                     help="parameter set (default section5: m_s = m_i = 1)")
     ap.add_argument("--signal", default="decaying",
                     help="sine, decaying (default), none, or a CSV file of samples")
-    ap.add_argument("--samples", type=positive_int, default=400,
-                    help="samples of sine/decaying (>= 2)")
+    ap.add_argument("--samples", type=int_in(2, MAX_SAMPLES, "samples"), default=400,
+                    help=f"samples of sine/decaying (2 .. {MAX_SAMPLES:,})")
     ap.add_argument("--cycles", type=non_negative_float, default=None,
                     help="cycles of sine/decaying")
     ap.add_argument("--v0", type=finite_float, default=None,
@@ -100,7 +102,8 @@ def _parser() -> CommandParser:
                     help="box: relative bound on c_j")
     ap.add_argument("--no-inset", action="store_true", help="omit the v_k, u_k inset")
     ap.add_argument("--title", default=None)
-    ap.add_argument("--dpi", type=positive_int, default=130)
+    ap.add_argument("--dpi", type=int_in(10, 1200, "dots per inch"), default=130,
+                    help="resolution of the PNG (10 .. 1200, default 130)")
     group = ap.add_argument_group("parameter overrides (applied to the preset)")
     for name in PARAM_NAMES:
         group.add_argument(f"--{name}", type=finite_float, default=None, metavar="X")
