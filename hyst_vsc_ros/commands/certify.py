@@ -19,6 +19,7 @@ import math
 import sys
 from pathlib import Path
 
+from .. import experiment
 from ..argtypes import non_negative_int, output_dir, params_file, positive_float
 from ..core.batch_sim import simulate_batch
 from ..core.certify import SLIDING, certify, plan_cases
@@ -100,10 +101,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _check_size(args: argparse.Namespace, run: Run) -> None:
-    """Refuse a plan whose runs would not fit in memory (an upper estimate: every vertex
-    of the largest design, the draws, the nominal, per law, initial state and set point)."""
-    factors = len(PARAM_NAMES) + 8  # the hysteresis box and at most 8 plant bounds
-    vertices = max(min(2 ** factors, args.max_full), 4 * factors)
+    """Refuse a plan whose runs would not fit in memory: the rows of the vertex design,
+    the draws and the nominal, per law, initial state and set point."""
+    box = experiment.uncertainty_box(run.params["controller"])
+    lo, hi = box.interval
+    k = (sum(hi[n] > lo[n] for n in PARAM_NAMES)
+         + sum(r > 0 for r in experiment.plant_bounds(run.params["plant"]).values()))
+    m = 1 << k.bit_length() if k else 1  # as core.certify.covering_design: 2^k or 2 m rows
+    vertices = 2 ** k if 2 ** k <= args.max_full else 2 * m
     variants = sum(len(args.methods) if law in SLIDING else 1 for law in args.law)
     n = ((vertices + args.runs + 1) * variants * len(args.x1) * len(args.x2)
          * len(args.x_ref))

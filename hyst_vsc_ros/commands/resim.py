@@ -26,18 +26,26 @@ parameters) and its topics.  ROS-free.
     ``stale`` = 1, also before the first joint state -- holds the last safe command
     without calling the law; a non-finite command or a failing law holds it too), and
     report how its v differs from the recorded v.  Parameter changes recorded
-    in ``/parameter_events`` for the controller are applied (``ControlStep.retune``) at
-    the step the controller applied them (the ``retunes`` count of its diagnostics
-    rows; by log time in older logs), except for the names given with ``--set``.
-    Without edits the difference is 0 for an offline log.  This is open loop: the
-    states are the recorded ones, not the states the edited law would have produced.
+    in ``/parameter_events`` for the controller are applied as the controller applied
+    them: a set to the value a parameter has is a no-op, a change of ``stale_periods``
+    alone no retune, any other change a retune (``ControlStep.retune``) at the step
+    whose diagnostics row first counts it (``retunes``; by log time in older logs);
+    the names given with ``--set`` keep their edited value.  The recorded and the
+    re-simulated retune counts are compared step by step (quantity ``retunes``).
+    This is open loop: the states are the recorded ones, not the states the edited
+    law would have produced.
 
-Output: a table on stdout and ``OUT/resim.json`` (one entry per mode, kept when the
-other mode runs later on the same log; OUT defaults to the log's parent directory);
-``--plot`` adds ``OUT/resim_<mode>.png`` (recorded vs re-simulated, and the difference).
-``--check`` makes the exit code 1 when the largest difference exceeds ``--tolerance``.
-Errors (unreadable, foreign or incomplete logs, bad edits) exit with 2 and a message
-naming the file and the missing topic or record.
+Output: a table on stdout and ``OUT/resim.json`` (one entry per mode; the other mode
+of the same log is added, the same mode replaced only with ``--force``; OUT defaults
+to the log's parent directory); ``--plot`` adds ``OUT/resim_<mode>.png`` (recorded vs
+re-simulated, and the difference).  A log shorter than its run, or whose run did not
+complete, is said to be incomplete (stderr, JSON, a banner in the PNG).
+
+Exit codes: 0; 1 when a re-simulation without ``--set`` does not reproduce the log
+within ``--tolerance`` (default 0, a finite number >= 0) or its retune counts differ,
+or with ``--set --check`` when the difference exceeds ``--tolerance``; 2 on errors
+(unreadable, foreign or incomplete logs, bad edits, an output that exists), with a
+message naming the file and the missing topic or record.
 """
 
 from __future__ import annotations

@@ -218,8 +218,8 @@ def run_completeness(config: Mapping[str, Any], metadata: Mapping[str, Mapping[s
         period = 1.0 / float(rate) if isinstance(rate, (int, float)) and rate > 0 else 1e-3
     t = np.asarray(t_state, dtype=float)
     t = t[np.isfinite(t)]
-    span = float(t[-1] - t[0]) if len(t) else 0.0
-    missing = None if planned is None else max(0.0, planned - span)
+    span = float(t[-1] - t[0]) if len(t) else None  # None: no step stamps to judge
+    missing = None if planned is None or span is None else max(0.0, planned - span)
     # the last step may fall one period short of the end (and wall timing jitters)
     allowed = max(1.5 * period, 0.01 * planned) if planned else 0.0
     short = missing is not None and missing > allowed
