@@ -22,12 +22,12 @@ from pathlib import Path
 from .. import experiment
 from ..argtypes import non_negative_int, output_dir, params_file, positive_float
 from ..core.batch_sim import simulate_batch
-from ..core.certify import SLIDING, certify, plan_cases
 from ..core.hysteresis import PARAM_NAMES
 from ..experiment import ConfigError
 from ..offline import Run
 from ..params_spec import BOUND_MAX
 from ..progress import ProgressBar
+from ..studies.certify import SLIDING, certify, plan_cases
 from ._common import (
     add_set_argument,
     add_task_arguments,
@@ -107,7 +107,7 @@ def _check_size(args: argparse.Namespace, run: Run) -> None:
     lo, hi = box.interval
     k = (sum(hi[n] > lo[n] for n in PARAM_NAMES)
          + sum(r > 0 for r in experiment.plant_bounds(run.params["plant"]).values()))
-    m = 1 << k.bit_length() if k else 1  # as core.certify.covering_design: 2^k or 2 m rows
+    m = 1 << k.bit_length() if k else 1  # as studies.certify.covering_design: 2^k or 2 m rows
     vertices = 2 ** k if 2 ** k <= args.max_full else 2 * m
     variants = sum(len(args.methods) if law in SLIDING else 1 for law in args.law)
     n = ((vertices + args.runs + 1) * variants * len(args.x1) * len(args.x2)

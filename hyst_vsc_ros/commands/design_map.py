@@ -26,11 +26,11 @@ from ..argtypes import (
     positive_int,
 )
 from ..core.batch_sim import simulate_batch
-from ..core.design_map import design_map, grid
 from ..experiment import ConfigError
 from ..offline import Run
 from ..params_spec import BOUND_MAX
 from ..progress import ProgressBar
+from ..studies.design_map import design_map, grid
 from ._common import (
     add_set_argument,
     add_task_arguments,
