@@ -144,3 +144,43 @@ def test_resim_of_a_cut_short_log_says_so(logs, tmp_path, capsys, mode):
     assert doc["completeness"]["missing_s"] == pytest.approx(3.0)
     assert "INCOMPLETE run" in err and "interrupted" in err
     assert _red_pixels(tmp_path / f"resim_{mode[2:]}.png") > 0
+
+
+# ---------------------------------------------------------------------- a real run
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_recording_stopped_by_ctrl_c_is_reported_incomplete(tmp_path, capsys):
+    """bringup --record of the 5 s file, SIGINT (Ctrl-C) once the sim clock passed 1 s:
+    the log holds the part before the stop, and report says how much is missing."""
+    import signal
+    import subprocess
+
+    from ros_helpers import DOMAIN_ID, PY, ROOT, Probe, lockstep_config, ros_env
+    from rosgraph_msgs.msg import Clock
+
+    bag = tmp_path / "bag"
+    proc = subprocess.Popen([PY, "-m", "hyst_vsc_ros.cli", "bringup",
+                             str(lockstep_config(tmp_path)), "--record", str(bag),
+                             "--log-dir", str(tmp_path / "logs"),
+                             "--domain-id", str(DOMAIN_ID)],
+                            env=ros_env(), cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    probe = Probe("/", name="cut_short_probe", fresh=True)
+    try:
+        clock = probe.subscribe(Clock, "/clock")
+        assert probe.spin_until(lambda: clock and clock[-1][1].clock.sec >= 1, 120), \
+            "the run never reached t = 1 s"
+        proc.send_signal(signal.SIGINT)
+        stopped_at = clock[-1][1].clock.sec + clock[-1][1].clock.nanosec * 1e-9
+    finally:
+        probe.close()
+        err = proc.stderr.read()
+        proc.wait(timeout=120)
+    code, doc, out = _report(bag, tmp_path / "r", capsys)
+    assert code == 0, out + err
+    c = doc["completeness"]
+    assert not doc["complete"] and c["planned_duration_s"] == 5.0
+    assert stopped_at - 0.5 < c["span_s"] < 4.9, (c, stopped_at)  # stopped, not finished
+    assert c["missing_s"] == pytest.approx(5.0 - c["span_s"])
+    if c["stop_reason"] is not None:  # the recorder's run-end record, where it writes one
+        assert c["stop_reason"] == "interrupted", c
+    assert "INCOMPLETE run" in out and _red_pixels(tmp_path / "r" / "report.png") > 0
