@@ -116,6 +116,20 @@ def test_an_open_ended_run_is_judged_by_its_stop_reason_only(logs):
     assert run_completeness(cfg, {}, np.linspace(0, 2, 2001))["complete"]
 
 
+def test_an_unknown_stop_reason_leaves_the_judgement_to_the_span(logs):
+    """A recorder started by hand writes reason 'unknown': a whole span is complete, a
+    short one is incomplete and says that the reason is unknown."""
+    run_end = _run_end("unknown", detail="no bring-up reported how the run ended")
+    whole = run_completeness({}, run_end, np.linspace(0, 5, 5001))
+    assert whole["complete"] and whole["warnings"] == []
+    short = run_completeness({}, run_end, np.linspace(0, 2, 2001))
+    assert not short["complete"]
+    assert "the run ended: unknown (no bring-up reported" in short["warnings"][0]
+    # the top of experiment.duration's range is an open-ended run, also in the record
+    assert run_completeness({}, _run_end("completed", planned="1000000.0"),
+                            np.linspace(0, 2, 2001))["complete"]
+
+
 def test_the_degraded_list_is_shown(logs, tmp_path, capsys):
     code, doc, err = _report(logs["degraded"], tmp_path, capsys)
     assert code == 0 and doc["complete"]

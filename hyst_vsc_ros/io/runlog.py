@@ -168,7 +168,8 @@ def _planned_duration(config: Mapping[str, Any], run_end: Mapping[str, str]
         except ValueError:
             planned = math.nan
         if math.isfinite(planned) and planned >= 0:
-            return (planned if planned > 0 else None), RUN_END_RECORD
+            # 0 and the top of experiment.duration's range are an open-ended run
+            return (planned if 0 < planned < _OPEN_ENDED else None), RUN_END_RECORD
     params = config.get("params", {}) if isinstance(config, Mapping) else {}
     for node in ("plant", "controller", "actuator"):
         value = params.get(node, {}).get("experiment.duration")
@@ -226,7 +227,9 @@ def run_completeness(config: Mapping[str, Any], metadata: Mapping[str, Mapping[s
     reason = run_end.get("reason") or None
     detail = str(run_end.get("detail", "") or "")
     degraded = _degraded(run_end.get("degraded"))
-    stopped_early = reason is not None and reason != "completed"
+    # "unknown": no bring-up said how the run ended (a recorder started by hand): the
+    # span alone decides
+    stopped_early = reason is not None and reason not in ("completed", "unknown")
     warnings: list[str] = []
     if short or stopped_early:
         parts = []
@@ -234,7 +237,7 @@ def run_completeness(config: Mapping[str, Any], metadata: Mapping[str, Mapping[s
             parts.append(f"the log spans {span:.4g} s of the {planned:.4g} s planned "
                          f"({source}): {missing:.4g} s ({100 * missing / planned:.3g} %) "
                          f"missing")
-        if stopped_early:
+        if stopped_early or reason == "unknown":
             parts.append(f"the run ended: {reason}" + (f" ({detail})" if detail else ""))
         warnings.append("INCOMPLETE run: " + "; ".join(parts)
                         + "; metrics cover only the part that exists")
