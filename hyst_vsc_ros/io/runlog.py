@@ -141,12 +141,16 @@ def write_sim_log(result: Any, path: str | Path, config: dict[str, Any], *,
                 "effort": [u_prev]}, t_ns)
             v, u = float(result.v[k]), float(result.u[k])
             bag.write_msg(abs_topic(topics.V), {"data": v}, t_ns)
-            diag = [t_ns * 1e-9, x1, x2, float(result.s[k]), v, seg_codes[k],
-                    float(result.theta[k]), float(bool(result.feasible[k])),
-                    float(result.v_r_max[k]), float(result.v_l_min[k]),
-                    float(sigma[k]) if sigma is not None else math.nan, 0.0,
-                    float(STATUS_CODES["nonfinite"] if result.nonfinite_v[k] else 0), float(k),
-                    0.0]
+            fields = {
+                "t_state": t_ns * 1e-9, "x1": x1, "x2": x2, "s": float(result.s[k]), "v": v,
+                "segment": seg_codes[k], "theta": float(result.theta[k]),
+                "feasible": float(bool(result.feasible[k])),
+                "v_r_max": float(result.v_r_max[k]), "v_l_min": float(result.v_l_min[k]),
+                "sigma": float(sigma[k]) if sigma is not None else math.nan, "stale": 0.0,
+                "status": float(STATUS_CODES["nonfinite"] if result.nonfinite_v[k] else 0),
+                "step": float(k), "retunes": 0.0}
+            # by name: a field this writer does not know (a count) is 0 in an offline run
+            diag = [fields.get(name, 0.0) for name in topics.CONTROLLER_DIAG_FIELDS]
             bag.write_msg(abs_topic(topics.CONTROLLER_DIAGNOSTICS),
                           {"layout": diag_layout(topics.CONTROLLER_DIAG_FIELDS), "data": diag},
                           t_ns)
