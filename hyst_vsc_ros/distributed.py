@@ -159,9 +159,7 @@ def _host_port(address: str) -> tuple[str, int]:
 
 async def _identity(address: str, timeout: float) -> Any:
     """Dask's ``identity`` request: a scheduler answers ``{"type": "Scheduler", ...}``."""
-    from distributed.comm import connect
-
-    comm = await connect(address, timeout=timeout)
+    comm = await _dask().comm.connect(address, timeout=timeout)
     try:
         await comm.write({"op": "identity", "reply": True})
         return await comm.read()

@@ -444,7 +444,7 @@ def _parameter_value(value: Any) -> Any:
     return got.tolist() if isinstance(got, np.ndarray) else got
 
 
-def _check_only(args: argparse.Namespace, edits: dict[str, Any]) -> bool:
+def _checked(args: argparse.Namespace, edits: dict[str, Any]) -> bool:
     """Whether the difference is checked against ``--tolerance``: with ``--check``, and
     always for a re-simulation without edits, which claims the recorded run."""
     return args.check or not edits
@@ -510,7 +510,7 @@ def main(argv: list[str] | None = None) -> int:
     for warning in result["warnings"]:
         print(f"warning: {warning}", file=sys.stderr)
     print("wrote " + " and ".join(str(p) for p in written))
-    if _check_only(args, edits):
+    if _checked(args, edits):
         failed = []
         for name, st in result["comparisons"].items():
             worst = st["max_abs_diff"] + (math.inf if st["nonfinite_mismatch"] else 0.0)
