@@ -92,6 +92,8 @@ def world(tmp_path_factory) -> Path:
     (w / "resim_done").mkdir()  # this log's --controller result is there already
     (w / "resim_done" / "resim.json").write_text(json.dumps(
         {"log": str(w / "sim" / "log"), "controller": {}}))
+    (w / "bomb_bag").mkdir()  # a bag directory whose metadata.yaml is an alias bomb
+    (w / "bomb_bag" / "metadata.yaml").write_text(FILES["bomb.yaml"])
     (w / "resim_png").mkdir()  # a plot of an earlier resim, no resim.json
     (w / "resim_png" / "resim_actuator.png").write_bytes(b"an earlier plot")
     (w / "resim_other").mkdir()  # a resim.json of another log
@@ -381,6 +383,10 @@ ROWS = [
         "cannot write there"),
     row("report-unwritable-output", "report " + LOG + " --out /proc/hyst_vsc_out",
         "cannot write there"),
+    row("report-bag-metadata-alias-bomb", "report {w}/bomb_bag --out " + NEW,
+        "{w}/bomb_bag/metadata.yaml: expands to more than 100,000 YAML nodes"),
+    row("resim-bag-metadata-alias-bomb", "resim {w}/bomb_bag --actuator --out " + NEW,
+        "expands to more than"),
     row("report-run-directory", "report {w}/sim --out " + NEW,
         "did you mean {w}/sim/log?"),
     row("plot-loop-unwritable-output", "plot-loop --out /proc/hyst_vsc_loop.png",

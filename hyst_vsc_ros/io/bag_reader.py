@@ -308,15 +308,29 @@ def _bag_hint(path: Path) -> str:
     return f"; did you mean {bags[0]}?" if bags else ""
 
 
+#: Largest ``metadata.yaml`` read (rosbag2 writes a few kilobytes per file and topic).
+MAX_METADATA_BYTES = 16 << 20
+
+
 def _files_from_metadata(meta_path: Path) -> list[Path]:
+    from .yaml_config import load_bounded
+
     try:
-        doc = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
+        size = meta_path.stat().st_size
+        if size > MAX_METADATA_BYTES:
+            raise BagError(f"{meta_path}: {size:,} bytes, not a rosbag2 metadata file (at "
+                           f"most {MAX_METADATA_BYTES:,})")
+        doc = load_bounded(meta_path.read_text(encoding="utf-8"), str(meta_path))
         info = doc["rosbag2_bagfile_information"]
         storage = info["storage_identifier"]
         names = list(info["relative_file_paths"])
         compression = info.get("compression_mode") or ""
+    except BagError:
+        raise
     except (OSError, UnicodeDecodeError, yaml.YAMLError, TypeError, KeyError) as err:
         raise BagError(f"{meta_path}: not a rosbag2 metadata file ({err!r})") from None
+    except ValueError as err:  # a bound of load_bounded: an alias bomb, a duplicate key
+        raise BagError(f"not a rosbag2 metadata file: {err}") from None
     if storage != "mcap":
         raise BagError(f"{meta_path}: storage {storage!r} is not supported (only 'mcap')")
     if compression:

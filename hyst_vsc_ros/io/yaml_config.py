@@ -45,6 +45,7 @@ __all__ = [
     "WILDCARD",
     "check_sections",
     "dump_params_file",
+    "load_bounded",
     "load_params_file",
     "matches",
     "node_params",
@@ -125,25 +126,39 @@ def _expanded_size(root: yaml.Node | None, limit: int) -> int:
     return size[id(root)]
 
 
+def load_bounded(text: str, name: str = "<yaml>", max_nodes: int = MAX_NODES) -> Any:
+    """``yaml.safe_load(text)`` within bounds: at most ``max_nodes`` nodes with aliases
+    expanded, no key twice in a mapping, no nesting beyond Python's recursion limit.
+
+    Raises
+    ------
+    ParamsFileError
+        A bound is exceeded (the message starts with ``name``).
+    yaml.YAMLError
+        The text is not YAML.
+    """
+    loader = _Loader(text)
+    loader.name = name
+    try:
+        node = loader.get_single_node()
+        try:
+            _expanded_size(node, max_nodes)
+        except ValueError as err:
+            raise ParamsFileError(f"{name}: {err}") from None
+        return loader.construct_document(node) if node is not None else None
+    except RecursionError:
+        raise ParamsFileError(f"{name}: nested too deeply") from None
+    finally:
+        loader.dispose()
+
+
 def _read_yaml(path: Path) -> Any:
     """The document of ``path`` read within the limits of the module docstring."""
     size = path.stat().st_size
     if size > MAX_FILE_BYTES:
         raise ParamsFileError(f"{path}: {size:,} bytes; a parameter file may have at most "
                               f"{MAX_FILE_BYTES:,}")
-    loader = _Loader(path.read_text())
-    loader.name = str(path)
-    try:
-        node = loader.get_single_node()
-        try:
-            _expanded_size(node, MAX_NODES)
-        except ValueError as err:
-            raise ParamsFileError(f"{path}: {err}") from None
-        return loader.construct_document(node) if node is not None else None
-    except RecursionError:
-        raise ParamsFileError(f"{path}: nested too deeply for a parameter file") from None
-    finally:
-        loader.dispose()
+    return load_bounded(path.read_text(), str(path))
 
 
 def _flatten(prefix: str, tree: Any, out: dict[str, Any], where: str) -> None:
