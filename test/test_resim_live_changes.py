@@ -260,3 +260,33 @@ def test_a_recorded_run_with_live_changes_reproduces_exactly(tmp_path, capsys):
     assert result["comparisons"]["retunes"]["differing_steps"] == 0
     assert result["live_changes"]["retunes"] == len(retuned)
     assert result["live_changes"]["no-op"] >= sum(k == "noop" for k, _ in answers)
+
+
+def test_a_log_that_misses_the_first_steps_names_the_reason(tmp_path, capsys):
+    """The first 100 diagnostics rows removed (a recording that started late) and 10 in
+    the middle (rows the recorder lost): the
+    warning says that the law is re-simulated from its initial state; whether v then
+    differs is what the exit code says."""
+    from hyst_vsc_ros.io.bag_reader import open_bag
+
+    full = tmp_path / "full"
+    controller_log(full, {}, 601)
+    reader = open_bag(full)
+    late = tmp_path / "late"
+    with BagWriter(late) as bag:
+        for topic, info in reader.topics().items():
+            bag.add_topic(topic, info.msgtype)
+        for name, data in reader.metadata().items():
+            if name != "rosbag2":
+                bag.add_metadata(name, data)
+        for k, item in enumerate(reader.messages(["/controller/diagnostics"], raw=True)):
+            if k >= 100 and not 300 <= k < 310:  # late, and 10 rows lost on the way
+                bag.write(item.topic, bytes(item.message), item.log_time_ns,
+                          item.publish_time_ns)
+    code, result, err = _resim(late, tmp_path / "out", capsys)
+    assert "the log starts at the controller's step 100" in err
+    assert "10 control step(s) missing from the log in 1 gap(s) (the first after step 299)" \
+        in err
+    differs = result["comparisons"]["v"]["differing_steps"] > 0
+    assert code == (1 if differs else 0)
+    assert ("the recorded run is not reproduced" in err) == differs

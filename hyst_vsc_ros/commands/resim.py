@@ -333,6 +333,9 @@ def resim_controller(log: str | Path, edits: dict[str, Any] | None = None) -> di
         v_new[k] = out.v
         seg_new[k] = out.row()[_SEGMENT]
     ctx.warnings += _change_notes(tally, events, ret_rec, edits)
+    if "step" in index:
+        ctx.warnings += _step_notes(np.array([float(i.message.data[index["step"]])
+                                              for i in items]))
     complete = ctx.completeness()
     v_cmp = Comparison("v", t, v_rec, v_new)
     seg_cmp = Comparison("segment", t, seg_rec, seg_new)
@@ -416,6 +419,23 @@ def _due_by_count(changes: dict[str, Any], done: int, recorded: float) -> bool:
     """Whether a recorded change is applied before the step whose row says ``recorded``
     retunes: a law-independent change at once, the next retune when the count reached it."""
     return set(changes) <= _LAW_INDEPENDENT or recorded > done
+
+
+def _step_notes(steps: np.ndarray) -> list[str]:
+    """Why a re-simulation from these rows may not be the recorded run: the controller's
+    first steps, or steps inside the run, are not in the log (its ``step`` counts)."""
+    notes = []
+    if len(steps) and steps[0] > 0:
+        notes.append(f"the log starts at the controller's step {int(steps[0])}: its first "
+                     f"{int(steps[0])} steps are not in the log, so the re-simulated law "
+                     f"starts from its initial state, not from the recorded one")
+    gaps = np.flatnonzero(np.diff(steps) > 1) if len(steps) > 1 else np.array([], int)
+    if gaps.size:
+        lost = int(np.sum(np.diff(steps)[gaps] - 1))
+        notes.append(f"{lost} control step(s) missing from the log in {gaps.size} gap(s) "
+                     f"(the first after step {int(steps[gaps[0]])}): the law state after "
+                     f"them may differ from the recorded run's")
+    return notes
 
 
 def _controller_events(ctx: LogContext) -> list[tuple[int, dict]]:
