@@ -10,7 +10,7 @@ import numpy as np
 
 from ._common import json_text
 
-__all__ = ["compare", "plot", "write_json"]
+__all__ = ["check_existing", "compare", "plot", "write_json"]
 
 
 def compare(result: dict[str, Any]) -> str:
@@ -40,18 +40,35 @@ def _edits(edits: dict[str, Any]) -> str:
     return ", ".join(f"{k}={v}" for k, v in edits.items())
 
 
+def _old(path: Path) -> dict[str, Any] | None:
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return old if isinstance(old, dict) else None
+
+
+def check_existing(path: Path, log: str, mode: str, force: bool) -> None:
+    """Refuse (FileExistsError) to replace, without ``force``, a ``resim.json`` of
+    another log or one that holds a result of ``mode`` already (adding the other mode
+    of the same log replaces nothing)."""
+    if force or not path.exists():
+        return
+    old = _old(path)
+    if old is None or old.get("log") != str(log):
+        raise FileExistsError(f"{path} exists and is not the resim.json of {log}; pass "
+                              f"--force to overwrite it")
+    if mode in old:
+        raise FileExistsError(f"{path} already holds the --{mode} result of {log}; pass "
+                              f"--force to overwrite it")
+
+
 def write_json(result: dict[str, Any], path: Path, force: bool) -> None:
-    doc: dict[str, Any] = {"log": result["log"]}
-    if path.exists():
-        try:
-            old = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError):
-            old = None
-        if isinstance(old, dict) and old.get("log") == result["log"]:
-            doc = old
-        elif not force:
-            raise FileExistsError(f"{path} exists and is not the resim.json of "
-                                  f"{result['log']}; pass --force to overwrite it")
+    """Write (or add this mode to) ``path``; see :func:`check_existing` for ``force``."""
+    check_existing(path, result["log"], result["mode"], force)
+    old = _old(path) if path.exists() else None
+    doc: dict[str, Any] = old if old is not None and old.get("log") == result["log"] else {
+        "log": result["log"]}
     doc[result["mode"]] = {k: v for k, v in result.items() if k not in ("series", "log")}
     path.write_text(json_text(doc))
 
@@ -60,12 +77,13 @@ def write_json(result: dict[str, Any], path: Path, force: bool) -> None:
 _QUANTITY = {"v": "v, commanded torque [N·m]", "u": "u, actuator torque [N·m]"}
 
 
-def plot(result: dict[str, Any], path: Path) -> None:
+def plot(result: dict[str, Any], path: Path, banner: str = "") -> None:
     """Recorded and re-simulated series (left) and their difference (right), against
     the run's own time (the stamps of the states used: simulated time in sim mode)."""
     from ..plotting import style
 
-    series = [c for c in result["series"].values() if c.name != "segment"]
+    series = [c for c in result["series"].values()
+              if c.name not in ("segment", "retunes")]
     xlabel = ("t [s] (stamp of the state used, from the first)"
               if result["mode"] == "controller" else "t [s] (log time, from the first)")
 
@@ -97,6 +115,10 @@ def plot(result: dict[str, Any], path: Path) -> None:
             title += f" (--set {_edits(result['edits'])})"
         fig.suptitle(title)
         style.tidy_legends(fig)
+        if banner:
+            from ..plotting.figures import add_banner
+
+            add_banner(fig, banner)
         return style.save(fig, path)
 
     draw()
