@@ -334,8 +334,11 @@ def test_report_names_runs_and_overrides_in_labels_and_titles(tmp_path, monkeypa
     report_cmd.compare(tmp_path / "a" / "log", tmp_path / "b" / "log", tmp_path / "c")
     report_cmd.report(tmp_path / "b" / "log", tmp_path / "r")
     kw = seen["compare"]
-    assert kw["labels"] == (f"{tmp_path / 'a' / 'log'} (offline, fig3.yaml)",
-                            f"{tmp_path / 'b' / 'log'} (offline, fig3.yaml, --set law=lemma)")
-    assert kw["title"] == "comparison of two runs (B: --set law=lemma)"
-    assert seen["report"]["title"].endswith("--set law=lemma")
+    # simulate --duration is an override of experiment.duration, and is named as one
+    dur = "--set experiment.duration=0.2"
+    assert kw["labels"] == (f"{tmp_path / 'a' / 'log'} (offline, fig3.yaml, {dur})",
+                            f"{tmp_path / 'b' / 'log'} (offline, fig3.yaml, "
+                            f"--set law=lemma {dur})")
+    assert kw["title"] == f"comparison of two runs (A: {dur}; B: --set law=lemma {dur})"
+    assert seen["report"]["title"].endswith(f"--set law=lemma {dur}")
     assert seen["report"]["marks"].epsilon == 0.05 and seen["report"]["marks"].lam == 7.0
