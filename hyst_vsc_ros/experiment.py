@@ -56,7 +56,6 @@ __all__ = [
     "as_config_error",
     "check",
     "checked_value",
-    "update_law",
     "initial_state",
 ]
 
@@ -231,22 +230,3 @@ def check(p: Mapping[str, Any], node: str) -> Any:
     if node == "controller":
         return make_law(p)
     return None
-
-
-def update_law(old, p: Mapping[str, Any], new: Any = None):
-    """A law built from new parameters ``p`` that keeps what ``old`` knows of the actuator.
-
-    Used for live parameter changes: the command history is not lost.  ``new``: the law
-    already built from ``p`` (by :func:`check`), so that a change builds it once.  The
-    new law's own ``carry_state_from(old)`` (``SlidingModeLaw``: the working-point
-    estimator is kept when the box is unchanged, else restarted at the last command),
-    or ``reset(old.last_v)`` for the baselines
-    (:func:`hyst_vsc_ros.core.control_step.carry_over`, as ``ControlStep.retune``).
-    ``new``: the law already built from ``p`` (by :func:`check`), so that a change builds
-    it once.
-    """
-    from .core.control_step import carry_over
-
-    new = make_law(p) if new is None else new
-    carry_over(new, old)
-    return new

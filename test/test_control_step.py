@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hyst_vsc_ros import experiment
-from hyst_vsc_ros.core.control_step import DIAG_FIELDS, STATUS_CODES, ControlStep
+from hyst_vsc_ros.core.control_step import DIAG_FIELDS, STATUS_CODES, ControlStep, carry_over
 from hyst_vsc_ros.core.laws import SEGMENT_CODES, LawOutput, SlidingModeLaw
 
 
@@ -85,7 +85,7 @@ def test_stale_state_is_held_and_the_limit_is_strict():
 
 
 def test_retune_keeps_the_working_point_and_records_the_step():
-    """retune == experiment.update_law: same law state, effective from the next step."""
+    """retune == carry_over to a new law: same law state, effective from the next step."""
     p = experiment.defaults("controller")
     a, b = experiment.make_law(p), experiment.make_law(p)
     step_a = ControlStep(a, v0=0.0)
@@ -95,7 +95,8 @@ def test_retune_keeps_the_working_point_and_records_the_step():
         b.compute(x)
     p2 = {**p, "lambda": 5.0}
     event = step_a.retune(experiment.make_law(p2), {"lambda": 5.0})
-    b2 = experiment.update_law(b, p2)
+    b2 = experiment.make_law(p2)
+    carry_over(b2, b)
     assert event.step == 5 and step_a.retunes == [event]
     assert step_a.law.estimator is a.estimator  # same box: carried over, not rebuilt
     assert step_a.law.last_v == a.last_v

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from hyst_vsc_ros import experiment as ex
+from hyst_vsc_ros.core.control_step import carry_over
 from hyst_vsc_ros.core.laws import SlidingModeLaw
 from hyst_vsc_ros.io.yaml_config import (
     ParamsFileError,
@@ -248,16 +249,18 @@ def test_truth_is_reproducible_from_the_seed_and_inside_the_box():
     assert all(abs(tp[k] - nominal[k]) <= bounds[k] for k in nominal)
 
 
-def test_update_law_keeps_the_working_point_unless_the_box_changes():
+def test_carry_over_keeps_the_working_point_unless_the_box_changes():
     p = ex.defaults("controller")
     law = ex.make_law(p)
     import numpy as np
 
     for x1 in (0.8, 0.6, 0.4):
         law.compute(np.array([x1, -1.0]))
-    kept = ex.update_law(law, {**p, "lambda": 5.0})
+    kept = ex.make_law({**p, "lambda": 5.0})
+    carry_over(kept, law)
     assert isinstance(kept, SlidingModeLaw) and kept.surface.lam == 5.0
     assert kept.estimator is law.estimator
-    rebuilt = ex.update_law(law, {**p, "rho.c_r": 0.2})
+    rebuilt = ex.make_law({**p, "rho.c_r": 0.2})
+    carry_over(rebuilt, law)
     assert rebuilt.estimator is not law.estimator
     assert rebuilt.estimator.v == pytest.approx(law._last_v)

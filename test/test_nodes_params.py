@@ -24,6 +24,7 @@ from ros_helpers import (
 )
 
 from hyst_vsc_ros import experiment
+from hyst_vsc_ros.core.control_step import carry_over
 from hyst_vsc_ros.io.yaml_config import load_params_file, node_params
 
 pytestmark = pytest.mark.ros
@@ -286,11 +287,11 @@ def test_non_atomic_request_sets_each_parameter_on_its_own(ctl):
     assert res.successful
 
 
-def test_rho_change_is_effective_at_the_next_step_like_update_law(tmp_path):
-    """Changing a bound rebuilds the law with experiment.update_law from the next step.
+def test_rho_change_is_effective_at_the_next_step_like_carry_over(tmp_path):
+    """Changing a bound rebuilds the law (carry_over of the old one) from the next step.
 
     The expected commands come from the same builders offline: the fixed point of the
-    law at X before the change, and after update_law(law, p with the new rho.alpha3).
+    law at X before the change, and of the law built from p with the new rho.alpha3.
     """
     h = Harness(tmp_path, {"stale_periods": 1000})
     try:
@@ -298,7 +299,9 @@ def test_rho_change_is_effective_at_the_next_step_like_update_law(tmp_path):
         law = experiment.make_law(p0)
         v0 = _fixed_point(law)
         p1 = dict(p0, **{"rho.alpha3": 30.0})
-        v1 = _fixed_point(experiment.update_law(law, p1))
+        law1 = experiment.make_law(p1)
+        carry_over(law1, law)
+        v1 = _fixed_point(law1)
         assert abs(v1 - v0) > 1e-3  # the change is visible at all
         rows = h.fresh_rows(h.now(), 20)
         assert rows[-1]["v"] == pytest.approx(v0, abs=1e-9)

@@ -17,27 +17,11 @@ practice bit for bit: the same IEEE operations in the same order), tested on run
 covering ε = 0, the Lemma law, both baselines, backlash, dead zone and the
 mass-spring-damper, diverging runs included.
 
-Numpy or numba, chosen by measurement (2026-12-15, this 2-core x86_64 machine, load
-average 4-5 from other jobs, N = 1000 Fig. 3 runs, cost per control sample):
-
-=========================================  ==========  ===========================
-part                                       numpy       numba (core.batch_kernels)
-=========================================  ==========  ===========================
-working-point banks (1000 x 64 members)    2.96 ms     0.46 ms
-plant RK4, 10 sub-steps (sin/cos)          2.08 ms     1.17 ms
-law (Theorem 3.1 branches, both signs)     ~1.1 ms     (folded into one pass)
-whole loop, 1000 runs x 5 s, one process   ~27 s       13.7 s (scalar: 608 s)
-=========================================  ==========  ===========================
-
-Every numba kernel gives the numpy path's numbers bit for bit, and both give the
-scalar simulator's (same IEEE operations in the same order; numpy's and libm's float64
-sin/cos agree here, and the tolerance 1e-9 would absorb an ulp elsewhere).  So: numba
-for the loops (used when installed, the ``fast`` extra, 2x faster overall), numpy as
-the always-available fallback and as the readable form.  The per-sample driver stays
-in Python, between the kernels, so the working-point estimator is pluggable by its
-class: the law asks ``estimator.v_r_max()``, ``v_l_min()`` and calls
-``update(v)`` through the batch protocol, which another estimator implements in its
-own way.  ``bench/bench_batch.py`` prints the ratios measured side by side.
+The kernels are numba's when it is installed (:mod:`.batch_kernels`), numpy's
+otherwise, with the same numbers; the measured costs of each part are in
+docs/benchmarks.md ("Batch simulator: cost per control sample").  The working-point
+estimator is pluggable by its class: the law asks ``v_r_max()``, ``v_l_min()`` and
+calls ``update(v)`` through the batch protocol.
 """
 
 from __future__ import annotations

@@ -1,38 +1,23 @@
 """The "extended" hysteresis actuator of Section 2.1 (eqs. 3-6), scalar form.
 
-Geometry (eq. 3).  Six lines in the (v, u) plane::
+Six lines in the (v, u) plane (eq. 3)::
 
     r: u = m_r (v - c_r)      t: u = m_t v + c_t      s: u = m_s v + c_s   (v >= v3)
     l: u = m_l (v - c_l)      b: u = m_b v + c_b      i: u = m_i v + c_i   (v <= v4)
 
-with corners P1 = l ∩ t, P2 = r ∩ b, P3 = r ∩ t, P4 = l ∩ b (see ``docs/paper-and-code.md``)::
-
-    v1 = (m_l c_l + c_t) / (m_l - m_t)      v2 = (m_r c_r + c_b) / (m_r - m_b)
-    v3 = (m_r c_r + c_t) / (m_r - m_t)      v4 = (m_l c_l + c_b) / (m_l - m_b)
-
-and the derived offsets c_s = u3 - m_s v3, c_i = u4 - m_i v4.
-
-On [v4, v3] the ascending boundary is ``L(v) = max(b(v), r(v))`` (b on [v4, v2], r on
-[v2, v3]) and the descending boundary is ``U(v) = min(l(v), t(v))`` (l on [v4, v1], t on
-[v1, v3]).  The set of states is Sigma_B = closure(Lambda) ∪ Gamma: the band
-L(v) <= u <= U(v) for v in [v4, v3], the half line s for v >= v3 and i for v <= v4.
-
-The map Phi_h (eqs. 4-6).  For a monotone move of the input from v0 to v (the state
-(v0, u0) in Sigma_B), the output is, exactly, corners included::
+with corners v1..v4 and derived offsets c_s = u3 - m_s v3, c_i = u4 - m_i v4.  On
+[v4, v3] the ascending boundary is L(v) = max(b(v), r(v)), the descending one
+U(v) = min(l(v), t(v)); the states Sigma_B are the band L <= u <= U and the half lines
+s, i beyond.  The map Phi_h (eqs. 4-6) for a monotone move of the input from v0 to v
+is exact, corners included::
 
     rising  (v > v0):  u(v) = clip(u0 + m_b (v - v0), L(v), U(v))  for v <= v3, s(v) beyond
     falling (v < v0):  u(v) = clip(u0 + m_t (v - v0), L(v), U(v))  for v >= v4, i(v) beyond
 
-The inner lines of slope m_b (rising) and m_t (falling) are those of f_i and f_d; the
-clip is where they meet the boundary (the points v_u, v_g and v_d, v_h of the paper,
-with the sign of v_h corrected as in ``docs/paper-and-code.md``) after which the state follows the
-boundary.  The path is continuous and rate independent: it depends only on the
-sequence of input values, so a sampled input (each sample a monotone move from the
-previous one) is simulated exactly.
-
-Initial states outside Sigma_B are either rejected or projected (``project=True``):
-the projection keeps v and moves u to the nearest point of Sigma_B at that v (clip to
-[L(v), U(v)] inside [v4, v3], onto s or i outside).
+It is rate independent, so a sampled input is simulated exactly.  Initial states
+outside Sigma_B are rejected or projected (``project=True``: u moved to the nearest
+point of Sigma_B at that v).  docs/paper-and-code.md, section 1 derives the corners,
+the loop and the clip (with the sign of v_h corrected).
 """
 
 from __future__ import annotations

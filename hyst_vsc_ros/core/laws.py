@@ -1,60 +1,21 @@
 """The robust sliding-mode laws of Section 3: Lemma 3.1 (eqs. 9-10) and Theorem 3.1.
 
-Notation (Section 3).  For the surface s(x) and the nominal plant x' = h(x) + g(x) u::
+For the surface s(x) and the nominal plant x' = h(x) + g(x) u, w = ds/dx h,
+r = ds/dx g > 0 and rho(x) bounds |ds/dx (Δh + d)| (Assumption 2.2).  For each segment
+j of the nominal characteristic, v_e^(j) gives the equivalent control u = -w/r on it
+(eq. 8) and f̄_j bounds the effect of the uncertainties; the law is::
 
-    w(x) = ds/dx h(x),   r(x) = ds/dx g(x) > 0,   |ds/dx (Δh + d)| <= rho(x)
+    v = v_e^(j) + Θ_j f̄_j   (s < 0, first feasible j of i, b, r, s)
+    v = v_e^(j) - Θ_j f̄_j   (s > 0, first feasible j of s, t, l, i)
 
-For a segment j of the characteristic written with nominal values as u = m̂_j v + ĉ_j
-(j = s, i, b, t) or u = m̂_j (v - ĉ_j) (j = r, l), v_e^(j) gives the equivalent control
-u = -w/r on it, eq. (8)::
+with Θ_j inside its admissible open interval (the working-point bound v_r^max or
+v_l^min and the robust corners of the box), chosen by the Θ rule.  Lemma 3.1 is the
+same law on the half lines s and i only.  For |s| < ε (the boundary layer) the two
+branches are blended linearly in s/ε; ε = 0 is pure switching (sign(0) = 0).
 
-    v_e^(j) = -ĉ_j/m̂_j - w/(r m̂_j)    (j = s, i, b, t)
-    v_e^(j) =  ĉ_j     - w/(r m̂_j)    (j = r, l)
-
-and f̄_j bounds the effect of the uncertainties::
-
-    f̄_j = (rho + r rho_cj + r rho_mj |v_e^(j)|) / (r (m̂_j - rho_mj))                 (j = s,i,b,t)
-    f̄_k = (rho + r (m̂_k + rho_mk) rho_ck + r rho_mk |ĉ_k - v_e^(k)|) / (r (m̂_k - rho_mk))  (k = r,l)
-
-Correction (docs/paper-and-code.md): the paper writes |ĉ_k + rho_ck - v_e^(k)| in f̄_k, which is
-not an upper bound of the true error when v_e^(k) > ĉ_k.  With u = m_k (v - c_k), the
-error of the nominal line at v_e is Δm (v_e - ĉ) - m_k Δc, bounded by
-rho_m |v_e - ĉ| + (m̂ + rho_m) rho_c; that is the numerator used (paper's structure,
-ρ_c dropped from inside the absolute value).  For s and i, rho_c is the bound induced
-on the derived offsets c_s, c_i by the box (:meth:`UncertaintyBox.offset_bound`).
-
-Theorem 3.1 (s < 0: u must increase; the ascending boundary i, b, r, s is used).
-Segment j is feasible when the open interval of inputs
-
-    v in ( max{v_e^(j) + f̄_j, v_r^max, v̄_lo(j)},  v̲_hi(j) )
-
-is not empty, with (v̄_lo, v̲_hi) = (-, v̲4) for i, (v̄4, v̲2) for b, (v̄2, v̲3) for r,
-(v̄3, +inf) for s; this is Θ_j in the theorem's interval with v = v_e^(j) + Θ_j f̄_j.
-For s > 0 (the descending boundary s, t, l, i) v = v_e^(j) - Θ_j f̄_j must lie in
-
-    ( v̄_lo(j),  min{v_e^(j) - f̄_j, v_l^min, v̲_hi(j)} )
-
-with (v̄3, +inf) for s, (v̄1, v̲3) for t, (v̄4, v̲1) for l and (-inf, v̲4) for i.
-The first feasible segment in the order i, b, r, s (resp. s, t, l, i) is used, as in
-the theorem's case selection.  Correction: to be on segment j for *every* parameter
-set in the box the input must exceed the largest lower corner and stay below the
-smallest upper corner; the text copy of the paper shows v_2, v_3, v_4 (underlines
-lost) and, for s > 0, v̄_3, v̄_1, v̄_4 as upper limits, which contradicts Lemma 3.1's
-v̲_4 and the definition of the worst case; the robust corners are used here.
-
-Lemma 3.1 is the same law restricted to the segments s (s < 0) and i (s > 0).
-
-Θ rule (the paper leaves the choice open): with the admissible open interval
-(Θ_lo, Θ_hi) recomputed at every step,
-
-* ``fraction``: Θ = Θ_lo + κ (Θ_hi - Θ_lo) if Θ_hi is finite, else Θ_lo + δ;
-* ``margin``:   Θ = min(Θ_lo + δ, Θ_lo + κ (Θ_hi - Θ_lo)), or Θ_lo + δ if unbounded;
-
-with κ = ``theta_fraction`` in (0, 1) and δ = ``theta_offset`` > 0.
-
-Boundary layer (ε, ref. [11]): both branches are computed every step and, for
-|s| < ε, v = v_up (1 - σ)/2 + v_down (1 + σ)/2 with σ = s/ε; ε = 0 is pure switching
-(with sign(0) = 0).
+docs/paper-and-code.md, section 3 gives the formulas, the table of admissible
+intervals and two corrections to the printed paper (the bound f̄_k for k = r, l; the
+robust corner limits); section 4 the Θ rules (``fraction``, ``margin``).
 """
 
 from __future__ import annotations

@@ -1,37 +1,11 @@
 """Closed-loop performance metrics, from a :class:`SimResult` or from plain arrays.
 
 The array functions take numpy arrays only, so recorded ROS logs can use them too.
-Conventions (e = x1 - target, the regulation error of x1):
-
-settling_time
-    The time after which |e| stays within the band for the rest of the record.  The
-    band is ``band · |e(t0)|`` (relative, default 2 %) or ``band`` itself
-    (``absolute=True``).  The crossing is located by linear interpolation of |e|
-    between the last sample outside the band and the next one; ``t[0]`` if the record
-    never leaves the band, ``inf`` if the last sample is outside it.  Same clock as t.
-final_error
-    |e| at the last sample.
-max_error_tail
-    max |e| over the last ``window`` seconds (t >= t_end - window).
-total_variation
-    Σ |v_{k+1} - v_k|: chattering of the command.
-control_effort
-    ∫ |u| dt.  ``hold="zoh"`` (default): u_k is held on [t_k, t_{k+1}), as in the
-    simulation, so the integral is Σ |u_k| (t_{k+1} - t_k) (exact for a ZOH signal);
-    ``hold="trapezoid"`` for a signal sampled from a continuous one.
-interior_depth (``mean_interior_depth``)
-    min(u - L(v), U(v) - u) / (U(v) - L(v)) of each sample (0 on the boundary, 0.5 in
-    the middle of the loop), averaged over the record; TRUE actuator.
-interior_fraction
-    Fraction of samples whose (v_k, u_k) is strictly inside the loop interior Λ of the
-    TRUE actuator: v4 < v < v3 and L(v) + τ < u < U(v) - τ, with
-    τ = max(tol, 1e-7 (1 + |u|)); this is a subset of ``classify(...) == "interior"``
-    (classify's own boundary tolerance is 1e-7 (1 + |u|)).
-segment_usage
-    Counts and fractions of the segment labels the law reported.
-reaching_time
-    The first sample time with |s| <= tol, or at which s changed sign since the
-    previous sample (the surface was crossed between samples); ``inf`` if never.
+e = x1 - target is the regulation error of x1; each function's docstring gives its
+rule: :func:`settling_time`, :func:`final_error`, :func:`max_error_tail` (errors),
+:func:`total_variation` (chattering of the command), :func:`control_effort` (∫ |u| dt),
+:func:`interior_depth`, :func:`interior_fraction` (use of the loop interior of the TRUE
+actuator), :func:`segment_usage` (the law's segment labels), :func:`reaching_time`.
 """
 
 from __future__ import annotations
@@ -69,7 +43,13 @@ def _arr(a: Any) -> np.ndarray:
 
 
 def settling_time(t: Any, e: Any, band: float = 0.02, *, absolute: bool = False) -> float:
-    """Time after which |e| stays within the band (module docstring); inf if it does not."""
+    """Time after which |e| stays within the band for the rest of the record.
+
+    The band is ``band · |e(t0)|`` (relative, default 2 %) or ``band`` itself
+    (``absolute=True``).  The crossing is located by linear interpolation of |e| between
+    the last sample outside the band and the next one; ``t[0]`` if the record never
+    leaves the band, ``inf`` if the last sample is outside it.  Same clock as t.
+    """
     t, err = _arr(t), np.abs(_arr(e))
     if len(t) != len(err) or len(t) == 0:
         raise ValueError(f"t and e must have the same non-zero length ({len(t)}, {len(err)})")
@@ -105,7 +85,11 @@ def total_variation(v: Any) -> float:
 
 
 def control_effort(t: Any, u: Any, hold: str = "zoh") -> float:
-    """∫ |u| dt over the record (``hold`` = ``"zoh"`` or ``"trapezoid"``)."""
+    """∫ |u| dt over the record.
+
+    ``hold="zoh"`` (default): u_k held on [t_k, t_{k+1}), as in the simulation, so the
+    integral is Σ |u_k| (t_{k+1} - t_k); ``"trapezoid"`` for a sampled continuous signal.
+    """
     t, au = _arr(t), np.abs(_arr(u))
     if len(t) != len(au):
         raise ValueError("t and u must have the same length")
@@ -120,7 +104,11 @@ def control_effort(t: Any, u: Any, hold: str = "zoh") -> float:
 
 
 def interior_mask(params: HysteresisParams, v: Any, u: Any, tol: float = 1e-6) -> np.ndarray:
-    """Boolean mask: (v_k, u_k) strictly inside Λ of ``params`` (module docstring)."""
+    """Boolean mask: (v_k, u_k) strictly inside the loop interior Λ of ``params``.
+
+    v4 < v < v3 and L(v) + τ < u < U(v) - τ with τ = max(tol, 1e-7 (1 + |u|)): a subset
+    of ``classify(...) == "interior"`` (whose boundary tolerance is 1e-7 (1 + |u|)).
+    """
     p = params
     v, u = _arr(v), _arr(u)
     lo = np.maximum(p.m_b * v + p.c_b, p.m_r * (v - p.c_r))
@@ -192,7 +180,8 @@ def reaching_time(t: Any, s: Any, tol: float = 1e-3) -> float:
 
 @dataclass
 class Metrics:
-    """Scalar metrics of one run (module docstring); ``as_dict`` flattens the segments."""
+    """Scalar metrics of one run (the functions of this module); ``as_dict`` flattens the
+    segments."""
 
     settling_time: float
     final_error: float

@@ -83,10 +83,6 @@ class SimResult:
     def __len__(self) -> int:
         return len(self.t)
 
-    @property
-    def x_final(self) -> np.ndarray:
-        return self.x[-1]
-
     def to_dict(self) -> dict[str, Any]:
         """Arrays and scalars as a flat dict (``np.savez(**r.to_dict())`` works).
 

@@ -1,33 +1,22 @@
 """How the controller knows the actuator's working point without measuring u.
 
-The laws of Section 3 need v_r^max (resp. v_l^min): the largest (smallest) input at
-which a rising (falling) input surely reaches the ascending (descending) boundary of
-the loop from the current working point, "with the worst choice" of the parameters.
-The output u is "not available for control", so the controller cannot read it.  Two
-estimators are provided, chosen by ``working_point.method``:
+The laws of Section 3 need v_r^max (v_l^min): the largest (smallest) input at which a
+rising (falling) input surely reaches the ascending (descending) boundary from the
+current working point, with the worst parameters of the box.  ``working_point.method``
+chooses the estimator:
 
-``bound`` (:class:`WorkingPointBound`, the default) -- a guaranteed bound, proved in
-:mod:`.working_point_bound` (see also docs/paper-and-code.md): for EVERY parameter set
-of the box and EVERY initial output in Sigma_B, the true hit points stay inside
-[v_l^min, v_r^max] at every step.
+``bound`` (:class:`WorkingPointBound`, the default) -- a guaranteed bound for EVERY
+parameter set of the box and EVERY initial output in Sigma_B
+(:mod:`.working_point_bound`; proof in docs/paper-and-code.md, section 4).
 
 ``bank`` (:class:`WorkingPointEstimator`) -- a bank of model actuators driven by the
-controller's own commands.  The bank holds the nominal parameters plus
-``bank_size - 1`` distinct vertices of the uncertainty box, each twice: once
-starting from the lowest and once from the highest output the true actuator could
-have at the initial input (the lower and upper boundary of Sigma_B).  Because the
-hysteresis map is order preserving in the initial output, every true actuator with
-the parameters of a bank member stays between that member's two copies; and the
-hit abscissa is monotone in u.  So::
-
-    v_r^max = max over the bank of rising_hit()  + margin
-    v_l^min = min over the bank of falling_hit() - margin
-
-exact for the parameter sets in the bank, but NOT a bound over the box: actuators
-with parameters between the bank's vertices can hit later (measured: 2.8 % of the
-steps of a Section 5 run, by up to 0.056).  ``margin`` >= 0 adds safety.  When the
-uncertainty bounds change while running the bank is rebuilt at the current input
-with the full initial uncertainty (both boundaries), which is conservative.
+controller's own commands: the nominal parameters plus ``bank_size - 1`` vertices of
+the box, each started at the lowest and at the highest output possible at the initial
+input.  v_r^max is the bank's largest ``rising_hit()`` + margin, v_l^min its smallest
+``falling_hit()`` - margin: exact for the bank's members, NOT a bound over the box
+(measured: 2.8 % of the steps of a Section 5 run hit later, by up to 0.056).  A live
+change of the bounds rebuilds the bank at the current input with the whole loop
+possible.
 """
 
 from __future__ import annotations
@@ -165,10 +154,6 @@ class WorkingPointEstimator:
         ``update(v)``, ``reset(v0)``.  Used by :func:`~hyst_vsc_ros.core.batch_sim.
         simulate_batch`; another estimator class provides its own ``batch``."""
         return BatchBank.from_estimators(estimators)
-
-    def output_range(self) -> tuple[float, float]:
-        """Range of outputs the bank considers possible (diagnostics)."""
-        return float(self.bank.u.min()), float(self.bank.u.max())
 
 
 

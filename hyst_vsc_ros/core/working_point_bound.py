@@ -1,86 +1,18 @@
 """A working-point estimate that is a bound: v_r^max, v_l^min for the whole box.
 
-For one parameter set p of the box (Assumption 2.1) write L_p, U_p for the ascending
-and descending boundaries of Sigma_B, r, l, t, b for the lines of eq. (3).  The hit
-points of a state (v, u), read geometrically (a state exactly on a boundary hits it
-at once)::
+For every parameter set p of the box (Assumption 2.1) and every initial output in
+Sigma_B, the estimator keeps four numbers with::
 
-    h_r = v                                           u <= L(v), or v outside (v4, v3)
-    h_r = max(v, min(v + (u - r(v))/(m_r - m_b), v3)) otherwise                    (a)
-    h_f = v                                           u >= U(v), or v outside (v4, v3)
-    h_f = min(v, max(v - (l(v) - u)/(m_l - m_t), v4)) otherwise
+    H_lo <= h_r <= H,        G <= h_f <= G_hi
 
-:meth:`ExtendedHysteresis.rising_hit` is <= h_r and ``falling_hit`` >= h_f (they
-also count states within 1e-9 of a boundary as on it).  h_r and h_f are
-nondecreasing in u at fixed v, so they commute with the clip of the exact map
-(eqs. 4-6).  The estimator keeps four numbers with, for EVERY p of the box and
-EVERY initial output in Sigma_B::
-
-    H_lo <= h_r <= H,        G <= h_f <= G_hi,
-
-and reports v_r^max = H + margin, v_l^min = G - margin.
-
-**Boundary hits.**  H_p(v) = h_r(v, U_p(v)) and G_p(v) = h_f(v, L_p(v)).  With
-barred = max, underlined = min over the box::
-
-    H_p(v) <= H̄(v) = max(v, min(v + min(A_tr⁺, A_lr⁺), v̄3))   (= v if v <= v̲4)    (b)
-    H_p(v) >= H̲(v) = max(v, min(v + min(A_tr⁻, A_lr⁻), v̲3))   (= v if v <= v̄4)
-    G_p(v) >= G̲(v) = min(v, max(v - min(B_lb⁺, B_lr⁺), v̲4))   (= v if v >= v̄3)
-    G_p(v) <= Ḡ(v) = min(v, max(v - min(B_lb⁻, B_lr⁻), v̄4))   (= v if v >= v̲3)
-
-where A_tr⁺/⁻ is the max/min over the box of (t - r)/(m_r - m_b) at v, A_lr of
-(l - r)/(m_r - m_b), B_lb of (l - b)/(m_l - m_t), B_lr of (l - r)/(m_l - m_t).  This
-uses U = min(t, l), L = max(b, r) in the band, min/max commuting with (a), and
-max min <= min max.  (H̲, Ḡ also fall back to v, always a valid bound, where some
-loop of the box may be degenerate, U = L: min (t - b) or min (l - b), resp.
-min (t - r), <= 0; and H̄ = G̲ = v where max (t - b) <= 0: every loop of the box is
-a segment there, the dead zone of Remark 2.1, and every state is on both boundaries.)
-At fixed v each ratio is, in every single parameter, affine
-or a ratio of affine functions without a pole in the box (min m_r > max m_b,
-min m_l > max m_t there), hence monotone; so its extremes over the box are at
-vertices, and the 2^8 vertices of (m_r, m_l, m_t, m_b, c_r, c_t, c_l, c_b) give
-them exactly.  Each is a line in v at a vertex: only the upper (lower) convex hull
-of those lines is kept and evaluated per step.
-
-**Step** from v to v' (δ = |v' - v|), for a fixed p, case by case (interior, on
-r, l, b, t, from s, into i; the same checks as in ``_move``; where the cap at v3
-(v4) binds, i.e. the inner line meets t before r, the formula over-estimates, which
-keeps the bound):
-
-* rising: the inner line has slope m_b, parallel to the one defining h_r, so
-  h_r' = max(h_r, v'): **H' = max(H, v'), H_lo' = max(H_lo, v')** (exact).  For
-  the falling hit, (a) gives h_f' = clip(h_f + δ μ_p, G_p(v'), v') with
-  μ_p = (m_b - m_t)/(m_l - m_t), so::
-
-      G' = clip(G + δ μ̲, G̲(v'), v'),      G_hi' = clip(G_hi + δ μ̄, Ḡ(v'), v')     (c)
-
-  except for a state exactly on t when m_b < m_t: the rising inner line leaves t
-  and h_f jumps from v down to about v1 (the line is parallel to t and meets l
-  near P1).  This can only happen if G_hi >= v (someone may be on U) and v > v̲1;
-  then G' starts from min(G, v̲1).
-* falling: mirror image, κ_p = (m_b - m_t)/(m_r - m_b)::
-
-      G' = min(G, v'), G_hi' = min(G_hi, v'),
-      H' = clip(H + δ κ̄, v', H̄(v')),      H_lo' = clip(H_lo + δ κ̲, v', H̲(v'))     (d)
-
-  with the lift-off of a state exactly on b when m_t < m_b (h_r jumps up to about
-  v2): if H_lo <= v and v < v̄2, H' starts from max(H, v̄2).
-
-**All on b, all on t** (e).  If H <= v and v < v̲2, every state is on L and there
-L = b (a state strictly above b has h_r >= v2); when no m_t < m_b is possible the
-falling line goes below b, so every state stays on b: **H' = v'**.  Mirror: if
-G >= v, v > v̄1 and no m_b < m_t is possible, rising keeps every state on t: G' = v'.
-
-From s (v >= v3), falling: h_r = v and v + δ κ_p - [v3 + (v3 - v') κ_p] =
-(v - v3)(m_r - m_t)/(m_r - m_b) >= 0, so the clip returns H_p(v'), the true value;
-rising from i is the mirror.  Every right side is nondecreasing in the previous
-bound, in κ_p (μ_p) and in the boundary hit, so the extremes over the box (κ̄ etc.,
-vertices of (m_b, m_t, m_r) resp. (m_b, m_t, m_l)) keep the inequalities.
-
-**Start**: u0 anywhere in Sigma_B(v0) gives h_r in [v0, H_p(v0)] and h_f in
-[G_p(v0), v0]: H = H̄(v0), H_lo = v0, G = G̲(v0), G_hi = v0.  By induction every
-actuator of the box, whatever its initial output, has its hit points inside
-[v_l^min, v_r^max] at every step.  A relative allowance of 1e-12 covers rounding.
+where h_r, h_f are the rising and falling hit points of the actuator's state, and
+reports v_r^max = H + margin, v_l^min = G - margin.  The boundary hits are extreme at
+the 2^8 vertices of (m_r, m_l, m_t, m_b, c_r, c_t, c_l, c_b); only the upper (lower)
+convex hull of those lines in v is kept and evaluated per step.  Each step moves the
+bounds case by case (rising, falling, all on b, all on t, from s, into i); every right
+side is nondecreasing in the previous bound, so the box's extremes keep the
+inequalities.  The proof, step by step, is in docs/paper-and-code.md, section 4
+("The working-point bound: proof").
 """
 
 from __future__ import annotations

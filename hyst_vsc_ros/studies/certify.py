@@ -1,34 +1,20 @@
 """Robustness certificate: the closed loop over the whole uncertainty box of a file.
 
-What is run.  The factors are the parameters with a non-zero bound: the hysteresis
-parameters of Assumption 2.1 (m_j with rho_mj > 0, c_j with rho_cj > 0) and the plant
-parameters of Assumption 2.2 (rho.<name> > 0).  Each factor takes its two extreme
-values, and the parameter sets are:
+The factors are the parameters with a non-zero bound (Assumption 2.1: m_j, c_j;
+Assumption 2.2: ``rho.<name>``), each at its two extremes.  The parameter sets are
+the vertices (all 2^k if 2^k <= ``max_full``, else the fold-over of a
+Sylvester-Hadamard orthogonal array: strength 3, 32 rows for Section 5's k = 13, see
+:func:`covering_design`), ``n_random`` uniform draws from both boxes and the nominal
+set; a vertex whose hysteresis is no loop is skipped and counted.  Every set is run
+from every initial state of the grid x1 × x2 with every set point, for every law, and
+for the sliding-mode laws with both working-point estimators (``bound``, ``bank``).
 
-* the vertices: all 2^k combinations if 2^k <= ``max_full`` (256), else a covering
-  design: the fold-over of a Sylvester-Hadamard two-level orthogonal array, 2 m rows
-  for k < m a power of two (32 rows for Section 5's k = 13).  It is an orthogonal
-  array of strength 3: for EVERY choice of three factors, all 8 combinations of their
-  extremes occur (tested), and every row with every factor flipped occurs too.  The
-  worst corners of Section 2.1 (v̄1 ... v̲4) depend on 4 parameters and the f̄_j of
-  Section 3 on 2 to 3, so strength 3 covers every combination of the extremes of the
-  parameters that enter a single segment's bound, at 32 instead of 8192 runs;
-* ``n_random`` uniform draws from both boxes (hysteresis draws that are no loop are
-  redrawn, :meth:`UncertaintyBox.sample`);
-* the nominal parameters.
-
-A vertex whose hysteresis is no loop (corner order violated) is skipped and counted.
-Every parameter set is run from every initial state of the grid x1 × x2 with every
-set point, for every law, and for the sliding-mode laws with both working-point
-estimators (``bound`` and ``bank``), all from the same TRUE actuator state
-(``initial.v``, ``initial.u_mode`` of the file).
-
-Success of a run: not diverged, no non-finite command, and the error |x1 - x_ref| stays
-below ``tail_tol`` over the tail window, the last second or the last half of a shorter
-run (``max_error_tail``).  Per group (law,
-estimator) the certificate gives the success rate and, for every metric, the worst run
-with its parameters and initial state.  The runs are simulated by ``engine``: a
-callable with the signature of :func:`hyst_vsc_ros.core.batch_sim.simulate_batch`.
+A run succeeds when it does not diverge, commands nothing non-finite and keeps
+|x1 - x_ref| below ``tail_tol`` over the tail window (``max_error_tail``).  Per group
+(law, estimator) the certificate gives the success rate and, for every metric, the
+worst run with its parameters and initial state.  ``engine`` simulates the runs, with
+the signature of :func:`hyst_vsc_ros.core.batch_sim.simulate_batch`.  Why strength 3
+covers every single segment's bound: docs/certificate-and-design-map.md.
 """
 
 from __future__ import annotations

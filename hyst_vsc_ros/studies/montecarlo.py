@@ -1,33 +1,23 @@
 """Monte Carlo over uncertainty boxes: one draw, one run, one record of what was run.
 
 Each run i gets a :class:`Draw`: its TRUE plant, its TRUE actuator parameters, its
-initial state (x0, v0, u0; ``None`` where the run's own code decides) and an integer
-``seed``.  :func:`default_draws` makes Section 5 draws (plant ±``plant_rel``, default
-25 %, actuator uniform in the Section 5 box) from ``SeedSequence(seed).spawn(n)``, so
-run i is the same whatever the number of workers and the completion order; callers
-with their own rule (``hyst-vsc sweep``: the parameter file with ``seed = SEED + i``)
-pass ``draws=``.
+initial state (x0, v0, u0; ``None`` where the run's own code decides) and a ``seed``.
+:func:`default_draws` makes Section 5 draws from ``SeedSequence(seed).spawn(n)``, so
+run i is the same whatever the number of workers; callers with their own rule
+(``hyst-vsc sweep``: the file with ``seed = SEED + i``) pass ``draws=``.  The record of
+run i holds ``index``, ``seed``, every TRUE parameter simulated (``plant.<name>``,
+``hyst.<name>``, ``initial.*``), the metrics and ``error``, so that it can be
+re-simulated from the row alone.
 
-The record of run i holds ``index``, ``seed``, every TRUE parameter actually simulated
-(``plant.<name>``, ``hyst.<name>``, ``initial.*`` when the draw fixes them), the
-metrics and ``error``; a run must use ``draw.plant`` and ``draw.hyst`` (and the initial
-state when given) so that the record can be re-simulated from the row alone.
+* :func:`monte_carlo`: ``make_run(draw)`` runs ONE closed loop (a ``SimResult``, a
+  ``Metrics`` or a flat mapping); in ``multiprocessing`` processes, or here with
+  ``workers=1``.
+* :func:`monte_carlo_chunks`: ``make_batch(draws)`` runs a chunk at once (e.g.
+  :func:`~hyst_vsc_ros.core.batch_sim.simulate_batch`); ``map_chunks(fn, chunks,
+  progress)`` decides where chunks run (here, a process pool or a Dask cluster).
 
-Two ways to run the draws:
-
-* :func:`monte_carlo`: ``make_run(draw)`` runs ONE closed loop and returns a
-  :class:`~hyst_vsc_ros.core.simulate.SimResult` (metrics are then computed against the
-  TRUE actuator ``draw.hyst``), a :class:`~hyst_vsc_ros.core.metrics.Metrics`, or a
-  flat mapping of numbers; processes from ``multiprocessing`` ("fork" where available,
-  so ``make_run`` may be a closure), ``workers=1`` runs in this process.
-* :func:`monte_carlo_chunks`: ``make_batch(draws)`` runs a whole chunk of draws at once
-  (e.g. with :func:`~hyst_vsc_ros.core.batch_sim.simulate_batch`) and returns one result
-  per draw; ``map_chunks(fn, chunks, progress)`` decides where chunks run (in this
-  process by default; the command passes a process pool or a Dask cluster).
-
-An exception in a run (or a chunk) is recorded in ``error`` (the run counts as a
-failure) instead of stopping the batch.  Nothing here prints: ``progress(done, total)``
-is called as runs complete.
+An exception in a run (or a chunk) is recorded in ``error`` instead of stopping the
+batch.  Nothing here prints: ``progress(done, total)`` is called as runs complete.
 """
 
 from __future__ import annotations
