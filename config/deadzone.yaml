@@ -52,6 +52,8 @@
       alpha3: 8.58375
       k: 1.0
       c: 0.125
+      omega2: 3.67875
+      beta: 0.05
       d: 0.0
     # read by: plant, controller
     plant:
@@ -61,6 +63,8 @@
       alpha3: 34.335
       k: 4.0
       c: 0.5
+      omega2: 14.715
+      beta: 0.2
     # read by: plant, actuator
     seed: 1
     # read by: plant, actuator, controller

@@ -138,10 +138,10 @@ def make_actuator(p: Mapping[str, Any], params: HysteresisParams | None = None
 
 # ---------------------------------------------------------------- plant
 def plant_class(p: Mapping[str, Any]) -> type:
-    from .core import plants
+    """The registered class of ``plant.model`` (:data:`~hyst_vsc_ros.core.plants.PLANTS`)."""
+    from .core.plants import PLANTS
 
-    model = checked_value(p, "plant.model")
-    return {"one_link": plants.OneLinkRobot, "mass_spring_damper": plants.MassSpringDamper}[model]
+    return PLANTS[checked_value(p, "plant.model")]
 
 
 def plant_nominal(p: Mapping[str, Any]):

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .core.hysteresis import PARAM_NAMES, HysteresisParams
+from .core.plants import PLANTS
 from .core.uncertainty import OFFSET_KEYS, SLOPE_KEYS
 
 __all__ = [
@@ -54,7 +55,8 @@ class ParamSpec:
 BOUND_MAX = 1e6
 #: The Section 5 hysteresis: default nominal values and the base of the default bounds.
 SECTION5_HYSTERESIS = HysteresisParams.section5()
-_PLANT_DEFAULTS = {"alpha1": 1.0, "alpha2": 3.5, "alpha3": 34.335, "k": 4.0, "c": 0.5}
+#: Every parameter of every registered plant model (core.plants.PLANTS), once each.
+_PLANT_PARAMS = {prm.name: prm for cls in PLANTS.values() for prm in cls.parameters}
 
 
 def _specs() -> list[ParamSpec]:
@@ -91,16 +93,15 @@ def _specs() -> list[ParamSpec]:
             f"bound rho_c{j} on |c_{j} - ĉ_{j}| (Assumption 2.1)",
             lo=0.0, hi=BOUND_MAX, dynamic=True))
     # plant, eq. (11) by default
+    models = [cls.description or cls.model for cls in PLANTS.values()]
     out.append(ParamSpec("plant.model", "one_link",
-                         "plant model: one_link (eq. 11) or mass_spring_damper",
-                         choices=("one_link", "mass_spring_damper")))
-    for name, value in _PLANT_DEFAULTS.items():
-        what = ("one_link, eq. 11: α̂ = (1/T, m a, m g a)" if name.startswith("alpha")
-                else "mass_spring_damper: x2' = -(k x1 + c x2)/m + u/m, m = 1")
-        out.append(ParamSpec(f"plant.{name}", value,
-                             f"nominal plant parameter {name} ({what})",
+                         f"plant model: {', '.join(models[:-1])} or {models[-1]}",
+                         choices=tuple(PLANTS)))
+    for name, prm in _PLANT_PARAMS.items():
+        out.append(ParamSpec(f"plant.{name}", prm.default,
+                             f"nominal plant parameter {name} ({prm.meaning})",
                              lo=-BOUND_MAX, hi=BOUND_MAX))
-        out.append(ParamSpec(f"rho.{name}", round(0.25 * abs(value), 12),
+        out.append(ParamSpec(f"rho.{name}", round(prm.rel_bound * abs(prm.default), 12),
                              f"bound on |{name} - nominal| used in rho(x) (Assumption 2.2)",
                              lo=0.0, hi=BOUND_MAX, dynamic=True))
     out += [
@@ -179,8 +180,8 @@ SPECS: dict[str, ParamSpec] = {s.name: s for s in _specs()}
 
 _HYST = [f"hysteresis.{n}" for n in PARAM_NAMES]
 _RHO_H = [f"rho.m_{j}" for j in SLOPE_KEYS] + [f"rho.c_{j}" for j in OFFSET_KEYS]
-_PLANT = ["plant.model", *(f"plant.{n}" for n in _PLANT_DEFAULTS)]
-_RHO_P = [f"rho.{n}" for n in _PLANT_DEFAULTS]
+_PLANT = ["plant.model", *(f"plant.{n}" for n in _PLANT_PARAMS)]
+_RHO_P = [f"rho.{n}" for n in _PLANT_PARAMS]
 
 #: Which parameters each node declares.
 NODE_PARAMS: dict[str, list[str]] = {

@@ -9,7 +9,7 @@ uncertainty          Assumption 2.1: nominal values, bounds, worst-case corners
 laws                 Lemma 3.1 and Theorem 3.1 (sliding-mode laws), boundary layer, Θ rule
 working_point        the working-point estimators (v_r^max, v_l^min without measuring u)
 working_point_bound  the default estimator: a bound over the whole box
-plants               plant interface, one-link robot (eq. 11), mass-spring-damper, RK4 + ZOH
+plants/              plant interface and registry, one file a model (eq. 11 robot, ...), RK4
 baseline             PD and classic SMC laws that ignore the hysteresis (for comparison)
 control_step         one control sample (hold, guards, retune) for node and simulator alike
 simulate             offline sampled closed loop

@@ -144,13 +144,13 @@ def _branch(i, up, w, r, rho, vr, vl, order, seg, theta):  # pragma: no cover - 
 
 
 @_compiled
-def sliding_law(x1, x2, vr, vl, plant, seg, theta, up, down, last_v,
+def sliding_law(x1, x2, w_x, r_x, rho_x, vr, vl, plant, seg, theta, up, down, last_v,
                 out_v, out_s, out_seg, out_theta, out_feas):  # pragma: no cover - compiled
     """SlidingModeLaw.compute for every run, given v_r^max (vr) and v_l^min (vl).
 
-    ``plant`` (12, N): λ, x_ref, kind (0 one-link, 1 mass-spring-damper), α1, α2, α3,
-    k, c, m, ρ1, ρ2, ρ3 of the nominal plant, then (row 12) ρ_d, (row 13) ε.
-    ``last_v`` is updated in place (the held command).
+    ``w_x``, ``r_x``, ``rho_x`` (N,): w, r and ρ(x) of the nominal plant at x (its
+    model's ``batch_terms``); ``plant`` (4, N): λ, x_ref, ρ_d, ε.  ``last_v`` is
+    updated in place (the held command).
     """
     for i in range(x1.shape[0]):
         lam = plant[0, i]
@@ -160,24 +160,12 @@ def sliding_law(x1, x2, vr, vl, plant, seg, theta, up, down, last_v,
         held = not (math.isfinite(a) and math.isfinite(b) and math.isfinite(s))
         w = r = rho = 0.0
         if not held:
-            if plant[2, i] == 0.0:
-                cos1, sin1 = math.cos(a), math.sin(a)
-                h2 = -plant[3, i] * b + plant[4, i] * b * b * cos1 - plant[5, i] * sin1
-                w = lam * b + h2
-                r = 1.0
-                rho = (plant[9, i] * abs(b) + plant[10, i] * b * b * abs(cos1)
-                       + plant[11, i] * abs(sin1))
-            else:
-                m = plant[8, i]
-                h2 = (-plant[6, i] * a - plant[7, i] * b) / m
-                w = lam * b + h2
-                r = 1.0 / m
-                rho = abs(-a / m) * plant[9, i] + abs(-b / m) * plant[10, i]
+            w, r, rho = w_x[i], r_x[i], rho_x[i]
             held = not (math.isfinite(r) and r > 0)
         v, code, th, feasible = math.nan, HOLD, math.nan, False
         if not held:
-            rho = rho + plant[12, i] * 1.0
-            eps = plant[13, i]
+            rho = rho + plant[2, i] * 1.0
+            eps = plant[3, i]
             if eps > 0:
                 sigma = s / eps
             else:

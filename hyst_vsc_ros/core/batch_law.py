@@ -15,15 +15,16 @@ equality is tested.  The working-point estimator of a sliding-mode law is batche
 its own class: ``type(law.estimator).batch(estimators)`` (see
 :meth:`~hyst_vsc_ros.core.working_point.WorkingPointEstimator.batch`).
 
-Supported nominal plants: :class:`~hyst_vsc_ros.core.plants.OneLinkRobot` and
-:class:`~hyst_vsc_ros.core.plants.MassSpringDamper` with the surface
-s = x2 + λ (x1 - x_ref) (:class:`~hyst_vsc_ros.core.laws.SlidingSurface`).
+Nominal plants: any registered 2-state model, by its ``batch_terms`` (or run by run
+with the scalar arithmetic), with the surface s = x2 + λ (x1 - x_ref)
+(:class:`~hyst_vsc_ros.core.laws.SlidingSurface`).
 The reason strings of the scalar laws are not produced.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -32,7 +33,6 @@ import numpy as np
 from .baseline import ClassicSMC, PDController
 from .batch_kernels import KERNELS
 from .laws import SEGMENT_CODES, SlidingModeLaw, SlidingSurface
-from .plants import MassSpringDamper, OneLinkRobot
 
 __all__ = ["BatchLawOutput", "BatchLaws"]
 
@@ -56,53 +56,56 @@ class BatchLawOutput:
     v_l_min: np.ndarray
 
 
-class _Nominal:
-    """w = ds/dx h(x), r = ds/dx g(x) and ρ(x) of the nominal plants (batch form)."""
+def _scalar_terms(plants: Sequence[Any], rho: Sequence[Mapping[str, float]],
+                  lam: np.ndarray) -> Callable[..., tuple[np.ndarray, ...]]:
+    """(w, r, ρ) of plants whose model has no batch form: each run with the scalar
+    law's own arithmetic (``hg2``, :meth:`Plant.delta_bound`; the same numbers)."""
+    lams = [float(v) for v in lam]
+    bounds = [dict(b) for b in rho]
 
-    def __init__(self, plants: Sequence[Any], rho: Sequence[dict[str, float]],
+    def terms(x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, ...]:
+        n = len(x1)
+        w, r, q = np.full(n, _NAN), np.full(n, _NAN), np.full(n, _NAN)
+        for i, plant in enumerate(plants):
+            a, b = float(x1[i]), float(x2[i])
+            if not (math.isfinite(a) and math.isfinite(b)):
+                continue
+            h1, h2, g1, g2 = plant.hg2(a, b)
+            lm = lams[i]
+            w[i], r[i] = lm * h1 + 1.0 * h2, lm * g1 + 1.0 * g2
+            q[i] = plant.delta_bound((a, b), (lm, 1.0), bounds[i])
+        return w, r, q
+
+    return terms
+
+
+class _Nominal:
+    """w = ds/dx h(x), r = ds/dx g(x) and ρ(x) of the nominal plants (batch form),
+    grouped by model: each group by its model's ``batch_terms``, if it has one."""
+
+    def __init__(self, plants: Sequence[Any], rho: Sequence[Mapping[str, float]],
                  lam: np.ndarray) -> None:
-        kinds = []
-        for p in plants:
-            if type(p) is OneLinkRobot:
-                kinds.append(0)
-            elif type(p) is MassSpringDamper:
-                kinds.append(1)
-            else:
-                raise TypeError(f"batch laws support OneLinkRobot and MassSpringDamper "
-                                f"nominal plants, got {type(p).__name__}")
-        self.kind = np.array(kinds)
-        self.lam = lam
-        bounds = [p._bounds_vector(b) for p, b in zip(plants, rho, strict=True)]
-        col = [[(p.params()[k] if k in p.param_names else 0.0) for p in plants]
-               for k in ("alpha1", "alpha2", "alpha3", "k", "c")]
-        self.a1, self.a2, self.a3, self.k, self.c = (np.array(c, dtype=float) for c in col)
-        self.m = np.array([getattr(p, "m", 1.0) for p in plants], dtype=float)
-        pad = [tuple(b) + (0.0,) * (3 - len(b)) for b in bounds]
-        self.r1, self.r2, self.r3 = (np.array(c, dtype=float) for c in zip(*pad, strict=True))
-        self.one = bool(np.all(self.kind == 0))
-        self.msd = bool(np.all(self.kind == 1))
+        groups: dict[type, list[int]] = {}
+        for i, p in enumerate(plants):
+            groups.setdefault(type(p), []).append(i)
+        self.groups = []
+        for cls, idx in groups.items():
+            members = [plants[i] for i in idx]
+            bounds = [rho[i] for i in idx]
+            batch = getattr(cls, "batch_terms", None)
+            fn = (batch if batch is not None else _scalar_terms)(members, bounds, lam[idx])
+            self.groups.append((np.array(idx, dtype=np.intp), fn))
 
     def terms(self, x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, ...]:
         """(w, r, ρ) per run; same operations as Plant.h/g/delta_bound with ds = [λ, 1]."""
-        lam = self.lam
-        if not self.msd:  # OneLinkRobot.h, delta_bound (closed form, |ds2| = 1)
-            cos1, sin1 = np.cos(x1), np.sin(x1)
-            h2 = -self.a1 * x2 + self.a2 * x2 * x2 * cos1 - self.a3 * sin1
-            w0 = lam * x2 + h2
-            r0 = np.ones_like(x1)
-            rho0 = (self.r1 * np.abs(x2) + self.r2 * x2 * x2 * np.abs(cos1)
-                    + self.r3 * np.abs(sin1))
-            if self.one:
-                return w0, r0, rho0
-        m = self.m  # MassSpringDamper.h, g = B, generic delta_bound (regressor)
-        h2 = (-self.k * x1 - self.c * x2) / m
-        w1 = lam * x2 + h2
-        r1 = 1.0 / m
-        rho1 = np.abs(-x1 / m) * self.r1 + np.abs(-x2 / m) * self.r2
-        if self.msd:
-            return w1, r1, rho1
-        sel = self.kind == 0
-        return np.where(sel, w0, w1), np.where(sel, r0, r1), np.where(sel, rho0, rho1)
+        if len(self.groups) == 1:
+            w, r, q = self.groups[0][1](x1, x2)
+            return w, np.broadcast_to(r, np.shape(x1)), q
+        out = np.empty((3, len(x1)))
+        for idx, fn in self.groups:
+            for row, part in zip(out, fn(x1[idx], x2[idx]), strict=True):
+                row[idx] = part
+        return out[0], out[1], out[2]
 
 
 def _surface(laws: Sequence[Any], what: str) -> tuple[np.ndarray, np.ndarray]:
@@ -155,10 +158,8 @@ class _SlidingGroup:
         if not compiled and getattr(self.estimator, "compiled", False):
             self.estimator.compiled = False  # numpy everywhere when asked
         if compiled:
-            nom = self.nominal
             self._plant = np.ascontiguousarray(np.stack([
-                self.lam, self.x_ref, nom.kind.astype(float), nom.a1, nom.a2, nom.a3, nom.k,
-                nom.c, nom.m, nom.r1, nom.r2, nom.r3, self.rho_d, self.eps]))
+                self.lam, self.x_ref, self.rho_d, self.eps]))
             self._seg = np.ascontiguousarray(np.stack([
                 self.m_hat, self.c_hat, self.rho_m, self.rho_c, self.lo_c, self.hi_c,
                 self.shifted.astype(float), self.usable.astype(float)]))
@@ -231,7 +232,11 @@ class _SlidingGroup:
         out = BatchLawOutput(v=np.empty(n), s=np.empty(n), segment=np.empty(n, np.intp),
                              theta=np.empty(n), feasible=np.empty(n, bool),
                              v_r_max=v_r_max, v_l_min=v_l_min)
+        w, r, rho = self.nominal.terms(x1, x2)
         KERNELS.sliding_law(np.ascontiguousarray(x1), np.ascontiguousarray(x2),
+                            np.ascontiguousarray(w, dtype=float),
+                            np.ascontiguousarray(r, dtype=float),
+                            np.ascontiguousarray(rho, dtype=float),
                             np.ascontiguousarray(v_r_max), np.ascontiguousarray(v_l_min),
                             self._plant, self._seg, self._theta, self.up, self.down,
                             self.last_v, out.v, out.s, out.segment, out.theta, out.feasible)

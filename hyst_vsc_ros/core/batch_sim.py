@@ -40,7 +40,7 @@ from .batch_law import BatchLaws
 from .hysteresis import ExtendedHysteresis, HysteresisParams
 from .laws import SEGMENT_CODES
 from .metrics import Metrics, classify_array, compute_metrics
-from .plants import MassSpringDamper, OneLinkRobot, Plant, substeps
+from .plants import Plant, make_zoh, substeps
 from .simulate import SimResult
 
 __all__ = ["BatchResult", "simulate_batch"]
@@ -106,89 +106,56 @@ class BatchResult:
         return [compute_metrics(self.run(i), self.hyst[i], **kwargs) for i in range(len(self))]
 
 
+def _scalar_zoh(plants: Sequence[Plant], period: float, dt: float
+                ) -> Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, ...]]:
+    """ZOH RK4 of plants whose model has no batch form: each run by its scalar
+    integrator (:func:`~hyst_vsc_ros.core.plants.make_zoh`, the same numbers); a step
+    that fails (e.g. cos(inf)) gives nan, which stops the run as diverged."""
+    advance = [make_zoh(p, period, dt) for p in plants]
+
+    def step(x1: np.ndarray, x2: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, ...]:
+        n1, n2 = np.empty_like(x1), np.empty_like(x2)
+        for i, fn in enumerate(advance):
+            a, b, ui = float(x1[i]), float(x2[i]), float(u[i])
+            try:
+                n1[i], n2[i] = fn((a, b), ui)
+            except (ValueError, OverflowError):
+                n1[i] = n2[i] = math.nan
+        return n1, n2
+
+    return step
+
+
 class _Plants:
-    """TRUE plants of the batch, grouped by model, with their ZOH RK4 (scalar formulas)."""
+    """TRUE plants of the batch, grouped by model, each group advanced by its model's
+    ``batch_zoh`` (or run by run with its scalar integrator when it has none)."""
 
-    def __init__(self, plants: Sequence[Plant], steps: Sequence[float],
+    def __init__(self, plants: Sequence[Plant], period: float, dt: float,
                  compiled: bool) -> None:
-        self.compiled = compiled
-        kind = []
-        for p in plants:
-            if type(p) is OneLinkRobot:
-                kind.append(0)
-            elif type(p) is MassSpringDamper:
-                kind.append(1)
-            else:
-                raise TypeError(f"the batch simulator supports OneLinkRobot and "
-                                f"MassSpringDamper plants, got {type(p).__name__}; use "
-                                f"core.simulate.simulate")
-        kind_arr = np.array(kind)
-        self.one = np.flatnonzero(kind_arr == 0)
-        self.msd = np.flatnonzero(kind_arr == 1)
+        steps = substeps(period, dt)
+        groups: dict[type, list[int]] = {}
+        for i, p in enumerate(plants):
+            if p.n != 2:
+                raise TypeError(f"the batch simulator runs 2-state plants, got "
+                                f"{type(p).__name__} with {p.n}; use core.simulate.simulate")
+            groups.setdefault(type(p), []).append(i)
         self.n = len(plants)
-        one = [plants[i] for i in self.one]
-        self.a1 = np.array([p.alpha1 for p in one], dtype=float)
-        self.a2 = np.array([p.alpha2 for p in one], dtype=float)
-        self.a3 = np.array([p.alpha3 for p in one], dtype=float)
-        msd = [plants[i] for i in self.msd]
-        self.k = np.array([p.k for p in msd], dtype=float)
-        self.c = np.array([p.c for p in msd], dtype=float)
-        self.inv_m = np.array([1.0 / p.m for p in msd], dtype=float)
-        self.plan = tuple((h, 0.5 * h, h / 6.0) for h in steps)
-        self.plan_arr = np.array(self.plan, dtype=float)
-
-    def _one_link(self, x1: np.ndarray, x2: np.ndarray, u: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray]:
-        """OneLinkRobot.zoh_kernel, eq. (11), element by element."""
-        a1, a2, a3 = self.a1, self.a2, self.a3
-        if self.compiled:
-            o1, o2 = np.empty_like(x1), np.empty_like(x2)
-            KERNELS.rk4_one_link(a1, a2, a3, self.plan_arr, x1, x2, u, o1, o2)
-            return o1, o2
-        cos, sin = np.cos, np.sin
-        for h, hh, h6 in self.plan:
-            b1 = -a1 * x2 + a2 * x2 * x2 * cos(x1) - a3 * sin(x1) + u
-            y1, y2 = x1 + hh * x2, x2 + hh * b1
-            b2 = -a1 * y2 + a2 * y2 * y2 * cos(y1) - a3 * sin(y1) + u
-            z1, z2 = x1 + hh * y2, x2 + hh * b2
-            b3 = -a1 * z2 + a2 * z2 * z2 * cos(z1) - a3 * sin(z1) + u
-            w1, w2 = x1 + h * z2, x2 + h * b3
-            b4 = -a1 * w2 + a2 * w2 * w2 * cos(w1) - a3 * sin(w1) + u
-            x1 = x1 + h6 * (x2 + 2.0 * y2 + 2.0 * z2 + w2)
-            x2 = x2 + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-        return x1, x2
-
-    def _mass_spring(self, x1: np.ndarray, x2: np.ndarray, u: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray]:
-        """plants.rk4_two_state with MassSpringDamper.two_state_rhs, element by element."""
-        k, c, inv_m = self.k, self.c, self.inv_m
-        if self.compiled:
-            o1, o2 = np.empty_like(x1), np.empty_like(x2)
-            KERNELS.rk4_mass_spring(k, c, inv_m, self.plan_arr, x1, x2, u, o1, o2)
-            return o1, o2
-        for h, hh, h6 in self.plan:
-            a1, b1 = x2, (u - k * x1 - c * x2) * inv_m
-            p1, p2 = x1 + hh * a1, x2 + hh * b1
-            a2, b2 = p2, (u - k * p1 - c * p2) * inv_m
-            q1, q2 = x1 + hh * a2, x2 + hh * b2
-            a3, b3 = q2, (u - k * q1 - c * q2) * inv_m
-            r1, r2 = x1 + h * a3, x2 + h * b3
-            a4, b4 = r2, (u - k * r1 - c * r2) * inv_m
-            x1 = x1 + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-            x2 = x2 + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-        return x1, x2
+        self.groups = []
+        for cls, idx in groups.items():
+            members = [plants[i] for i in idx]
+            batch = getattr(cls, "batch_zoh", None)
+            fn = (batch(members, steps, compiled) if batch is not None
+                  else _scalar_zoh(members, period, dt))
+            self.groups.append((np.array(idx, dtype=np.intp), fn))
 
     def advance(self, x1: np.ndarray, x2: np.ndarray, u: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
         """States after one control period with u held."""
-        if len(self.one) == self.n:
-            return self._one_link(x1, x2, u)
-        if len(self.msd) == self.n:
-            return self._mass_spring(x1, x2, u)
+        if len(self.groups) == 1:
+            return self.groups[0][1](x1, x2, u)
         n1, n2 = np.empty_like(x1), np.empty_like(x2)
-        for idx, fn in ((self.one, self._one_link), (self.msd, self._mass_spring)):
-            if len(idx):
-                n1[idx], n2[idx] = fn(x1[idx], x2[idx], u[idx])
+        for idx, fn in self.groups:
+            n1[idx], n2[idx] = fn(x1[idx], x2[idx], u[idx])
         return n1, n2
 
 
@@ -203,7 +170,7 @@ def simulate_batch(plants: Sequence[Plant], actuators: Sequence[ExtendedHysteres
     Parameters
     ----------
     plants : sequence of Plant
-        TRUE plants (OneLinkRobot or MassSpringDamper; 2 states).
+        TRUE plants (any registered 2-state model).
     actuators : sequence of ExtendedHysteresis
         TRUE actuators at their initial state (read, not stepped).
     laws : sequence
@@ -240,7 +207,7 @@ def simulate_batch(plants: Sequence[Plant], actuators: Sequence[ExtendedHysteres
     for a in actuators:
         if not isinstance(a, ExtendedHysteresis):
             raise TypeError(f"actuators must be ExtendedHysteresis, got {type(a).__name__}")
-    truth = _Plants(plants, substeps(control_period, dt), compiled)
+    truth = _Plants(plants, control_period, dt, compiled)
     n_steps = round(duration / control_period)
     big = n_steps + 1
     states = np.array([a.state for a in actuators], dtype=float)

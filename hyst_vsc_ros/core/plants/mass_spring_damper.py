@@ -1,0 +1,119 @@
+"""A linear mass-spring-damper (``plant.model: mass_spring_damper``)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+
+import numpy as np
+
+from .base import Plant, PlantError, PlantParam, TwoStateRhs
+
+__all__ = ["MassSpringDamper"]
+
+
+class MassSpringDamper(Plant):
+    """Linear mass-spring-damper with known mass m and uncertain k, c::
+
+        x1' = x2
+        x2' = -(k/m) x1 - (c/m) x2 + u/m
+
+    h(x) = A x with A = [[0, 1], [-k/m, -c/m]], g = [0, 1/m], Φ(x) = [[0, 0],
+    [-x1/m, -x2/m]]; ρ(x) = |∂s/∂x2| (ρ_k |x1| + ρ_c |x2|) / m.
+    """
+
+    model = "mass_spring_damper"
+    description = "mass_spring_damper"
+    state_names = ("position", "velocity")
+    parameters = (
+        PlantParam("k", 4.0, "mass_spring_damper: x2' = -(k x1 + c x2)/m + u/m, m = 1"),
+        PlantParam("c", 0.5, "mass_spring_damper: x2' = -(k x1 + c x2)/m + u/m, m = 1"),
+    )
+
+    def __init__(self, k: float, c: float, m: float = 1.0) -> None:
+        m = float(m)
+        if not (math.isfinite(m) and m > 0):
+            raise PlantError(f"mass m must be finite and > 0, got {m}")
+        self.m = m
+        self._set_params({"k": k, "c": c})
+
+    def A(self) -> np.ndarray:
+        """State matrix of the linear plant."""
+        return np.array([[0.0, 1.0], [-self.k / self.m, -self.c / self.m]])
+
+    def B(self) -> np.ndarray:
+        """Input vector of the linear plant (equals g)."""
+        return np.array([0.0, 1.0 / self.m])
+
+    def hg2(self, x1: float, x2: float) -> tuple[float, float, float, float]:
+        """h and g in scalar math (see :class:`Plant`, fast paths)."""
+        return x2, (-self.k * x1 - self.c * x2) / self.m, 0.0, 1.0 / self.m
+
+    def regressor(self, x: np.ndarray) -> np.ndarray:
+        x1, x2 = float(x[0]), float(x[1])
+        return np.array([[0.0, 0.0], [-x1 / self.m, -x2 / self.m]])
+
+    def two_state_rhs(self) -> TwoStateRhs:
+        k, c, inv_m = self.k, self.c, 1.0 / self.m
+
+        def rhs(x1: float, x2: float, u: float) -> tuple[float, float]:
+            return x2, (u - k * x1 - c * x2) * inv_m
+
+        return rhs
+
+    # ------------------------------------------------------------ batch forms
+    @classmethod
+    def batch_zoh(cls, plants: Sequence[MassSpringDamper], steps: Sequence[float],
+                  compiled: bool) -> Callable[..., tuple[np.ndarray, np.ndarray]]:
+        """``rk4_two_state`` with :meth:`two_state_rhs` for N plants at once (numpy, or
+        the compiled :func:`~hyst_vsc_ros.core.batch_kernels.rk4_mass_spring`)."""
+        k = np.array([p.k for p in plants], dtype=float)
+        c = np.array([p.c for p in plants], dtype=float)
+        inv_m = np.array([1.0 / p.m for p in plants], dtype=float)
+        plan = tuple((h, 0.5 * h, h / 6.0) for h in steps)
+        plan_arr = np.array(plan, dtype=float)
+        if compiled:
+            from ..batch_kernels import KERNELS
+
+            def advance_compiled(x1: np.ndarray, x2: np.ndarray, u: np.ndarray
+                                 ) -> tuple[np.ndarray, np.ndarray]:
+                o1, o2 = np.empty_like(x1), np.empty_like(x2)
+                KERNELS.rk4_mass_spring(k, c, inv_m, plan_arr, x1, x2, u, o1, o2)
+                return o1, o2
+
+            return advance_compiled
+
+        def advance(x1: np.ndarray, x2: np.ndarray, u: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+            for h, hh, h6 in plan:
+                a1, b1 = x2, (u - k * x1 - c * x2) * inv_m
+                p1, p2 = x1 + hh * a1, x2 + hh * b1
+                a2, b2 = p2, (u - k * p1 - c * p2) * inv_m
+                q1, q2 = x1 + hh * a2, x2 + hh * b2
+                a3, b3 = q2, (u - k * q1 - c * q2) * inv_m
+                r1, r2 = x1 + h * a3, x2 + h * b3
+                a4, b4 = r2, (u - k * r1 - c * r2) * inv_m
+                x1 = x1 + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                x2 = x2 + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+            return x1, x2
+
+        return advance
+
+    @classmethod
+    def batch_terms(cls, plants: Sequence[MassSpringDamper],
+                    rho: Sequence[Mapping[str, float]], lam: np.ndarray
+                    ) -> Callable[..., tuple[np.ndarray, ...]]:
+        """(w, r, ρ) of N nominal plants for s = x2 + λ (x1 - x_ref): the scalar law's
+        h, g = B and the regressor bound, element by element."""
+        k = np.array([p.k for p in plants], dtype=float)
+        c = np.array([p.c for p in plants], dtype=float)
+        m = np.array([p.m for p in plants], dtype=float)
+        bounds = [p._bounds_vector(b) for p, b in zip(plants, rho, strict=True)]
+        r1, r2 = (np.array(col, dtype=float) for col in zip(*bounds, strict=True))
+
+        def terms(x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, ...]:
+            h2 = (-k * x1 - c * x2) / m
+            return lam * x2 + h2, 1.0 / m, np.abs(-x1 / m) * r1 + np.abs(-x2 / m) * r2
+
+        return terms
+
