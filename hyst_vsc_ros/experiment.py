@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from .core.hysteresis import PARAM_NAMES, ExtendedHysteresis, HysteresisParams
-from .core.laws import SlidingModeLaw, SlidingSurface, ThetaRule
+from .core.laws import LAWS, LawContext, SlidingSurface
 from .core.uncertainty import OFFSET_KEYS, SLOPE_KEYS, UncertaintyBox
 from .params_spec import (
     DYNAMIC,
@@ -183,33 +183,13 @@ def initial_state(p: Mapping[str, Any]) -> np.ndarray:
 
 # ---------------------------------------------------------------- law
 def make_law(p: Mapping[str, Any]):
-    """The controller's law from its parameters (nominal models + bounds only)."""
-    law = checked_value(p, "law")
+    """The controller's law from its parameters (nominal models + bounds only), by the
+    builder registered for ``law`` (:data:`~hyst_vsc_ros.core.laws.LAWS`)."""
+    kind = LAWS[checked_value(p, "law")]
     surface = as_config_error(SlidingSurface, checked_value(p, "lambda"), checked_value(p, "x_ref"))
-    plant = plant_nominal(p)
-    if law in ("theorem", "lemma"):
-        kwargs = dict(
-            plant=plant, rho_plant=plant_bounds(p), box=uncertainty_box(p), surface=surface,
-            epsilon=checked_value(p, "epsilon"),
-            theta=as_config_error(ThetaRule, checked_value(p, "theta_rule"),
-                                  checked_value(p, "theta_fraction"),
-                                  checked_value(p, "theta_offset")),
-            rho_d=checked_value(p, "rho.d"),
-            bank_size=checked_value(p, "working_point.bank_size"),
-            margin=checked_value(p, "working_point.margin"), v0=checked_value(p, "initial.v"),
-            wp_method=checked_value(p, "working_point.method"))
-        if law == "lemma":
-            return as_config_error(lambda: SlidingModeLaw.lemma(**kwargs))
-        return as_config_error(lambda: SlidingModeLaw(**kwargs))
-    from .core import baseline
-
-    if law == "smc":
-        return as_config_error(lambda: baseline.ClassicSMC(
-            plant=plant, rho_plant=plant_bounds(p), surface=surface,
-            epsilon=checked_value(p, "epsilon"), eta=checked_value(p, "baseline.eta")))
-    return as_config_error(lambda: baseline.PDController(
-        kp=checked_value(p, "baseline.kp"), kd=checked_value(p, "baseline.kd"),
-        x_ref=checked_value(p, "x_ref")))
+    ctx = LawContext(plant=plant_nominal(p), rho_plant=plant_bounds(p), surface=surface,
+                     box=lambda: uncertainty_box(p), value=lambda name: checked_value(p, name))
+    return as_config_error(kind.build, ctx)
 
 
 def check(p: Mapping[str, Any], node: str) -> Any:

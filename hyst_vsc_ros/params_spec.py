@@ -13,7 +13,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from .core import baseline  # noqa: F401  (registers the baselines' laws)
 from .core.hysteresis import PARAM_NAMES, HysteresisParams
+from .core.laws import LAWS
 from .core.plants import PLANTS
 from .core.uncertainty import OFFSET_KEYS, SLOPE_KEYS
 
@@ -59,7 +61,13 @@ SECTION5_HYSTERESIS = HysteresisParams.section5()
 _PLANT_PARAMS = {prm.name: prm for cls in PLANTS.values() for prm in cls.parameters}
 
 
+def _one_of(names: list[str]) -> str:
+    """'a, b or c'."""
+    return f"{', '.join(names[:-1])} or {names[-1]}" if len(names) > 1 else names[0]
+
+
 def _specs() -> list[ParamSpec]:
+    laws = [f"{k.name} ({k.description})" if k.description else k.name for k in LAWS.values()]
     out: list[ParamSpec] = []
     # nominal hysteresis, eq. (3)
     meaning = {
@@ -94,8 +102,7 @@ def _specs() -> list[ParamSpec]:
             lo=0.0, hi=BOUND_MAX, dynamic=True))
     # plant, eq. (11) by default
     models = [cls.description or cls.model for cls in PLANTS.values()]
-    out.append(ParamSpec("plant.model", "one_link",
-                         f"plant model: {', '.join(models[:-1])} or {models[-1]}",
+    out.append(ParamSpec("plant.model", "one_link", f"plant model: {_one_of(models)}",
                          choices=tuple(PLANTS)))
     for name, prm in _PLANT_PARAMS.items():
         out.append(ParamSpec(f"plant.{name}", prm.default,
@@ -141,9 +148,8 @@ def _specs() -> list[ParamSpec]:
         ParamSpec("wait_for_recorder", False, "start only once the recorder (node "
                   "'recorder' in this namespace) is subscribed, so the log begins at x0"),
         # the law
-        ParamSpec("law", "theorem", "control law: theorem (Th. 3.1), lemma (Lemma 3.1), "
-                  "smc (classic SMC assuming u = v) or pd", dynamic=True,
-                  choices=("theorem", "lemma", "smc", "pd")),
+        ParamSpec("law", "theorem", f"control law: {_one_of(laws)}", dynamic=True,
+                  choices=tuple(LAWS)),
         ParamSpec("lambda", 7.0, "λ of the sliding surface s = x2 + λ (x1 - x_ref)",
                   lo=1e-6, hi=BOUND_MAX, dynamic=True),
         ParamSpec("epsilon", 0.05, "boundary-layer half width ε (0: pure switching)",

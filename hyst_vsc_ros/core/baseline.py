@@ -22,7 +22,7 @@ from typing import Protocol
 
 import numpy as np
 
-from .laws import LawOutput
+from .laws import LawKind, LawOutput, register_law
 from .plants import Plant
 
 __all__ = ["ClassicSMC", "PDController", "Surface"]
@@ -142,3 +142,11 @@ class ClassicSMC:
         return LawOutput(v=self.last_v, s=s, segment="hold", theta=_NAN, feasible=False,
                          reason=f"fallback, holding v={self.last_v:.6g}: {reason}",
                          v_r_max=_NAN, v_l_min=_NAN)
+
+
+register_law(LawKind("smc", "classic SMC assuming u = v", lambda ctx: ClassicSMC(
+    plant=ctx.plant, rho_plant=ctx.rho_plant, surface=ctx.surface,
+    epsilon=ctx.value("epsilon"), eta=ctx.value("baseline.eta"))))
+register_law(LawKind("pd", "", lambda ctx: PDController(
+    kp=ctx.value("baseline.kp"), kd=ctx.value("baseline.kd"), x_ref=ctx.value("x_ref"))))
+

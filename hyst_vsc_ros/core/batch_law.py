@@ -23,6 +23,7 @@ The reason strings of the scalar laws are not produced.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -32,6 +33,7 @@ import numpy as np
 
 from .baseline import ClassicSMC, PDController
 from .batch_kernels import KERNELS
+from .control_step import ControlStep
 from .laws import SEGMENT_CODES, SlidingModeLaw, SlidingSurface
 
 __all__ = ["BatchLawOutput", "BatchLaws"]
@@ -340,38 +342,65 @@ class _PDGroup:
                               v_l_min=nan.copy())
 
 
+class _ScalarGroup:
+    """Laws without a batch form: each run by a copy of its law, through
+    :class:`~hyst_vsc_ros.core.control_step.ControlStep` as the scalar simulator runs it
+    (the same numbers; a held or failed step gives v = nan, which the engine holds)."""
+
+    def __init__(self, laws: Sequence[Any]) -> None:
+        self.laws = laws
+        self.steps: list[ControlStep] = []
+
+    def reset(self, v0: np.ndarray) -> None:
+        self.steps = [ControlStep(copy.deepcopy(law), float(v)) for law, v in
+                      zip(self.laws, np.asarray(v0, dtype=float), strict=True)]
+
+    def compute(self, x1: np.ndarray, x2: np.ndarray) -> BatchLawOutput:
+        n = len(self.steps)
+        rows = np.full((6, n), _NAN)
+        seg, feas = np.full(n, _HOLD, dtype=np.intp), np.zeros(n, dtype=bool)
+        for i, step in enumerate(self.steps):
+            res = step.update(np.array([x1[i], x2[i]]))
+            out = res.out
+            rows[0, i] = res.v_raw if res.status == "ok" else _NAN
+            if out is not None:
+                rows[1:, i] = out.s, out.theta, out.v_r_max, out.v_l_min, 0.0
+                seg[i], feas[i] = SEGMENT_CODES.get(out.segment, _HOLD), bool(out.feasible)
+        return BatchLawOutput(v=rows[0], s=rows[1], segment=seg, theta=rows[2],
+                              feasible=feas, v_r_max=rows[3], v_l_min=rows[4])
+
+
+#: The batch form of each law class; a law of another class runs by :class:`_ScalarGroup`.
+BATCH_FORMS: dict[type, Callable[[Sequence[Any], bool], Any]] = {
+    SlidingModeLaw: lambda laws, compiled: _SlidingGroup(laws, compiled=compiled),
+    ClassicSMC: lambda laws, compiled: _SMCGroup(laws),
+    PDController: lambda laws, compiled: _PDGroup(laws),
+}
+
+
 class BatchLaws:
     """N scalar laws evaluated together (module docstring); grouped by kind internally.
 
     Parameters
     ----------
     laws : sequence
-        SlidingModeLaw, ClassicSMC or PDController objects (read, not modified).
+        Scalar laws (read, not modified): those of :data:`BATCH_FORMS` in one pass,
+        any other ``Controller`` run by run with its own ``compute``.
     compiled : bool
         Sliding-mode laws by :func:`~hyst_vsc_ros.core.batch_kernels.sliding_law`
         (numba; same numbers), else numpy.
     """
 
     def __init__(self, laws: Sequence[Any], *, compiled: bool = False) -> None:
-        keys: dict[Any, list[int]] = {}
+        keys: dict[tuple[type, type], list[int]] = {}
         for i, law in enumerate(laws):
-            if isinstance(law, SlidingModeLaw):
-                key: Any = (SlidingModeLaw, type(law.estimator))
-            elif isinstance(law, ClassicSMC | PDController):
-                key = type(law)
-            else:
-                raise TypeError(f"batch laws support SlidingModeLaw, ClassicSMC and "
-                                f"PDController, got {type(law).__name__}")
-            keys.setdefault(key, []).append(i)
+            keys.setdefault((type(law), type(getattr(law, "estimator", None))), []).append(i)
         self.n = len(laws)
         self.groups = []
-        for key, idx in keys.items():
+        for (kind, _), idx in keys.items():
             members = [laws[i] for i in idx]
-            kind = key[0] if isinstance(key, tuple) else key
-            if kind is SlidingModeLaw:
-                group: Any = _SlidingGroup(members, compiled=compiled)
-            else:
-                group = {ClassicSMC: _SMCGroup, PDController: _PDGroup}[kind](members)
+            form = BATCH_FORMS.get(kind)
+            group = form(members, compiled) if form is not None else _ScalarGroup(members)
             self.groups.append((np.array(idx, dtype=np.intp), group))
         self.single = len(self.groups) == 1
 

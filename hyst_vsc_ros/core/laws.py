@@ -21,7 +21,7 @@ robust corner limits); section 4 the Θ rules (``fraction``, ``margin``).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -409,3 +409,56 @@ class SlidingModeLaw:
         return LawOutput(v=self._last_v, s=s, segment="hold", theta=math.nan, feasible=False,
                          reason=f"fallback, holding v={self._last_v:.6g}: {reason}",
                          v_r_max=v_r_max, v_l_min=v_l_min)
+
+
+# ---------------------------------------------------------------- the law registry
+@dataclass(frozen=True)
+class LawContext:
+    """What a law is built from: the controller's NOMINAL plant and its bounds, the
+    surface, the hysteresis box (built on demand) and ``value(name)``, the checked value
+    of any other parameter of the parameter table."""
+
+    plant: Any
+    rho_plant: Mapping[str, float]
+    surface: SlidingSurface
+    box: Callable[[], UncertaintyBox]
+    value: Callable[[str], Any]
+
+
+@dataclass(frozen=True)
+class LawKind:
+    """A law selectable by the ``law`` parameter: its name, what it is (for the
+    parameter's description) and its builder."""
+
+    name: str
+    description: str
+    build: Callable[[LawContext], Controller]
+
+
+#: Every law by the value of ``law``, in the order registered.
+LAWS: dict[str, LawKind] = {}
+
+
+def register_law(kind: LawKind) -> LawKind:
+    """Add ``kind`` to :data:`LAWS` (a name may be registered once)."""
+    if kind.name in LAWS and LAWS[kind.name] is not kind:
+        raise ValueError(f"law {kind.name!r} is registered twice")
+    LAWS[kind.name] = kind
+    return kind
+
+
+def _sliding(ctx: LawContext, lemma: bool) -> SlidingModeLaw:
+    v = ctx.value
+    kwargs: dict[str, Any] = dict(
+        plant=ctx.plant, rho_plant=ctx.rho_plant, box=ctx.box(), surface=ctx.surface,
+        epsilon=v("epsilon"), theta=ThetaRule(v("theta_rule"), v("theta_fraction"),
+                                              v("theta_offset")),
+        rho_d=v("rho.d"), bank_size=v("working_point.bank_size"),
+        margin=v("working_point.margin"), v0=v("initial.v"),
+        wp_method=v("working_point.method"))
+    return SlidingModeLaw.lemma(**kwargs) if lemma else SlidingModeLaw(**kwargs)
+
+
+register_law(LawKind("theorem", "Th. 3.1", lambda ctx: _sliding(ctx, lemma=False)))
+register_law(LawKind("lemma", "Lemma 3.1", lambda ctx: _sliding(ctx, lemma=True)))
+
