@@ -1,14 +1,10 @@
-"""N independent extended-hysteresis actuators advanced in one numpy call (eqs. 4-6).
+"""N independent extended-hysteresis actuators advanced together (eqs. 4-6).
 
-The same exact map as :mod:`hyst_vsc_ros.core.hysteresis`, written with array operations:
-for every actuator k, a monotone move of the input from v0[k] to v[k] gives::
-
-    u[k] = s_k(v[k])                                   if v[k] >= v3[k]
-    u[k] = i_k(v[k])                                   if v[k] <= v4[k]
-    u[k] = clip(u0' + m (v[k] - v0'), L_k(v[k]), U_k(v[k]))   otherwise
-
-with m = m_b[k] when rising and m_t[k] when falling, and (v0', u0') the state, or the
-corner P4 (rising from the i half line) or P3 (falling from the s half line).
+The move of every actuator is the one kernel :func:`hyst_vsc_ros.core.kernels.move`
+(the scalar actuator's own map), run over N by the compiled loop
+:func:`~hyst_vsc_ros.core.kernels.move_all` on a record array of the actuators'
+geometries; the working-point banks of N controllers (:class:`BatchBank`) move by the
+same kernel inside :func:`~hyst_vsc_ros.core.batch_kernels.bank_step`.
 """
 
 from __future__ import annotations
@@ -17,8 +13,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .batch_kernels import KERNELS
+from .batch_kernels import bank_step
 from .hysteresis import PARAM_NAMES, HysteresisError, HysteresisParams
+from .kernels import GEOMETRY_FIELDS, geometry_table, move_all
 
 __all__ = ["BatchBank", "BatchHysteresis", "BatchParams", "concat_params"]
 
@@ -84,6 +81,7 @@ class BatchHysteresis:
                  v0: float | np.ndarray = 0.0, u0: float | np.ndarray | None = None,
                  *, project: bool = False) -> None:
         self.params = params if isinstance(params, BatchParams) else BatchParams(params)
+        self._geometry = geometry_table(self.params.sets)
         n = len(self.params)
         self.v = np.zeros(n)
         self.u = np.zeros(n)
@@ -117,23 +115,14 @@ class BatchHysteresis:
 
         A non-finite entry raises :class:`HysteresisError` and no state changes.
         """
-        p = self.params
-        v = np.broadcast_to(np.asarray(v, dtype=float), self.v.shape)
+        v = np.array(np.broadcast_to(np.asarray(v, dtype=float), self.v.shape))
         if not np.all(np.isfinite(v)):
             raise HysteresisError("hysteresis inputs must be finite")
-        rising = v > self.v
-        v0 = np.where(rising & (self.v <= p.v4), p.v4, self.v)
-        u0 = np.where(rising & (self.v <= p.v4), p.u4, self.u)
-        falling_from_s = ~rising & (self.v >= p.v3)
-        v0 = np.where(falling_from_s, p.v3, v0)
-        u0 = np.where(falling_from_s, p.u3, u0)
-        line = u0 + np.where(rising, p.m_b, p.m_t) * (v - v0)
-        band_lo = np.maximum(p.m_b * v + p.c_b, p.m_r * (v - p.c_r))
-        band_hi = np.minimum(p.m_t * v + p.c_t, p.m_l * (v - p.c_l))
-        u = p._outside(v, np.minimum(np.maximum(line, band_lo), band_hi))
-        self.u = np.where(v == self.v, self.u, u)
-        self.v = v.copy()
-        return self.u.copy()
+        u = np.empty_like(v)
+        move_all(self._geometry, np.ascontiguousarray(self.v), np.ascontiguousarray(self.u),
+                 v, u)
+        self.v, self.u = v, u
+        return u.copy()
 
     def rising_hit(self) -> np.ndarray:
         """Per actuator, the input at which a rising move reaches the ascending boundary."""
@@ -165,17 +154,14 @@ def concat_params(parts: Sequence[BatchParams]) -> BatchParams:
 
 
 _BANK_FIELDS = (*PARAM_NAMES, "v1", "v2", "v3", "v4", "u3", "u4", "c_s", "c_i")
-#: Rows of the table the compiled bank kernel reads (see batch_kernels.bank_step).
-_KERNEL_ROWS = ("m_r", "m_l", "m_t", "m_b", "m_s", "m_i", "c_r", "c_t", "c_l", "c_b",
-                "v3", "v4", "u3", "u4", "c_s", "c_i", "_inv_rb", "_inv_lt")
 
 
 class BatchBank:
     """The working-point banks of N controllers advanced together (batch protocol).
 
-    With numba installed the update and the hits run in one compiled pass
-    (:func:`~hyst_vsc_ros.core.batch_kernels.bank_step`, same numbers); ``compiled``
-    False forces the numpy methods.
+    The update and the hits run in one compiled pass,
+    :func:`~hyst_vsc_ros.core.batch_kernels.bank_step` (``compiled`` False: its Python
+    form, the same numbers, for small checks).
 
     The batch form of :class:`~hyst_vsc_ros.core.working_point.WorkingPointEstimator`:
     bank i is row i of (N, M) arrays (a bank smaller than M is padded with copies of
@@ -214,12 +200,10 @@ class BatchBank:
         self.u = np.stack([np.asarray(ui, dtype=float)[ix] for ui, ix in zip(u, slots,
                                                                               strict=True)])
         self._hits: tuple[np.ndarray, np.ndarray] | None = None
-        self.compiled = KERNELS is not None if compiled is None else bool(compiled)
-        if self.compiled and KERNELS is None:
-            raise ImportError("BatchBank(compiled=True) needs numba")
-        if self.compiled:
-            self._table = np.ascontiguousarray(np.stack(
-                [np.broadcast_to(getattr(self, f), self.m_r.shape) for f in _KERNEL_ROWS]))
+        self.compiled = True if compiled is None else bool(compiled)
+        self._geometry = np.recarray(self.m_r.shape, dtype=geometry_table([]).dtype)
+        for f in GEOMETRY_FIELDS:
+            self._geometry[f] = getattr(self, f)
 
     @classmethod
     def from_estimators(cls, estimators: Sequence, *, compiled: bool | None = None
@@ -235,7 +219,8 @@ class BatchBank:
 
     def _kernel(self, v: np.ndarray) -> None:
         rise, fall = np.empty(len(self.v)), np.empty(len(self.v))
-        KERNELS.bank_step(self._table, self.v, self.u, v, rise, fall)
+        step = bank_step if self.compiled else bank_step.py_func
+        step(self._geometry, self._inv_rb, self._inv_lt, self.v, self.u, v, rise, fall)
         self._hits = (rise, fall)
 
     def __len__(self) -> int:
@@ -263,41 +248,11 @@ class BatchBank:
         v = np.asarray(v, dtype=float)
         if not np.all(np.isfinite(v)):
             raise ValueError("working-point estimator: non-finite command")
-        if self.compiled:
-            self._kernel(np.ascontiguousarray(v))
-            return
-        vm, bv, bu = v[:, None], self.v[:, None], self.u
-        rising = vm > bv
-        left = rising & (bv <= self.v4)
-        right = ~rising & (bv >= self.v3)
-        v0 = np.where(left, self.v4, np.where(right, self.v3, bv))
-        u0 = np.where(left, self.u4, np.where(right, self.u3, bu))
-        line = u0 + np.where(rising, self.m_b, self.m_t) * (vm - v0)
-        band_lo = np.maximum(self.m_b * vm + self.c_b, self.m_r * (vm - self.c_r))
-        band_hi = np.minimum(self.m_t * vm + self.c_t, self.m_l * (vm - self.c_l))
-        u = np.minimum(np.maximum(line, band_lo), band_hi)
-        u = np.where(vm >= self.v3, self.m_s * vm + self.c_s, u)
-        u = np.where(vm <= self.v4, self.m_i * vm + self.c_i, u)
-        self.u = np.where(vm == bv, bu, u)
-        self.v = v.copy()
-        self._hits = None
+        self._kernel(np.array(v, dtype=float))
 
     def _hit_extremes(self) -> tuple[np.ndarray, np.ndarray]:
-        if self._hits is None and self.compiled:
-            self._kernel(self.v.copy())  # no move: only the hits
         if self._hits is None:
-            v, u = self.v[:, None], self.u
-            outside = (v >= self.v3) | (v <= self.v4)
-            r_v = self.m_r * (v - self.c_r)
-            l_v = self.m_l * (v - self.c_l)
-            lo = np.maximum(self.m_b * v + self.c_b, r_v)
-            hi = np.minimum(self.m_t * v + self.c_t, l_v)
-            tol = 1e-9 * (1.0 + np.abs(u))
-            rise = np.minimum(v + (u - r_v) * self._inv_rb, self.v3)
-            fall = np.maximum(v - (l_v - u) * self._inv_lt, self.v4)
-            rise = np.where(outside | (u <= lo + tol), v, rise)
-            fall = np.where(outside | (u >= hi - tol), v, fall)
-            self._hits = (rise.max(axis=1), fall.min(axis=1))
+            self._kernel(self.v.copy())  # no move: only the hits
         return self._hits
 
     def v_r_max(self) -> np.ndarray:

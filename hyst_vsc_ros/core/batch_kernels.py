@@ -1,17 +1,17 @@
-"""Compiled loop forms of the batch simulator's hot parts (numba, optional).
+"""Compiled loops of the batch simulator's hot parts (numba).
 
-Each function here is the loop form of a numpy method of the batch simulator, with the
-same floating-point operations in the same order, so both give the same numbers (and
-the scalar simulator's: the loop forms are the scalar code of
-:mod:`~hyst_vsc_ros.core.laws`, :mod:`~hyst_vsc_ros.core.working_point` and
-:mod:`~hyst_vsc_ros.core.plants` run over the batch).  They are compiled with numba
-when it is installed (the ``fast`` extra) and are then used by default;
-:data:`KERNELS` is None otherwise and the numpy methods run.  The functions are never
-called uncompiled (a Python loop over the runs would be slow).
+Each loop runs over the N runs of a batch with the same floating-point operations in
+the same order as the scalar code it stands for, so it gives the scalar numbers:
 
-* :func:`bank_step`    -- ``BatchBank.update`` + ``_hit_extremes`` (working point),
+* :func:`bank_step`    -- the working-point banks: each member moved by the kernel
+  :func:`~hyst_vsc_ros.core.kernels.move`, then the extreme hits;
 * :func:`sliding_law`  -- ``SlidingModeLaw.compute`` without the estimator update,
-* :func:`rk4_one_link`, :func:`rk4_mass_spring` -- the plants' ZOH RK4.
+  given each run's w, r and ρ(x);
+* :func:`rk4_one_link`, :func:`rk4_mass_spring` -- the batch forms of those plants'
+  ZOH RK4.
+
+:data:`KERNELS` is None without numba; the numpy forms of the law and the plants then
+run (the bank runs ``bank_step``'s Python form).
 """
 
 from __future__ import annotations
@@ -20,6 +20,8 @@ import math
 from types import SimpleNamespace
 
 import numpy as np
+
+from .kernels import jit, move
 
 __all__ = ["KERNELS", "bank_step", "rk4_mass_spring", "rk4_one_link", "sliding_law"]
 
@@ -40,56 +42,37 @@ def _compiled(fn):
 
 
 
-@_compiled
-def bank_step(table, bv, bu, v, rise_max, fall_min):  # pragma: no cover - compiled
-    """Move bank i from bv[i] to v[i] (in place), then its (max rising, min falling) hit.
+@jit
+def bank_step(geo, inv_rb, inv_lt, bv, bu, v, rise_max, fall_min):  # pragma: no cover
+    """Move bank i from bv[i] to v[i] (in place; each member by the kernel
+    :func:`~hyst_vsc_ros.core.kernels.move`), then its (max rising, min falling) hit.
 
-    ``table`` (18, R, M): rows m_r, m_l, m_t, m_b, m_s, m_i, c_r, c_t, c_l, c_b, v3, v4,
-    u3, u4, c_s, c_i, 1/(m_r - m_b), 1/(m_l - m_t); R = 1 (shared sets) or N.
+    ``geo`` (R, M) records of the members' geometries (:func:`.kernels.geometry_table`
+    fields), ``inv_rb``, ``inv_lt`` (R, M): 1/(m_r - m_b), 1/(m_l - m_t); R = 1 (shared
+    sets) or N.
     """
     n, width = bu.shape
-    shared = table.shape[1] == 1
+    shared = geo.shape[0] == 1
     for i in range(n):
         vi, b = v[i], bv[i]
         row = 0 if shared else i
-        rising = vi > b
         r_best, f_best = -np.inf, np.inf
         for m in range(width):
-            m_r, m_l, m_t, m_b = (table[0, row, m], table[1, row, m], table[2, row, m],
-                                  table[3, row, m])
-            c_r, c_t, c_l, c_b = (table[6, row, m], table[7, row, m], table[8, row, m],
-                                  table[9, row, m])
-            v3, v4 = table[10, row, m], table[11, row, m]
+            g = geo[row, m]
             u = bu[i, m]
             if vi != b:
-                if vi <= v4:
-                    u = table[5, row, m] * vi + table[15, row, m]
-                elif vi >= v3:
-                    u = table[4, row, m] * vi + table[14, row, m]
-                else:
-                    if rising:
-                        if b <= v4:
-                            line = table[13, row, m] + m_b * (vi - v4)
-                        else:
-                            line = u + m_b * (vi - b)
-                    elif b >= v3:
-                        line = table[12, row, m] + m_t * (vi - v3)
-                    else:
-                        line = u + m_t * (vi - b)
-                    lo = max(m_b * vi + c_b, m_r * (vi - c_r))
-                    hi = min(m_t * vi + c_t, m_l * (vi - c_l))
-                    u = min(max(line, lo), hi)
+                u = move(g, b, u, vi)
                 bu[i, m] = u
-            if vi >= v3 or vi <= v4:
+            if vi >= g.v3 or vi <= g.v4:
                 rise = fall = vi
             else:
-                r_v = m_r * (vi - c_r)
-                l_v = m_l * (vi - c_l)
-                lo = max(m_b * vi + c_b, r_v)
-                hi = min(m_t * vi + c_t, l_v)
+                r_v = g.m_r * (vi - g.c_r)
+                l_v = g.m_l * (vi - g.c_l)
+                lo = max(g.m_b * vi + g.c_b, r_v)
+                hi = min(g.m_t * vi + g.c_t, l_v)
                 tol = 1e-9 * (1.0 + abs(u))
-                rise = vi if u <= lo + tol else min(vi + (u - r_v) * table[16, row, m], v3)
-                fall = vi if u >= hi - tol else max(vi - (l_v - u) * table[17, row, m], v4)
+                rise = vi if u <= lo + tol else min(vi + (u - r_v) * inv_rb[row, m], g.v3)
+                fall = vi if u >= hi - tol else max(vi - (l_v - u) * inv_lt[row, m], g.v4)
             r_best = max(r_best, rise)
             f_best = min(f_best, fall)
         bv[i] = vi

@@ -28,6 +28,8 @@ from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
+from .kernels import move
+
 __all__ = [
     "PARAM_NAMES",
     "SEGMENTS",
@@ -363,26 +365,9 @@ class ExtendedHysteresis:
         return _falling_hit(self.params, self.v, self.u)
 
 
-def _move(p: HysteresisParams, v0: float, u0: float, v: float) -> float:
-    """Exact output of a monotone move from state (v0, u0) to input v (eqs. 4-6)."""
-    if v == v0:
-        return u0
-    if v >= p.v3:  # only the half line s is in Sigma_B there (Gamma_1)
-        return p.m_s * v + p.c_s
-    if v <= p.v4:  # Gamma_2
-        return p.m_i * v + p.c_i
-    # Here v lies in (v4, v3); start from the corner where the path enters the band.
-    if v > v0:
-        if v0 <= p.v4:
-            v0, u0 = p.v4, p.u4
-        line = u0 + p.m_b * (v - v0)
-    else:
-        if v0 >= p.v3:
-            v0, u0 = p.v3, p.u3
-        line = u0 + p.m_t * (v - v0)
-    lo = max(p.m_b * v + p.c_b, p.m_r * (v - p.c_r))
-    hi = min(p.m_t * v + p.c_t, p.m_l * (v - p.c_l))
-    return min(max(line, lo), hi)
+#: The exact map of one monotone move (eqs. 4-6): the kernel :func:`.kernels.move`, whose
+#: Python form reads a HysteresisParams by name (one sample: no compiled call needed).
+_move = move.py_func
 
 
 def _rising_hit(p: HysteresisParams, v: float, u: float) -> float:

@@ -89,33 +89,15 @@ class WorkingPointEstimator:
     def update(self, v: float) -> None:
         """Drive the bank with the command just sent to the actuator.
 
-        Every member receives the same input, so the direction of the move is one
-        scalar; this is :meth:`BatchHysteresis.step` specialised to that case (tested
-        equal).
+        Every member receives the same input (:meth:`BatchHysteresis.step`, the kernel
+        :func:`~hyst_vsc_ros.core.kernels.move` of each member).
         """
         v = float(v)
-        bank, p = self.bank, self._params
-        v_old = float(bank.v[0])
         if not np.isfinite(v):
             raise ValueError(f"working-point estimator: non-finite command {v}")
-        if v == v_old:
+        if v == float(self.bank.v[0]):
             return
-        if v > v_old:
-            left = bank.v <= p.v4
-            v0 = np.where(left, p.v4, bank.v)
-            u0 = np.where(left, p.u4, bank.u)
-            line = u0 + p.m_b * (v - v0)
-        else:
-            right = bank.v >= p.v3
-            v0 = np.where(right, p.v3, bank.v)
-            u0 = np.where(right, p.u3, bank.u)
-            line = u0 + p.m_t * (v - v0)
-        band_lo = np.maximum(p.m_b * v + p.c_b, p.m_r * (v - p.c_r))
-        band_hi = np.minimum(p.m_t * v + p.c_t, p.m_l * (v - p.c_l))
-        u = np.minimum(np.maximum(line, band_lo), band_hi)
-        u = np.where(v >= p.v3, p.m_s * v + p.c_s, u)
-        bank.u = np.where(v <= p.v4, p.m_i * v + p.c_i, u)
-        bank.v = np.full_like(bank.v, v)
+        self.bank.step(np.full(len(self.bank), v))
         self._hits = None
 
     def _hit_extremes(self) -> tuple[float, float]:

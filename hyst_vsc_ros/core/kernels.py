@@ -1,0 +1,115 @@
+"""Each formula of the numerical core written once, in scalar Python that numba compiles.
+
+A kernel reads its parameters by name (``g.m_b``, ``g.v3``): from a
+:class:`~hyst_vsc_ros.core.hysteresis.HysteresisParams` when the scalar classes call
+its Python form (one sample, where a call costs more than the arithmetic), from a row
+of a record array (:func:`geometry_table`) when a compiled loop calls it over N.  Both
+run the same IEEE operations in the same order, so they give the same numbers.
+
+* :func:`move` -- the exact hysteresis map for one monotone move (eqs. 4-6);
+* :func:`move_all` -- :func:`move` for N actuators.
+
+numba compiles each kernel on first use and caches it on disk (numba's own
+``__pycache__`` files, or its user-wide cache dir on a read-only install); without
+numba the Python forms run, with the same numbers.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = ["GEOMETRY_FIELDS", "geometry_table", "jit", "move", "move_all"]
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - depends on the installation
+    numba = None
+
+#: The named fields of one actuator's geometry, as the kernels read them.
+GEOMETRY_FIELDS: tuple[str, ...] = (
+    "m_r", "m_l", "m_t", "m_b", "m_s", "m_i", "c_r", "c_t", "c_l", "c_b",
+    "v1", "v2", "v3", "v4", "u3", "u4", "c_s", "c_i")
+_GEOMETRY = np.dtype([(name, np.float64) for name in GEOMETRY_FIELDS])
+
+
+def _first_compilation_note() -> None:
+    """One line on stderr when this process first compiles one of the kernels here (a
+    numba cache miss: never on a warm cache)."""
+    from numba.core import event
+
+    class _Note(event.Listener):
+        said = False
+
+        def on_start(self, ev: Any) -> None:
+            fn = getattr(ev.data.get("dispatcher"), "py_func", None)
+            if not self.said and getattr(fn, "__module__", "").startswith("hyst_vsc_ros"):
+                self.said = True
+                print("hyst_vsc_ros: compiling the numerical kernels (first run only, "
+                      "cached after)...", file=sys.stderr, flush=True)
+
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    event.register("numba:compile", _Note())
+
+
+if numba is not None:
+    _first_compilation_note()
+
+
+def jit(fn: Callable[..., Any]) -> Any:
+    """``fn`` compiled by numba on first use (cached on disk; x/0 gives inf/nan as in
+    numpy), or ``fn`` itself without numba.  The Python form is ``.py_func``."""
+    if numba is None:  # pragma: no cover - depends on the installation
+        fn.py_func = fn  # type: ignore[attr-defined]
+        return fn
+    return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
+
+
+def geometry_table(params: Sequence[Any]) -> np.ndarray:
+    """A record array (N,) of the :data:`GEOMETRY_FIELDS` of each parameter set (its
+    rows read by name, compiled or not)."""
+    table = np.empty(len(params), dtype=_GEOMETRY)
+    for i, p in enumerate(params):
+        table[i] = tuple(float(getattr(p, name)) for name in GEOMETRY_FIELDS)
+    return table.view(np.recarray)
+
+
+@jit
+def move(g: Any, v0: float, u0: float, v: float) -> float:
+    """Exact output of a monotone move from the state (v0, u0) to the input v (eqs. 4-6).
+
+    Beyond the corners only a half line is in Sigma_B: s for v >= v3, i for v <= v4.
+    Inside, the path enters the band at the corner P4 (rising from i) or P3 (falling
+    from s), follows the inner line of slope m_b (rising) or m_t (falling) and is
+    clipped to the boundaries L(v) = max(b, r), U(v) = min(t, l).
+    """
+    if v == v0:
+        return u0
+    if v >= g.v3:
+        return g.m_s * v + g.c_s
+    if v <= g.v4:
+        return g.m_i * v + g.c_i
+    if v > v0:
+        if v0 <= g.v4:
+            v0, u0 = g.v4, g.u4
+        line = u0 + g.m_b * (v - v0)
+    else:
+        if v0 >= g.v3:
+            v0, u0 = g.v3, g.u3
+        line = u0 + g.m_t * (v - v0)
+    lo = max(g.m_b * v + g.c_b, g.m_r * (v - g.c_r))
+    hi = min(g.m_t * v + g.c_t, g.m_l * (v - g.c_l))
+    return min(max(line, lo), hi)
+
+
+@jit
+def move_all(g: np.ndarray, v0: np.ndarray, u0: np.ndarray, v: np.ndarray,
+             out: np.ndarray) -> None:
+    """``out[i] = move(g[i], v0[i], u0[i], v[i])`` for every actuator i."""
+    for i in range(v.shape[0]):
+        out[i] = move(g[i], v0[i], u0[i], v[i])
