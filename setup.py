@@ -18,8 +18,6 @@ setup(
     ],
     install_requires=["setuptools"],
     extras_require={
-        # compiled working-point bank for the batch simulator (same numbers, faster)
-        "fast": ["numba>=0.59"],
         # hyst-vsc sweep --scheduler tcp://HOST:PORT
         "dask": ["dask[distributed]>=2024.1"],
         # bench/bench_batch.py compares against python-control

@@ -6,7 +6,7 @@ public ros/rosdistro repository where it was looked up and what that file says f
 (checked 2026-12-15 against ros/rosdistro at commit 8468e88ccd52, committed 2026-08-22).
 A new key fails this test until it is checked the same way and added here.
 Imports guarded by ``try: ... except ImportError`` are optional extras (setup.py
-``extras_require``: numba, dask), not rosdep keys.
+``extras_require``: dask) or have a fallback (numba, a runtime dependency all the same).
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ CHECKED: dict[str, tuple[str, str]] = {
     "launch": ("jazzy/distribution.yaml", "package of repository launch"),
     "launch_ros": ("jazzy/distribution.yaml", "package of repository launch_ros"),
     "python3-numpy": ("rosdep/python.yaml", "ubuntu: [python3-numpy]"),
+    "python3-numba": ("rosdep/python.yaml", "debian: [python3-numba], ubuntu: [python3-numba]"),
     "python3-yaml": ("rosdep/python.yaml", "ubuntu: [python3-yaml]"),
     "python3-matplotlib": ("rosdep/python.yaml", "ubuntu: [python3-matplotlib]"),
     "mcap-ros2-support": ("rosdep/python.yaml",
@@ -50,7 +51,8 @@ IMPORT_KEYS: dict[str, str] = {
     "std_srvs": "std_srvs", "rcl_interfaces": "rcl_interfaces",
     "builtin_interfaces": "builtin_interfaces", "rosgraph_msgs": "rosgraph_msgs",
     "ament_index_python": "ament_index_python", "launch": "launch", "launch_ros": "launch_ros",
-    "numpy": "python3-numpy", "yaml": "python3-yaml", "matplotlib": "python3-matplotlib",
+    "numpy": "python3-numpy", "numba": "python3-numba", "yaml": "python3-yaml",
+    "matplotlib": "python3-matplotlib",
     "mcap": "mcap-ros2-support", "lz4": "mcap-ros2-support", "zstandard": "mcap-ros2-support",
     "rosbags": "python3-rosbags-pip",
 }
