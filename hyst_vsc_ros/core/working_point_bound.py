@@ -115,8 +115,14 @@ class BatchWorkingPointBound:
                  v0: float | np.ndarray = 0.0) -> None:
         if len(boxes) == 0:
             raise ValueError("BatchWorkingPointBound needs at least one box")
-        cache: dict[int, dict[str, object]] = {}
-        tables = [cache.setdefault(id(b), _tables(b)) for b in boxes]
+        cache: dict[tuple, dict[str, object]] = {}  # a sweep's runs share one box's values
+        tables = []
+        for box in boxes:
+            key = (tuple(box.nominal.as_dict().items()), tuple(sorted(box.rho_m.items())),
+                   tuple(sorted(box.rho_c.items())))
+            if key not in cache:
+                cache[key] = _tables(box)
+            tables.append(cache[key])
         n = len(boxes)
         self._lines = {f"{k}{s}": _pad_stack([t[f"{k}{s}"] for t in tables])
                        for k in (*_RATIOS, *_GUARDS) for s in "+-"}
