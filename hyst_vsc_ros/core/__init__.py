@@ -1,8 +1,9 @@
-"""ROS-free numerical core (numpy; numba optional, see batch_kernels).
+"""ROS-free numerical core (numpy, numba).
 
 Modules
 -------
 hysteresis           extended hysteresis characteristic, eqs. (3)-(6), scalar actuator
+kernels              each formula once, compiled: the hysteresis move (eqs. 4-6)
 hysteresis_path      the exact (v, u) path under a sampled input, test inputs
 batch                the same map for N independent actuators at once; working-point banks
 uncertainty          Assumption 2.1: nominal values, bounds, worst-case corners
