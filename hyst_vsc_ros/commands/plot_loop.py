@@ -23,9 +23,9 @@ import numpy as np
 from ..argtypes import (
     CommandParser,
     finite_float,
+    int_in,
     non_negative_float,
     output_file,
-    positive_int,
 )
 from ..core.hysteresis import PARAM_NAMES, HysteresisError, HysteresisParams
 from ..core.hysteresis_path import make_signal
@@ -35,6 +35,8 @@ from ._common import check_outputs, command_parser
 __all__ = ["PRESETS", "main", "read_signal_csv"]
 
 PROG = "hyst-vsc plot-loop"
+#: Most samples of a generated input (a figure shows a few thousand at most).
+MAX_SAMPLES = 10_000_000
 
 #: Parameter sets of ``--preset``.  The backlash uses a small c_t = -c_b so that the flat
 #: top and bottom are visible; the model equals a play operator while |u| < 1.5.
@@ -84,8 +86,8 @@ def _parser() -> CommandParser:
                     help="parameter set (default section5: m_s = m_i = 1)")
     ap.add_argument("--signal", default="decaying",
                     help="sine, decaying (default), none, or a CSV file of samples")
-    ap.add_argument("--samples", type=positive_int, default=400,
-                    help="samples of sine/decaying (>= 2)")
+    ap.add_argument("--samples", type=int_in(2, MAX_SAMPLES, "samples"), default=400,
+                    help=f"samples of sine/decaying (2 .. {MAX_SAMPLES:,})")
     ap.add_argument("--cycles", type=non_negative_float, default=None,
                     help="cycles of sine/decaying")
     ap.add_argument("--v0", type=finite_float, default=None,
@@ -100,7 +102,8 @@ def _parser() -> CommandParser:
                     help="box: relative bound on c_j")
     ap.add_argument("--no-inset", action="store_true", help="omit the v_k, u_k inset")
     ap.add_argument("--title", default=None)
-    ap.add_argument("--dpi", type=positive_int, default=130)
+    ap.add_argument("--dpi", type=int_in(10, 1200, "dots per inch"), default=130,
+                    help="resolution of the PNG (10 .. 1200, default 130)")
     group = ap.add_argument_group("parameter overrides (applied to the preset)")
     for name in PARAM_NAMES:
         group.add_argument(f"--{name}", type=finite_float, default=None, metavar="X")
@@ -134,32 +137,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         except UncertaintyError as exc:
             ap.error(f"invalid uncertainty box: {exc}")
 
-    from matplotlib.figure import Figure
+    from ..plotting.loop import loop_figure
 
-    from ..plotting.loop import default_v_range, plot_characteristic, plot_path, time_inset
-
-    fig = Figure(figsize=(9.5, 7.0), layout="constrained")
-    ax = fig.subplots()
-    v_range = default_v_range(params, box)
-    if signal is not None:
-        v_range = (min(v_range[0], float(signal.min())), max(v_range[1], float(signal.max())))
-    plot_characteristic(params, ax, v_range=v_range, box=box, legend=False)
-    if signal is not None:
-        try:
-            plot_path(params, signal, ax, v0=args.v0, u0=args.u0, project=True,
-                      label=f"path ({args.signal if len(args.signal) < 20 else 'CSV'})")
-        except HysteresisError as exc:
-            ap.error(str(exc))
-        if not args.no_inset:
-            time_inset(ax, params, signal, args.v0, args.u0)
     source = "" if signal is None else f", {len(signal)} samples of a {args.signal} input"
     if signal is not None and args.signal not in ("sine", "decaying"):
         source = f", {len(signal)} samples from {Path(args.signal).name}"
     preset = args.preset + (" (modified)" if overrides else "")
     title = args.title or f"Extended hysteresis — {preset}{source}"
     values = ", ".join(f"{k}={getattr(params, k):.4g}" for k in PARAM_NAMES)
-    ax.set_title(f"{title}\n{values}", fontsize=10)
-    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
+    label = f"path ({args.signal if len(args.signal) < 20 else 'CSV'})"
+    try:
+        fig = loop_figure(params, signal, box=box, v0=args.v0, u0=args.u0, label=label,
+                          inset=not args.no_inset, title=f"{title}\n{values}",
+                          unit="N·m" if args.preset == "section5" else "plant input unit")
+    except HysteresisError as exc:
+        ap.error(str(exc))
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=args.dpi)
     print(out)
