@@ -39,8 +39,6 @@ setup(
     extras_require={
         # the ROS 2 Jazzy wheels: nodes and bringup in a virtualenv without a ROS install
         "ros": requirements(ros=True),
-        # compiled working-point bank for the batch simulator (same numbers, faster)
-        "fast": ["numba>=0.59"],
         # hyst-vsc sweep --scheduler tcp://HOST:PORT
         "dask": ["dask[distributed]>=2024.1"],
         # bench/bench_batch.py compares against python-control
