@@ -166,48 +166,102 @@ def run_player(bag: Path, *args: str, timeout: float = 60.0) -> subprocess.Compl
                           capture_output=True, text=True, timeout=timeout)
 
 
+class PlayerRun:
+    """The player as a subprocess whose stderr is read line by line as it comes (a thread),
+    so that a test can wait for what the player says while it runs."""
+
+    def __init__(self, argv: list[str]) -> None:
+        self.proc = subprocess.Popen(argv, cwd=REPO, env=_env(), stderr=subprocess.PIPE,
+                                     text=True)
+        self.args = argv
+        self._lines: list[str] = []
+        self._lock = threading.Lock()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stderr:
+            with self._lock:
+                self._lines.append(line)
+
+    def err(self) -> str:
+        with self._lock:
+            return "".join(self._lines)
+
+    @property
+    def running(self) -> bool:
+        return self.proc.poll() is None
+
+    def send_signal(self, sig: int) -> None:
+        self.proc.send_signal(sig)
+
+    def wait(self, timeout: float) -> tuple[int, str]:
+        """The exit code and all of stderr, once the player has exited (at most
+        ``timeout`` s, else ``subprocess.TimeoutExpired``)."""
+        code = self.proc.wait(timeout=timeout)
+        self._reader.join(timeout=timeout)
+        assert not self._reader.is_alive(), "the player's stderr was not closed"
+        return code, self.err()
+
+    def kill(self) -> None:
+        if self.running:
+            self.proc.kill()
+        self.wait(30)
+
+
+#: What the player says once it has been resumed, and when the reply to the call was
+#: dropped by the middleware (nodes.player_node, Resume).
+RESUMED = "player: resumed by a call of "
+REPLY_LOST = "could not be sent (the middleware had not matched the caller's reply reader"
+
+
 @contextlib.contextmanager
 def started_paused(sink: Sink, bag: Path, *args: str,
                    topics: tuple[str, ...] = ("/v", "/u", "/joint_states")
-                   ) -> Iterator[subprocess.Popen]:
+                   ) -> Iterator[PlayerRun]:
     """The player, started paused and resumed once this side's readers have matched its
     publishers of ``topics`` (then no message is lost to discovery); killed on the way
-    out if it is still running, whatever happened."""
+    out if it is still running, whatever happened.
+
+    That it resumed is what the player says on stderr, not the reply to the call: the
+    middleware drops a reply whose caller the server's side has not matched yet, though
+    the request was served (nodes.player_node, Resume).  So the call must be answered
+    with success, or the player must say that it could not answer it."""
     # the player's node also has its own /rosout and /parameter_events publishers
     need = {t: sink.subs[t].get_publisher_count() + (2 if t in ("/rosout",
             "/parameter_events") else 1) for t in topics}
-    proc = subprocess.Popen([*PLAYER, str(bag), "--start-paused", *args, *sink.ros_args()],
-                            cwd=REPO, env=_env(), stderr=subprocess.PIPE, text=True)
+    run = PlayerRun([*PLAYER, str(bag), "--start-paused", *args, *sink.ros_args()])
     try:
         deadline = time.monotonic() + 30
-        matched = poll(lambda: proc.poll() is not None or all(
+        matched = poll(lambda: not run.running or all(
             sink.subs[t].get_publisher_count() >= n for t, n in need.items()), 30)
-        assert proc.poll() is None, proc.communicate()[1]
+        assert run.running, run.err()
         assert matched, "the player's publishers never matched"
         assert sink.resume.wait_for_service(timeout_sec=30)
         future = sink.resume.call_async(Trigger.Request())
-        answered = poll(lambda: future.done() or proc.poll() is not None,
-                        max(0.0, deadline - time.monotonic()), 0.01)
-        assert proc.poll() is None, proc.communicate()[1]
-        assert answered, "no answer from the player's resume service"
-        assert future.result().success
-        yield proc
+        done = poll(lambda: RESUMED in run.err() and (future.done() or REPLY_LOST in run.err()),
+                    max(0.0, deadline - time.monotonic()), 0.01)
+        assert done, f"the player did not say it resumed and answered:\n{run.err()}"
+        if future.done():
+            assert future.result().success, future.result().message
+        yield run
     finally:
-        if proc.poll() is None:
-            proc.kill()
-        proc.communicate()
+        if run.running:
+            run.kill()
 
 
 def play(sink: Sink, bag: Path, *args: str, topics: tuple[str, ...] = ("/v", "/u",
          "/joint_states"), timeout: float = 60.0) -> subprocess.CompletedProcess:
     """Play ``bag`` into ``sink`` (paused start, see :func:`started_paused`) to the end."""
-    with started_paused(sink, bag, *args, topics=topics) as proc:
-        _, err = proc.communicate(timeout=timeout)
-    return subprocess.CompletedProcess(proc.args, proc.returncode, "", err)
+    with started_paused(sink, bag, *args, topics=topics) as run:
+        code, err = run.wait(timeout)
+    return subprocess.CompletedProcess(run.args, code, "", err)
 
 
 def settle(sink: Sink, topic: str, count: int, timeout: float = 5.0) -> None:
-    poll(lambda: len(sink.values(topic)) >= count, timeout)
+    """Until ``topic`` has ``count`` messages; fails the test if it does not in time."""
+    assert poll(lambda: len(sink.values(topic)) >= count, timeout), (
+        f"{topic}: {len(sink.values(topic))} of {count} messages after {timeout:g} s")
 
 
 # ---------------------------------------------------------------------- schedule
@@ -358,11 +412,11 @@ def test_ros_topics_are_skipped_unless_included(bag, sink):
 
 def test_loop_repeats_until_interrupted(bag, sink):
     with started_paused(sink, bag, "--loop", "--rate", "4", "--topics", "/v",
-                        topics=("/v",)) as proc:
+                        topics=("/v",)) as run:
         settle(sink, "/v", int(2.5 * N), timeout=30)
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=20)
-    assert proc.returncode == 0, err
+        run.send_signal(signal.SIGINT)
+        code, err = run.wait(20)
+    assert code == 0, err
     got = sink.values("/v")
     assert len(got) >= 2.5 * N
     cycle = [v_value(k) for k in range(N)]
@@ -419,3 +473,49 @@ def test_a_topic_without_subscriber_is_named(bag):
     assert out.returncode == 0, out.stderr
     assert f"player: warning: {topic} has no subscriber: its messages reached nobody" \
         in out.stderr, out.stderr
+
+
+def test_a_dropped_resume_reply_is_said_and_the_player_plays(bag, sink, monkeypatch, capsys):
+    """When the middleware drops the reply to ``~/resume`` (rclpy's "failed to send
+    response" warning, here raised in its place), the player still resumes and says that
+    the caller gets no answer; a reply that is sent is not reported as lost."""
+    import warnings
+
+    from rclpy.service import Service
+
+    from hyst_vsc_ros.io.bag_reader import open_bag
+    from hyst_vsc_ros.nodes.player_node import Player, PlayerOptions
+
+    def dropped(self, response, header):
+        warnings.warn("failed to send response (timeout): client will not receive response",
+                      RuntimeWarning, stacklevel=2)
+
+    for drop in (True, False):
+        if drop:
+            monkeypatch.setattr(Service, "send_response", dropped)
+        else:
+            monkeypatch.undo()
+        player = Player(open_bag(bag), PlayerOptions(log=bag, start_paused=True))
+        client = sink.create_client(Trigger, f"{player.get_namespace().rstrip('/')}"
+                                             f"/player/resume")
+        result: list[bool] = []
+        thread = threading.Thread(target=lambda p=player, r=result: r.append(
+            p.wait_for_resume()))
+        thread.start()
+        try:
+            assert client.wait_for_service(timeout_sec=30)
+            future = client.call_async(Trigger.Request())
+            thread.join(timeout=30)
+            assert not thread.is_alive(), "the call did not resume the player"
+        finally:
+            if thread.is_alive():  # let it end: a second call
+                client.call_async(Trigger.Request())
+                thread.join(timeout=30)
+            player.destroy_node()
+            sink.destroy_client(client)
+        err = capsys.readouterr().err
+        assert result == [not drop]
+        assert "player: resumed by a call of /player/resume" in err, err
+        assert (REPLY_LOST in err) == drop, err
+        if not drop:
+            assert poll(future.done, 30) and future.result().success

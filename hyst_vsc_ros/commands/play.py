@@ -33,7 +33,9 @@ every publisher has a subscriber (at most SEC seconds) and then ``--delay``.  Wi
 (``/player/resume``, std_srvs/srv/Trigger) is called, like ``ros2 bag play
 --start-paused``: a subscriber that has seen the player's publishers on its own side
 (``Subscription.get_publisher_count()``) can then start the playback knowing that no
-message will be dropped for want of discovery.
+message will be dropped for want of discovery.  It then says ``player: resumed by a
+call of ...`` on stderr, and warns if the reply to that call could not be sent (the
+middleware drops it when it has not yet matched the caller: the node's module, Resume).
 
 Delivery.  At the end it waits until every reliable subscriber has acknowledged every
 message (at most ``--ack-timeout`` seconds, default 5): Fast DDS acknowledges, and

@@ -31,6 +31,15 @@ acknowledge everything in time.  A subscriber with a KEEP_LAST history whose cal
 fall behind still keeps only its newest ``depth`` samples: DDS acknowledges on
 reception, so no publisher can see that loss (play such a node at ``--rate 1``, or
 give it a deeper history).
+
+Resume (``--start-paused``).  A client that sees the service (``wait_for_service``) knows
+only that ITS side matched the server; Fast DDS sends the reply only if the server's
+reply writer has matched the client's reply reader within ~100 ms of the request
+(rmw_fastrtps ``__rmw_send_response``), else it drops the reply and rclpy warns
+"failed to send response (timeout)", though the request was served.  Under load that
+discovery lags, so the player says on stderr that it resumed (``player: resumed by a
+call of ...``) and, when the reply was dropped, that the caller gets no answer: who
+waits for the playback waits for that line or for the messages, not for the reply.
 """
 
 
@@ -38,6 +47,7 @@ from __future__ import annotations
 
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -63,6 +73,8 @@ PLAYER_DEPTH = 1000
 FAST_BATCH = 64
 #: ``fast``: the pause after each batch, for the receiving transport to drain [s].
 FAST_PAUSE_S = 0.001
+#: The start of the warning rclpy gives when the middleware drops a service's reply.
+LOST_REPLY = "failed to send response"
 #: Topics skipped unless asked for.
 ROS_TOPICS: tuple[str, ...] = (ROSOUT, PARAMETER_EVENTS)
 
@@ -205,8 +217,16 @@ class Player(Node):
         self.published += count
         return count
 
-    def wait_for_resume(self) -> None:
-        """Serve ``~/resume`` (std_srvs/srv/Trigger) until it is called."""
+    def wait_for_resume(self) -> bool:
+        """Serve ``~/resume`` (std_srvs/srv/Trigger) until it is called (Resume).
+
+        Returns
+        -------
+        bool
+            True if the reply reached the middleware, False if it was dropped (the
+            middleware's "failed to send response" warning): the playback goes on, and
+            both cases are said on stderr, so the resume never depends on the reply.
+        """
         from rclpy.executors import SingleThreadedExecutor
         from std_srvs.srv import Trigger
 
@@ -219,17 +239,34 @@ class Player(Node):
             response.message = f"playing {len(self.publishers_by_topic)} topics"
             return response
 
-        service = self.create_service(Trigger, "~/resume", on_resume)
-        print(f"player: paused; call {service.srv_name} (std_srvs/srv/Trigger) to play",
+        self.create_service(Trigger, "~/resume", on_resume)
+        name = self.resolve_service_name("~/resume")  # the name a caller uses
+        print(f"player: paused; call {name} (std_srvs/srv/Trigger) to play",
               file=sys.stderr, flush=True)
         executor = SingleThreadedExecutor()
         executor.add_node(self)
         try:
-            while not resumed and rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.filterwarnings("always", message=LOST_REPLY, category=RuntimeWarning)
+                while not resumed and rclpy.ok():
+                    executor.spin_once(timeout_sec=0.1)
         finally:
             executor.remove_node(self)
             executor.shutdown()
+        lost = False
+        for w in caught:
+            if issubclass(w.category, RuntimeWarning) and LOST_REPLY in str(w.message):
+                lost = True
+            else:  # not ours: shown as it would have been
+                warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+        if resumed:
+            print(f"player: resumed by a call of {name}", file=sys.stderr,
+                  flush=True)
+        if lost:
+            print(f"player: warning: the reply to the call of {name} could not "
+                  f"be sent (the middleware had not matched the caller's reply reader yet); "
+                  f"playing anyway, the caller gets no answer", file=sys.stderr, flush=True)
+        return not lost
 
     def wait_acked(self, timeout: float) -> list[str]:
         """Wait (at most ``timeout`` s in all) until reliable subscribers acknowledged all.
