@@ -149,6 +149,7 @@ def sink():
     executor.shutdown()
     node.destroy_node()
     thread.join(timeout=5)
+    assert not thread.is_alive(), "the sink's executor did not stop"
 
 
 def _env() -> dict[str, str]:
