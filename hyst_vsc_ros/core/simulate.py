@@ -275,7 +275,11 @@ def simulate(plant_true: Plant, actuator: Actuator, controller: Any, x0: Any,
             regs.append(region_fn())
         if k == n_steps:
             break
-        x = advance(x, u)
+        try:
+            x = advance(x, u)
+        except (ValueError, OverflowError):  # the state left the floats within the period
+            diverged = True  # (math.sin(inf) raises): as the batch simulator, diverged
+            break
         # nan compares False, so this also catches non-finite states
         if two:
             if not (abs(x[0]) <= max_state and abs(x[1]) <= max_state):
