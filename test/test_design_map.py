@@ -2,7 +2,10 @@
 
 Independent expectations: numpy.linspace, the definition of dominance checked pair by
 pair, a grid point re-simulated with the scalar simulator and the metric functions, and
-the paper's claim that the boundary layer reduces chattering.
+the paper's claim that the boundary layer reduces chattering; and every cell of every
+map of a 3 x 3 grid with 3 TRUE draws against the same runs made one by one with the
+scalar simulator, the worst draw kept, with the Pareto front and its (λ, ε) labels
+recomputed from those maps.
 """
 
 from __future__ import annotations
@@ -16,8 +19,8 @@ import pytest
 from hyst_vsc_ros import experiment
 from hyst_vsc_ros.commands import design_map as design_map_cmd
 from hyst_vsc_ros.core.batch_sim import simulate_batch
-from hyst_vsc_ros.core.design_map import design_map, grid, pareto_front
-from hyst_vsc_ros.core.metrics import final_error, total_variation
+from hyst_vsc_ros.core.design_map import MAP_METRICS, design_map, grid, pareto_front
+from hyst_vsc_ros.core.metrics import final_error, settling_time, total_variation
 from hyst_vsc_ros.core.simulate import simulate
 from hyst_vsc_ros.offline import Run
 
@@ -120,3 +123,72 @@ def test_command_runs_on_workers_and_checks_its_options(tmp_path, capsys):
         with pytest.raises(SystemExit) as exc:
             design_map_cmd.main([*args, *bad])
         assert exc.value.code == 2
+
+
+# ------------------------------------------------- every cell, every map, several draws
+LAMBDAS, EPSILONS, SEED, DRAWS, SECONDS = [6.0, 8.0, 11.0], [0.0, 0.05, 0.1], 3, 3, 1.0
+
+
+def _one_run(law: str, lam: float, eps: float, seed: int) -> dict[str, float]:
+    """The four metrics of one run of the file with ``seed`` (its TRUE draw), λ and ε,
+    by the scalar simulator, computed here from their definitions."""
+    run = Run.from_file(CONFIG / "fig3.yaml", {"seed": seed, "law": law, "lambda": lam,
+                                               "epsilon": eps})
+    res = run.simulate(SECONDS)
+    assert not res.diverged
+    e = res.x[:, 0] - float(run.value("controller", "x_ref"))
+    return {"final_error": abs(e[-1]),
+            "settling_time": settling_time(res.t, e, 0.02, absolute=True),
+            "chattering": float(np.sum(np.abs(np.diff(res.u)))),
+            "control_effort": float(np.sum(np.abs(res.u[:-1]) * np.diff(res.t)))}
+
+
+@pytest.fixture(scope="module")
+def drawn_map():
+    """A 3 x 3 (ε, λ) map over 3 TRUE draws (seeds 3, 4, 5: in every map some cell's
+    worst draw is not the last one), and the worst over the draws of the same runs made
+    one by one: {metric: (n_eps, n_lam)} and every draw's values."""
+    run = Run.from_file(CONFIG / "fig3.yaml")
+    dm = design_map(run, "theorem", LAMBDAS, EPSILONS, simulate_batch, duration=SECONDS,
+                    n_draws=DRAWS, seed=SEED, chunk=7)
+    each = np.array([[[[_one_run("theorem", lam, eps, s)[m] for m in MAP_METRICS]
+                       for s in range(SEED, SEED + DRAWS)] for lam in LAMBDAS] for eps in EPSILONS])
+    worst = {m: each[:, :, :, k].max(axis=2) for k, m in enumerate(MAP_METRICS)}
+    return dm, worst, each
+
+
+def test_every_cell_of_every_map_is_the_worst_of_its_draws(drawn_map):
+    dm, worst, each = drawn_map
+    assert dm.n_draws == DRAWS and not dm.diverged.any()
+    for name in MAP_METRICS:
+        assert dm.values[name].shape == (len(EPSILONS), len(LAMBDAS))
+        np.testing.assert_allclose(dm.values[name], worst[name], rtol=1e-9, atol=1e-12,
+                                   err_msg=name)
+    # in every map the draws differ and the last draw is not always the worst
+    assert np.isfinite(each).all()
+    for k, name in enumerate(MAP_METRICS):
+        assert (np.ptp(each[:, :, :, k], axis=2) > 0).all(), name
+        assert (each[:, :, -1, k] < each[:, :, :, k].max(axis=2)).any(), name
+
+
+def test_the_pareto_labels_are_those_of_the_grid(drawn_map):
+    """The front: the cells not dominated in (final error, chattering) by any other cell
+    of the one-by-one maps, labelled with their own λ and ε."""
+    dm, worst, _ = drawn_map
+    fe, ch = worst["final_error"], worst["chattering"]
+    cells = [(i, j) for i in range(len(EPSILONS)) for j in range(len(LAMBDAS))]
+    front = [(i, j) for i, j in cells
+             if not any(fe[a, b] <= fe[i, j] and ch[a, b] <= ch[i, j]
+                        and (fe[a, b] < fe[i, j] or ch[a, b] < ch[i, j]) for a, b in cells)]
+    assert 1 < len(front) < len(cells)
+    points = dm.front_points()
+    expected = sorted(({"lambda": LAMBDAS[j], "epsilon": EPSILONS[i]} for i, j in front),
+                      key=lambda p: ch[EPSILONS.index(p["epsilon"]), LAMBDAS.index(p["lambda"])])
+    assert [{"lambda": p["lambda"], "epsilon": p["epsilon"]} for p in points] == expected
+    for p in points:
+        i, j = EPSILONS.index(p["epsilon"]), LAMBDAS.index(p["lambda"])
+        assert p["final_error"] == pytest.approx(fe[i, j], rel=1e-9)
+        assert p["chattering"] == pytest.approx(ch[i, j], rel=1e-9)
+    as_json = dm.as_dict()
+    assert as_json["lambda"] == LAMBDAS and as_json["epsilon"] == EPSILONS
+    assert as_json["pareto_front"] == points
