@@ -4,7 +4,9 @@ The log is an offline run of ``config/fig3.yaml`` (1 s, ``hyst-vsc simulate``). 
 expectations are independent of the command: edited copies of the log (one u changed,
 the TRUE parameters changed, topics removed, the file cut short) must give exactly the
 differences that were put in, and the re-simulated v of an edited controller must equal
-what the law built here directly from the recorded states computes.  The ROS side (a
+what the law built here directly from the recorded states computes.  Hand-built logs
+(no simulator involved) whose TRUE actuator is a backlash or a dead zone must be
+re-simulated as their closed forms (the play operator, the dead-zone map).  The ROS side (a
 recording of the real actuator node re-simulated exactly) is in ``test_recorder.py``.
 """
 
@@ -264,3 +266,76 @@ def test_junk_and_foreign_logs_are_errors_naming_the_file(tmp_path, capsys):
     missing = tmp_path / "absent"
     code, _, err = cli([str(missing), "--actuator", "--out", str(tmp_path)], capsys)
     assert code == 2 and str(missing) in err
+
+
+# ------------------------------------------------ hand-built logs with closed-form outputs
+def _play(v: np.ndarray, half_width: float, u0: float) -> np.ndarray:
+    """The play operator (backlash) of half width r: u_k = clip(u_{k-1}, v_k - r, v_k + r)."""
+    out, u = np.empty(len(v)), u0
+    for k, value in enumerate(v):
+        u = min(max(u, value - half_width), value + half_width)
+        out[k] = u
+    return out
+
+
+def _dead_zone(v: np.ndarray, d: float, m: float) -> np.ndarray:
+    """u = m (v - d) above d, m (v + d) below -d, 0 in between."""
+    return m * np.sign(v) * np.maximum(np.abs(v) - d, 0.0)
+
+
+#: TRUE actuators whose outputs are known in closed form, for |v| <= 1.4: a backlash
+#: (slopes 1 on r and l, flat top and bottom at +-2 never reached: the play operator of
+#: half width 0.5) and a dead zone (the loop collapsed onto |v| <= 0.3, slope 2 beyond).
+CLOSED_FORMS = {
+    "backlash": ({"m_r": 1.0, "m_l": 1.0, "m_t": 0.0, "m_b": 0.0, "m_s": 1.0, "m_i": 1.0,
+                  "c_r": 0.5, "c_t": 2.0, "c_l": -0.5, "c_b": -2.0},
+                 lambda v: _play(v, 0.5, 0.0)),
+    "dead zone": ({"m_r": 2.0, "m_l": 2.0, "m_t": 0.0, "m_b": 0.0, "m_s": 2.0, "m_i": 2.0,
+                   "c_r": 0.3, "c_t": 0.0, "c_l": -0.3, "c_b": 0.0},
+                  lambda v: _dead_zone(v, 0.3, 2.0)),
+}
+
+
+def hand_built(offline_log: Path, dst: Path, truth: dict, v: np.ndarray, u: np.ndarray
+               ) -> Path:
+    """A log with only ``/v`` and ``/u`` (1 kHz) and the configuration record of
+    ``offline_log`` with ``truth`` as its TRUE hysteresis (initial state v = 0, u mid)."""
+    meta = open_bag(offline_log).metadata()[CONFIG_RECORD]
+    cfg = json.loads(meta["config"])
+    cfg["true_hysteresis"] = dict(truth)
+    assert cfg["params"]["actuator"]["initial.v"] == 0.0
+    assert cfg["params"]["actuator"]["initial.u_mode"] == "mid"
+    with BagWriter(dst) as bag:
+        bag.add_topic("/v", "std_msgs/msg/Float64")
+        bag.add_topic("/u", "std_msgs/msg/Float64")
+        bag.add_metadata(CONFIG_RECORD, {**meta, "config": json.dumps(cfg)})
+        for k, (a, b) in enumerate(zip(v, u, strict=True)):
+            t = 1_000_000_000 + k * 1_000_000
+            bag.write("/v", float64_cdr(a), t, t)
+            bag.write("/u", float64_cdr(b), t + 1000, t + 1000)
+    return dst
+
+
+@pytest.mark.parametrize("name", sorted(CLOSED_FORMS))
+def test_actuator_resim_of_a_hand_built_log_is_its_closed_form(offline_log, tmp_path, name):
+    """Input: reversals of every size inside |v| <= 1.4 (a sine under a slower envelope);
+    recorded u: the closed form.  The re-simulated u must be that closed form, and a
+    recorded u off by 1e-3 at one step must be found there and only there."""
+    truth, closed_form = CLOSED_FORMS[name]
+    k = np.arange(1500)
+    v = 1.4 * np.sin(0.031 * k) * (0.55 + 0.45 * np.cos(0.0041 * k))
+    u = closed_form(v)
+    assert np.ptp(u) > 1.0 and abs(v).max() <= 1.4
+    log = hand_built(offline_log, tmp_path / "exact", truth, v, u)
+    result = resim.resim_actuator(log, source="topics")
+    series = result["series"]["u"]
+    assert result["true_hysteresis"] == truth
+    np.testing.assert_array_equal(series.resim, u)  # bit for bit (measured 2026-12-20)
+    assert result["comparisons"]["u"]["steps"] == len(k)
+    assert result["comparisons"]["u"]["differing_steps"] == 0
+    off = u.copy()
+    off[700] += 1e-3
+    stats = resim.resim_actuator(hand_built(offline_log, tmp_path / "off", truth, v, off),
+                                 source="topics")["comparisons"]["u"]
+    assert stats["max_abs_diff"] == pytest.approx(1e-3, rel=1e-9)
+    assert (stats["differing_steps"], stats["first_differing_step"]) == (1, 700)
