@@ -43,8 +43,8 @@ class Breakage:
     tests: tuple[str, ...]
 
 
-CERT = "hyst_vsc_ros/core/certify.py"
-MAP = "hyst_vsc_ros/core/design_map.py"
+CERT = "hyst_vsc_ros/studies/certify.py"
+MAP = "hyst_vsc_ros/studies/design_map.py"
 T_CERT = ("test/test_certify.py",)
 T_MAP = ("test/test_design_map.py",)
 T_CMP = ("test/test_compare.py", "test/test_commands.py")

@@ -21,11 +21,11 @@ import pytest
 from hyst_vsc_ros import experiment
 from hyst_vsc_ros.commands import certify as certify_cmd
 from hyst_vsc_ros.core.batch_sim import simulate_batch
-from hyst_vsc_ros.core.certify import certify, covering_design, plan_cases
 from hyst_vsc_ros.core.hysteresis import HysteresisParams
 from hyst_vsc_ros.core.metrics import compute_metrics
 from hyst_vsc_ros.core.simulate import simulate
 from hyst_vsc_ros.offline import Run
+from hyst_vsc_ros.studies.certify import certify, covering_design, plan_cases
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 
@@ -247,7 +247,7 @@ MUST_FAIL = ("outside the box", "diverging", "non-finite command")
 def must_fail():
     """One case that succeeds and one of each kind that must fail, run by the scalar
     simulator (the non-finite commands: NaN at steps 100-104, held by the loop)."""
-    from hyst_vsc_ros.core.certify import Case, Plan
+    from hyst_vsc_ros.studies.certify import Case, Plan
 
     run = Run.from_file(CONFIG / "fig3.yaml", TWO_FACTORS)
     box = experiment.uncertainty_box(run.params["controller"])
@@ -326,7 +326,7 @@ def test_success_worst_cases_and_envelope_are_those_of_the_runs(small_certificat
     """Per group: the success count (not diverged, no non-finite command, tail error
     within tail_tol), every metric's worst case and the envelope of |x1 - x_ref|, from
     the runs re-simulated one by one with the scalar simulator."""
-    from hyst_vsc_ros.core.certify import METRICS
+    from hyst_vsc_ros.studies.certify import METRICS
 
     run, plan, cert = small_certificate
     for label, g in cert.groups.items():
