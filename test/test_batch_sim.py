@@ -60,25 +60,24 @@ def _diverging(i: int):
     return plant, act, law, np.array([0.5, 0.0])
 
 
-def _cases():
+def _cases(seeds=SEEDS):
     out = []
     for name, overrides in CASES:
-        for seed in SEEDS:
+        for seed in seeds:
             run = Run.from_file(CONFIG / name, {**overrides, "seed": seed})
             out.append((run, run.build()))
     return out
 
 
-@pytest.fixture(scope="module", params=[False, True], ids=["numpy", "numba"])
-def mixed(request):
-    if request.param:
-        pytest.importorskip("numba")
-    built = _cases()
+def _mixed_batch(compiled, seeds=SEEDS, n_diverging=4):
+    """(plants, actuators, x0, BatchResult, progress calls) of every case with every
+    seed, then ``n_diverging`` diverging runs."""
+    built = _cases(seeds)
     plants = [b["plant"] for _, b in built]
     acts = [b["actuator"] for _, b in built]
     laws = [b["law"] for _, b in built]
     x0 = [b["x0"] for _, b in built]
-    for i in range(4):
+    for i in range(n_diverging):
         p, a, law, x = _diverging(i)
         plants.append(p)
         acts.append(a)
@@ -88,10 +87,17 @@ def mixed(request):
     calls = []
     res = simulate_batch(plants, acts, laws, x0, DURATION, 1e-3, 1e-4, max_state=MAX_STATE,
                          progress=lambda done, total: calls.append((done, total)),
-                         compiled=request.param)
+                         compiled=compiled)
     # the inputs were read, not changed
     assert [a.state for a in acts] == states
     return plants, acts, x0, res, calls
+
+
+@pytest.fixture(scope="module", params=[False, True], ids=["numpy", "numba"])
+def mixed(request):
+    if request.param:
+        pytest.importorskip("numba")
+    return _mixed_batch(request.param)
 
 
 def _scalar(plant, act, law_factory, x0):
@@ -100,9 +106,9 @@ def _scalar(plant, act, law_factory, x0):
                     1e-3, 1e-4, max_state=MAX_STATE)
 
 
-def _law_factories():
-    out = [lambda run=run: run.build()["law"] for run, _ in _cases()]
-    out += [lambda i=i: _diverging(i)[2] for i in range(4)]
+def _law_factories(seeds=SEEDS, n_diverging=4):
+    out = [lambda run=run: run.build()["law"] for run, _ in _cases(seeds)]
+    out += [lambda i=i: _diverging(i)[2] for i in range(n_diverging)]
     return out
 
 
@@ -110,7 +116,20 @@ def _law_factories():
 def test_every_run_equals_the_scalar_simulator(mixed):
     plants, acts, x0, res, _ = mixed
     assert len(res) == len(CASES) * len(SEEDS) + 4 >= 50
-    factories = _law_factories()
+    _assert_each_run_equals_the_scalar_simulator(plants, acts, _law_factories(), x0, res)
+
+
+def test_one_run_of_each_case_equals_the_scalar_simulator():
+    """The fast tier's share of the test above: one seed of every case and one
+    diverging run, in one batch with the default kernels (numba when installed; the
+    slow test runs both), against the scalar simulator."""
+    plants, acts, x0, res, _ = _mixed_batch(None, SEEDS[:1], 1)
+    assert len(res) == len(CASES) + 1 and list(np.flatnonzero(res.diverged)) == [len(CASES)]
+    _assert_each_run_equals_the_scalar_simulator(plants, acts, _law_factories(SEEDS[:1], 1),
+                                                 x0, res)
+
+
+def _assert_each_run_equals_the_scalar_simulator(plants, acts, factories, x0, res):
     worst = {"x": 0.0, "v": 0.0, "u": 0.0}
     for i, (plant, act, make, x) in enumerate(zip(plants, acts, factories, x0, strict=True)):
         ref = _scalar(plant, act, make, x)

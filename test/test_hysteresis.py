@@ -429,6 +429,14 @@ def test_rising_departure_matches_v_u_and_v_g(data, order):
     assert hit == pytest.approx(v_u if label == "r" else p.v3, abs=1e-9)
 
 
+@settings(max_examples=12, deadline=None, derandomize=True)
+@given(data=st.data(), order=st.sampled_from(["b>t", "t>b"]))
+def test_rising_departure_on_a_few_examples(data, order):
+    """The fast tier's share of the slow test above: the closed-form rising moves (v_u,
+    v_g) on 12 reproducible examples."""
+    test_rising_departure_matches_v_u_and_v_g.hypothesis.inner_test(data, order)
+
+
 @settings(max_examples=150, deadline=None)
 @given(data=st.data(), order=st.sampled_from(["b>t", "t>b"]))
 def test_falling_departure_matches_v_d_and_corrected_v_h(data, order):

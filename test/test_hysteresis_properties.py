@@ -268,6 +268,14 @@ def test_batch_equals_n_scalars(data, ps):
                                    rtol=1e-12, atol=1e-12)
 
 
+@settings(max_examples=10, deadline=None, derandomize=True)
+@given(data=st.data(), ps=st.lists(any_params, min_size=1, max_size=8))
+def test_batch_equals_n_scalars_on_a_few_examples(data, ps):
+    """The fast tier's share of the slow test above: batch hysteresis == scalar on 10
+    reproducible examples."""
+    test_batch_equals_n_scalars.hypothesis.inner_test(data, ps)
+
+
 def test_batch_lower_upper_and_validation():
     ps = [b.nominal for b in BOXES] + [HysteresisParams.dead_zone(1.0, 2.0, -0.5, 0.5)]
     bp = BatchParams(ps)
