@@ -19,7 +19,8 @@ seed = i, Fig. 3 by default):
 
 Prints the wall times and three ratios: batch vs scalar (target >= 30x, and RUNS x
 DURATION within 20 s), scalar vs python-control, batch per run vs python-control
-(target >= 50x).  Figures only: nothing is asserted.  python-control is a bench-only
+(target >= 50x); each target is followed by ``met`` or ``MISSED``.  Figures only: nothing
+is asserted.  python-control is a bench-only
 extra: ``pip install -r requirements-bench.txt``.
 """
 
@@ -129,6 +130,10 @@ def bench_python_control(spec: SweepSpec, reference) -> tuple[float, float]:
     return wall, float(np.max(np.abs(xs_arr[:n] - reference.x[:n])))
 
 
+def _verdict(ok: bool) -> str:
+    return "met" if ok else "MISSED"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=1000)
@@ -164,12 +169,14 @@ def main(argv: list[str] | None = None) -> int:
     if math.isfinite(pc_wall):
         print(f"{'python-control input_output_response, run 0':<44} {pc_wall:>10.2f} "
               f"{pc_wall:>12.4f}   (max |dx| to scalar {pc_err:.1e})")
-    print(f"ratio batch vs scalar            {scalar_total / batch_wall:8.1f}x  (target >= 30x; "
-          f"{args.runs} runs in {batch_wall:.1f} s, target <= 20 s)")
+    ratio = scalar_total / batch_wall
+    print(f"ratio batch vs scalar            {ratio:8.1f}x  (target >= 30x: "
+          f"{_verdict(ratio >= 30)}; {args.runs} runs in {batch_wall:.1f} s, target <= 20 s: "
+          f"{_verdict(batch_wall <= 20)})")
     if math.isfinite(pc_wall):
         print(f"ratio scalar vs python-control   {pc_wall / per_scalar:8.1f}x")
         print(f"ratio batch vs python-control    {pc_wall / per_batch:8.1f}x  (per run; "
-              f"target >= 50x)")
+              f"target >= 50x: {_verdict(pc_wall / per_batch >= 50)})")
     return 0
 
 

@@ -17,7 +17,7 @@ for ``--duration`` seconds; twice:
 
 Printed per rate: messages sent (and the rate the publisher achieved), recorded, lost,
 counted by the baseline, lost, and recorded/counted; then the highest rate recorded
-without loss.  No assertions: the numbers go into ``docs/logs.md``.
+without loss.  No assertions: the numbers go into ``docs/benchmarks.md`` (Recorder).
 
 Each run uses ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and its own ``ROS_DOMAIN_ID``.
 """

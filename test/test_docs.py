@@ -214,3 +214,63 @@ def test_the_ros_guide_parameter_table_is_the_generated_one():
         "the parameter table of docs/ros-guide.md differs from the parameters' specs; "
         "paste the output of `python -m hyst_vsc_ros.nodes.parameters`"
     )
+
+
+_DOC_POINTER = re.compile(r"\bdocs/([A-Za-z0-9_-]+\.md)(?:#([a-z0-9-]+))?")
+
+
+def test_docs_pages_named_in_the_code_exist():
+    """Every ``docs/<page>.md`` (and ``#anchor``) a tracked source file names exists."""
+    problems, seen = [], 0
+    for path in _tracked_files():
+        if path.suffix not in (".py", ".sh", ".yaml", ".toml", ".xml", ".cfg"):
+            continue
+        text = _text(path) or ""
+        for match in _DOC_POINTER.finditer(text):
+            seen += 1
+            page, anchor = ROOT / "docs" / match.group(1), match.group(2)
+            if not page.exists():
+                problems.append(f"{path.relative_to(ROOT)}: {match.group(0)}: no such page")
+            elif anchor and anchor not in _anchors(page):
+                problems.append(f"{path.relative_to(ROOT)}: {match.group(0)}: no such heading")
+    assert seen > 5, "the pointer pattern found nothing"
+    assert not problems, "\n".join(problems)
+
+
+_MEASURED = re.compile(r"^Measured on: .*\bcommit [0-9a-f]{7,40}\b.*\b20\d\d-\d\d-\d\d\b.*"
+                       r"\bmachine: .+\bload: .+", re.DOTALL)
+
+
+def test_every_benchmark_table_says_where_it_was_measured():
+    """Each table and output block of docs/benchmarks.md after its first section heading
+    is preceded, since the previous one, by a ``Measured on:`` paragraph with the commit,
+    the date, the machine and the load."""
+    lines = (ROOT / "docs" / "benchmarks.md").read_text(encoding="utf-8").splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("## "))
+    paragraphs: list[str] = []
+    fence = False
+    blocks = missing = 0
+    for i in range(start, len(lines)):
+        line = lines[i]
+        opens = line.startswith("```") and not fence
+        table = (not fence and line.startswith("|") and i + 1 < len(lines)
+                 and re.match(r"^\|[\s:|-]+\|$", lines[i + 1]) is not None)
+        if opens or table:
+            blocks += 1
+            if not any(_MEASURED.match(p) for p in paragraphs):
+                missing += 1
+                print(f"docs/benchmarks.md:{i + 1}: no 'Measured on:' before it")
+            paragraphs = []
+        if line.startswith("```"):
+            fence = not fence
+            continue
+        if fence or line.startswith("|"):
+            continue
+        if not line.strip():
+            paragraphs.append("")
+        elif paragraphs and paragraphs[-1]:
+            paragraphs[-1] += " " + line
+        else:
+            paragraphs.append(line)
+    assert blocks > 15
+    assert missing == 0, f"{missing} of {blocks} tables say not where they were measured"
