@@ -3,7 +3,7 @@
 Run by hand (not collected by pytest, not run by CI), from the repository::
 
     .venv/bin/python test/breakages.py            # every breakage
-    .venv/bin/python test/breakages.py -k certif  # those whose name contains "certif"
+    .venv/bin/python test/breakages.py -k certif  # those whose name matches "certif"
     .venv/bin/python test/breakages.py --list
 
 Each breakage replaces one exact piece of source text in a scratch copy of the
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -112,6 +113,15 @@ BREAKAGES: tuple[Breakage, ...] = (
     Breakage("player: --start-offset ignored", "hyst_vsc_ros/nodes/player_node.py",
              "origin = start + round(self.options.start_offset * 1e9)", "origin = start",
              ("test/test_player.py::test_start_offset_skips_the_beginning",)),
+    Breakage("batch hysteresis: rising and falling inner slopes swapped",
+             "hyst_vsc_ros/core/batch.py",
+             "line = u0 + np.where(rising, p.m_b, p.m_t) * (v - v0)",
+             "line = u0 + np.where(rising, p.m_t, p.m_b) * (v - v0)",
+             ("test/test_hysteresis_properties.py", "-m", "not slow")),
+    Breakage("batch simulator: divergence judged on x1 only", "hyst_vsc_ros/core/batch_sim.py",
+             "stop = active & ~((np.abs(n1) <= max_state) & (np.abs(n2) <= max_state))",
+             "stop = active & ~(np.abs(n1) <= max_state)",
+             ("test/test_batch_sim.py", "-m", "not slow")),
     Breakage("hysteresis (scalar): rising inner slope m_t instead of m_b",
              "hyst_vsc_ros/core/hysteresis.py",
              "line = u0 + p.m_b * (v - v0)", "line = u0 + p.m_t * (v - v0)",
@@ -148,10 +158,11 @@ def _pytest(root: Path, args: tuple[str, ...]) -> tuple[int, str]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("-k", default="", help="only the breakages whose name contains this")
+    ap.add_argument("-k", default="", metavar="REGEX",
+                    help="only the breakages whose name this matches (case-insensitive)")
     ap.add_argument("--list", action="store_true", help="list the breakages and exit")
     args = ap.parse_args(argv)
-    chosen = [b for b in BREAKAGES if args.k.lower() in b.name.lower()]
+    chosen = [b for b in BREAKAGES if re.search(args.k, b.name, re.IGNORECASE)]
     if args.list or not chosen:
         for b in chosen or BREAKAGES:
             print(f"{b.name}  [{b.path}; {' '.join(b.tests)}]")
