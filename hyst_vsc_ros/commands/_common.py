@@ -10,7 +10,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
+import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -18,14 +20,16 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
-from ..argtypes import CommandParser, params_file, positive_float, positive_int
+from ..argtypes import CommandParser, params_file, positive_float, positive_int, worker_count
 from ..experiment import SPECS, ConfigError
+from ..params_spec import closest
 
 if TYPE_CHECKING:
     from ..offline import Run
 
 __all__ = ["BAD_INPUT", "add_set_argument", "check_outputs", "command_parser", "fail",
-           "json_text", "load_run", "output_path", "params_parent", "parse_set"]
+           "json_text", "load_run", "output_path", "params_parent", "parse_set",
+           "probe_writable"]
 
 #: Exceptions that mean "the input is wrong" (reported in one line, exit code 2).
 BAD_INPUT: tuple[type[Exception], ...] = (ConfigError, ValueError, FileExistsError,
@@ -46,7 +50,10 @@ def parse_set(items: list[str] | None) -> dict[str, Any]:
         if not sep:
             raise argparse.ArgumentTypeError(f"--set expects NAME=VALUE, got {item!r}")
         if name not in SPECS:
-            raise argparse.ArgumentTypeError(f"--set: unknown parameter {name!r}")
+            near = closest(name, SPECS)
+            hint = ("; did you mean " + " or ".join(repr(m) for m in near) + "?"
+                    if near else " (docs/parameters.md lists them)")
+            raise argparse.ArgumentTypeError(f"--set: unknown parameter {name!r}{hint}")
         try:
             value = yaml.safe_load(text)
         except yaml.YAMLError:
@@ -86,9 +93,11 @@ def load_run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Run:
         overrides = parse_set(args.set)
     except argparse.ArgumentTypeError as err:
         ap.error(str(err))
+    if getattr(args, "duration", None) is not None:  # the run's duration, as logged
+        overrides["experiment.duration"] = float(args.duration)
     try:
         run = Run.from_file(args.params, overrides)
-        duration = run.value("controller", "experiment.duration")
+        duration = run.value("plant", "experiment.duration")
         if (isinstance(duration, bool) or not isinstance(duration, (int, float))
                 or not math.isfinite(duration) or duration <= 0):
             raise ConfigError(f"experiment.duration must be a finite number > 0, "
@@ -99,16 +108,23 @@ def load_run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Run:
             where = args.params + (f" with --set {' '.join(args.set)}" if args.set else "")
             message = f"{where}: {message}"
         ap.error(message)
+    from .limits import SINGLE_BYTES_PER_STEP, check_memory, steps
+
+    n = steps(run.duration, 1.0 / run.control_period)
+    try:
+        check_memory(f"a run of {run.duration:g} s ({n:,} control steps)",
+                     n * SINGLE_BYTES_PER_STEP, "shorten --duration / experiment.duration")
+    except ValueError as err:
+        ap.error(str(err))
     return run
 
 
-def add_task_arguments(parser: argparse.ArgumentParser,
-                       count: Any = positive_int) -> None:
+def add_task_arguments(parser: argparse.ArgumentParser) -> None:
     """``--chunk``, ``--workers`` and ``--scheduler``: where the batches of runs go
-    (certify, design-map); ``count`` parses the two counts."""
-    parser.add_argument("--chunk", type=count, default=256,
+    (certify, design-map)."""
+    parser.add_argument("--chunk", type=positive_int, default=256,
                         help="runs per batch, one task each (256)")
-    parser.add_argument("--workers", type=count, default=1,
+    parser.add_argument("--workers", type=worker_count, default=1,
                         help="local processes for the tasks (1: this process)")
     parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                         help="run the tasks on this Dask scheduler (see "
@@ -132,20 +148,43 @@ def task_mapper(args: argparse.Namespace) -> Any:
     return None
 
 
+def probe_writable(path: str | Path) -> None:
+    """Raise :class:`OSError` (naming ``path``) if ``path`` could not be written: a file
+    cannot be created in it (an existing directory) or beside it (its nearest existing
+    ancestor).  Tried with a temporary file that is removed at once: nothing stays."""
+    path = Path(path)
+    where = path if path.is_dir() else path.parent
+    where = Path(os.path.abspath(where))
+    while not where.exists():
+        where = where.parent
+    if not where.is_dir():
+        raise NotADirectoryError(f"{path}: cannot be created, {where} is a file")
+    try:
+        fd, name = tempfile.mkstemp(prefix=".hyst-vsc-probe-", dir=where)
+    except OSError as err:
+        raise PermissionError(f"{path}: cannot write there ({where}: "
+                              f"{err.strerror or err})") from None
+    os.close(fd)
+    os.unlink(name)
+
+
 def output_path(path: str | Path, force: bool) -> Path:
-    """Refuse to overwrite an existing file or non-empty directory unless ``force``."""
+    """Refuse to overwrite an existing file or non-empty directory unless ``force``, and
+    a path that cannot be written (:func:`probe_writable`), before any work is done."""
     path = Path(path)
     if path.exists() and not force and (path.is_file() or any(path.iterdir())):
         raise FileExistsError(f"{path} exists; pass --force to overwrite it")
+    probe_writable(path)
     return path
 
 
 def check_outputs(ap: argparse.ArgumentParser, paths: Iterable[str | Path],
                   force: bool) -> list[Path]:
-    """:func:`output_path` of each path; an existing one ends the command (exit 2)."""
+    """:func:`output_path` of each path; an existing or unwritable one ends the command
+    (exit 2)."""
     try:
         return [output_path(p, force) for p in paths]
-    except FileExistsError as err:
+    except OSError as err:  # FileExistsError, PermissionError, NotADirectoryError
         ap.error(str(err))
 
 
