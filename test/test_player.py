@@ -96,7 +96,12 @@ class Sink(Node):
 
     def __init__(self, prefix: str) -> None:
         super().__init__("play_sink", namespace=prefix)
-        qos = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
+        # KEEP_ALL: DDS acknowledges a sample once it is in the reader's history, so a
+        # KEEP_LAST history would overwrite what this process's callbacks had not taken
+        # yet when they fall more than its depth behind (a loaded machine, a --loop
+        # that plays on): the player could not see that loss, and no test could trust
+        # a sequence
+        qos = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_ALL,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
         self.prefix = prefix

@@ -146,6 +146,7 @@ class Publisher:
                                        _qos(topics.DEPTH_DIAGNOSTICS)),
         }
         self.sent = {t: 0 for t in self.pubs}
+        self.sent_ns: dict[str, list[int]] = {}  # wall time just before each publish
 
     def wait_matched(self, recorder: Recorder, timeout: float = 20.0) -> None:
         """Until both sides matched: this side sees the subscriptions, and the recorder
@@ -156,7 +157,9 @@ class Publisher:
 
     def publish_step(self, k: int) -> None:
         for topic, pub in self.pubs.items():
-            pub.publish(message(topic, k))
+            msg = message(topic, k)
+            self.sent_ns.setdefault(topic, []).append(time.time_ns())  # wall clock
+            pub.publish(msg)
             self.sent[topic] += 1
 
     def run(self, n: int, rate: float = RATE_HZ, start: int = 0) -> None:
@@ -274,6 +277,7 @@ def recorded(ros, tmp_path_factory):
         assert result[0].successful
         rec.wait_counts({"/parameter_events": before + 1})  # the change is written
         code = rec.stop(signal.SIGINT)
+        stopped_ns = time.time_ns()
     finally:
         rec.stop(signal.SIGKILL)
         pub.destroy()
@@ -281,7 +285,8 @@ def recorded(ros, tmp_path_factory):
             ros.remove_node(node)
             node.destroy_node()
     return {"out": out, "code": code, "sent": dict(pub.sent), "log": rec.text(), "run": run,
-            "status": list(status.got), "ns": ns}
+            "status": list(status.got), "ns": ns, "sent_ns": dict(pub.sent_ns),
+            "stopped_ns": stopped_ns}
 
 
 def test_sigint_finalizes_a_complete_bag(recorded):
@@ -380,10 +385,14 @@ def test_open_bag_values_and_timestamps(recorded):
                 assert m.publish_time_ns == sec * 1_000_000_000 + nsec
         else:
             assert all(m.publish_time_ns == m.log_time_ns for m in items)
-    # receive times are wall clock, spread like the 500 Hz publication (0.6 s)
-    v = [m.log_time_ns for m in bag.messages([ns + "/v"])]
-    assert abs(v[0] / 1e9 - time.time()) < 120
-    assert 0.5 < (v[-1] - v[0]) / 1e9 < 3.0
+    # receive times are the wall clock of reception: each message is logged after this
+    # process published it and before the recorder had stopped (not its stamp, not the
+    # publication's schedule: how closely they follow it is the machine's, not asserted)
+    for topic in RUN_TOPICS:
+        logs = [m.log_time_ns for m in bag.messages([ns + topic])]
+        sent = recorded["sent_ns"][topic]
+        assert len(logs) == len(sent)
+        assert all(s <= t <= recorded["stopped_ns"] for s, t in zip(sent, logs, strict=True))
 
 
 def test_config_record_has_the_true_parameters(recorded):
