@@ -73,10 +73,10 @@
       x1: 1.0
       x2: 0.0
       u_mode: mid
-    # read by: no node (offline runs and bringup)
+    # read by: plant (sim: the run ends at t = duration; 0: open-ended), offline runs, bringup
     experiment:
       duration: 5.0
-    # read by: plant
+    # read by: plant (plant_rate_hz also the controller: in sim mode it must equal control_rate_hz)
     plant_rate_hz: 1000.0
     integration_step: 0.0001
     # read by: controller
@@ -97,3 +97,8 @@
       kd: 10.0
       eta: 0.5
     stale_periods: 20
+    # a joint state with a non-finite entry or |x_i| > state_bound is rejected (held,
+    # counted); a v beyond v_max is sent as +-v_max (counted); nameless states refused
+    v_max: 10000.0
+    state_bound: 1000.0
+    accept_nameless_state: false

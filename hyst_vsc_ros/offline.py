@@ -17,6 +17,7 @@ from . import experiment
 from .core.hysteresis import HysteresisParams
 from .core.simulate import SimResult, simulate
 from .io.yaml_config import load_params_file, node_params
+from .params_spec import step_limits
 from .topics import NODES
 
 __all__ = ["Run", "NODES", "check_step_periods"]
@@ -102,4 +103,5 @@ class Run:
         return simulate(objs["plant"], objs["actuator"], objs["law"], objs["x0"],
                         self.duration if duration is None else duration,
                         control_period=self.control_period, dt=self.dt,
-                        surface=getattr(objs["law"], "surface", None))
+                        surface=getattr(objs["law"], "surface", None),
+                        step_limits=step_limits(self.params["controller"]))

@@ -29,6 +29,7 @@ __all__ = [
     "format_bound",
     "is_known",
     "number_from_text",
+    "step_limits",
     "unknown_key_message",
 ]
 
@@ -117,7 +118,8 @@ def _specs() -> list[ParamSpec]:
                   "initial.v: lower, upper or mid boundary", choices=("lower", "mid", "upper")),
         # timing
         ParamSpec("control_rate_hz", 1000.0, "controller rate [Hz]", lo=1.0, hi=10000.0),
-        ParamSpec("plant_rate_hz", 1000.0, "plant joint-state publication rate [Hz]",
+        ParamSpec("plant_rate_hz", 1000.0, "plant joint-state publication rate [Hz] (the "
+                  "controller checks it equals control_rate_hz in sim mode)",
                   lo=1.0, hi=10000.0),
         ParamSpec("integration_step", 1e-4, "RK4 step of the plant simulator [s]",
                   lo=1e-7, hi=0.1),
@@ -170,6 +172,14 @@ def _specs() -> list[ParamSpec]:
                   hi=BOUND_MAX, dynamic=True),
         ParamSpec("stale_periods", 20, "controller: joint state older than this many periods "
                   "is stale; the command is then held", lo=1, hi=100000, dynamic=True),
+        ParamSpec("v_max", 1e4, "controller: bound of every command sent, |v| <= "
+                  "v_max; a law's v beyond it is sent as ±v_max and counted (clipped)",
+                  lo=1e-6, hi=BOUND_MAX),
+        ParamSpec("state_bound", 1e3, "controller: a joint state with a "
+                  "non-finite entry or |x_i| > state_bound [rad, rad/s] is rejected: the "
+                  "command is held and the state counted", lo=1e-6, hi=BOUND_MAX),
+        ParamSpec("accept_nameless_state", False, "controller: take a joint state without "
+                  "names as the joint's (one position, one velocity); false: rejected"),
     ]
     return out
 
@@ -195,11 +205,18 @@ NODE_PARAMS: dict[str, list[str]] = {
         "theta_rule", "theta_fraction", "theta_offset", "working_point.method",
         "working_point.bank_size", "working_point.margin", "baseline.kp", "baseline.kd",
         "baseline.eta", "stale_periods", "clock", "control_trigger", "wait_for_recorder",
-        "rt_priority"],
+        "rt_priority", "v_max", "state_bound", "accept_nameless_state", "plant_rate_hz"],
 }
 
 #: Parameters that may change while running.
 DYNAMIC: frozenset[str] = frozenset(n for n, s in SPECS.items() if s.dynamic)
+
+
+def step_limits(p: dict[str, Any]) -> dict[str, float]:
+    """The ``v_max`` and ``state_bound`` of controller parameters ``p`` (defaults where
+    absent), as :class:`~hyst_vsc_ros.core.control_step.ControlStep` takes them: the node,
+    the offline run and resim build their step from the same values."""
+    return {n: float(p.get(n, SPECS[n].default)) for n in ("v_max", "state_bound")}
 
 
 def defaults(node: str | None = None) -> dict[str, Any]:

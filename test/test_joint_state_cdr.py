@@ -79,9 +79,14 @@ def test_reads_rosbags_cdr_in_both_byte_orders(little_endian, frame):
     assert read_joint(raw, JOINT) == JointSample(7_999_999_999, -0.25, 1e-300)
 
 
-def test_without_names_the_first_entry_is_the_joint():
-    raw = rclpy_bytes(0, 5, "", [], [0.75, 9.0], [-3.0, 9.0], [])
+def test_without_names_a_single_entry_is_the_joint_and_several_are_refused():
+    raw = rclpy_bytes(0, 5, "", [], [0.75], [-3.0], [])
     assert read_joint(raw, JOINT) == JointSample(5, 0.75, -3.0)
+    with pytest.raises(WireError, match="without names"):  # unless nameless is allowed
+        read_joint(raw, JOINT, nameless=False)
+    raw = rclpy_bytes(0, 5, "", [], [0.75, 9.0, 1.0], [-3.0, 9.0, 1.0], [])
+    with pytest.raises(WireError, match="has 3 positions"):  # which one is the joint?
+        read_joint(raw, JOINT)
 
 
 def test_non_finite_values_are_read_as_they_are():

@@ -296,11 +296,13 @@ def test_wall_plant_integrates_true_plant_and_ignores_non_finite_u(probe_ns, tmp
 @pytest.mark.parametrize("probe_ns", ["actuator"], indirect=True)
 def test_sim_controller_answers_each_state_once_and_drops_bad_ones(probe_ns, tmp_path):
     """One v (and one diagnostics row) per joint state, equal to the control step run
-    on the same states; non-finite or malformed states get no answer."""
+    on the same states (a non-finite or out-of-bound one is held by it); a malformed
+    message gets no answer and is counted in the next row."""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, Float64MultiArray
 
     from hyst_vsc_ros.core.control_step import ControlStep
+    from hyst_vsc_ros.params_spec import step_limits
 
     probe, ns = probe_ns
     vs = probe.subscribe(Float64, "v")
@@ -308,14 +310,15 @@ def test_sim_controller_answers_each_state_once_and_drops_bad_ones(probe_ns, tmp
     js_pub = probe.publisher(JointState, "joint_states")
     proc = NodeProcess("controller", tmp_path, ns=ns)
     p = _file_params("controller")
-    reference = ControlStep(experiment.make_law(p), p.get("initial.v", 0.0))
+    reference = ControlStep(experiment.make_law(p), p.get("initial.v", 0.0),
+                            **step_limits(p))
     try:
         _ready(proc, "controller (nominal")
         assert probe.wait_subscribers(js_pub, timeout=30.0), proc.output()  # after its gate
         good = [(1.0, 0.0), (0.9, -0.4), (0.3, -0.5), (1e200, 1e200), (1e308, -1e308),
-                (0.0, 0.0)]
+                (NAN, 0.0), (0.0, INF), (0.0, 0.0)]
         bad = [JointState(name=["link"], position=[1.0], velocity=[]),
-               joint_state(NAN, 0.0), joint_state(0.0, INF)]
+               JointState(position=[1.0, 2.0, 3.0], velocity=[0.0, 0.0, 0.0])]
         for k, x in enumerate(good):
             for msg in bad:  # dropped: no answer
                 js_pub.publish(msg)
@@ -329,6 +332,9 @@ def test_sim_controller_answers_each_state_once_and_drops_bad_ones(probe_ns, tmp
         assert [r["step"] for r in rows] == list(range(len(good)))
         assert [r["t_state"] for r in rows] == [k * 1e-3 for k in range(len(good))]
         assert all(math.isfinite(r["v"]) and r["stale"] == 0 for r in rows)
+        assert [r["status"] == STATUS_CODES["rejected"] for r in rows] == [
+            False, False, False, True, True, True, True, False]
+        assert [r["rejected"] for r in rows] == [2, 4, 6, 9, 12, 15, 18, 20]
         assert "dropping joint state" in proc.output()
     finally:
         assert proc.stop() == 0, proc.output()

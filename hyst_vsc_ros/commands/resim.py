@@ -59,6 +59,7 @@ from ..core.hysteresis import ExtendedHysteresis, HysteresisError, HysteresisPar
 from ..experiment import ConfigError
 from ..io.bag_reader import BagError
 from ..io.runlog import CONFIG_RECORD, LogContext
+from ..params_spec import step_limits
 from ._common import add_set_argument, fail, parse_set
 from .resim_output import compare, plot, write_json
 
@@ -273,7 +274,8 @@ def resim_controller(log: str | Path, edits: dict[str, Any] | None = None) -> di
     v0 = float(p.get("initial.v", experiment.SPECS["initial.v"].default))
     period = 1.0 / float(p.get("control_rate_hz", experiment.SPECS["control_rate_hz"].default))
     stale = int(p.get("stale_periods", experiment.SPECS["stale_periods"].default))
-    step = ControlStep(experiment.make_law(p), v0, stale_limit=stale * period)
+    step = ControlStep(experiment.make_law(p), v0, stale_limit=stale * period,
+                       **step_limits(p))
 
     diag_topic = ctx.require(topics.CONTROLLER_DIAGNOSTICS, "for the recorded states")
     items = list(ctx.reader.messages([diag_topic]))

@@ -14,7 +14,14 @@ status         what happens                                                   co
 ``stale``      the state is older than ``stale_limit`` seconds: held, ditto   2
 ``nonfinite``  the law returned a non-finite v: the last safe command held    3
 ``law_failed`` the law raised: the last safe command held                     4
+``rejected``   the state is not plausible (non-finite, or beyond               5
+               ``state_bound``): the last safe command held, law not called
+``clipped``    the law's v was beyond ``v_max``: v = ±``v_max`` is sent       6
 =============  =============================================================  ======
+
+Every row counts the rejected states and the clipped commands so far (``rejected``,
+``clipped``); a caller that drops a state without a step (a timer-driven node) counts it
+with :meth:`ControlStep.count_rejected`, so the next row still says so.
 
 A law with ``decide(x)`` and ``commit(out)`` (``SlidingModeLaw``: ``compute`` is the two
 in a row) is called as the two, with the command handed to the optional ``send`` in
@@ -37,27 +44,29 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from .laws import SEGMENT_CODES, LawOutput
 
-__all__ = ["DIAG_FIELDS", "STATUS_CODES", "ControlStep", "StepOutput", "Retune", "carry_over"]
+__all__ = ["DIAG_FIELDS", "STATUS_CODES", "ControlStep", "Retune", "StepOutput", "carry_over"]
 
 #: Field order of one diagnostics row (``controller/diagnostics``, its
 #: ``layout.dim[0].label`` comma-joined).  t_state: stamp of the state used [s] (NaN:
 #: none); segment: ``SEGMENT_CODES``; feasible, stale: 0/1; status: :data:`STATUS_CODES`;
 #: step: index of the step (0 for the first call of :meth:`ControlStep.update`);
 #: retunes: live parameter changes applied before this step (a re-simulation applies
-#: the i-th recorded change at the first row whose count reaches i).
+#: the i-th recorded change at the first row whose count reaches i); rejected, clipped:
+#: states rejected and commands clipped up to this step (counts, docs/ros-guide.md).
 DIAG_FIELDS: tuple[str, ...] = (
     "t_state", "x1", "x2", "s", "v", "segment", "theta", "feasible", "v_r_max", "v_l_min",
-    "sigma", "stale", "status", "step", "retunes",
+    "sigma", "stale", "status", "step", "retunes", "rejected", "clipped",
 )
 
 #: Numeric status of a step, in :data:`DIAG_FIELDS` ``status``.
 STATUS_CODES: dict[str, int] = {"ok": 0, "no_state": 1, "stale": 2, "nonfinite": 3,
-                                "law_failed": 4}
+                                "law_failed": 4, "rejected": 5, "clipped": 6}
+
 
 _NAN = float("nan")
 _HOLD = float(SEGMENT_CODES["hold"])
@@ -83,6 +92,8 @@ class StepOutput:
     x: Sequence[float] | None
     step: int
     retunes: int = 0
+    rejected: int = 0
+    clipped: int = 0
 
     @property
     def stale(self) -> bool:
@@ -101,7 +112,8 @@ class StepOutput:
                     float(out.theta), float(bool(out.feasible)), float(out.v_r_max),
                     float(out.v_l_min), float(out.sigma)]
         return [*head, *body, float(self.stale), float(STATUS_CODES[self.status]),
-                float(self.step), float(self.retunes)]
+                float(self.step), float(self.retunes), float(self.rejected),
+                float(self.clipped)]
 
 
 @dataclass(frozen=True)
@@ -126,15 +138,26 @@ class ControlStep:
     stale_limit : float
         A state whose age (as given to :meth:`update`) exceeds this many seconds is
         stale (inf: never).
+    v_max : float
+        Bound of every command sent: a finite v beyond it is sent as ±v_max (``clipped``;
+        inf: none).  The nodes and the runs that must equal them take the parameter's
+        (:func:`hyst_vsc_ros.params_spec.step_limits`).
+    state_bound : float
+        A state with a non-finite entry or one beyond ±state_bound is ``rejected`` (inf:
+        only non-finite ones); also from the parameter in the nodes.
     """
 
     law: Any
     v0: float = 0.0
     stale_limit: float = math.inf
     reset: bool = True
+    v_max: float = math.inf
+    state_bound: float = math.inf
     v_safe: float = field(init=False)
     steps: int = field(init=False, default=0)
     retunes: list[Retune] = field(init=False, default_factory=list)
+    rejected: int = field(init=False, default=0)
+    clipped: int = field(init=False, default=0)
 
     def __post_init__(self) -> None:
         self.v0 = float(self.v0)
@@ -142,6 +165,13 @@ class ControlStep:
             raise ValueError(f"v0 must be finite, got {self.v0}")
         if not (self.stale_limit > 0):
             raise ValueError(f"stale_limit must be > 0, got {self.stale_limit}")
+        for name in ("v_max", "state_bound"):
+            value = float(getattr(self, name))
+            if not value > 0:
+                raise ValueError(f"{name} must be > 0, got {value}")
+            setattr(self, name, value)
+        if abs(self.v0) > self.v_max:
+            raise ValueError(f"v0 = {self.v0} is beyond v_max = {self.v_max}")
         self.v_safe = self.v0
         if self.reset:
             self.law.reset(self.v0)
@@ -154,8 +184,9 @@ class ControlStep:
         Parameters
         ----------
         x : sequence of float or None
-            The newest state, already checked finite by the caller (a node drops
-            malformed states before they get here).
+            The newest state; a non-finite entry or one beyond ``state_bound`` makes the
+            step ``rejected`` (a message that is no state is the caller's to drop and
+            :meth:`count_rejected`).
         t_state : float
             Its stamp [s] (recorded in the row).
         age : float
@@ -172,6 +203,12 @@ class ControlStep:
         if x is None:
             return self._held(send, "no_state", f"no state yet; holding v={self.v_safe:.6g}",
                               _NAN, None, t_state, None, k, n)
+        why = self.implausible(x)
+        if why:
+            self.rejected += 1
+            return self._held(send, "rejected", f"rejected state: {why}; holding "
+                              f"v={self.v_safe:.6g} ({self.rejected} rejected so far)",
+                              _NAN, None, t_state, x, k, n)
         if age > self.stale_limit:
             return self._held(send, "stale", f"state is stale ({age * 1e3:.1f} ms old, "
                               f"limit {self.stale_limit * 1e3:.1f} ms); holding "
@@ -190,17 +227,42 @@ class ControlStep:
             return self._held(send, "nonfinite",
                               f"law gave v={v_raw}; holding v={self.v_safe:.6g}", v_raw, out,
                               t_state, x, k, n)
-        self.v_safe = v_raw
+        v, status, message = v_raw, "ok", ""
+        if abs(v_raw) > self.v_max:
+            v = math.copysign(self.v_max, v_raw)
+            self.clipped += 1
+            status, message = "clipped", (f"law gave v={v_raw:.6g}, beyond v_max="
+                                          f"{self.v_max:.6g}; sending v={v:.6g} "
+                                          f"({self.clipped} clipped so far)")
+            out = replace(out, v=v)  # the law books the command that was sent
+        self.v_safe = v
         if send is not None:
-            send(v_raw)
+            send(v)
         if commit is not None:
             try:
                 commit(out)
             except Exception as err:  # v is out: say so, and keep it as the safe command
-                return StepOutput(v_raw, v_raw, "law_failed",
-                                  f"law failed after its command v={v_raw:.6g} was sent: "
-                                  f"{type(err).__name__}: {err}", None, t_state, x, k, n)
-        return StepOutput(v_raw, v_raw, "ok", "", out, t_state, x, k, n)
+                return StepOutput(v, v_raw, "law_failed",
+                                  f"law failed after its command v={v:.6g} was sent: "
+                                  f"{type(err).__name__}: {err}", None, t_state, x, k, n,
+                                  self.rejected, self.clipped)
+        return StepOutput(v, v_raw, status, message, out, t_state, x, k, n, self.rejected,
+                          self.clipped)
+
+    def implausible(self, x: Sequence[float]) -> str:
+        """Why state ``x`` is not plausible ('' if it is): a non-finite entry, or one
+        beyond ``state_bound``."""
+        bound = self.state_bound
+        for a in x:
+            if not abs(a) <= bound:  # NaN compares False
+                return (f"non-finite state x={_fmt(x)}" if not math.isfinite(a) else
+                        f"state x={_fmt(x)} beyond state_bound={bound:.6g}")
+        return ""
+
+    def count_rejected(self) -> int:
+        """Count a state dropped without a step (the next row shows it); the count."""
+        self.rejected += 1
+        return self.rejected
 
     def _held(self, send: Callable[[float], object] | None, status: str, message: str,
               v_raw: float, out: LawOutput | None, t_state: float,
@@ -208,7 +270,8 @@ class ControlStep:
         """A step that holds the last safe command (sent first, if there is ``send``)."""
         if send is not None:
             send(self.v_safe)
-        return StepOutput(self.v_safe, v_raw, status, message, out, t_state, x, k, n)
+        return StepOutput(self.v_safe, v_raw, status, message, out, t_state, x, k, n,
+                          self.rejected, self.clipped)
 
     def retune(self, new_law: Any, changes: Mapping[str, Any] | None = None) -> Retune:
         """Use ``new_law`` from the next step on, keeping what the old law knows.
@@ -221,6 +284,10 @@ class ControlStep:
         event = Retune(self.steps, dict(changes or {}))
         self.retunes.append(event)
         return event
+
+
+def _fmt(x: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{float(a):.6g}" for a in x) + ")"
 
 
 def carry_over(new: Any, old: Any) -> None:

@@ -195,7 +195,8 @@ def _surface_fn(surface: Any) -> Callable[[np.ndarray], float] | None:
 def simulate(plant_true: Plant, actuator: Actuator, controller: Any, x0: Any,
              duration: float, control_period: float = 1e-3, dt: float = 1e-4,
              surface: Any = None, *, reset_controller: bool = True,
-             max_state: float = 1e6, meta: Mapping[str, Any] | None = None) -> SimResult:
+             max_state: float = 1e6, meta: Mapping[str, Any] | None = None,
+             step_limits: Mapping[str, float] | None = None) -> SimResult:
     """Run the sampled closed loop (module docstring) and record every sample.
 
     Parameters
@@ -216,6 +217,9 @@ def simulate(plant_true: Plant, actuator: Actuator, controller: Any, x0: Any,
         If given, s is recorded as surface(x_k); otherwise the controller's ``out.s``.
     max_state : float
         Stop (``diverged``) when any |x_i| exceeds it or is not finite (finite, > 0).
+    step_limits : mapping, optional
+        ``v_max`` and ``state_bound`` of the control step (:class:`ControlStep`; its
+        defaults otherwise), as the controller node has them.
     """
     x = tuple(float(a) for a in np.asarray(x0, dtype=float).ravel())
     if len(x) != plant_true.n:
@@ -232,7 +236,8 @@ def simulate(plant_true: Plant, actuator: Actuator, controller: Any, x0: Any,
     # regions of an ExtendedHysteresis are classified after the run, vectorised
     exact_params = actuator.params if isinstance(actuator, ExtendedHysteresis) else None
     region_fn = None if exact_params is not None else getattr(actuator, "region", None)
-    step = ControlStep(controller, float(actuator.state[0]), reset=reset_controller)
+    step = ControlStep(controller, float(actuator.state[0]), reset=reset_controller,
+                       **dict(step_limits or {}))
 
     cols: dict[str, list[Any]] = {name: [] for name in _ARRAY_FIELDS}
     ts, xs, vs, us, ss = cols["t"], cols["x"], cols["v"], cols["u"], cols["s"]

@@ -40,11 +40,12 @@ class JointSample(NamedTuple):
     velocity: float
 
 
-def read_joint(raw: bytes, joint: str) -> JointSample:
+def read_joint(raw: bytes, joint: str, nameless: bool = True) -> JointSample:
     """The stamp and the position and velocity of ``joint`` in one JointState.
 
-    With an empty ``name`` list the first entry is the joint (the convention of a
-    one-joint publisher that leaves names out), else the entry named ``joint``.
+    With an empty ``name`` list and ``nameless`` the only entry is the joint (the
+    convention of a one-joint publisher that leaves names out; a nameless message with
+    more than one position is refused), else the entry named ``joint``.
 
     Raises
     ------
@@ -61,6 +62,8 @@ def read_joint(raw: bytes, joint: str) -> JointSample:
         off = _skip_string(raw, _HEADER + 8, u32)  # frame_id
         (count,) = u32.unpack_from(raw, _align(off, 4))
         off = _align(off, 4) + 4
+        if count == 0 and not nameless:
+            raise WireError("a joint state without names (accept_nameless_state is false)")
         index = 0 if count == 0 else -1
         wanted = joint.encode()
         for i in range(count):
@@ -74,6 +77,11 @@ def read_joint(raw: bytes, joint: str) -> JointSample:
             off = end
         if index < 0:
             raise WireError(f"no joint named {joint!r}")
+        if count == 0:  # nameless: one joint, or it cannot be told which one it is
+            (n_pos,) = u32.unpack_from(raw, _align(off, 4))
+            if n_pos != 1:
+                raise WireError(f"a joint state without names has {n_pos} positions: "
+                                "which one is the joint cannot be told")
         position, off = _element(raw, off, index, u32, f64, "position")
         velocity, _ = _element(raw, off, index, u32, f64, "velocity")
     except (struct.error, IndexError):

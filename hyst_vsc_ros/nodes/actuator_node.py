@@ -6,7 +6,7 @@ publishes ``u`` (std_msgs/Float64) and one ``actuator/state`` row (fields
 last ``/clock``, the stamp of the state this input answers).  A non-finite v is not
 applied (row sent, no u, ``rejected`` grows).  Start handshake and clock modes:
 docs/clock-modes.md and :mod:`.start_gate`; the TRUE parameters are drawn once at
-start-up.
+start-up.  A second system on its topics or name (:mod:`.graph_guard`) stops it (exit 2).
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from .. import experiment, topics
 from ..core.hysteresis import HysteresisError
 from ..core.laws import SEGMENT_CODES
+from .graph_guard import GUARD_PERIOD_S, find_second_system
 from .parameters import NodeParameters, log_values
 from .qos import control_qos
 from .spin import run_node
@@ -52,8 +53,13 @@ class ActuatorNode(Node):
         self.sim = p["clock"] == "sim"
         if self.sim:
             use_sim_time(self)
+        self.params.freeze_clock_mode()
         self.actuator = experiment.make_actuator(p)
         self.rejected = 0
+        self.exit_code = 0
+        self._trusted = [(topics.V, "controller"), (topics.U, "actuator"),
+                         (topics.ACTUATOR_STATE, "actuator")]
+        self._trusted += [(topics.CLOCK, "plant")] if self.sim else []
         self.u_publisher = self.create_publisher(Float64, topics.U, control_qos())
         self.state_publisher = self.create_publisher(Float64MultiArray, topics.ACTUATOR_STATE,
                                                      control_qos())
@@ -73,8 +79,9 @@ class ActuatorNode(Node):
         self.subscription = self.create_subscription(Float64, topics.V, self._on_v,
                                                      control_qos())
         self._gate_start = time.monotonic()
-        self._gate = self.create_timer(_GATE_PERIOD_S, self._on_gate,
-                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._gate = self.create_timer(_GATE_PERIOD_S, self._on_gate, clock=steady)
+        self._guard = self.create_timer(GUARD_PERIOD_S, self._on_guard, clock=steady)
         log_values(self, "TRUE hysteresis", self.actuator.params.as_dict())
         v0, u0 = self.actuator.state
         log_values(self, "initial state", {"v": v0, "u": u0, "region": self.actuator.region(),
@@ -85,6 +92,14 @@ class ActuatorNode(Node):
         # the next answer with the previous step
         self._clock_seen = True
         self._sim_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+
+    def _on_guard(self) -> None:
+        """A second system on the actuator's topics or name stops it (exit code 2)."""
+        found = "" if self.exit_code else find_second_system(self, self._trusted)
+        if found:
+            self.get_logger().error(f"stopping: {found} (run each system in a namespace or "
+                                    "a ROS_DOMAIN_ID of its own: docs/ros-guide.md)")
+            self.exit_code = 2
 
     def _on_gate(self) -> None:
         """Announce the initial state once the outputs reach their readers."""
@@ -125,7 +140,7 @@ class ActuatorNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """``ros2 run hyst_vsc_ros actuator [--ros-args ...]``."""
-    return run_node(ActuatorNode, args, "actuator")
+    return run_node(ActuatorNode, args, "actuator", __doc__ or "")
 
 
 if __name__ == "__main__":

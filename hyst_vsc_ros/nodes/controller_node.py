@@ -1,12 +1,18 @@
 """``controller``: the sliding-mode law (nominal models and bounds only) as a node.
 
 Subscribes ``joint_states`` (taken raw and read by :mod:`hyst_vsc_ros.io.joint_state_cdr`:
-only the stamp and the joint's position and velocity; a state without them is
-dropped with a warning), publishes ``v`` (std_msgs/Float64) and one
-``controller/diagnostics`` row per step (std_msgs/Float64MultiArray, fields
+only the stamp and the joint's position and velocity), publishes ``v`` (std_msgs/Float64)
+and one ``controller/diagnostics`` row per step (std_msgs/Float64MultiArray, fields
 ``topics.CONTROLLER_DIAG_FIELDS``).  What a step does -- hold before the first state,
-on a stale state, on a non-finite or failing law; live retune -- is
-:class:`hyst_vsc_ros.core.control_step.ControlStep`, shared with the offline simulator.
+on a stale or implausible state, on a non-finite or failing law, v bounded by
+``v_max``; live retune -- is :class:`hyst_vsc_ros.core.control_step.ControlStep`, shared
+with the offline simulator.  A state that is not finite or beyond ``state_bound``
+is held by the step (a row with status ``rejected``); a message that is malformed, names
+no joint ``link`` (a nameless one only with ``accept_nameless_state``), or comes while
+another node than the plant also publishes ``joint_states`` is dropped without a step;
+both are counted in the rows' ``rejected``.  Before the start, a second publisher of
+``joint_states`` or ``v`` or a second controller stops the node (exit 2; the last two
+also later): :mod:`.graph_guard`.
 Event-driven: exactly one v per joint state (sim mode always; wall mode with
 ``control_trigger: event``), or a timer at ``control_rate_hz`` (wall, ``timer``).
 Clock modes, the start handshake and live changes: docs/clock-modes.md.
@@ -15,7 +21,6 @@ Clock modes, the start handshake and live changes: docs/clock-modes.md.
 from __future__ import annotations
 
 import json
-import math
 import time
 from typing import Any
 
@@ -26,7 +31,10 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
 from .. import topics
 from ..core.control_step import ControlStep, StepOutput
+from ..experiment import ConfigError
 from ..io.joint_state_cdr import WireError, read_joint
+from ..params_spec import step_limits
+from .graph_guard import GUARD_PERIOD_S, find_second_system, second_node, strangers
 from .parameters import NodeParameters, log_values
 from .qos import control_qos, diagnostics_qos
 from .spin import run_node
@@ -49,15 +57,25 @@ class ControllerNode(Node):
         self.params = NodeParameters(self, "controller", apply=self._apply)
         p = self.params.values
         self.sim = p["clock"] == "sim"
+        if self.sim and float(p["control_rate_hz"]) != float(p["plant_rate_hz"]):
+            raise ConfigError(f"clock sim steps at plant_rate_hz = {p['plant_rate_hz']:g}; "
+                              f"control_rate_hz = {p['control_rate_hz']:g} must be the same "
+                              "(or use clock: wall)")
         if self.sim:
             use_sim_time(self)
         self.event_driven = self.sim or p["control_trigger"] == "event"
         self.period_ns = round(1e9 / float(p["control_rate_hz"]))
         # the law was built once, by the start-up check
-        self.step = ControlStep(self.params.built, float(p["initial.v"]),
-                                stale_limit=self._stale_limit(p))
+        try:
+            self.step = ControlStep(self.params.built, float(p["initial.v"]),
+                                    stale_limit=self._stale_limit(p), **step_limits(p))
+        except ValueError as err:  # initial.v beyond v_max
+            raise ConfigError(str(err)) from None
+        self.params.freeze_clock_mode()
+        self.nameless = bool(p["accept_nameless_state"])
         self.state: tuple[tuple[float, float], float, int] | None = None  # x, stamp, rx ns
-        self.rejected_states = 0
+        self.exit_code = 0
+        self.untrusted = ""  # why joint_states cannot be trusted now ('' if it can)
         self._was_stale = True
         self.v_publisher = self.create_publisher(Float64, topics.V, control_qos())
         self.diag_publisher = self.create_publisher(
@@ -74,6 +92,7 @@ class ControllerNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._gate_start = time.monotonic()
         self._gate = self.create_timer(_GATE_PERIOD_S, self._on_gate, clock=self._steady)
+        self._guard = self.create_timer(GUARD_PERIOD_S, self._on_guard, clock=self._steady)
         log_values(self, "controller (nominal models and bounds)", p)
 
     @property
@@ -89,6 +108,12 @@ class ControllerNode(Node):
     def _on_gate(self) -> None:
         """Subscribe to ``joint_states`` once ``v`` and the diagnostics reach their readers."""
         waited = time.monotonic() - self._gate_start
+        found = find_second_system(self, ((topics.JOINT_STATES, "plant"),
+                                          (topics.V, "controller")))
+        if found:
+            self._stop(f"{found}; refusing to start (run each system in a namespace or "
+                       "a ROS_DOMAIN_ID of its own: docs/ros-guide.md)")
+            return
         if not (outputs_ready(self, self.v_publisher, self._need_v, waited)
                 and outputs_ready(self, self.diag_publisher, self._need_diag, waited)):
             return
@@ -106,27 +131,62 @@ class ControllerNode(Node):
                                + ("one v per joint state" if self.event_driven else
                                   f"timer at {1e9 / self.period_ns:g} Hz"))
 
+    def _on_guard(self) -> None:
+        """Running: a second controller or v publisher stops the node; a second publisher
+        of ``joint_states`` makes every state untrusted (held, counted) while it is there."""
+        if self.subscription is None:
+            return
+        found = second_node(self) or strangers(self, topics.V, "controller")
+        if found:
+            self._stop(f"a second system: {found}")
+            return
+        untrusted = strangers(self, topics.JOINT_STATES, "plant")
+        if untrusted and not self.untrusted:
+            self.get_logger().error(f"{untrusted}: their states cannot be told apart; "
+                                    "holding v and rejecting every state until only the "
+                                    "plant publishes")
+        elif self.untrusted and not untrusted:
+            self.get_logger().info("only the plant publishes joint_states again")
+        self.untrusted = untrusted
+
+    def _stop(self, reason: str) -> None:
+        """Stop for good: one error line, exit code 2 (run_node ends the spin)."""
+        self.get_logger().error(f"stopping: {reason}")
+        self.exit_code = 2
+
+    @property
+    def rejected_states(self) -> int:
+        """Joint states rejected so far (the diagnostics' ``rejected``)."""
+        return self.step.rejected
+
     # -------------------------------------------------------------- callbacks
     def _on_joint_state(self, raw: bytes) -> None:
         # raw CDR: the three numbers a step needs, without building the whole message
         try:
-            stamp_ns, x1, x2 = read_joint(raw, topics.JOINT_NAME)
+            stamp_ns, x1, x2 = read_joint(raw, topics.JOINT_NAME, nameless=self.nameless)
         except WireError as err:
             self._reject_state(str(err))
             return
-        if not (math.isfinite(x1) and math.isfinite(x2)):
-            self._reject_state(f"non-finite state x=({x1}, {x2})")
+        if self.untrusted:
+            self._reject_state(f"untrusted ({self.untrusted})")
             return
         # integer ns, then seconds: the same float as the offline log's stamp
         stamp = stamp_ns * 1e-9
-        if self.event_driven:
+        if self.event_driven:  # an implausible state is held and counted by the step
             self._publish(self.step.update((x1, x2), stamp, send=self._send_v))
-        else:
-            self.state = ((x1, x2), stamp, self._steady.now().nanoseconds)
+            return
+        why = self.step.implausible((x1, x2))
+        if why:
+            self._reject_state(why)
+            return
+        self.state = ((x1, x2), stamp, self._steady.now().nanoseconds)
 
     def _reject_state(self, why: str) -> None:
-        self.rejected_states += 1
-        self.get_logger().warn(f"dropping joint state: {why} ({self.rejected_states} so far)",
+        """A message not taken as a state: no step (in sim mode an answer to it would
+        be taken for the answer to the plant's state), counted: the next row shows it.
+        A readable but implausible state is the step's to hold (one v, one row)."""
+        count = self.step.count_rejected()
+        self.get_logger().warn(f"dropping joint state: {why} ({count} rejected so far)",
                                throttle_duration_sec=1.0)
 
     def _on_timer(self) -> None:
@@ -156,6 +216,10 @@ class ControllerNode(Node):
                 log.warn(out.message, throttle_duration_sec=1.0)
             elif out.status == "nonfinite":
                 log.warn(out.message, throttle_duration_sec=1.0)
+            elif out.status == "rejected":
+                log.warn(out.message, throttle_duration_sec=1.0)
+            elif out.status == "clipped":
+                log.warn(out.message, throttle_duration_sec=1.0)
             else:
                 log.error(out.message, throttle_duration_sec=1.0)
         stale = out.stale
@@ -184,7 +248,7 @@ class ControllerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """``ros2 run hyst_vsc_ros controller [--ros-args ...]``."""
-    return run_node(ControllerNode, args, "controller")
+    return run_node(ControllerNode, args, "controller", __doc__ or "")
 
 
 if __name__ == "__main__":

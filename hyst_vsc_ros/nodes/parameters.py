@@ -242,6 +242,7 @@ class NodeParameters:
         self._validate = validate or (lambda p: experiment.check(p, kind))
         self._apply = apply
         self._accepted: tuple[dict[str, Any], Any] | None = None
+        self._clock_fixed = False
         check_overrides(node)
         _coerce_overrides(node, self.names)
         for name in self.names:
@@ -288,8 +289,21 @@ class NodeParameters:
             cand[prm.name] = value
         return cand
 
+    def freeze_clock_mode(self) -> None:
+        """From now on a change of ``use_sim_time`` is refused: the clock mode (``clock``,
+        which sets it) is fixed at start-up."""
+        self._clock_fixed = True
+
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         self._accepted = None
+        if self._clock_fixed:
+            current = self.node.get_parameter("use_sim_time").value
+            for prm in params:
+                if prm.name == "use_sim_time" and prm.value != current:
+                    return SetParametersResult(successful=False, reason=(
+                        f"use_sim_time is fixed at start-up by clock: "
+                        f"{self.values.get('clock', '?')} (use_sim_time {current}); restart "
+                        "the node with another clock mode"))
         if not self.changes(params):
             return SetParametersResult(successful=True)  # a no-op (or rclpy's own)
         try:

@@ -9,7 +9,8 @@ owns ``/clock``; state k is stamped t_k = k T, and the plant integrates t_k -> t
 counted and logged); ``real_time_factor`` paces it.  ``clock: wall``: the state
 follows the wall clock, u from ``u`` applies from its arrival.  Start handshake, modes
 and matching: docs/clock-modes.md.  A non-finite or diverging state stops the node
-(one error line, nothing published, exit code 2).
+(one error line naming the u that drove it and where it came from, nothing published,
+exit code 2); so does a second system on its topics or name (:mod:`.graph_guard`).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
 from .. import experiment, topics
 from ..core.plants import integrate_zoh, make_zoh, rk4_two_state, substeps
+from .graph_guard import GUARD_PERIOD_S, find_second_system
 from .parameters import NodeParameters, log_values
 from .qos import clock_qos, control_qos
 from .spin import run_node
@@ -63,6 +65,7 @@ class PlantNode(Node):
         self.sim = p["clock"] == "sim"
         if self.sim:
             use_sim_time(self)
+        self.params.freeze_clock_mode()
         self.plant = experiment.true_plant(p)
         x0 = experiment.initial_state(p)
         self.x: tuple[float, ...] = tuple(float(a) for a in x0)
@@ -72,10 +75,13 @@ class PlantNode(Node):
         self.rtf = float(p["real_time_factor"])
         self.step_timeout = float(p["step_timeout"])
         self._advance = make_zoh(self.plant, self.period, self.dt)
-        #: sim: the index of the last state, at t = experiment.duration (as offline)
-        self.last_k = round(float(p["experiment.duration"]) / self.period)
+        #: sim: the index of the last state, at t = experiment.duration (as offline);
+        #: duration 0: open-ended (until the node is stopped)
+        duration = float(p["experiment.duration"])
+        self.last_k = round(duration / self.period) if duration > 0 else None
         self.done = False
         self.u = math.nan  # the actuator's output; known from its initial state on
+        self.u_source = "the actuator's initial state"  # where self.u came from
         self.k = -1  # index of the last published state; -1: not started
         self.late_steps = 0
         self.ignored_answers = 0
@@ -117,6 +123,9 @@ class PlantNode(Node):
         self.timing = PeriodStats(self.period)
         self._rhs = self.plant.two_state_rhs() if self.plant.n == 2 else None
         self.timer = self.create_timer(_GATE_PERIOD_S, self._on_timer, clock=self._steady)
+        self._trusted = [(topics.JOINT_STATES, "plant"), (topics.ACTUATOR_STATE, "actuator")]
+        self._trusted += ([(topics.CLOCK, "plant")] if self.sim else [(topics.U, "actuator")])
+        self._guard = self.create_timer(GUARD_PERIOD_S, self._on_guard, clock=self._steady)
         log_values(self, f"TRUE plant {type(self.plant).__name__}", self.plant.params())
         log_values(self, "initial state and timing",
                    {"x1": self.x[0], "x2": self.x[1], "plant_rate_hz": p["plant_rate_hz"],
@@ -133,10 +142,23 @@ class PlantNode(Node):
             self._recorder_ready = True
             self.get_logger().info("the recorder reads every run topic")
 
+    def _on_guard(self) -> None:
+        """A second system on the plant's topics or name stops it (before or after the
+        start: a mixed lockstep is not the run)."""
+        if self.exit_code or self.done:
+            return
+        found = find_second_system(self, self._trusted)
+        if found:
+            self._stop(found + ("; refusing to start" if self.k < 0 else "")
+                       + " (run each system in a namespace or a ROS_DOMAIN_ID of its own: "
+                       "docs/ros-guide.md)")
+
     def _try_start(self) -> None:
         """Start once the actuator announced u0, the controller (and recorder) read
         ``joint_states`` and, if asked, the recorder is ready (docs/clock-modes.md)."""
         waited = time.monotonic() - self._gate_start
+        if self.exit_code:
+            return
         if self.sim and waited - self._last_clock_pub >= _GATE_PERIOD_S:
             self._last_clock_pub = waited  # t = 0 until the start, so nodes see the clock
             self.clock_publisher.publish(ClockMsg())
@@ -187,6 +209,8 @@ class PlantNode(Node):
         if self._waiting and round(t_state * 1e9) == self.k * self.period_ns:
             if math.isfinite(u):
                 self.u = u
+                self.u_source = (f"the {topics.ACTUATOR_STATE} row answering t = "
+                                 f"{t_state:.6f} s")
             try:
                 self._step()
             except DivergenceError as err:
@@ -212,12 +236,13 @@ class PlantNode(Node):
                 self._stop(str(err))
                 return
         self.u = u
+        self.u_source = f"the last message on {self.u_sub.topic_name}"
 
     # -------------------------------------------------------------- sim: lockstep
     def _step(self) -> None:
         """x_(k+1) from x_k with the u answering state k; publish it (paced)."""
         self._waiting = False
-        if self.k >= self.last_k:  # the answer to the last state: the run is complete
+        if self.last_k is not None and self.k >= self.last_k:  # the run is complete
             self.done = True
             t_ns = (self.k + 1) * self.period_ns
             self.clock_publisher.publish(ClockMsg(clock=Time(
@@ -229,8 +254,7 @@ class PlantNode(Node):
         try:
             x = self._advance(self.x, self.u)
         except (ValueError, OverflowError) as err:  # e.g. cos(inf)
-            raise DivergenceError(f"the state diverged after t = {self.k * self.period:.6f} s "
-                                f"from x = {self.x}: {err}") from None
+            raise DivergenceError(self._diverged(self.k * self.period, str(err))) from None
         self.x = self._checked(x, (self.k + 1) * self.period)
         self.k += 1
         if self.rtf > 0 and time.monotonic() < self._t0_wall + self.k * self.period / self.rtf:
@@ -278,11 +302,15 @@ class PlantNode(Node):
             self._stop(str(err))
 
     # -------------------------------------------------------------- integration
+    def _diverged(self, t: float, what: str) -> str:
+        """The divergence message: the input that caused it first, then the states."""
+        return (f"the input u = {self.u:.6g} ({self.u_source}) drove the state out of "
+                f"range at t = {t:.6f} s: {what}, from x = "
+                + "(" + ", ".join(f"{a:.6g}" for a in self.x) + ")")
+
     def _checked(self, x: tuple[float, ...], t: float) -> tuple[float, ...]:
         if not all(abs(a) <= MAX_STATE for a in x):  # nan compares False
-            raise DivergenceError(f"the state diverged at t = {t:.6f} s: x = {x} from "
-                                  f"x = {self.x} with u = {self.u:.6g} (limit |x| <= "
-                                  f"{MAX_STATE:g})")
+            raise DivergenceError(self._diverged(t, f"x = {x} (limit |x| <= {MAX_STATE:g})"))
         return x
 
     def _advance_wall(self, t_ns: int) -> None:
@@ -303,7 +331,8 @@ class PlantNode(Node):
                 y = rk4_two_state(self._rhs, self.x[0], self.x[1], self.u,
                                substeps(span, self.dt))
         except (ValueError, OverflowError) as err:  # e.g. cos(inf)
-            raise DivergenceError(f"the state diverged from x = {self.x}: {err}") from None
+            raise DivergenceError(self._diverged(time.monotonic() - self._t0_wall,
+                                                 str(err))) from None
         self.x = self._checked(y, time.monotonic() - self._t0_wall)
 
     def _stop(self, reason: str) -> None:
@@ -336,7 +365,7 @@ class PlantNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """``ros2 run hyst_vsc_ros plant [--ros-args ...]``."""
-    return run_node(PlantNode, args, "plant")
+    return run_node(PlantNode, args, "plant", __doc__ or "")
 
 
 if __name__ == "__main__":

@@ -4,7 +4,10 @@
 ``--ros-args`` remapping, ``-p`` and ``--params-file`` work), SIGINT and SIGTERM end the
 spin loop (exit code 0, no traceback), a :class:`ConfigError` at start-up (an invalid
 value, an unknown parameter in the node's parameter file sections or a bad ``-p`` rule) is
-logged and gives exit code 2.  The executor is chosen with the environment variable
+logged and gives exit code 2, and so does a command line rclpy would answer with a
+traceback (a missing ``--params-file``, a remap to an invalid ROS name:
+:mod:`.ros_args`); ``--help`` prints the node's usage without starting it.  The
+executor is chosen with the environment variable
 ``HYST_VSC_EXECUTOR``: ``events`` (default; ``rclpy.experimental.EventsExecutor``, falls
 back to ``single`` where rclpy has none) or ``single`` (``SingleThreadedExecutor``).
 A node's ``rt_priority`` parameter, if > 0, is applied once the node exists
@@ -21,12 +24,20 @@ import threading
 from collections.abc import Callable
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.exceptions import (
+    InvalidNamespaceException,
+    InvalidNodeNameException,
+    InvalidTopicNameException,
+)
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
 
 from ..experiment import ConfigError
 from .parameters import check_param_rules
+from .ros_args import check_ros_args, usage, wants_help
 from .scheduling import set_fifo_priority
 
 __all__ = ["EXECUTOR_ENV", "EXECUTORS", "make_executor", "run_node"]
@@ -51,6 +62,11 @@ def make_executor(name: str | None = None) -> Executor:
     return SingleThreadedExecutor()
 
 
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
 def _apply_rt_priority(node: Node) -> None:
     """The node's ``rt_priority`` (:mod:`.scheduling`): applied, or a warning why not."""
     if not node.has_parameter("rt_priority"):
@@ -66,8 +82,30 @@ def _apply_rt_priority(node: Node) -> None:
         node.get_logger().warn(f"{why}; running with the normal scheduler")
 
 
+def _refuse_args(argv: list[str], name: str, doc: str) -> int | None:
+    """The exit code for a command line that must not start the node (None: start it)."""
+    if wants_help(argv):
+        print(usage(name, doc))
+        return 0
+    try:
+        check_ros_args(argv)
+        check_param_rules(argv)
+        stray = remove_ros_args(argv)[1:]
+    except ConfigError as err:
+        print(f"{name}: error: {err}", file=sys.stderr)
+        return 2
+    except RCLError as err:
+        print(f"{name}: error: invalid ROS arguments: {_first_line(err)}", file=sys.stderr)
+        return 2
+    if stray:
+        print(f"{name}: error: unexpected argument {stray[0]!r} (ROS arguments go after "
+              "--ros-args; --help for usage)", file=sys.stderr)
+        return 2
+    return None
+
+
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
-             name: str = "hyst_vsc") -> int:
+             name: str = "hyst_vsc", doc: str = "") -> int:
     """Init rclpy, build the node, spin until SIGINT/SIGTERM; the exit code of ``main``.
 
     rclpy's own signal handlers are not installed: SIGINT and SIGTERM set a flag that
@@ -76,7 +114,15 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
     """
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    argv = list(sys.argv if args is None else args)
+    refused = _refuse_args(argv, name, doc)
+    if refused is not None:
+        return refused
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as err:  # e.g. a parameter file rcl cannot parse
+        print(f"{name}: error: invalid ROS arguments: {_first_line(err)}", file=sys.stderr)
+        return 2
     stop = threading.Event()
 
     def on_signal(signum: int, frame: object) -> None:
@@ -87,7 +133,6 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
     executor: Executor | None = None
     code = 0
     try:
-        check_param_rules(sys.argv if args is None else args)
         executor = make_executor()
         node = make_node()
         _apply_rt_priority(node)
@@ -97,6 +142,10 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
         code = int(getattr(node, "exit_code", 0))  # a node that stopped itself says why
     except ConfigError as err:
         get_logger(name).error(f"invalid parameters: {err}")
+        code = 2
+    except (RCLError, InvalidTopicNameException, InvalidNodeNameException,
+            InvalidNamespaceException) as err:  # a name rcl refuses when it is used
+        get_logger(name).error(f"invalid ROS arguments: {_first_line(err)}")
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

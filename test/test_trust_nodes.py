@@ -1,0 +1,312 @@
+"""A state the controller can trust, one system per graph, rules checked by the nodes.
+
+The controller runs as its own process; an in-process probe plays its neighbours and
+feeds it faulty joint states at up to 1 kHz (issue "never silently wrong"): the node goes
+on, no |v| exceeds ``v_max`` and every rejected state is counted in the diagnostics.
+A second publisher or a second node of the same name is refused with one line naming
+it.  Bad command lines get the package's one-line error and exit code 2.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import time
+
+import pytest
+from ros_helpers import FIG3, PY, NodeProcess, Probe, diag_rows, joint_state, ros_env, unique_ns
+
+from hyst_vsc_ros import experiment
+from hyst_vsc_ros.core.control_step import STATUS_CODES, ControlStep
+from hyst_vsc_ros.core.laws import LawOutput
+from hyst_vsc_ros.io.yaml_config import load_params_file, node_params
+from hyst_vsc_ros.params_spec import step_limits
+
+NAN, INF = float("nan"), float("inf")
+V_MAX = 50.0
+
+
+# ------------------------------------------------------------------ the step, no DDS
+class _Echo:
+    """A law whose v is x1 (so a test picks the command)."""
+
+    def reset(self, v0: float = 0.0) -> None:
+        self.last_v = v0
+
+    def compute(self, x):
+        return LawOutput(v=float(x[0]), s=0.0, segment="s", theta=0.0, feasible=True,
+                         reason="", v_r_max=0.0, v_l_min=0.0)
+
+
+def test_step_rejects_implausible_states_and_clips_commands_counting_both():
+    step = ControlStep(_Echo(), 0.5, v_max=10.0, state_bound=100.0)
+    outs = [step.update(x) for x in [(3.0, 0.0), (NAN, 0.0), (0.0, -INF), (100.5, 0.0),
+                                     (-99.0, 0.0), (1e300, 1.0), (7.0, 100.0)]]
+    assert [o.status for o in outs] == ["ok", "rejected", "rejected", "rejected", "clipped",
+                                        "rejected", "ok"]
+    assert [o.v for o in outs] == [3.0, 3.0, 3.0, 3.0, -10.0, -10.0, 7.0]  # held, clipped
+    assert [o.rejected for o in outs] == [0, 1, 2, 3, 3, 4, 4]
+    assert [o.clipped for o in outs] == [0, 0, 0, 0, 1, 1, 1]
+    assert "beyond state_bound=100" in outs[3].message
+    assert "beyond v_max=10" in outs[4].message
+    assert step.count_rejected() == 5 and step.update((1.0, 1.0)).row()[-2:] == [5.0, 1.0]
+    with pytest.raises(ValueError, match="v_max"):
+        ControlStep(_Echo(), 20.0, v_max=10.0)
+
+
+# ------------------------------------------------------------------ the node
+_WALL = {"clock": "wall", "v_max": V_MAX, "state_bound": 1000.0}
+
+
+def _kinds():
+    """(name, message, counted as rejected, clipped): one of each kind of input."""
+    from sensor_msgs.msg import JointState
+
+    return [
+        ("good", lambda s: joint_state(0.01, 0.0, s), False, False),
+        ("nan", lambda s: joint_state(NAN, 0.0, s), True, False),
+        ("inf", lambda s: joint_state(0.0, -INF, s), True, False),
+        ("huge", lambda s: joint_state(1e300, 0.0, s), True, False),
+        ("beyond_bound", lambda s: joint_state(0.0, 1000.5, s), True, False),
+        ("nameless_3", lambda s: JointState(position=[5.0, 1.0, 2.0],
+                                            velocity=[0.0, 0.0, 0.0]), True, False),
+        ("nameless_1", lambda s: JointState(position=[0.01], velocity=[0.0]), True, False),
+        ("other_joint", lambda s: joint_state(0.01, 0.0, s, name="elbow"), True, False),
+        ("no_velocity", lambda s: JointState(name=["link"], position=[0.01]), True, False),
+        ("plausible_but_big", lambda s: joint_state(0.0, 900.0, s), False, True),
+    ]
+
+
+_UNREADABLE = ("nameless_3", "nameless_1", "other_joint", "no_velocity")
+
+
+@pytest.mark.ros
+def test_wall_controller_under_1khz_of_bad_states_goes_on_bounded_and_counts(tmp_path):
+    """Every kind of bad state, interleaved with good ones at up to 1 kHz for 2 s of wall
+    time: the node keeps running (exit 0 on SIGINT), every |v| <= v_max, each state it
+    took has one row whose status is right for its kind, and the rows count every
+    rejected one.  (In wall mode the controller reads the newest state only, depth 1: a
+    state it never took is not counted, so the count of the messages without a row is
+    checked between bounds: at least 0, at most those sent between two rows.)"""
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64, Float64MultiArray
+
+    ns = unique_ns("trust")
+    probe = Probe(ns, name="actuator")  # the controller waits for its v reader
+    vs = probe.subscribe(Float64, "v")
+    diag = probe.subscribe(Float64MultiArray, "controller/diagnostics")
+    js_pub = probe.node.create_publisher(JointState, "joint_states", QoSProfile(
+        depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE))
+    proc = NodeProcess("controller", tmp_path, ns=ns, params=_WALL)
+    kinds = _kinds()
+    try:
+        assert proc.wait_for_output("controller (nominal", 30.0), proc.output()
+        assert probe.wait_subscribers(js_pub, timeout=30.0), proc.output()
+        # good states until one is answered: the controller's reader has matched
+        assert probe.spin_until(lambda: (js_pub.publish(joint_state(0.01, 0.0, 0)),
+                                         bool(diag))[1], 30.0), proc.output()
+        sent: list[str] = []  # kind of the message with stamp 1 s + k ms
+        start = time.monotonic()
+        while time.monotonic() - start < 2.0 or len(sent) < 10 * len(kinds):
+            name, make, _, _ = kinds[len(sent) % len(kinds)]
+            js_pub.publish(make(1_000_000_000 + 1_000_000 * len(sent)))
+            sent.append(name)
+            probe.executor.spin_once(timeout_sec=0.0005)  # ~1 kHz, less when loaded
+        # the last message is good: once its row is there, every earlier one was handled
+        js_pub.publish(joint_state(0.01, 0.0, 1_000_000_000 + 1_000_000 * len(sent)))
+        sent.append("good")
+        last_t = 1.0 + 1e-3 * (len(sent) - 1)
+        assert probe.spin_until(lambda: diag_rows(diag) and abs(
+            diag_rows(diag[-1:])[0]["t_state"] - last_t) < 1e-7, 60.0), proc.output()[-2000:]
+        assert proc.running, proc.output()[-2000:]
+        rows = [r for r in diag_rows(diag) if r["t_state"] >= 0.5]
+        base = [r for r in diag_rows(diag) if r["t_state"] < 0.5][-1]
+        bad = {name for name, _, is_bad, _ in kinds if is_bad}
+        big = {name for name, _, _, is_big in kinds if is_big}
+        prev_k, prev = -1, base
+        for r in rows:
+            k = round((r["t_state"] - 1.0) * 1e3)
+            kind = sent[k]
+            assert kind not in _UNREADABLE, (k, kind)  # those never get a row
+            assert (r["status"] == STATUS_CODES["rejected"]) == (kind in bad), (k, kind, r)
+            dropped = r["rejected"] - prev["rejected"] - (kind in bad)
+            between = sum(n in _UNREADABLE for n in sent[prev_k + 1:k])
+            assert 0 <= dropped <= between, (k, dropped, between)
+            assert r["clipped"] - prev["clipped"] == (r["status"] == STATUS_CODES["clipped"])
+            prev_k, prev = k, r
+        assert {sent[round((r["t_state"] - 1.0) * 1e3)] for r in rows} >= {
+            "nan", "inf", "huge", "beyond_bound", "plausible_but_big", "good"}
+        assert rows[-1]["rejected"] > base["rejected"]  # the unreadable ones were counted
+        assert any(r["status"] == STATUS_CODES["clipped"] and sent[round(
+            (r["t_state"] - 1.0) * 1e3)] in big for r in rows)
+        # every row is the control step's on the states taken, bit for bit
+        p = {**node_params(load_params_file(FIG3), "controller"), **_WALL}
+        ref = ControlStep(experiment.make_law(p), p["initial.v"], **step_limits(p))
+        for r in diag_rows(diag):
+            out = ref.update((r["x1"], r["x2"]), r["t_state"])
+            assert (out.v, STATUS_CODES[out.status]) == (r["v"], r["status"]), r
+        assert all(math.isfinite(m.data) and abs(m.data) <= V_MAX for _, m in vs)
+        assert all(math.isfinite(r["v"]) and abs(r["v"]) <= V_MAX for r in rows)
+        assert max(abs(m.data) for _, m in vs) == V_MAX  # the big ones were clipped
+        out = proc.output()
+        assert "dropping joint state" in out and "beyond state_bound" in out
+    finally:
+        assert proc.stop() == 0, proc.output()[-2000:]
+        probe.close()
+
+
+@pytest.mark.ros
+def test_a_second_publisher_of_joint_states_holds_the_controller_and_is_named(tmp_path):
+    """Running: a stranger on joint_states beside the plant makes every state untrusted
+    (dropped, counted, v held) and is named; when it leaves, control resumes.  Before the
+    start it is refused (exit 2, one line naming it)."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64, Float64MultiArray
+
+    ns = unique_ns("trust")
+    plant = Probe(ns, name="plant")
+    reader = Probe(ns, name="actuator", fresh=True)
+    diag = reader.subscribe(Float64MultiArray, "controller/diagnostics")
+    reader.subscribe(Float64, "v")
+    js_pub = plant.publisher(JointState, "joint_states")
+    proc = NodeProcess("controller", tmp_path, ns=ns, params={"clock": "wall"})
+    stranger = None
+    try:
+        assert proc.wait_for_output("controller (nominal", 30.0), proc.output()
+        clock = plant.node.get_clock()
+
+        def feed_until(cond, timeout=30.0) -> bool:
+            end = time.monotonic() + timeout
+            while time.monotonic() < end:
+                js_pub.publish(joint_state(0.01, 0.0, clock.now().nanoseconds))
+                plant.spin_for(0.002)
+                reader.spin_for(0.002)
+                if cond():
+                    return True
+            return False
+
+        assert feed_until(lambda: any(r["status"] == 0 for r in diag_rows(diag))), \
+            proc.output()
+        stranger = Probe(ns, name="intruder", fresh=True)
+        s_pub = stranger.publisher(JointState, "joint_states")
+        assert feed_until(lambda: "publishers: " in proc.output()), proc.output()[-2000:]
+        assert f"{ns}/intruder besides {ns}/plant" in proc.output()
+        n = len(diag)
+        before = diag_rows(diag)[-1]["rejected"]
+        s_pub.publish(joint_state(0.3, 0.0, clock.now().nanoseconds))
+        assert feed_until(lambda: diag_rows(diag)[-1]["rejected"] >= before + 20)
+        assert len(diag) == n  # no step while untrusted (event-driven: dropped)
+        stranger.close()
+        stranger = None
+        assert feed_until(lambda: len(diag) > n + 20, 30.0), proc.output()[-2000:]
+        assert "only the plant publishes joint_states again" in proc.output()
+        assert proc.running
+    finally:
+        assert proc.stop() == 0, proc.output()[-2000:]
+        if stranger is not None:
+            stranger.close()
+    # before the start: two publishers, none of them the plant -> refused
+    ns2 = unique_ns("trust")
+    a = Probe(ns2, name="actuator")
+    b = Probe(ns2, name="intruder", fresh=True)
+    try:
+        a.publisher(JointState, "joint_states")
+        b.publisher(JointState, "joint_states")
+        proc = NodeProcess("controller", tmp_path, ns=ns2, params={"clock": "wall"})
+        assert proc.popen.wait(timeout=60) == 2, proc.output()
+        errors = [line for line in proc.output().splitlines() if "[ERROR]" in line]
+        assert len(errors) == 1 and "refusing to start" in errors[0], proc.output()
+        assert f"{ns2}/intruder" in errors[0] and "Traceback" not in proc.output()
+    finally:
+        a.close()
+        b.close()
+
+
+@pytest.mark.ros
+def test_a_second_node_of_the_same_name_stops_with_one_line(tmp_path):
+    ns = unique_ns("trust")
+    for sub in ("1", "2"):
+        (tmp_path / sub).mkdir()
+    first = NodeProcess("actuator", tmp_path / "1", ns=ns)
+    second = NodeProcess("actuator", tmp_path / "2", ns=ns)
+    try:
+        ended = [p for p in (first, second) if _wait_exit(p, 60.0)]
+        assert ended, first.output() + second.output()
+        for p in ended:
+            assert p.popen.returncode == 2
+            assert f"a second node named {ns}/actuator" in p.output(), p.output()
+    finally:
+        for p in (first, second):
+            p.stop()
+
+
+def _wait_exit(proc: NodeProcess, timeout: float) -> bool:
+    try:
+        proc.popen.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return False
+    return True
+
+
+# ------------------------------------------------------------------ rules in the nodes
+@pytest.mark.ros
+def test_sim_controller_refuses_a_control_rate_other_than_the_plant_rate(tmp_path):
+    proc = NodeProcess("controller", tmp_path, ns=unique_ns("trust"),
+                       params={"control_rate_hz": 500.0})
+    assert proc.popen.wait(timeout=60) == 2, proc.output()
+    assert "control_rate_hz = 500 must be the same" in proc.output()
+    assert "Traceback" not in proc.output()
+
+
+@pytest.mark.ros
+def test_use_sim_time_cannot_change_while_a_node_runs(tmp_path):
+    from rclpy.parameter import Parameter
+
+    ns = unique_ns("trust")
+    probe = Probe(ns, name="probe")
+    proc = NodeProcess("plant", tmp_path, ns=ns)
+    try:
+        assert proc.wait_for_output("initial state", 30.0), proc.output()
+        client = probe.param_client("plant", proc.output)
+        res = probe.call(client.set_parameters([Parameter("use_sim_time", value=False)]))
+        assert not res.results[0].successful
+        assert "use_sim_time is fixed at start-up by clock: sim" in res.results[0].reason
+        got = probe.call(client.get_parameters(["use_sim_time"])).values[0]
+        assert got.bool_value is True  # the old value is kept
+    finally:
+        assert proc.stop() == 0, proc.output()
+        probe.close()
+
+
+# ------------------------------------------------------------------ command lines
+@pytest.mark.parametrize("node", ["plant", "actuator", "controller"])
+@pytest.mark.parametrize("args, expected", [
+    (["--ros-args", "--params-file", "missing.yaml"], "--params-file missing.yaml: No such"),
+    (["--ros-args", "-r", "v:=not a name"], "not a valid ROS name"),
+    (["--ros-args", "-r", "__ns:=relative"], "not a valid ROS name"),
+    (["--ros-args", "-p", "lamda:=3.0"], "did you mean 'lambda'"),
+    (["stray"], "unexpected argument 'stray'"),
+])
+def test_a_bad_node_command_line_is_one_line_and_exit_2(node, args, expected, tmp_path):
+    res = subprocess.run([PY, "-m", f"hyst_vsc_ros.nodes.{node}_node", *args], cwd=tmp_path,
+                         env=ros_env(), capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2, res.stderr
+    lines = [line for line in (res.stdout + res.stderr).splitlines() if line.strip()]
+    assert len(lines) == 1 and expected in lines[0], lines
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+@pytest.mark.parametrize("node", ["plant", "actuator", "controller"])
+def test_node_help_prints_usage_without_starting(node):
+    res = subprocess.run([PY, "-m", f"hyst_vsc_ros.nodes.{node}_node", "--help"],
+                         env=ros_env(), capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.startswith(f"usage: ros2 run hyst_vsc_ros {node} [--ros-args")
+    assert "[INFO]" not in res.stdout + res.stderr  # no node was started
+
+
+def test_config_files_say_the_plant_reads_experiment():
+    text = FIG3.read_text()
+    assert "read by: no node" not in text
+    assert "# read by: plant" in text.split("\n    experiment:")[0].splitlines()[-1]
