@@ -192,15 +192,23 @@ def test_a_second_publisher_of_joint_states_holds_the_controller_and_is_named(tm
         s_pub = stranger.publisher(JointState, "joint_states")
         assert feed_until(lambda: "publishers: " in proc.output()), proc.output()[-2000:]
         assert f"{ns}/intruder besides {ns}/plant" in proc.output()
-        n = len(diag)
-        before = diag_rows(diag)[-1]["rejected"]
+        t_mark = clock.now().nanoseconds * 1e-9  # every state from here on is untrusted
         s_pub.publish(joint_state(0.3, 0.0, clock.now().nanoseconds))
-        assert feed_until(lambda: diag_rows(diag)[-1]["rejected"] >= before + 20)
-        assert len(diag) == n  # no step while untrusted (event-driven: dropped)
+        for _ in range(50):
+            js_pub.publish(joint_state(0.01, 0.0, clock.now().nanoseconds))
+            plant.spin_for(0.002)
+            reader.spin_for(0.002)
+        t_end = clock.now().nanoseconds * 1e-9
+        assert "dropping joint state: untrusted" in proc.output()
         stranger.close()
         stranger = None
-        assert feed_until(lambda: len(diag) > n + 20, 30.0), proc.output()[-2000:]
+        assert feed_until(lambda: diag_rows(diag)[-1]["t_state"] > t_end + 0.05, 30.0), \
+            proc.output()[-2000:]
         assert "only the plant publishes joint_states again" in proc.output()
+        rows = diag_rows(diag)
+        assert not [r for r in rows if t_mark <= r["t_state"] <= t_end]  # no step on them
+        before = [r for r in rows if r["t_state"] < t_mark][-1]["rejected"]
+        assert rows[-1]["rejected"] >= before + 1  # they were counted
         assert proc.running
     finally:
         assert proc.stop() == 0, proc.output()[-2000:]

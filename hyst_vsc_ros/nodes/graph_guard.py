@@ -8,7 +8,8 @@ node therefore looks at the ROS graph before it starts and then periodically
 * a second node with its own fully qualified name;
 * a topic it trusts (``/clock``, ``joint_states``, ``v``, ``u``, ``actuator/state``) with
   publishers of two or more nodes: every one but the expected node is a stranger.  One
-  publisher alone is taken as the source, whatever its name (a test probe, a driver).
+  publisher alone is taken as the source, whatever its name (a test probe, a driver);
+  an endpoint the graph cannot name yet counts from the check that names it.
 
 :func:`find_second_system` returns a one-line description of what it found ('' if
 nothing); the node refuses to start (exit code 2) or, once running, stops or holds.
@@ -52,7 +53,10 @@ def strangers(node: Node, topic: str, owner: str) -> str:
         infos = node.get_publishers_info_by_topic(full)
     except Exception:  # the graph query failed (shutting down)
         return ""
-    pubs = sorted({_fqn(i.node_namespace, i.node_name) for i in infos})
+    # an endpoint whose participant is not fully discovered yet has no node name: it is
+    # named at a later check
+    pubs = sorted({_fqn(i.node_namespace, i.node_name) for i in infos
+                   if not i.node_name.startswith("_NODE_NAME_UNKNOWN")})
     if len(pubs) < 2:
         return ""
     expected = _fqn(node.get_namespace(), owner)
