@@ -51,6 +51,11 @@ U = "u"
 CONTROLLER_DIAGNOSTICS = "controller/diagnostics"
 ACTUATOR_STATE = "actuator/state"
 PLANT_DIAGNOSTICS = "plant/diagnostics"
+#: The plant's progress (std_msgs/String, JSON: clock, steps, sim_s, wall_s,
+#: real_time_factor, ticks, missed_periods, done; TRANSIENT_LOCAL depth 1, about once a
+#: wall second and at the end): what ``hyst-vsc bringup`` and the recorder judge a
+#: degraded run by (:func:`hyst_vsc_ros.nodes.timing.degraded`).  Not a recorded topic.
+PLANT_STATUS = "plant/status"
 #: Simulated time, published by the plant in sim mode (rosgraph_msgs/msg/Clock); absolute,
 #: as ``use_sim_time`` reads it.
 CLOCK = "/clock"

@@ -8,25 +8,34 @@ Usage::
 
 Each node runs as ``python -m hyst_vsc_ros.nodes.<x>_node --ros-args --params-file
 PARAMS -r __node:=<x>`` in its own process group, all with the same ``ROS_DOMAIN_ID``
-(``--domain-id``, else the environment's, else derived from the pid) and
-``ROS_AUTOMATIC_DISCOVERY_RANGE`` (default ``LOCALHOST``).  ``--clock``,
+(``--domain-id``, else the environment's, else a domain no process on this machine uses,
+claimed for the run: :mod:`.domain`; bringup says which) and
+``ROS_AUTOMATIC_DISCOVERY_RANGE`` (default ``LOCALHOST``).  On a given domain bringup
+first looks for another system (a node named like one of the run's, a publisher of
+``/clock``, ``joint_states``, ``v`` or ``u``) and refuses to start, naming it (exit 2);
+the nodes and the recorder keep watching (:mod:`hyst_vsc_ros.nodes.graph_guard`).  ``--clock``,
 ``--real-time-factor`` and ``--rt-priority`` override the file (``-p clock:=...``);
 ``--executor`` sets ``HYST_VSC_EXECUTOR``.  With ``--record OUT_DIR`` the recorder is
 started first and every node gets ``-p wait_for_recorder:=true``: they start the loop only once the
 recorder reads their topics, so the log begins at x0 (the same parameter the launch
 file's ``record:=true`` sets; docs/clock-modes.md).
 
-The run lasts ``--duration`` seconds (default: ``experiment.duration`` of the file): in
-sim mode simulated seconds on ``/clock`` (the run ends once the plant is past
-``duration``), in wall mode seconds from the first joint state; or until Ctrl-C /
-SIGTERM.  A small rclpy "watcher" node in this process follows ``/clock`` (sim) or
-``joint_states`` (wall).  Progress goes to stderr.
+The run lasts ``--duration`` seconds (default: ``experiment.duration`` of the file; 0:
+open-ended): in sim mode simulated seconds on ``/clock`` (the run ends once the plant is
+past ``duration``), in wall mode seconds from the first joint state; or until Ctrl-C /
+SIGTERM.  At the end bringup tells the recorder how the run ended (its
+``hyst_vsc_ros.run_end`` record) and prints a WARNING line for a degraded run (more than
+1 % missed periods in wall mode, more than 10 % slower than ``real_time_factor`` in sim
+mode; :func:`hyst_vsc_ros.nodes.timing.degraded`).  A small rclpy "watcher" node in
+this process follows ``/clock`` (sim) or ``joint_states`` (wall).  Progress goes to stderr.
 
 Stopping: SIGINT to each process (nodes in reverse start order, the recorder last),
 then SIGTERM after ``--grace`` seconds, then SIGKILL.  Exit code: 0 if every process
 ran until asked to stop and then exited with 0; 1 if one crashed, needed SIGKILL, or
-the loop never closed; 2 for a usage or parameter error (nothing started), or when a
-node stopped itself with exit code 2 (e.g. a diverging plant): bringup names the node
+the loop never closed; 2 for a usage or parameter error (nothing started: an existing
+``--record`` path without ``--overwrite``, ``--overwrite`` on a directory that is not a
+bag, a value out of its range), another system on the domain, or when a node stopped
+itself with exit code 2 (e.g. a diverging plant, a second system): bringup names the node
 and its reason.
 """
 
@@ -45,10 +54,12 @@ from pathlib import Path
 from typing import Any
 
 from .. import experiment, topics
-from ..argtypes import CommandParser, finite_float, params_file
+from ..argtypes import CommandParser, finite_float, params_file, positive_float
+from ..io.bag_directory import check_replaceable
 from ..io.yaml_config import ParamsFileError, load_params_file, node_params
 from ..offline import check_step_periods
 from ..topics import NODES
+from .domain import claim_free_domain
 from .processes import Proc, ProcSpec, crashed, report_crash, start, stop_all
 from .processes import say as _say
 
@@ -59,6 +70,12 @@ RECORDER_MODULE = "hyst_vsc_ros.commands.record"
 POLL_S = 0.25
 #: Seconds to wait for the loop to close (first joint state) before giving up.
 LOOP_TIMEOUT = 60.0
+#: Seconds the watcher looks at a given domain for another system before anything starts.
+DISCOVERY_S = 1.5
+#: Seconds to wait for the recorder to confirm the run-end report.
+RUN_END_ACK_S = 3.0
+#: Node names of a run (another node with one of them on the domain is another system).
+RUN_NODE_NAMES = (*NODES, "recorder")
 
 
 def node_command(node: str, params_file: str | Path, python: str = sys.executable,
@@ -76,13 +93,32 @@ def node_command(node: str, params_file: str | Path, python: str = sys.executabl
     return argv
 
 
-def _domain_id(arg: int | None) -> int:
+def _domain_id(arg: int | None) -> tuple[int, str, Any]:
+    """The domain, how it was chosen, and the socket that holds a claimed one (or None)."""
     if arg is not None:
-        return arg
+        return arg, "--domain-id", None
     env = os.environ.get("ROS_DOMAIN_ID", "").strip()
-    if env.isdigit():
-        return int(env)
-    return os.getpid() % 100 + 1
+    if env:
+        if not env.isdigit():
+            raise experiment.ConfigError(f"ROS_DOMAIN_ID must be an integer 0..232, got "
+                                         f"{env!r}")
+        return int(env), "from ROS_DOMAIN_ID", None
+    claim = claim_free_domain()
+    if claim is None:
+        return os.getpid() % 100 + 1, "every domain 1..100 is busy here: from the pid", None
+    return claim[0], "free on this machine, picked because ROS_DOMAIN_ID is not set", claim[1]
+
+
+def _check_record(path: str, overwrite: bool) -> None:
+    """``--record`` can be written: refused before anything starts (FileExistsError /
+    PermissionError)."""
+    out = Path(path).resolve()
+    check_replaceable(out, overwrite=overwrite)
+    parent = out.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not (parent.is_dir() and os.access(parent, os.W_OK | os.X_OK)):
+        raise PermissionError(f"cannot create {out}: {parent} is not writable")
 
 
 class _Stop:
@@ -121,13 +157,71 @@ class _Watcher:
         self.executor.add_node(self.node)
         self.first_state: float | None = None  # monotonic time the loop closed
         self.sim_time = 0.0  # latest /clock [s]
+        self.plant_status: dict[str, Any] = {}
+        self.recorder_status: dict[str, Any] = {}
         self._sub: Any = None
         self._next_poll = 0.0
+        from std_msgs.msg import String
+
+        from ..nodes.recorder_node import RUN_END_TOPIC, STATUS_TOPIC
+
+        latched = _latched()
+        self._String = String
+        self.node.create_subscription(String, topics.PLANT_STATUS,
+                                      lambda m: self._json(m, self.plant_status), latched)
+        recorder = "/" + RUN_NODE_NAMES[-1] + "/"
+        self.node.create_subscription(String, recorder + STATUS_TOPIC[2:],
+                                      lambda m: self._json(m, self.recorder_status), latched)
+        self.run_end_pub = self.node.create_publisher(String, recorder + RUN_END_TOPIC[2:],
+                                                      latched)
         if not sim:
             from sensor_msgs.msg import JointState
 
             self._sub = self.node.create_subscription(JointState, topics.JOINT_STATES,
                                                       self._on_state, 10)
+
+    @staticmethod
+    def _json(msg: Any, into: dict[str, Any]) -> None:
+        import json
+
+        try:
+            info = json.loads(msg.data)
+        except ValueError:
+            return
+        if isinstance(info, dict):
+            into.clear()
+            into.update(info)
+
+    def other_system(self) -> str:
+        """A node named like one of the run's, or a publisher of a run topic ('' if none)."""
+        node = self.node
+        try:
+            names = node.get_node_names_and_namespaces()
+            found = [ns.rstrip("/") + "/" + n for n, ns in names
+                     if ns == "/" and n in RUN_NODE_NAMES]
+            if found:
+                return f"node {found[0]}"
+            for topic in (topics.CLOCK, topics.JOINT_STATES, topics.V, topics.U):
+                full = node.resolve_topic_name(topic)
+                pubs = [i for i in node.get_publishers_info_by_topic(full)]
+                if pubs:
+                    return (f"a publisher of {full} (node {pubs[0].node_namespace.rstrip('/')}"
+                            f"/{pubs[0].node_name})")
+        except Exception:  # the graph query failed
+            return ""
+        return ""
+
+    def report_run_end(self, info: dict[str, Any], timeout: float) -> bool:
+        """Publish how the run ended to the recorder; True once it confirmed."""
+        import json
+
+        self.run_end_pub.publish(self._String(data=json.dumps(info)))
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if self.recorder_status.get("run_end"):
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return bool(self.recorder_status.get("run_end"))
 
     def _poll(self) -> None:
         """Sim: subscribe again every POLL_S (:meth:`_on_clock` unsubscribes)."""
@@ -182,13 +276,20 @@ class _Watcher:
             self._rclpy.try_shutdown(context=self.context)
 
 
+def _latched() -> Any:
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 def _parse(argv: list[str]) -> argparse.Namespace:
     ap = CommandParser(prog="hyst-vsc bringup", description=__doc__.split("\n")[0])
     ap.add_argument("params", type=params_file,
                     help="ROS 2 parameter file (e.g. config/fig3.yaml)")
     ap.add_argument("--duration", type=finite_float, default=None,
-                    help="closed-loop seconds to run (default: experiment.duration of the "
-                         "file); 0 or less: until Ctrl-C")
+                    help="closed-loop seconds to run, 0..1e6 (default: experiment.duration "
+                         "of the file); 0: until Ctrl-C")
     ap.add_argument("--record", metavar="OUT_DIR", default=None,
                     help="also run the recorder, writing to OUT_DIR; the loop starts once "
                          "it reads every topic (wait_for_recorder)")
@@ -196,7 +297,7 @@ def _parse(argv: list[str]) -> argparse.Namespace:
                     help="with --record: replace an existing OUT_DIR")
     ap.add_argument("--clock", choices=("sim", "wall"), default=None,
                     help="clock mode of every node (default: the file's 'clock', sim)")
-    ap.add_argument("--real-time-factor", type=float, default=None, metavar="F",
+    ap.add_argument("--real-time-factor", type=finite_float, default=None, metavar="F",
                     help="sim mode: at most F simulated seconds per wall second (0: as "
                          "fast as possible; default: the file's, 1)")
     ap.add_argument("--rt-priority", type=int, default=None, metavar="N",
@@ -204,13 +305,14 @@ def _parse(argv: list[str]) -> argparse.Namespace:
                          "mode on a loaded machine; 0: the normal scheduler; default: the "
                          "file's, 0)")
     ap.add_argument("--domain-id", type=int, default=None,
-                    help="ROS_DOMAIN_ID for every process (default: env, else from the pid)")
+                    help="ROS_DOMAIN_ID for every process (default: the environment's, else "
+                         "a free one this run claims)")
     ap.add_argument("--log-dir", default=None,
                     help="write each process's output to DIR/<name>.log (ROS_LOG_DIR=DIR/ros) "
                          "instead of this terminal")
     ap.add_argument("--executor", choices=("events", "single"), default=None,
                     help="rclpy executor of the nodes (HYST_VSC_EXECUTOR; default events)")
-    ap.add_argument("--grace", type=float, default=5.0,
+    ap.add_argument("--grace", type=positive_float, default=5.0,
                     help="seconds between SIGINT, SIGTERM and SIGKILL when stopping")
     ap.add_argument("--python", default=sys.executable, help=argparse.SUPPRESS)
     return ap.parse_args(argv)
@@ -250,16 +352,28 @@ def main(argv: list[str] | None = None) -> int:
         _say(f"error: {err}")
         return 2
     duration = file_duration if args.duration is None else args.duration
-    if not math.isfinite(duration):
-        _say(f"error: --duration must be finite, got {duration}")
+    spec = experiment.SPECS["experiment.duration"]
+    if not (math.isfinite(duration) and spec.lo <= duration <= spec.hi):
+        _say(f"error: --duration must be in [{spec.lo:g}, {spec.hi:g}] s (0: until Ctrl-C), "
+             f"got {duration:g}")
         return 2
-    if args.record and Path(args.record).exists() and not args.overwrite:
-        _say(f"error: {args.record} exists; pass --overwrite to replace it")
+    if args.record:
+        try:
+            _check_record(args.record, args.overwrite)
+        except FileExistsError as err:
+            _say(f"error: {err}" + ("" if args.overwrite else " (--overwrite replaces a bag)"))
+            return 2
+        except PermissionError as err:
+            _say(f"error: {err}")
+            return 2
+    # sim: the plant ends the run at t = duration, as the offline simulation does (0:
+    # open-ended)
+    overrides["experiment.duration"] = duration
+    try:
+        domain, how, claim = _domain_id(args.domain_id)
+    except experiment.ConfigError as err:
+        _say(f"error: {err}")
         return 2
-    # sim: the plant ends the run at t = duration, as the offline simulation does
-    overrides["experiment.duration"] = duration if duration > 0 else (
-        experiment.SPECS["experiment.duration"].hi)
-    domain = _domain_id(args.domain_id)
     if not 0 <= domain <= 232:
         _say(f"error: ROS_DOMAIN_ID must be in 0..232, got {domain}")
         return 2
@@ -295,7 +409,7 @@ def main(argv: list[str] | None = None) -> int:
                                        {k: v for k, v in overrides.items()
                                         if k in experiment.NODE_PARAMS[n]}))
               for n in NODES]
-    _say(f"ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE="
+    _say(f"ROS_DOMAIN_ID={domain} ({how}) ROS_AUTOMATIC_DISCOVERY_RANGE="
          f"{env['ROS_AUTOMATIC_DISCOVERY_RANGE']} params={params} clock={clock}"
          + (f" logs={log_dir}" if log_dir else ""))
 
@@ -303,22 +417,79 @@ def main(argv: list[str] | None = None) -> int:
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     procs: list[Proc] = []
     watcher: _Watcher | None = None
+    end = _End(duration)
     try:
         watcher = _Watcher(clock == "sim")
-        code = max(code, _run(specs, procs, env, log_dir, duration, stop, watcher, period))
+        other = "" if claim is not None else _look_for_other_system(watcher, stop)
+        if other:
+            _say(f"error: another system is on ROS_DOMAIN_ID={domain}: {other}; stop it, "
+                 "or give this run another domain (leave ROS_DOMAIN_ID unset and bringup "
+                 "picks a free one; docs/ros-guide.md)")
+            return 2
+        code = max(code, _run(specs, procs, env, log_dir, duration, stop, watcher, period,
+                              end))
+        if (any(p.spec.last for p in procs) and code != 2) or end.reason != "unknown":
+            _finish_run(watcher, procs, end)
     finally:
         code = max(code, stop_all(procs, args.grace))
         if watcher is not None:
             watcher.close()
+        if claim is not None:
+            claim.close()
         for s, h in old.items():
             signal.signal(s, h)
     _say(f"done, exit code {code}")
     return code
 
 
+class _End:
+    """How the run ended (the recorder's run-end record)."""
+
+    def __init__(self, duration: float) -> None:
+        self.planned = duration
+        self.reason = "unknown"
+        self.detail = ""
+
+    def set(self, reason: str, detail: str) -> None:
+        self.reason, self.detail = reason, detail
+
+
+def _look_for_other_system(watcher: _Watcher, stop: _Stop) -> str:
+    """Another system on the domain, after :data:`DISCOVERY_S` of discovery ('' if none)."""
+    end = time.monotonic() + DISCOVERY_S
+    while time.monotonic() < end and not stop.event.is_set():
+        found = watcher.other_system()
+        if found:
+            return found
+        watcher.spin(0.05)
+    return watcher.other_system()
+
+
+def _finish_run(watcher: _Watcher, procs: list[Proc], end: _End) -> None:
+    """The WARNING lines of a degraded run, and the run-end report to the recorder."""
+    from ..nodes.timing import degraded
+
+    bad = degraded(watcher.plant_status) if end.reason == "completed" else []
+    for sentence in bad:
+        _say(f"WARNING: degraded run: {sentence}")
+    if not any(p.spec.last and p.popen.poll() is None for p in procs):
+        return  # no recorder (or it is gone)
+    info = {"reason": end.reason, "detail": end.detail,
+            "planned_duration_s": end.planned, "degraded": bad}
+    if not watcher.report_run_end(info, RUN_END_ACK_S):
+        _say("warning: the recorder did not confirm the run-end report")
+
+
+def _crash(bad: Proc, end: _End) -> int:
+    code = report_crash(bad)
+    end.set("node_failed", f"{bad.spec.name} exited with {bad.returncode}"
+            + (f": {bad.extra['reason']}" if bad.extra.get("reason") else ""))
+    return code
+
+
 def _run(specs: list[ProcSpec], procs: list[Proc], env: dict[str, str],
          log_dir: Path | None, duration: float, stop: _Stop, watcher: _Watcher,
-         period: float) -> int:
+         period: float, end_info: _End) -> int:
     for spec in specs:
         procs.append(start(spec, env, log_dir))
     # wait for the loop to close
@@ -326,11 +497,13 @@ def _run(specs: list[ProcSpec], procs: list[Proc], env: dict[str, str],
     while watcher.first_state is None:
         if stop.event.is_set():
             _say(f"stopping on signal {stop.signal} before the loop closed")
+            end_info.set("interrupted", f"signal {stop.signal} before the loop closed")
             return 0
         if (bad := crashed(procs)) is not None:
-            return report_crash(bad)
+            return _crash(bad, end_info)
         if time.monotonic() - t_start > LOOP_TIMEOUT:
             _say(f"error: no joint state within {LOOP_TIMEOUT:.0f} s: the loop did not close")
+            end_info.set("node_failed", f"no joint state within {LOOP_TIMEOUT:.0f} s")
             return 1
         watcher.spin(0.05)
     _say(f"loop closed {watcher.first_state - t_start:.2f} s after start; running "
@@ -344,12 +517,15 @@ def _run(specs: list[ProcSpec], procs: list[Proc], env: dict[str, str],
         elapsed = watcher.elapsed()
         if duration > 0 and elapsed >= end:
             _say(f"t = {duration:.1f} s: duration reached")
+            end_info.set("completed", f"duration of {duration:g} s reached")
             return 0
         if stop.event.is_set():
             _say(f"t = {elapsed:.1f} s: stopping on signal {stop.signal}")
+            end_info.set("interrupted", f"signal {stop.signal} at t = {elapsed:.3f} s of "
+                         + (f"{duration:g} s" if duration > 0 else "an open-ended run"))
             return 0
         if (bad := crashed(procs)) is not None:
-            return report_crash(bad)
+            return _crash(bad, end_info)
         if elapsed >= next_report:  # each whole second reached, once (a poll may skip one)
             _say(f"t = {math.floor(elapsed):.0f} s"
                  + (f" / {duration:g} s" if duration > 0 else ""))

@@ -108,6 +108,7 @@ def _reason(p: Proc) -> str:
 def report_crash(p: Proc) -> int:
     """Say which node stopped and why; the exit code for it (2 if the node chose 2)."""
     why = _reason(p)
+    p.extra["reason"] = why
     say(f"error: {p.spec.name} stopped with exit code {p.returncode}"
          + (f": {why}" if why else " (its last lines are in its output above)"))
     tail = _tail(p)

@@ -7,12 +7,15 @@ Usage::
 
 Runs :class:`hyst_vsc_ros.nodes.recorder_node.RecorderNode` (what it records, the bag
 layout, readiness) until SIGINT or SIGTERM, which finish the file.  Exit code 0, 2 on
-bad options or an output that cannot be created.
+bad options (a ``--topics`` name or ROS argument that is not valid: one line, nothing
+written), an output that cannot be created, or a second system on the run topics before
+the recording is ready (the bag it had begun is removed).
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
 import signal
 import sys
 import threading
@@ -20,13 +23,17 @@ import time
 from pathlib import Path
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import Executor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from ..argtypes import CommandParser, non_negative_float, positive_float, positive_int
+from ..experiment import ConfigError
 from ..io.bag import BagError
+from ..io.bag_directory import check_replaceable
 from ..nodes.recorder_node import DEFAULT_CHUNK_SIZE, RecorderNode, RecorderOptions
+from ..nodes.ros_args import check_ros_args
 from ..nodes.spin import make_executor
 
 __all__ = ["build_parser", "main"]
@@ -63,8 +70,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 
+def _check_topics(names: list[str] | None) -> None:
+    """Every ``--topics`` name is a valid ROS topic name (BagError otherwise)."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_topic_name import validate_topic_name
+
+    for name in names or []:
+        try:
+            validate_topic_name(name)
+        except InvalidTopicNameException as err:
+            first = str(err).strip().splitlines()[0]
+            raise BagError(f"--topics {name!r}: not a valid ROS topic name ({first})") from None
+
+
 def _spin(node: RecorderNode, executor: Executor, stop: threading.Event) -> None:
-    while not stop.is_set() and rclpy.ok():
+    while not stop.is_set() and rclpy.ok() and not node.exit_code:
         executor.spin_once(timeout_sec=0.1)
     # drain what is already queued (the run's nodes stopped before the recorder)
     deadline = time.monotonic() + _DRAIN_S
@@ -79,7 +99,18 @@ def main(args: list[str] | None = None) -> int:
     """``recorder OUT_DIR [options] [--ros-args ...]``; exit code 0, 2 on bad options."""
     argv = list(sys.argv[1:] if args is None else args)
     parser = build_parser()
-    ns = parser.parse_args(remove_ros_args(argv))
+    try:
+        check_ros_args(argv)
+        ns = parser.parse_args(remove_ros_args(argv))
+        _check_topics(ns.topics)
+        check_replaceable(ns.out.resolve(), overwrite=ns.overwrite)
+    except (ConfigError, BagError, RCLError) as err:
+        print(f"recorder: error: {err}", file=sys.stderr)
+        return 2
+    except FileExistsError as err:
+        print(f"recorder: error: {err} (--overwrite replaces a bag directory)",
+              file=sys.stderr)
+        return 2
     options = RecorderOptions(
         out=ns.out, topics=ns.topics, overwrite=ns.overwrite, chunk_size=ns.chunk_size,
         compression=ns.compression, flush_period=ns.flush_period,
@@ -109,10 +140,16 @@ def main(args: list[str] | None = None) -> int:
               f"{' (+ ' + ', '.join(node._pending) + ' when they appear)' if node._pending else ''}"
               f" to {node.bag.path}", file=sys.stderr, flush=True)
         _spin(node, executor, stop)
+        code = node.exit_code
     except KeyboardInterrupt:
         pass
     finally:
-        if node is not None:
+        if node is not None and node.exit_code:  # refused: nothing of it is kept
+            node.bag.close()
+            shutil.rmtree(node.bag.path, ignore_errors=True)
+            executor.shutdown()
+            node.destroy_node()
+        elif node is not None:
             try:
                 node.finish()
             finally:

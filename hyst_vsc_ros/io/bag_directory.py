@@ -57,23 +57,31 @@ def prepare_directory(path: Path, *, overwrite: bool) -> None:
     FileExistsError
         ``path`` exists and ``overwrite`` is false, or it is not a directory of bag files.
     """
-    if path.exists() or path.is_symlink():
-        if not overwrite:
-            raise FileExistsError(
-                f"bag path {path} already exists; choose another name or pass overwrite=True"
-            )
-        if not path.is_dir() or path.is_symlink():
-            raise FileExistsError(
-                f"bag path {path} exists and is not a bag directory; refusing to replace it"
-            )
-        foreign = [p.name for p in path.iterdir() if not _is_bag_file(p)]
-        if foreign:
-            raise FileExistsError(
-                f"bag path {path} holds more than a bag ({', '.join(sorted(foreign)[:5])}); "
-                "refusing to delete it even with overwrite=True"
-            )
+    if check_replaceable(path, overwrite=overwrite):
         shutil.rmtree(path)
     path.mkdir(parents=True)
+
+
+def check_replaceable(path: Path, *, overwrite: bool) -> bool:
+    """Whether :func:`prepare_directory` will replace an old bag at ``path`` (False:
+    nothing there); raises as it does, without touching anything."""
+    if not (path.exists() or path.is_symlink()):
+        return False
+    if not overwrite:
+        raise FileExistsError(
+            f"bag path {path} already exists; choose another name or pass overwrite=True"
+        )
+    if not path.is_dir() or path.is_symlink():
+        raise FileExistsError(
+            f"bag path {path} exists and is not a bag directory; refusing to replace it"
+        )
+    foreign = [p.name for p in path.iterdir() if not _is_bag_file(p)]
+    if foreign:
+        raise FileExistsError(
+            f"bag path {path} holds more than a bag ({', '.join(sorted(foreign)[:5])}); "
+            "refusing to delete it even with overwrite=True"
+        )
+    return True
 
 
 def _is_bag_file(path: Path) -> bool:

@@ -46,6 +46,7 @@ MAX_GAP = 1.0
 #: |x_i| above this (or non-finite) stops the plant: the run diverged.
 MAX_STATE = 1e6
 _GATE_PERIOD_S = 0.02
+_STATUS_PERIOD_S = 1.0
 _U = topics.ACTUATOR_STATE_FIELDS.index("u")
 _T_STATE = topics.ACTUATOR_STATE_FIELDS.index("t_state")
 
@@ -80,6 +81,7 @@ class PlantNode(Node):
         duration = float(p["experiment.duration"])
         self.last_k = round(duration / self.period) if duration > 0 else None
         self.done = False
+        self._t_done: float | None = None
         self.u = math.nan  # the actuator's output; known from its initial state on
         self.u_source = "the actuator's initial state"  # where self.u came from
         self.k = -1  # index of the last published state; -1: not started
@@ -126,6 +128,12 @@ class PlantNode(Node):
         self._trusted = [(topics.JOINT_STATES, "plant"), (topics.ACTUATOR_STATE, "actuator")]
         self._trusted += ([(topics.CLOCK, "plant")] if self.sim else [(topics.U, "actuator")])
         self._guard = self.create_timer(GUARD_PERIOD_S, self._on_guard, clock=self._steady)
+        self.status_publisher = self.create_publisher(
+            String, topics.PLANT_STATUS, QoSProfile(
+                depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._status_timer = self.create_timer(_STATUS_PERIOD_S, self._publish_status,
+                                               clock=self._steady)
         log_values(self, f"TRUE plant {type(self.plant).__name__}", self.plant.params())
         log_values(self, "initial state and timing",
                    {"x1": self.x[0], "x2": self.x[1], "plant_rate_hz": p["plant_rate_hz"],
@@ -141,6 +149,21 @@ class PlantNode(Node):
         if ready and not self._recorder_ready:
             self._recorder_ready = True
             self.get_logger().info("the recorder reads every run topic")
+
+    def status(self) -> dict[str, Any]:
+        """The plant's progress (``topics.PLANT_STATUS``; :func:`.timing.degraded`)."""
+        started = self.k >= 0
+        return {"clock": "sim" if self.sim else "wall", "steps": self.k + 1,
+                "sim_s": max(self.k, 0) * self.period if self.sim else 0.0,
+                "wall_s": ((self._t_done or time.monotonic()) - self._t0_wall) if started
+                else 0.0,
+                "real_time_factor": self.rtf, "ticks": self.timing.n,
+                "missed_periods": self.timing.missed, "done": self.done,
+                "stop_reason": self.stop_reason}
+
+    def _publish_status(self) -> None:
+        if self.k >= 0:
+            self.status_publisher.publish(String(data=json.dumps(self.status())))
 
     def _on_guard(self) -> None:
         """A second system on the plant's topics or name stops it (before or after the
@@ -244,9 +267,11 @@ class PlantNode(Node):
         self._waiting = False
         if self.last_k is not None and self.k >= self.last_k:  # the run is complete
             self.done = True
+            self._t_done = time.monotonic()
             t_ns = (self.k + 1) * self.period_ns
             self.clock_publisher.publish(ClockMsg(clock=Time(
                 nanoseconds=t_ns, clock_type=ClockType.ROS_TIME).to_msg()))
+            self._publish_status()
             self.get_logger().info(f"run complete: {self.k + 1} states, t = 0 .. "
                                    f"{self.k * self.period:.6f} s (experiment.duration); "
                                    f"/clock at {t_ns * 1e-9:.6f} s, no further state")

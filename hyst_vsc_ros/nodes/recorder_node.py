@@ -24,6 +24,15 @@ every run topic has a matched publisher``, and publishes its status on ``~/statu
 (docs/clock-modes.md).  SIGINT / SIGTERM finish the file; chunks of
 :data:`DEFAULT_CHUNK_SIZE` bytes are also closed every ``--flush-period`` seconds, so a
 SIGKILL loses little and :func:`hyst_vsc_ros.io.bag_reader.open_bag` recovers the rest.
+
+Run end: when it finishes, the recorder writes the ``hyst_vsc_ros.run_end`` metadata
+record (:data:`RUN_END_RECORD`; string values ``reason`` completed / interrupted /
+node_failed / unknown, ``detail``, ``planned_duration_s``, ``degraded`` a JSON list of
+sentences) from what ``hyst-vsc bringup`` publishes on ``~/run_end`` (std_msgs/String,
+JSON, TRANSIENT_LOCAL) before it stops the recorder; without it, reason ``unknown`` and
+``degraded`` from the plant's last ``plant/status`` (:func:`.timing.degraded`).
+Before it says ready, two publishers of one run topic make it refuse to start
+(:mod:`.graph_guard`; exit code 2).
 """
 
 from __future__ import annotations
@@ -46,11 +55,15 @@ from .. import topics
 from ..io.bag import BagError, BagWriter
 from ..io.qos import QosProfile, as_qos_profile
 from ..io.runlog import CONFIG_RECORD
+from .graph_guard import strangers
 from .messages import PARAMETER_EVENTS, ROSOUT, STAMP_TYPES, header_stamp_ns, message_class
 from .run_parameters import RUN_NODES, RunParameters, run_config
+from .timing import degraded
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
+    "RUN_END_RECORD",
+    "RUN_END_TOPIC",
     "RUN_NODES",
     "STATUS_TOPIC",
     "RecorderNode",
@@ -63,6 +76,14 @@ __all__ = [
 DEFAULT_CHUNK_SIZE = 64 * 1024
 #: The recorder's status (std_msgs/String, JSON, TRANSIENT_LOCAL depth 1), node-private.
 STATUS_TOPIC = "~/status"
+#: How the run ended, published by ``hyst-vsc bringup`` (std_msgs/String, JSON).
+RUN_END_TOPIC = "~/run_end"
+#: The metadata record of how the run ended (the interface ``report`` reads).
+RUN_END_RECORD = "hyst_vsc_ros.run_end"
+#: Run topic -> the node expected to publish it (a second publisher is refused).
+_OWNERS = {topics.JOINT_STATES: "plant", topics.V: "controller", topics.U: "actuator",
+           topics.ACTUATOR_STATE: "actuator", topics.CONTROLLER_DIAGNOSTICS: "controller",
+           topics.PLANT_DIAGNOSTICS: "plant", topics.CLOCK: "plant"}
 _ROS_TYPES = {
     PARAMETER_EVENTS: "rcl_interfaces/msg/ParameterEvent",
     ROSOUT: "rcl_interfaces/msg/Log",
@@ -146,6 +167,12 @@ class RecorderNode(Node):
         self._status_pub = self.create_publisher(
             String, STATUS_TOPIC, _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL))
         self.errors: list[str] = []
+        self.exit_code = 0
+        self.run_end: dict[str, Any] | None = None
+        self.plant_status: dict[str, Any] = {}
+        latched = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(String, RUN_END_TOPIC, self._on_run_end, latched)
+        self.create_subscription(String, topics.PLANT_STATUS, self._on_plant_status, latched)
         for name in self._topic_list(options.topics):
             self._subscribe_or_defer(name)
         self._remote = RunParameters(self, RUN_NODES)
@@ -269,7 +296,42 @@ class RecorderNode(Node):
             self._subscribe(channel)
 
     # ---------------------------------------------------------------- timers
+    def _on_run_end(self, msg: String) -> None:
+        try:
+            info = json.loads(msg.data)
+        except ValueError:
+            self.get_logger().warn(f"ignoring a run-end report that is not JSON: {msg.data!r}")
+            return
+        if isinstance(info, dict):
+            self.run_end = info
+            self._status_dirty = True
+            self._publish_status()
+
+    def _on_plant_status(self, msg: String) -> None:
+        try:
+            info = json.loads(msg.data)
+        except ValueError:
+            return
+        if isinstance(info, dict):
+            self.plant_status = info
+
+    def _second_system(self) -> str:
+        """Two publishers of one run topic it records ('' if none)."""
+        for rel, owner in _OWNERS.items():
+            found = strangers(self, rel, owner)
+            if found:
+                return found
+        return ""
+
     def _on_graph_timer(self) -> None:
+        if not self._all_matched and not self.exit_code:
+            found = self._second_system()
+            if found:
+                self.get_logger().error(f"refusing to record: a second system: {found} "
+                                        "(run each system in a namespace or a ROS_DOMAIN_ID "
+                                        "of its own: docs/ros-guide.md)")
+                self.exit_code = 2
+                return
         self._graph_poll()
         self._resolve_pending()
         self._check_matched()
@@ -318,6 +380,8 @@ class RecorderNode(Node):
             "config_revision": self._revision,
             "messages": self.bag.message_count,
             "bag": str(self.bag.path),
+            "run_end": self.run_end is not None,
+            "refused": bool(self.exit_code),
         }
 
     def _flowing(self, run: list[_Channel]) -> bool:
@@ -397,9 +461,27 @@ class RecorderNode(Node):
             for channel in self._channels.values():
                 if not channel.added:
                     self._add_topic(channel)
+            self.bag.add_metadata(RUN_END_RECORD, self.run_end_record())
         finally:
             self._closing = True
             self.bag.close()
+
+    def run_end_record(self) -> dict[str, str]:
+        """The :data:`RUN_END_RECORD` values (strings) from what bringup reported."""
+        info = dict(self.run_end or {})
+        if "degraded" not in info:
+            info["degraded"] = degraded(self.plant_status)
+        planned = info.get("planned_duration_s")
+        if planned is None:
+            plant = self._remote.values().get("plant", {})
+            planned = plant.get("experiment.duration", 0.0)
+        return {
+            "reason": str(info.get("reason", "unknown")),
+            "detail": str(info.get("detail", "no bring-up reported how the run ended (the "
+                                                "recorder was stopped on its own)")),
+            "planned_duration_s": repr(float(planned)),
+            "degraded": json.dumps([str(d) for d in info["degraded"]]),
+        }
 
     def _error(self, text: str) -> None:
         self.errors.append(text)

@@ -1,8 +1,37 @@
-"""Timer-period statistics of a node (logged as JSON when the node is destroyed)."""
+"""Timer-period statistics of a node (logged as JSON when it is destroyed), and when a
+run is degraded (issue "the loop against honest floors": a wall run with more than 1 %
+missed periods, a sim run more than 10 % slower than its real-time factor)."""
 
 from __future__ import annotations
 
-__all__ = ["PeriodStats"]
+from collections.abc import Mapping
+from typing import Any
+
+__all__ = ["MAX_MISSED_FRACTION", "MAX_SLOWDOWN", "PeriodStats", "degraded"]
+
+#: A wall run with more missed periods than this fraction is degraded.
+MAX_MISSED_FRACTION = 0.01
+#: A sim run whose wall time exceeds (1 + this) x sim time / real_time_factor is degraded.
+MAX_SLOWDOWN = 0.10
+
+
+def degraded(status: Mapping[str, Any]) -> list[str]:
+    """Sentences saying how a run was degraded ([] if it was not), from the plant's
+    status (``topics.PLANT_STATUS``)."""
+    out = []
+    if status.get("clock") == "wall":
+        ticks, missed = int(status.get("ticks", 0)), int(status.get("missed_periods", 0))
+        if ticks + missed > 0 and missed / (ticks + missed) > MAX_MISSED_FRACTION:
+            out.append(f"wall mode: {100 * missed / (ticks + missed):.1f} % missed periods "
+                       f"({missed} of {ticks + missed}; > {100 * MAX_MISSED_FRACTION:g} %)")
+    elif status.get("clock") == "sim":
+        rtf = float(status.get("real_time_factor", 0.0))
+        sim_s, wall_s = float(status.get("sim_s", 0.0)), float(status.get("wall_s", 0.0))
+        if rtf > 0 and sim_s > 0 and wall_s > (1 + MAX_SLOWDOWN) * sim_s / rtf:
+            out.append(f"sim mode: {sim_s:g} simulated s took {wall_s:.2f} wall s at "
+                       f"real_time_factor {rtf:g}, {100 * (wall_s * rtf / sim_s - 1):.0f} % "
+                       f"slower than asked (> {100 * MAX_SLOWDOWN:g} %)")
+    return out
 
 
 class PeriodStats:
