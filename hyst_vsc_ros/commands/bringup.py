@@ -71,7 +71,7 @@ POLL_S = 0.25
 #: Seconds to wait for the loop to close (first joint state) before giving up.
 LOOP_TIMEOUT = 60.0
 #: Seconds the watcher looks at a given domain for another system before anything starts.
-DISCOVERY_S = 1.5
+DISCOVERY_S = 2.0
 #: Seconds to wait for the recorder to confirm the run-end report.
 RUN_END_ACK_S = 3.0
 #: Node names of a run (another node with one of them on the domain is another system).
@@ -192,8 +192,9 @@ class _Watcher:
             into.clear()
             into.update(info)
 
-    def other_system(self) -> str:
-        """A node named like one of the run's, or a publisher of a run topic ('' if none)."""
+    def other_system(self, named: bool = True) -> str:
+        """A node named like one of the run's, or a publisher of a run topic ('' if none);
+        ``named``: only a publisher whose node the graph can name already."""
         node = self.node
         try:
             names = node.get_node_names_and_namespaces()
@@ -203,10 +204,12 @@ class _Watcher:
                 return f"node {found[0]}"
             for topic in (topics.CLOCK, topics.JOINT_STATES, topics.V, topics.U):
                 full = node.resolve_topic_name(topic)
-                pubs = [i for i in node.get_publishers_info_by_topic(full)]
-                if pubs:
-                    return (f"a publisher of {full} (node {pubs[0].node_namespace.rstrip('/')}"
-                            f"/{pubs[0].node_name})")
+                for i in node.get_publishers_info_by_topic(full):
+                    if not i.node_name.startswith("_NODE_NAME_UNKNOWN"):
+                        return (f"a publisher of {full} (node "
+                                f"{i.node_namespace.rstrip('/')}/{i.node_name})")
+                    if not named:
+                        return f"a publisher of {full} (its node not named yet)"
         except Exception:  # the graph query failed
             return ""
         return ""
@@ -462,7 +465,7 @@ def _look_for_other_system(watcher: _Watcher, stop: _Stop) -> str:
         if found:
             return found
         watcher.spin(0.05)
-    return watcher.other_system()
+    return watcher.other_system(named=False)
 
 
 def _finish_run(watcher: _Watcher, procs: list[Proc], end: _End) -> None:

@@ -329,8 +329,8 @@ class PlantNode(Node):
     # -------------------------------------------------------------- integration
     def _diverged(self, t: float, what: str) -> str:
         """The divergence message: the input that caused it first, then the states."""
-        return (f"the input u = {self.u:.6g} ({self.u_source}) drove the state out of "
-                f"range at t = {t:.6f} s: {what}, from x = "
+        return (f"the state diverged at t = {t:.6f} s: {what}; driven by the input "
+                f"u = {self.u:.6g} ({self.u_source}) from x = "
                 + "(" + ", ".join(f"{a:.6g}" for a in self.x) + ")")
 
     def _checked(self, x: tuple[float, ...], t: float) -> tuple[float, ...]:

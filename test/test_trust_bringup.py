@@ -1,0 +1,164 @@
+"""One system per graph, seen from ``hyst-vsc bringup``: two bring-ups on one domain,
+a free domain of its own, bad ``--record`` / ``--duration`` before anything starts, and
+the run-end record of the log."""
+
+from __future__ import annotations
+
+import json
+import re
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+from ros_helpers import FIG3, PY, lockstep_config, ros_env
+
+from hyst_vsc_ros.io.bag_reader import open_bag
+from hyst_vsc_ros.offline import Run
+
+pytestmark = pytest.mark.ros
+
+DURATION = 0.5
+
+
+def _bringup(args: list[str], env: dict[str, str] | None = None) -> subprocess.Popen:
+    return subprocess.Popen([PY, "-m", "hyst_vsc_ros.cli", "bringup", *args],
+                            env=env or ros_env(), stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _finish(proc: subprocess.Popen, timeout: float = 180.0) -> tuple[int, str]:
+    try:
+        _, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+        raise AssertionError(f"bringup did not end: {err}") from None
+    return proc.returncode, err
+
+
+def _equals_offline(bag, config, duration: float | None) -> None:
+    """The log's states, v and u are the offline run's, bit for bit (``duration`` None:
+    as long as the log, an open-ended run stopped by a signal)."""
+    reader = open_bag(bag)
+    states = {}
+    for item in reader.messages(["/joint_states"]):
+        s = item.message.header.stamp
+        states[s.sec * 1_000_000_000 + s.nanosec] = (item.message.position[0],
+                                                     item.message.velocity[0])
+    v = np.array([i.message.data for i in reader.messages(["/v"])])
+    u = np.array([i.message.data for i in reader.messages(["/u"])])
+    open_ended = duration is None
+    if duration is None:
+        duration = (len(states) - 1) * 1e-3
+        assert len(states) > 10
+    off = Run.from_file(config).simulate(duration=duration)
+    steps = len(off.t)
+    assert sorted(states) == [k * 1_000_000 for k in range(steps)]  # one state per step
+    assert np.array_equal(np.array([states[k * 1_000_000] for k in range(steps)]), off.x)
+    # a run stopped by a signal may end before the answer to its last state
+    n = steps if duration is not None and not open_ended else min(len(v), len(u), steps)
+    assert n >= steps - 1
+    assert np.array_equal(v[:n], off.v[:n]) and np.array_equal(u[:n], off.u[:n])
+
+
+def _run_end(bag) -> dict[str, str]:
+    from mcap.reader import make_reader
+
+    mcap = next(bag.glob("*.mcap"))
+    with open(mcap, "rb") as f:
+        for record in make_reader(f).iter_metadata():
+            if record.name == "hyst_vsc_ros.run_end":
+                return dict(record.metadata)
+    raise AssertionError(f"no hyst_vsc_ros.run_end record in {mcap}")
+
+
+def test_two_bringups_on_one_domain_each_equal_offline_or_refuse_naming_the_other(tmp_path):
+    """Started together on one ROS_DOMAIN_ID: each run either is the offline run bit for
+    bit or stops (exit != 0) with a line naming the other system; a refusal leaves no
+    run behind it that claims to be whole (its log says node_failed, or there is none)."""
+    config = lockstep_config(tmp_path)
+    bags = [tmp_path / "a", tmp_path / "b"]
+    procs = [_bringup([str(config), "--duration", str(DURATION), "--real-time-factor", "0",
+                       "--record", str(bag)]) for bag in bags]
+    results = [_finish(p) for p in procs]
+    for (rc, err), bag in zip(results, bags, strict=True):
+        if rc == 0:
+            _equals_offline(bag, config, DURATION)
+            assert _run_end(bag)["reason"] == "completed"
+        else:
+            named = re.search(r"another system is on ROS_DOMAIN_ID=\d+: .+|a second (node "
+                              r"named|system: ).+", err)
+            assert named, err
+            assert "Traceback" not in err
+            if (bag / "metadata.yaml").exists() or list(bag.glob("*.mcap")):
+                assert _run_end(bag)["reason"] != "completed", err
+
+
+def test_a_second_bringup_on_a_busy_domain_refuses_before_starting_anything(tmp_path):
+    config = lockstep_config(tmp_path)
+    first_bag, second_bag = tmp_path / "first", tmp_path / "second"
+    first = _bringup([str(config), "--duration", "0", "--record", str(first_bag)])
+    try:
+        lines = []
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            line = first.stderr.readline()
+            if not line:
+                break
+            lines.append(line)
+            if "loop closed" in line:
+                break
+        assert any("loop closed" in line for line in lines), "".join(lines)
+        rc, err = _finish(_bringup([str(config), "--duration", "1.0",
+                                    "--record", str(second_bag)]), 60.0)
+        assert rc == 2, err
+        assert re.search(r"error: another system is on ROS_DOMAIN_ID=\d+: node /(plant|"
+                         r"actuator|controller|recorder)", err), err
+        assert "started" not in err and not second_bag.exists()  # nothing ran or was written
+    finally:
+        first.send_signal(signal.SIGINT)  # the open-ended run, stopped as a user would
+        rc, rest = _finish(first)
+    assert rc == 0, "".join(lines) + rest
+    _equals_offline(first_bag, config, None)
+    end = _run_end(first_bag)
+    assert end["reason"] == "interrupted" and end["planned_duration_s"] == "0.0", end
+    assert json.loads(end["degraded"]) == []  # an interrupted run is not judged
+
+
+def test_without_ros_domain_id_bringup_claims_a_free_domain_and_says_which(tmp_path):
+    env = ros_env()
+    del env["ROS_DOMAIN_ID"]
+    rc, err = _finish(_bringup([str(FIG3), "--duration", "0.2", "--real-time-factor", "0"],
+                               env))
+    assert rc == 0, err
+    m = re.search(r"ROS_DOMAIN_ID=(\d+) \(free on this machine, picked because "
+                  r"ROS_DOMAIN_ID is not set\)", err)
+    assert m and 1 <= int(m.group(1)) <= 100, err
+
+
+@pytest.mark.parametrize("make, args, expected", [
+    (lambda p: p.write_text("x"), ["--record", "{out}"], "already exists"),
+    (lambda p: p.mkdir(), ["--record", "{out}"], "already exists"),
+    (lambda p: p.write_text("x"), ["--record", "{out}", "--overwrite"],
+     "is not a bag directory"),
+    (lambda p: (p.mkdir(), (p / "notes.txt").write_text("keep")), ["--record", "{out}",
+                                                                    "--overwrite"],
+     "holds more than a bag"),
+    (None, ["--duration", "1e9"], "--duration must be in [0, 1e+06]"),
+    (None, ["--duration", "-1"], "--duration must be in [0, 1e+06]"),
+    (None, ["--real-time-factor", "5000"], "real_time_factor"),
+])
+def test_bad_bringup_input_is_refused_before_any_process_starts(make, args, expected,
+                                                                 tmp_path):
+    out = tmp_path / "out"
+    if make is not None:
+        make(out)
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    rc, err = _finish(_bringup([str(FIG3), *[a.format(out=out) for a in args]]), 60.0)
+    assert rc == 2, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and expected in lines[0], err
+    assert "started" not in err
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before  # nothing written
