@@ -21,6 +21,9 @@
     control_trigger: event
     # start once the recorder reads every topic (bringup --record / record:=true set it)
     wait_for_recorder: false
+    # once a run of experiment.duration > 0 is over every node says so and exits
+    # (hyst-vsc bringup sets false: it stops them itself); duration 0: open-ended
+    exit_when_done: true
     # wall mode on a loaded machine: SCHED_FIFO priority 1-99 of each node (0: normal)
     rt_priority: 0
     # read by: actuator, controller

@@ -139,6 +139,10 @@ def _specs() -> list[ParamSpec]:
         ParamSpec("rt_priority", 0, "SCHED_FIFO priority of the node's executor thread, 1-99, for "
                   "wall mode on a loaded machine (needs CAP_SYS_NICE or an rtprio limit); "
                   "0: the normal scheduler", lo=0, hi=99),
+        ParamSpec("exit_when_done", True, "once a run of experiment.duration > 0 is over "
+                  "(sim: the plant answered its last state; wall: duration seconds passed) "
+                  "every node says so and exits with 0; false: they stay up (hyst-vsc "
+                  "bringup stops them itself)"),
         ParamSpec("wait_for_recorder", False, "start only once the recorder (node "
                   "'recorder' in this namespace) is subscribed, so the log begins at x0"),
         # the law
@@ -197,15 +201,17 @@ NODE_PARAMS: dict[str, list[str]] = {
     "plant": _PLANT + _RHO_P + ["seed", "initial.x1", "initial.x2", "plant_rate_hz",
                                 "integration_step", "clock", "real_time_factor",
                                 "step_timeout", "wait_for_recorder", "experiment.duration",
+                                "exit_when_done",
                                 "rt_priority"],
     "actuator": _HYST + _RHO_H + ["seed", "initial.v", "initial.u_mode", "clock",
-                                  "wait_for_recorder", "rt_priority"],
+                                  "wait_for_recorder", "rt_priority", "exit_when_done"],
     "controller": _HYST + _RHO_H + _PLANT + _RHO_P + [
         "rho.d", "initial.v", "control_rate_hz", "law", "lambda", "epsilon", "x_ref",
         "theta_rule", "theta_fraction", "theta_offset", "working_point.method",
         "working_point.bank_size", "working_point.margin", "baseline.kp", "baseline.kd",
         "baseline.eta", "stale_periods", "clock", "control_trigger", "wait_for_recorder",
-        "rt_priority", "v_max", "state_bound", "accept_nameless_state", "plant_rate_hz"],
+        "rt_priority", "v_max", "state_bound", "accept_nameless_state", "plant_rate_hz",
+        "exit_when_done"],
 }
 
 #: Parameters that may change while running.

@@ -109,9 +109,9 @@ def test_later_matching_sections_win_in_file_order(tmp_path):
      "unknown parameter 'zzz' in section /**/controller"),
     ("controler: {ros__parameters: {lambda: 3.0}}",
      "unknown section 'controler'"),
-    ("controller: {ros__parameters: {plant_rate_hz: 100.0}}",
-     "parameter 'plant_rate_hz' in section controller is not a parameter of the controller "
-     "(read by: plant); put it under /**"),
+    ("controller: {ros__parameters: {integration_step: 0.001}}",
+     "parameter 'integration_step' in section controller is not a parameter of the "
+     "controller (read by: plant); put it under /**"),
 ])
 def test_unknown_keys_are_errors_naming_the_section_and_the_closest_names(
         tmp_path, text, message):

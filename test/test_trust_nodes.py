@@ -150,7 +150,7 @@ def test_wall_controller_under_1khz_of_bad_states_goes_on_bounded_and_counts(tmp
         assert all(math.isfinite(r["v"]) and abs(r["v"]) <= V_MAX for r in rows)
         assert max(abs(m.data) for _, m in vs) == V_MAX  # the big ones were clipped
         out = proc.output()
-        assert "dropping joint state" in out and "beyond state_bound" in out
+        assert "dropping joint state" in out and "rejected state: " in out
     finally:
         assert proc.stop() == 0, proc.output()[-2000:]
         probe.close()
@@ -318,3 +318,39 @@ def test_config_files_say_the_plant_reads_experiment():
     text = FIG3.read_text()
     assert "read by: no node" not in text
     assert "# read by: plant" in text.split("\n    experiment:")[0].splitlines()[-1]
+
+
+# ------------------------------------------------------------------ the end of a run
+@pytest.mark.ros
+def test_after_a_fixed_duration_run_every_node_and_the_recorder_exit(tmp_path):
+    """As a launch user starts them (no bringup): a 0.3 s sim run; the plant answers its
+    last state, every node says the run is over and exits 0, and the recorder writes
+    ``run_end`` reason completed."""
+    from hyst_vsc_ros.io.bag_reader import open_bag
+
+    ns = unique_ns("trust")
+    bag = tmp_path / "bag"
+    params = {"experiment.duration": 0.3, "real_time_factor": 0.0,
+              "wait_for_recorder": "true"}
+    recorder = NodeProcess("recorder", tmp_path, ns=ns, params_file=None, argv=[
+        PY, "-m", "hyst_vsc_ros.commands.record", str(bag), "--ros-args", "-r",
+        f"__ns:={ns}"])
+    nodes = [NodeProcess(k, tmp_path, ns=ns, params=params)
+             for k in ("plant", "actuator", "controller")]
+    try:
+        for p in [*nodes, recorder]:
+            assert _wait_exit(p, 120.0), p.output()[-2000:]
+            assert p.popen.returncode == 0, p.output()[-2000:]
+        for p in nodes:
+            assert "the run is over" in p.output() and "exiting" in p.output(), p.output()
+    finally:
+        for p in [*nodes, recorder]:
+            p.stop()
+    states = list(open_bag(bag).messages([f"{ns}/joint_states"]))
+    assert len(states) == 301  # t = 0 .. 0.3 s, every state
+    from mcap.reader import make_reader
+
+    with open(next(bag.glob("*.mcap")), "rb") as f:
+        end = next(dict(r.metadata) for r in make_reader(f).iter_metadata()
+                   if r.name == "hyst_vsc_ros.run_end")
+    assert end["reason"] == "completed" and end["planned_duration_s"] == "0.3", end

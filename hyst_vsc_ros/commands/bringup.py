@@ -372,6 +372,7 @@ def main(argv: list[str] | None = None) -> int:
     # sim: the plant ends the run at t = duration, as the offline simulation does (0:
     # open-ended)
     overrides["experiment.duration"] = duration
+    overrides["exit_when_done"] = False  # bringup stops the nodes itself, the recorder last
     try:
         domain, how, claim = _domain_id(args.domain_id)
     except experiment.ConfigError as err:

@@ -84,7 +84,7 @@ def _check_topics(names: list[str] | None) -> None:
 
 
 def _spin(node: RecorderNode, executor: Executor, stop: threading.Event) -> None:
-    while not stop.is_set() and rclpy.ok() and not node.exit_code:
+    while not stop.is_set() and rclpy.ok() and not node.exit_code and not node.finished:
         executor.spin_once(timeout_sec=0.1)
     # drain what is already queued (the run's nodes stopped before the recorder)
     deadline = time.monotonic() + _DRAIN_S

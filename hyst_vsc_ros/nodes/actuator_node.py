@@ -27,8 +27,8 @@ from .graph_guard import GUARD_PERIOD_S, find_second_system
 from .parameters import NodeParameters, log_values
 from .qos import control_qos
 from .spin import run_node
+from .start_gate import follow_run_end, outputs_ready, required_readers, use_sim_time
 from .start_gate import late_note as _late_note
-from .start_gate import outputs_ready, required_readers, use_sim_time
 
 __all__ = ["ActuatorNode", "main", "region_code"]
 
@@ -82,6 +82,7 @@ class ActuatorNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._gate = self.create_timer(_GATE_PERIOD_S, self._on_gate, clock=steady)
         self._guard = self.create_timer(GUARD_PERIOD_S, self._on_guard, clock=steady)
+        follow_run_end(self)
         log_values(self, "TRUE hysteresis", self.actuator.params.as_dict())
         v0, u0 = self.actuator.state
         log_values(self, "initial state", {"v": v0, "u": u0, "region": self.actuator.region(),

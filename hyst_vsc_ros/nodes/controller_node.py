@@ -38,8 +38,8 @@ from .graph_guard import GUARD_PERIOD_S, find_second_system, second_node, strang
 from .parameters import NodeParameters, log_values
 from .qos import control_qos, diagnostics_qos
 from .spin import run_node
+from .start_gate import follow_run_end, outputs_ready, required_readers, use_sim_time
 from .start_gate import late_note as _late_note
-from .start_gate import outputs_ready, required_readers, use_sim_time
 from .timing import PeriodStats
 
 __all__ = ["ControllerNode", "main"]
@@ -93,6 +93,7 @@ class ControllerNode(Node):
         self._gate_start = time.monotonic()
         self._gate = self.create_timer(_GATE_PERIOD_S, self._on_gate, clock=self._steady)
         self._guard = self.create_timer(GUARD_PERIOD_S, self._on_guard, clock=self._steady)
+        follow_run_end(self)
         log_values(self, "controller (nominal models and bounds)", p)
 
     @property

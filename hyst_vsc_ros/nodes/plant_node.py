@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
@@ -81,6 +82,9 @@ class PlantNode(Node):
         duration = float(p["experiment.duration"])
         self.last_k = round(duration / self.period) if duration > 0 else None
         self.done = False
+        self.finished = False  # the run is over and the node exits (exit_when_done)
+        self.exit_when_done = bool(p["exit_when_done"])
+        self.duration = duration
         self._t_done: float | None = None
         self.u = math.nan  # the actuator's output; known from its initial state on
         self.u_source = "the actuator's initial state"  # where self.u came from
@@ -159,6 +163,7 @@ class PlantNode(Node):
                 else 0.0,
                 "real_time_factor": self.rtf, "ticks": self.timing.n,
                 "missed_periods": self.timing.missed, "done": self.done,
+                "exit_when_done": self.exit_when_done, "duration": self.duration,
                 "stop_reason": self.stop_reason}
 
     def _publish_status(self) -> None:
@@ -275,6 +280,7 @@ class PlantNode(Node):
             self.get_logger().info(f"run complete: {self.k + 1} states, t = 0 .. "
                                    f"{self.k * self.period:.6f} s (experiment.duration); "
                                    f"/clock at {t_ns * 1e-9:.6f} s, no further state")
+            self._finish()
             return
         try:
             x = self._advance(self.x, self.u)
@@ -318,6 +324,14 @@ class PlantNode(Node):
                 self.timing.tick(now)
                 self._advance_wall(now)
                 self._publish(self._t_last)
+                if (self.exit_when_done and self.duration > 0 and not self.done
+                        and time.monotonic() - self._t0_wall >= self.duration):
+                    self.done = True
+                    self._t_done = time.monotonic()
+                    self._publish_status()
+                    self.get_logger().info(f"run complete: {self.duration:g} s of wall time "
+                                           "(experiment.duration), no further state")
+                    self._finish()
             elif self._pending:
                 if time.monotonic() >= self._t0_wall + self.k * self.period / self.rtf:
                     self._publish_step()
@@ -360,10 +374,24 @@ class PlantNode(Node):
                                                  str(err))) from None
         self.x = self._checked(y, time.monotonic() - self._t0_wall)
 
+    def _finish(self) -> None:
+        """With ``exit_when_done``: say the run is over and exit (code 0) once the last
+        status and clock have reached their readers (at most 2 s)."""
+        if not self.exit_when_done:
+            return
+        self.timer.cancel()
+        wait = Duration(seconds=2.0)
+        for pub in (self.status_publisher, self.clock_publisher, self.publisher):
+            if pub is not None:
+                pub.wait_for_all_acked(wait)
+        self.get_logger().info("the run is over; exiting (exit_when_done)")
+        self.finished = True
+
     def _stop(self, reason: str) -> None:
         """Stop for good: one error line, nothing more published, exit code 2."""
         self.stop_reason = reason
         self.exit_code = 2
+        self._publish_status()
         self.get_logger().error(f"stopping: {reason}")
         self.timer.cancel()
         self._waiting = self._pending = False  # run_node ends the spin on exit_code

@@ -168,6 +168,7 @@ class RecorderNode(Node):
             String, STATUS_TOPIC, _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL))
         self.errors: list[str] = []
         self.exit_code = 0
+        self.finished = False  # the run is over: finish the bag and exit
         self.run_end: dict[str, Any] | None = None
         self.plant_status: dict[str, Any] = {}
         latched = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
@@ -314,6 +315,10 @@ class RecorderNode(Node):
             return
         if isinstance(info, dict):
             self.plant_status = info
+            if info.get("done") and info.get("exit_when_done") and not self.finished:
+                self.get_logger().info("the run is over (the plant says so); finishing the "
+                                       "bag (the plant's exit_when_done)")
+                self.finished = True
 
     def _second_system(self) -> str:
         """Two publishers of one run topic it records ('' if none)."""
@@ -469,8 +474,15 @@ class RecorderNode(Node):
     def run_end_record(self) -> dict[str, str]:
         """The :data:`RUN_END_RECORD` values (strings) from what bringup reported."""
         info = dict(self.run_end or {})
+        status = self.plant_status
+        if not self.run_end and status.get("done"):  # no bring-up: the plant said so
+            info = {"reason": "completed", "detail": "the plant reported the end of its "
+                    f"run of {status.get('duration', 0.0):g} s"}
+        elif not self.run_end and status.get("stop_reason"):
+            info = {"reason": "node_failed",
+                    "detail": f"the plant stopped: {status['stop_reason']}"}
         if "degraded" not in info:
-            info["degraded"] = degraded(self.plant_status)
+            info["degraded"] = degraded(status) if info.get("reason") == "completed" else []
         planned = info.get("planned_duration_s")
         if planned is None:
             plant = self._remote.values().get("plant", {})

@@ -137,7 +137,8 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
         node = make_node()
         _apply_rt_priority(node)
         executor.add_node(node)
-        while not stop.is_set() and rclpy.ok() and not getattr(node, "exit_code", 0):
+        while (not stop.is_set() and rclpy.ok() and not getattr(node, "exit_code", 0)
+               and not getattr(node, "finished", False)):  # a node whose run is over
             executor.spin_once(timeout_sec=0.1)
         code = int(getattr(node, "exit_code", 0))  # a node that stopped itself says why
     except ConfigError as err:

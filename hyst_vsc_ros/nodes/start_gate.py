@@ -28,8 +28,8 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-__all__ = ["GRACE_S", "RECORDER_NODE", "late_note", "outputs_ready", "required_readers",
-           "use_sim_time"]
+__all__ = ["GRACE_S", "RECORDER_NODE", "follow_run_end", "late_note", "outputs_ready",
+           "required_readers", "use_sim_time"]
 
 #: Name of the recorder node (in the run's namespace).
 RECORDER_NODE = "recorder"
@@ -80,3 +80,32 @@ def use_sim_time(node: Node) -> None:
     sim-mode run does whatever the parameter file says."""
     if not node.get_parameter("use_sim_time").value:
         node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+
+
+def follow_run_end(node: Node) -> None:
+    """With ``exit_when_done``: the node exits (``node.finished``) once the plant's status
+    (``plant/status``) says the run is over, and says so."""
+    import json
+
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    from .. import topics
+
+    node.finished = False
+    if not node.get_parameter("exit_when_done").value:
+        return
+
+    def on_status(msg: String) -> None:
+        try:
+            done = bool(json.loads(msg.data).get("done"))
+        except (ValueError, AttributeError):
+            return
+        if done and not node.finished:
+            node.get_logger().info("the run is over (the plant says so); exiting "
+                                   "(exit_when_done)")
+            node.finished = True
+
+    node.create_subscription(String, topics.PLANT_STATUS, on_status, QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
