@@ -139,8 +139,8 @@ def test_without_ros_domain_id_bringup_claims_a_free_domain_and_says_which(tmp_p
 
 
 @pytest.mark.parametrize("make, args, expected", [
-    (lambda p: p.write_text("x"), ["--record", "{out}"], "already exists"),
-    (lambda p: p.mkdir(), ["--record", "{out}"], "already exists"),
+    (lambda p: p.write_text("x"), ["--record", "{out}"], "exists; pass --overwrite"),
+    (lambda p: p.mkdir(), ["--record", "{out}"], "exists; pass --overwrite"),
     (lambda p: p.write_text("x"), ["--record", "{out}", "--overwrite"],
      "is not a bag directory"),
     (lambda p: (p.mkdir(), (p / "notes.txt").write_text("keep")), ["--record", "{out}",

@@ -364,7 +364,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             _check_record(args.record, args.overwrite)
         except FileExistsError as err:
-            _say(f"error: {err}" + ("" if args.overwrite else " (--overwrite replaces a bag)"))
+            _say(f"error: {err}" if args.overwrite else
+                 f"error: {args.record} exists; pass --overwrite to replace it")
             return 2
         except PermissionError as err:
             _say(f"error: {err}")
@@ -493,7 +494,8 @@ def _crash(bad: Proc, end: _End) -> int:
 
 def _run(specs: list[ProcSpec], procs: list[Proc], env: dict[str, str],
          log_dir: Path | None, duration: float, stop: _Stop, watcher: _Watcher,
-         period: float, end_info: _End) -> int:
+         period: float, end_info: _End | None = None) -> int:
+    end_info = _End(duration) if end_info is None else end_info
     for spec in specs:
         procs.append(start(spec, env, log_dir))
     # wait for the loop to close

@@ -30,6 +30,7 @@ from .. import __version__, experiment, topics
 from ..core.control_step import STATUS_CODES
 from ..core.hysteresis import HysteresisParams
 from ..core.laws import SEGMENT_CODES
+from ..params_spec import step_limits
 from .bag import BagWriter
 from .bag_reader import BagError, BagReader, open_bag
 from .pairing import pair_commands
@@ -118,6 +119,16 @@ def write_sim_log(result: Any, path: str | Path, config: dict[str, Any], *,
     regions = np.array([_REGION_CODES.get(str(r), -2) for r in result.region], dtype=float)
     rejected = np.cumsum(np.asarray(result.nonfinite_v, dtype=int))
     sigma = getattr(result, "sigma", None)
+    # the controller's counts of rejected states and clipped commands (ControlStep)
+    limits = step_limits(config.get("params", {}).get("controller", {}))
+    x_ok = np.all(np.abs(np.asarray(result.x, dtype=float)) <= limits["state_bound"], axis=1)
+    v_raw = np.asarray(result.v_raw, dtype=float)
+    with np.errstate(invalid="ignore"):
+        clip = np.isfinite(v_raw) & (np.abs(v_raw) > limits["v_max"])
+    n_rejected, n_clipped = np.cumsum(~x_ok), np.cumsum(clip)
+    status = np.where(~x_ok, STATUS_CODES["rejected"], np.where(
+        np.asarray(result.nonfinite_v, dtype=bool), STATUS_CODES["nonfinite"],
+        np.where(clip, STATUS_CODES["clipped"], STATUS_CODES["ok"]))).astype(float)
     with BagWriter(path, overwrite=overwrite) as bag:
         for name in order:
             bag.add_topic(abs_topic(name), topics.TYPES[name])
@@ -137,8 +148,8 @@ def write_sim_log(result: Any, path: str | Path, config: dict[str, Any], *,
                     float(result.theta[k]), float(bool(result.feasible[k])),
                     float(result.v_r_max[k]), float(result.v_l_min[k]),
                     float(sigma[k]) if sigma is not None else math.nan, 0.0,
-                    float(STATUS_CODES["nonfinite"] if result.nonfinite_v[k] else 0), float(k),
-                    0.0]
+                    float(status[k]), float(k), 0.0, float(n_rejected[k]),
+                    float(n_clipped[k])]
             bag.write_msg(abs_topic(topics.CONTROLLER_DIAGNOSTICS),
                           {"layout": diag_layout(topics.CONTROLLER_DIAG_FIELDS), "data": diag},
                           t_ns)
