@@ -354,3 +354,43 @@ def test_after_a_fixed_duration_run_every_node_and_the_recorder_exit(tmp_path):
         end = next(dict(r.metadata) for r in make_reader(f).iter_metadata()
                    if r.name == "hyst_vsc_ros.run_end")
     assert end["reason"] == "completed" and end["planned_duration_s"] == "0.3", end
+
+
+# ------------------------------------------------------------------ the recorder
+@pytest.mark.parametrize("args, expected", [
+    (["--topics", "bad name"], "--topics 'bad name': not a valid ROS topic name"),
+    (["--ros-args", "-r", "__ns:=relative"], "not a valid ROS name"),
+    (["--ros-args", "--params-file", "missing.yaml"], "--params-file missing.yaml"),
+])
+def test_a_bad_recorder_command_line_is_one_line_exit_2_and_no_bag(args, expected, tmp_path):
+    res = subprocess.run([PY, "-m", "hyst_vsc_ros.commands.record", "out", *args],
+                         cwd=tmp_path, env=ros_env(), capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == 2, res.stderr
+    lines = [line for line in (res.stdout + res.stderr).splitlines() if line.strip()]
+    assert len(lines) == 1 and expected in lines[0], lines
+    assert list(tmp_path.iterdir()) == []  # no stray bag
+
+
+@pytest.mark.ros
+def test_the_recorder_refuses_two_publishers_of_a_run_topic_and_keeps_no_bag(tmp_path):
+    from sensor_msgs.msg import JointState
+
+    ns = unique_ns("trust")
+    plant = Probe(ns, name="plant")
+    other = Probe(ns, name="intruder", fresh=True)
+    bag = tmp_path / "bag"
+    try:
+        plant.publisher(JointState, "joint_states")
+        other.publisher(JointState, "joint_states")
+        rec = NodeProcess("recorder", tmp_path, ns=ns, params_file=None, argv=[
+            PY, "-m", "hyst_vsc_ros.commands.record", str(bag), "--ros-args", "-r",
+            f"__ns:={ns}"])
+        assert _wait_exit(rec, 60.0), rec.output()
+        assert rec.popen.returncode == 2, rec.output()
+        assert f"refusing to record: a second system: {ns}/joint_states has 2 publishers" \
+            in rec.output()
+        assert not bag.exists()
+    finally:
+        plant.close()
+        other.close()

@@ -76,6 +76,7 @@ class ControllerNode(Node):
         self.state: tuple[tuple[float, float], float, int] | None = None  # x, stamp, rx ns
         self.exit_code = 0
         self.untrusted = ""  # why joint_states cannot be trusted now ('' if it can)
+        self._clock_owner = ((topics.CLOCK, "plant"),) if self.sim else ()
         self._was_stale = True
         self.v_publisher = self.create_publisher(Float64, topics.V, control_qos())
         self.diag_publisher = self.create_publisher(
@@ -110,7 +111,7 @@ class ControllerNode(Node):
         """Subscribe to ``joint_states`` once ``v`` and the diagnostics reach their readers."""
         waited = time.monotonic() - self._gate_start
         found = find_second_system(self, ((topics.JOINT_STATES, "plant"),
-                                          (topics.V, "controller")))
+                                          (topics.V, "controller"), *self._clock_owner))
         if found:
             self._stop(f"{found}; refusing to start (run each system in a namespace or "
                        "a ROS_DOMAIN_ID of its own: docs/ros-guide.md)")
@@ -137,7 +138,8 @@ class ControllerNode(Node):
         of ``joint_states`` makes every state untrusted (held, counted) while it is there."""
         if self.subscription is None:
             return
-        found = second_node(self) or strangers(self, topics.V, "controller")
+        found = (second_node(self) or strangers(self, topics.V, "controller")
+                 or (self.sim and strangers(self, topics.CLOCK, "plant")))
         if found:
             self._stop(f"a second system: {found}")
             return
