@@ -394,3 +394,51 @@ def test_the_recorder_refuses_two_publishers_of_a_run_topic_and_keeps_no_bag(tmp
     finally:
         plant.close()
         other.close()
+
+
+# ------------------------------------------------------------------ the plant's divergence
+@pytest.mark.ros
+def test_a_diverging_plant_names_the_input_that_drove_it(tmp_path):
+    """Wall mode: an absurd u (1e300) on ``u`` drives the state out of range; the plant's
+    one error line names that u and where it came from, not only the normal state it
+    left."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64, Float64MultiArray
+
+    ns = unique_ns("trust")
+    probe = Probe(ns, name="controller")  # the plant waits for its joint_states reader
+    js = probe.subscribe(JointState, "joint_states")
+    state_pub = probe.publisher(Float64MultiArray, "actuator/state")
+    u_pub = probe.publisher(Float64, "u")
+    proc = NodeProcess("plant", tmp_path, ns=ns, params={"clock": "wall"})
+    try:
+        assert proc.wait_for_output("initial state", 30.0), proc.output()
+        assert probe.spin_until(lambda: (state_pub.publish(Float64MultiArray(
+            data=[0.0, 0.0, -1.0, 0.0, NAN])), bool(js))[1], 30.0), proc.output()
+        assert probe.wait_subscribers(u_pub, timeout=30.0)
+        assert probe.spin_until(lambda: (u_pub.publish(Float64(data=1e300)),
+                                         not proc.running)[1], 30.0), proc.output()
+        assert proc.popen.wait(timeout=30) == 2
+        errors = [line for line in proc.output().splitlines() if "[ERROR]" in line]
+        assert len(errors) == 1, proc.output()
+        assert "the state diverged at t = " in errors[0]
+        assert f"driven by the input u = 1e+300 (the last message on {ns}/u)" in errors[0]
+    finally:
+        proc.stop()
+        probe.close()
+
+
+def test_a_degraded_run_is_named_from_the_plant_status():
+    from hyst_vsc_ros.nodes.timing import degraded
+
+    assert degraded({"clock": "wall", "ticks": 990, "missed_periods": 10}) == []  # 1.0 %
+    assert degraded({"clock": "wall", "ticks": 977, "missed_periods": 23}) == [
+        "wall mode: 2.3 % missed periods (23 of 1000; > 1 %)"]
+    assert degraded({"clock": "sim", "real_time_factor": 1.0, "sim_s": 5.0,
+                     "wall_s": 5.5}) == []  # 10 % slower: not more
+    assert degraded({"clock": "sim", "real_time_factor": 2.0, "sim_s": 5.0,
+                     "wall_s": 3.0}) == ["sim mode: 5 simulated s took 3.00 wall s at "
+                                         "real_time_factor 2, 20 % slower than asked "
+                                         "(> 10 %)"]
+    assert degraded({"clock": "sim", "real_time_factor": 0.0, "sim_s": 5.0,
+                     "wall_s": 100.0}) == []  # as fast as possible: no pace to miss
