@@ -89,7 +89,7 @@ def test_two_bringups_on_one_domain_each_equal_offline_or_refuse_naming_the_othe
             assert _run_end(bag)["reason"] == "completed"
         else:
             named = re.search(r"another system is on ROS_DOMAIN_ID=\d+: .+|a second (node "
-                              r"named|system: ).+", err)
+                              r"named|system).+", err)
             assert named, err
             assert "Traceback" not in err
             if (bag / "metadata.yaml").exists() or list(bag.glob("*.mcap")):

@@ -214,6 +214,26 @@ class _Watcher:
             return ""
         return ""
 
+    def second_system(self) -> str:
+        """While the run runs: two nodes of one run name, or two publishers of a run
+        topic ('' if neither)."""
+        node = self.node
+        try:
+            names = node.get_node_names_and_namespaces()
+            for name in RUN_NODE_NAMES:
+                if sum(1 for n, ns in names if ns == "/" and n == name) > 1:
+                    return f"two nodes named /{name}"
+            for topic in (topics.CLOCK, topics.JOINT_STATES, topics.V, topics.U):
+                full = node.resolve_topic_name(topic)
+                pubs = {(i.node_namespace, i.node_name)
+                        for i in node.get_publishers_info_by_topic(full)
+                        if not i.node_name.startswith("_NODE_NAME_UNKNOWN")}
+                if len(pubs) > 1:
+                    return f"{len(pubs)} publishers of {full}"
+        except Exception:  # the graph query failed
+            return ""
+        return ""
+
     def report_run_end(self, info: dict[str, Any], timeout: float) -> bool:
         """Publish how the run ended to the recorder; True once it confirmed."""
         import json
@@ -519,8 +539,16 @@ def _run(specs: list[ProcSpec], procs: list[Proc], env: dict[str, str],
     # /clock one step on (the log holds every message of the run)
     end = duration + (period if watcher.sim else 0.0)
     next_report = 1.0
+    next_check = 0.0
     while True:
         elapsed = watcher.elapsed()
+        if time.monotonic() >= next_check or (duration > 0 and elapsed >= end):
+            next_check = time.monotonic() + 0.25
+            if found := watcher.second_system():
+                _say(f"error: a second system on this domain: {found}; this run is not "
+                     "the run of its file (docs/ros-guide.md)")
+                end_info.set("node_failed", f"a second system on the domain: {found}")
+                return 2
         if duration > 0 and elapsed >= end:
             _say(f"t = {duration:.1f} s: duration reached")
             end_info.set("completed", f"duration of {duration:g} s reached")
