@@ -15,6 +15,8 @@ topic                      type                           publisher  subscribers
 ``controller/diagnostics`` std_msgs/msg/Float64MultiArray controller recorder
 ``plant/diagnostics``      std_msgs/msg/Float64MultiArray plant      recorder (late steps)
 ``/clock``                 rosgraph_msgs/msg/Clock        plant      every node (sim mode)
+``plant/status``           std_msgs/msg/String (JSON)     plant      bringup, recorder,
+                                                                     nodes (run end)
 =========================  =============================  =========  ======================
 
 One step in sim mode: the plant publishes ``/clock`` = t_k and joint state k; the

@@ -220,8 +220,10 @@ def test_sim_clock_reaches_a_reader_that_matches_after_the_run_ended(probe_ns, t
     probe, ns = probe_ns
     js = probe.subscribe(JointState, "joint_states")
     state_pub = probe.publisher(Float64MultiArray, "actuator/state")
+    # exit_when_done false: the plant stays up after its run, as under hyst-vsc bringup
     proc = NodeProcess("plant", tmp_path, ns=ns, params={"experiment.duration": 0.005,
-                                                         "real_time_factor": 0.0})
+                                                         "real_time_factor": 0.0,
+                                                         "exit_when_done": "false"})
     try:
         _ready(proc, "initial state")
         _start_plant(probe, proc, state_pub, js)

@@ -11,6 +11,8 @@ follows the wall clock, u from ``u`` applies from its arrival.  Start handshake,
 and matching: docs/clock-modes.md.  A non-finite or diverging state stops the node
 (one error line naming the u that drove it and where it came from, nothing published,
 exit code 2); so does a second system on its topics or name (:mod:`.graph_guard`).
+Progress on ``plant/status``; with ``exit_when_done`` the node exits (code 0) once a run of
+``experiment.duration`` > 0 is over (0: open-ended).
 """
 
 from __future__ import annotations
@@ -380,10 +382,11 @@ class PlantNode(Node):
         if not self.exit_when_done:
             return
         self.timer.cancel()
-        wait = Duration(seconds=2.0)
+        deadline = time.monotonic() + 2.0
         for pub in (self.status_publisher, self.clock_publisher, self.publisher):
-            if pub is not None:
-                pub.wait_for_all_acked(wait)
+            left = deadline - time.monotonic()
+            if pub is not None and left > 0:
+                pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
         self.get_logger().info("the run is over; exiting (exit_when_done)")
         self.finished = True
 
