@@ -146,6 +146,9 @@ def test_bringup_reports_each_whole_second_once_even_when_a_poll_skips_one(capsy
         def spin(self, seconds: float) -> None:
             pass
 
+        def second_system(self) -> str:  # nobody else on the domain
+            return ""
+
     assert bringup._run([], [], {}, None, 0.0, stop, Watcher(), 1e-3) == 0
     err = capsys.readouterr().err
     reports = [line.split("] ", 1)[1] for line in err.splitlines() if "] t = " in line]
