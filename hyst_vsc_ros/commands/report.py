@@ -11,7 +11,10 @@ Each command is paired with the actuator state that answered it, at any offset
 between the two topics.  When that pairing fails, u is neither plotted nor reported:
 the metrics that need u are null, ``pairing.ok`` is false in the JSON, the PNG
 carries a red banner, and the exit code is 1.  A recovered (truncated) log is named
-on stderr and in the PNG title.  Exit codes: 0 done, 1 u could not be paired,
+on stderr and in the PNG title.  A run that is incomplete (its steps span less than its
+planned duration, or the recorder's run-end record says it was interrupted or a node
+failed) or degraded is named on stderr, in the JSON (``complete``, ``completeness``)
+and in a banner of the PNG.  Exit codes: 0 done, 1 u could not be paired,
 2 bad input (nothing written).
 """
 
@@ -62,36 +65,63 @@ def run_metrics(run: RunData) -> dict[str, Any]:
 
 
 def _banner(run: RunData) -> str:
-    if run.pairing.get("ok", False):
-        return ""
-    return (f"u NOT SHOWN: commands and actuator states cannot be paired\n"
-            f"({run.pairing.get('reason', 'unknown')})")
+    """The plot's warning: u not paired, an incomplete or degraded run ("" if none)."""
+    parts = []
+    if not run.pairing.get("ok", False):
+        parts.append(f"u NOT SHOWN: commands and actuator states cannot be paired\n"
+                     f"({run.pairing.get('reason', 'unknown')})")
+    if run.completeness.get("banner"):
+        parts.append(run.completeness["banner"])
+    return "\n".join(parts)
+
+
+def _overrides(run: RunData) -> str:
+    """The run's ``--set`` overrides as ``--set k=v ...`` ("" when none)."""
+    sets = run.config.get("overrides") or {}
+    return " ".join(f"--set {k}={v}" for k, v in sets.items())
+
+
+def _label(run: RunData) -> str:
+    """How a run is named in a plot: its log, ROS or offline, its file and overrides."""
+    source = str(run.config.get("source", ""))
+    if source.startswith("ros:"):  # the namespace of a recorded run; the root says nothing
+        source = "" if source in ("ros:", "ros:/") else f"namespace {source[4:]}"
+    else:
+        source = Path(source).name
+    what = ", ".join(x for x in (run.kind or "log", source, _overrides(run)) if x)
+    return f"{run.path} ({what})"
 
 
 def _title(run: RunData, title: str) -> str:
     title = title or f"{run.kind} run: {run.path}"
+    sets = _overrides(run)
+    if sets and sets not in title:
+        title += f" {sets}"
     return f"RECOVERED (truncated) log - {title}" if run.recovered else title
 
 
 def report(log: str | Path, out_dir: str | Path, *, force: bool = False,
            title: str = "") -> dict[str, Any]:
     """Write report.png and report.json for ``log`` into ``out_dir``; return the summary."""
-    run = load_run(log)
     out_dir = Path(out_dir)
-    png = output_path(out_dir / "report.png", force)
+    png = output_path(out_dir / "report.png", force)  # checked before the log is read
     js = output_path(out_dir / "report.json", force)
+    run = load_run(log)
     out_dir.mkdir(parents=True, exist_ok=True)
     params = run.true_hysteresis()
     if params is None:
         run.warnings.append("no TRUE hysteresis in the log: no plot")
     summary = {"log": str(log), "kind": run.kind, "recovered": run.recovered,
+               "complete": run.completeness.get("complete", True),
+               "completeness": run.completeness,
                "pairing": run.pairing, "warnings": run.warnings,
                "metrics": run_metrics(run), "config": run.config}
     js.write_text(json_text(summary))
     if params is not None:
-        from ..plotting.figures import four_panel
+        from ..plotting.figures import Marks, four_panel
 
-        four_panel(run.arrays(), params, png, title=_title(run, title), banner=_banner(run))
+        four_panel(run.arrays(), params, png, title=_title(run, title), banner=_banner(run),
+                   marks=Marks.from_config(run.config))
     _print_metrics(summary["metrics"])
     for w in run.warnings:
         print(f"warning: {w}", file=sys.stderr)
@@ -102,10 +132,10 @@ def report(log: str | Path, out_dir: str | Path, *, force: bool = False,
 def compare(log_a: str | Path, log_b: str | Path, out_dir: str | Path, *,
             force: bool = False) -> dict[str, Any]:
     """Side-by-side comparison of two logs: overlaid plot and state/metric differences."""
-    a, b = load_run(log_a), load_run(log_b)
     out_dir = Path(out_dir)
-    png = output_path(out_dir / "compare.png", force)
+    png = output_path(out_dir / "compare.png", force)  # checked before the logs are read
     js = output_path(out_dir / "compare.json", force)
+    a, b = load_run(log_a), load_run(log_b)
     out_dir.mkdir(parents=True, exist_ok=True)
     t_end = min(a.t[-1], b.t[-1])
     grid = np.linspace(0.0, t_end, 501)
@@ -120,6 +150,9 @@ def compare(log_a: str | Path, log_b: str | Path, out_dir: str | Path, *,
     summary = {"a": str(log_a), "b": str(log_b), "compared_until_s": float(t_end), **diff,
                "pairing": {"a": a.pairing, "b": b.pairing},
                "recovered": {"a": a.recovered, "b": b.recovered},
+               "complete": {"a": a.completeness.get("complete", True),
+                            "b": b.completeness.get("complete", True)},
+               "completeness": {"a": a.completeness, "b": b.completeness},
                "warnings": {"a": a.warnings, "b": b.warnings},
                "metrics": {k: {"a": ma[k], "b": mb[k]} for k in keys}}
     js.write_text(json_text(summary))
@@ -142,30 +175,18 @@ def _cell(value: Any) -> str:
 
 
 def _compare_plot(a: RunData, b: RunData, png: Path) -> None:
-    from matplotlib.figure import Figure
+    from ..plotting.figures import compare_runs
 
-    fig = Figure(figsize=(11, 7), layout="constrained")
-    axes = fig.subplots(2, 2).ravel()
-    for run, style in ((a, "-"), (b, "--")):
-        lab = f"{run.kind or 'log'}: {run.path.name}"
-        axes[0].plot(run.t, run.x[:, 0], style, label=lab)
-        axes[1].plot(run.t, run.x[:, 1], style, label=lab)
-        axes[2].plot(run.t, run.v, style, lw=0.7, label=lab)
-        axes[3].plot(run.t, run.u, style, lw=0.7, label=lab)
-    for ax, title in zip(axes, ("(a) x1", "(b) x2", "(c) v", "(d) u"), strict=True):
-        ax.set_title(title)
-        ax.set_xlabel("t [s]")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
     recovered = [r.path.name for r in (a, b) if r.recovered]
-    fig.suptitle("comparison of two runs" + (f" - RECOVERED (truncated) log: "
-                                             f"{', '.join(recovered)}" if recovered else ""))
+    title = "comparison of two runs" + (f" - RECOVERED (truncated) log: "
+                                        f"{', '.join(recovered)}" if recovered else "")
+    sets = [f"{side}: {_overrides(r)}" for side, r in (("A", a), ("B", b)) if _overrides(r)]
+    if sets:
+        title += " (" + "; ".join(sets) + ")"
     banner = "\n".join(f"{r.path.name}: {_banner(r)}" for r in (a, b) if _banner(r))
-    if banner:
-        from ..plotting.figures import add_banner
-
-        add_banner(fig, banner)
-    fig.savefig(png, dpi=110)
+    plant = a.config.get("params", {}).get("plant", {}).get("plant.model")
+    compare_runs(a.arrays(), b.arrays(), png, labels=(_label(a), _label(b)), title=title,
+                 banner=banner, plant=plant, x_ref=a.target())
 
 
 def _print_metrics(m: dict[str, Any]) -> None:

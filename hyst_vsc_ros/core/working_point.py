@@ -1,33 +1,22 @@
 """How the controller knows the actuator's working point without measuring u.
 
-The laws of Section 3 need v_r^max (resp. v_l^min): the largest (smallest) input at
-which a rising (falling) input surely reaches the ascending (descending) boundary of
-the loop from the current working point, "with the worst choice" of the parameters.
-The output u is "not available for control", so the controller cannot read it.  Two
-estimators are provided, chosen by ``working_point.method``:
+The laws of Section 3 need v_r^max (v_l^min): the largest (smallest) input at which a
+rising (falling) input surely reaches the ascending (descending) boundary from the
+current working point, with the worst parameters of the box.  ``working_point.method``
+chooses the estimator:
 
-``bound`` (:class:`WorkingPointBound`, the default) -- a guaranteed bound, proved in
-:mod:`.working_point_bound` (see also docs/paper-and-code.md): for EVERY parameter set
-of the box and EVERY initial output in Sigma_B, the true hit points stay inside
-[v_l^min, v_r^max] at every step.
+``bound`` (:class:`WorkingPointBound`, the default) -- a guaranteed bound for EVERY
+parameter set of the box and EVERY initial output in Sigma_B
+(:mod:`.working_point_bound`; proof in docs/paper-and-code.md, section 4).
 
 ``bank`` (:class:`WorkingPointEstimator`) -- a bank of model actuators driven by the
-controller's own commands.  The bank holds the nominal parameters plus
-``bank_size - 1`` distinct vertices of the uncertainty box, each twice: once
-starting from the lowest and once from the highest output the true actuator could
-have at the initial input (the lower and upper boundary of Sigma_B).  Because the
-hysteresis map is order preserving in the initial output, every true actuator with
-the parameters of a bank member stays between that member's two copies; and the
-hit abscissa is monotone in u.  So::
-
-    v_r^max = max over the bank of rising_hit()  + margin
-    v_l^min = min over the bank of falling_hit() - margin
-
-exact for the parameter sets in the bank, but NOT a bound over the box: actuators
-with parameters between the bank's vertices can hit later (measured: 2.8 % of the
-steps of a Section 5 run, by up to 0.056).  ``margin`` >= 0 adds safety.  When the
-uncertainty bounds change while running the bank is rebuilt at the current input
-with the full initial uncertainty (both boundaries), which is conservative.
+controller's own commands: the nominal parameters plus ``bank_size - 1`` vertices of
+the box, each started at the lowest and at the highest output possible at the initial
+input.  v_r^max is the bank's largest ``rising_hit()`` + margin, v_l^min its smallest
+``falling_hit()`` - margin: exact for the bank's members, NOT a bound over the box
+(measured: 2.8 % of the steps of a Section 5 run hit later, by up to 0.056).  A live
+change of the bounds rebuilds the bank at the current input with the whole loop
+possible.
 """
 
 from __future__ import annotations
@@ -100,33 +89,15 @@ class WorkingPointEstimator:
     def update(self, v: float) -> None:
         """Drive the bank with the command just sent to the actuator.
 
-        Every member receives the same input, so the direction of the move is one
-        scalar; this is :meth:`BatchHysteresis.step` specialised to that case (tested
-        equal).
+        Every member receives the same input (:meth:`BatchHysteresis.step`, the kernel
+        :func:`~hyst_vsc_ros.core.kernels.move` of each member).
         """
         v = float(v)
-        bank, p = self.bank, self._params
-        v_old = float(bank.v[0])
         if not np.isfinite(v):
             raise ValueError(f"working-point estimator: non-finite command {v}")
-        if v == v_old:
+        if v == float(self.bank.v[0]):
             return
-        if v > v_old:
-            left = bank.v <= p.v4
-            v0 = np.where(left, p.v4, bank.v)
-            u0 = np.where(left, p.u4, bank.u)
-            line = u0 + p.m_b * (v - v0)
-        else:
-            right = bank.v >= p.v3
-            v0 = np.where(right, p.v3, bank.v)
-            u0 = np.where(right, p.u3, bank.u)
-            line = u0 + p.m_t * (v - v0)
-        band_lo = np.maximum(p.m_b * v + p.c_b, p.m_r * (v - p.c_r))
-        band_hi = np.minimum(p.m_t * v + p.c_t, p.m_l * (v - p.c_l))
-        u = np.minimum(np.maximum(line, band_lo), band_hi)
-        u = np.where(v >= p.v3, p.m_s * v + p.c_s, u)
-        bank.u = np.where(v <= p.v4, p.m_i * v + p.c_i, u)
-        bank.v = np.full_like(bank.v, v)
+        self.bank.step(np.full(len(self.bank), v))
         self._hits = None
 
     def _hit_extremes(self) -> tuple[float, float]:
@@ -165,10 +136,6 @@ class WorkingPointEstimator:
         ``update(v)``, ``reset(v0)``.  Used by :func:`~hyst_vsc_ros.core.batch_sim.
         simulate_batch`; another estimator class provides its own ``batch``."""
         return BatchBank.from_estimators(estimators)
-
-    def output_range(self) -> tuple[float, float]:
-        """Range of outputs the bank considers possible (diagnostics)."""
-        return float(self.bank.u.min()), float(self.bank.u.max())
 
 
 
