@@ -32,6 +32,7 @@ __all__ = [
     "format_bound",
     "is_known",
     "number_from_text",
+    "step_limits",
     "unknown_key_message",
 ]
 
@@ -125,7 +126,8 @@ def _specs() -> list[ParamSpec]:
                   "initial.v: lower, upper or mid boundary", choices=("lower", "mid", "upper")),
         # timing
         ParamSpec("control_rate_hz", 1000.0, "controller rate [Hz]", lo=1.0, hi=10000.0),
-        ParamSpec("plant_rate_hz", 1000.0, "plant joint-state publication rate [Hz]",
+        ParamSpec("plant_rate_hz", 1000.0, "plant joint-state publication rate [Hz] (the "
+                  "controller checks it equals control_rate_hz in sim mode)",
                   lo=1.0, hi=10000.0),
         ParamSpec("integration_step", 1e-4, "RK4 step of the plant simulator [s]",
                   lo=1e-7, hi=0.1),
@@ -145,6 +147,10 @@ def _specs() -> list[ParamSpec]:
         ParamSpec("rt_priority", 0, "SCHED_FIFO priority of the node's executor thread, 1-99, for "
                   "wall mode on a loaded machine (needs CAP_SYS_NICE or an rtprio limit); "
                   "0: the normal scheduler", lo=0, hi=99),
+        ParamSpec("exit_when_done", True, "once a run of experiment.duration > 0 is over "
+                  "(sim: the plant answered its last state; wall: duration seconds passed) "
+                  "every node says so and exits with 0; false: they stay up (hyst-vsc "
+                  "bringup stops them itself)"),
         ParamSpec("wait_for_recorder", False, "start only once the recorder (node "
                   "'recorder' in this namespace) is subscribed, so the log begins at x0"),
         # the law
@@ -177,6 +183,14 @@ def _specs() -> list[ParamSpec]:
                   hi=BOUND_MAX, dynamic=True),
         ParamSpec("stale_periods", 20, "controller: joint state older than this many periods "
                   "is stale; the command is then held", lo=1, hi=100000, dynamic=True),
+        ParamSpec("v_max", 1e4, "controller: bound of every command sent, |v| <= "
+                  "v_max; a law's v beyond it is sent as ±v_max and counted (clipped)",
+                  lo=1e-6, hi=BOUND_MAX),
+        ParamSpec("state_bound", 1e3, "controller: a joint state with a "
+                  "non-finite entry or |x_i| > state_bound [rad, rad/s] is rejected: the "
+                  "command is held and the state counted", lo=1e-6, hi=BOUND_MAX),
+        ParamSpec("accept_nameless_state", False, "controller: take a joint state without "
+                  "names as the joint's (one position, one velocity); false: rejected"),
     ]
     return out
 
@@ -194,19 +208,28 @@ NODE_PARAMS: dict[str, list[str]] = {
     "plant": _PLANT + _RHO_P + ["seed", "initial.x1", "initial.x2", "plant_rate_hz",
                                 "integration_step", "clock", "real_time_factor",
                                 "step_timeout", "wait_for_recorder", "experiment.duration",
+                                "exit_when_done",
                                 "rt_priority"],
     "actuator": _HYST + _RHO_H + ["seed", "initial.v", "initial.u_mode", "clock",
-                                  "wait_for_recorder", "rt_priority"],
+                                  "wait_for_recorder", "rt_priority", "exit_when_done"],
     "controller": _HYST + _RHO_H + _PLANT + _RHO_P + [
         "rho.d", "initial.v", "control_rate_hz", "law", "lambda", "epsilon", "x_ref",
         "theta_rule", "theta_fraction", "theta_offset", "working_point.method",
         "working_point.bank_size", "working_point.margin", "baseline.kp", "baseline.kd",
         "baseline.eta", "stale_periods", "clock", "control_trigger", "wait_for_recorder",
-        "rt_priority"],
+        "rt_priority", "v_max", "state_bound", "accept_nameless_state", "plant_rate_hz",
+        "exit_when_done"],
 }
 
 #: Parameters that may change while running.
 DYNAMIC: frozenset[str] = frozenset(n for n, s in SPECS.items() if s.dynamic)
+
+
+def step_limits(p: dict[str, Any]) -> dict[str, float]:
+    """The ``v_max`` and ``state_bound`` of controller parameters ``p`` (defaults where
+    absent), as :class:`~hyst_vsc_ros.core.control_step.ControlStep` takes them: the node,
+    the offline run and resim build their step from the same values."""
+    return {n: float(p.get(n, SPECS[n].default)) for n in ("v_max", "state_bound")}
 
 
 def defaults(node: str | None = None) -> dict[str, Any]:
