@@ -57,6 +57,7 @@ from .. import experiment, topics
 from ..argtypes import CommandParser, finite_float, params_file, positive_float
 from ..io.bag_directory import check_replaceable
 from ..io.yaml_config import ParamsFileError, load_params_file, node_params
+from ..nodes.fastdds_shm import remove_stale_segments
 from ..offline import check_step_periods
 from ..topics import NODES
 from .domain import claim_free_domain
@@ -437,6 +438,12 @@ def main(argv: list[str] | None = None) -> int:
     _say(f"ROS_DOMAIN_ID={domain} ({how}) ROS_AUTOMATIC_DISCOVERY_RANGE="
          f"{env['ROS_AUTOMATIC_DISCOVERY_RANGE']} params={params} clock={clock}"
          + (f" logs={log_dir}" if log_dir else ""))
+    # a node given the port of a half-created shared-memory segment would hang for ever
+    # at its start (hyst_vsc_ros.nodes.fastdds_shm)
+    removed = remove_stale_segments()
+    if removed:
+        _say(f"removed {len(removed)} half-created Fast DDS shared-memory segment(s) left "
+             f"by a killed process: {', '.join(str(r) for r in removed)}")
 
     stop = _Stop()
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
