@@ -28,6 +28,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <!-- pip rule; brings the mcap package, which requires lz4 and zstandard -->
   <exec_depend>mcap-ros2-support</exec_depend>
   <!-- pip rule (rosbags) -->

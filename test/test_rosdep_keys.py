@@ -33,6 +33,7 @@ CHECKED: dict[str, tuple[str, str]] = {
     "python3-numpy": ("rosdep/python.yaml", "ubuntu: [python3-numpy]"),
     "python3-yaml": ("rosdep/python.yaml", "ubuntu: [python3-yaml]"),
     "python3-matplotlib": ("rosdep/python.yaml", "ubuntu: [python3-matplotlib]"),
+    "python3-scipy": ("rosdep/python.yaml", "ubuntu: [python3-scipy]"),
     "mcap-ros2-support": ("rosdep/python.yaml",
                           "ubuntu: pip: packages: [mcap-ros2-support] (requires mcap, "
                           "which requires lz4 and zstandard)"),
@@ -51,6 +52,7 @@ IMPORT_KEYS: dict[str, str] = {
     "builtin_interfaces": "builtin_interfaces", "rosgraph_msgs": "rosgraph_msgs",
     "ament_index_python": "ament_index_python", "launch": "launch", "launch_ros": "launch_ros",
     "numpy": "python3-numpy", "yaml": "python3-yaml", "matplotlib": "python3-matplotlib",
+    "scipy": "python3-scipy",
     "mcap": "mcap-ros2-support", "lz4": "mcap-ros2-support", "zstandard": "mcap-ros2-support",
     "rosbags": "python3-rosbags-pip",
 }

@@ -1,0 +1,130 @@
+"""Set-membership bounds of a line from samples with a bounded error (docs/identification.md).
+
+Each sample (v_k, u_k) of a line u = m v + c, measured with |error| <= delta, says that
+(m, c) lies in the strip ``|u_k - (m v_k + c)| <= delta``.  The feasible set of the line
+is the intersection of its strips, a convex polygon; its extremes in m and in c are four
+linear programs (``scipy.optimize.linprog``, HiGHS).  Only the lower convex hull of the
+points (v_k, u_k + delta) and the upper hull of (v_k, u_k - delta) can bind, so the LPs
+are given those vertices only: the same polygon, far fewer rows.
+
+:func:`parameter_box` turns the (m, c) intervals of the six lines into intervals of the
+ten parameters by interval arithmetic (c_r = -c / m_r for line r, likewise l).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["BoxError", "LineSet", "line_set", "parameter_box"]
+
+
+class BoxError(ValueError):
+    """No (m, c) is consistent with the samples and the noise bound (the message says why)."""
+
+
+@dataclass(frozen=True)
+class LineSet:
+    """Extremes of the feasible (m, c) polygon of one line."""
+
+    m: tuple[float, float]
+    c: tuple[float, float]
+    samples: int
+    constraints: int
+
+    def as_dict(self) -> dict[str, object]:
+        return {"m": list(self.m), "c": list(self.c), "samples": self.samples,
+                "binding_candidates": self.constraints}
+
+
+def _hull(x: np.ndarray, y: np.ndarray, lower: bool) -> np.ndarray:
+    """Indices of the lower (or upper) convex hull of points sorted by x (monotone chain)."""
+    sign = 1.0 if lower else -1.0
+    keep: list[int] = []
+    for k in range(len(x)):
+        while len(keep) >= 2:
+            i, j = keep[-2], keep[-1]
+            cross = (x[j] - x[i]) * (y[k] - y[i]) - (y[j] - y[i]) * (x[k] - x[i])
+            if sign * cross <= 0:
+                keep.pop()
+            else:
+                break
+        keep.append(k)
+    return np.asarray(keep, dtype=int)
+
+
+def _reduce(v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points sorted by v, with equal v merged to their tightest values (min and max u)."""
+    order = np.argsort(v, kind="stable")
+    vs, us = v[order], u[order]
+    uniq, start = np.unique(vs, return_index=True)
+    lo = np.minimum.reduceat(us, start)
+    hi = np.maximum.reduceat(us, start)
+    return uniq, np.column_stack([lo, hi])
+
+
+def line_set(v: np.ndarray, u: np.ndarray, delta: float, name: str = "line") -> LineSet:
+    """Extremes of {(m, c): |u_k - (m v_k + c)| <= delta for every k} (module docstring).
+
+    Raises
+    ------
+    BoxError
+        Fewer than two distinct v, or the strips have no common point (the data are not
+        on one line within delta: a wrong bound, or samples of another segment).
+    """
+    from scipy.optimize import linprog
+
+    v = np.asarray(v, dtype=float)
+    u = np.asarray(u, dtype=float)
+    if len(np.unique(v)) < 2:
+        raise BoxError(f"line {name}: fewer than two distinct v among its samples")
+    vs, lohi = _reduce(v, u)
+    if np.any(lohi[:, 1] - lohi[:, 0] > 2 * delta):
+        raise BoxError(f"line {name}: two samples at the same v differ by more than "
+                       f"2 delta = {2 * delta:g}; the noise bound is too small")
+    top = lohi[:, 0] + delta       # m v + c <= u + delta: the line below these points
+    bottom = lohi[:, 1] - delta    # m v + c >= u - delta: above these
+    below = _hull(vs, top, lower=True)
+    above = _hull(vs, bottom, lower=False)
+    a_ub = np.vstack([np.column_stack([vs[below], np.ones(len(below))]),
+                      -np.column_stack([vs[above], np.ones(len(above))])])
+    b_ub = np.concatenate([top[below], -bottom[above]])
+    out = []
+    for cost in ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)):
+        res = linprog(np.array(cost), A_ub=a_ub, b_ub=b_ub, bounds=[(None, None)] * 2,
+                      method="highs")
+        if res.status == 2:
+            raise BoxError(f"line {name}: no (slope, intercept) is within delta = {delta:g} "
+                           f"of all its {len(v)} samples; the noise bound is too small or "
+                           f"samples of another segment were taken for it")
+        if res.status != 0:
+            raise BoxError(f"line {name}: linear program failed ({res.message})")
+        out.append(float(np.dot(cost, res.x)))
+    return LineSet(m=(out[0], -out[1]), c=(out[2], -out[3]), samples=len(v),
+                   constraints=len(b_ub))
+
+
+def _ratio(c: tuple[float, float], m: tuple[float, float]) -> tuple[float, float]:
+    """Interval of -c / m for c in [c0, c1], m in [m0, m1], m0 > 0."""
+    if not m[0] > 0:
+        raise BoxError(f"slope interval [{m[0]:.6g}, {m[1]:.6g}] reaches 0; the zero "
+                       f"crossing c = -intercept / slope is unbounded")
+    vals = [-ci / mi for ci in c for mi in m]
+    return min(vals), max(vals)
+
+
+def parameter_box(sets: Mapping[str, LineSet]) -> dict[str, tuple[float, float]]:
+    """Intervals of the ten parameters from the (m, c) intervals of lines r, l, t, b, s, i.
+
+    r: u = m_r v - m_r c_r and l likewise, so c_r = -c / m (interval quotient);
+    t and b: c_t, c_b are the intercepts; s, i: only their slopes are free parameters
+    (c_s, c_i are derived, Section 2.1).
+    """
+    box = {f"m_{j}": sets[j].m for j in ("r", "l", "t", "b", "s", "i")}
+    box["c_r"] = _ratio(sets["r"].c, sets["r"].m)
+    box["c_l"] = _ratio(sets["l"].c, sets["l"].m)
+    box["c_t"] = sets["t"].c
+    box["c_b"] = sets["b"].c
+    return box

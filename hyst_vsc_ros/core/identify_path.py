@@ -1,0 +1,137 @@
+"""The exact map Phi_h (eqs. 4-6) over a whole input record, vectorised per monotone run.
+
+Between two reversals the input moves monotonically, and every sample of that run is
+one monotone move from the run's first state (rate independence): the output is
+``clip(u0 + m (v - v0), L(v), U(v))`` inside [v4, v3] and s or i beyond, exactly as
+:func:`hyst_vsc_ros.core.hysteresis._move` computes it one sample at a time
+(test_identify.py checks the two agree to 1e-12 on random records).  One numpy
+expression per run instead of one Python call per sample: the identification
+simulates the record many times (output-error refinement).
+
+Parameters are taken as a plain float vector in ``PARAM_NAMES`` order and are not
+validated, so an optimiser may probe any vector; :func:`geometry_ok` says whether it is
+a loop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .hysteresis import PARAM_NAMES
+
+__all__ = ["SEGMENT_LABELS", "corners", "geometry_ok", "labels", "runs", "simulate_path"]
+
+#: Label codes of :func:`labels`: the six lines, then the interior (inner lines).
+SEGMENT_LABELS: tuple[str, ...] = ("i", "b", "r", "s", "t", "l", "interior")
+_IDX = {name: k for k, name in enumerate(PARAM_NAMES)}
+
+
+def corners(theta: np.ndarray) -> dict[str, float]:
+    """v1..v4, u3, u4, c_s, c_i of a parameter vector (Section 2.1, as HysteresisParams)."""
+    m_r, m_l, m_t, m_b, m_s, m_i, c_r, c_t, c_l, c_b = (float(x) for x in theta)
+    v1 = (m_l * c_l + c_t) / (m_l - m_t)
+    v2 = (m_r * c_r + c_b) / (m_r - m_b)
+    v3 = (m_r * c_r + c_t) / (m_r - m_t)
+    v4 = (m_l * c_l + c_b) / (m_l - m_b)
+    u3, u4 = m_t * v3 + c_t, m_b * v4 + c_b
+    return {"v1": v1, "v2": v2, "v3": v3, "v4": v4, "u3": u3, "u4": u4,
+            "c_s": u3 - m_s * v3, "c_i": u4 - m_i * v4}
+
+
+def geometry_ok(theta: np.ndarray) -> bool:
+    """The loop conditions of :class:`~hyst_vsc_ros.core.hysteresis.HysteresisParams`."""
+    m_r, m_l, m_t, m_b, m_s, m_i = (float(x) for x in theta[:6])
+    if not np.all(np.isfinite(theta)) or m_t < 0 or m_b < 0 or min(m_s, m_i) <= 0:
+        return False
+    if not (m_r > max(m_t, m_b) and m_l > max(m_t, m_b)):
+        return False
+    c = corners(theta)
+    return c["v4"] <= c["v1"] <= c["v3"] and c["v4"] <= c["v2"] <= c["v3"]
+
+
+def runs(v: np.ndarray, v0: float) -> tuple[np.ndarray, np.ndarray]:
+    """Start indices and directions (+1 rising, -1 falling) of the monotone runs of ``v``.
+
+    Sample k is the move from v[k-1] (v0 for k = 0) to v[k]; a move of zero length
+    joins the run it is in (the first run takes the direction of its first real move).
+    """
+    d = np.sign(np.diff(np.concatenate(([v0], v))))
+    nz = np.flatnonzero(d)
+    if nz.size == 0:
+        return np.array([0]), np.array([1.0])
+    # each zero move gets the direction of the last real move before it (or the first)
+    fill = np.maximum.accumulate(np.where(d != 0, np.arange(len(d)), -1))
+    fill[fill < 0] = nz[0]
+    dd = d[fill]
+    starts = np.concatenate(([0], np.flatnonzero(np.diff(dd)) + 1))
+    return starts, dd[starts]
+
+
+def simulate_path(theta: np.ndarray, v: np.ndarray, v0: float, u0: float) -> np.ndarray:
+    """Outputs u_k of the map from state (v0, u0) under inputs v_k (module docstring).
+
+    Parameters
+    ----------
+    theta : numpy.ndarray
+        (10,) parameters in ``PARAM_NAMES`` order.
+    v : numpy.ndarray
+        (K,) inputs.
+    v0, u0 : float
+        The state before the first sample, in Sigma_B of ``theta``.
+
+    Returns
+    -------
+    numpy.ndarray
+        (K,) outputs.
+    """
+    m_r, m_l, m_t, m_b, m_s, m_i, c_r, c_t, c_l, c_b = (float(x) for x in theta)
+    c = corners(theta)
+    v3, v4, u3, u4, c_s, c_i = c["v3"], c["v4"], c["u3"], c["u4"], c["c_s"], c["c_i"]
+    v = np.asarray(v, dtype=float)
+    lo = np.maximum(m_b * v + c_b, m_r * (v - c_r))
+    hi = np.minimum(m_t * v + c_t, m_l * (v - c_l))
+    u = np.empty_like(v)
+    starts, dirs = runs(v, v0)
+    ends = np.append(starts[1:], len(v))
+    vs, us = float(v0), float(u0)
+    for a, b, d in zip(starts.tolist(), ends.tolist(), dirs.tolist(), strict=True):
+        seg = v[a:b]
+        if d > 0:
+            if vs <= v4:
+                vs, us = v4, u4
+            line = us + m_b * (seg - vs)
+        else:
+            if vs >= v3:
+                vs, us = v3, u3
+            line = us + m_t * (seg - vs)
+        out = np.minimum(np.maximum(line, lo[a:b]), hi[a:b])
+        out = np.where(seg >= v3, m_s * seg + c_s, out)
+        out = np.where(seg <= v4, m_i * seg + c_i, out)
+        out = np.where(seg == vs, us, out)  # a move of zero length keeps the state
+        u[a:b] = out
+        vs, us = float(seg[-1]), float(out[-1])
+    return u
+
+
+def labels(theta: np.ndarray, v: np.ndarray, u: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Index into :data:`SEGMENT_LABELS` of each state (v_k, u_k) of a path of ``theta``.
+
+    s beyond v3, i beyond v4; inside, the ascending boundary is b left of v2 and r right
+    of it, the descending one l left of v1 and t right of it; anything else is interior.
+    ``tol`` is relative to 1 + |u|.
+    """
+    c = corners(theta)
+    m_r, m_l, m_t, m_b, _m_s, _m_i, c_r, c_t, c_l, c_b = (float(x) for x in theta)
+    lo = np.maximum(m_b * v + c_b, m_r * (v - c_r))
+    hi = np.minimum(m_t * v + c_t, m_l * (v - c_l))
+    eps = tol * (1.0 + np.abs(u))
+    out = np.full(len(v), SEGMENT_LABELS.index("interior"), dtype=np.int8)
+    on_lo = np.abs(u - lo) <= eps
+    on_hi = np.abs(u - hi) <= eps
+    out[on_hi & (v < c["v1"])] = SEGMENT_LABELS.index("l")
+    out[on_hi & (v >= c["v1"])] = SEGMENT_LABELS.index("t")
+    out[on_lo & (v < c["v2"])] = SEGMENT_LABELS.index("b")
+    out[on_lo & (v >= c["v2"])] = SEGMENT_LABELS.index("r")
+    out[v >= c["v3"]] = SEGMENT_LABELS.index("s")
+    out[v <= c["v4"]] = SEGMENT_LABELS.index("i")
+    return out
