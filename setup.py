@@ -40,6 +40,7 @@ setup(
             "controller = hyst_vsc_ros.nodes.controller_node:main",
             "recorder = hyst_vsc_ros.nodes.recorder_node:main",
             "player = hyst_vsc_ros.commands.play:main",
+            "exciter = hyst_vsc_ros.nodes.exciter_node:main",
             "hyst-vsc = hyst_vsc_ros.cli:main",
         ],
     },

@@ -38,6 +38,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "report": ("hyst_vsc_ros.commands.report", "metrics, four-panel PNG and JSON of a log"),
     "certify": ("hyst_vsc_ros.commands.certify", "robustness certificate over the whole box"),
     "design-map": ("hyst_vsc_ros.commands.design_map", "metrics over a (lambda, epsilon) grid"),
+    "excite": ("hyst_vsc_ros.commands.excite", "identification input and the actuator's answer"),
+    "identify": ("hyst_vsc_ros.commands.identify", "hysteresis parameters and box from data"),
 }
 
 

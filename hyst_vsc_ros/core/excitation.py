@@ -63,9 +63,9 @@ class ExcitationSpec:
     v_max: float = 2.6
     inner_min: float = -1.2
     inner_max: float = 1.4
-    speed_min: float = 0.5
-    speed_max: float = 10.0
-    reversals: int = 6
+    speed_min: float = 1.0
+    speed_max: float = 20.0
+    reversals: int = 8
     seed: int = 0
     v0: float = 0.0
 

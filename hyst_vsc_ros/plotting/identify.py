@@ -1,0 +1,87 @@
+"""The figure of ``hyst-vsc identify``: the record in the (v, u) plane and the residuals.
+
+Left: every sample, coloured by the line it was used for (grey: interior, or left out
+near a corner), the identified characteristic, and with a box the loops of its
+vertices (thin grey: every parameter set of the box lies between them in each
+parameter).  Right: u minus the output of the identified map over time, with the noise
+bound.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..core.hysteresis import HysteresisParams
+from ..core.identify import LINES, Identification
+from ..core.identify_path import SEGMENT_LABELS
+from .figures import SEGMENT_COLORS, add_banner
+from .loop import plot_characteristic
+
+__all__ = ["identify_figure"]
+
+_MAX_POINTS = 40000
+
+
+def _loop_polyline(p: HysteresisParams, v_lo: float, v_hi: float) -> tuple[list[float],
+                                                                          list[float]]:
+    vs = [v_lo, p.v4, p.v2, p.v3, v_hi, p.v3, p.v1, p.v4, v_lo]
+    us = [p.m_i * v_lo + p.c_i, p.u4, p.u2, p.u3, p.m_s * v_hi + p.c_s, p.u3, p.u1, p.u4,
+          p.m_i * v_lo + p.c_i]
+    return vs, us
+
+
+def identify_figure(t: np.ndarray, v: np.ndarray, u: np.ndarray, ident: Identification,
+                    out_png: str | Path, title: str = "", banner: str = "",
+                    truth: HysteresisParams | None = None) -> Path:
+    """Write the figure (module docstring) to ``out_png``; returns the path."""
+    fig = Figure(figsize=(14, 6.2), layout="constrained")
+    ax, ax_r = fig.subplots(1, 2, width_ratios=[1.25, 1])
+    stride = max(1, len(v) // _MAX_POINTS)
+    sl = slice(None, None, stride)
+    vv, uu = v[sl], u[sl]
+    seg, used = ident.segment[sl], ident.used[sl]
+    ax.scatter(vv[~used], uu[~used], s=2, color="0.7", zorder=1,
+               label="not used (interior, or near a corner)")
+    for name in LINES:
+        sel = used & (seg == SEGMENT_LABELS.index(name))
+        ax.scatter(vv[sel], uu[sel], s=3, color=SEGMENT_COLORS[name], zorder=2,
+                   label=f"used for {name} ({len(ident.samples(name))})")
+    v_lo, v_hi = float(v.min()), float(v.max())
+    if ident.box is not None:
+        box = ident.uncertainty_box()
+        for k, p in enumerate(box.vertices(24, seed=0)):
+            bv, bu = _loop_polyline(p, v_lo, v_hi)
+            ax.plot(bv, bu, color="0.35", lw=0.5, alpha=0.5, zorder=3,
+                    label="loops of the box's vertices" if k == 0 else None)
+    plot_characteristic(ident.params, ax=ax, v_range=(v_lo, v_hi), legend=False)
+    if truth is not None:
+        tv, tu = _loop_polyline(truth, v_lo, v_hi)
+        ax.plot(tv, tu, color="black", lw=1.0, ls=":", zorder=4, label="TRUE (from the log)")
+    ax.set_xlabel("v, actuator input [input units]")
+    ax.set_ylabel("u, actuator output [output units]")
+    ax.set_title("record in the (v, u) plane and the identified characteristic")
+    ax.legend(loc="upper left", fontsize=7, markerscale=3, framealpha=0.9)
+    ax_r.plot(t[sl], ident.residual[sl], lw=0.6, color="tab:blue",
+              label="u - identified map")
+    if ident.noise is not None:
+        for sign in (-1, 1):
+            ax_r.axhline(sign * ident.noise, color="tab:red", lw=1, ls="--",
+                         label="noise bound ±delta" if sign > 0 else None)
+    ax_r.set_xlabel("t [s]")
+    ax_r.set_ylabel("residual [output units]")
+    rms = float(np.sqrt(np.mean(ident.residual ** 2)))
+    ax_r.set_title(f"residual over time (rms {rms:.3g}, max |.| "
+                   f"{float(np.max(np.abs(ident.residual))):.3g})")
+    ax_r.grid(True, alpha=0.3)
+    ax_r.legend(loc="upper right", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    if banner:
+        add_banner(fig, banner)
+    out = Path(out_png)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    return out
