@@ -33,7 +33,14 @@ import numpy as np
 
 from .hysteresis import PARAM_NAMES, HysteresisError, HysteresisParams
 from .identify_box import BoxError, LineSet, line_set, parameter_box
-from .identify_path import SEGMENT_LABELS, corners, geometry_ok, labels, simulate_path
+from .identify_path import (
+    SEGMENT_LABELS,
+    corners,
+    directions,
+    geometry_ok,
+    labels,
+    simulate_path,
+)
 from .uncertainty import UncertaintyBox, UncertaintyError
 
 __all__ = ["LINES", "IdentifyError", "Identification", "identify", "initial_estimate",
@@ -111,25 +118,32 @@ def initial_estimate(v: np.ndarray, u: np.ndarray, bins: int = 200,
         loop between them.
     """
     v_lo, v_hi = float(v.min()), float(v.max())
+    if not v_hi > v_lo:
+        raise IdentifyError(f"v is constant ({v_lo:g}): no line is visited")
     bins = int(max(8, min(bins, len(v) // 5)))
     edges = np.linspace(v_lo, v_hi, bins + 1)
     idx = np.clip(np.searchsorted(edges, v, side="right") - 1, 0, bins - 1)
-    count = np.bincount(idx, minlength=bins)
-    top = np.full(bins, -np.inf)
-    bot = np.full(bins, np.inf)
-    np.maximum.at(top, idx, u)
-    np.minimum.at(bot, idx, u)
-    filled = count > 0
-    gap = np.where(filled, top - bot, np.nan)
+    d = directions(v, float(v[0]))
+    rise, fall = d > 0, d < 0
+    has_r = np.bincount(idx[rise], minlength=bins) > 0
+    has_f = np.bincount(idx[fall], minlength=bins) > 0
+    top = np.full(bins, -np.inf)  # descending boundary: the highest falling sample
+    bot = np.full(bins, np.inf)   # ascending boundary: the lowest rising sample
+    np.maximum.at(top, idx[fall], u[fall])
+    np.minimum.at(bot, idx[rise], u[rise])
+    occupied = np.flatnonzero(has_r | has_f)
+    both = has_r & has_f
+    if not both.any():
+        raise IdentifyError("the input never turns back over the same v (no rising and "
+                            "falling samples at the same v): no loop is visited; need "
+                            "sweeps up and down from below v4 to above v3")
+    gap = np.where(both, top - bot, np.nan)
     widest = float(np.nanmax(gap))
-    single = filled & (gap <= 0.1 * widest)
-    occupied = np.flatnonzero(filled)
+    single = both & (gap <= 0.1 * widest)
 
     def end_run(order: np.ndarray) -> np.ndarray:
         out = []
         for k in order:
-            if not filled[k]:
-                continue
             if not single[k]:
                 break
             out.append(k)
@@ -139,12 +153,13 @@ def initial_estimate(v: np.ndarray, u: np.ndarray, bins: int = 200,
     lo_bins = end_run(occupied)
     if widest <= 0 or len(hi_bins) == len(occupied):
         raise IdentifyError("the record shows no loop: u is a single-valued function of v "
-                            "over all of it, so lines r, l, t, b are not visited (need "
-                            f"{line_requirement('l', prior)}, and so on)")
+                            "over all of it (one line visited), so lines r, l, t, b are "
+                            f"not; need {line_requirement('l', prior)} and "
+                            f"{line_requirement('r', prior)}")
     for name, found in (("s", hi_bins), ("i", lo_bins)):
         if len(found) < 2:
             raise IdentifyError(f"line {name} is not visited: need "
-                                f"{line_requirement(name, prior)}")
+                                f"{line_requirement(name, prior)}, and back")
     # the line fits of s and i leave out the bin next to the loop (its corner)
     s_mask = np.isin(idx, hi_bins[:-1])
     i_mask = np.isin(idx, lo_bins[:-1])
@@ -155,14 +170,26 @@ def initial_estimate(v: np.ndarray, u: np.ndarray, bins: int = 200,
         raise IdentifyError("too little of the loop between i and s is visited to tell "
                             "r, l, t, b apart: need full sweeps from above v3 to below v4 "
                             "and back")
-    # envelope points: the sample that gives each bin's max (min), at its own v
-    in_loop = np.isin(idx, inner)
-    order = np.lexsort((u[in_loop], idx[in_loop]))
-    vi, ui, bi = v[in_loop][order], u[in_loop][order], idx[in_loop][order]
-    first = np.r_[0, np.flatnonzero(np.diff(bi)) + 1]
-    last = np.r_[first[1:] - 1, len(bi) - 1]
-    (m_l, c_ll), (m_t, c_t) = _two_lines(vi[last], ui[last])
-    (m_b, c_b), (m_r, c_rl) = _two_lines(vi[first], ui[first])
+    for names, has, way in ((("t", "l"), has_f, "falling"), (("b", "r"), has_r, "rising")):
+        if has[inner].mean() < 0.8:
+            a, b = names
+            raise IdentifyError(
+                f"lines {a} and {b} are not visited: {way} samples cover "
+                f"{100 * has[inner].mean():.0f} % of the loop's v range; need "
+                f"{line_requirement(a, prior)} and {line_requirement(b, prior)}")
+
+    def envelope(sel: np.ndarray, highest: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The sample of each inner bin with the highest (lowest) u, at its own v."""
+        keep = sel & np.isin(idx, inner)
+        vi, ui, bi = v[keep], u[keep], idx[keep]
+        order = np.lexsort((ui, bi))
+        vi, ui, bi = vi[order], ui[order], bi[order]
+        first = np.r_[0, np.flatnonzero(np.diff(bi)) + 1]
+        pick = np.r_[first[1:] - 1, len(bi) - 1] if highest else first
+        return vi[pick], ui[pick]
+
+    (m_l, c_ll), (m_t, c_t) = _two_lines(*envelope(fall, True))
+    (m_b, c_b), (m_r, c_rl) = _two_lines(*envelope(rise, False))
     m_r, m_l = max(m_r, 1e-9), max(m_l, 1e-9)
     theta = np.array([m_r, m_l, max(m_t, 0.0), max(m_b, 0.0), m_s, m_i,
                       -c_rl / m_r, c_t, -c_ll / m_l, c_b])
@@ -255,8 +282,8 @@ def _refine(theta: np.ndarray, v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray
         return simulate_path(x, v, v0, u0) - u
 
     scale = np.maximum(np.abs(theta), 1e-3)
-    res = least_squares(residual, theta, x_scale=scale, method="trf", xtol=1e-15,
-                        ftol=1e-15, gtol=1e-15, max_nfev=60)
+    res = least_squares(residual, theta, x_scale=scale, method="lm", xtol=1e-15,
+                        ftol=1e-15, gtol=1e-15, max_nfev=200)
     start_cost = 0.5 * float(np.sum(residual(theta) ** 2))
     if not geometry_ok(res.x) or res.cost > start_cost:
         return theta, res

@@ -55,6 +55,20 @@ def _hull(x: np.ndarray, y: np.ndarray, lower: bool) -> np.ndarray:
     return np.asarray(keep, dtype=int)
 
 
+def _hull_vertices(x: np.ndarray, y: np.ndarray, lower: bool) -> np.ndarray:
+    """Indices of points that include the lower (upper) hull: qhull's vertices (a few
+    of the upper side too, harmless: the same polygon), or the monotone chain when the
+    points are collinear (qhull refuses a flat set)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    if len(x) > 64:
+        try:
+            return np.sort(ConvexHull(np.column_stack([x, y])).vertices)
+        except QhullError:
+            pass
+    return _hull(x, y, lower)
+
+
 def _reduce(v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Points sorted by v, with equal v merged to their tightest values (min and max u)."""
     order = np.argsort(v, kind="stable")
@@ -86,8 +100,8 @@ def line_set(v: np.ndarray, u: np.ndarray, delta: float, name: str = "line") -> 
                        f"2 delta = {2 * delta:g}; the noise bound is too small")
     top = lohi[:, 0] + delta       # m v + c <= u + delta: the line below these points
     bottom = lohi[:, 1] - delta    # m v + c >= u - delta: above these
-    below = _hull(vs, top, lower=True)
-    above = _hull(vs, bottom, lower=False)
+    below = _hull_vertices(vs, top, lower=True)
+    above = _hull_vertices(vs, bottom, lower=False)
     a_ub = np.vstack([np.column_stack([vs[below], np.ones(len(below))]),
                       -np.column_stack([vs[above], np.ones(len(above))])])
     b_ub = np.concatenate([top[below], -bottom[above]])

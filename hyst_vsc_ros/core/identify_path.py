@@ -19,7 +19,8 @@ import numpy as np
 
 from .hysteresis import PARAM_NAMES
 
-__all__ = ["SEGMENT_LABELS", "corners", "geometry_ok", "labels", "runs", "simulate_path"]
+__all__ = ["SEGMENT_LABELS", "corners", "directions", "geometry_ok", "labels", "runs",
+           "simulate_path"]
 
 #: Label codes of :func:`labels`: the six lines, then the interior (inner lines).
 SEGMENT_LABELS: tuple[str, ...] = ("i", "b", "r", "s", "t", "l", "interior")
@@ -49,20 +50,26 @@ def geometry_ok(theta: np.ndarray) -> bool:
     return c["v4"] <= c["v1"] <= c["v3"] and c["v4"] <= c["v2"] <= c["v3"]
 
 
-def runs(v: np.ndarray, v0: float) -> tuple[np.ndarray, np.ndarray]:
-    """Start indices and directions (+1 rising, -1 falling) of the monotone runs of ``v``.
+def directions(v: np.ndarray, v0: float) -> np.ndarray:
+    """Direction of each sample's move (+1 rising, -1 falling; K,).
 
-    Sample k is the move from v[k-1] (v0 for k = 0) to v[k]; a move of zero length
-    joins the run it is in (the first run takes the direction of its first real move).
+    Sample k is the move from v[k-1] (v0 for k = 0) to v[k]; a move of zero length takes
+    the direction of the last real move before it (the first real move's, at the start;
+    +1 if v never moves).
     """
     d = np.sign(np.diff(np.concatenate(([v0], v))))
     nz = np.flatnonzero(d)
     if nz.size == 0:
-        return np.array([0]), np.array([1.0])
-    # each zero move gets the direction of the last real move before it (or the first)
+        return np.ones(len(v))
     fill = np.maximum.accumulate(np.where(d != 0, np.arange(len(d)), -1))
     fill[fill < 0] = nz[0]
-    dd = d[fill]
+    return d[fill]
+
+
+def runs(v: np.ndarray, v0: float) -> tuple[np.ndarray, np.ndarray]:
+    """Start indices and directions (+1 rising, -1 falling) of the monotone runs of ``v``
+    (moves of zero length join the run they are in, :func:`directions`)."""
+    dd = directions(v, v0)
     starts = np.concatenate(([0], np.flatnonzero(np.diff(dd)) + 1))
     return starts, dd[starts]
 

@@ -1,0 +1,214 @@
+"""``exciter``: publish the identification input on the actuator's command topic.
+
+``ros2 run hyst_vsc_ros exciter --ros-args --params-file config/fig3.yaml -p
+excitation.duration:=20.0`` publishes the sequence of
+:func:`hyst_vsc_ros.core.excitation.excitation` as ``v`` (std_msgs/Float64, the topic
+the actuator reads, QoS of :mod:`hyst_vsc_ros.topics`), one sample per period of
+``control_rate_hz`` on the node clock (``use_sim_time`` makes it ``/clock``), then exits
+0.  By default the levels come from the box of the ``hysteresis.*`` and ``rho.*``
+parameters (the same file the actuator reads): loops ``excitation.margin`` past its
+worst corners, reversals inside the nominal [v4, v3]; ``excitation.range: given`` takes
+``excitation.v_min`` ... instead.  It starts once ``v`` has matched the actuator (and
+the recorder, with ``wait_for_recorder``), and publishes the spec as JSON on
+``exciter/excitation`` (std_msgs/String, TRANSIENT_LOCAL) and in its log, so a recording
+says what input it holds.  Recorded with the actuator (``hyst-vsc record``), the log is
+what ``hyst-vsc identify`` reads.  Invalid parameters: an error naming the rule, exit 2.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import threading
+import time
+from typing import Any
+
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+)
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64, String
+
+from .. import experiment, topics
+from ..core.excitation import ExcitationError, ExcitationSpec, excitation
+from ..core.hysteresis import PARAM_NAMES
+from ..core.uncertainty import OFFSET_KEYS, SLOPE_KEYS
+from .parameters import _coerce_overrides, _overrides, as_double, descriptor
+from .qos import control_qos
+from .start_gate import outputs_ready, required_readers
+
+__all__ = ["EXCITATION_TOPIC", "ExciterNode", "main"]
+
+#: The spec of the sequence being published (JSON), node-relative, latched.
+EXCITATION_TOPIC = "exciter/excitation"
+_DEFAULT = ExcitationSpec()
+_GATE_PERIOD_S = 0.02
+#: name -> (default, description, lo, hi); doubles unless the default is an int or str
+_OWN: dict[str, tuple[Any, str, float, float]] = {
+    "excitation.duration": (_DEFAULT.duration, "length of the sequence [s]", 1e-3, 1e6),
+    "excitation.seed": (0, "seed of the levels and speeds", 0, 2**31 - 1),
+    "excitation.range": ("box", "box: levels from the hysteresis.* / rho.* box; given: "
+                         "from excitation.v_min, v_max, inner_min, inner_max", 0, 0),
+    "excitation.margin": (0.5, "range box: how far the loops pass the worst corners", 0.0,
+                          1e3),
+    "excitation.v_min": (_DEFAULT.v_min, "range given: lowest input", -1e6, 1e6),
+    "excitation.v_max": (_DEFAULT.v_max, "range given: highest input", -1e6, 1e6),
+    "excitation.inner_min": (_DEFAULT.inner_min, "range given: lowest reversal level",
+                             -1e6, 1e6),
+    "excitation.inner_max": (_DEFAULT.inner_max, "range given: highest reversal level",
+                             -1e6, 1e6),
+    "excitation.speed_min": (_DEFAULT.speed_min, "slowest ramp [v units / s]", 1e-6, 1e6),
+    "excitation.speed_max": (_DEFAULT.speed_max, "fastest ramp [v units / s]", 1e-6, 1e6),
+    "excitation.reversals": (_DEFAULT.reversals, "reversals per block", 1, 10000),
+}
+_SHARED = ([f"hysteresis.{n}" for n in PARAM_NAMES] + [f"rho.m_{j}" for j in SLOPE_KEYS]
+           + [f"rho.c_{j}" for j in OFFSET_KEYS]
+           + ["control_rate_hz", "initial.v", "wait_for_recorder"])
+
+
+def _descriptor(name: str, default: Any, text: str, lo: float, hi: float
+                ) -> ParameterDescriptor:
+    desc = ParameterDescriptor(name=name, description=text + " [fixed at start-up]",
+                               read_only=True)
+    if isinstance(default, str):
+        desc.type = ParameterType.PARAMETER_STRING
+        desc.additional_constraints = "one of: box, given"
+    elif isinstance(default, int):
+        desc.type = ParameterType.PARAMETER_INTEGER
+        desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+    else:
+        desc.type = ParameterType.PARAMETER_DOUBLE
+        desc.floating_point_range = [FloatingPointRange(from_value=float(lo),
+                                                        to_value=float(hi), step=0.0)]
+    return desc
+
+
+class ExciterNode(Node):
+    """ROS plumbing around :func:`~hyst_vsc_ros.core.excitation.excitation` (module doc).
+
+    Raises
+    ------
+    hyst_vsc_ros.experiment.ConfigError
+        An invalid parameter or spec (the message names the rule).
+    """
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("exciter", **node_kwargs)
+        values: dict[str, Any] = {}
+        overrides = _overrides(self)
+        for name, (default, *_rest) in _OWN.items():  # 5 for 5.0, as every node accepts
+            if isinstance(default, float) and name in overrides:
+                overrides[name] = as_double(overrides[name])
+        _coerce_overrides(self, _SHARED)
+        try:
+            for name, (default, text, lo, hi) in _OWN.items():
+                self.declare_parameter(name, default, _descriptor(name, default, text, lo, hi))
+                values[name] = self.get_parameter(name).value
+            for name in _SHARED:
+                spec = experiment.SPECS[name]
+                self.declare_parameter(name, spec.default, descriptor(spec, read_only=True))
+                values[name] = self.get_parameter(name).value
+        except Exception as err:  # rclpy's type and range exceptions
+            raise experiment.ConfigError(str(err)) from None
+        self.spec = _spec(values)
+        self.t, self.v = excitation(self.spec)
+        self.k = 0
+        self.exit_code: int | None = None
+        self.publisher = self.create_publisher(Float64, topics.V, control_qos())
+        latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.spec_publisher = self.create_publisher(String, EXCITATION_TOPIC, latched)
+        text = json.dumps(self.spec.as_dict())
+        self.spec_publisher.publish(String(data=text))
+        self.get_logger().info(f"excitation {text}: {len(self.v)} samples")
+        self._need = required_readers(["actuator"], bool(values["wait_for_recorder"]))
+        self._gate_start = time.monotonic()
+        self._gate = self.create_timer(_GATE_PERIOD_S, self._on_gate)
+        self._timer = None
+
+    def _on_gate(self) -> None:
+        waited = time.monotonic() - self._gate_start
+        if not outputs_ready(self, self.publisher, self._need, waited):
+            return
+        self._gate.cancel()
+        self.destroy_timer(self._gate)
+        self.get_logger().info(f"connected after {waited:.2f} s: publishing v at "
+                               f"{self.spec.rate_hz:g} Hz for {self.spec.duration:g} s")
+        self._timer = self.create_timer(1.0 / self.spec.rate_hz, self._on_tick)
+
+    def _on_tick(self) -> None:
+        if self.k >= len(self.v):
+            return
+        self.publisher.publish(Float64(data=float(self.v[self.k])))
+        self.k += 1
+        if self.k == len(self.v):
+            self._timer.cancel()
+            self.get_logger().info(f"done: {self.k} samples published")
+            self.exit_code = 0
+
+
+def _spec(values: dict[str, Any]) -> ExcitationSpec:
+    """The spec of the node's parameters; ConfigError naming the rule."""
+    own = {k.split(".", 1)[1]: values[f"excitation.{k.split('.', 1)[1]}"] for k in _OWN}
+    kwargs = {"duration": own["duration"], "seed": own["seed"],
+              "speed_min": own["speed_min"], "speed_max": own["speed_max"],
+              "reversals": own["reversals"], "rate_hz": values["control_rate_hz"],
+              "v0": values["initial.v"]}
+    try:
+        if own["range"] == "box":
+            box = experiment.uncertainty_box(values)
+            return ExcitationSpec.for_box(box, margin=own["margin"], **kwargs)
+        if own["range"] == "given":
+            return ExcitationSpec(v_min=own["v_min"], v_max=own["v_max"],
+                                  inner_min=own["inner_min"], inner_max=own["inner_max"],
+                                  **kwargs)
+    except ExcitationError as err:
+        raise experiment.ConfigError(f"excitation: {err}") from None
+    raise experiment.ConfigError(f"excitation.range must be box or given, got {own['range']!r}")
+
+
+def main(args: list[str] | None = None) -> int:
+    """``ros2 run hyst_vsc_ros exciter [--ros-args ...]``: 0 when the sequence is out,
+    0 on SIGINT/SIGTERM (stopped early, said in the log), 2 for invalid parameters."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.logging import get_logger
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in
+                (signal.SIGINT, signal.SIGTERM)}
+    node: ExciterNode | None = None
+    code = 0
+    executor = SingleThreadedExecutor()
+    try:
+        node = ExciterNode()
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok() and node.exit_code is None:
+            executor.spin_once(timeout_sec=0.1)
+        if node.exit_code is None:
+            node.get_logger().warn(f"stopped after {node.k} of {len(node.v)} samples")
+        else:
+            code = node.exit_code
+    except experiment.ConfigError as err:
+        get_logger("exciter").error(f"invalid parameters: {err}")
+        code = 2
+    finally:
+        executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
