@@ -108,7 +108,8 @@ def _two_lines(v: np.ndarray, u: np.ndarray) -> tuple[tuple[float, float],
 
 
 def initial_estimate(v: np.ndarray, u: np.ndarray, bins: int = 200,
-                     prior: HysteresisParams | None = None) -> np.ndarray:
+                     prior: HysteresisParams | None = None,
+                     noise: float | None = None) -> np.ndarray:
     """A first parameter vector from the envelopes of the samples (step 1 above).
 
     Raises
@@ -137,8 +138,27 @@ def initial_estimate(v: np.ndarray, u: np.ndarray, bins: int = 200,
         raise IdentifyError("the input never turns back over the same v (no rising and "
                             "falling samples at the same v): no loop is visited; need "
                             "sweeps up and down from below v4 to above v3")
-    gap = np.where(both, top - bot, np.nan)
+    # spread of u about one straight line per bin: ~0 where u is single valued (s, i),
+    # about the loop's height where rising and falling samples are on different lines
+    n = np.bincount(idx, minlength=bins).astype(float)
+    sx, sy = np.bincount(idx, v, bins), np.bincount(idx, u, bins)
+    sxx, sxy = np.bincount(idx, v * v, bins), np.bincount(idx, v * u, bins)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        den = n * sxx - sx * sx
+        slope = np.where(np.abs(den) > 1e-300, (n * sxy - sx * sy) / den, 0.0)
+        icpt = (sy - slope * sx) / np.maximum(n, 1)
+    res = u - (slope[idx] * v + icpt[idx])
+    r_hi = np.full(bins, -np.inf)
+    r_lo = np.full(bins, np.inf)
+    np.maximum.at(r_hi, idx, res)
+    np.minimum.at(r_lo, idx, res)
+    gap = np.where(both, r_hi - r_lo, np.nan)
     widest = float(np.nanmax(gap))
+    if widest <= max(1e-3 * float(np.ptp(u)), 4.0 * (noise or 0.0)):
+        raise IdentifyError("the record shows no loop: u is a single-valued function of v "
+                            "over all of it (one line visited), so lines r, l, t, b are "
+                            f"not; need {line_requirement('l', prior)} and "
+                            f"{line_requirement('r', prior)}")
     single = both & (gap <= 0.1 * widest)
 
     def end_run(order: np.ndarray) -> np.ndarray:
@@ -151,10 +171,9 @@ def initial_estimate(v: np.ndarray, u: np.ndarray, bins: int = 200,
 
     hi_bins = end_run(occupied[::-1])
     lo_bins = end_run(occupied)
-    if widest <= 0 or len(hi_bins) == len(occupied):
-        raise IdentifyError("the record shows no loop: u is a single-valued function of v "
-                            "over all of it (one line visited), so lines r, l, t, b are "
-                            f"not; need {line_requirement('l', prior)} and "
+    if len(hi_bins) == len(occupied):
+        raise IdentifyError("the record shows no loop between s and i: lines r, l, t, b "
+                            f"are not visited; need {line_requirement('l', prior)} and "
                             f"{line_requirement('r', prior)}")
     for name, found in (("s", hi_bins), ("i", lo_bins)):
         if len(found) < 2:
@@ -383,7 +402,7 @@ def identify(v: Any, u: Any, *, noise: float | None = None,
         raise IdentifyError(f"the noise bound must be a finite number > 0, got {noise}")
     span = float(np.ptp(v))
     floor = (0.005 * span + float(np.max(np.abs(np.diff(v))))) if margin is None else margin
-    theta = initial_estimate(v, u, prior=prior)
+    theta = initial_estimate(v, u, prior=prior, noise=noise)
     notes: list[str] = []
     # classification and line fits, from a wide margin to the floor
     for frac in (0.02, 0.01, 0.0):
