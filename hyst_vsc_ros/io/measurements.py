@@ -65,11 +65,24 @@ def _check(path: Path, t: np.ndarray, v: np.ndarray, u: np.ndarray, rows: str) -
                                f"{t[k]:.9g} after t = {t[k - 1]:.9g}")
 
 
+def _rows(reader: Any, cols: list[int], path: Path) -> list[list[float]]:
+    data = []
+    for line, row in enumerate(reader, start=2):
+        if not row or all(not x.strip() for x in row):
+            continue
+        try:
+            data.append([float(row[c]) for c in cols])
+        except (IndexError, ValueError):
+            raise MeasurementError(f"{path}: line {line} has no number in one of the "
+                                   f"columns t, v, u: {','.join(row)[:60]!r}") from None
+    return data
+
+
 def _read_csv(path: Path) -> Record:
     try:
         with path.open(newline="") as f:
-            reader = csv.reader(f)
-            header = next(reader, None)
+            line = f.readline()
+            header = next(csv.reader([line]), None) if line.strip() else None
             if header is None:
                 raise MeasurementError(f"{path}: empty file; a CSV record needs a header "
                                        f"line t,v,u")
@@ -80,16 +93,13 @@ def _read_csv(path: Path) -> Record:
                     f"{path}: the first line must be a header naming the columns t, v and u "
                     f"(missing {', '.join(missing)}; got {','.join(names)[:60]!r})")
             cols = [names.index(c) for c in _COLUMNS]
-            data = []
-            for line, row in enumerate(reader, start=2):
-                if not row or all(not x.strip() for x in row):
-                    continue
-                try:
-                    data.append([float(row[c]) for c in cols])
-                except (IndexError, ValueError):
-                    raise MeasurementError(f"{path}: line {line} has no number in one of "
-                                           f"the columns t, v, u: {','.join(row)[:60]!r}"
-                                           ) from None
+            body = f.tell()
+            try:  # numpy's C parser; on any problem, the slow path names the line
+                with np.errstate(all="ignore"):
+                    data = np.loadtxt(f, delimiter=",", usecols=cols, ndmin=2)
+            except ValueError:
+                f.seek(body)
+                data = _rows(csv.reader(f), cols, path)
     except UnicodeDecodeError:
         raise MeasurementError(f"{path}: not a text file; expected a CSV with header t,v,u "
                                f"or a run log") from None

@@ -22,7 +22,7 @@ from .loop import plot_characteristic
 
 __all__ = ["identify_figure"]
 
-_MAX_POINTS = 40000
+_MAX_POINTS = 20000
 
 
 def _loop_polyline(p: HysteresisParams, v_lo: float, v_hi: float) -> tuple[list[float],
@@ -43,12 +43,13 @@ def identify_figure(t: np.ndarray, v: np.ndarray, u: np.ndarray, ident: Identifi
     sl = slice(None, None, stride)
     vv, uu = v[sl], u[sl]
     seg, used = ident.segment[sl], ident.used[sl]
-    ax.scatter(vv[~used], uu[~used], s=2, color="0.7", zorder=1,
-               label="not used (interior, or near a corner)")
+    dots = {"ls": "", "marker": ".", "ms": 2.5, "rasterized": True}
+    ax.plot(vv[~used], uu[~used], color="0.7", zorder=1,
+            label="not used (interior, or near a corner)", **dots)
     for name in LINES:
         sel = used & (seg == SEGMENT_LABELS.index(name))
-        ax.scatter(vv[sel], uu[sel], s=3, color=SEGMENT_COLORS[name], zorder=2,
-                   label=f"used for {name} ({len(ident.samples(name))})")
+        ax.plot(vv[sel], uu[sel], color=SEGMENT_COLORS[name], zorder=2,
+                label=f"used for {name} ({len(ident.samples(name))})", **dots)
     v_lo, v_hi = float(v.min()), float(v.max())
     if ident.box is not None:
         box = ident.uncertainty_box()

@@ -1,0 +1,179 @@
+"""Benchmark and targets of ``hyst-vsc identify`` (issue 17; docs/identification.md).
+
+    .venv/bin/python bench/bench_identify.py              # everything (~10 min here)
+    .venv/bin/python bench/bench_identify.py --quick      # 5 sets, 10 seeds (~1 min)
+    .venv/bin/python bench/bench_identify.py --only time  # the 100 000-sample timing
+
+Prints
+
+* ``time``: identify on 100 000 samples (100 s of the exciter at 1 kHz, noise 1e-3),
+  the function alone (scipy imported before) and the whole command (a new process);
+* ``noiseless``: N TRUE parameter sets from the paper's box, 20 s at 1 kHz: the largest
+  relative error of any parameter (target <= 1e-6);
+* ``noise``: for delta in 1e-4, 1e-3, 1e-2 and S seeds (a TRUE set and a noise draw
+  each): how often the truth is inside the box (target 100 %), and the largest half
+  width / paper rho at 20 s (target <= 1/20 at delta = 1e-3);
+* ``widths``: the box's half widths for 5 s, 20 s and 80 s of data;
+* ``gain``: the same TRUE actuator and plant (config/fig3.yaml, seed 1), the law on the
+  paper's box vs on a box identified from 20 s at delta = 1e-3: final error, TV of u,
+  control effort, for epsilon = 0 (switching) and the file's 0.05.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from hyst_vsc_ros.core.excitation import ExcitationSpec, excitation  # noqa: E402
+from hyst_vsc_ros.core.hysteresis import (  # noqa: E402
+    PARAM_NAMES,
+    ExtendedHysteresis,
+    HysteresisParams,
+)
+from hyst_vsc_ros.core.identify import identify  # noqa: E402
+from hyst_vsc_ros.core.identify_path import simulate_path  # noqa: E402
+from hyst_vsc_ros.core.uncertainty import UncertaintyBox  # noqa: E402
+
+BOX = UncertaintyBox.relative(HysteresisParams.section5())
+RHO = {**{f"m_{j}": BOX.rho_m[j] for j in "rltbsi"}, **{f"c_{j}": BOX.rho_c[j] for j in "rltb"}}
+FIG3 = ROOT / "config" / "fig3.yaml"
+
+
+def data(p: HysteresisParams, duration: float, delta: float, seed: int):
+    _, v = excitation(ExcitationSpec.for_box(BOX, duration=duration))
+    u = simulate_path(p.as_array(), v, *ExtendedHysteresis(p, float(v[0])).state)
+    if delta > 0:
+        u = u + np.random.default_rng(seed).uniform(-delta, delta, len(u))
+    return v, u
+
+
+def bench_time() -> None:
+    importlib.import_module("scipy.optimize")  # the import is not identify's time
+    importlib.import_module("scipy.spatial")
+
+    p = BOX.sample(1, 7)[0]
+    v, u = data(p, 100.0, 1e-3, 0)
+    best, cpu = [], []
+    for _ in range(3):
+        t0, c0 = time.perf_counter(), time.process_time()
+        ident = identify(v, u, noise=1e-3)
+        best.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    assert ident.contains(p)
+    print(f"time: identify on {len(v)} samples (noise 1e-3, box): wall best {min(best):.2f} s, "
+          f"worst {max(best):.2f} s of 3 (target <= 5 s); CPU best {min(cpu):.2f} s")
+    with tempfile.TemporaryDirectory() as tmp:
+        t = np.arange(len(v)) * 1e-3
+        np.savetxt(f"{tmp}/r.csv", np.column_stack([t, v, u]), delimiter=",",
+                   header="t,v,u", comments="", fmt="%.17g")
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "hyst_vsc_ros.cli", "identify", f"{tmp}/r.csv",
+                        "--base", str(FIG3), "--out", f"{tmp}/out", "--noise", "1e-3"],
+                       check=True, capture_output=True, cwd=ROOT)
+        print(f"time: hyst-vsc identify on the same {len(v)} samples as a CSV, whole "
+              f"command with imports, PNG and files: {time.perf_counter() - t0:.2f} s")
+
+
+def bench_noiseless(n: int) -> None:
+    worst, slowest = 0.0, 0.0
+    for k, p in enumerate(BOX.sample(n, 1000)):
+        v, u = data(p, 20.0, 0.0, k)
+        t0 = time.perf_counter()
+        ident = identify(v, u)
+        slowest = max(slowest, time.perf_counter() - t0)
+        err = np.max(np.abs(ident.params.as_array() - p.as_array()) / np.abs(p.as_array()))
+        worst = max(worst, float(err))
+    print(f"noiseless: {n} TRUE sets, 20 s at 1 kHz: worst relative error of any parameter "
+          f"{worst:.2e} (target <= 1e-6); slowest identify {slowest:.2f} s")
+
+
+def bench_noise(seeds: int) -> None:
+    for delta in (1e-4, 1e-3, 1e-2):
+        inside, ratio = 0, 0.0
+        for s in range(seeds):
+            p = BOX.sample(1, 5000 + s)[0]
+            v, u = data(p, 20.0, delta, s)
+            ident = identify(v, u, noise=delta)
+            inside += ident.contains(p)
+            ratio = max(ratio, max(0.5 * (hi - lo) / RHO[k] for k, (lo, hi) in
+                                   ident.box.items()))
+        print(f"noise: delta {delta:g}, {seeds} seeds, 20 s: truth inside the box in "
+              f"{inside}/{seeds} ({100 * inside / seeds:.1f} %); largest half width / "
+              f"paper rho {ratio:.2e} (1/{1 / ratio:.0f})")
+
+
+def bench_widths() -> None:
+    p = BOX.sample(1, 11)[0]
+    print("widths: half widths of the box, delta 1e-3, one TRUE set, one noise draw")
+    print("  " + f"{'data':>6}" + "".join(f"{k:>10}" for k in PARAM_NAMES))
+    for duration in (5.0, 20.0, 80.0):
+        v, u = data(p, duration, 1e-3, 3)
+        ident = identify(v, u, noise=1e-3)
+        assert ident.contains(p)
+        print("  " + f"{duration:5g}s" + "".join(
+            f"{0.5 * (ident.box[k][1] - ident.box[k][0]):10.2e}" for k in PARAM_NAMES))
+
+
+def bench_gain() -> None:
+    from hyst_vsc_ros import cli, experiment
+    from hyst_vsc_ros.core import metrics
+    from hyst_vsc_ros.core.simulate import simulate
+    from hyst_vsc_ros.offline import Run
+
+    with tempfile.TemporaryDirectory() as tmp:
+        quiet = {"stdout": subprocess.DEVNULL}
+        subprocess.run([sys.executable, "-m", "hyst_vsc_ros.cli", "excite", str(FIG3),
+                        "--out", f"{tmp}/ex", "--measurement-noise", "1e-3"], check=True,
+                       cwd=ROOT, **quiet, stderr=subprocess.DEVNULL)
+        code = cli.main(["identify", f"{tmp}/ex/log", "--base", str(FIG3), "--out",
+                         f"{tmp}/id", "--noise", "1e-3", "--no-plot"])
+        assert code == 0
+        identified = Path(f"{tmp}/id/identified.yaml")
+        paper = Run.from_file(FIG3)
+        truth = paper.true_hysteresis()
+        plant = experiment.true_plant(paper.params["plant"])
+        x0 = experiment.initial_state(paper.params["plant"])
+        print("gain: same TRUE actuator and plant (config/fig3.yaml, seed 1), 5 s, lambda 7")
+        print(f"  {'epsilon':>7} {'box':>10} {'final |e|':>10} {'TV(u)':>9} {'effort':>7}")
+        for eps in (0.0, 0.05):
+            for name, path in (("paper", FIG3), ("identified", identified)):
+                run = Run.from_file(path, {"epsilon": eps})
+                law = experiment.make_law(run.params["controller"])
+                act = experiment.make_actuator(paper.params["actuator"], truth)
+                res = simulate(plant, act, law, x0, 5.0, control_period=run.control_period,
+                               dt=run.dt, surface=law.surface)
+                e = res.x[:, 0] - run.value("controller", "x_ref")
+                print(f"  {eps:7g} {name:>10} {metrics.final_error(e):10.2e} "
+                      f"{metrics.total_variation(res.u):9.1f} "
+                      f"{metrics.control_effort(res.t, res.u):7.2f}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="5 sets, 10 seeds")
+    ap.add_argument("--sets", type=int, default=50, help="noiseless TRUE sets (50)")
+    ap.add_argument("--seeds", type=int, default=200, help="noise seeds per delta (200)")
+    ap.add_argument("--only", choices=("time", "noiseless", "noise", "widths", "gain"))
+    args = ap.parse_args()
+    sets, seeds = (5, 10) if args.quick else (args.sets, args.seeds)
+    parts = {"time": bench_time, "noiseless": lambda: bench_noiseless(sets),
+             "noise": lambda: bench_noise(seeds), "widths": bench_widths, "gain": bench_gain}
+    for name, fn in parts.items():
+        if args.only in (None, name):
+            fn()
+            sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()
