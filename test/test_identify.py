@@ -103,8 +103,10 @@ def test_line_set_of_two_points_is_the_closed_form_parallelogram():
     # |0 - c| <= d and |1 - (m + c)| <= d: c in [-d, d], m in [1 - 2d, 1 + 2d]
     d = 0.01
     s = line_set(np.array([0.0, 1.0]), np.array([0.0, 1.0]), d)
-    assert s.m == pytest.approx((1 - 2 * d, 1 + 2 * d), abs=1e-12)
-    assert s.c == pytest.approx((-d, d), abs=1e-12)
+    assert s.m == pytest.approx((1 - 2 * d, 1 + 2 * d), abs=1e-8)
+    assert s.c == pytest.approx((-d, d), abs=1e-8)
+    # an outer bound: the solver's tolerance is padded outwards, never inwards
+    assert s.m[0] <= 1 - 2 * d and s.m[1] >= 1 + 2 * d and s.c[0] <= -d and s.c[1] >= d
 
 
 def test_line_set_contains_the_truth_and_shrinks_with_more_data():

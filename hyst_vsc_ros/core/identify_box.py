@@ -21,6 +21,12 @@ import numpy as np
 __all__ = ["BoxError", "LineSet", "line_set", "parameter_box"]
 
 
+#: HiGHS's feasibility tolerances (default 1e-7), tightened: the strips can be 1e-6 wide.
+_HIGHS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
+#: Relative outward padding of each LP bound (a few times the tolerance above).
+_PAD = 1e-9
+
+
 class BoxError(ValueError):
     """No (m, c) is consistent with the samples and the noise bound (the message says why)."""
 
@@ -108,7 +114,7 @@ def line_set(v: np.ndarray, u: np.ndarray, delta: float, name: str = "line") -> 
     out = []
     for cost in ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)):
         res = linprog(np.array(cost), A_ub=a_ub, b_ub=b_ub, bounds=[(None, None)] * 2,
-                      method="highs")
+                      method="highs", options=_HIGHS)
         if res.status == 2:
             raise BoxError(f"line {name}: no (slope, intercept) is within delta = {delta:g} "
                            f"of all its {len(v)} samples; the noise bound is too small or "
@@ -116,8 +122,11 @@ def line_set(v: np.ndarray, u: np.ndarray, delta: float, name: str = "line") -> 
         if res.status != 0:
             raise BoxError(f"line {name}: linear program failed ({res.message})")
         out.append(float(np.dot(cost, res.x)))
-    return LineSet(m=(out[0], -out[1]), c=(out[2], -out[3]), samples=len(v),
-                   constraints=len(b_ub))
+    # the solver meets each row to its tolerance: move the bounds out by that much
+    pad_m = _PAD * (1.0 + abs(out[0]) + abs(out[1]))
+    pad_c = _PAD * (1.0 + abs(out[2]) + abs(out[3]))
+    return LineSet(m=(out[0] - pad_m, -out[1] + pad_m), c=(out[2] - pad_c, -out[3] + pad_c),
+                   samples=len(v), constraints=len(b_ub))
 
 
 def _ratio(c: tuple[float, float], m: tuple[float, float]) -> tuple[float, float]:
