@@ -22,7 +22,9 @@ Prints
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import io
 import subprocess
 import sys
 import tempfile
@@ -124,7 +126,7 @@ def bench_widths() -> None:
             f"{0.5 * (ident.box[k][1] - ident.box[k][0]):10.2e}" for k in PARAM_NAMES))
 
 
-def bench_gain() -> None:
+def bench_gain(png: str | None = None) -> None:
     from hyst_vsc_ros import cli, experiment
     from hyst_vsc_ros.core import metrics
     from hyst_vsc_ros.core.simulate import simulate
@@ -135,8 +137,10 @@ def bench_gain() -> None:
         subprocess.run([sys.executable, "-m", "hyst_vsc_ros.cli", "excite", str(FIG3),
                         "--out", f"{tmp}/ex", "--measurement-noise", "1e-3"], check=True,
                        cwd=ROOT, **quiet, stderr=subprocess.DEVNULL)
-        code = cli.main(["identify", f"{tmp}/ex/log", "--base", str(FIG3), "--out",
-                         f"{tmp}/id", "--noise", "1e-3", "--no-plot"])
+        with contextlib.redirect_stdout(io.StringIO()), \
+                contextlib.redirect_stderr(io.StringIO()):
+            code = cli.main(["identify", f"{tmp}/ex/log", "--base", str(FIG3), "--out",
+                             f"{tmp}/id", "--noise", "1e-3", "--no-plot"])
         assert code == 0
         identified = Path(f"{tmp}/id/identified.yaml")
         paper = Run.from_file(FIG3)
@@ -145,6 +149,7 @@ def bench_gain() -> None:
         x0 = experiment.initial_state(paper.params["plant"])
         print("gain: same TRUE actuator and plant (config/fig3.yaml, seed 1), 5 s, lambda 7")
         print(f"  {'epsilon':>7} {'box':>10} {'final |e|':>10} {'TV(u)':>9} {'effort':>7}")
+        runs = {}
         for eps in (0.0, 0.05):
             for name, path in (("paper", FIG3), ("identified", identified)):
                 run = Run.from_file(path, {"epsilon": eps})
@@ -153,9 +158,41 @@ def bench_gain() -> None:
                 res = simulate(plant, act, law, x0, 5.0, control_period=run.control_period,
                                dt=run.dt, surface=law.surface)
                 e = res.x[:, 0] - run.value("controller", "x_ref")
+                runs[eps, name] = res
                 print(f"  {eps:7g} {name:>10} {metrics.final_error(e):10.2e} "
                       f"{metrics.total_variation(res.u):9.1f} "
                       f"{metrics.control_effort(res.t, res.u):7.2f}")
+
+
+        if png:
+            _gain_figure(runs, png)
+            print(f"  figure: {png}")
+
+
+def _gain_figure(runs: dict, png: str) -> None:
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(13, 7.5), layout="constrained")
+    axes = fig.subplots(2, 2, sharex=True)
+    colors = {"paper": "tab:red", "identified": "tab:blue"}
+    for col, eps in enumerate((0.0, 0.05)):
+        for name in ("paper", "identified"):
+            res = runs[eps, name]
+            axes[0, col].plot(res.t, res.x[:, 0], color=colors[name], lw=1,
+                              label=f"law on the {name} box")
+            axes[1, col].plot(res.t, res.u, color=colors[name], lw=0.6, alpha=0.8,
+                              label=f"u, {name} box")
+        axes[0, col].set_title(f"epsilon = {eps:g}" + (" (switching)" if eps == 0 else
+                                                        " (boundary layer, Fig. 3)"))
+        axes[0, col].set_ylabel("x1, link angle [rad]")
+        axes[1, col].set_ylabel("u, actuator output (the plant's input)")
+        axes[1, col].set_xlabel("t [s]")
+        for ax in axes[:, col]:
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=8)
+    fig.suptitle("same TRUE actuator and plant (config/fig3.yaml, seed 1): Theorem 3.1 "
+                 "designed on the paper's box vs on the identified box")
+    fig.savefig(png, dpi=110)
 
 
 def main() -> None:
@@ -165,10 +202,12 @@ def main() -> None:
     ap.add_argument("--sets", type=int, default=50, help="noiseless TRUE sets (50)")
     ap.add_argument("--seeds", type=int, default=200, help="noise seeds per delta (200)")
     ap.add_argument("--only", choices=("time", "noiseless", "noise", "widths", "gain"))
+    ap.add_argument("--gain-png", default=None, help="write the gain runs' figure here")
     args = ap.parse_args()
     sets, seeds = (5, 10) if args.quick else (args.sets, args.seeds)
     parts = {"time": bench_time, "noiseless": lambda: bench_noiseless(sets),
-             "noise": lambda: bench_noise(seeds), "widths": bench_widths, "gain": bench_gain}
+             "noise": lambda: bench_noise(seeds), "widths": bench_widths,
+             "gain": lambda: bench_gain(args.gain_png)}
     for name, fn in parts.items():
         if args.only in (None, name):
             fn()

@@ -88,13 +88,16 @@ def identified_sections(base: dict[str, dict[str, Any]], values: dict[str, float
 
 def summary(record: Record, ident: Identification, seconds: float) -> dict[str, Any]:
     """The content of identify.json."""
+    est = ident.estimate
     data: dict[str, Any] = {
         "input": record.source, "kind": record.kind, "samples": len(record),
         "duration_s": float(record.t[-1]), "seconds": seconds, "noise": ident.noise,
         "margin_v": ident.margin,
-        "estimate": ident.params.as_dict(), "line_fit": ident.params_lines.as_dict(),
-        "derived": {"v1": ident.params.v1, "v2": ident.params.v2, "v3": ident.params.v3,
-                    "v4": ident.params.v4, "c_s": ident.params.c_s, "c_i": ident.params.c_i},
+        "estimate": est.as_dict(),
+        "estimate_is": "box centre" if ident.box is not None else "least-squares fit",
+        "fit": ident.params.as_dict(), "line_fit": ident.params_lines.as_dict(),
+        "derived": {"v1": est.v1, "v2": est.v2, "v3": est.v3, "v4": est.v4,
+                    "c_s": est.c_s, "c_i": est.c_i},
         "residual": {"rms": float(np.sqrt(np.mean(ident.residual ** 2))),
                      "max_abs": float(np.max(np.abs(ident.residual)))},
         "refine": ident.refine, "notes": ident.notes,
@@ -112,8 +115,10 @@ def summary(record: Record, ident: Identification, seconds: float) -> dict[str, 
         p = HysteresisParams.from_mapping(truth)
         data["truth"] = {
             "params": p.as_dict(),
-            "relative_error": {k: abs(getattr(ident.params, k) - x) / max(abs(x), 1e-12)
+            "relative_error": {k: abs(getattr(est, k) - x) / max(abs(x), 1e-12)
                                for k, x in p.as_dict().items()},
+            "relative_error_fit": {k: abs(getattr(ident.params, k) - x) / max(abs(x), 1e-12)
+                                   for k, x in p.as_dict().items()},
             "inside_box": ident.contains(p) if ident.box is not None else None}
     return data
 
@@ -199,10 +204,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _print_table(ident: Identification, data: dict[str, Any]) -> None:
-    rows = [f"{'param':<6} {'estimate':>12} " + (f"{'box low':>12} {'box high':>12} "
+    what = "centre" if ident.box else "estimate"
+    rows = [f"{'param':<6} {what:>12} " + (f"{'box low':>12} {'box high':>12} "
                                                   f"{'half width':>11}" if ident.box else "")]
     for k in PARAM_NAMES:
-        line = f"{k:<6} {getattr(ident.params, k):12.6g} "
+        line = f"{k:<6} {getattr(ident.estimate, k):12.6g} "
         if ident.box:
             lo, hi = ident.box[k]
             line += f"{lo:12.6g} {hi:12.6g} {0.5 * (hi - lo):11.3g}"

@@ -289,24 +289,32 @@ def _params(theta: np.ndarray, what: str) -> HysteresisParams:
 
 
 # ---------------------------------------------------------------- step 4
-def _refine(theta: np.ndarray, v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, Any]:
+def _refine(theta: np.ndarray, v: np.ndarray, u: np.ndarray
+            ) -> tuple[np.ndarray, float, Any]:
+    """Output-error least squares over the ten parameters and the initial output.
+
+    The initial output is free too: taking the first (noisy) sample as the state would
+    shift the whole first inner line by its error, and the parameters with it.
+    """
     from scipy.optimize import least_squares
 
     big = 10.0 * (float(np.ptp(u)) + 1.0)
 
     def residual(x: np.ndarray) -> np.ndarray:
-        if not geometry_ok(x):
+        th = x[:10]
+        if not geometry_ok(th):
             return np.full(len(u), big)
-        v0, u0 = _initial_state(x, float(v[0]), float(u[0]))
-        return simulate_path(x, v, v0, u0) - u
+        v0, u0 = _initial_state(th, float(v[0]), float(x[10]))
+        return simulate_path(th, v, v0, u0) - u
 
-    scale = np.maximum(np.abs(theta), 1e-3)
-    res = least_squares(residual, theta, x_scale=scale, method="lm", xtol=1e-15,
-                        ftol=1e-15, gtol=1e-15, max_nfev=200)
-    start_cost = 0.5 * float(np.sum(residual(theta) ** 2))
-    if not geometry_ok(res.x) or res.cost > start_cost:
-        return theta, res
-    return res.x, res
+    x0 = np.append(theta, _initial_state(theta, float(v[0]), float(u[0]))[1])
+    scale = np.maximum(np.abs(x0), 1e-3)
+    res = least_squares(residual, x0, x_scale=scale, method="lm", xtol=1e-15,
+                        ftol=1e-15, gtol=1e-15, max_nfev=300)
+    start_cost = 0.5 * float(np.sum(residual(x0) ** 2))
+    if not geometry_ok(res.x[:10]) or res.cost > start_cost:
+        return theta, float(x0[10]), res
+    return res.x[:10], float(_initial_state(res.x[:10], float(v[0]), float(res.x[10]))[1]), res
 
 
 # ---------------------------------------------------------------- result
@@ -314,10 +322,11 @@ def _refine(theta: np.ndarray, v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray
 class Identification:
     """What :func:`identify` found.
 
-    ``params`` is the refined estimate, ``params_lines`` the line fits before the
-    refinement; ``segment`` (K,) the segment code of each sample (``SEGMENT_LABELS``)
-    on the path of ``params`` and ``used`` (K,) whether the sample was used for the
-    line it is on; ``residual`` u - the simulated output; ``box`` the parameter
+    ``params`` is the refined least-squares fit, ``params_lines`` the line fits before
+    the refinement, :attr:`estimate` the box centre (with a box) or ``params``;
+    ``segment`` (K,) the segment code of each sample (``SEGMENT_LABELS``) on the path of
+    ``params`` and ``used`` (K,) whether the sample was used for the line it is on;
+    ``residual`` u - the simulated output of the fit; ``box`` the parameter
     intervals (with a noise bound) and ``line_sets`` the (m, c) intervals per line.
     """
 
@@ -332,6 +341,12 @@ class Identification:
     line_sets: dict[str, LineSet] | None = None
     refine: dict[str, Any] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+
+    @property
+    def estimate(self) -> HysteresisParams:
+        """The box centre with a box (its error is at most the half widths, and much
+        smaller than the least-squares fit's under bounded noise), else ``params``."""
+        return self.uncertainty_box().nominal if self.box is not None else self.params
 
     def samples(self, line: str) -> np.ndarray:
         """Indices of the samples used for ``line``."""
@@ -419,13 +434,14 @@ def identify(v: Any, u: Any, *, noise: float | None = None,
         theta = _theta_from_lines(_fit_lines(v, u, lab, keep, prior))
     theta_lines = theta.copy()
     info: dict[str, Any] = {}
+    u_first = float(u[0])
     if refine:
-        theta, res = _refine(theta, v, u)
+        theta, u_first, res = _refine(theta, v, u)
         info = {"evaluations": int(res.nfev), "status": int(res.status),
                 "message": str(res.message), "cost": float(res.cost)}
     params = _params(theta, "estimate")
-    lab, keep = classify(theta, v, float(u[0]), floor)
-    v0, u0 = _initial_state(theta, float(v[0]), float(u[0]))
+    lab, keep = classify(theta, v, u_first, floor)
+    v0, u0 = _initial_state(theta, float(v[0]), u_first)
     residual = u - simulate_path(theta, v, v0, u0)
     result = Identification(params=params, params_lines=_params(theta_lines, "line fit"),
                             segment=lab, used=keep & (lab != _INTERIOR), residual=residual,
@@ -434,7 +450,7 @@ def identify(v: Any, u: Any, *, noise: float | None = None,
         return result
     mu = floor
     for _ in range(4):
-        lab, keep = classify(theta, v, float(u[0]), mu)
+        lab, keep = classify(theta, v, u_first, mu)
         sets = {}
         for name in LINES:
             sel = keep & (lab == _CODE[name])

@@ -57,7 +57,7 @@ def identify_figure(t: np.ndarray, v: np.ndarray, u: np.ndarray, ident: Identifi
             bv, bu = _loop_polyline(p, v_lo, v_hi)
             ax.plot(bv, bu, color="0.35", lw=0.5, alpha=0.5, zorder=3,
                     label="loops of the box's vertices" if k == 0 else None)
-    plot_characteristic(ident.params, ax=ax, v_range=(v_lo, v_hi), legend=False)
+    plot_characteristic(ident.estimate, ax=ax, v_range=(v_lo, v_hi), legend=False)
     if truth is not None:
         tv, tu = _loop_polyline(truth, v_lo, v_hi)
         ax.plot(tv, tu, color="black", lw=1.0, ls=":", zorder=4, label="TRUE (from the log)")
