@@ -1,4 +1,4 @@
-"""Benchmark and targets of ``hyst-vsc identify`` (issue 17; docs/identification.md).
+"""Benchmark and targets of ``hyst-vsc identify`` (docs/identification.md).
 
     .venv/bin/python bench/bench_identify.py              # everything (~10 min here)
     .venv/bin/python bench/bench_identify.py --quick      # 5 sets, 10 seeds (~1 min)

@@ -1,4 +1,4 @@
-"""Identification of the hysteresis (issue 17): data with a known truth, the targets checked.
+"""Identification of the hysteresis: data with a known truth, the targets checked.
 
 The truth is drawn from the paper's box (Section 5: m_j ±15 %, c_j ±35 % around the
 nominal values; m_s = m_i = 1 ±15 %), the data are its exact map (eqs. 4-6) under the

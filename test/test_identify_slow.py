@@ -1,4 +1,4 @@
-"""The identification targets of issue 17 at full size (slow: ~3 min here).
+"""The identification targets at full size (slow: ~3 min here).
 
 50 TRUE sets from the paper's box with noiseless exciter data (20 s at 1 kHz): every
 parameter within 1e-6 relative.  Bounded uniform noise, delta in 1e-4, 1e-3, 1e-2, 50
