@@ -10,11 +10,27 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_identify import PAPER_BOX, PAPER_RHO, V, record, rel_error
 
+from hyst_vsc_ros.core.excitation import ExcitationSpec, excitation
+from hyst_vsc_ros.core.hysteresis import ExtendedHysteresis, HysteresisParams
 from hyst_vsc_ros.core.identify import identify
+from hyst_vsc_ros.core.identify_path import simulate_path
+from hyst_vsc_ros.core.uncertainty import UncertaintyBox
 
 pytestmark = pytest.mark.slow
+
+PAPER_BOX = UncertaintyBox.relative(HysteresisParams.section5())
+PAPER_RHO = {**{f"m_{j}": PAPER_BOX.rho_m[j] for j in "rltbsi"},
+             **{f"c_{j}": PAPER_BOX.rho_c[j] for j in "rltb"}}
+_, V = excitation(ExcitationSpec.for_box(PAPER_BOX))  # 20 s at 1 kHz
+
+
+def record(p: HysteresisParams) -> np.ndarray:
+    return simulate_path(p.as_array(), V, *ExtendedHysteresis(p, float(V[0])).state)
+
+
+def rel_error(p: HysteresisParams, q: HysteresisParams) -> float:
+    return float(np.max(np.abs(p.as_array() - q.as_array()) / np.abs(q.as_array())))
 
 
 def test_fifty_noiseless_sets_every_parameter_within_1e_6():
