@@ -372,13 +372,28 @@ class Identification:
         return all(lo <= getattr(p, k) <= hi for k, (lo, hi) in self.box.items())
 
 
-def _margin_for(box: dict[str, tuple[float, float]], floor: float) -> float:
-    ub = UncertaintyBox(_params(np.array([0.5 * sum(box[k]) for k in PARAM_NAMES]), "box"),
-                        {j: 0.5 * (box[f"m_{j}"][1] - box[f"m_{j}"][0]) for j in LINES},
-                        {j: 0.5 * (box[f"c_{j}"][1] - box[f"c_{j}"][0])
-                         for j in ("t", "l", "r", "b")})
-    half = max(0.5 * (hi - lo) for lo, hi in ub.corner_bounds().values())
-    return max(floor, 3.0 * half)
+#: The lines that meet at each corner (Section 2.1).
+_CORNER_LINES = {"v1": ("l", "t"), "v2": ("r", "b"), "v3": ("r", "t"), "v4": ("l", "b")}
+
+
+def _margin_for(sets: dict[str, LineSet], theta: np.ndarray, floor: float) -> float:
+    """Three times the largest uncertainty of a corner's abscissa over the line sets.
+
+    A corner of lines j, k at v* moves by at most (spread_j(v*) + spread_k(v*)) / |m_j -
+    m_k| (first order), the spreads being the exact ranges of each line's value at v*
+    over its feasible polygon.
+    """
+    c = corners(theta)
+    worst = 0.0
+    for name, (j, k) in _CORNER_LINES.items():
+        vc = c[name]
+        spread = 0.0
+        for line in (j, k):
+            lo, hi = sets[line].value_range(vc)
+            spread += hi - lo
+        slopes = abs(theta[PARAM_NAMES.index(f"m_{j}")] - theta[PARAM_NAMES.index(f"m_{k}")])
+        worst = max(worst, 0.5 * spread / slopes)
+    return max(floor, 3.0 * worst)
 
 
 def identify(v: Any, u: Any, *, noise: float | None = None,
@@ -449,29 +464,40 @@ def identify(v: Any, u: Any, *, noise: float | None = None,
     if noise is None:
         return result
     mu = floor
-    for _ in range(4):
+    found: tuple[Any, ...] | None = None
+    for _ in range(6):
         lab, keep = classify(theta, v, u_first, mu)
+        counts = {name: int((keep & (lab == _CODE[name])).sum()) for name in LINES}
+        short = [name for name, n in counts.items() if n < MIN_LINE_SAMPLES]
+        if short and found is not None:
+            # the margin the box asks for leaves a line without samples: keep the last box
+            notes.append(f"the margin {mu:.4g} v the box asks for would leave line "
+                         f"{short[0]} without samples; kept margin {found[4]:.4g} v")
+            break
+        if short:
+            name = short[0]
+            raise IdentifyError(f"line {name}: only {counts[name]} samples are unambiguous "
+                                f"at margin {mu:.3g}; the record needs more of "
+                                f"{line_requirement(name, params)}")
         sets = {}
         for name in LINES:
             sel = keep & (lab == _CODE[name])
-            if sel.sum() < MIN_LINE_SAMPLES:
-                raise IdentifyError(f"line {name}: only {int(sel.sum())} samples are "
-                                    f"unambiguous at margin {mu:.3g}; the record needs "
-                                    f"more of {line_requirement(name, params)}")
             try:
                 sets[name] = line_set(v[sel], u[sel], noise, name)
             except BoxError as err:
                 raise IdentifyError(str(err)) from None
-        box = parameter_box(sets)
+        found = (lab, keep, parameter_box(sets), sets, mu)
         try:
-            need = _margin_for(box, floor)
-        except (IdentifyError, UncertaintyError):
+            need = _margin_for(sets, theta, floor)
+        except BoxError:
             need = mu
         if need <= mu:
             break
         mu = need
     else:
         notes.append(f"the margin did not settle; last margin {mu:.4g} v")
+    assert found is not None
+    lab, keep, box, sets, mu = found
     result.segment, result.used = lab, keep & (lab != _INTERIOR)
     result.margin, result.box, result.line_sets = mu, box, sets
     return result

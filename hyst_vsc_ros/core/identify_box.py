@@ -14,7 +14,7 @@ ten parameters by interval arithmetic (c_r = -c / m_r for line r, likewise l).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,6 +39,27 @@ class LineSet:
     c: tuple[float, float]
     samples: int
     constraints: int
+    a_ub: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)), repr=False)
+    b_ub: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+
+    def value_range(self, v: float) -> tuple[float, float]:
+        """Exact (min, max) of m v + c over the polygon (two LPs): the line's spread at v.
+
+        Tighter than the (m, c) rectangle: over the strips, m and c are correlated (the
+        line pivots about its data), so the rectangle's corners are far outside.
+        """
+        from scipy.optimize import linprog
+
+        out = []
+        for sign in (1.0, -1.0):
+            res = linprog(sign * np.array([v, 1.0]), A_ub=self.a_ub, b_ub=self.b_ub,
+                          bounds=[(None, None)] * 2, method="highs", options=_HIGHS)
+            if res.status != 0:
+                raise BoxError(f"line value at v = {v:g}: linear program failed "
+                               f"({res.message})")
+            out.append(sign * float(res.fun))
+        pad = _PAD * (1.0 + abs(out[0]) + abs(out[1]))
+        return out[0] - pad, out[1] + pad
 
     def as_dict(self) -> dict[str, object]:
         return {"m": list(self.m), "c": list(self.c), "samples": self.samples,
@@ -126,7 +147,7 @@ def line_set(v: np.ndarray, u: np.ndarray, delta: float, name: str = "line") -> 
     pad_m = _PAD * (1.0 + abs(out[0]) + abs(out[1]))
     pad_c = _PAD * (1.0 + abs(out[2]) + abs(out[3]))
     return LineSet(m=(out[0] - pad_m, -out[1] + pad_m), c=(out[2] - pad_c, -out[3] + pad_c),
-                   samples=len(v), constraints=len(b_ub))
+                   samples=len(v), constraints=len(b_ub), a_ub=a_ub, b_ub=b_ub)
 
 
 def _ratio(c: tuple[float, float], m: tuple[float, float]) -> tuple[float, float]:
