@@ -191,7 +191,8 @@ def main(argv: list[str] | None = None) -> int:
                         title=f"hyst-vsc identify: {Path(args.input).name}"
                               + (f", noise bound {args.noise:g}" if args.noise else ""),
                         banner=banner,
-                        truth=HysteresisParams.from_mapping(truth) if truth else None)
+                        truth=HysteresisParams.from_mapping(truth) if truth else None,
+                        base_rho=_base_rho(base))
     _print_table(ident, data)
     if ident.box is None:
         print("note: no --noise given: identified.yaml keeps the base file's rho.*; give a "
@@ -201,6 +202,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"wrote {out}/identified.yaml, identify.json, samples.csv"
           + ("" if args.no_plot else ", identify.png") + f" ({seconds:.2f} s)")
     return 1 if banner else 0
+
+
+def _base_rho(base: dict[str, dict[str, Any]]) -> dict[str, float]:
+    p = node_params(base, "controller")
+    return {k: float(p.get(f"rho.{k}", experiment.SPECS[f"rho.{k}"].default))
+            for k in PARAM_NAMES}
 
 
 def _print_table(ident: Identification, data: dict[str, Any]) -> None:

@@ -35,20 +35,28 @@ def _loop_polyline(p: HysteresisParams, v_lo: float, v_hi: float) -> tuple[list[
 
 def identify_figure(t: np.ndarray, v: np.ndarray, u: np.ndarray, ident: Identification,
                     out_png: str | Path, title: str = "", banner: str = "",
-                    truth: HysteresisParams | None = None) -> Path:
-    """Write the figure (module docstring) to ``out_png``; returns the path."""
-    fig = Figure(figsize=(14, 6.2), layout="constrained")
-    ax, ax_r = fig.subplots(1, 2, width_ratios=[1.25, 1])
+                    truth: HysteresisParams | None = None,
+                    base_rho: dict[str, float] | None = None) -> Path:
+    """Write the figure (module docstring) to ``out_png``; returns the path.
+
+    With a box and ``base_rho`` (the base file's rho per parameter) a third panel
+    compares the box's half widths with those bounds.
+    """
+    fig = Figure(figsize=(14, 7.5), layout="constrained")
+    grid = fig.add_gridspec(2, 2, width_ratios=[1.25, 1], height_ratios=[1.3, 1])
+    ax = fig.add_subplot(grid[:, 0])
+    ax_r = fig.add_subplot(grid[0, 1])
+    ax_b = fig.add_subplot(grid[1, 1])
     stride = max(1, len(v) // _MAX_POINTS)
     sl = slice(None, None, stride)
     vv, uu = v[sl], u[sl]
     seg, used = ident.segment[sl], ident.used[sl]
-    dots = {"ls": "", "marker": ".", "ms": 2.5, "rasterized": True}
+    dots = {"ls": "", "marker": ".", "ms": 2.0, "rasterized": True}
     ax.plot(vv[~used], uu[~used], color="0.7", zorder=1,
             label="not used (interior, or near a corner)", **dots)
     for name in LINES:
         sel = used & (seg == SEGMENT_LABELS.index(name))
-        ax.plot(vv[sel], uu[sel], color=SEGMENT_COLORS[name], zorder=2,
+        ax.plot(vv[sel], uu[sel], color=SEGMENT_COLORS[name], zorder=6, mec="black", mew=0.1,
                 label=f"used for {name} ({len(ident.samples(name))})", **dots)
     v_lo, v_hi = float(v.min()), float(v.max())
     if ident.box is not None:
@@ -78,6 +86,24 @@ def identify_figure(t: np.ndarray, v: np.ndarray, u: np.ndarray, ident: Identifi
                    f"{float(np.max(np.abs(ident.residual))):.3g})")
     ax_r.grid(True, alpha=0.3)
     ax_r.legend(loc="upper right", fontsize=8)
+    if ident.box is not None:
+        names = list(ident.box)
+        half = [0.5 * (ident.box[k][1] - ident.box[k][0]) for k in names]
+        x = np.arange(len(names))
+        ax_b.bar(x - 0.2, half, width=0.4, color="tab:blue", label="identified half width")
+        if base_rho:
+            ax_b.bar(x + 0.2, [base_rho.get(k, np.nan) for k in names], width=0.4,
+                     color="0.6", label="rho of the base file")
+        ax_b.set_yscale("log")
+        ax_b.set_xticks(x, names)
+        ax_b.set_ylabel("half width [parameter units]")
+        ax_b.set_title("the guaranteed box")
+        ax_b.grid(True, axis="y", alpha=0.3)
+        ax_b.legend(fontsize=8)
+    else:
+        ax_b.axis("off")
+        ax_b.text(0.5, 0.5, "no --noise bound: no guaranteed box", ha="center",
+                  va="center", transform=ax_b.transAxes)
     if title:
         fig.suptitle(title)
     if banner:
