@@ -9,10 +9,11 @@ the actuator reads, QoS of :mod:`hyst_vsc_ros.topics`), one sample per period of
 parameters (the same file the actuator reads): loops ``excitation.margin`` past its
 worst corners, reversals inside the nominal [v4, v3]; ``excitation.range: given`` takes
 ``excitation.v_min`` ... instead.  It starts once ``v`` has matched the actuator (and
-the recorder, with ``wait_for_recorder``), and publishes the spec as JSON on
-``exciter/excitation`` (std_msgs/String, TRANSIENT_LOCAL) and in its log, so a recording
-says what input it holds.  Recorded with the actuator (``hyst-vsc record``), the log is
-what ``hyst-vsc identify`` reads.  Invalid parameters: an error naming the rule, exit 2.
+the recorder, with ``wait_for_recorder``; after 10 s any reader of ``v``), and
+publishes the spec as JSON on ``exciter/excitation`` (std_msgs/String, TRANSIENT_LOCAL)
+and in its log, so a recording says what input it holds.  Recorded with the actuator
+(``hyst-vsc record``), the log is what ``hyst-vsc identify`` reads.  Invalid
+parameters: an error naming the rule, exit 2.
 """
 
 from __future__ import annotations
@@ -134,7 +135,10 @@ class ExciterNode(Node):
 
     def _on_gate(self) -> None:
         waited = time.monotonic() - self._gate_start
-        if not outputs_ready(self, self.publisher, self._need, waited):
+        # after the grace period any reader will do (a driver of another name), but one
+        # there must be: a sequence nobody reads is lost
+        if not (outputs_ready(self, self.publisher, self._need, waited)
+                and self.publisher.get_subscription_count() > 0):
             return
         self._gate.cancel()
         self.destroy_timer(self._gate)
