@@ -6,9 +6,11 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ._common import json_text
 
-__all__ = ["compare", "plot", "write_json"]
+__all__ = ["check_existing", "compare", "plot", "write_json"]
 
 
 def compare(result: dict[str, Any]) -> str:
@@ -38,39 +40,85 @@ def _edits(edits: dict[str, Any]) -> str:
     return ", ".join(f"{k}={v}" for k, v in edits.items())
 
 
+def _old(path: Path) -> dict[str, Any] | None:
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return old if isinstance(old, dict) else None
+
+
+def check_existing(path: Path, log: str, mode: str, force: bool) -> None:
+    """Refuse (FileExistsError) to replace, without ``force``, a ``resim.json`` of
+    another log or one that holds a result of ``mode`` already (adding the other mode
+    of the same log replaces nothing)."""
+    if force or not path.exists():
+        return
+    old = _old(path)
+    if old is None or old.get("log") != str(log):
+        raise FileExistsError(f"{path} exists and is not the resim.json of {log}; pass "
+                              f"--force to overwrite it")
+    if mode in old:
+        raise FileExistsError(f"{path} already holds the --{mode} result of {log}; pass "
+                              f"--force to overwrite it")
+
+
 def write_json(result: dict[str, Any], path: Path, force: bool) -> None:
-    doc: dict[str, Any] = {"log": result["log"]}
-    if path.exists():
-        try:
-            old = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError):
-            old = None
-        if isinstance(old, dict) and old.get("log") == result["log"]:
-            doc = old
-        elif not force:
-            raise FileExistsError(f"{path} exists and is not the resim.json of "
-                                  f"{result['log']}; pass --force to overwrite it")
+    """Write (or add this mode to) ``path``; see :func:`check_existing` for ``force``."""
+    check_existing(path, result["log"], result["mode"], force)
+    old = _old(path) if path.exists() else None
+    doc: dict[str, Any] = old if old is not None and old.get("log") == result["log"] else {
+        "log": result["log"]}
     doc[result["mode"]] = {k: v for k, v in result.items() if k not in ("series", "log")}
     path.write_text(json_text(doc))
 
 
-def plot(result: dict[str, Any], path: Path) -> None:
-    from matplotlib.figure import Figure
+#: Axis label of each re-simulated quantity.
+_QUANTITY = {"v": "v, commanded torque [N·m]", "u": "u, actuator torque [N·m]"}
 
-    series = [c for c in result["series"].values() if c.name != "segment"]
-    fig = Figure(figsize=(10, 3.2 * len(series) + 0.5), layout="constrained")
-    axes = fig.subplots(len(series), 2, squeeze=False)
-    for row, comp in zip(axes, series, strict=True):
-        row[0].plot(comp.t, comp.recorded, lw=1.0, label=f"recorded {comp.name}")
-        row[0].plot(comp.t, comp.resim, "--", lw=1.0, label=f"re-simulated {comp.name}")
-        row[0].legend(fontsize=8)
-        row[1].plot(comp.t, comp.resim - comp.recorded, lw=0.8)
-        row[1].set_title(f"{comp.name}: re-simulated - recorded")
-        for ax in row:
-            ax.set_xlabel("t [s] (log time)")
-            ax.grid(True, alpha=0.3)
-    title = f"resim --{result['mode']}: {result['log']}"
-    if result.get("edits"):
-        title += f" ({_edits(result['edits'])})"
-    fig.suptitle(title, fontsize=10)
-    fig.savefig(path, dpi=110)
+
+def plot(result: dict[str, Any], path: Path, banner: str = "") -> None:
+    """Recorded and re-simulated series (left) and their difference (right), against
+    the run's own time (the stamps of the states used: simulated time in sim mode)."""
+    from ..plotting import style
+
+    series = [c for c in result["series"].values()
+              if c.name not in ("segment", "retunes")]
+    xlabel = ("t [s] (stamp of the state used, from the first)"
+              if result["mode"] == "controller" else "t [s] (log time, from the first)")
+
+    @style.styled
+    def draw() -> Path:
+        fig = style.new_figure(2.9 * len(series) + 0.9)
+        axes = fig.subplots(len(series), 2, squeeze=False)
+        for row, comp in zip(axes, series, strict=True):
+            label = _QUANTITY.get(comp.name, comp.name)
+            row[0].plot(comp.t, comp.recorded, lw=1.0, label=f"recorded {comp.name}")
+            row[0].plot(comp.t, comp.resim, "--", lw=1.0, label=f"re-simulated {comp.name}")
+            row[0].set_ylabel(label)
+            row[0].set_title(f"{comp.name}: recorded and re-simulated")
+            row[0].legend(loc="upper right")
+            diff = comp.resim - comp.recorded
+            row[1].plot(comp.t, diff, lw=0.8, color="tab:red")
+            row[1].axhline(0.0, color="black", lw=0.6)
+            if not np.any(np.abs(diff[np.isfinite(diff)]) > 0):
+                row[1].set_ylim(-1.0, 1.0)
+                row[1].text(0.5, 0.62, "difference = 0 at every step", ha="center",
+                            transform=row[1].transAxes, color="0.25")
+            row[1].set_ylabel(f"re-simulated - recorded {label[label.index('['):]}"
+                              if "[" in label else "re-simulated - recorded")
+            row[1].set_title(f"{comp.name}: re-simulated - recorded")
+            for ax in row:
+                ax.set_xlabel(xlabel)
+        title = f"resim --{result['mode']}: {result['log']}"
+        if result.get("edits"):
+            title += f" (--set {_edits(result['edits'])})"
+        fig.suptitle(title)
+        style.tidy_legends(fig)
+        if banner:
+            from ..plotting.figures import add_banner
+
+            add_banner(fig, banner)
+        return style.save(fig, path)
+
+    draw()
