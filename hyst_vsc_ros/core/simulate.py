@@ -83,10 +83,6 @@ class SimResult:
     def __len__(self) -> int:
         return len(self.t)
 
-    @property
-    def x_final(self) -> np.ndarray:
-        return self.x[-1]
-
     def to_dict(self) -> dict[str, Any]:
         """Arrays and scalars as a flat dict (``np.savez(**r.to_dict())`` works).
 
@@ -263,7 +259,11 @@ def simulate(plant_true: Plant, actuator: Actuator, controller: Any, x0: Any,
             regs.append(region_fn())
         if k == n_steps:
             break
-        x = advance(x, u)
+        try:
+            x = advance(x, u)
+        except (ValueError, OverflowError):  # the state left the floats within the period
+            diverged = True  # (math.sin(inf) raises): as the batch simulator, diverged
+            break
         # nan compares False, so this also catches non-finite states
         if two:
             if not (abs(x[0]) <= max_state and abs(x[1]) <= max_state):
