@@ -1,0 +1,174 @@
+"""Set-membership bounds of a line from samples with a bounded error (docs/identification.md).
+
+Each sample (v_k, u_k) of a line u = m v + c, measured with |error| <= delta, says that
+(m, c) lies in the strip ``|u_k - (m v_k + c)| <= delta``.  The feasible set of the line
+is the intersection of its strips, a convex polygon; its extremes in m and in c are four
+linear programs (``scipy.optimize.linprog``, HiGHS).  Only the lower convex hull of the
+points (v_k, u_k + delta) and the upper hull of (v_k, u_k - delta) can bind, so the LPs
+are given those vertices only: the same polygon, far fewer rows.
+
+:func:`parameter_box` turns the (m, c) intervals of the six lines into intervals of the
+ten parameters by interval arithmetic (c_r = -c / m_r for line r, likewise l).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["BoxError", "LineSet", "line_set", "parameter_box"]
+
+
+#: HiGHS's feasibility tolerances (default 1e-7), tightened: the strips can be 1e-6 wide.
+_HIGHS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
+#: Relative outward padding of each LP bound (a few times the tolerance above).
+_PAD = 1e-9
+
+
+class BoxError(ValueError):
+    """No (m, c) is consistent with the samples and the noise bound (the message says why)."""
+
+
+@dataclass(frozen=True)
+class LineSet:
+    """Extremes of the feasible (m, c) polygon of one line."""
+
+    m: tuple[float, float]
+    c: tuple[float, float]
+    samples: int
+    constraints: int
+    a_ub: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)), repr=False)
+    b_ub: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+
+    def value_range(self, v: float) -> tuple[float, float]:
+        """Exact (min, max) of m v + c over the polygon (two LPs): the line's spread at v.
+
+        Tighter than the (m, c) rectangle: over the strips, m and c are correlated (the
+        line pivots about its data), so the rectangle's corners are far outside.
+        """
+        from scipy.optimize import linprog
+
+        out = []
+        for sign in (1.0, -1.0):
+            res = linprog(sign * np.array([v, 1.0]), A_ub=self.a_ub, b_ub=self.b_ub,
+                          bounds=[(None, None)] * 2, method="highs", options=_HIGHS)
+            if res.status != 0:
+                raise BoxError(f"line value at v = {v:g}: linear program failed "
+                               f"({res.message})")
+            out.append(sign * float(res.fun))
+        pad = _PAD * (1.0 + abs(out[0]) + abs(out[1]))
+        return out[0] - pad, out[1] + pad
+
+    def as_dict(self) -> dict[str, object]:
+        return {"m": list(self.m), "c": list(self.c), "samples": self.samples,
+                "binding_candidates": self.constraints}
+
+
+def _hull(x: np.ndarray, y: np.ndarray, lower: bool) -> np.ndarray:
+    """Indices of the lower (or upper) convex hull of points sorted by x (monotone chain)."""
+    sign = 1.0 if lower else -1.0
+    keep: list[int] = []
+    for k in range(len(x)):
+        while len(keep) >= 2:
+            i, j = keep[-2], keep[-1]
+            cross = (x[j] - x[i]) * (y[k] - y[i]) - (y[j] - y[i]) * (x[k] - x[i])
+            if sign * cross <= 0:
+                keep.pop()
+            else:
+                break
+        keep.append(k)
+    return np.asarray(keep, dtype=int)
+
+
+def _hull_vertices(x: np.ndarray, y: np.ndarray, lower: bool) -> np.ndarray:
+    """Indices of points that include the lower (upper) hull: qhull's vertices (a few
+    of the upper side too, harmless: the same polygon), or the monotone chain when the
+    points are collinear (qhull refuses a flat set)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    if len(x) > 64:
+        try:
+            return np.sort(ConvexHull(np.column_stack([x, y])).vertices)
+        except QhullError:
+            pass
+    return _hull(x, y, lower)
+
+
+def _reduce(v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points sorted by v, with equal v merged to their tightest values (min and max u)."""
+    order = np.argsort(v, kind="stable")
+    vs, us = v[order], u[order]
+    uniq, start = np.unique(vs, return_index=True)
+    lo = np.minimum.reduceat(us, start)
+    hi = np.maximum.reduceat(us, start)
+    return uniq, np.column_stack([lo, hi])
+
+
+def line_set(v: np.ndarray, u: np.ndarray, delta: float, name: str = "line") -> LineSet:
+    """Extremes of {(m, c): |u_k - (m v_k + c)| <= delta for every k} (module docstring).
+
+    Raises
+    ------
+    BoxError
+        Fewer than two distinct v, or the strips have no common point (the data are not
+        on one line within delta: a wrong bound, or samples of another segment).
+    """
+    from scipy.optimize import linprog
+
+    v = np.asarray(v, dtype=float)
+    u = np.asarray(u, dtype=float)
+    if len(np.unique(v)) < 2:
+        raise BoxError(f"line {name}: fewer than two distinct v among its samples")
+    vs, lohi = _reduce(v, u)
+    if np.any(lohi[:, 1] - lohi[:, 0] > 2 * delta):
+        raise BoxError(f"line {name}: two samples at the same v differ by more than "
+                       f"2 delta = {2 * delta:g}; the noise bound is too small")
+    top = lohi[:, 0] + delta       # m v + c <= u + delta: the line below these points
+    bottom = lohi[:, 1] - delta    # m v + c >= u - delta: above these
+    below = _hull_vertices(vs, top, lower=True)
+    above = _hull_vertices(vs, bottom, lower=False)
+    a_ub = np.vstack([np.column_stack([vs[below], np.ones(len(below))]),
+                      -np.column_stack([vs[above], np.ones(len(above))])])
+    b_ub = np.concatenate([top[below], -bottom[above]])
+    out = []
+    for cost in ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)):
+        res = linprog(np.array(cost), A_ub=a_ub, b_ub=b_ub, bounds=[(None, None)] * 2,
+                      method="highs", options=_HIGHS)
+        if res.status == 2:
+            raise BoxError(f"line {name}: no (slope, intercept) is within delta = {delta:g} "
+                           f"of all its {len(v)} samples; the noise bound is too small or "
+                           f"samples of another segment were taken for it")
+        if res.status != 0:
+            raise BoxError(f"line {name}: linear program failed ({res.message})")
+        out.append(float(np.dot(cost, res.x)))
+    # the solver meets each row to its tolerance: move the bounds out by that much
+    pad_m = _PAD * (1.0 + abs(out[0]) + abs(out[1]))
+    pad_c = _PAD * (1.0 + abs(out[2]) + abs(out[3]))
+    return LineSet(m=(out[0] - pad_m, -out[1] + pad_m), c=(out[2] - pad_c, -out[3] + pad_c),
+                   samples=len(v), constraints=len(b_ub), a_ub=a_ub, b_ub=b_ub)
+
+
+def _ratio(c: tuple[float, float], m: tuple[float, float]) -> tuple[float, float]:
+    """Interval of -c / m for c in [c0, c1], m in [m0, m1], m0 > 0."""
+    if not m[0] > 0:
+        raise BoxError(f"slope interval [{m[0]:.6g}, {m[1]:.6g}] reaches 0; the zero "
+                       f"crossing c = -intercept / slope is unbounded")
+    vals = [-ci / mi for ci in c for mi in m]
+    return min(vals), max(vals)
+
+
+def parameter_box(sets: Mapping[str, LineSet]) -> dict[str, tuple[float, float]]:
+    """Intervals of the ten parameters from the (m, c) intervals of lines r, l, t, b, s, i.
+
+    r: u = m_r v - m_r c_r and l likewise, so c_r = -c / m (interval quotient);
+    t and b: c_t, c_b are the intercepts; s, i: only their slopes are free parameters
+    (c_s, c_i are derived, Section 2.1).
+    """
+    box = {f"m_{j}": sets[j].m for j in ("r", "l", "t", "b", "s", "i")}
+    box["c_r"] = _ratio(sets["r"].c, sets["r"].m)
+    box["c_l"] = _ratio(sets["l"].c, sets["l"].m)
+    box["c_t"] = sets["t"].c
+    box["c_b"] = sets["b"].c
+    return box
