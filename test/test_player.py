@@ -516,7 +516,8 @@ def test_a_dropped_resume_reply_is_said_and_the_player_plays(bag, sink, monkeypa
                 client.call_async(Trigger.Request())
                 thread.join(timeout=30)
             player.destroy_node()
-            sink.destroy_client(client)
+            # the client is not destroyed here, while the sink's executor spins in its
+            # thread: it goes with the sink's node, after that executor has stopped
         err = capsys.readouterr().err
         assert result == [not drop]
         assert "player: resumed by a call of /player/resume" in err, err
