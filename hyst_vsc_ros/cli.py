@@ -11,6 +11,10 @@ Subcommands (each is also ``python -m <module>`` on its own)::
     hyst-vsc record DIR                                          record the topics of a run
     hyst-vsc plot-loop [--preset ...] --out PNG                  the hysteresis characteristic
     hyst-vsc figures PARAMS.yaml --out PNG                       the paper's four panels
+    hyst-vsc certify PARAMS.yaml [-n 20]                         robustness over the whole box
+    hyst-vsc design-map PARAMS.yaml                              metrics over (lambda, epsilon)
+    hyst-vsc excite PARAMS.yaml --out DIR                        an input that visits every line
+    hyst-vsc identify LOG|CSV --out DIR [--noise D]              hysteresis and box from data
 
 Any subcommand takes ``-h``; ``hyst-vsc --version`` prints the version.  Exit codes: 0
 done, 2 bad input (one line on stderr, nothing written; also no command at all), others
