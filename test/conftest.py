@@ -11,7 +11,6 @@ Plots render off-screen.
 from __future__ import annotations
 
 import os
-import random
 import signal
 import socket
 import sys
@@ -21,46 +20,18 @@ from pathlib import Path
 
 import pytest
 
-#: Fast DDS's ports of domain d are 7400 + 250 d + 0..249 (RTPS port mapping: PB 7400,
-#: DG 250); domains up to 100 stay below Linux's ephemeral ports (32768 and up).
-_PORT_BASE, _PORTS_PER_DOMAIN, _DOMAINS = 7400, 250, range(1, 101)
-
-
-def _bound_udp_ports() -> set[int]:
-    ports = set()
-    for table in ("/proc/net/udp", "/proc/net/udp6"):
-        try:
-            with open(table) as f:
-                next(f)
-                ports.update(int(line.split()[1].rsplit(":", 1)[1], 16) for line in f)
-        except (OSError, StopIteration, IndexError, ValueError):
-            continue
-    return ports
-
 
 def claim_domain() -> tuple[int, socket.socket | None]:
-    """A ROS domain that no process on this machine uses, and a socket that holds it.
+    """A ROS domain that no process on this machine uses, and a socket that holds it:
+    the claim ``hyst-vsc bringup`` makes (:mod:`hyst_vsc_ros.commands.domain`; the bind
+    is atomic, so two test runs that look at the same moment cannot both claim it, and
+    the claim ends with this process)."""
+    from hyst_vsc_ros.commands.domain import claim_free_domain
 
-    A domain is free when no UDP port of its range is bound.  It is claimed by binding
-    the last port of its range (a participant index no DDS run here reaches): that bind
-    is atomic, so two test runs that look at the same moment cannot both claim it, and the
-    claim ends with this process.  Candidates start at a random domain.
-    """
-    used = _bound_udp_ports()
-    domains = list(_DOMAINS)
-    start = random.SystemRandom().randrange(len(domains))
-    for d in domains[start:] + domains[:start]:
-        lo = _PORT_BASE + _PORTS_PER_DOMAIN * d
-        if any(lo <= p < lo + _PORTS_PER_DOMAIN for p in used):
-            continue
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            sock.bind(("0.0.0.0", lo + _PORTS_PER_DOMAIN - 1))
-        except OSError:
-            sock.close()
-            continue
-        return d, sock
-    return os.getpid() % 90 + 5, None  # every domain busy: fall back to the old rule
+    claim = claim_free_domain()
+    if claim is None:
+        return os.getpid() % 90 + 5, None  # every domain busy: fall back to the old rule
+    return claim
 
 
 _DOMAIN = os.environ.get("ROS_DOMAIN_ID", "").strip()
