@@ -111,8 +111,10 @@ def test_a_second_bringup_on_a_busy_domain_refuses_before_starting_anything(tmp_
             if "loop closed" in line:
                 break
         assert any("loop closed" in line for line in lines), "".join(lines)
-        rc, err = _finish(_bringup([str(config), "--duration", "1.0",
-                                    "--record", str(second_bag)]), 60.0)
+        # the window bounds how long discovery may take here (a loaded machine); the
+        # refusal comes as soon as the other system is seen
+        rc, err = _finish(_bringup([str(config), "--duration", "1.0", "--discovery-timeout",
+                                    "30", "--record", str(second_bag)]), 90.0)
         assert rc == 2, err
         assert re.search(r"error: another system is on ROS_DOMAIN_ID=\d+: node /(plant|"
                          r"actuator|controller|recorder)", err), err

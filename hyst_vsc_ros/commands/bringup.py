@@ -338,6 +338,11 @@ def _parse(argv: list[str]) -> argparse.Namespace:
                     help="rclpy executor of the nodes (HYST_VSC_EXECUTOR; default events)")
     ap.add_argument("--grace", type=positive_float, default=5.0,
                     help="seconds between SIGINT, SIGTERM and SIGKILL when stopping")
+    ap.add_argument("--discovery-timeout", type=positive_float, default=DISCOVERY_S,
+                    metavar="S",
+                    help="on a given domain, seconds to look for another system before "
+                         "starting (it stops looking as soon as it finds one; default "
+                         f"{DISCOVERY_S:g})")
     ap.add_argument("--python", default=sys.executable, help=argparse.SUPPRESS)
     return ap.parse_args(argv)
 
@@ -452,7 +457,8 @@ def main(argv: list[str] | None = None) -> int:
     end = _End(duration)
     try:
         watcher = _Watcher(clock == "sim")
-        other = "" if claim is not None else _look_for_other_system(watcher, stop)
+        other = "" if claim is not None else _look_for_other_system(
+            watcher, stop, args.discovery_timeout)
         if other:
             _say(f"error: another system is on ROS_DOMAIN_ID={domain}: {other}; stop it, "
                  "or give this run another domain (leave ROS_DOMAIN_ID unset and bringup "
@@ -486,9 +492,11 @@ class _End:
         self.reason, self.detail = reason, detail
 
 
-def _look_for_other_system(watcher: _Watcher, stop: _Stop) -> str:
-    """Another system on the domain, after :data:`DISCOVERY_S` of discovery ('' if none)."""
-    end = time.monotonic() + DISCOVERY_S
+def _look_for_other_system(watcher: _Watcher, stop: _Stop,
+                           timeout: float = DISCOVERY_S) -> str:
+    """Another system on the domain, as soon as discovery shows one, or after ``timeout``
+    s of discovery ('' if none: discovery has no end, so this is a window)."""
+    end = time.monotonic() + timeout
     while time.monotonic() < end and not stop.event.is_set():
         found = watcher.other_system()
         if found:
