@@ -484,9 +484,10 @@ class RecorderNode(Node):
         if "degraded" not in info:
             info["degraded"] = degraded(status) if info.get("reason") == "completed" else []
         planned = info.get("planned_duration_s")
-        if planned is None:
+        if planned is None:  # the plant's parameter, else its status (a short run may
+            # end before the recorder fetched the parameters), else open-ended
             plant = self._remote.values().get("plant", {})
-            planned = plant.get("experiment.duration", 0.0)
+            planned = plant.get("experiment.duration", status.get("duration", 0.0))
         return {
             "reason": str(info.get("reason", "unknown")),
             "detail": str(info.get("detail", "no bring-up reported how the run ended (the "
