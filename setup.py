@@ -66,6 +66,7 @@ setup(
             "plant = hyst_vsc_ros.nodes.plant_node:main",
             "actuator = hyst_vsc_ros.nodes.actuator_node:main",
             "controller = hyst_vsc_ros.nodes.controller_node:main",
+            "sim_container = hyst_vsc_ros.nodes.sim_container:main",
             "recorder = hyst_vsc_ros.nodes.recorder_node:main",
             "player = hyst_vsc_ros.commands.play:main",
             "exciter = hyst_vsc_ros.nodes.exciter_node:main",

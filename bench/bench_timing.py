@@ -195,6 +195,102 @@ def _role(role: str, ns: str, count: int, ring: int, rt_priority: int = 0,
     rclpy.try_shutdown()
 
 
+def _ring_in_process(ns: str, count: int, ring: int, rt_priority: int = 0,
+                     executor_name: str = "events") -> None:
+    """The ring of ``ring`` nodes in one process and one executor (the floor of a
+    single-process loop: ``hyst-vsc bringup --single-process``); prints what
+    :func:`_role` 0 prints.  As there, every hop is done in the subscription's
+    callback, and node 0 probes until a message comes back around before it times."""
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+
+    from hyst_vsc_ros.nodes.spin import make_executor
+
+    rclpy.init()
+    executor = make_executor(executor_name)
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    nodes = [rclpy.create_node(f"r{i}", namespace=ns) for i in range(ring)]
+    pubs = [n.create_publisher(Float64, f"hop{(i + 1) % ring}", qos)
+            for i, n in enumerate(nodes)]
+    back: list[float] = []  # what came back to node 0
+    rtt: list[float] = []
+    clock = time.perf_counter
+    msg = Float64()
+    sent = [0.0]
+    timing = [False]
+
+    def forward(pub):
+        return lambda m: pub.publish(m)
+
+    def on_back(m: Float64) -> None:
+        if timing[0] and m.data >= 0.0:
+            rtt.append(clock() - sent[0])
+            if len(rtt) < count:
+                sent[0] = msg.data = clock()
+                pubs[0].publish(msg)
+        else:
+            back.append(m.data)
+
+    nodes[0].create_subscription(Float64, "hop0", on_back, qos)
+    for i in range(1, ring):
+        nodes[i].create_subscription(Float64, f"hop{i}", forward(pubs[i]), qos)
+    for n in nodes:
+        executor.add_node(n)
+    if rt_priority:
+        from hyst_vsc_ros.nodes.scheduling import set_fifo_priority
+
+        set_fifo_priority(rt_priority)
+
+    def spin_until(condition, seconds: float, what: str) -> None:
+        end = time.monotonic() + seconds
+        while not condition():
+            if time.monotonic() > end:
+                raise SystemExit(f"ring of {ring} in one process: {what} within {seconds:g} s")
+            executor.spin_once(timeout_sec=0.05)
+
+    last = [0.0]
+
+    def probe_returned() -> bool:
+        if time.monotonic() - last[0] > 0.05:
+            last[0] = time.monotonic()
+            pubs[0].publish(Float64(data=_PROBE))
+        return _PROBE in back
+
+    spin_until(probe_returned, 60, "no probe came back")
+    spin_until(lambda: time.monotonic() - last[0] >= 0.5, 5, "late probes")
+    timing[0] = True
+    start = clock()
+    sent[0] = msg.data = clock()
+    pubs[0].publish(msg)
+    spin_until(lambda: len(rtt) >= count, 10 + count * 0.01,
+               f"{count} round trips did not come back")
+    total = clock() - start
+    print(json.dumps({"executor": executor_name,
+                      "rtt_ms_p50": 1e3 * float(np.percentile(rtt, 50)),
+                      "rtt_ms_p99": 1e3 * float(np.percentile(rtt, 99)),
+                      "round_trips_per_s": count / total}), flush=True)
+    executor.shutdown()
+    for n in nodes:
+        n.destroy_node()
+    rclpy.try_shutdown()
+
+
+def bench_ring_in_process(size: int, count: int, rt_priority: int = 0,
+                          executor_name: str = "events") -> dict:
+    """:func:`_ring_in_process` in a process of its own; its figures."""
+    ns = f"/ring{size}_1p_{executor_name}_{os.getpid()}"
+    done = subprocess.run([PY, __file__, "--role", "all", "--ns", ns, "--count", str(count),
+                           "--ring", str(size), "--rt-priority", str(rt_priority),
+                           "--executor", executor_name], env=_env(), capture_output=True,
+                          text=True, timeout=300)
+    lines = done.stdout.strip().splitlines()
+    if done.returncode != 0 or not lines:
+        raise RuntimeError(f"ring of {size} in one process ({executor_name}) failed: exit "
+                           f"code {done.returncode}: {done.stderr[-500:]}")
+    return json.loads(lines[-1])
+
+
 def bench_ring(size: int, count: int, rt_priority: int = 0,
                executor_name: str = "events") -> dict:
     ns = f"/ring{size}_{executor_name}_{os.getpid()}"
@@ -212,17 +308,20 @@ def bench_ring(size: int, count: int, rt_priority: int = 0,
     return json.loads(lines[-1])
 
 
-def best_floor(size: int, count: int, rt_priority: int = 0) -> dict:
+def best_floor(size: int, count: int, rt_priority: int = 0, one_process: bool = False
+               ) -> dict:
     """The ring of ``size`` with every configuration of :data:`FLOOR_EXECUTORS`, and the
     fastest of them (``size`` 2: the lowest RTT p50; else the most round trips per s).
 
     A floor is the fastest bare configuration of rclpy here: one slower than the
-    nodes' own loop would flatter the nodes.
+    nodes' own loop would flatter the nodes.  ``one_process``: the ring's nodes in one
+    process (:func:`_ring_in_process`), the floor of ``bringup --single-process``.
     """
     tried, failed = {}, {}
+    ring = bench_ring_in_process if one_process else bench_ring
     for name in FLOOR_EXECUTORS:
         try:
-            tried[name] = bench_ring(size, count, rt_priority, name)
+            tried[name] = ring(size, count, rt_priority, name)
         except RuntimeError as err:  # a configuration that fails is no floor; say so
             failed[name] = str(err)
             _say(str(err))
@@ -407,6 +506,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ring", type=int, default=2, help=argparse.SUPPRESS)
     ap.add_argument("--executor", default="events", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.role == "all":
+        _ring_in_process(args.ns, args.count, args.ring, args.rt_priority, args.executor)
+        return 0
     if args.role is not None:
         _role(args.role, args.ns, args.count, args.ring, args.rt_priority, args.executor)
         return 0

@@ -4,7 +4,12 @@ Usage::
 
     hyst-vsc bringup PARAMS.yaml [--duration S] [--record OUT_DIR] [--clock {sim,wall}]
                      [--real-time-factor F] [--domain-id N] [--log-dir DIR]
-                     [--executor {events,single}]
+                     [--executor {events,single}] [--single-process]
+
+``--single-process`` (sim mode): the nodes, and the recorder with ``--record``, run as
+one process with one executor instead (``python -m hyst_vsc_ros.nodes.sim_container``,
+the ``sim_container`` executable; its log is ``DIR/sim_container.log``): the same run
+and log, without a process boundary on each of a step's messages (docs/benchmarks.md).
 
 Each node runs as ``python -m hyst_vsc_ros.nodes.<x>_node --ros-args --params-file
 PARAMS -r __node:=<x>`` in its own process group, all with the same ``ROS_DOMAIN_ID``
@@ -64,9 +69,12 @@ from .domain import claim_free_domain
 from .processes import Proc, ProcSpec, crashed, report_crash, start, stop_all
 from .processes import say as _say
 
-__all__ = ["NODES", "ProcSpec", "main", "node_command"]
+__all__ = ["NODES", "ProcSpec", "container_command", "main", "node_command"]
 
 RECORDER_MODULE = "hyst_vsc_ros.commands.record"
+#: ``--single-process``: the process, and its module.
+CONTAINER = "sim_container"
+CONTAINER_MODULE = "hyst_vsc_ros.nodes.sim_container"
 #: Sim mode: seconds between the watcher's readings of ``/clock``.
 POLL_S = 0.25
 #: Seconds to wait for the loop to close (first joint state) before giving up.
@@ -79,19 +87,36 @@ RUN_END_ACK_S = 3.0
 RUN_NODE_NAMES = (*NODES, "recorder")
 
 
+def _param_rules(params: dict[str, Any] | None) -> list[str]:
+    """``-p name:=value`` for each of ``params`` (after the file: they override it)."""
+    argv: list[str] = []
+    for name, value in (params or {}).items():
+        text = str(value).lower() if isinstance(value, bool) else repr(value) if isinstance(
+            value, float) else str(value)
+        argv += ["-p", f"{name}:={text}"]
+    return argv
+
+
 def node_command(node: str, params_file: str | Path, python: str = sys.executable,
                  params: dict[str, Any] | None = None) -> list[str]:
     """argv of one node process (``python -m hyst_vsc_ros.nodes.<node>_node --ros-args ...``).
 
     ``params`` become ``-p name:=value`` after the file (they override it).
     """
-    argv = [python, "-m", f"hyst_vsc_ros.nodes.{node}_node", "--ros-args",
-            "--params-file", str(params_file), "-r", f"__node:={node}"]
-    for name, value in (params or {}).items():
-        text = str(value).lower() if isinstance(value, bool) else repr(value) if isinstance(
-            value, float) else str(value)
-        argv += ["-p", f"{name}:={text}"]
-    return argv
+    return [python, "-m", f"hyst_vsc_ros.nodes.{node}_node", "--ros-args",
+            "--params-file", str(params_file), "-r", f"__node:={node}", *_param_rules(params)]
+
+
+def container_command(params_file: str | Path, python: str = sys.executable,
+                      params: dict[str, Any] | None = None, record: Path | None = None,
+                      overwrite: bool = False) -> list[str]:
+    """argv of the one process of ``--single-process``
+    (:mod:`hyst_vsc_ros.nodes.sim_container`): ``params`` apply to every node in it, and
+    there is no ``-r __node:=...`` (it would rename every node of the process)."""
+    extra = [] if record is None else ["--record", str(record),
+                                       *(["--overwrite"] if overwrite else [])]
+    return [python, "-m", CONTAINER_MODULE, *extra, "--ros-args", "--params-file",
+            str(params_file), *_param_rules(params)]
 
 
 def _domain_id(arg: int | None) -> tuple[int, str, Any]:
@@ -336,6 +361,10 @@ def _parse(argv: list[str]) -> argparse.Namespace:
                          "instead of this terminal")
     ap.add_argument("--executor", choices=("events", "single"), default=None,
                     help="rclpy executor of the nodes (HYST_VSC_EXECUTOR; default events)")
+    ap.add_argument("--single-process", action="store_true",
+                    help="sim mode: the nodes (and the recorder) in one process and one "
+                         "executor, as ROS 2 composition does (the sim_container "
+                         "executable; the same run, faster: docs/benchmarks.md)")
     ap.add_argument("--grace", type=positive_float, default=5.0,
                     help="seconds between SIGINT, SIGTERM and SIGKILL when stopping")
     ap.add_argument("--discovery-timeout", type=positive_float, default=DISCOVERY_S,
@@ -379,6 +408,10 @@ def main(argv: list[str] | None = None) -> int:
         file_duration, clock, period = _check_params(params, overrides)
     except (ParamsFileError, experiment.ConfigError) as err:
         _say(f"error: {err}")
+        return 2
+    if args.single_process and clock != "sim":
+        _say("error: --single-process runs sim mode only (clock: sim); a wall-clock loop "
+             "runs one process per node")
         return 2
     duration = file_duration if args.duration is None else args.duration
     spec = experiment.SPECS["experiment.duration"]
@@ -424,22 +457,29 @@ def main(argv: list[str] | None = None) -> int:
 
     specs: list[ProcSpec] = []
     code = 0
+    record = None
     if args.record:
         if importlib.util.find_spec(RECORDER_MODULE) is None:
             _say(f"error: cannot record: module {RECORDER_MODULE} is not installed; "
                  f"running WITHOUT recording")
             code = 1
         else:
-            out = Path(args.record).resolve()
-            specs.append(ProcSpec("recorder", [args.python, "-m", RECORDER_MODULE, str(out),
+            record = Path(args.record).resolve()
+            overrides["wait_for_recorder"] = True
+    if args.single_process:
+        specs.append(ProcSpec(CONTAINER, container_command(
+            params, args.python, overrides, record, args.overwrite), last=record is not None))
+    else:
+        if record is not None:
+            specs.append(ProcSpec("recorder", [args.python, "-m", RECORDER_MODULE,
+                                               str(record),
                                                *(["--overwrite"] if args.overwrite else []),
                                                "--ros-args", "-r", "__node:=recorder"],
                                   last=True))
-            overrides["wait_for_recorder"] = True
-    specs += [ProcSpec(n, node_command(n, params, args.python,
-                                       {k: v for k, v in overrides.items()
-                                        if k in experiment.NODE_PARAMS[n]}))
-              for n in NODES]
+        specs += [ProcSpec(n, node_command(n, params, args.python,
+                                           {k: v for k, v in overrides.items()
+                                            if k in experiment.NODE_PARAMS[n]}))
+                  for n in NODES]
     _say(f"ROS_DOMAIN_ID={domain} ({how}) ROS_AUTOMATIC_DISCOVERY_RANGE="
          f"{env['ROS_AUTOMATIC_DISCOVERY_RANGE']} params={params} clock={clock}"
          + (f" logs={log_dir}" if log_dir else ""))

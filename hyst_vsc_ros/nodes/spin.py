@@ -21,7 +21,7 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
@@ -40,7 +40,7 @@ from .parameters import check_param_rules
 from .ros_args import check_ros_args, usage, wants_help
 from .scheduling import set_fifo_priority
 
-__all__ = ["EXECUTOR_ENV", "EXECUTORS", "make_executor", "run_node"]
+__all__ = ["EXECUTOR_ENV", "EXECUTORS", "make_executor", "run_node", "run_nodes"]
 
 #: Environment variable selecting the executor of every node process.
 EXECUTOR_ENV = "HYST_VSC_EXECUTOR"
@@ -82,8 +82,10 @@ def _apply_rt_priority(node: Node) -> None:
         node.get_logger().warn(f"{why}; running with the normal scheduler")
 
 
-def _refuse_args(argv: list[str], name: str, doc: str) -> int | None:
-    """The exit code for a command line that must not start the node (None: start it)."""
+def _refuse_args(argv: list[str], name: str, doc: str, stray_ok: bool = False
+                 ) -> int | None:
+    """The exit code for a command line that must not start the node (None: start it);
+    ``stray_ok``: arguments outside ``--ros-args`` are the caller's (already parsed)."""
     if wants_help(argv):
         print(usage(name, doc))
         return 0
@@ -97,7 +99,7 @@ def _refuse_args(argv: list[str], name: str, doc: str) -> int | None:
     except RCLError as err:
         print(f"{name}: error: invalid ROS arguments: {_first_line(err)}", file=sys.stderr)
         return 2
-    if stray:
+    if stray and not stray_ok:
         print(f"{name}: error: unexpected argument {stray[0]!r} (ROS arguments go after "
               "--ros-args; --help for usage)", file=sys.stderr)
         return 2
@@ -106,16 +108,29 @@ def _refuse_args(argv: list[str], name: str, doc: str) -> int | None:
 
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
              name: str = "hyst_vsc", doc: str = "") -> int:
-    """Init rclpy, build the node, spin until SIGINT/SIGTERM; the exit code of ``main``.
+    """Init rclpy, build the node, spin until SIGINT/SIGTERM; the exit code of ``main``
+    (:func:`run_nodes` with one node)."""
+    return run_nodes(lambda: [make_node()], args, name, doc)
+
+
+def run_nodes(make_nodes: Callable[[], Iterable[Node]], args: list[str] | None = None,
+              name: str = "hyst_vsc", doc: str = "", *, stray_ok: bool = False,
+              before_destroy: Callable[[list[Node], Executor], None] | None = None) -> int:
+    """Init rclpy, build the nodes into one executor, spin until SIGINT/SIGTERM, a node
+    that stopped itself (``exit_code``) or every node's run is over (``finished``).
 
     rclpy's own signal handlers are not installed: SIGINT and SIGTERM set a flag that
     ends the loop of ``spin_once`` calls (the EventsExecutor's ``spin`` neither returns
     on a context shutdown nor lets Python signal handlers run in this rclpy version).
+    The ``rt_priority`` of the first node that has one applies to the executor's thread.
+    ``before_destroy(nodes, executor)`` runs after the loop, before the nodes are
+    destroyed (``nodes`` is the list they are destroyed from: a hook may take some).
+    The exit code is the largest ``exit_code`` of the nodes (0 if none).
     """
     from rclpy.signals import SignalHandlerOptions
 
     argv = list(sys.argv if args is None else args)
-    refused = _refuse_args(argv, name, doc)
+    refused = _refuse_args(argv, name, doc, stray_ok)
     if refused is not None:
         return refused
     try:
@@ -129,18 +144,27 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
         stop.set()
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node: Node | None = None
+    nodes: list[Node] = []
     executor: Executor | None = None
     code = 0
     try:
         executor = make_executor()
-        node = make_node()
-        _apply_rt_priority(node)
-        executor.add_node(node)
-        while (not stop.is_set() and rclpy.ok() and not getattr(node, "exit_code", 0)
-               and not getattr(node, "finished", False)):  # a node whose run is over
+        for node in make_nodes():  # kept as each one exists (a generator: destroyed below
+            # even when a later one fails)
+            nodes.append(node)
+        ranked = [n for n in nodes if n.has_parameter("rt_priority")]
+        if ranked:
+            _apply_rt_priority(ranked[0])
+        for node in nodes:
+            executor.add_node(node)
+        while (not stop.is_set() and rclpy.ok()
+               and not any(getattr(n, "exit_code", 0) for n in nodes)
+               and not all(getattr(n, "finished", False) for n in nodes)):
             executor.spin_once(timeout_sec=0.1)
-        code = int(getattr(node, "exit_code", 0))  # a node that stopped itself says why
+        # a node that stopped itself says why
+        code = max((int(getattr(n, "exit_code", 0)) for n in nodes), default=0)
+        if before_destroy is not None:
+            before_destroy(nodes, executor)
     except ConfigError as err:
         get_logger(name).error(f"invalid parameters: {err}")
         code = 2
@@ -153,7 +177,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
     finally:
         if executor is not None:
             executor.shutdown()
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
         for s, handler in previous.items():
