@@ -412,22 +412,64 @@ def _summary(log: str) -> dict:
     return json.loads("{" + log.rsplit("timing: {", 1)[1].splitlines()[0])
 
 
-def bench_sim(params: Path, steps: int, record: bool, tmp: Path, rt_priority: int = 0
-              ) -> dict:
-    logs = tmp / ("sim_rec" if record else "sim")
+def _tree_cpu(root) -> dict[str, float]:
+    """CPU seconds (user + system) of each process under ``root`` (a psutil.Process),
+    by name: the node module, ``recorder`` or ``bringup``."""
+    import psutil
+
+    out: dict[str, float] = {}
+    for proc in [root, *root.children(recursive=True)]:
+        try:
+            cmd = proc.cmdline()
+            t = proc.cpu_times()
+        except psutil.Error:
+            continue
+        mod = next((c for c in cmd if c.startswith("hyst_vsc_ros.")), "?")
+        name = ("bringup" if mod == "hyst_vsc_ros.cli" else
+                mod.rsplit(".", 1)[-1].removesuffix("_node").replace("record", "recorder"))
+        out[name] = out.get(name, 0.0) + t.user + t.system
+    return out
+
+
+def bench_sim(params: Path, steps: int, record: bool, tmp: Path, rt_priority: int = 0,
+              single_process: bool = False) -> dict:
+    """Steps per second of ``hyst-vsc bringup --real-time-factor 0`` (``single_process``:
+    with ``--single-process``) between the plant's "connected" and "run complete" lines,
+    and the CPU time per step of each process in that span (sampled when the lines
+    appear in the log, every 10 ms: a work figure the machine's load barely moves)."""
+    import psutil
+
+    logs = tmp / (("sim1p" if single_process else "sim") + ("_rec" if record else ""))
     args = [PY, "-m", "hyst_vsc_ros.cli", "bringup", str(params), "--duration",
             str(steps / 1000), "--real-time-factor", "0", "--log-dir", str(logs),
             "--rt-priority", str(rt_priority)]
     if record:
         args += ["--record", str(logs / "bag")]
-    done = subprocess.run(args, env=_env(), capture_output=True, text=True, timeout=600)
-    if done.returncode != 0:
-        raise RuntimeError(done.stderr[-2000:])
-    plant = (logs / "plant.log").read_text()
-    span = _line_time(plant, "run complete") - _line_time(plant, "connected after")
+    if single_process:
+        args += ["--single-process"]
+    log = logs / ("sim_container.log" if single_process else "plant.log")
+    proc = subprocess.Popen(args, env=_env(), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    root = psutil.Process(proc.pid)
+    marks: list[dict[str, float]] = []
+    for what in ("plant]: connected after", "plant]: run complete"):
+        while proc.poll() is None:
+            if log.exists() and what in log.read_text():
+                marks.append(_tree_cpu(root))
+                break
+            time.sleep(0.01)
+    err = proc.communicate(timeout=600)[1]
+    if proc.returncode != 0 or len(marks) < 2:
+        raise RuntimeError(err[-2000:])
+    plant = log.read_text()
+    span = (_line_time(plant, "plant]: run complete")
+            - _line_time(plant, "plant]: connected after"))
     late = _summary(plant)["late_steps"]
+    cpu = {n: round(1e6 * (marks[1][n] - marks[0].get(n, 0.0)) / (steps + 1), 1)
+           for n in marks[1]}
+    cpu["total"] = round(sum(cpu.values()), 1)
     return {"steps": steps + 1, "seconds": span, "steps_per_s": (steps + 1) / span,
-            "late_steps": late}
+            "late_steps": late, "cpu_us_per_step": cpu}
 
 
 # ---------------------------------------------------------------------- wall mode
@@ -501,6 +543,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cpu-dma-latency", type=int, default=None, metavar="US",
                     help="hold /dev/cpu_dma_latency at US microseconds for the run (0: "
                          "idle CPUs poll instead of halting; needs root)")
+    ap.add_argument("--part", choices=("all", "sim", "wall"), default="all",
+                    help="sim: the ring floors and sim mode; wall: the ping-pong floor and "
+                         "wall mode (default all)")
     ap.add_argument("--role", help=argparse.SUPPRESS)
     ap.add_argument("--ns", help=argparse.SUPPRESS)
     ap.add_argument("--ring", type=int, default=2, help=argparse.SUPPRESS)
@@ -533,8 +578,38 @@ def main(argv: list[str] | None = None) -> int:
     if args.repeat == 1:
         print(json.dumps(runs[0], indent=1))
     else:
-        print(json.dumps({"runs": runs, "summary": summarize(runs)}, indent=1))
+        print(json.dumps({"runs": runs, "summary": summarize(runs),
+                          "conditions": conditions(runs)}, indent=1))
+    _say(table(runs))
     return 0
+
+
+_FLOORS = ("pingpong", "ring3", "ring3_one_process")
+
+
+def conditions(runs: list[dict]) -> dict:
+    """The load averages (1 min, at the start and end of each run) and the executor that
+    won each floor in each run."""
+    return {"load_average_1min": [[r["load_average_at_start"][0],
+                                   r["load_average_at_end"][0]] for r in runs],
+            "floors_won": {f: [r[f]["won"] for r in runs] for f in _FLOORS if f in runs[0]}}
+
+
+def table(runs: list[dict]) -> str:
+    """The targets as text: per target the nodes' median (range), the floor's median,
+    the limit and the verdict of the medians; then the load and the floors' winners."""
+    lines = [f"targets, medians of {len(runs)} run(s):"]
+    for row in summarize(runs):
+        lo, hi = row["nodes_range"]
+        lines.append(f"  {row['target']}: {row['nodes_median']:.3f} ({lo:.3f}-{hi:.3f}), "
+                     f"floor {row['floor_median']:.3f}, limit {row['limit']:g}, met in "
+                     f"{row['nodes_met_in']}/{row['runs']}: {row['verdict_of_medians']}")
+    cond = conditions(runs)
+    lines.append("  load average (1 min, start/end of each run): " + ", ".join(
+        f"{a:.1f}/{b:.1f}" for a, b in cond["load_average_1min"]))
+    lines.append("  floors won by: " + "; ".join(
+        f"{f} {', '.join(w)}" for f, w in cond["floors_won"].items()))
+    return "\n".join(lines)
 
 
 _DMA_FD: list[int] = []  # kept open: the kernel's request lasts as long as the file
@@ -555,47 +630,75 @@ def _hold_cpu_dma_latency(us: int) -> str | None:
 
 
 def one_run(args: argparse.Namespace) -> dict:
-    """Every figure of one run (module docstring), the targets' verdicts included."""
+    """Every figure of one run (module docstring), the targets' verdicts included;
+    ``args.part``: ``sim``, ``wall`` or ``all`` of them."""
     out: dict = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-                 "rt_priority": args.rt_priority, "cpu_dma_latency_us": args.cpu_dma_latency}
+                 "rt_priority": args.rt_priority, "cpu_dma_latency_us": args.cpu_dma_latency,
+                 "load_average_at_start": list(os.getloadavg())}
+    sim, wall = args.part in ("sim", "all"), args.part in ("wall", "all")
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
-        _say("floor: ping-pong, " + " and ".join(FLOOR_EXECUTORS) + " executors")
-        out["pingpong"] = best_floor(2, args.count, args.rt_priority)
-        _say(f"floor: ping-pong: {out['pingpong']['won']} won")
-        _say("floor: ring of three, " + " and ".join(FLOOR_EXECUTORS) + " executors")
-        out["ring3"] = best_floor(3, args.count, args.rt_priority)
-        _say(f"floor: ring of three: {out['ring3']['won']} won")
+        if wall:
+            _say("floor: ping-pong, " + " and ".join(FLOOR_EXECUTORS) + " executors")
+            out["pingpong"] = best_floor(2, args.count, args.rt_priority)
+            _say(f"floor: ping-pong: {out['pingpong']['won']} won")
+        if sim:
+            _say("floor: ring of three, " + " and ".join(FLOOR_EXECUTORS) + " executors")
+            out["ring3"] = best_floor(3, args.count, args.rt_priority)
+            _say(f"floor: ring of three: {out['ring3']['won']} won")
+            _say("floor: ring of three in one process, " + " and ".join(FLOOR_EXECUTORS)
+                 + " executors")
+            out["ring3_one_process"] = best_floor(3, args.count, args.rt_priority, True)
+            _say(f"floor: ring of three in one process: {out['ring3_one_process']['won']} "
+                 "won")
         _say("the work on a step's path, offline")
         out["path_compute_us"] = path_compute(args.params)
-        for record in (False, True):
-            _say(f"sim mode, {args.steps} steps" + (" + recorder" if record else ""))
-            key = "sim_recorded" if record else "sim"
-            out[key] = bench_sim(args.params, args.steps, record, tmp, args.rt_priority)
-            out[key]["ratio_to_ring"] = (out[key]["steps_per_s"]
-                                         / out["ring3"]["round_trips_per_s"])
-        for sink in ("none", "recorder"):
-            key = "skeleton_sim" + ("_recorded" if sink == "recorder" else "")
-            _say(f"floor: message skeleton, sim, {args.steps} steps"
-                 + (" + the recorder's readers" if sink == "recorder" else ""))
-            out[key] = loop_skeleton.run("sim", args.steps, sink=sink,
-                                         rt_priority=args.rt_priority)
-            out[key]["ratio_to_ring"] = (out[key]["steps_per_s"]
-                                         / out["ring3"]["round_trips_per_s"])
-        _say(f"floor: message skeleton, wall, {args.duration:g} s")
-        out["skeleton_wall"] = loop_skeleton.run("wall", duration=args.duration, sink="probe",
-                                                 rt_priority=args.rt_priority)
-        out["skeleton_wall"]["latency_p50_over_rtt_p50"] = (
-            out["skeleton_wall"]["latency_ms_p50"] / out["pingpong"]["rtt_ms_p50"])
-        _say(f"wall mode, {args.duration:g} s")
-        wall_dir = tmp / "wall"
-        wall_dir.mkdir()
-        out["wall"] = bench_wall(args.params, args.duration, wall_dir, args.rt_priority)
-        p50 = out["wall"]["latency_ms_p50"]
-        out["wall"]["latency_p50_over_rtt_p50"] = (
-            p50 / out["pingpong"]["rtt_ms_p50"] if p50 is not None else None)
+        if sim:
+            _sim_part(args, out, tmp)
+        if wall:
+            _wall_part(args, out, tmp)
+    out["load_average_at_end"] = list(os.getloadavg())
     out["targets"] = targets(out)
     return out
+
+
+def _sim_part(args: argparse.Namespace, out: dict, tmp: Path) -> None:
+    for single in (False, True):
+        for record in (False, True):
+            _say(f"sim mode, {args.steps} steps" + (" + recorder" if record else "")
+                 + (", one process" if single else ""))
+            key = "sim" + ("_one_process" if single else "") + (
+                "_recorded" if record else "")
+            out[key] = bench_sim(args.params, args.steps, record, tmp, args.rt_priority,
+                                 single)
+            out[key]["ratio_to_ring"] = (out[key]["steps_per_s"]
+                                         / out["ring3"]["round_trips_per_s"])
+            if single:
+                out[key]["ratio_to_one_process_ring"] = (
+                    out[key]["steps_per_s"] / out["ring3_one_process"]["round_trips_per_s"])
+    for sink in ("none", "recorder"):
+        key = "skeleton_sim" + ("_recorded" if sink == "recorder" else "")
+        _say(f"floor: message skeleton, sim, {args.steps} steps"
+             + (" + the recorder's readers" if sink == "recorder" else ""))
+        out[key] = loop_skeleton.run("sim", args.steps, sink=sink,
+                                     rt_priority=args.rt_priority)
+        out[key]["ratio_to_ring"] = (out[key]["steps_per_s"]
+                                     / out["ring3"]["round_trips_per_s"])
+
+
+def _wall_part(args: argparse.Namespace, out: dict, tmp: Path) -> None:
+    _say(f"floor: message skeleton, wall, {args.duration:g} s")
+    out["skeleton_wall"] = loop_skeleton.run("wall", duration=args.duration, sink="probe",
+                                             rt_priority=args.rt_priority)
+    out["skeleton_wall"]["latency_p50_over_rtt_p50"] = (
+        out["skeleton_wall"]["latency_ms_p50"] / out["pingpong"]["rtt_ms_p50"])
+    _say(f"wall mode, {args.duration:g} s")
+    wall_dir = tmp / "wall"
+    wall_dir.mkdir()
+    out["wall"] = bench_wall(args.params, args.duration, wall_dir, args.rt_priority)
+    p50 = out["wall"]["latency_ms_p50"]
+    out["wall"]["latency_p50_over_rtt_p50"] = (
+        p50 / out["pingpong"]["rtt_ms_p50"] if p50 is not None else None)
 
 
 def summarize(runs: list[dict]) -> list[dict]:
@@ -633,28 +736,40 @@ def _verdict(nodes: float, floor: float, limit: float, higher_is_better: bool) -
 
 
 def targets(out: dict) -> list[dict]:
-    """Each target: the nodes' figure, the floor, the limit and the verdict.
+    """Each target: the nodes' figure, the floor, the limit and the verdict (of the
+    parts that ran).
 
     The floor is the message skeleton's figure plus the warm compute on the step's path
     (:func:`path_compute`) where the target is a time along that path (sim steps/s,
     wall latency); for the wall timer's missed periods and p99 it is the skeleton's.
     """
-    rtt = out["pingpong"]["rtt_ms_p50"]
-    ring = out["ring3"]["round_trips_per_s"]
     work_s = 1e-6 * out["path_compute_us"]["total"]
-    wall, skel = out["wall"], out["skeleton_wall"]
-    missed = wall["plant"]["missed_periods"] / max(wall["plant"]["steps"], 1)
-    lat = wall["latency_ms_p50"] / rtt if wall["latency_ms_p50"] is not None else math.inf
-    sim_floor = 1.0 / (1.0 / out["skeleton_sim_recorded"]["steps_per_s"] + work_s) / ring
-    rows = [
-        ("sim steps/s with the recorder / ring", out["sim_recorded"]["ratio_to_ring"],
-         sim_floor, 0.70, True),
-        ("wall missed periods (fraction)", missed, skel["missed_fraction"], 0.01, False),
-        ("wall latency p50 / RTT p50", lat,
-         (skel["latency_ms_p50"] + 1e3 * work_s) / rtt, 1.5, False),
-        ("wall period p99 [ms]", wall["plant"]["period_ms_p99"], skel["period_ms_p99"], 2.0,
-         False),
-    ]
+    rows = []
+    if "ring3" in out and "sim_recorded" in out:
+        ring = out["ring3"]["round_trips_per_s"]
+        sim_floor = 1.0 / (1.0 / out["skeleton_sim_recorded"]["steps_per_s"] + work_s) / ring
+        one = out["sim_one_process_recorded"]
+        rows += [
+            ("sim steps/s with the recorder / ring", out["sim_recorded"]["ratio_to_ring"],
+             sim_floor, 0.70, True),
+            # its floor: the ring of three nodes in one process (a one-process loop
+            # beating the three-process ring is no bug in that floor)
+            ("sim steps/s with the recorder, one process / ring", one["ratio_to_ring"],
+             out["ring3_one_process"]["round_trips_per_s"] / ring, 0.70, True),
+        ]
+    if "wall" in out:
+        rtt = out["pingpong"]["rtt_ms_p50"]
+        wall, skel = out["wall"], out["skeleton_wall"]
+        missed = wall["plant"]["missed_periods"] / max(wall["plant"]["steps"], 1)
+        lat = (wall["latency_ms_p50"] / rtt if wall["latency_ms_p50"] is not None
+               else math.inf)
+        rows += [
+            ("wall missed periods (fraction)", missed, skel["missed_fraction"], 0.01, False),
+            ("wall latency p50 / RTT p50", lat,
+             (skel["latency_ms_p50"] + 1e3 * work_s) / rtt, 1.5, False),
+            ("wall period p99 [ms]", wall["plant"]["period_ms_p99"], skel["period_ms_p99"],
+             2.0, False),
+        ]
     return [{"target": name, "nodes": round(a, 4), "floor": round(b, 4), "limit": lim,
              "higher_is_better": hi, "verdict": _verdict(a, b, lim, hi)}
             for name, a, b, lim, hi in rows]

@@ -108,7 +108,11 @@ def _offline_with_change(j: int, x_ref: float, steps: int):
 
 
 @pytest.mark.slow
-def test_recorded_sim_run_equals_offline_bit_for_bit_with_a_live_change(tmp_path, busy_core):
+@pytest.mark.parametrize("single_process", [False, True], ids=["processes", "one_process"])
+def test_recorded_sim_run_equals_offline_bit_for_bit_with_a_live_change(tmp_path, busy_core,
+                                                                        single_process):
+    """Three node processes and a recorder, or all of them in one process
+    (``--single-process``): the same run, the offline one."""
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
 
@@ -116,11 +120,15 @@ def test_recorded_sim_run_equals_offline_bit_for_bit_with_a_live_change(tmp_path
     bag = tmp_path / "bag"
     proc = _bringup([str(lockstep_config(tmp_path)), "--duration", str(duration),
                      "--real-time-factor", "0",
-                     "--record", str(bag), "--log-dir", str(tmp_path / "logs")])
+                     "--record", str(bag), "--log-dir", str(tmp_path / "logs")]
+                    + (["--single-process"] if single_process else []))
+    logs = tmp_path / "logs"
+    plant_log = logs / ("sim_container.log" if single_process else "plant.log")
+    controller_log = logs / ("sim_container.log" if single_process else "controller.log")
     probe = Probe("/", name="e2e_probe", fresh=True)
     try:
         clock = probe.subscribe(Clock, "/clock")
-        log = tmp_path / "logs" / "controller.log"
+        log = controller_log
         # a client whose replies are known to reach the probe (Probe.param_client)
         client = probe.param_client("controller",
                                     lambda: log.read_text() if log.exists() else "", 60.0)
@@ -137,11 +145,12 @@ def test_recorded_sim_run_equals_offline_bit_for_bit_with_a_live_change(tmp_path
         probe.close()
     err = proc.stderr.read()
     assert proc.wait(timeout=60) == 0, err
-    logs = tmp_path / "logs"
-    assert '"late_steps": 0' in (logs / "plant.log").read_text(), err
+    if single_process:
+        assert re.findall(r"started (\w+)", err) == ["sim_container"], err
+    assert '"late_steps": 0' in plant_log.read_text(), err
     m = re.search(r"retuned at step (\d+) \(the next control step\): x_ref=0\.2",
-                  (logs / "controller.log").read_text())
-    assert m, (logs / "controller.log").read_text()
+                  controller_log.read_text())
+    assert m, controller_log.read_text()
     j = int(m.group(1))
     assert 1000 <= j < 2000  # set after t = 1 s, before the end
 
@@ -252,3 +261,66 @@ def test_sim_mode_needs_equal_rates(tmp_path):
     proc = _bringup([str(bad)])
     assert proc.wait(timeout=30) == 2
     assert "control_rate_hz = 500 must be the same" in proc.stderr.read()
+
+
+def test_single_process_records_and_stops_on_sigint(tmp_path):
+    """``--single-process``: one process; on SIGINT the loop's nodes go, the recorder
+    writes what is queued and closes a bag that begins at x0 and says how the run ended."""
+    from hyst_vsc_ros.nodes.recorder_node import RUN_END_RECORD
+
+    out = tmp_path / "bag"
+    proc = _bringup([str(FIG3), "--duration", "0", "--record", str(out), "--single-process",
+                     "--log-dir", str(tmp_path / "logs")])
+    lines, m = _read_until(proc, r"t = [1-9]\d* s")
+    assert m, "".join(lines)
+    proc.send_signal(signal.SIGINT)
+    rc = proc.wait(timeout=60)
+    err = "".join(lines) + proc.stderr.read()
+    assert rc == 0, err
+    assert re.findall(r"started (\w+)", err) == ["sim_container"], err
+    assert "sim_container: stopped cleanly" in err, err
+    log = (tmp_path / "logs" / "sim_container.log").read_text()
+    assert re.search(r"recorder: wrote \d+ messages", log), log
+    reader = open_bag(out)
+    first = next(reader.messages(["/joint_states"])).message
+    assert (first.position[0], first.velocity[0]) == (1.0, 0.0)  # the log begins at x0
+    assert reader.metadata()[RUN_END_RECORD]["reason"] == "interrupted"
+    states = sum(1 for _ in reader.messages(["/joint_states"]))
+    rows = sum(1 for _ in reader.messages(["/actuator/state"]))
+    assert states >= 1000 and rows in (states, states + 1)  # + the initial announcement
+
+
+@pytest.mark.parametrize("argv, why", [
+    (["--single-process", "--clock", "wall"], "--single-process runs sim mode only"),
+])
+def test_single_process_refuses_wall_mode(argv, why):
+    proc = _bringup([str(FIG3), *argv])
+    assert proc.wait(timeout=60) == 2
+    err = proc.stderr.read()
+    assert why in err and "started" not in err, err
+
+
+@pytest.mark.parametrize("before, after, why", [
+    (["--overwrite"], [], "--overwrite needs --record OUT_DIR"),
+    (["stray"], [], "unexpected argument 'stray'"),
+    ([], ["-p", "clock:=wall"], "sim_container runs sim mode only"),
+    ([], ["-p", "lamda:=7.0"], "lamda"),
+])
+def test_sim_container_refuses_a_bad_command_line_with_one_line(before, after, why, tmp_path):
+    done = subprocess.run([PY, "-m", "hyst_vsc_ros.nodes.sim_container", *before,
+                           "--ros-args", "--params-file", str(FIG3), *after],
+                          env=ros_env(), cwd=tmp_path, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert why in done.stderr and "Traceback" not in done.stderr, done.stderr
+
+
+def test_sim_container_refuses_an_existing_bag_and_keeps_it(tmp_path):
+    out = tmp_path / "bag"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    done = subprocess.run([PY, "-m", "hyst_vsc_ros.nodes.sim_container", "--record", str(out),
+                           "--ros-args", "--params-file", str(FIG3)], env=ros_env(),
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "already exists" in done.stderr, done.stderr
+    assert (out / "keep.txt").read_text() == "mine"
