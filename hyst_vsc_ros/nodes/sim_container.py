@@ -16,7 +16,7 @@ otherwise: docs/benchmarks.md).  ``--ros-args`` apply to every node of the proce
 a node-prefixed rule (``-r plant:joint_states:=/other``).  With ``--record OUT_DIR``
 the recorder (:mod:`.recorder_node`) joins the same executor and every node gets
 ``wait_for_recorder: true``; on SIGINT / SIGTERM, or once the run is over with
-``exit_when_done``, the loop's nodes are destroyed first, then the recorder takes
+``exit_when_done``, the loop's nodes leave the executor first, then the recorder takes
 what is still queued and closes the bag.  Sim mode only (``clock: wall`` is refused:
 a wall-clock loop runs as one process per node).  Exit code as a node's
 (:func:`.spin.run_nodes`): 0, or 2 for a bad command line, parameter or output, a node
@@ -49,7 +49,9 @@ __all__ = ["NAME", "main"]
 
 NAME = "sim_container"
 #: Seconds the recorder may take to write what is queued once the loop's nodes are gone.
-_DRAIN_S = 5.0
+_DRAIN_S = 3.0
+#: ... and it stops once nothing new came for this long.
+_QUIET_S = 0.2
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -94,26 +96,28 @@ def _nodes(record: Path | None, overwrite: bool) -> Iterator[Node]:
 
 
 def _finish(nodes: list[Node], executor: Executor) -> None:
-    """The loop's nodes go first; the recorder writes what is queued and closes the bag
-    (a recorder that refused to start leaves nothing)."""
+    """The loop's nodes leave the executor (what it had already queued for them still
+    runs, on live nodes: no new event reaches them); the recorder writes what is
+    queued and closes the bag (a recorder that refused to start leaves nothing).  The
+    nodes are destroyed after this, by :func:`.spin.run_nodes`."""
     from .recorder_node import RecorderNode
 
     recorders = [n for n in nodes if isinstance(n, RecorderNode)]
-    for node in [n for n in reversed(nodes) if n not in recorders]:
-        nodes.remove(node)
-        executor.remove_node(node)
-        node.destroy_node()
+    for node in reversed(nodes):
+        if node not in recorders:
+            executor.remove_node(node)
     for rec in recorders:
         if rec.exit_code:
             rec.bag.close()
             shutil.rmtree(rec.bag.path, ignore_errors=True)
             continue
-        deadline = time.monotonic() + _DRAIN_S
-        while time.monotonic() < deadline:
-            before = rec.bag.message_count
+        # until nothing new for _QUIET_S (a spin may run a loop node's last callback)
+        start = last = time.monotonic()
+        count = rec.bag.message_count
+        while time.monotonic() - start < _DRAIN_S and time.monotonic() - last < _QUIET_S:
             executor.spin_once(timeout_sec=0.02)
-            if rec.bag.message_count == before:
-                break
+            if rec.bag.message_count != count:
+                count, last = rec.bag.message_count, time.monotonic()
         rec.finish()
         print(rec.progress_line().replace("recorder:", "recorder: wrote", 1)
               + f" to {rec.bag.path}", file=sys.stderr, flush=True)
