@@ -37,7 +37,7 @@ and ranges of the nodes and the floor, the runs that met it and the verdict of t
 medians.  ``--rt-priority P``: every process of the loop (floors, skeleton, nodes; not
 the probe) runs its executor's thread under SCHED_FIFO at P once its node exists, as a
 node's ``rt_priority`` does (``hyst_vsc_ros.nodes.scheduling``: the middleware's threads
-keep the normal scheduler); the figures are then those of a
+keep the normal scheduler, at nice -10); the figures are then those of a
 real-time set-up, floors included.  ``--cpu-dma-latency US`` holds
 ``/dev/cpu_dma_latency`` at US µs for the run (PM QoS, as cyclictest does; with 0 an idle
 CPU polls instead of halting, so a woken process need not wait for its CPU to wake; it
@@ -156,10 +156,10 @@ def _role(role: str, ns: str, count: int, ring: int, rt_priority: int = 0,
 
     spin_until(lambda: pub.get_subscription_count() >= 1
                and node.count_publishers(f"hop{i}") >= 1, 60, "not matched")
-    if rt_priority:  # this thread only, as a node's rt_priority (nodes.scheduling)
-        from hyst_vsc_ros.nodes.scheduling import set_fifo_priority
+    if rt_priority:  # as a node's rt_priority (nodes.scheduling)
+        from hyst_vsc_ros.nodes.scheduling import apply_rt_priority
 
-        set_fifo_priority(rt_priority)
+        apply_rt_priority(rt_priority)
     if i == 0:
         last = [0.0]
 
@@ -238,9 +238,9 @@ def _ring_in_process(ns: str, count: int, ring: int, rt_priority: int = 0,
     for n in nodes:
         executor.add_node(n)
     if rt_priority:
-        from hyst_vsc_ros.nodes.scheduling import set_fifo_priority
+        from hyst_vsc_ros.nodes.scheduling import apply_rt_priority
 
-        set_fifo_priority(rt_priority)
+        apply_rt_priority(rt_priority)
 
     def spin_until(condition, seconds: float, what: str) -> None:
         end = time.monotonic() + seconds

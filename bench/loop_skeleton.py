@@ -73,9 +73,9 @@ def _role(role: str, ns: str, mode: str, steps: int, duration: float, sink: str,
     executor = EventsExecutor()
     executor.add_node(node)
     if rt_priority and role != "S":  # as the nodes' rt_priority: this thread only
-        from hyst_vsc_ros.nodes.scheduling import set_fifo_priority
+        from hyst_vsc_ros.nodes.scheduling import apply_rt_priority
 
-        set_fifo_priority(rt_priority)
+        apply_rt_priority(rt_priority)
     qos = control_qos()
     out: dict = {}
 

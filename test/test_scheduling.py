@@ -15,7 +15,11 @@ import sys
 
 import pytest
 
-from hyst_vsc_ros.nodes.scheduling import set_fifo_priority
+from hyst_vsc_ros.nodes.scheduling import (
+    MIDDLEWARE_NICE,
+    renice_other_threads,
+    set_fifo_priority,
+)
 
 FIFO = getattr(os, "SCHED_FIFO", 1)
 OTHER = getattr(os, "SCHED_OTHER", 0)
@@ -56,6 +60,30 @@ def test_a_priority_outside_1_to_99_is_an_error(bad):
         set_fifo_priority(bad, setscheduler=FakeScheduler())
 
 
+def test_every_other_thread_gets_the_nice_value():
+    import threading
+
+    me = threading.get_native_id()
+    calls = []
+    assert renice_other_threads(-10, setpriority=lambda *a: calls.append(a),
+                                tasks=lambda: [me, me + 1, me + 2]) is None
+    assert calls == [(os.PRIO_PROCESS, me + 1, -10), (os.PRIO_PROCESS, me + 2, -10)]
+
+
+def test_a_refused_nice_value_is_said_and_a_vanished_thread_skipped():
+    def setter(which: int, tid: int, nice: int) -> None:
+        raise (ProcessLookupError() if tid == 1 else PermissionError(13, "Permission denied"))
+
+    why = renice_other_threads(-10, setpriority=setter, tasks=lambda: [1, 2])
+    assert why.startswith("cannot give the middleware's threads nice -10: Permission denied")
+    assert renice_other_threads(-10, setpriority=setter, tasks=lambda: [1]) is None
+
+
+def _nice(pid: int, tid: object) -> int:
+    with open(f"/proc/{pid}/task/{tid}/stat") as f:
+        return int(f.read().rsplit(")", 1)[1].split()[16])
+
+
 def _comm(pid: int, tid: object) -> str:
     with open(f"/proc/{pid}/task/{tid}/comm") as f:
         return f.read().strip()
@@ -85,8 +113,9 @@ def test_a_node_with_rt_priority_runs_its_executor_thread_under_sched_fifo(tmp_p
                    if _comm(pid, t).startswith("dds.")]  # Fast DDS names its threads
             if os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp":
                 assert dds  # the middleware's threads (receive, discovery, writer)...
-            for tid in dds:  # ...keep the normal scheduler
+            for tid in dds:  # ...keep the normal scheduler, at a higher weight
                 assert os.sched_getscheduler(tid) == os.SCHED_OTHER, _comm(pid, tid)
+                assert _nice(pid, tid) == MIDDLEWARE_NICE, _comm(pid, tid)
         else:
             assert proc.wait_for_output("cannot use SCHED_FIFO priority 7", 30.0), \
                 proc.output()

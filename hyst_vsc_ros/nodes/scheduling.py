@@ -8,7 +8,11 @@ its data is due instead of waiting for other processes' time slices.  0 (the def
 leaves the normal scheduler.
 
 The middleware's own threads (receive, discovery, the asynchronous writer) stay with
-the normal scheduler.  Fast DDS's shared-memory transport waits on interprocess locks
+the normal scheduler, at nice :data:`MIDDLEWARE_NICE` (-10): each message passes a
+receive thread before the executor's thread sees it, so on a loaded machine they are
+on the loop's path too; a nice value gives them a larger share of the normal scheduler,
+and a nice thread that spins cannot starve anything (docs/benchmarks.md, "Wall mode
+under load").  Fast DDS's shared-memory transport waits on interprocess locks
 that can spin, and a spinning ``SCHED_FIFO`` thread starves the thread it waits for on
 its CPU: with every thread of the processes under SCHED_FIFO, a process of this
 package's benchmark once spun at the kernel's real-time throttling limit (94 % of a
@@ -26,9 +30,14 @@ gives the same run at any speed.
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable
 
-__all__ = ["set_fifo_priority"]
+__all__ = ["MIDDLEWARE_NICE", "apply_rt_priority", "renice_other_threads", "set_fifo_priority"]
+
+#: The nice value the other threads of a process get with ``rt_priority`` > 0 (the
+#: middleware's receive threads: each message passes one before the executor sees it).
+MIDDLEWARE_NICE = -10
 
 
 def set_fifo_priority(priority: int, *,
@@ -50,3 +59,38 @@ def set_fifo_priority(priority: int, *,
         return (f"cannot use SCHED_FIFO priority {priority}: {err.strerror or err} "
                 "(needs CAP_SYS_NICE or an rtprio limit >= the priority)")
     return None
+
+
+def renice_other_threads(nice: int, *,
+                         setpriority: Callable[[int, int, int], None] | None = None,
+                         tasks: Callable[[], list[int]] | None = None) -> str | None:
+    """Give every thread of this process but the calling one the nice value ``nice``
+    (they keep the normal scheduler: a nice thread that spins cannot starve the
+    machine, as a ``SCHED_FIFO`` one can).  Returns ``None``, or why not (one line)."""
+    if not hasattr(os, "setpriority") or not os.path.isdir("/proc/self/task"):
+        return "this platform cannot set a thread's nice value"
+    setter = setpriority or os.setpriority
+    me = threading.get_native_id()
+    listed = tasks() if tasks else [int(t) for t in os.listdir("/proc/self/task")]
+    for tid in listed:
+        if tid == me:
+            continue
+        try:
+            setter(os.PRIO_PROCESS, tid, nice)
+        except ProcessLookupError:  # a thread that ended meanwhile
+            continue
+        except OSError as err:
+            return (f"cannot give the middleware's threads nice {nice}: "
+                    f"{err.strerror or err} (needs CAP_SYS_NICE)")
+    return None
+
+
+def apply_rt_priority(priority: int) -> str | None:
+    """``rt_priority`` of a process: the calling (executor's) thread under SCHED_FIFO at
+    ``priority``, every other thread of the process at nice :data:`MIDDLEWARE_NICE`.
+    Returns ``None``, or why not (the executor's thread then keeps the normal
+    scheduler; a refused nice value alone leaves the other threads as they were)."""
+    why = set_fifo_priority(priority)
+    if why is not None:
+        return why
+    return renice_other_threads(MIDDLEWARE_NICE)

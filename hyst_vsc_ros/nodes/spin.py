@@ -38,7 +38,7 @@ from rclpy.utilities import remove_ros_args
 from ..experiment import ConfigError
 from .parameters import check_param_rules
 from .ros_args import check_ros_args, usage, wants_help
-from .scheduling import set_fifo_priority
+from .scheduling import MIDDLEWARE_NICE, renice_other_threads, set_fifo_priority
 
 __all__ = ["EXECUTOR_ENV", "EXECUTORS", "make_executor", "run_node", "run_nodes"]
 
@@ -75,11 +75,14 @@ def _apply_rt_priority(node: Node) -> None:
     if priority <= 0:
         return
     why = set_fifo_priority(priority)
-    if why is None:
-        node.get_logger().info(f"SCHED_FIFO priority {priority} for the executor's thread "
-                               "(the middleware's threads keep the normal scheduler)")
-    else:
+    if why is not None:
         node.get_logger().warn(f"{why}; running with the normal scheduler")
+        return
+    why = renice_other_threads(MIDDLEWARE_NICE)
+    node.get_logger().info(f"SCHED_FIFO priority {priority} for the executor's thread; the "
+                           "middleware's threads keep the normal scheduler"
+                           + (f", at nice {MIDDLEWARE_NICE}" if why is None else
+                              f" ({why})"))
 
 
 def _refuse_args(argv: list[str], name: str, doc: str, stray_ok: bool = False
