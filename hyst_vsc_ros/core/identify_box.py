@@ -9,6 +9,8 @@ are given those vertices only: the same polygon, far fewer rows.
 
 :func:`parameter_box` turns the (m, c) intervals of the six lines into intervals of the
 ten parameters by interval arithmetic (c_r = -c / m_r for line r, likewise l).
+:func:`strip_box` is the same in any dimension: the box of {p: |y_k - a_k p| <= e_k}
+(the plant's parameters, :mod:`.identify_plant`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["BoxError", "LineSet", "line_set", "parameter_box"]
+__all__ = ["BoxError", "LineSet", "line_set", "parameter_box", "strip_box"]
 
 
 #: HiGHS's feasibility tolerances (default 1e-7), tightened: the strips can be 1e-6 wide.
@@ -172,3 +174,61 @@ def parameter_box(sets: Mapping[str, LineSet]) -> dict[str, tuple[float, float]]
     box["c_t"] = sets["t"].c
     box["c_b"] = sets["b"].c
     return box
+
+
+def _lower_hull_rows(a: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Indices of rows that can bind a_k p <= z_k: the vertices of the convex hull of
+    the points (a_k, z_k) (qhull; every row when qhull cannot, e.g. a flat set)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    if len(z) <= 64:
+        return np.arange(len(z))
+    try:
+        return np.sort(ConvexHull(np.column_stack([a, z])).vertices)
+    except (QhullError, ValueError):
+        return np.arange(len(z))
+
+
+def strip_box(a: np.ndarray, y: np.ndarray, e: np.ndarray
+              ) -> tuple[list[tuple[float, float]], int]:
+    """Per coordinate (low, high) of {p: |y_k - a_k p| <= e_k for every k}, and the rows
+    given to the LPs.
+
+    Only the vertices of the hull of the points (a_k, y_k + e_k) can bind the upper
+    sides of the strips, those of (a_k, y_k - e_k) the lower sides (the same polytope).
+    A coordinate the strips do not bound gets an infinite side.
+
+    Raises
+    ------
+    BoxError
+        The strips have no common point, or a linear program failed.
+    """
+    from scipy.optimize import linprog
+
+    a = np.asarray(a, dtype=float)
+    y = np.asarray(y, dtype=float)
+    e = np.asarray(e, dtype=float)
+    up = _lower_hull_rows(a, y + e)
+    lo = _lower_hull_rows(-a, -(y - e))
+    a_ub = np.vstack([a[up], -a[lo]])
+    b_ub = np.concatenate([(y + e)[up], -(y - e)[lo]])
+    dim = a.shape[1]
+    out: list[tuple[float, float]] = []
+    for i in range(dim):
+        ends = []
+        for sign in (1.0, -1.0):
+            cost = np.zeros(dim)
+            cost[i] = sign
+            res = linprog(cost, A_ub=a_ub, b_ub=b_ub, bounds=[(None, None)] * dim,
+                          method="highs", options=_HIGHS)
+            if res.status == 2:
+                raise BoxError(f"no point is within the bounds of all {len(y)} strips")
+            if res.status == 3:
+                ends.append(-sign * np.inf)
+                continue
+            if res.status != 0:
+                raise BoxError(f"linear program failed ({res.message})")
+            ends.append(float(res.x[i]))
+        pad = _PAD * (1.0 + sum(abs(v) for v in ends if np.isfinite(v)))
+        out.append((ends[0] - pad, ends[1] + pad))
+    return out, len(b_ub)

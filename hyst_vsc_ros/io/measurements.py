@@ -1,10 +1,14 @@
-"""Actuator records (t, v, u): read from a CSV file or a run log, written as both.
+"""Measured records: read from a CSV file or a run log, written as both.
 
-A CSV record has a header line naming at least the columns ``t`` (seconds), ``v``
-(command) and ``u`` (output); other columns are ignored.  A run log of this package
-gives its ``actuator/state`` rows (v, u at the log time of each row), in any namespace.
-Every rule a record must meet is checked here and broken with a
-:class:`MeasurementError` whose message names it (the commands print it on one line).
+An actuator record (:func:`read_record`) is (t, v, u): a CSV file whose header line
+names at least the columns ``t`` (seconds), ``v`` (command) and ``u`` (output), or a
+run log of this package (its ``actuator/state`` rows: v, u at the log time of each row,
+in any namespace).  A plant record (:func:`read_plant_record`) is (t, x1, x2, u): a CSV
+with the columns ``t,x1,x2,u`` (u of a row held until the next row's t), or a run log's
+``joint_states`` (the state's stamp, position, velocity, and the effort: the u applied
+before that state).  Other columns are ignored.  Every rule a record must meet is
+checked here and broken with a :class:`MeasurementError` whose message names it (the
+commands print it on one line).
 """
 
 from __future__ import annotations
@@ -19,12 +23,9 @@ from typing import Any
 import numpy as np
 
 from .. import topics
-from .bag import BagWriter
-from .bag_reader import BagError, open_bag
-from .runlog import CONFIG_RECORD, abs_topic, diag_layout
 
-__all__ = ["MIN_SAMPLES", "MeasurementError", "Record", "read_record", "write_csv",
-           "write_record_log"]
+__all__ = ["MIN_SAMPLES", "MeasurementError", "PlantRecord", "Record", "read_plant_record",
+           "read_record", "write_csv", "write_record_log"]
 
 #: Fewest samples a record must have.
 MIN_SAMPLES = 10
@@ -50,14 +51,32 @@ class Record:
         return len(self.t)
 
 
-def _check(path: Path, t: np.ndarray, v: np.ndarray, u: np.ndarray, rows: str) -> None:
+@dataclass
+class PlantRecord:
+    """A measured plant record: times [s] from the first sample, states (K, 2), and the
+    inputs u (K - 1,), u[k] held from t[k] to t[k + 1]."""
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    source: str
+    kind: str  # "csv" or "log"
+    config: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+def _check(path: Path, t: np.ndarray, v: np.ndarray, u: np.ndarray, rows: str,
+           names: tuple[str, ...] = _COLUMNS, more: tuple[np.ndarray, ...] = ()) -> None:
     if len(t) < MIN_SAMPLES:
         raise MeasurementError(f"{path}: {len(t)} samples; at least {MIN_SAMPLES} are needed")
-    for name, x in (("t", t), ("v", v), ("u", u)):
+    for name, x in zip(names, (t, v, u, *more), strict=True):
         bad = np.flatnonzero(~np.isfinite(x))
         if bad.size:
             raise MeasurementError(f"{path}: {name} is not finite in {rows} {int(bad[0]) + 1} "
-                                   f"({bad.size} such); every sample needs finite t, v, u")
+                                   f"({bad.size} such); every sample needs finite "
+                                   f"{', '.join(names)}")
     back = np.flatnonzero(np.diff(t) <= 0)
     if back.size:
         k = int(back[0]) + 1
@@ -65,7 +84,8 @@ def _check(path: Path, t: np.ndarray, v: np.ndarray, u: np.ndarray, rows: str) -
                                f"{t[k]:.9g} after t = {t[k - 1]:.9g}")
 
 
-def _rows(reader: Any, cols: list[int], path: Path) -> list[list[float]]:
+def _rows(reader: Any, cols: list[int], path: Path, columns: tuple[str, ...]
+          ) -> list[list[float]]:
     data = []
     for line, row in enumerate(reader, start=2):
         if not row or all(not x.strip() for x in row):
@@ -74,47 +94,70 @@ def _rows(reader: Any, cols: list[int], path: Path) -> list[list[float]]:
             data.append([float(row[c]) for c in cols])
         except (IndexError, ValueError):
             raise MeasurementError(f"{path}: line {line} has no number in one of the "
-                                   f"columns t, v, u: {','.join(row)[:60]!r}") from None
+                                   f"columns {', '.join(columns)}: "
+                                   f"{','.join(row)[:60]!r}") from None
     return data
 
 
-def _read_csv(path: Path) -> Record:
+def _csv_columns(path: Path, columns: tuple[str, ...]) -> np.ndarray:
+    """The named columns of a CSV file with a header line, (rows, len(columns))."""
+    spelled = ", ".join(columns[:-1]) + " and " + columns[-1]
     try:
         with path.open(newline="") as f:
             line = f.readline()
             header = next(csv.reader([line]), None) if line.strip() else None
             if header is None:
                 raise MeasurementError(f"{path}: empty file; a CSV record needs a header "
-                                       f"line t,v,u")
+                                       f"line {','.join(columns)}")
             names = [h.strip() for h in header]
-            missing = [c for c in _COLUMNS if c not in names]
+            missing = [c for c in columns if c not in names]
             if missing:
                 raise MeasurementError(
-                    f"{path}: the first line must be a header naming the columns t, v and u "
+                    f"{path}: the first line must be a header naming the columns {spelled} "
                     f"(missing {', '.join(missing)}; got {','.join(names)[:60]!r})")
-            cols = [names.index(c) for c in _COLUMNS]
+            cols = [names.index(c) for c in columns]
             body = f.tell()
             try:  # numpy's C parser; on any problem, the slow path names the line
                 with np.errstate(all="ignore"):
                     data = np.loadtxt(f, delimiter=",", usecols=cols, ndmin=2)
             except ValueError:
                 f.seek(body)
-                data = _rows(csv.reader(f), cols, path)
+                data = _rows(csv.reader(f), cols, path, columns)
     except UnicodeDecodeError:
-        raise MeasurementError(f"{path}: not a text file; expected a CSV with header t,v,u "
-                               f"or a run log") from None
-    arr = np.asarray(data, dtype=float).reshape(-1, 3)
+        raise MeasurementError(f"{path}: not a text file; expected a CSV with header "
+                               f"{','.join(columns)} or a run log") from None
+    return np.asarray(data, dtype=float).reshape(-1, len(columns))
+
+
+def _read_csv(path: Path) -> Record:
+    arr = _csv_columns(path, _COLUMNS)
     t, v, u = arr[:, 0], arr[:, 1], arr[:, 2]
     _check(path, t, v, u, "data row")
     return Record(t - t[0], v, u, str(path), "csv")
 
 
-def _read_log(path: Path) -> Record:
+def _open_log(path: Path) -> Any:
+    from .bag_reader import BagError, open_bag
+
     try:
-        reader = open_bag(path)
+        return open_bag(path)
     except BagError as err:
         raise MeasurementError(str(err)) from None
-    suffix = abs_topic(topics.ACTUATOR_STATE)
+
+
+def _log_config(reader: Any) -> dict[str, Any]:
+    from .runlog import CONFIG_RECORD
+
+    meta = reader.metadata().get(CONFIG_RECORD, {})
+    try:
+        return json.loads(meta["config"]) if meta.get("config") else {}
+    except json.JSONDecodeError:
+        return {}
+
+
+def _read_log(path: Path) -> Record:
+    reader = _open_log(path)
+    suffix = "/" + topics.ACTUATOR_STATE
     found = sorted(t for t in reader.topics() if t.endswith(suffix))
     if not found:
         present = ", ".join(sorted(reader.topics())) or "none"
@@ -129,12 +172,68 @@ def _read_log(path: Path) -> Record:
     arr = np.asarray(rows, dtype=float).reshape(-1, 2)
     t = (np.asarray(stamps, dtype=np.int64) - (stamps[0] if stamps else 0)) * 1e-9
     _check(path, t, arr[:, 0], arr[:, 1], f"{found[0]} message")
-    meta = reader.metadata().get(CONFIG_RECORD, {})
+    return Record(t, arr[:, 0], arr[:, 1], str(path), "log", _log_config(reader))
+
+
+_PLANT_COLUMNS = ("t", "x1", "x2", "u")
+
+
+def _read_plant_log(path: Path) -> PlantRecord:
+    reader = _open_log(path)
+    suffix = "/" + topics.JOINT_STATES
+    found = sorted(t for t in reader.topics() if t.endswith(suffix))
+    if not found:
+        present = ", ".join(sorted(reader.topics())) or "none"
+        raise MeasurementError(f"{path}: no {suffix} topic (the plant's x1, x2 and the u "
+                               f"it applied); topics present: {present}")
+    rows = []
+    for item in reader.messages([found[0]]):
+        m = item.message
+        stamp = m.header.stamp
+        if len(m.position) and len(m.velocity) and len(m.effort):
+            rows.append((stamp.sec * 1_000_000_000 + stamp.nanosec, m.position[0],
+                         m.velocity[0], m.effort[0]))
+    stamps = np.array([r[0] for r in rows], dtype=np.int64)
+    arr = np.array([r[1:] for r in rows], dtype=float).reshape(-1, 3)
+    t = (stamps - (stamps[0] if len(stamps) else 0)) * 1e-9
+    _check(path, t, arr[:, 0], arr[:, 1], f"{found[0]} message", ("t", "x1", "x2", "u"),
+           (arr[:, 2],))
+    # the effort of state k + 1 is the u applied from state k to state k + 1
+    return PlantRecord(t, arr[:, :2], arr[1:, 2], str(path), "log", _log_config(reader))
+
+
+def _read_plant_csv(path: Path) -> PlantRecord:
+    arr = _csv_columns(path, _PLANT_COLUMNS)
+    t = arr[:, 0]
+    _check(path, t, arr[:, 1], arr[:, 2], "data row", _PLANT_COLUMNS, (arr[:, 3],))
+    return PlantRecord(t - t[0], arr[:, 1:3], arr[:-1, 3], str(path), "csv")
+
+
+def _is_log(path: Path) -> bool:
+    if not path.exists():
+        raise MeasurementError(f"{path}: no such file or directory")
+    if path.is_dir() or path.suffix.lower() == ".mcap":
+        return True
     try:
-        config = json.loads(meta["config"]) if meta.get("config") else {}
-    except json.JSONDecodeError:
-        config = {}
-    return Record(t, arr[:, 0], arr[:, 1], str(path), "log", config)
+        with path.open("rb") as f:
+            magic = f.read(8)
+    except OSError as err:
+        raise MeasurementError(f"{path}: cannot be read ({err.strerror})") from None
+    return magic.startswith(b"\x89MCAP")
+
+
+def read_plant_record(path: str | Path) -> PlantRecord:
+    """Read a plant record: a CSV with header ``t,x1,x2,u`` or a run log (module doc).
+
+    Raises
+    ------
+    MeasurementError
+        Missing file, no header t,x1,x2,u, a non-number, non-finite values, t not
+        strictly increasing, fewer than :data:`MIN_SAMPLES` samples, a log without
+        ``joint_states``.
+    """
+    path = Path(path)
+    return _read_plant_log(path) if _is_log(path) else _read_plant_csv(path)
 
 
 def read_record(path: str | Path) -> Record:
@@ -148,18 +247,7 @@ def read_record(path: str | Path) -> Record:
         ``actuator/state``.
     """
     path = Path(path)
-    if not path.exists():
-        raise MeasurementError(f"{path}: no such file or directory")
-    if path.is_dir() or path.suffix.lower() == ".mcap":
-        return _read_log(path)
-    try:
-        with path.open("rb") as f:
-            magic = f.read(8)
-    except OSError as err:
-        raise MeasurementError(f"{path}: cannot be read ({err.strerror})") from None
-    if magic.startswith(b"\x89MCAP"):
-        return _read_log(path)
-    return _read_csv(path)
+    return _read_log(path) if _is_log(path) else _read_csv(path)
 
 
 def write_csv(path: str | Path, t: np.ndarray, v: np.ndarray, u: np.ndarray | None = None,
@@ -185,6 +273,9 @@ def write_record_log(path: str | Path, t: np.ndarray, v: np.ndarray, u: np.ndarr
     region code of each state (``actuator/state``'s field; NaN if not given) and
     t_state the sample time.
     """
+    from .bag import BagWriter
+    from .runlog import CONFIG_RECORD, abs_topic, diag_layout
+
     region = np.full(len(t), math.nan) if region is None else np.asarray(region, float)
     with BagWriter(path, overwrite=overwrite) as bag:
         for name in (topics.V, topics.U, topics.ACTUATOR_STATE):
