@@ -15,6 +15,7 @@ Subcommands (each is also ``python -m <module>`` on its own)::
     hyst-vsc design-map PARAMS.yaml                              metrics over (lambda, epsilon)
     hyst-vsc excite PARAMS.yaml --out DIR                        an input that visits every line
     hyst-vsc identify LOG|CSV --out DIR [--noise D]              hysteresis and box from data
+    hyst-vsc identify-plant LOG|CSV --base P --out DIR           plant parameters and box
 
 Any subcommand takes ``-h``; ``hyst-vsc --version`` prints the version.  Exit codes: 0
 done, 2 bad input (one line on stderr, nothing written; also no command at all), others
@@ -48,6 +49,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "design-map": ("hyst_vsc_ros.commands.design_map", "metrics over a (lambda, epsilon) grid"),
     "excite": ("hyst_vsc_ros.commands.excite", "identification input and the actuator's answer"),
     "identify": ("hyst_vsc_ros.commands.identify", "hysteresis parameters and box from data"),
+    "identify-plant": ("hyst_vsc_ros.commands.identify_plant",
+                       "plant parameters and box from data"),
 }
 
 

@@ -176,17 +176,21 @@ def parameter_box(sets: Mapping[str, LineSet]) -> dict[str, tuple[float, float]]
     return box
 
 
-def _lower_hull_rows(a: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Indices of rows that can bind a_k p <= z_k: the vertices of the convex hull of
-    the points (a_k, z_k) (qhull; every row when qhull cannot, e.g. a flat set)."""
+def _hull_rows(a: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Indices of rows likely to bind a_k p <= z_k: the vertices of the convex hull of the
+    points (a_k, z_k) (qhull, joggled: a nearly flat set of points is common).  A row
+    left out only enlarges the polytope; :func:`strip_box` adds back any it needs."""
     from scipy.spatial import ConvexHull, QhullError
 
     if len(z) <= 64:
         return np.arange(len(z))
+    pts = np.column_stack([a, z])
+    spread = np.ptp(pts, axis=0)
+    pts = (pts - pts.min(axis=0)) / np.where(spread > 0, spread, 1.0)
     try:
-        return np.sort(ConvexHull(np.column_stack([a, z])).vertices)
+        return np.sort(ConvexHull(pts, qhull_options="QJ").vertices)
     except (QhullError, ValueError):
-        return np.arange(len(z))
+        return np.argsort(z)[:64]
 
 
 def strip_box(a: np.ndarray, y: np.ndarray, e: np.ndarray
@@ -194,9 +198,14 @@ def strip_box(a: np.ndarray, y: np.ndarray, e: np.ndarray
     """Per coordinate (low, high) of {p: |y_k - a_k p| <= e_k for every k}, and the rows
     given to the LPs.
 
-    Only the vertices of the hull of the points (a_k, y_k + e_k) can bind the upper
-    sides of the strips, those of (a_k, y_k - e_k) the lower sides (the same polytope).
-    A coordinate the strips do not bound gets an infinite side.
+    The LPs run in scaled coordinates: p = c + D q about the weighted least-squares
+    point c, with D the spread that fit would have if every error were e_k, and every
+    strip divided by its e_k, so that thin strips (1e-9) stay well within the solver's
+    tolerances.  They start from the rows that can bind (the hull vertices of the points
+    (a_k, y_k + e_k) for the upper sides, of (a_k, y_k - e_k) for the lower ones); each
+    optimum is checked against every row, and rows it violates are added until none
+    is: the optimum over the whole set.  A coordinate the strips do not bound gets an
+    infinite side.
 
     Raises
     ------
@@ -208,27 +217,59 @@ def strip_box(a: np.ndarray, y: np.ndarray, e: np.ndarray
     a = np.asarray(a, dtype=float)
     y = np.asarray(y, dtype=float)
     e = np.asarray(e, dtype=float)
-    up = _lower_hull_rows(a, y + e)
-    lo = _lower_hull_rows(-a, -(y - e))
-    a_ub = np.vstack([a[up], -a[lo]])
-    b_ub = np.concatenate([(y + e)[up], -(y - e)[lo]])
+    if np.any(~(e > 0)):
+        raise BoxError("every strip needs a half width > 0")
+    aw, yw = a / e[:, None], y / e
+    centre, *_ = np.linalg.lstsq(aw, yw, rcond=None)
+    try:
+        spread = np.sqrt(np.abs(np.diag(np.linalg.pinv(aw.T @ aw))))
+    except np.linalg.LinAlgError:
+        spread = np.ones(a.shape[1])
+    spread = np.where((spread > 0) & np.isfinite(spread), spread, 1.0)
+    aq = aw * spread            # row k / e_k, in q
+    rq = yw - aw @ centre       # residual / e_k at the centre
+    a_full = np.vstack([aq, -aq])
+    b_full = np.concatenate([rq + 1.0, 1.0 - rq])
+    tol = 1e-9 * (1.0 + np.abs(b_full))
+    n = len(y)
+    rows = np.union1d(_hull_rows(aq, rq + 1.0), n + _hull_rows(-aq, 1.0 - rq))
     dim = a.shape[1]
-    out: list[tuple[float, float]] = []
-    for i in range(dim):
-        ends = []
-        for sign in (1.0, -1.0):
-            cost = np.zeros(dim)
-            cost[i] = sign
-            res = linprog(cost, A_ub=a_ub, b_ub=b_ub, bounds=[(None, None)] * dim,
-                          method="highs", options=_HIGHS)
-            if res.status == 2:
-                raise BoxError(f"no point is within the bounds of all {len(y)} strips")
-            if res.status == 3:
-                ends.append(-sign * np.inf)
-                continue
-            if res.status != 0:
-                raise BoxError(f"linear program failed ({res.message})")
-            ends.append(float(res.x[i]))
-        pad = _PAD * (1.0 + sum(abs(v) for v in ends if np.isfinite(v)))
-        out.append((ends[0] - pad, ends[1] + pad))
-    return out, len(b_ub)
+    ends = np.empty((dim, 2))
+    everything = np.arange(len(b_full))
+    for _ in range(50):
+        points = []
+        unbounded = False
+        for i in range(dim):
+            for j, sign in enumerate((1.0, -1.0)):
+                cost = np.zeros(dim)
+                cost[i] = sign
+                res = linprog(cost, A_ub=a_full[rows], b_ub=b_full[rows],
+                              bounds=[(None, None)] * dim, method="highs", options=_HIGHS)
+                if res.status == 2:
+                    raise BoxError(f"no point is within the bounds of all {n} strips")
+                if res.status == 3:
+                    ends[i, j] = -sign * np.inf
+                    unbounded = True
+                    continue
+                if res.status != 0:
+                    raise BoxError(f"linear program failed ({res.message})")
+                ends[i, j] = float(res.x[i])
+                points.append(res.x)
+        if unbounded and len(rows) < len(everything):
+            rows = everything  # unbounded on a subset: decide on every row
+            continue
+        worst = np.zeros(len(b_full))
+        for q in points:
+            worst = np.maximum(worst, a_full @ q - b_full - tol)
+        missing = np.setdiff1d(np.flatnonzero(worst > 0), rows)
+        if missing.size == 0:
+            break
+        rows = np.union1d(rows, missing[np.argsort(-worst[missing])[:4096]])
+    else:
+        raise BoxError("the linear programs did not settle on the strips' rows")
+    out = []
+    for i, (lo, hi) in enumerate(ends):
+        pad = _PAD * (1.0 + sum(abs(v) for v in (lo, hi) if np.isfinite(v)))
+        out.append((float(centre[i] + spread[i] * (lo - pad)),
+                    float(centre[i] + spread[i] * (hi + pad))))
+    return out, len(rows)

@@ -313,10 +313,9 @@ def identify_plant(plant: Plant, t: Any, x: Any, u: Any, *,
     half = 0.5 * period
     terms = model_terms(plant, x)
     h0, g, phi = terms
-    eqs = [i for i in range(2) if np.any(phi[:, i, :] != 0.0)]
-    if not eqs:
-        raise PlantIdentifyError("the model's regressor is zero along the whole record: "
-                                 "no parameter can be identified")
+    # the equations with parameters (x1' = x2 has none here); at rest, the last one, so
+    # that the excitation check names the parameter
+    eqs = [i for i in range(2) if np.any(phi[:, i, :] != 0.0)] or [1]
     deltas = (d1, d2)
     parts = {i: (half * (h0[:-1, i] + h0[1:, i] + (g[:-1, i] + g[1:, i]) * u),
                  half[:, None] * (phi[:-1, i, :] + phi[1:, i, :])) for i in eqs}

@@ -1,0 +1,283 @@
+"""Identification of the plant: data with a known truth, the box checked against it.
+
+The TRUE plant is drawn from the paper's box (±25 % around the nominal values of each
+model), the data are the package's own ZOH RK4 integration of it under a stabilising
+feedback plus a random perturbation (the input is recorded, so feedback data are
+fine), with or without bounded uniform noise on x1, x2 and u.  Independent checks:
+the strip LPs against closed forms, the identified parameters against the truth.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hyst_vsc_ros import cli
+from hyst_vsc_ros.core.identify_box import BoxError, strip_box
+from hyst_vsc_ros.core.identify_plant import PlantIdentifyError, identify_plant
+from hyst_vsc_ros.core.plants import PLANTS, Plant, make_zoh
+from hyst_vsc_ros.io.bag import BagWriter
+
+ROOT = Path(__file__).resolve().parents[1]
+FIG3 = ROOT / "config" / "fig3.yaml"
+RATE = 1000.0
+
+
+def nominal(model: str) -> Plant:
+    cls = PLANTS[model]
+    return cls(**{p.name: p.default for p in cls.parameters})
+
+
+def record(true: Plant, duration: float, seed: int) -> tuple[np.ndarray, ...]:
+    """(t, x, u): the TRUE plant under u = feedback linearisation of the nominal model
+    towards a random piecewise-constant reference, plus a random perturbation."""
+    rng = np.random.default_rng(seed)
+    model = nominal(true.model)
+    n = round(duration * RATE)
+    ref = np.repeat(rng.uniform(-1.0, 1.0, n // 50 + 1), 50)[:n]
+    kick = np.repeat(rng.uniform(-5.0, 5.0, n // 20 + 1), 20)[:n]
+    advance = make_zoh(true, 1.0 / RATE, 1e-4)
+    x = np.empty((n + 1, 2))
+    u = np.empty(n)
+    s = (0.3, 0.0)
+    x[0] = s
+    for k in range(n):
+        _, h2, _, g2 = model.hg2(s[0], s[1])
+        u[k] = (-h2 - 60.0 * (s[0] - ref[k]) - 15.0 * s[1]) / g2 + kick[k] / g2
+        s = advance(s, float(u[k]))
+        x[k + 1] = s
+    return np.arange(n + 1) / RATE, x, u
+
+
+def noisy(x: np.ndarray, u: np.ndarray, dx: float, du: float, seed: int
+          ) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(10_000 + seed)
+    return x + rng.uniform(-dx, dx, x.shape), u + rng.uniform(-du, du, u.shape)
+
+
+def rel_error(got: dict[str, float], true: Plant) -> float:
+    return max(abs(got[k] - v) / abs(v) for k, v in true.params().items())
+
+
+# ------------------------------------------------------------------ the strip LPs
+def test_strip_box_of_axis_strips_and_a_diagonal_is_the_closed_form():
+    # |p1 - 1| <= 0.1, |p2 - 2| <= 0.1 and |p1 + p2 - y3| <= 0.05: with y3 = 3 the
+    # diagonal cuts corners only (the square's extremes stay); with y3 = 2.9 it moves
+    # the top of p1 to 2.95 - 1.9 = 1.05 (and of p2 to 2.95 - 0.9 = 2.05)
+    a = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    box, _ = strip_box(a, np.array([1.0, 2.0, 3.0]), np.array([0.1, 0.1, 0.05]))
+    assert box[0] == pytest.approx((0.9, 1.1), abs=1e-8)
+    assert box[1] == pytest.approx((1.9, 2.1), abs=1e-8)
+    box, _ = strip_box(a, np.array([1.0, 2.0, 2.9]), np.array([0.1, 0.1, 0.05]))
+    assert box[0] == pytest.approx((0.9, 1.05), abs=1e-8)
+    assert box[1] == pytest.approx((1.9, 2.05), abs=1e-8)
+    assert box[0][0] <= 0.9 and box[0][1] >= 1.05  # padded outwards, never inwards
+
+
+def test_strip_box_refuses_disjoint_strips_and_leaves_an_unseen_direction_open():
+    a = np.array([[1.0, 0.0], [1.0, 0.0]])
+    with pytest.raises(BoxError, match="no point is within"):
+        strip_box(a, np.array([0.0, 1.0]), np.array([0.1, 0.1]))
+    box, _ = strip_box(a, np.array([0.0, 0.05]), np.array([0.1, 0.1]))
+    assert box[0] == pytest.approx((-0.05, 0.1), abs=1e-8)
+    assert box[1] == (-np.inf, np.inf)
+
+
+def test_strip_box_many_rows_equals_the_lp_over_every_row():
+    rng = np.random.default_rng(0)
+    p = np.array([0.5, -2.0, 3.0])
+    a = rng.normal(size=(5000, 3))
+    y = a @ p + rng.uniform(-0.01, 0.01, 5000)
+    box, used = strip_box(a, y, np.full(5000, 0.01))
+    assert used < 5000 and all(lo <= v <= hi for (lo, hi), v in zip(box, p, strict=True))
+    from scipy.optimize import linprog
+
+    full = linprog([1, 0, 0], A_ub=np.vstack([a, -a]), b_ub=np.r_[y + 0.01, 0.01 - y],
+                   bounds=[(None, None)] * 3, method="highs")
+    assert box[0][0] == pytest.approx(full.x[0], abs=1e-8)
+
+
+# ------------------------------------------------------------------ targets
+@pytest.mark.parametrize("model", sorted(PLANTS))
+def test_noiseless_records_give_every_parameter_within_1e_6(model):
+    true = nominal(model).perturbed(1, 0.25)
+    t, x, u = record(true, 3.0, 0)
+    ident = identify_plant(nominal(model), t, x, u)
+    assert rel_error(ident.fit, true) <= 1e-6, (ident.fit, true.params())
+    # and a box for a rounding-level bound holds the truth
+    boxed = identify_plant(nominal(model), t, x, u, noise_x=(1e-9, 1e-9))
+    assert boxed.contains(true.params()), (boxed.box, true.params())
+
+
+@pytest.mark.parametrize("model, seeds", [("one_link", range(8)),
+                                          ("mass_spring_damper", range(3)),
+                                          ("cart_pendulum", range(3))])
+def test_with_bounded_noise_on_x1_x2_and_u_the_truth_is_inside_the_box(model, seeds):
+    outside = []
+    for seed in seeds:
+        plant = nominal(model)
+        true = plant.perturbed(100 + seed, 0.25)
+        t, x, u = record(true, 3.0, seed)
+        delta = (1e-4, 1e-3)[seed % 2]
+        xn, un = noisy(x, u, delta, delta, seed)
+        ident = identify_plant(plant, t, xn, un, noise_x=(delta, delta), noise_u=delta,
+                               prior_rho=plant.relative_bounds(0.25))
+        if not ident.contains(true.params()):
+            outside.append((seed, ident.box, true.params()))
+        # a real box: narrower than the prior's
+        for k, half in ident.half_widths().items():
+            assert half < 0.25 * abs(getattr(plant, k)), (k, half)
+    assert outside == []
+
+
+@pytest.mark.slow
+def test_one_hundred_noisy_seeds_truth_inside_the_box_every_time():
+    plant = nominal("one_link")
+    outside = []
+    for seed in range(100):
+        true = plant.perturbed(1000 + seed, 0.25)
+        t, x, u = record(true, 2.0, seed)
+        delta = (1e-4, 1e-3, 1e-2)[seed % 3]
+        xn, un = noisy(x, u, delta, delta, seed)
+        ident = identify_plant(plant, t, xn, un, noise_x=(delta, delta), noise_u=delta,
+                               prior_rho=plant.relative_bounds(0.25))
+        if not ident.contains(true.params()):
+            outside.append(seed)
+    assert outside == []
+
+
+def test_the_box_shrinks_as_the_data_grow():
+    plant = nominal("one_link")
+    true = plant.perturbed(7, 0.25)
+    t, x, u = record(true, 8.0, 3)
+    xn, un = noisy(x, u, 1e-3, 1e-3, 3)
+    widths = []
+    for n in (2000, 8000):
+        ident = identify_plant(plant, t[: n + 1], xn[: n + 1], un[:n], noise_x=(1e-3, 1e-3),
+                               noise_u=1e-3, prior_rho=plant.relative_bounds(0.25))
+        assert ident.contains(true.params())
+        widths.append(np.array(list(ident.half_widths().values())))
+    assert np.all(widths[1] <= widths[0] * 1.01)
+    assert np.sum(widths[1] / widths[0]) < 0.85 * len(widths[0])
+
+
+# ------------------------------------------------------------------ refusals
+def test_a_plant_at_rest_is_refused_naming_the_parameter():
+    t = np.arange(100) / RATE
+    x = np.zeros((100, 2))
+    with pytest.raises(PlantIdentifyError, match="parameter alpha1 is not excited"):
+        identify_plant(nominal("one_link"), t, x, np.zeros(99))
+
+
+def test_a_noise_bound_too_small_is_refused():
+    plant = nominal("one_link")
+    t, x, u = record(plant.perturbed(2, 0.25), 1.0, 1)
+    xn, un = noisy(x, u, 1e-2, 1e-2, 1)
+    with pytest.raises(PlantIdentifyError, match="no plant parameters are consistent"):
+        identify_plant(plant, t, xn, un, noise_x=(1e-6, 1e-6), noise_u=1e-6)
+
+
+# ------------------------------------------------------------------ the command
+def _csv(path: Path, t: np.ndarray, x: np.ndarray, u: np.ndarray) -> Path:
+    uu = np.append(u, u[-1])
+    np.savetxt(path, np.column_stack([t, x, uu]), delimiter=",", header="t,x1,x2,u",
+               comments="", fmt="%.17g")
+    return path
+
+
+def test_identify_plant_from_a_csv_writes_the_plant_part_of_a_parameter_file(tmp_path,
+                                                                          capsys):
+    import json
+
+    import yaml
+
+    from hyst_vsc_ros.offline import Run
+
+    plant = nominal("one_link")
+    true = plant.perturbed(5, 0.25)
+    t, x, u = record(true, 3.0, 5)
+    xn, un = noisy(x, u, 1e-4, 1e-4, 5)
+    out = tmp_path / "id"
+    code = cli.main(["identify-plant", str(_csv(tmp_path / "r.csv", t, xn, un)), "--base",
+                     str(FIG3), "--out", str(out), "--noise-x1", "1e-4", "--noise-x2", "1e-4",
+                     "--noise-u", "1e-4"])
+    assert code == 0, capsys.readouterr().err
+    data = json.loads((out / "identify_plant.json").read_text())
+    doc = yaml.safe_load((out / "identified.yaml").read_text())["/**"]["ros__parameters"]
+    for k, v in true.params().items():
+        lo, hi = data["box"][k]
+        assert lo <= v <= hi
+        assert doc["plant"][k] == pytest.approx(0.5 * (lo + hi), rel=1e-12)
+        assert doc["rho"][k] == pytest.approx(0.5 * (hi - lo), rel=1e-9)
+    assert doc["rho"]["m_r"] == 0.75  # the hysteresis part copied from the base
+    assert (out / "identify_plant.png").is_file()
+    run = Run.from_file(out / "identified.yaml")  # a file every command reads
+    assert run.params["plant"]["plant.model"] == "one_link"
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sim") / "run"
+    assert cli.main(["simulate", str(FIG3), "--out", str(out), "--duration", "3",
+                     "--no-report"]) == 0
+    return out / "log"
+
+
+def test_identify_plant_from_a_run_log_holds_the_true_plant(simulated, tmp_path, capsys):
+    import json
+
+    out = tmp_path / "id"
+    code = cli.main(["identify-plant", str(simulated), "--base", str(FIG3), "--out",
+                     str(out), "--noise-x2", "1e-9", "--no-plot"])
+    assert code == 0, capsys.readouterr().err
+    truth = json.loads((out / "identify_plant.json").read_text())["truth"]
+    assert truth["inside_box"] is True
+    assert max(truth["relative_error_fit"].values()) < 1e-6
+
+
+def _rows(n: int, t: np.ndarray | None = None) -> str:
+    t = np.arange(n) * 1e-3 if t is None else t
+    return "".join(f"{a!r},{math.sin(a)!r},{math.cos(a)!r},1.0\n" for a in map(float, t))
+
+
+@pytest.mark.parametrize("make, rule", [
+    (lambda d: d / "a.csv", "no such file"),
+    (lambda d: (d / "a.csv").write_text(_rows(50)) and d / "a.csv",
+     "the first line must be a header naming the columns t, x1, x2 and u"),
+    (lambda d: (d / "a.csv").write_text("t,x1,x2,u\n" + _rows(20) + "0.5,nan,1,1\n")
+     and d / "a.csv", "x1 is not finite in data row 21"),
+    (lambda d: (d / "a.csv").write_text(
+        "t,x1,x2,u\n" + _rows(20, np.r_[np.arange(10), np.arange(10)] * 1e-3))
+     and d / "a.csv", "t must increase strictly: data row 11"),
+    (lambda d: (d / "a.csv").write_text("t,x1,x2,u\n" + _rows(9)) and d / "a.csv",
+     "9 samples; at least 10"),
+    (lambda d: (d / "a.csv").write_text("t,x1,x2,u\n" + "".join(
+        f"{k * 1e-3!r},0.0,0.0,0.0\n" for k in range(50))) and d / "a.csv",
+     "parameter alpha1 is not excited"),
+])
+def test_bad_input_is_one_line_naming_the_rule_and_nothing_is_written(make, rule, tmp_path,
+                                                                      capsys):
+    src = make(tmp_path)
+    out = tmp_path / "out"
+    code = cli.main(["identify-plant", str(src), "--base", str(FIG3), "--out", str(out),
+                     "--noise-x2", "1e-3"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert rule in err[-1], err
+    assert not any("Traceback" in line for line in err)
+    assert not out.exists()
+
+
+def test_a_log_without_joint_states_is_refused(tmp_path, capsys):
+    bag = tmp_path / "bag"
+    with BagWriter(bag) as w:
+        w.add_topic("/v", "std_msgs/msg/Float64")
+        for k in range(20):
+            w.write_msg("/v", {"data": float(k)}, k * 1000)
+    out = tmp_path / "out"
+    assert cli.main(["identify-plant", str(bag), "--base", str(FIG3), "--out", str(out)]) == 2
+    assert "no /joint_states topic" in capsys.readouterr().err
+    assert not out.exists()
