@@ -39,6 +39,7 @@ from .identify_path import (
     directions,
     geometry_ok,
     labels,
+    runs,
     simulate_path,
 )
 from .uncertainty import UncertaintyBox, UncertaintyError
@@ -299,13 +300,14 @@ def _refine(theta: np.ndarray, v: np.ndarray, u: np.ndarray
     from scipy.optimize import least_squares
 
     big = 10.0 * (float(np.ptp(u)) + 1.0)
+    starts = runs(v, float(v[0]))  # the state's v is v[0] for every probe
 
     def residual(x: np.ndarray) -> np.ndarray:
         th = x[:10]
         if not geometry_ok(th):
             return np.full(len(u), big)
         v0, u0 = _initial_state(th, float(v[0]), float(x[10]))
-        return simulate_path(th, v, v0, u0) - u
+        return simulate_path(th, v, v0, u0, starts) - u
 
     x0 = np.append(theta, _initial_state(theta, float(v[0]), float(u[0]))[1])
     scale = np.maximum(np.abs(x0), 1e-3)

@@ -4,9 +4,10 @@ Between two reversals the input moves monotonically, and every sample of that ru
 one monotone move from the run's first state (rate independence): the output is
 ``clip(u0 + m (v - v0), L(v), U(v))`` inside [v4, v3] and s or i beyond, exactly as
 :func:`hyst_vsc_ros.core.hysteresis._move` computes it one sample at a time
-(test_identify.py checks the two agree to 1e-12 on random records).  One numpy
-expression per run instead of one Python call per sample: the identification
-simulates the record many times (output-error refinement).
+(test_identify.py checks the two agree to 1e-12 on random records).  Only the runs'
+starting states are sequential (a few scalar operations per run); the samples are
+then one numpy expression over the whole record: the identification simulates the
+record many times (output-error refinement).
 
 Parameters are taken as a plain float vector in ``PARAM_NAMES`` order and are not
 validated, so an optimiser may probe any vector; :func:`geometry_ok` says whether it is
@@ -74,7 +75,8 @@ def runs(v: np.ndarray, v0: float) -> tuple[np.ndarray, np.ndarray]:
     return starts, dd[starts]
 
 
-def simulate_path(theta: np.ndarray, v: np.ndarray, v0: float, u0: float) -> np.ndarray:
+def simulate_path(theta: np.ndarray, v: np.ndarray, v0: float, u0: float,
+                  run_starts: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Outputs u_k of the map from state (v0, u0) under inputs v_k (module docstring).
 
     Parameters
@@ -85,6 +87,8 @@ def simulate_path(theta: np.ndarray, v: np.ndarray, v0: float, u0: float) -> np.
         (K,) inputs.
     v0, u0 : float
         The state before the first sample, in Sigma_B of ``theta``.
+    run_starts : tuple, optional
+        ``runs(v, v0)``, when the caller simulates the same inputs many times.
 
     Returns
     -------
@@ -97,26 +101,41 @@ def simulate_path(theta: np.ndarray, v: np.ndarray, v0: float, u0: float) -> np.
     v = np.asarray(v, dtype=float)
     lo = np.maximum(m_b * v + c_b, m_r * (v - c_r))
     hi = np.minimum(m_t * v + c_t, m_l * (v - c_l))
-    u = np.empty_like(v)
-    starts, dirs = runs(v, v0)
+    starts, dirs = runs(v, v0) if run_starts is None else run_starts
     ends = np.append(starts[1:], len(v))
+    # each run's starting state (vs, us) and slope, in scalar floats (the same IEEE
+    # operations as the array expression below, so the run's last output is that of
+    # the array); then every sample at once
+    n_runs = len(starts)
+    run_v, run_u, run_m = np.empty(n_runs), np.empty(n_runs), np.empty(n_runs)
+    last_v, last_lo, last_hi = v[ends - 1].tolist(), lo[ends - 1].tolist(), hi[ends - 1].tolist()
     vs, us = float(v0), float(u0)
-    for a, b, d in zip(starts.tolist(), ends.tolist(), dirs.tolist(), strict=True):
-        seg = v[a:b]
+    for r, d in enumerate(dirs.tolist()):
         if d > 0:
             if vs <= v4:
                 vs, us = v4, u4
-            line = us + m_b * (seg - vs)
+            m = m_b
         else:
             if vs >= v3:
                 vs, us = v3, u3
-            line = us + m_t * (seg - vs)
-        out = np.minimum(np.maximum(line, lo[a:b]), hi[a:b])
-        out = np.where(seg >= v3, m_s * seg + c_s, out)
-        out = np.where(seg <= v4, m_i * seg + c_i, out)
-        out = np.where(seg == vs, us, out)  # a move of zero length keeps the state
-        u[a:b] = out
-        vs, us = float(seg[-1]), float(out[-1])
+            m = m_t
+        run_v[r], run_u[r], run_m[r] = vs, us, m
+        x = last_v[r]
+        out = min(max(us + m * (x - vs), last_lo[r]), last_hi[r])
+        if x >= v3:
+            out = m_s * x + c_s
+        if x <= v4:
+            out = m_i * x + c_i
+        if x == vs:
+            out = us
+        vs, us = x, out
+    count = ends - starts
+    vs_k, us_k = np.repeat(run_v, count), np.repeat(run_u, count)
+    u = np.minimum(np.maximum(us_k + np.repeat(run_m, count) * (v - vs_k), lo), hi)
+    for mask, m, c0 in ((v >= v3, m_s, c_s), (v <= v4, m_i, c_i)):
+        u[mask] = m * v[mask] + c0
+    same = v == vs_k
+    u[same] = us_k[same]
     return u
 
 
