@@ -258,8 +258,10 @@ def write_csv(path: str | Path, t: np.ndarray, v: np.ndarray, u: np.ndarray | No
         cols["u"] = u
     cols.update(extra or {})
     path = Path(path)
-    arr = np.column_stack([np.asarray(c) for c in cols.values()])
-    np.savetxt(path, arr, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
+    arr = np.column_stack([np.asarray(c, dtype=float) for c in cols.values()])
+    # the text of np.savetxt(fmt="%.17g"), formatted in one operation (twice as fast)
+    row = ",".join(["%.17g"] * arr.shape[1]) + "\n"
+    path.write_text(",".join(cols) + "\n" + (row * len(arr)) % tuple(arr.ravel().tolist()))
     return path
 
 

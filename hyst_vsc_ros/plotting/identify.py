@@ -4,7 +4,9 @@ Left: every sample, coloured by the line it was used for (grey: interior, or lef
 near a corner), the identified characteristic, and with a box the loops of its
 vertices (thin grey: every parameter set of the box lies between them in each
 parameter).  Right: u minus the output of the identified map over time, with the noise
-bound.
+bound.  A long record is drawn thinned, never cut: in the (v, u) plane one sample per
+occupied cell of a grid finer than the pixels (per colour), over time the minimum and
+maximum of each pixel column (:func:`envelope`), so every extreme is drawn.
 """
 
 from __future__ import annotations
@@ -20,9 +22,38 @@ from ..core.identify_path import SEGMENT_LABELS
 from .figures import SEGMENT_COLORS, add_banner
 from .loop import plot_characteristic
 
-__all__ = ["identify_figure"]
+__all__ = ["envelope", "identify_figure", "thin_plane"]
 
-_MAX_POINTS = 20000
+#: Cells per axis of the thinning grid of the (v, u) plane (finer than its pixels).
+_PLANE_CELLS = 1200
+#: Columns of the envelope of a series over time (about the panel's width in pixels).
+_COLUMNS = 1500
+
+
+def thin_plane(x: np.ndarray, y: np.ndarray, cells: int = _PLANE_CELLS,
+               span: tuple[float, float, float, float] | None = None) -> np.ndarray:
+    """Indices of the first sample in each occupied cell of a ``cells`` x ``cells`` grid
+    over ``span`` = (x_lo, x_hi, y_lo, y_hi) (default: the points' own range)."""
+    if len(x) == 0:
+        return np.zeros(0, dtype=int)
+    x_lo, x_hi, y_lo, y_hi = span or (x.min(), x.max(), y.min(), y.max())
+    ix = np.clip(((x - x_lo) / max(x_hi - x_lo, 1e-300) * cells).astype(int), 0, cells - 1)
+    iy = np.clip(((y - y_lo) / max(y_hi - y_lo, 1e-300) * cells).astype(int), 0, cells - 1)
+    _, first = np.unique(ix * cells + iy, return_index=True)
+    return np.sort(first)
+
+
+def envelope(t: np.ndarray, y: np.ndarray, columns: int = _COLUMNS
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, y)`` reduced to the minimum and maximum of each of ``columns`` chunks, in
+    time order: the same drawn envelope as every point, at a fraction of the points."""
+    n = len(y)
+    if n <= 2 * columns:
+        return t, y
+    edges = np.linspace(0, n, columns + 1).astype(int)
+    lo = np.minimum.reduceat(y, edges[:-1])
+    hi = np.maximum.reduceat(y, edges[:-1])
+    return np.repeat(t[edges[:-1]], 2), np.column_stack([lo, hi]).ravel()
 
 
 def _loop_polyline(p: HysteresisParams, v_lo: float, v_hi: float) -> tuple[list[float],
@@ -42,21 +73,29 @@ def identify_figure(t: np.ndarray, v: np.ndarray, u: np.ndarray, ident: Identifi
     With a box and ``base_rho`` (the base file's rho per parameter) a third panel
     compares the box's half widths with those bounds.
     """
-    fig = Figure(figsize=(14, 7.5), layout="constrained")
-    grid = fig.add_gridspec(2, 2, width_ratios=[1.25, 1], height_ratios=[1.3, 1])
+    # a fixed layout: constrained layout costs a second pass over every text (a third
+    # of the figure's time)
+    fig = Figure(figsize=(14, 7.5))
+    grid = fig.add_gridspec(2, 2, width_ratios=[1.25, 1], height_ratios=[1.3, 1],
+                            left=0.055, right=0.985, bottom=0.075, top=0.905,
+                            wspace=0.16, hspace=0.32)
     ax = fig.add_subplot(grid[:, 0])
     ax_r = fig.add_subplot(grid[0, 1])
     ax_b = fig.add_subplot(grid[1, 1])
-    stride = max(1, len(v) // _MAX_POINTS)
-    sl = slice(None, None, stride)
-    vv, uu = v[sl], u[sl]
-    seg, used = ident.segment[sl], ident.used[sl]
-    dots = {"ls": "", "marker": ".", "ms": 2.0, "rasterized": True}
-    ax.plot(vv[~used], uu[~used], color="0.7", zorder=1,
+    seg, used = ident.segment, ident.used
+    span = (float(v.min()), float(v.max()), float(u.min()), float(u.max()))
+    dots = {"ls": "", "marker": ".", "ms": 2.0}
+
+    def thinned(sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        vs, us = v[sel], u[sel]
+        keep = thin_plane(vs, us, span=span)
+        return vs[keep], us[keep]
+
+    ax.plot(*thinned(~used), color="0.7", zorder=1,
             label="not used (interior, or near a corner)", **dots)
     for name in LINES:
         sel = used & (seg == SEGMENT_LABELS.index(name))
-        ax.plot(vv[sel], uu[sel], color=SEGMENT_COLORS[name], zorder=6, mec="black", mew=0.1,
+        ax.plot(*thinned(sel), color=SEGMENT_COLORS[name], zorder=6, mec="black", mew=0.1,
                 label=f"used for {name} ({len(ident.samples(name))})", **dots)
     v_lo, v_hi = float(v.min()), float(v.max())
     if ident.box is not None:
@@ -73,7 +112,7 @@ def identify_figure(t: np.ndarray, v: np.ndarray, u: np.ndarray, ident: Identifi
     ax.set_ylabel("u, actuator output [output units]")
     ax.set_title("record in the (v, u) plane and the identified characteristic")
     ax.legend(loc="upper left", fontsize=7, markerscale=3, framealpha=0.9)
-    ax_r.plot(t[sl], ident.residual[sl], lw=0.6, color="tab:blue",
+    ax_r.plot(*envelope(t, ident.residual), lw=0.6, color="tab:blue",
               label="u - identified map")
     if ident.noise is not None:
         for sign in (-1, 1):

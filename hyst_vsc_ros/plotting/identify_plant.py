@@ -16,27 +16,9 @@ from matplotlib.figure import Figure
 
 from ..core.identify_plant import PlantIdentification
 from .figures import add_banner
+from .identify import envelope
 
-__all__ = ["envelope", "identify_plant_figure"]
-
-#: Columns of the envelope of a long series (about the figure's width in pixels).
-_COLUMNS = 1500
-
-
-def envelope(t: np.ndarray, y: np.ndarray, columns: int = _COLUMNS
-             ) -> tuple[np.ndarray, np.ndarray]:
-    """``(t, y)`` reduced to the minimum and maximum of each of ``columns`` chunks, in
-    time order: the same drawn envelope as every point, at a fraction of the points."""
-    n = len(y)
-    if n <= 2 * columns:
-        return t, y
-    edges = np.linspace(0, n, columns + 1).astype(int)
-    lo = np.minimum.reduceat(y, edges[:-1])
-    hi = np.maximum.reduceat(y, edges[:-1])
-    tt = np.repeat(t[edges[:-1]], 2)
-    yy = np.column_stack([lo, hi]).ravel()
-    return tt, yy
-
+__all__ = ["identify_plant_figure"]
 
 def identify_plant_figure(t: np.ndarray, x: np.ndarray, u: np.ndarray,
                           ident: PlantIdentification, nominal: Mapping[str, float],
