@@ -7,7 +7,9 @@
 Prints
 
 * ``time``: identify on 100 000 samples (100 s of the exciter at 1 kHz, noise 1e-3),
-  the function alone (scipy imported before) and the whole command (a new process);
+  the function alone (scipy imported before) and the whole command (a new process),
+  wall and CPU against the 5 s target with the load average, and where the whole
+  command's time goes (imports, CSV, classification, LPs, refinement, files, PNG);
 * ``noiseless``: N TRUE parameter sets from the paper's box, 20 s at 1 kHz: the largest
   relative error of any parameter (target <= 1e-6);
 * ``noise``: for delta in 1e-4, 1e-3, 1e-2 and S seeds (a TRUE set and a noise draw
@@ -25,6 +27,9 @@ import argparse
 import contextlib
 import importlib
 import io
+import math
+import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -59,6 +64,80 @@ def data(p: HysteresisParams, duration: float, delta: float, seed: int):
     return v, u
 
 
+TARGET_S = 5.0
+
+
+def _load() -> str:
+    return "load average " + ", ".join(f"{x:.1f}" for x in os.getloadavg())
+
+
+#: Run by bench_time in a fresh interpreter: the command's imports timed from its start.
+_PHASES = """
+import sys, time
+start = [time.perf_counter(), time.process_time()]
+import hyst_vsc_ros.commands.identify
+sys.path.insert(0, {bench!r})
+import bench_identify
+bench_identify._phases({csv!r}, {out!r}, start)
+"""
+
+
+def _phases(csv: str, out: str, last: list[float]) -> None:
+    """The whole command's steps in this fresh process, wall and CPU of each (``last``:
+    the process's start; the command module is imported already)."""
+    marks: list[tuple[str, float, float]] = []
+
+    def mark(name: str) -> None:
+        now = (time.perf_counter(), time.process_time())
+        marks.append((name, now[0] - last[0], now[1] - last[1]))
+        last[:] = now
+
+    from hyst_vsc_ros.commands import identify as cmd
+    mark("start and import the command (numpy, numba via core.hysteresis, ...)")
+    importlib.import_module("scipy.optimize")
+    importlib.import_module("scipy.spatial")
+    mark("import scipy.optimize, scipy.spatial")
+    from hyst_vsc_ros.core import identify as core
+    from hyst_vsc_ros.io.measurements import read_record, write_csv
+
+    rec = read_record(csv)
+    mark(f"read the CSV ({len(rec)} rows)")
+    spent = {"classification": 0.0, "line sets and margins (LPs)": 0.0,
+             "refinement (least squares)": 0.0}
+
+    def timed(fn, key):
+        def inner(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                spent[key] += time.perf_counter() - t0
+        return inner
+
+    core.classify = timed(core.classify, "classification")
+    core.line_set = timed(core.line_set, "line sets and margins (LPs)")
+    core._margin_for = timed(core._margin_for, "line sets and margins (LPs)")
+    core._refine = timed(core._refine, "refinement (least squares)")
+    ident = core.identify(rec.v, rec.u, noise=1e-3)
+    mark("identify()")
+    marks += [(f"  of which {k}", v, math.nan) for k, v in spent.items()]
+    data = cmd.summary(rec, ident, 0.0)
+    Path(out).mkdir(parents=True, exist_ok=True)
+    (Path(out) / "identify.json").write_text(cmd.json_text(data))
+    mark("summary and identify.json")
+    write_csv(Path(out) / "samples.csv", rec.t, rec.v, rec.u, {
+        "u_identified": rec.u - ident.residual, "segment": ident.segment.astype(float),
+        "used": ident.used.astype(float)})
+    mark("samples.csv")
+    from hyst_vsc_ros.plotting.identify import identify_figure
+    mark("import the plotting (matplotlib)")
+    identify_figure(rec.t, rec.v, rec.u, ident, Path(out) / "identify.png")
+    mark("identify.png")
+    for name, wall, cpu in marks:
+        tail = "" if math.isnan(cpu) else f"  CPU {cpu:5.2f} s"
+        print(f"  {name:<66} wall {wall:5.2f} s{tail}")
+
+
 def bench_time() -> None:
     importlib.import_module("scipy.optimize")  # the import is not identify's time
     importlib.import_module("scipy.spatial")
@@ -72,18 +151,33 @@ def bench_time() -> None:
         best.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
     assert ident.contains(p)
-    print(f"time: identify on {len(v)} samples (noise 1e-3, box): wall best {min(best):.2f} s, "
-          f"worst {max(best):.2f} s of 3 (target <= 5 s); CPU best {min(cpu):.2f} s")
+    verdict = "met" if min(best) <= TARGET_S else "MISSED"
+    print(f"time: identify() on {len(v)} samples (noise 1e-3, box): wall best "
+          f"{min(best):.2f} s, worst {max(best):.2f} s of 3, CPU best {min(cpu):.2f} s "
+          f"(target <= {TARGET_S:g} s: {verdict}); {_load()}")
     with tempfile.TemporaryDirectory() as tmp:
         t = np.arange(len(v)) * 1e-3
         np.savetxt(f"{tmp}/r.csv", np.column_stack([t, v, u]), delimiter=",",
                    header="t,v,u", comments="", fmt="%.17g")
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "hyst_vsc_ros.cli", "identify", f"{tmp}/r.csv",
-                        "--base", str(FIG3), "--out", f"{tmp}/out", "--noise", "1e-3"],
-                       check=True, capture_output=True, cwd=ROOT)
-        print(f"time: hyst-vsc identify on the same {len(v)} samples as a CSV, whole "
-              f"command with imports, PNG and files: {time.perf_counter() - t0:.2f} s")
+        walls, cpus = [], []
+        for k in range(3):
+            r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "hyst_vsc_ros.cli", "identify",
+                            f"{tmp}/r.csv", "--base", str(FIG3), "--out", f"{tmp}/out{k}",
+                            "--noise", "1e-3"], check=True, capture_output=True, cwd=ROOT)
+            walls.append(time.perf_counter() - t0)
+            r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpus.append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
+        verdict = "met" if min(walls) <= TARGET_S else "MISSED"
+        print(f"time: hyst-vsc identify on the same {len(v)} samples as a CSV, the whole "
+              f"command (a new process: imports, CSV, identify, JSON, samples.csv, PNG): "
+              f"wall best {min(walls):.2f} s, worst {max(walls):.2f} s of 3, CPU best "
+              f"{min(cpus):.2f} s (target <= {TARGET_S:g} s: {verdict}); {_load()}")
+        print("time: where the whole command's time goes (one fresh process):")
+        code = _PHASES.format(bench=str(ROOT / "bench"), csv=f"{tmp}/r.csv",
+                              out=f"{tmp}/phases")
+        subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
 
 
 def bench_noiseless(n: int) -> None:

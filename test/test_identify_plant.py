@@ -2,8 +2,9 @@
 
 The TRUE plant is drawn from the paper's box (±25 % around the nominal values of each
 model), the data are the package's own ZOH RK4 integration of it under a stabilising
-feedback plus a random perturbation (the input is recorded, so feedback data are
-fine), with or without bounded uniform noise on x1, x2 and u.  Independent checks:
+feedback plus a random perturbation (core/identify_plant_excitation.py; the input is
+recorded, so feedback data are fine), with or without bounded uniform noise on x1, x2
+and u.  Independent checks:
 the strip LPs against closed forms, the identified parameters against the truth.
 """
 
@@ -18,7 +19,8 @@ import pytest
 from hyst_vsc_ros import cli
 from hyst_vsc_ros.core.identify_box import BoxError, strip_box
 from hyst_vsc_ros.core.identify_plant import PlantIdentifyError, identify_plant
-from hyst_vsc_ros.core.plants import PLANTS, Plant, make_zoh
+from hyst_vsc_ros.core.identify_plant_excitation import plant_record
+from hyst_vsc_ros.core.plants import PLANTS, Plant
 from hyst_vsc_ros.io.bag import BagWriter
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,24 +34,9 @@ def nominal(model: str) -> Plant:
 
 
 def record(true: Plant, duration: float, seed: int) -> tuple[np.ndarray, ...]:
-    """(t, x, u): the TRUE plant under u = feedback linearisation of the nominal model
-    towards a random piecewise-constant reference, plus a random perturbation."""
-    rng = np.random.default_rng(seed)
-    model = nominal(true.model)
-    n = round(duration * RATE)
-    ref = np.repeat(rng.uniform(-1.0, 1.0, n // 50 + 1), 50)[:n]
-    kick = np.repeat(rng.uniform(-5.0, 5.0, n // 20 + 1), 20)[:n]
-    advance = make_zoh(true, 1.0 / RATE, 1e-4)
-    x = np.empty((n + 1, 2))
-    u = np.empty(n)
-    s = (0.3, 0.0)
-    x[0] = s
-    for k in range(n):
-        _, h2, _, g2 = model.hg2(s[0], s[1])
-        u[k] = (-h2 - 60.0 * (s[0] - ref[k]) - 15.0 * s[1]) / g2 + kick[k] / g2
-        s = advance(s, float(u[k]))
-        x[k + 1] = s
-    return np.arange(n + 1) / RATE, x, u
+    """(t, x, u) of the TRUE plant under the nominal model's feedback linearisation
+    towards a random reference plus a random perturbation (the package's ZOH RK4)."""
+    return plant_record(true, nominal(true.model), duration, seed, rate_hz=RATE)
 
 
 def noisy(x: np.ndarray, u: np.ndarray, dx: float, du: float, seed: int
