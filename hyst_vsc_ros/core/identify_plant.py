@@ -16,7 +16,8 @@ a_w = Σ_j T_j/2 [Φ_i(x_j) + Φ_i(x_(j+1))], and E_w the sum of
   |x_i'''| in the interval (the model along the data, times :data:`SAFETY_JERK`);
 * the measurement errors of x and u through the model terms: T_j/2 times their
   largest change over the error box of each sample (its corners, times
-  :data:`SAFETY_CORNERS`), the parameters' magnitudes bounded by the prior box.
+  :data:`SAFETY_CORNERS`), the parameters' magnitudes bounded by the prior box, then
+  by the box found (recomputed while that tightens it).
 
 Each window is a strip in parameter space; the box is the tightest axis-aligned box
 of their intersection (2P linear programs, :func:`.identify_box.strip_box`).  Windows
@@ -357,32 +358,49 @@ def identify_plant(plant: Plant, t: Any, x: Any, u: Any, *,
         d_h0, d_g, d_phi = _deviation(plant, x, (d1, d2), terms)
     else:
         d_h0, d_g, d_phi = np.zeros_like(h0), np.zeros_like(g), np.zeros_like(phi)
-    budget = {"end_points": 0.0, "truncation": 0.0, "model_terms": 0.0}
-    ys, as_, es = [], [], []
-    for i in eqs:
-        b, a = parts[i]
-        trunc = period ** 3 / 12.0 * jerk[:, i]
-        model = half * (d_h0[:-1, i] + d_h0[1:, i]
-                        + (d_g[:-1, i] + d_g[1:, i]) * (np.abs(u) + du)
-                        + (np.abs(g[:-1, i]) + np.abs(g[1:, i])) * du
-                        + (d_phi[:-1, i, :] + d_phi[1:, i, :]) @ mag)
-        y, aa, e = _windows(x[:, i], b, a, trunc + model, deltas[i], lengths)
-        ys.append(y)
-        as_.append(aa)
-        es.append(e)
-        budget["end_points"] = max(budget["end_points"], 2 * deltas[i])
-        budget["truncation"] = max(budget["truncation"], _window_max(trunc, lengths[-1]))
-        budget["model_terms"] = max(budget["model_terms"], _window_max(model, lengths[-1]))
-    y_all, a_all, e_all = np.concatenate(ys), np.vstack(as_), np.concatenate(es)
-    try:
-        bounds, constraints = strip_box(a_all, y_all, e_all)
-    except BoxError as err:
-        raise PlantIdentifyError(
-            f"no plant parameters are consistent with every window of the record within "
-            f"the stated bounds ({err}): the noise bounds are too small, u is not held "
-            f"between samples, or the data are not this plant model") from None
-    box: dict[str, tuple[float, float]] = {}
+    def solve(mag: np.ndarray) -> tuple[list[tuple[float, float]], int, int,
+                                        dict[str, float]]:
+        budget = {"end_points": 0.0, "truncation": 0.0, "model_terms": 0.0}
+        ys, as_, es = [], [], []
+        for i in eqs:
+            b, a = parts[i]
+            trunc = period ** 3 / 12.0 * jerk[:, i]
+            model = half * (d_h0[:-1, i] + d_h0[1:, i]
+                            + (d_g[:-1, i] + d_g[1:, i]) * (np.abs(u) + du)
+                            + (np.abs(g[:-1, i]) + np.abs(g[1:, i])) * du
+                            + (d_phi[:-1, i, :] + d_phi[1:, i, :]) @ mag)
+            y, aa, e = _windows(x[:, i], b, a, trunc + model, deltas[i], lengths)
+            ys.append(y)
+            as_.append(aa)
+            es.append(e)
+            budget["end_points"] = max(budget["end_points"], 2 * deltas[i])
+            budget["truncation"] = max(budget["truncation"], _window_max(trunc, lengths[-1]))
+            budget["model_terms"] = max(budget["model_terms"],
+                                        _window_max(model, lengths[-1]))
+        y_all, a_all, e_all = np.concatenate(ys), np.vstack(as_), np.concatenate(es)
+        try:
+            bounds, constraints = strip_box(a_all, y_all, e_all)
+        except BoxError as err:
+            raise PlantIdentifyError(
+                f"no plant parameters are consistent with every window of the record "
+                f"within the stated bounds ({err}): the noise bounds are too small, u is "
+                f"not held between samples, or the data are not this plant model") from None
+        return bounds, constraints, len(y_all), budget
+
+    # a box guaranteed under the magnitudes `mag` bounds |p| again: the strips are
+    # recomputed with the smaller magnitudes while that tightens them (each box holds
+    # the truth if the one before did)
+    bounds, constraints, strips, budget = solve(mag)
     notes: list[str] = []
+    for _ in range(3):
+        reach = np.array([max(abs(lo), abs(hi)) for lo, hi in bounds])
+        if not (np.all(np.isfinite(reach)) and np.all(reach <= mag)):
+            break
+        if np.all(reach >= 0.95 * mag):
+            break
+        mag = np.minimum(mag, reach)
+        bounds, constraints, strips, budget = solve(mag)
+    box: dict[str, tuple[float, float]] = {}
     for n, (lo, hi), m in zip(names, bounds, mag, strict=True):
         if not (math.isfinite(lo) and math.isfinite(hi)):
             raise PlantIdentifyError(f"parameter {n} is not bounded by the record: its "
@@ -391,5 +409,6 @@ def identify_plant(plant: Plant, t: Any, x: Any, u: Any, *,
         if max(abs(lo), abs(hi)) > m:
             notes.append(f"the box of {n} reaches beyond the magnitude {m:.4g} its error "
                          f"terms assumed: widen the prior box (rho.{n})")
-    return PlantIdentification(names, fit, box, lengths, len(y_all), constraints, res_rms,
+    magnitude = dict(zip(names, mag.tolist(), strict=True))
+    return PlantIdentification(names, fit, box, lengths, strips, constraints, res_rms,
                                {"x1": d1, "x2": d2, "u": du}, info, budget, magnitude, notes)
