@@ -18,7 +18,10 @@ Prints
 * ``widths``: the box's half widths for 5 s, 20 s and 80 s of data;
 * ``gain``: the same TRUE actuator and plant (config/fig3.yaml, seed 1), the law on the
   paper's box vs on a box identified from 20 s at delta = 1e-3: final error, TV of u,
-  control effort, for epsilon = 0 (switching) and the file's 0.05.
+  control effort, for epsilon = 0 (switching) and the file's 0.05;
+* ``plant``: identify-plant on 10 s records of the three plants (TRUE from ±25 %,
+  uniform noise delta on x1, x2 and u, seeds/10 seeds per delta): how often the truth
+  is inside the box, the widths for 5, 20, 40 s, and (``--plant-png``) the picture.
 """
 
 from __future__ import annotations
@@ -220,6 +223,61 @@ def bench_widths() -> None:
             f"{0.5 * (ident.box[k][1] - ident.box[k][0]):10.2e}" for k in PARAM_NAMES))
 
 
+def _plant_noisy(model: str, seed: int, duration: float, delta: float):
+    from hyst_vsc_ros.core.identify_plant_excitation import plant_record
+    from hyst_vsc_ros.core.plants import PLANTS
+
+    cls = PLANTS[model]
+    nominal = cls(**{q.name: q.default for q in cls.parameters})
+    true = nominal.perturbed(5000 + seed, 0.25)
+    t, x, u = plant_record(true, nominal, duration, seed)
+    rng = np.random.default_rng(seed)
+    return (nominal, true, t, x + rng.uniform(-delta, delta, x.shape),
+            u + rng.uniform(-delta, delta, u.shape))
+
+
+def bench_plant(seeds: int, png: str | None = None) -> None:
+    from hyst_vsc_ros.core.identify_plant import identify_plant
+
+    for model in ("one_link", "mass_spring_damper", "cart_pendulum"):
+        for delta in (1e-4, 1e-3, 1e-2):
+            inside, ratio, slowest = 0, 0.0, 0.0
+            for s in range(seeds):
+                nominal, true, t, x, u = _plant_noisy(model, s, 10.0, delta)
+                rho = nominal.relative_bounds(0.25)
+                t0 = time.perf_counter()
+                ident = identify_plant(nominal, t, x, u, noise_x=(delta, delta),
+                                       noise_u=delta, prior_rho=rho)
+                slowest = max(slowest, time.perf_counter() - t0)
+                inside += ident.contains(true.params())
+                ratio = max(ratio, max(h / rho[k] for k, h in ident.half_widths().items()))
+            print(f"plant: {model}, delta {delta:g} on x1, x2 and u, {seeds} seeds, 10 s: "
+                  f"truth inside the box in {inside}/{seeds}; largest half width / prior "
+                  f"rho (25 %) {ratio:.3g}; slowest {slowest:.1f} s")
+    print("plant widths: one_link, delta 1e-3, one TRUE set and noise draw, half widths")
+    for duration in (5.0, 20.0, 40.0):
+        nominal, true, t, x, u = _plant_noisy("one_link", 3, duration, 1e-3)
+        ident = identify_plant(nominal, t, x, u, noise_x=(1e-3, 1e-3), noise_u=1e-3,
+                               prior_rho=nominal.relative_bounds(0.25))
+        assert ident.contains(true.params())
+        print(f"  {duration:4g} s: " + ", ".join(f"{k} {h:.3g}" for k, h in
+                                               ident.half_widths().items())
+              + "; budget " + ", ".join(f"{k} {v:.2g}" for k, v in ident.budget.items()))
+    if png:
+        from hyst_vsc_ros import cli
+
+        nominal, true, t, x, u = _plant_noisy("one_link", 1, 20.0, 1e-3)
+        with tempfile.TemporaryDirectory() as tmp:
+            np.savetxt(f"{tmp}/plant.csv", np.column_stack([t, x, np.append(u, u[-1])]),
+                       delimiter=",", header="t,x1,x2,u", comments="", fmt="%.17g")
+            with contextlib.redirect_stdout(io.StringIO()):
+                cli.main(["identify-plant", f"{tmp}/plant.csv", "--base", str(FIG3), "--out",
+                          f"{tmp}/id", "--noise-x1", "1e-3", "--noise-x2", "1e-3",
+                          "--noise-u", "1e-3"])
+            Path(png).write_bytes(Path(f"{tmp}/id/identify_plant.png").read_bytes())
+        print(f"  figure: {png} (TRUE {true.params()})")
+
+
 def bench_gain(png: str | None = None) -> None:
     from hyst_vsc_ros import cli, experiment
     from hyst_vsc_ros.core import metrics
@@ -295,13 +353,16 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="5 sets, 10 seeds")
     ap.add_argument("--sets", type=int, default=50, help="noiseless TRUE sets (50)")
     ap.add_argument("--seeds", type=int, default=200, help="noise seeds per delta (200)")
-    ap.add_argument("--only", choices=("time", "noiseless", "noise", "widths", "gain"))
+    ap.add_argument("--only", choices=("time", "noiseless", "noise", "widths", "gain",
+                                       "plant"))
     ap.add_argument("--gain-png", default=None, help="write the gain runs' figure here")
+    ap.add_argument("--plant-png", default=None, help="write identify-plant's figure here")
     args = ap.parse_args()
     sets, seeds = (5, 10) if args.quick else (args.sets, args.seeds)
     parts = {"time": bench_time, "noiseless": lambda: bench_noiseless(sets),
              "noise": lambda: bench_noise(seeds), "widths": bench_widths,
-             "gain": lambda: bench_gain(args.gain_png)}
+             "gain": lambda: bench_gain(args.gain_png),
+             "plant": lambda: bench_plant(max(2, seeds // 10), args.plant_png)}
     for name, fn in parts.items():
         if args.only in (None, name):
             fn()
