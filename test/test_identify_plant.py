@@ -268,3 +268,35 @@ def test_a_log_without_joint_states_is_refused(tmp_path, capsys):
     assert cli.main(["identify-plant", str(bag), "--base", str(FIG3), "--out", str(out)]) == 2
     assert "no /joint_states topic" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_wall_clock_log_is_written_with_a_banner_and_exit_code_1(tmp_path, capsys):
+    """A log of joint states whose effort is the u applied before each state: read with
+    the shift (a bound of 1e-9 holds only if u is paired with the right interval), and a
+    wall-clock run flagged: its u does not change at the samples."""
+    import json
+
+    from hyst_vsc_ros.io.runlog import CONFIG_RECORD
+
+    plant = nominal("one_link")
+    true = plant.perturbed(9, 0.25)
+    t, x, u = record(true, 1.0, 9)
+    bag = tmp_path / "bag"
+    with BagWriter(bag) as w:
+        w.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        w.add_metadata(CONFIG_RECORD, {"kind": "ros", "config": json.dumps(
+            {"params": {"plant": {"clock": "wall"}}, "true_plant": true.params()})})
+        for k in range(len(t)):
+            t_ns = round(t[k] * 1e9)
+            w.write_msg("/joint_states", {
+                "header": {"stamp": {"sec": t_ns // 10**9, "nanosec": t_ns % 10**9},
+                           "frame_id": ""}, "name": ["link"], "position": [x[k, 0]],
+                "velocity": [x[k, 1]], "effort": [u[k - 1] if k else 0.0]}, t_ns)
+    out = tmp_path / "out"
+    code = cli.main(["identify-plant", str(bag), "--base", str(FIG3), "--out", str(out),
+                     "--noise-x2", "1e-9", "--no-plot"])
+    err = capsys.readouterr().err
+    assert code == 1, err
+    assert "a wall-clock run" in err
+    data = json.loads((out / "identify_plant.json").read_text())
+    assert data["truth"]["inside_box"] is True and data["consistent"] is False
