@@ -152,14 +152,16 @@ def _deviation(plant: Plant, x: np.ndarray, dx: tuple[float, float],
 
 
 def _along_model(plant: Plant, params: Mapping[str, float], t: np.ndarray, x: np.ndarray,
-                 u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                 u: np.ndarray, eqs: Sequence[int] = (0, 1)
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """Per interval and state (K - 1, 2): the largest third derivative of x_i the model
     with ``params`` shows in the interval, and its trapezoid error (Simpson - trapezoid).
 
     On each interval the model is integrated from x_j with u_j (RK4, four steps) and
     x_i' = f_i sampled at 0, T/4, ..., T: its second differences over quarter intervals
     are the third derivative of x_i at T/4, T/2, 3T/4; Simpson's rule on 0, T/2, T minus
-    the trapezoid rule on 0, T is the trapezoid rule's error to O(T^5).
+    the trapezoid rule on 0, T is the trapezoid rule's error to O(T^5).  Only the
+    states ``eqs`` are filled (the others are 0).
     """
     model = plant.with_params(**params)
     rhs = model.two_state_rhs()
@@ -169,8 +171,8 @@ def _along_model(plant: Plant, params: Mapping[str, float], t: np.ndarray, x: np
             return float(f[0]), float(f[1])
 
     n = len(u)
-    jerk = np.empty((n, 2))
-    corr = np.empty((n, 2))
+    jerk = np.zeros((n, 2))
+    corr = np.zeros((n, 2))
     for j in range(n):
         period = float(t[j + 1] - t[j])
         h = 0.25 * period
@@ -186,8 +188,8 @@ def _along_model(plant: Plant, params: Mapping[str, float], t: np.ndarray, x: np
             y1 += h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
             y2 += h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
             f.append(rhs(y1, y2, uj))
-        for i in range(2):
-            g0, g1, g2, g3, g4 = (fk[i] for fk in f)
+        for i in eqs:
+            g0, g1, g2, g3, g4 = f[0][i], f[1][i], f[2][i], f[3][i], f[4][i]
             jerk[j, i] = max(abs(g0 - 2 * g1 + g2), abs(g1 - 2 * g2 + g3),
                              abs(g2 - 2 * g3 + g4)) / (h * h)
             corr[j, i] = period / 6 * (g0 + 4 * g2 + g4) - period / 2 * (g0 + g4)
@@ -337,7 +339,8 @@ def identify_plant(plant: Plant, t: Any, x: Any, u: Any, *,
 
     # 1. the fit, then again with the model's estimate of the trapezoid error removed
     p_fit, _ = fit_once(None)
-    jerk, corr = _along_model(plant, dict(zip(names, p_fit.tolist(), strict=True)), t, x, u)
+    jerk, corr = _along_model(plant, dict(zip(names, p_fit.tolist(), strict=True)), t, x, u,
+                              eqs)
     p_fit, res_rms = fit_once(corr)
     fit = {n: float(v) for n, v in zip(names, p_fit, strict=True)}
     rho = np.array([float((prior_rho or {}).get(n, 0.0)) for n in names])
