@@ -167,6 +167,13 @@ def test_a_noise_bound_too_small_is_refused():
         identify_plant(plant, t, xn, un, noise_x=(1e-6, 1e-6), noise_u=1e-6)
 
 
+def test_a_noise_bound_beyond_the_signal_is_refused():
+    plant = nominal("one_link")
+    t, x, u = record(plant, 0.2, 1)
+    with pytest.raises(PlantIdentifyError, match=r"noise bound of x2 .* is not below the range"):
+        identify_plant(plant, t, x, u, noise_x=(0.0, 1e300))
+
+
 # ------------------------------------------------------------------ the command
 def _csv(path: Path, t: np.ndarray, x: np.ndarray, u: np.ndarray) -> Path:
     uu = np.append(u, u[-1])

@@ -25,6 +25,7 @@ written).
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from pathlib import Path
@@ -46,8 +47,6 @@ from .identify import identified_sections
 
 
 def _windows(text: str) -> tuple[int, ...]:
-    import argparse
-
     try:
         out = tuple(int(x) for x in text.split(","))
     except ValueError:

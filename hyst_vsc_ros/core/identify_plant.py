@@ -331,8 +331,9 @@ def identify_plant(plant: Plant, t: Any, x: Any, u: Any, *,
             y, aa, e = _windows(x[:, i], b, a, np.zeros(len(b)), deltas[i], lengths)
             ys.append(y)
             as_.append(aa)
-            ws.append(1.0 / np.maximum(e, 1e-300))
-        y, aa, w = np.concatenate(ys), np.vstack(as_), np.concatenate(ws)
+            ws.append(e)
+        y, aa, e_all = np.concatenate(ys), np.vstack(as_), np.concatenate(ws)
+        w = np.min(e_all) / np.maximum(e_all, 1e-300)  # relative weights: no underflow
         _check_excitation(aa * w[:, None], names)
         p, *_ = np.linalg.lstsq(aa * w[:, None], y * w, rcond=None)
         return p, float(np.sqrt(np.mean((y - aa @ p) ** 2)))
@@ -357,6 +358,11 @@ def identify_plant(plant: Plant, t: Any, x: Any, u: Any, *,
         return PlantIdentification(names, fit, None, lengths, 0, 0, res_rms, None, info,
                                    {}, magnitude)
     # 2. the strips with their bounds, 3. the box
+    for name, d, series in (("x1", d1, x[:, 0]), ("x2", d2, x[:, 1]), ("u", du, u)):
+        if d > 0 and d >= np.ptp(series):
+            raise PlantIdentifyError(f"the noise bound of {name} ({d:g}) is not below the "
+                                     f"range of {name} over the record ({np.ptp(series):g}):"
+                                     f" the record cannot bound anything")
     if d1 > 0 or d2 > 0:
         d_h0, d_g, d_phi = _deviation(plant, x, (d1, d2), terms)
     else:
