@@ -265,13 +265,13 @@ def bench_plant(seeds: int, png: str | None = None) -> None:
               + "; budget " + ", ".join(f"{k} {v:.2g}" for k, v in ident.budget.items()))
     if png:
         from hyst_vsc_ros import cli
+        from hyst_vsc_ros.io.measurements import write_plant_log
 
         nominal, true, t, x, u = _plant_noisy("one_link", 1, 20.0, 1e-3)
         with tempfile.TemporaryDirectory() as tmp:
-            np.savetxt(f"{tmp}/plant.csv", np.column_stack([t, x, np.append(u, u[-1])]),
-                       delimiter=",", header="t,x1,x2,u", comments="", fmt="%.17g")
+            write_plant_log(f"{tmp}/plant", t, x, u, {"true_plant": true.params()})
             with contextlib.redirect_stdout(io.StringIO()):
-                cli.main(["identify-plant", f"{tmp}/plant.csv", "--base", str(FIG3), "--out",
+                cli.main(["identify-plant", f"{tmp}/plant", "--base", str(FIG3), "--out",
                           f"{tmp}/id", "--noise-x1", "1e-3", "--noise-x2", "1e-3",
                           "--noise-u", "1e-3"])
             Path(png).write_bytes(Path(f"{tmp}/id/identify_plant.png").read_bytes())

@@ -283,22 +283,13 @@ def test_a_wall_clock_log_is_written_with_a_banner_and_exit_code_1(tmp_path, cap
     wall-clock run flagged: its u does not change at the samples."""
     import json
 
-    from hyst_vsc_ros.io.runlog import CONFIG_RECORD
+    from hyst_vsc_ros.io.measurements import write_plant_log
 
     plant = nominal("one_link")
     true = plant.perturbed(9, 0.25)
     t, x, u = record(true, 1.0, 9)
-    bag = tmp_path / "bag"
-    with BagWriter(bag) as w:
-        w.add_topic("/joint_states", "sensor_msgs/msg/JointState")
-        w.add_metadata(CONFIG_RECORD, {"kind": "ros", "config": json.dumps(
-            {"params": {"plant": {"clock": "wall"}}, "true_plant": true.params()})})
-        for k in range(len(t)):
-            t_ns = round(t[k] * 1e9)
-            w.write_msg("/joint_states", {
-                "header": {"stamp": {"sec": t_ns // 10**9, "nanosec": t_ns % 10**9},
-                           "frame_id": ""}, "name": ["link"], "position": [x[k, 0]],
-                "velocity": [x[k, 1]], "effort": [u[k - 1] if k else 0.0]}, t_ns)
+    bag = write_plant_log(tmp_path / "bag", t, x, u, {"params": {"plant": {"clock": "wall"}},
+                                                      "true_plant": true.params()})
     out = tmp_path / "out"
     code = cli.main(["identify-plant", str(bag), "--base", str(FIG3), "--out", str(out),
                      "--noise-x2", "1e-9", "--no-plot"])

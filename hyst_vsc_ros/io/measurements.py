@@ -25,7 +25,7 @@ import numpy as np
 from .. import topics
 
 __all__ = ["MIN_SAMPLES", "MeasurementError", "PlantRecord", "Record", "read_plant_record",
-           "read_record", "write_csv", "write_record_log"]
+           "read_record", "write_csv", "write_plant_log", "write_record_log"]
 
 #: Fewest samples a record must have.
 MIN_SAMPLES = 10
@@ -293,4 +293,29 @@ def write_record_log(path: str | Path, t: np.ndarray, v: np.ndarray, u: np.ndarr
             bag.write_msg(abs_topic(topics.ACTUATOR_STATE),
                           {"layout": layout, "data": [vk, uk, float(region[k]), 0.0, t_ns * 1e-9]},
                           t_ns)
+    return Path(path)
+
+
+def write_plant_log(path: str | Path, t: np.ndarray, x: np.ndarray, u: np.ndarray,
+                    config: dict[str, Any], *, overwrite: bool = False) -> Path:
+    """A run log of a plant record: ``/joint_states`` per state, as the plant node writes
+    it (stamp t_k, position x1, velocity x2, effort = the u applied before the state:
+    u[k - 1], 0 for the first), with ``config`` as the ``hyst_vsc_ros.config`` record
+    (e.g. ``true_plant``); :func:`read_plant_record` reads it back."""
+    from .bag import BagWriter
+    from .runlog import CONFIG_RECORD, abs_topic
+
+    topic = abs_topic(topics.JOINT_STATES)
+    with BagWriter(path, overwrite=overwrite) as bag:
+        bag.add_topic(topic, topics.TYPES[topics.JOINT_STATES])
+        bag.add_metadata(CONFIG_RECORD, {"kind": "offline",
+                                         "config": json.dumps(config, default=str)})
+        for k in range(len(t)):
+            t_ns = round(float(t[k]) * 1e9)
+            bag.write_msg(topic, {
+                "header": {"stamp": {"sec": t_ns // 1_000_000_000,
+                                     "nanosec": t_ns % 1_000_000_000}, "frame_id": ""},
+                "name": [topics.JOINT_NAME], "position": [float(x[k, 0])],
+                "velocity": [float(x[k, 1])],
+                "effort": [float(u[k - 1]) if k else 0.0]}, t_ns)
     return Path(path)
