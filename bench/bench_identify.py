@@ -7,7 +7,9 @@
 Prints
 
 * ``time``: identify on 100 000 samples (100 s of the exciter at 1 kHz, noise 1e-3),
-  the function alone (scipy imported before) and the whole command (a new process);
+  the function alone (scipy imported before) and the whole command (a new process),
+  wall and CPU against the 5 s target with the load average, and where the whole
+  command's time goes (imports, CSV, classification, LPs, refinement, files, PNG);
 * ``noiseless``: N TRUE parameter sets from the paper's box, 20 s at 1 kHz: the largest
   relative error of any parameter (target <= 1e-6);
 * ``noise``: for delta in 1e-4, 1e-3, 1e-2 and S seeds (a TRUE set and a noise draw
@@ -16,7 +18,10 @@ Prints
 * ``widths``: the box's half widths for 5 s, 20 s and 80 s of data;
 * ``gain``: the same TRUE actuator and plant (config/fig3.yaml, seed 1), the law on the
   paper's box vs on a box identified from 20 s at delta = 1e-3: final error, TV of u,
-  control effort, for epsilon = 0 (switching) and the file's 0.05.
+  control effort, for epsilon = 0 (switching) and the file's 0.05;
+* ``plant``: identify-plant on 10 s records of the three plants (TRUE from ±25 %,
+  uniform noise delta on x1, x2 and u, seeds/10 seeds per delta): how often the truth
+  is inside the box, the widths for 5, 20, 40 s, and (``--plant-png``) the picture.
 """
 
 from __future__ import annotations
@@ -25,6 +30,9 @@ import argparse
 import contextlib
 import importlib
 import io
+import math
+import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -59,6 +67,80 @@ def data(p: HysteresisParams, duration: float, delta: float, seed: int):
     return v, u
 
 
+TARGET_S = 5.0
+
+
+def _load() -> str:
+    return "load average " + ", ".join(f"{x:.1f}" for x in os.getloadavg())
+
+
+#: Run by bench_time in a fresh interpreter: the command's imports timed from its start.
+_PHASES = """
+import sys, time
+start = [time.perf_counter(), time.process_time()]
+import hyst_vsc_ros.commands.identify
+sys.path.insert(0, {bench!r})
+import bench_identify
+bench_identify._phases({csv!r}, {out!r}, start)
+"""
+
+
+def _phases(csv: str, out: str, last: list[float]) -> None:
+    """The whole command's steps in this fresh process, wall and CPU of each (``last``:
+    the process's start; the command module is imported already)."""
+    marks: list[tuple[str, float, float]] = []
+
+    def mark(name: str) -> None:
+        now = (time.perf_counter(), time.process_time())
+        marks.append((name, now[0] - last[0], now[1] - last[1]))
+        last[:] = now
+
+    from hyst_vsc_ros.commands import identify as cmd
+    mark("start and import the command (numpy, numba via core.hysteresis, ...)")
+    importlib.import_module("scipy.optimize")
+    importlib.import_module("scipy.spatial")
+    mark("import scipy.optimize, scipy.spatial")
+    from hyst_vsc_ros.core import identify as core
+    from hyst_vsc_ros.io.measurements import read_record, write_csv
+
+    rec = read_record(csv)
+    mark(f"read the CSV ({len(rec)} rows)")
+    spent = {"classification": 0.0, "line sets and margins (LPs)": 0.0,
+             "refinement (least squares)": 0.0}
+
+    def timed(fn, key):
+        def inner(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                spent[key] += time.perf_counter() - t0
+        return inner
+
+    core.classify = timed(core.classify, "classification")
+    core.line_set = timed(core.line_set, "line sets and margins (LPs)")
+    core._margin_for = timed(core._margin_for, "line sets and margins (LPs)")
+    core._refine = timed(core._refine, "refinement (least squares)")
+    ident = core.identify(rec.v, rec.u, noise=1e-3)
+    mark("identify()")
+    marks += [(f"  of which {k}", v, math.nan) for k, v in spent.items()]
+    data = cmd.summary(rec, ident, 0.0)
+    Path(out).mkdir(parents=True, exist_ok=True)
+    (Path(out) / "identify.json").write_text(cmd.json_text(data))
+    mark("summary and identify.json")
+    write_csv(Path(out) / "samples.csv", rec.t, rec.v, rec.u, {
+        "u_identified": rec.u - ident.residual, "segment": ident.segment.astype(float),
+        "used": ident.used.astype(float)})
+    mark("samples.csv")
+    from hyst_vsc_ros.plotting.identify import identify_figure
+    mark("import the plotting (matplotlib)")
+    identify_figure(rec.t, rec.v, rec.u, ident, Path(out) / "identify.png")
+    mark("identify.png")
+    for name, wall, cpu in marks:
+        tail = "" if math.isnan(cpu) else f"  CPU {cpu:5.2f} s"
+        print(f"  {name:<66} wall {wall:5.2f} s{tail}")
+
+
 def bench_time() -> None:
     importlib.import_module("scipy.optimize")  # the import is not identify's time
     importlib.import_module("scipy.spatial")
@@ -72,18 +154,33 @@ def bench_time() -> None:
         best.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
     assert ident.contains(p)
-    print(f"time: identify on {len(v)} samples (noise 1e-3, box): wall best {min(best):.2f} s, "
-          f"worst {max(best):.2f} s of 3 (target <= 5 s); CPU best {min(cpu):.2f} s")
+    verdict = "met" if min(best) <= TARGET_S else "MISSED"
+    print(f"time: identify() on {len(v)} samples (noise 1e-3, box): wall best "
+          f"{min(best):.2f} s, worst {max(best):.2f} s of 3, CPU best {min(cpu):.2f} s "
+          f"(target <= {TARGET_S:g} s: {verdict}); {_load()}")
     with tempfile.TemporaryDirectory() as tmp:
         t = np.arange(len(v)) * 1e-3
         np.savetxt(f"{tmp}/r.csv", np.column_stack([t, v, u]), delimiter=",",
                    header="t,v,u", comments="", fmt="%.17g")
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "hyst_vsc_ros.cli", "identify", f"{tmp}/r.csv",
-                        "--base", str(FIG3), "--out", f"{tmp}/out", "--noise", "1e-3"],
-                       check=True, capture_output=True, cwd=ROOT)
-        print(f"time: hyst-vsc identify on the same {len(v)} samples as a CSV, whole "
-              f"command with imports, PNG and files: {time.perf_counter() - t0:.2f} s")
+        walls, cpus = [], []
+        for k in range(3):
+            r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "hyst_vsc_ros.cli", "identify",
+                            f"{tmp}/r.csv", "--base", str(FIG3), "--out", f"{tmp}/out{k}",
+                            "--noise", "1e-3"], check=True, capture_output=True, cwd=ROOT)
+            walls.append(time.perf_counter() - t0)
+            r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpus.append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
+        verdict = "met" if min(walls) <= TARGET_S else "MISSED"
+        print(f"time: hyst-vsc identify on the same {len(v)} samples as a CSV, the whole "
+              f"command (a new process: imports, CSV, identify, JSON, samples.csv, PNG): "
+              f"wall best {min(walls):.2f} s, worst {max(walls):.2f} s of 3, CPU best "
+              f"{min(cpus):.2f} s (target <= {TARGET_S:g} s: {verdict}); {_load()}")
+        print("time: where the whole command's time goes (one fresh process):")
+        code = _PHASES.format(bench=str(ROOT / "bench"), csv=f"{tmp}/r.csv",
+                              out=f"{tmp}/phases")
+        subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
 
 
 def bench_noiseless(n: int) -> None:
@@ -124,6 +221,61 @@ def bench_widths() -> None:
         assert ident.contains(p)
         print("  " + f"{duration:5g}s" + "".join(
             f"{0.5 * (ident.box[k][1] - ident.box[k][0]):10.2e}" for k in PARAM_NAMES))
+
+
+def _plant_noisy(model: str, seed: int, duration: float, delta: float):
+    from hyst_vsc_ros.core.identify_plant_excitation import plant_record
+    from hyst_vsc_ros.core.plants import PLANTS
+
+    cls = PLANTS[model]
+    nominal = cls(**{q.name: q.default for q in cls.parameters})
+    true = nominal.perturbed(5000 + seed, 0.25)
+    t, x, u = plant_record(true, nominal, duration, seed)
+    rng = np.random.default_rng(seed)
+    return (nominal, true, t, x + rng.uniform(-delta, delta, x.shape),
+            u + rng.uniform(-delta, delta, u.shape))
+
+
+def bench_plant(seeds: int, png: str | None = None) -> None:
+    from hyst_vsc_ros.core.identify_plant import identify_plant
+
+    for model in ("one_link", "mass_spring_damper", "cart_pendulum"):
+        for delta in (1e-4, 1e-3, 1e-2):
+            inside, ratio, slowest = 0, 0.0, 0.0
+            for s in range(seeds):
+                nominal, true, t, x, u = _plant_noisy(model, s, 10.0, delta)
+                rho = nominal.relative_bounds(0.25)
+                t0 = time.perf_counter()
+                ident = identify_plant(nominal, t, x, u, noise_x=(delta, delta),
+                                       noise_u=delta, prior_rho=rho)
+                slowest = max(slowest, time.perf_counter() - t0)
+                inside += ident.contains(true.params())
+                ratio = max(ratio, max(h / rho[k] for k, h in ident.half_widths().items()))
+            print(f"plant: {model}, delta {delta:g} on x1, x2 and u, {seeds} seeds, 10 s: "
+                  f"truth inside the box in {inside}/{seeds}; largest half width / prior "
+                  f"rho (25 %) {ratio:.3g}; slowest {slowest:.1f} s")
+    print("plant widths: one_link, delta 1e-3, one TRUE set and noise draw, half widths")
+    for duration in (5.0, 20.0, 40.0):
+        nominal, true, t, x, u = _plant_noisy("one_link", 3, duration, 1e-3)
+        ident = identify_plant(nominal, t, x, u, noise_x=(1e-3, 1e-3), noise_u=1e-3,
+                               prior_rho=nominal.relative_bounds(0.25))
+        assert ident.contains(true.params())
+        print(f"  {duration:4g} s: " + ", ".join(f"{k} {h:.3g}" for k, h in
+                                               ident.half_widths().items())
+              + "; budget " + ", ".join(f"{k} {v:.2g}" for k, v in ident.budget.items()))
+    if png:
+        from hyst_vsc_ros import cli
+        from hyst_vsc_ros.io.measurements import write_plant_log
+
+        nominal, true, t, x, u = _plant_noisy("one_link", 1, 20.0, 1e-3)
+        with tempfile.TemporaryDirectory() as tmp:
+            write_plant_log(f"{tmp}/plant", t, x, u, {"true_plant": true.params()})
+            with contextlib.redirect_stdout(io.StringIO()):
+                cli.main(["identify-plant", f"{tmp}/plant", "--base", str(FIG3), "--out",
+                          f"{tmp}/id", "--noise-x1", "1e-3", "--noise-x2", "1e-3",
+                          "--noise-u", "1e-3"])
+            Path(png).write_bytes(Path(f"{tmp}/id/identify_plant.png").read_bytes())
+        print(f"  figure: {png} (TRUE {true.params()})")
 
 
 def bench_gain(png: str | None = None) -> None:
@@ -201,13 +353,16 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="5 sets, 10 seeds")
     ap.add_argument("--sets", type=int, default=50, help="noiseless TRUE sets (50)")
     ap.add_argument("--seeds", type=int, default=200, help="noise seeds per delta (200)")
-    ap.add_argument("--only", choices=("time", "noiseless", "noise", "widths", "gain"))
+    ap.add_argument("--only", choices=("time", "noiseless", "noise", "widths", "gain",
+                                       "plant"))
     ap.add_argument("--gain-png", default=None, help="write the gain runs' figure here")
+    ap.add_argument("--plant-png", default=None, help="write identify-plant's figure here")
     args = ap.parse_args()
     sets, seeds = (5, 10) if args.quick else (args.sets, args.seeds)
     parts = {"time": bench_time, "noiseless": lambda: bench_noiseless(sets),
              "noise": lambda: bench_noise(seeds), "widths": bench_widths,
-             "gain": lambda: bench_gain(args.gain_png)}
+             "gain": lambda: bench_gain(args.gain_png),
+             "plant": lambda: bench_plant(max(2, seeds // 10), args.plant_png)}
     for name, fn in parts.items():
         if args.only in (None, name):
             fn()

@@ -9,6 +9,8 @@ are given those vertices only: the same polygon, far fewer rows.
 
 :func:`parameter_box` turns the (m, c) intervals of the six lines into intervals of the
 ten parameters by interval arithmetic (c_r = -c / m_r for line r, likewise l).
+:func:`strip_box` is the same in any dimension: the box of {p: |y_k - a_k p| <= e_k}
+(the plant's parameters, :mod:`.identify_plant`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["BoxError", "LineSet", "line_set", "parameter_box"]
+__all__ = ["BoxError", "LineSet", "line_set", "parameter_box", "strip_box"]
 
 
 #: HiGHS's feasibility tolerances (default 1e-7), tightened: the strips can be 1e-6 wide.
@@ -172,3 +174,102 @@ def parameter_box(sets: Mapping[str, LineSet]) -> dict[str, tuple[float, float]]
     box["c_t"] = sets["t"].c
     box["c_b"] = sets["b"].c
     return box
+
+
+def _hull_rows(a: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Indices of rows likely to bind a_k p <= z_k: the vertices of the convex hull of the
+    points (a_k, z_k) (qhull, joggled: a nearly flat set of points is common).  A row
+    left out only enlarges the polytope; :func:`strip_box` adds back any it needs."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    if len(z) <= 64:
+        return np.arange(len(z))
+    pts = np.column_stack([a, z])
+    spread = np.ptp(pts, axis=0)
+    pts = (pts - pts.min(axis=0)) / np.where(spread > 0, spread, 1.0)
+    try:
+        return np.sort(ConvexHull(pts, qhull_options="QJ").vertices)
+    except (QhullError, ValueError):
+        return np.argsort(z)[:64]
+
+
+def strip_box(a: np.ndarray, y: np.ndarray, e: np.ndarray
+              ) -> tuple[list[tuple[float, float]], int]:
+    """Per coordinate (low, high) of {p: |y_k - a_k p| <= e_k for every k}, and the rows
+    given to the LPs.
+
+    The LPs run in scaled coordinates: p = c + D q about the weighted least-squares
+    point c, with D the spread that fit would have if every error were e_k, and every
+    strip divided by its e_k, so that thin strips (1e-9) stay well within the solver's
+    tolerances.  They start from the rows that can bind (the hull vertices of the points
+    (a_k, y_k + e_k) for the upper sides, of (a_k, y_k - e_k) for the lower ones); each
+    optimum is checked against every row, and rows it violates are added until none
+    is: the optimum over the whole set.  A coordinate the strips do not bound gets an
+    infinite side.
+
+    Raises
+    ------
+    BoxError
+        The strips have no common point, or a linear program failed.
+    """
+    from scipy.optimize import linprog
+
+    a = np.asarray(a, dtype=float)
+    y = np.asarray(y, dtype=float)
+    e = np.asarray(e, dtype=float)
+    if np.any(~(e > 0)):
+        raise BoxError("every strip needs a half width > 0")
+    aw, yw = a / e[:, None], y / e
+    centre, *_ = np.linalg.lstsq(aw, yw, rcond=None)
+    try:
+        spread = np.sqrt(np.abs(np.diag(np.linalg.pinv(aw.T @ aw))))
+    except np.linalg.LinAlgError:
+        spread = np.ones(a.shape[1])
+    spread = np.where((spread > 0) & np.isfinite(spread), spread, 1.0)
+    aq = aw * spread            # row k / e_k, in q
+    rq = yw - aw @ centre       # residual / e_k at the centre
+    a_full = np.vstack([aq, -aq])
+    b_full = np.concatenate([rq + 1.0, 1.0 - rq])
+    tol = 1e-9 * (1.0 + np.abs(b_full))
+    n = len(y)
+    rows = np.union1d(_hull_rows(aq, rq + 1.0), n + _hull_rows(-aq, 1.0 - rq))
+    dim = a.shape[1]
+    ends = np.empty((dim, 2))
+    everything = np.arange(len(b_full))
+    for _ in range(50):
+        points = []
+        unbounded = False
+        for i in range(dim):
+            for j, sign in enumerate((1.0, -1.0)):
+                cost = np.zeros(dim)
+                cost[i] = sign
+                res = linprog(cost, A_ub=a_full[rows], b_ub=b_full[rows],
+                              bounds=[(None, None)] * dim, method="highs", options=_HIGHS)
+                if res.status == 2:
+                    raise BoxError(f"no point is within the bounds of all {n} strips")
+                if res.status == 3:
+                    ends[i, j] = -sign * np.inf
+                    unbounded = True
+                    continue
+                if res.status != 0:
+                    raise BoxError(f"linear program failed ({res.message})")
+                ends[i, j] = float(res.x[i])
+                points.append(res.x)
+        if unbounded and len(rows) < len(everything):
+            rows = everything  # unbounded on a subset: decide on every row
+            continue
+        worst = np.zeros(len(b_full))
+        for q in points:
+            worst = np.maximum(worst, a_full @ q - b_full - tol)
+        missing = np.setdiff1d(np.flatnonzero(worst > 0), rows)
+        if missing.size == 0:
+            break
+        rows = np.union1d(rows, missing[np.argsort(-worst[missing])[:4096]])
+    else:
+        raise BoxError("the linear programs did not settle on the strips' rows")
+    out = []
+    for i, (lo, hi) in enumerate(ends):
+        pad = _PAD * (1.0 + sum(abs(v) for v in (lo, hi) if np.isfinite(v)))
+        out.append((float(centre[i] + spread[i] * (lo - pad)),
+                    float(centre[i] + spread[i] * (hi + pad))))
+    return out, len(rows)
