@@ -1,6 +1,7 @@
 """Spinning a node process: the executor choice and the body of every node's ``main``.
 
-:func:`run_node` is the body of every node's ``main``: ``rclpy.init(args=args)`` (so
+:func:`run_node` is the body of every node's ``main`` (:func:`run_nodes`, with several
+nodes in one executor, that of ``sim_container``): ``rclpy.init(args=args)`` (so
 ``--ros-args`` remapping, ``-p`` and ``--params-file`` work), SIGINT and SIGTERM end the
 spin loop (exit code 0, no traceback), a :class:`ConfigError` at start-up (an invalid
 value, an unknown parameter in the node's parameter file sections or a bad ``-p`` rule) is
