@@ -40,7 +40,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("hyst_vsc_ros.commands.sweep", "Monte Carlo over the uncertainty boxes"),
     "figures": ("hyst_vsc_ros.commands.figures", "render the paper's Fig. 3 / Fig. 4 panels"),
     "plot-loop": ("hyst_vsc_ros.commands.plot_loop", "draw the hysteresis characteristic"),
-    "record": ("hyst_vsc_ros.commands.record", "record a run's topics to MCAP"),
+    "record": ("hyst_vsc_ros.nodes.recorder_node", "record a run's topics to MCAP"),
     "play": ("hyst_vsc_ros.commands.play", "republish a log with its timing"),
     "resim": ("hyst_vsc_ros.commands.resim", "feed a log into a fresh actuator/controller"),
     "report": ("hyst_vsc_ros.commands.report", "metrics, four-panel PNG and JSON of a log"),

@@ -333,7 +333,7 @@ def test_after_a_fixed_duration_run_every_node_and_the_recorder_exit(tmp_path):
     params = {"experiment.duration": 0.3, "real_time_factor": 0.0,
               "wait_for_recorder": "true"}
     recorder = NodeProcess("recorder", tmp_path, ns=ns, params_file=None, argv=[
-        PY, "-m", "hyst_vsc_ros.commands.record", str(bag), "--ros-args", "-r",
+        PY, "-m", "hyst_vsc_ros.nodes.recorder_node", str(bag), "--ros-args", "-r",
         f"__ns:={ns}"])
     nodes = [NodeProcess(k, tmp_path, ns=ns, params=params)
              for k in ("plant", "actuator", "controller")]
@@ -363,7 +363,7 @@ def test_after_a_fixed_duration_run_every_node_and_the_recorder_exit(tmp_path):
     (["--ros-args", "--params-file", "missing.yaml"], "--params-file missing.yaml"),
 ])
 def test_a_bad_recorder_command_line_is_one_line_exit_2_and_no_bag(args, expected, tmp_path):
-    res = subprocess.run([PY, "-m", "hyst_vsc_ros.commands.record", "out", *args],
+    res = subprocess.run([PY, "-m", "hyst_vsc_ros.nodes.recorder_node", "out", *args],
                          cwd=tmp_path, env=ros_env(), capture_output=True, text=True,
                          timeout=60)
     assert res.returncode == 2, res.stderr
@@ -384,7 +384,7 @@ def test_the_recorder_refuses_two_publishers_of_a_run_topic_and_keeps_no_bag(tmp
         plant.publisher(JointState, "joint_states")
         other.publisher(JointState, "joint_states")
         rec = NodeProcess("recorder", tmp_path, ns=ns, params_file=None, argv=[
-            PY, "-m", "hyst_vsc_ros.commands.record", str(bag), "--ros-args", "-r",
+            PY, "-m", "hyst_vsc_ros.nodes.recorder_node", str(bag), "--ros-args", "-r",
             f"__ns:={ns}"])
         assert _wait_exit(rec, 60.0), rec.output()
         assert rec.popen.returncode == 2, rec.output()

@@ -66,7 +66,7 @@ from .processes import say as _say
 
 __all__ = ["NODES", "ProcSpec", "main", "node_command"]
 
-RECORDER_MODULE = "hyst_vsc_ros.commands.record"
+RECORDER_MODULE = "hyst_vsc_ros.nodes.recorder_node"
 #: Sim mode: seconds between the watcher's readings of ``/clock``.
 POLL_S = 0.25
 #: Seconds to wait for the loop to close (first joint state) before giving up.

@@ -1,63 +1,62 @@
 """``recorder``: record a run's topics into a ROS 2 bag (MCAP), like ``ros2 bag record``.
 
-Command line: :mod:`hyst_vsc_ros.commands.record`.  The node subscribes with
-``raw=True`` (CDR bytes written as they arrive) to the run topics of
-:data:`hyst_vsc_ros.topics.TYPES` in its namespace (RELIABLE, VOLATILE, KEEP_LAST
-:data:`~hyst_vsc_ros.topics.DEPTH_RECORDER`, so the lockstep rate loses nothing),
-``/parameter_events`` and ``/rosout`` (TRANSIENT_LOCAL); ``--topics`` replaces the
-list (unknown types are taken from the graph).  The bag has the run-log layout of
-:mod:`hyst_vsc_ros.io.runlog`:
+Usage::
 
-* log time = receive time on the node clock (a per-topic tie moves 1 ns later);
-  publish time = the header stamp for types whose first field is a ``std_msgs/Header``
-  or ``builtin_interfaces/Time`` (read at CDR offset 4), else the receive time;
-* each topic is declared at its first message with the QoS its publisher offers;
-* the ``hyst_vsc_ros.config`` metadata record from the nodes' parameters
-  (:mod:`.run_parameters`), rewritten (``revision`` + 1) when a node re-appears with
-  other values; later changes are in ``/parameter_events``.
+    ros2 run hyst_vsc_ros recorder OUT_DIR [--topics T ...] [--overwrite] [--ros-args ...]
+    hyst-vsc record OUT_DIR [...]
 
-Readiness: the recorder logs ``<topic>: publisher matched after T s`` and ``ready:
-every run topic has a matched publisher``, and publishes its status on ``~/status``
-(std_msgs/String, JSON ``{"ready", "flowing", "matched", "unmatched", "pending",
-"config_revision", "messages", "bag"}``, TRANSIENT_LOCAL depth 1).  A plant with
-``wait_for_recorder: true`` starts the loop only once it says ready
-(docs/clock-modes.md).  SIGINT / SIGTERM finish the file; chunks of
-:data:`DEFAULT_CHUNK_SIZE` bytes are also closed every ``--flush-period`` seconds, so a
-SIGKILL loses little and :func:`hyst_vsc_ros.io.bag_reader.open_bag` recovers the rest.
-
-Run end: when it finishes, the recorder writes the ``hyst_vsc_ros.run_end`` metadata
-record (:data:`RUN_END_RECORD`; string values ``reason`` completed / interrupted /
-node_failed / unknown, ``detail``, ``planned_duration_s``, ``degraded`` a JSON list of
-sentences) from what ``hyst-vsc bringup`` publishes on ``~/run_end`` (std_msgs/String,
-JSON, TRANSIENT_LOCAL) before it stops the recorder; without it, reason ``unknown`` and
-``degraded`` from the plant's last ``plant/status`` (:func:`.timing.degraded`).
-Before it says ready, two publishers of one run topic make it refuse to start
-(:mod:`.graph_guard`; exit code 2).
+It subscribes raw (CDR bytes written as they arrive) to the run topics of
+:data:`hyst_vsc_ros.topics.TYPES` in its namespace, ``/parameter_events`` and ``/rosout``
+(``--topics`` replaces the list), and writes the run-log layout of
+:mod:`hyst_vsc_ros.io.runlog`: the ``hyst_vsc_ros.config`` record from the nodes'
+parameters (:mod:`.run_parameters`), and at the end the ``hyst_vsc_ros.run_end`` record
+(:data:`RUN_END_RECORD`) from what ``hyst-vsc bringup`` publishes on ``~/run_end``.  It
+says when it is ready on ``~/status`` (a plant with ``wait_for_recorder: true`` waits for
+it).  SIGINT / SIGTERM finish the file; chunks are also closed every ``--flush-period``
+seconds, so a SIGKILL loses little and :func:`hyst_vsc_ros.io.bag.open_bag` recovers the
+rest.  Exit code 0; 2 on bad options (one line, nothing written), an output that cannot be
+created, or a second system on the run topics before it is ready (:mod:`.graph_guard`;
+the bag it had begun is removed).  Time stamps, QoS, readiness and the run-end record:
+docs/log-format.md ("The recorder").
 """
 
 from __future__ import annotations
 
+import argparse
 import json
+import shutil
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import rclpy
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.base import Nodetype
 from std_msgs.msg import String
 
 from .. import topics
+from ..argtypes import CommandParser, non_negative_float, positive_float, positive_int
+from ..experiment import ConfigError
 from ..io.bag import BagError, BagWriter
+from ..io.bag_directory import check_replaceable
 from ..io.qos import QosProfile, as_qos_profile
 from ..io.runlog import CONFIG_RECORD
 from .graph_guard import strangers
 from .messages import PARAMETER_EVENTS, ROSOUT, STAMP_TYPES, header_stamp_ns, message_class
+from .ros_args import check_ros_args
 from .run_parameters import RUN_NODES, RunParameters, run_config
+from .spin import make_executor
 from .timing import degraded
 
 __all__ = [
@@ -68,6 +67,7 @@ __all__ = [
     "STATUS_TOPIC",
     "RecorderNode",
     "RecorderOptions",
+    "build_parser",
     "main",
     "run_config",
 ]
@@ -90,7 +90,7 @@ _ROS_TYPES = {
 }
 _SERVICE_TIMEOUT_S = 5.0
 _GRAPH_PERIOD_S = 0.25
-_DRAIN_S = 0.5
+_DRAIN_S = 5.0  # seconds the process drains what is queued after the spin
 
 
 # ---------------------------------------------------------------------- options
@@ -501,11 +501,127 @@ class RecorderNode(Node):
         self.get_logger().error(text)
 
 
-def main(args: list[str] | None = None) -> int:
-    """``ros2 run hyst_vsc_ros recorder``: see :mod:`hyst_vsc_ros.commands.record`."""
-    from ..commands.record import main as record_main
+# ---------------------------------------------------------------------- the process
+def build_parser() -> argparse.ArgumentParser:
+    """Options of ``recorder`` / ``hyst-vsc record`` (ROS arguments are removed first)."""
+    ap = CommandParser(
+        prog="hyst-vsc record", description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("out", type=Path, help="bag directory to create (rosbag2 layout)")
+    ap.add_argument("--topics", nargs="+", metavar="TOPIC", default=None,
+                    help="record only these topics (relative names are resolved in the "
+                         "node's namespace); default: the run topics, /parameter_events, "
+                         "/rosout")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="replace an existing bag directory at OUT")
+    ap.add_argument("--chunk-size", type=positive_int, default=DEFAULT_CHUNK_SIZE,
+                    help=f"uncompressed bytes per MCAP chunk (default {DEFAULT_CHUNK_SIZE})")
+    ap.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd",
+                    help="chunk compression (default zstd)")
+    ap.add_argument("--flush-period", type=positive_float, default=0.5,
+                    help="close the open chunk after this many seconds (bounds the loss on "
+                         "SIGKILL at low rates; default 0.5)")
+    ap.add_argument("--config-timeout", type=non_negative_float, default=10.0,
+                    help="seconds to wait for plant, actuator and controller to answer "
+                         "before the configuration record is written without them "
+                         "(default 10)")
+    ap.add_argument("--progress-period", type=non_negative_float, default=5.0,
+                    help="seconds between progress lines on stderr (0: none; default 5)")
+    return ap
 
-    return record_main(args)
+
+def _check_topics(names: list[str] | None) -> None:
+    """Every ``--topics`` name is a valid ROS topic name (BagError otherwise)."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_topic_name import validate_topic_name
+
+    for name in names or []:
+        try:
+            validate_topic_name(name)
+        except InvalidTopicNameException as err:
+            first = str(err).strip().splitlines()[0]
+            raise BagError(f"--topics {name!r}: not a valid ROS topic name ({first})") from None
+
+
+def _spin(node: RecorderNode, executor: Executor, stop: threading.Event) -> None:
+    while not stop.is_set() and rclpy.ok() and not node.exit_code and not node.finished:
+        executor.spin_once(timeout_sec=0.1)
+    # drain what is already queued (the run's nodes stopped before the recorder)
+    deadline = time.monotonic() + _DRAIN_S
+    while rclpy.ok() and time.monotonic() < deadline:
+        before = node.bag.message_count
+        executor.spin_once(timeout_sec=0.02)
+        if node.bag.message_count == before:
+            break
+
+
+def main(args: list[str] | None = None) -> int:
+    """``recorder OUT_DIR [options] [--ros-args ...]``; exit code 0, 2 on bad options."""
+    argv = list(sys.argv[1:] if args is None else args)
+    parser = build_parser()
+    try:
+        check_ros_args(argv)
+        ns = parser.parse_args(remove_ros_args(argv))
+        _check_topics(ns.topics)
+        check_replaceable(ns.out.resolve(), overwrite=ns.overwrite)
+    except (ConfigError, BagError, RCLError) as err:
+        print(f"recorder: error: {err}", file=sys.stderr)
+        return 2
+    except FileExistsError as err:
+        print(f"recorder: error: {err} (--overwrite replaces a bag directory)",
+              file=sys.stderr)
+        return 2
+    options = RecorderOptions(
+        out=ns.out, topics=ns.topics, overwrite=ns.overwrite, chunk_size=ns.chunk_size,
+        compression=ns.compression, flush_period=ns.flush_period,
+        config_timeout=ns.config_timeout, progress_period=ns.progress_period)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: object) -> None:
+        stop.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    node: RecorderNode | None = None
+    executor = make_executor()
+    code = 0
+    try:
+        try:
+            node = RecorderNode(options)
+        except FileExistsError as err:
+            print(f"recorder: error: {err} (--overwrite replaces a bag directory)",
+                  file=sys.stderr)
+            return 2
+        except (BagError, OSError) as err:
+            print(f"recorder: error: {err}", file=sys.stderr)
+            return 2
+        executor.add_node(node)
+        print(f"recorder: recording {', '.join(node._channels) or 'nothing yet'}"
+              f"{' (+ ' + ', '.join(node._pending) + ' when they appear)' if node._pending else ''}"
+              f" to {node.bag.path}", file=sys.stderr, flush=True)
+        _spin(node, executor, stop)
+        code = node.exit_code
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if node is not None:
+            try:
+                if node.exit_code:  # refused: nothing of it is kept
+                    node.bag.close()
+                    shutil.rmtree(node.bag.path, ignore_errors=True)
+                else:
+                    try:
+                        node.finish()
+                    finally:
+                        print(node.progress_line().replace("recorder:", "recorder: wrote", 1)
+                              + f" to {node.bag.path}", file=sys.stderr, flush=True)
+            finally:
+                executor.shutdown()
+                node.destroy_node()
+        rclpy.try_shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    return code
 
 
 if __name__ == "__main__":
