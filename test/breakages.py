@@ -90,11 +90,11 @@ BREAKAGES: tuple[Breakage, ...] = (
              'return pareto_front(self.values["final_error"], self.values["control_effort"])',
              T_MAP),
     Breakage("resim: the actuator ignores the logged TRUE parameters",
-             "hyst_vsc_ros/commands/resim.py",
+             "hyst_vsc_ros/studies/resim.py",
              'actuator = experiment.make_actuator(ctx.node_params("actuator"), params)',
              'actuator = experiment.make_actuator(ctx.node_params("actuator"))',
              ("test/test_resim.py",)),
-    Breakage("resim: the recorded u compared with itself", "hyst_vsc_ros/commands/resim.py",
+    Breakage("resim: the recorded u compared with itself", "hyst_vsc_ros/studies/resim.py",
              'return Comparison("u", t_v[finite][:n], u_rec[:n], np.array(outputs[:n])), '
              '"config"',
              'return Comparison("u", t_v[finite][:n], u_rec[:n], u_rec[:n].copy()), "config"',

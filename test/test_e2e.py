@@ -21,11 +21,11 @@ import pytest
 from ros_helpers import CONFIG, DOMAIN_ID, FIG3, PY, ROOT, Probe, lockstep_config, ros_env
 
 from hyst_vsc_ros import experiment
-from hyst_vsc_ros.commands.resim import resim_controller
 from hyst_vsc_ros.core.control_step import DIAG_FIELDS, ControlStep
 from hyst_vsc_ros.core.plants import make_zoh
 from hyst_vsc_ros.io.bag_reader import open_bag
 from hyst_vsc_ros.offline import Run
+from hyst_vsc_ros.studies.resim import resim_controller
 
 pytestmark = pytest.mark.ros
 

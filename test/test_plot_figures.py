@@ -267,8 +267,8 @@ def test_certificate_is_a_grid_readable_at_a4_width():
 
 
 def test_resim_plot_is_labelled(tmp_path):
-    from hyst_vsc_ros.commands.resim import Comparison
     from hyst_vsc_ros.commands.resim_output import plot
+    from hyst_vsc_ros.studies.resim import Comparison
 
     t = np.linspace(0, 1, 101)
     comp = Comparison("v", t, np.sin(t), np.sin(t))
@@ -294,9 +294,9 @@ def test_resim_controller_runs_on_the_states_clock_not_the_log_clock(tmp_path):
     re-simulation is drawn against the stamps of the states (the transient where the
     offline run has it), not against when the recorder wrote the rows."""
     from hyst_vsc_ros.cli import main as cli
-    from hyst_vsc_ros.commands.resim import resim_controller
     from hyst_vsc_ros.io.bag import BagWriter
     from hyst_vsc_ros.io.bag_reader import open_bag
+    from hyst_vsc_ros.studies.resim import resim_controller
 
     assert cli(["simulate", "config/fig3.yaml", "--duration", "0.1", "--out",
                 str(tmp_path / "run"), "--no-report"]) == 0

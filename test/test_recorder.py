@@ -503,7 +503,7 @@ def test_sigkill_leaves_a_prefix_that_reads_back(ros, tmp_path):
 def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
     """Recorder + the real actuator node (config/fig3.yaml): ``resim --actuator`` on that
     ROS log reproduces every recorded u exactly, including a rejected NaN input."""
-    from hyst_vsc_ros.commands.resim import resim_actuator
+    from hyst_vsc_ros.studies.resim import resim_actuator
 
     out = tmp_path / "act"
     run = Run.from_file(FIG3)

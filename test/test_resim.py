@@ -24,6 +24,7 @@ from hyst_vsc_ros.io.bag import BagWriter
 from hyst_vsc_ros.io.bag_reader import open_bag
 from hyst_vsc_ros.io.runlog import CONFIG_RECORD, load_run
 from hyst_vsc_ros.offline import Run
+from hyst_vsc_ros.studies.resim import resim_actuator, resim_controller
 
 REPO = Path(__file__).resolve().parents[1]
 FIG3 = REPO / "config" / "fig3.yaml"
@@ -94,7 +95,7 @@ def test_actuator_resim_of_an_offline_log_is_exact(offline_log, tmp_path, capsys
 
 
 def test_actuator_resim_from_v_and_u_is_exact(offline_log):
-    result = resim.resim_actuator(offline_log, source="topics")
+    result = resim_actuator(offline_log, source="topics")
     assert result["source"] == "topics"
     assert result["comparisons"]["u"]["steps"] == STEPS
     assert result["comparisons"]["u"]["max_abs_diff"] == 0.0
@@ -116,7 +117,7 @@ def test_one_changed_output_is_found(offline_log, tmp_path, source):
         return raw
 
     edited = rewrite(offline_log, tmp_path / "edited", change=change)
-    stats = resim.resim_actuator(edited, source=source)["comparisons"]["u"]
+    stats = resim_actuator(edited, source=source)["comparisons"]["u"]
     assert stats["differing_steps"] == 1
     assert stats["first_differing_step"] == 500
     assert stats["first_differing_time"] == pytest.approx(0.5)
@@ -129,14 +130,14 @@ def test_actuator_is_built_from_the_logged_truth(offline_log, tmp_path):
         return cfg
 
     edited = rewrite(offline_log, tmp_path / "truth", config=other_truth)
-    result = resim.resim_actuator(edited)
+    result = resim_actuator(edited)
     assert result["comparisons"]["u"]["max_abs_diff"] > 1e-3
     assert any("differ from those derived" in w for w in result["warnings"])
 
 
 def test_without_u_the_state_rows_suffice(offline_log, tmp_path, capsys):
     no_u = rewrite(offline_log, tmp_path / "no_u", drop=("/u",))
-    result = resim.resim_actuator(no_u)
+    result = resim_actuator(no_u)
     assert result["source"] == "state" and result["comparisons"]["u"]["max_abs_diff"] == 0
     code, _, err = cli([str(no_u), "--actuator", "--source", "topics", "--out",
                         str(tmp_path)], capsys)
@@ -198,7 +199,7 @@ def test_controller_resim_with_lambda_changed(offline_log, tmp_path, capsys):
         out_v = law.compute(x).v
         last = out_v if math.isfinite(out_v) else last
         expected.append(last)
-    series = resim.resim_controller(offline_log, {"lambda": 5.0})["series"]["v"]
+    series = resim_controller(offline_log, {"lambda": 5.0})["series"]["v"]
     np.testing.assert_array_equal(series.resim, np.array(expected))
     np.testing.assert_array_equal(series.recorded, run.v)
 
@@ -237,11 +238,11 @@ def test_truncated_log_is_resimulated_up_to_its_last_chunk(offline_log, tmp_path
     mcap = cut / "cut_0.mcap"
     data = mcap.read_bytes()
     mcap.write_bytes(data[: len(data) // 2])
-    result = resim.resim_actuator(cut)
+    result = resim_actuator(cut)
     stats = result["comparisons"]["u"]
     assert 0 < stats["steps"] < STEPS and stats["max_abs_diff"] == 0.0
     assert any("recovered" in w for w in result["warnings"])
-    ctrl = resim.resim_controller(cut)["comparisons"]["v"]
+    ctrl = resim_controller(cut)["comparisons"]["v"]
     assert 0 < ctrl["steps"] < STEPS and ctrl["max_abs_diff"] == 0.0
 
 
@@ -327,7 +328,7 @@ def test_actuator_resim_of_a_hand_built_log_is_its_closed_form(offline_log, tmp_
     u = closed_form(v)
     assert np.ptp(u) > 1.0 and abs(v).max() <= 1.4
     log = hand_built(offline_log, tmp_path / "exact", truth, v, u)
-    result = resim.resim_actuator(log, source="topics")
+    result = resim_actuator(log, source="topics")
     series = result["series"]["u"]
     assert result["true_hysteresis"] == truth
     np.testing.assert_array_equal(series.resim, u)  # bit for bit (measured 2026-12-20)
@@ -335,7 +336,7 @@ def test_actuator_resim_of_a_hand_built_log_is_its_closed_form(offline_log, tmp_
     assert result["comparisons"]["u"]["differing_steps"] == 0
     off = u.copy()
     off[700] += 1e-3
-    stats = resim.resim_actuator(hand_built(offline_log, tmp_path / "off", truth, v, off),
+    stats = resim_actuator(hand_built(offline_log, tmp_path / "off", truth, v, off),
                                  source="topics")["comparisons"]["u"]
     assert stats["max_abs_diff"] == pytest.approx(1e-3, rel=1e-9)
     assert (stats["differing_steps"], stats["first_differing_step"]) == (1, 700)
