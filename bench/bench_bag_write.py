@@ -35,10 +35,10 @@ from mcap.writer import CompressionType, Writer
 from rosbags.typesys import Stores, get_typestore
 
 try:
-    from hyst_vsc_ros.io.bag import LIBRARY, BagWriter, build_message
+    from hyst_vsc_ros.io.bag.writer import LIBRARY, BagWriter, build_message
 except ImportError:  # run from a source checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from hyst_vsc_ros.io.bag import LIBRARY, BagWriter, build_message
+    from hyst_vsc_ros.io.bag.writer import LIBRARY, BagWriter, build_message
 
 TOPICS = (
     ("/u", "std_msgs/msg/Float64"),

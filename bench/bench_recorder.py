@@ -159,7 +159,7 @@ def _publish(rate: float, duration: float, env: dict[str, str]) -> dict:
 def run_recorder(rate: float, duration: float, domain: int, tmp: Path) -> tuple[dict, int]:
     """Publisher → recorder; returns (publisher report, messages recorded on run topics)."""
     from hyst_vsc_ros import topics
-    from hyst_vsc_ros.io.bag_reader import open_bag
+    from hyst_vsc_ros.io.bag import open_bag
 
     env = _env(domain)
     out = tmp / f"bag_{int(rate)}"

@@ -1,4 +1,4 @@
-"""Tests for the ROS-free MCAP bag writer/reader (hyst_vsc_ros.io.bag, .bag_reader, .qos).
+"""Tests for the ROS-free MCAP bag writer/reader (hyst_vsc_ros.io.bag: writer, reader, qos).
 
 The bags are checked three independent ways: with the ``mcap`` library directly (layout of
 the file: profile, schemas, channels, metadata records, summary, chunks), with ``rosbags``
@@ -26,16 +26,15 @@ from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
 from ros_helpers import poll
 
-from hyst_vsc_ros.io.bag import BagError, BagWriter
-from hyst_vsc_ros.io.bag_reader import open_bag
-from hyst_vsc_ros.io.qos import (
+from hyst_vsc_ros.io.bag import BagError, BagWriter, open_bag
+from hyst_vsc_ros.io.bag.qos import (
     INFINITE,
     QosProfile,
     as_qos_profile,
     qos_profiles_from_yaml,
     qos_profiles_to_yaml,
 )
-from hyst_vsc_ros.io.yaml_dump import dump_yaml
+from hyst_vsc_ros.io.bag.yaml_dump import dump_yaml
 
 REPO = Path(__file__).resolve().parents[1]
 T0 = 1_700_000_000_000_000_000  # a wall-clock-like epoch in ns
@@ -152,7 +151,8 @@ def assert_matches(actual, expected, where="msg"):
 
 @pytest.fixture(scope="module")
 def sample_bag(tmp_path_factory):
-    return write_sample(tmp_path_factory.mktemp("bags") / "sample", chunk_size=4096)
+    return write_sample(tmp_path_factory.mktemp("bags") / "sample", chunk_size=4096,
+                        library="a recorder 1.2")
 
 
 def mcap_file(bag_dir):
@@ -168,7 +168,7 @@ def test_mcap_layout_matches_rosbag2(sample_bag):
         records = list(reader.iter_metadata())
 
     assert header.profile == "ros2"
-    assert "hyst_vsc_ros" in header.library
+    assert header.library == "a recorder 1.2"
 
     schemas = {s.name: s for s in summary.schemas.values()}
     assert set(schemas) == {msgtype for msgtype, _ in SAMPLE.values()}
@@ -930,3 +930,13 @@ def test_any_corrupt_byte_gives_data_or_bag_error(sample_bytes, position, value)
             bag.metadata()
         except BagError as err:
             assert str(path) in str(err)
+
+
+def test_the_header_names_the_library_that_wrote_the_file(tmp_path):
+    """The format knows no package: by default mcap-python; a caller names itself."""
+    import mcap
+
+    with BagWriter(tmp_path / "lib") as bag:
+        bag.add_topic("/u", "std_msgs/msg/Float64")
+    with mcap_file(tmp_path / "lib").open("rb") as f:
+        assert make_reader(f).get_header().library == f"mcap-python {mcap.__version__}"

@@ -13,7 +13,7 @@ from mcap.writer import Writer
 
 from hyst_vsc_ros.cli import main as cli
 from hyst_vsc_ros.core.metrics import compute_metrics
-from hyst_vsc_ros.io.bag_reader import BagError, open_bag
+from hyst_vsc_ros.io.bag import BagError, open_bag
 from hyst_vsc_ros.io.runlog import CONFIG_RECORD, load_run, run_config
 from hyst_vsc_ros.offline import Run
 

@@ -23,7 +23,7 @@ from ros_helpers import CONFIG, DOMAIN_ID, FIG3, PY, ROOT, Probe, lockstep_confi
 from hyst_vsc_ros import experiment
 from hyst_vsc_ros.core.control_step import DIAG_FIELDS, ControlStep
 from hyst_vsc_ros.core.plants import make_zoh
-from hyst_vsc_ros.io.bag_reader import open_bag
+from hyst_vsc_ros.io.bag import open_bag
 from hyst_vsc_ros.offline import Run
 from hyst_vsc_ros.studies.resim import resim_controller
 

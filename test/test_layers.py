@@ -18,7 +18,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "hyst_vsc_ros"
 #: name), lowest layer first.  ``__init__`` is the package's own ``__init__.py``.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("__init__",),
-    ("core", "progress", "distributed"),
+    ("core", "io.bag", "progress", "distributed"),
     ("params_spec", "topics"),
     ("experiment",),
     ("io",),
@@ -138,6 +138,12 @@ def test_no_import_points_up_a_layer():
 
 def test_no_modules_import_each_other_in_a_circle():
     assert circles(import_graph()) == []
+
+
+def test_the_bag_format_knows_nothing_of_the_package():
+    graph = import_graph()
+    assert {b for a, targets in graph.items() if part(a) == "io.bag"
+            for b in targets if part(b) != "io.bag"} == set()
 
 
 def test_the_reader_sees_relative_absolute_and_lazy_imports():

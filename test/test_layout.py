@@ -11,7 +11,7 @@ import pytest
 
 from hyst_vsc_ros.cli import main as cli
 from hyst_vsc_ros.core.control_step import DIAG_FIELDS
-from hyst_vsc_ros.io.bag_reader import open_bag
+from hyst_vsc_ros.io.bag import open_bag
 
 LAYOUT = Path(__file__).resolve().parents[1] / "layouts" / "hyst_vsc.json"
 

@@ -303,7 +303,7 @@ def test_the_player_publishes_each_message_when_due(bag, rate, start_offset, fas
     ``fast``, at once but for a 1 ms pause after every FAST_BATCH messages."""
     from rclpy.serialization import deserialize_message
 
-    from hyst_vsc_ros.io.bag_reader import open_bag
+    from hyst_vsc_ros.io.bag import open_bag
     from hyst_vsc_ros.nodes.player_node import FAST_BATCH, FAST_PAUSE_S, Player, PlayerOptions
 
     ensure_rclpy()
@@ -487,7 +487,7 @@ def test_a_dropped_resume_reply_is_said_and_the_player_plays(bag, sink, monkeypa
 
     from rclpy.service import Service
 
-    from hyst_vsc_ros.io.bag_reader import open_bag
+    from hyst_vsc_ros.io.bag import open_bag
     from hyst_vsc_ros.nodes.player_node import Player, PlayerOptions
 
     def dropped(self, response, header):

@@ -294,8 +294,7 @@ def test_resim_controller_runs_on_the_states_clock_not_the_log_clock(tmp_path):
     re-simulation is drawn against the stamps of the states (the transient where the
     offline run has it), not against when the recorder wrote the rows."""
     from hyst_vsc_ros.cli import main as cli
-    from hyst_vsc_ros.io.bag import BagWriter
-    from hyst_vsc_ros.io.bag_reader import open_bag
+    from hyst_vsc_ros.io.bag import BagWriter, open_bag
     from hyst_vsc_ros.studies.resim import resim_controller
 
     assert cli(["simulate", "config/fig3.yaml", "--duration", "0.1", "--out",

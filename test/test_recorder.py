@@ -37,7 +37,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String  # noqa: E402
 
 from hyst_vsc_ros import experiment, topics  # noqa: E402
-from hyst_vsc_ros.io.bag_reader import open_bag  # noqa: E402
+from hyst_vsc_ros.io.bag import open_bag  # noqa: E402
 from hyst_vsc_ros.io.playback import paced  # noqa: E402
 from hyst_vsc_ros.io.runlog import CONFIG_RECORD  # noqa: E402
 from hyst_vsc_ros.nodes.messages import header_stamp_ns  # noqa: E402

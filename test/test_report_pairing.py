@@ -20,8 +20,7 @@ from hyst_vsc_ros.cli import main as cli
 from hyst_vsc_ros.commands import report as report_cmd
 from hyst_vsc_ros.core.hysteresis import ExtendedHysteresis, HysteresisParams
 from hyst_vsc_ros.core.metrics import control_effort
-from hyst_vsc_ros.io.bag import BagWriter
-from hyst_vsc_ros.io.bag_reader import open_bag
+from hyst_vsc_ros.io.bag import BagWriter, open_bag
 from hyst_vsc_ros.io.pairing import pair_commands
 from hyst_vsc_ros.io.runlog import load_run
 from hyst_vsc_ros.offline import Run

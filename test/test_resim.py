@@ -20,8 +20,7 @@ import pytest
 from hyst_vsc_ros import experiment
 from hyst_vsc_ros.commands import resim
 from hyst_vsc_ros.commands import simulate as simulate_cmd
-from hyst_vsc_ros.io.bag import BagWriter
-from hyst_vsc_ros.io.bag_reader import open_bag
+from hyst_vsc_ros.io.bag import BagWriter, open_bag
 from hyst_vsc_ros.io.runlog import CONFIG_RECORD, load_run
 from hyst_vsc_ros.offline import Run
 from hyst_vsc_ros.studies.resim import resim_actuator, resim_controller
@@ -39,6 +38,16 @@ def offline_log(tmp_path_factory) -> Path:
     assert code == 0
     return out / "log"
 
+
+
+def test_a_log_names_this_package_as_its_writer(offline_log):
+    from mcap.reader import make_reader
+
+    from hyst_vsc_ros import __version__
+
+    with (offline_log / "log_0.mcap").open("rb") as f:
+        library = make_reader(f).get_header().library
+    assert library.startswith(f"hyst_vsc_ros {__version__}; mcap-python ")
 
 def rewrite(src: Path, dst: Path, *, drop=(), change=None, config=None,
             chunk_size: int = 768 * 1024) -> Path:

@@ -267,7 +267,7 @@ def test_a_log_that_misses_the_first_steps_names_the_reason(tmp_path, capsys):
     the middle (rows the recorder lost): the
     warning says that the law is re-simulated from its initial state; whether v then
     differs is what the exit code says."""
-    from hyst_vsc_ros.io.bag_reader import open_bag
+    from hyst_vsc_ros.io.bag import open_bag
 
     full = tmp_path / "full"
     controller_log(full, {}, 601)

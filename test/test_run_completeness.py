@@ -105,7 +105,7 @@ def test_a_failed_node_makes_a_run_incomplete_even_at_full_span(logs, tmp_path, 
 
 
 def test_an_open_ended_run_is_judged_by_its_stop_reason_only(logs):
-    from hyst_vsc_ros.io.bag_reader import open_bag
+    from hyst_vsc_ros.io.bag import open_bag
 
     reader = open_bag(logs["open"])
     c = run_completeness({}, reader.metadata(), np.linspace(0, 2, 2001))

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from ros_helpers import FIG3, PY, lockstep_config, ros_env
 
-from hyst_vsc_ros.io.bag_reader import open_bag
+from hyst_vsc_ros.io.bag import open_bag
 from hyst_vsc_ros.offline import Run
 
 pytestmark = pytest.mark.ros

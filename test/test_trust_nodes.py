@@ -326,7 +326,7 @@ def test_after_a_fixed_duration_run_every_node_and_the_recorder_exit(tmp_path):
     """As a launch user starts them (no bringup): a 0.3 s sim run; the plant answers its
     last state, every node says the run is over and exits 0, and the recorder writes
     ``run_end`` reason completed."""
-    from hyst_vsc_ros.io.bag_reader import open_bag
+    from hyst_vsc_ros.io.bag import open_bag
 
     ns = unique_ns("trust")
     bag = tmp_path / "bag"

@@ -55,7 +55,7 @@ from typing import Any
 
 from .. import experiment, topics
 from ..argtypes import CommandParser, finite_float, params_file, positive_float
-from ..io.bag_directory import check_replaceable
+from ..io.bag.directory import check_replaceable
 from ..io.yaml_config import ParamsFileError, load_params_file, node_params
 from ..nodes.fastdds_shm import remove_stale_segments
 from ..offline import check_step_periods

@@ -63,7 +63,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from ..argtypes import CommandParser, non_negative_float, positive_float
-from ..io.bag_reader import BagError, open_bag
+from ..io.bag import BagError, open_bag
 from ..nodes.player_node import ROS_TOPICS, Player, PlayerOptions
 
 __all__ = ["EXIT_NOT_ACKNOWLEDGED", "build_parser", "main"]

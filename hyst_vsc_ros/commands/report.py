@@ -29,7 +29,7 @@ import numpy as np
 
 from ..argtypes import output_dir
 from ..core.metrics import metrics_from_arrays
-from ..io.bag_reader import BagError
+from ..io.bag import BagError
 from ..io.runlog import RunData, load_run
 from ._common import command_parser, json_text, output_path
 

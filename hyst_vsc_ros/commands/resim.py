@@ -33,7 +33,7 @@ from typing import Any
 
 from ..argtypes import non_negative_float, output_dir
 from ..experiment import ConfigError
-from ..io.bag_reader import BagError
+from ..io.bag import BagError
 from ..studies.resim import resim_actuator, resim_controller
 from ._common import add_set_argument, command_parser, fail, output_path, parse_set
 from .resim_output import check_existing, compare, plot, write_json

@@ -1,9 +1,12 @@
-"""Input/output: MCAP logs and YAML configs (no control math here).
+"""Input/output: this package's run logs and parameter files on top of the bag format.
 
-Bags: ``bag`` writes them, ``bag_reader`` reads them (through ``bag_index`` for complete
-files, ``bag_recovery`` for cut-short ones, ``bag_file`` for what both share), ``cdr``
-decodes and builds messages, ``bag_directory`` owns the files on disk, ``qos`` the QoS
-profiles stored with each topic, ``yaml_dump`` writes rosbag2's YAML, ``errors`` the
-:class:`~.errors.BagError` they all raise.
-Runs: ``runlog`` (the run-log layout on top of a bag), ``yaml_config`` (parameter files).
+Modules
+-------
+bag/             ROS 2 bags (rosbag2 layout, MCAP, CDR) that know nothing of this package
+runlog           the run-log layout on a bag: writing an offline run, reading any run back
+pairing          the controller's commands paired with the actuator states that answered
+playback         when a replayed message goes out (the player's schedule, without ROS)
+measurements     actuator records (t, v, u) from a CSV file or a run log, written as both
+yaml_config      ROS 2 parameter files read as rcl reads them, every key checked
+joint_state_cdr  one joint's sample read straight from a JointState's CDR bytes
 """

@@ -19,9 +19,8 @@ from typing import Any
 import numpy as np
 
 from .. import topics
-from .bag import BagWriter
-from .bag_reader import BagError, open_bag
-from .runlog import CONFIG_RECORD, abs_topic, diag_layout
+from .bag import BagError, BagWriter, open_bag
+from .runlog import CONFIG_RECORD, LIBRARY, abs_topic, diag_layout
 
 __all__ = ["MIN_SAMPLES", "MeasurementError", "Record", "read_record", "write_csv",
            "write_record_log"]
@@ -186,7 +185,7 @@ def write_record_log(path: str | Path, t: np.ndarray, v: np.ndarray, u: np.ndarr
     t_state the sample time.
     """
     region = np.full(len(t), math.nan) if region is None else np.asarray(region, float)
-    with BagWriter(path, overwrite=overwrite) as bag:
+    with BagWriter(path, overwrite=overwrite, library=LIBRARY) as bag:
         for name in (topics.V, topics.U, topics.ACTUATOR_STATE):
             bag.add_topic(abs_topic(name), topics.TYPES[name])
         bag.add_metadata(CONFIG_RECORD, {"kind": "offline",

@@ -33,16 +33,18 @@ from ..core.control_step import STATUS_CODES
 from ..core.hysteresis import HysteresisParams
 from ..core.laws import SEGMENT_CODES
 from ..params_spec import step_limits
-from .bag import BagWriter
-from .bag_reader import BagError, BagReader, open_bag
+from .bag import BagError, BagReader, BagWriter, open_bag
+from .bag.writer import LIBRARY as _MCAP_LIBRARY
 from .pairing import pair_commands
 
-__all__ = ["CONFIG_RECORD", "RUN_END_RECORD", "LogContext", "RunData", "write_sim_log",
+__all__ = ["CONFIG_RECORD", "LIBRARY", "RUN_END_RECORD", "LogContext", "RunData", "write_sim_log",
            "load_run", "abs_topic", "diag_layout", "run_completeness", "run_config",
            "SEGMENT_NAMES"]
 
 CONFIG_RECORD = "hyst_vsc_ros.config"
 RUN_END_RECORD = "hyst_vsc_ros.run_end"
+#: The MCAP header's ``library`` of every log this package writes.
+LIBRARY = f"hyst_vsc_ros {__version__}; {_MCAP_LIBRARY}"
 SEGMENT_NAMES: dict[int, str] = {code: name for name, code in SEGMENT_CODES.items()}
 _REGION_CODES = {**SEGMENT_CODES, "interior": topics.INTERIOR_CODE}
 
@@ -135,7 +137,7 @@ def write_sim_log(result: Any, path: str | Path, config: dict[str, Any], *,
     status = np.where(~x_ok, STATUS_CODES["rejected"], np.where(
         np.asarray(result.nonfinite_v, dtype=bool), STATUS_CODES["nonfinite"],
         np.where(clip, STATUS_CODES["clipped"], STATUS_CODES["ok"]))).astype(float)
-    with BagWriter(path, overwrite=overwrite) as bag:
+    with BagWriter(path, overwrite=overwrite, library=LIBRARY) as bag:
         for name in order:
             bag.add_topic(abs_topic(name), topics.TYPES[name])
         bag.add_metadata(CONFIG_RECORD, {"kind": "offline",
@@ -447,37 +449,6 @@ def _step_gaps(step: np.ndarray | None, t_state: np.ndarray) -> str:
             f"{jumps.size} gap(s), the first after step {int(step[first])} (t = "
             f"{t_state[first]:.6f} s): the recorder did not get them, so this log is not "
             f"the whole run")
-
-
-def _match_outputs(v_cmd: np.ndarray, v_act: np.ndarray, u_act: np.ndarray,
-                   warnings: list[str]) -> np.ndarray:
-    """u answering each command: the actuator's states in order, matched on v.
-
-    Commands are matched to actuator states in sequence (each command yields one state,
-    non-finite ones none); a command whose value has no state (lost, or the log ended)
-    gets the previous output.
-    """
-    u = np.full(len(v_cmd), np.nan)
-    j = 0
-    last = np.nan
-    missed = 0
-    for i, v in enumerate(v_cmd):
-        if j < len(v_act) and v_act[j] == v:
-            last = u_act[j]
-            j += 1
-        else:
-            # the actuator may hold duplicates or have skipped: search a little ahead
-            ahead = np.flatnonzero(v_act[j:j + 20] == v)
-            if len(ahead):
-                j += int(ahead[0])
-                last = u_act[j]
-                j += 1
-            else:
-                missed += 1
-        u[i] = last
-    if missed:
-        warnings.append(f"{missed} of {len(v_cmd)} commands had no matching actuator state")
-    return u
 
 
 @dataclass

@@ -37,15 +37,14 @@ from typing import Any
 import yaml
 
 from ..params_spec import NODE_PARAMS, SPECS, closest, is_known, unknown_key_message
+from .bag.yaml_load import YamlBoundError, load_bounded
 
 __all__ = [
     "MAX_FILE_BYTES",
-    "MAX_NODES",
     "ParamsFileError",
     "WILDCARD",
     "check_sections",
     "dump_params_file",
-    "load_bounded",
     "load_params_file",
     "matches",
     "node_params",
@@ -54,9 +53,6 @@ __all__ = [
 WILDCARD = "/**"
 #: Largest parameter file read (the shipped ones are 2-4 KB).
 MAX_FILE_BYTES = 1 << 20
-#: Most YAML nodes (scalars, sequences, mappings) a file may expand to, aliases counted
-#: as copies of what they name.
-MAX_NODES = 100_000
 #: Last token of a section that addresses every node (``/**``, ``/robot1/*`` ...).
 _ANY_NODE = ("**", "*")
 
@@ -65,100 +61,16 @@ class ParamsFileError(ValueError):
     """The file is missing, is not a ROS 2 parameter file, or holds an unknown key."""
 
 
-class _Loader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` that refuses a key given twice in one mapping."""
-
-    name = "<yaml>"
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
-        seen: set[Any] = set()
-        for key_node, _ in node.value:
-            if key_node.tag == "tag:yaml.org,2002:merge":
-                continue  # '<<: *base' merges; its keys may be overridden
-            key = self.construct_object(key_node, deep=True)
-            try:
-                duplicate = key in seen
-                seen.add(key)
-            except TypeError:  # an unhashable key: SafeLoader's own error follows
-                continue
-            if duplicate:
-                raise ParamsFileError(
-                    f"{self.name}: duplicate key {key!r} at line "
-                    f"{key_node.start_mark.line + 1} (the mapping starts at line "
-                    f"{node.start_mark.line + 1}); a key may be given once")
-        return super().construct_mapping(node, deep)
-
-
-def _expanded_size(root: yaml.Node | None, limit: int) -> int:
-    """YAML nodes of ``root`` with every alias expanded; ValueError beyond ``limit`` or
-    on an alias that contains itself.  Linear in the composed graph (memoised)."""
-    if root is None:
-        return 0
-    size: dict[int, int] = {}
-    active: set[int] = set()
-    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
-    while stack:
-        node, done = stack.pop()
-        key = id(node)
-        if isinstance(node, yaml.ScalarNode):
-            size[key] = 1
-            continue
-        children = ([c for pair in node.value for c in pair]
-                    if isinstance(node, yaml.MappingNode) else list(node.value))
-        if done:
-            active.discard(key)
-            size[key] = 1 + sum(size[id(c)] for c in children)
-            if size[key] > limit:
-                raise ValueError(f"expands to more than {limit:,} YAML nodes (aliases "
-                                 f"counted as copies); a parameter file is far smaller")
-            continue
-        if key in size:
-            continue
-        if key in active:
-            raise ValueError("an alias refers to a node that contains it")
-        active.add(key)
-        stack.append((node, True))
-        for child in children:
-            if id(child) in active:
-                raise ValueError("an alias refers to a node that contains it")
-            if id(child) not in size:
-                stack.append((child, False))
-    return size[id(root)]
-
-
-def load_bounded(text: str, name: str = "<yaml>", max_nodes: int = MAX_NODES) -> Any:
-    """``yaml.safe_load(text)`` within bounds: at most ``max_nodes`` nodes with aliases
-    expanded, no key twice in a mapping, no nesting beyond Python's recursion limit.
-
-    Raises
-    ------
-    ParamsFileError
-        A bound is exceeded (the message starts with ``name``).
-    yaml.YAMLError
-        The text is not YAML.
-    """
-    loader = _Loader(text)
-    loader.name = name
-    try:
-        node = loader.get_single_node()
-        try:
-            _expanded_size(node, max_nodes)
-        except ValueError as err:
-            raise ParamsFileError(f"{name}: {err}") from None
-        return loader.construct_document(node) if node is not None else None
-    except RecursionError:
-        raise ParamsFileError(f"{name}: nested too deeply") from None
-    finally:
-        loader.dispose()
-
-
 def _read_yaml(path: Path) -> Any:
     """The document of ``path`` read within the limits of the module docstring."""
     size = path.stat().st_size
     if size > MAX_FILE_BYTES:
         raise ParamsFileError(f"{path}: {size:,} bytes; a parameter file may have at most "
                               f"{MAX_FILE_BYTES:,}")
-    return load_bounded(path.read_text(), str(path))
+    try:
+        return load_bounded(path.read_text(), str(path))
+    except YamlBoundError as err:
+        raise ParamsFileError(str(err)) from None
 
 
 def _flatten(prefix: str, tree: Any, out: dict[str, Any], where: str) -> None:

@@ -59,9 +59,9 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..io.bag_reader import BagError, BagReader
+from ..io.bag import BagError, BagReader
+from ..io.bag.qos import QosProfile, qos_profiles_from_yaml
 from ..io.playback import paced
-from ..io.qos import QosProfile, qos_profiles_from_yaml
 from .messages import PARAMETER_EVENTS, ROSOUT, message_class
 
 __all__ = ["FAST_BATCH", "FAST_PAUSE_S", "PLAYER_DEPTH", "Player", "PlayerOptions",

@@ -49,9 +49,9 @@ from .. import topics
 from ..argtypes import CommandParser, non_negative_float, positive_float, positive_int
 from ..experiment import ConfigError
 from ..io.bag import BagError, BagWriter
-from ..io.bag_directory import check_replaceable
-from ..io.qos import QosProfile, as_qos_profile
-from ..io.runlog import CONFIG_RECORD
+from ..io.bag.directory import check_replaceable
+from ..io.bag.qos import QosProfile, as_qos_profile
+from ..io.runlog import CONFIG_RECORD, LIBRARY, RUN_END_RECORD
 from .graph_guard import strangers
 from .messages import PARAMETER_EVENTS, ROSOUT, STAMP_TYPES, header_stamp_ns, message_class
 from .ros_args import check_ros_args
@@ -78,8 +78,6 @@ DEFAULT_CHUNK_SIZE = 64 * 1024
 STATUS_TOPIC = "~/status"
 #: How the run ended, published by ``hyst-vsc bringup`` (std_msgs/String, JSON).
 RUN_END_TOPIC = "~/run_end"
-#: The metadata record of how the run ended (the interface ``report`` reads).
-RUN_END_RECORD = "hyst_vsc_ros.run_end"
 #: Run topic -> the node expected to publish it (a second publisher is refused).
 _OWNERS = {topics.JOINT_STATES: "plant", topics.V: "controller", topics.U: "actuator",
            topics.ACTUATOR_STATE: "actuator", topics.CONTROLLER_DIAGNOSTICS: "controller",
@@ -151,7 +149,7 @@ class RecorderNode(Node):
         self._started = time.monotonic()
         self._clock = self.get_clock()
         self._use_sim_time = bool(self.get_parameter("use_sim_time").value)
-        self.bag = BagWriter(options.out, overwrite=options.overwrite,
+        self.bag = BagWriter(options.out, overwrite=options.overwrite, library=LIBRARY,
                              chunk_size=options.chunk_size, compression=options.compression)
         self._closing = False
         self._channels: dict[str, _Channel] = {}

@@ -26,7 +26,7 @@ from .. import experiment, topics
 from ..core.control_step import DIAG_FIELDS, STATUS_CODES, ControlStep
 from ..core.hysteresis import ExtendedHysteresis, HysteresisError, HysteresisParams
 from ..experiment import ConfigError
-from ..io.bag_reader import BagError
+from ..io.bag import BagError
 from ..io.runlog import CONFIG_RECORD, LogContext
 from ..params_spec import step_limits
 

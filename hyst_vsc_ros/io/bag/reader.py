@@ -2,8 +2,8 @@
 
 :func:`open_bag` takes a bag directory (rosbag2 layout, with or without ``metadata.yaml``)
 or a single ``.mcap`` file.  A complete file is read through its summary and indexes
-(:mod:`.bag_index`); a file without a usable summary (the writer was killed, so there is no
-footer) is read record by record (:mod:`.bag_recovery`), keeping every chunk that is
+(:mod:`.index`); a file without a usable summary (the writer was killed, so there is no
+footer) is read record by record (:mod:`.recovery`), keeping every chunk that is
 complete and intact and stopping cleanly at the first one that is not.  Such a reader says
 ``recovered == True`` and explains where it stopped in :attr:`BagReader.notes`.
 
@@ -27,12 +27,13 @@ from typing import Any, NamedTuple
 import numpy as np
 import yaml
 
-from .bag_file import MAGIC, FileScan, validate_scan
-from .bag_index import has_footer, indexed_messages, scan_indexed
-from .bag_recovery import scan_sequential, sequential_messages
 from .cdr import build_typestore, decode_cdr
 from .errors import PARSE_ERRORS, BagError
+from .index import has_footer, indexed_messages, scan_indexed
+from .mcap_file import MAGIC, FileScan, validate_scan
 from .qos import QosProfile, qos_profiles_from_yaml
+from .recovery import scan_sequential, sequential_messages
+from .yaml_load import load_bounded
 
 __all__ = ["BagError", "BagMessage", "BagReader", "TopicInfo", "open_bag"]
 
@@ -313,8 +314,6 @@ MAX_METADATA_BYTES = 16 << 20
 
 
 def _files_from_metadata(meta_path: Path) -> list[Path]:
-    from .yaml_config import load_bounded
-
     try:
         size = meta_path.stat().st_size
         if size > MAX_METADATA_BYTES:

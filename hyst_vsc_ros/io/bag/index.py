@@ -5,7 +5,7 @@ statistics, chunk indexes) after checking the footer and the summary CRC;
 :func:`indexed_messages` then reads only the chunks that hold wanted messages, one chunk
 (or one group of chunks whose time ranges overlap) in memory at a time, in log-time order.
 Damage raises one of :data:`~.errors.PARSE_ERRORS`, and the caller falls back to
-:mod:`.bag_recovery`.
+:mod:`.recovery`.
 """
 
 from __future__ import annotations
@@ -23,7 +23,8 @@ from mcap.data_stream import ReadDataStream
 from mcap.reader import SeekingReader
 from mcap.records import Chunk, ChunkIndex
 
-from .bag_file import (
+from .errors import PARSE_ERRORS, BagError
+from .mcap_file import (
     MAGIC,
     MESSAGE_OPCODE,
     FileScan,
@@ -32,7 +33,6 @@ from .bag_file import (
     decompress_chunk,
     time_window,
 )
-from .errors import PARSE_ERRORS, BagError
 
 #: Bytes of the footer record: opcode, length, summary_start, summary_offset_start, crc.
 FOOTER_RECORD = 1 + 8 + 20

@@ -1,8 +1,8 @@
 """One MCAP file of a bag: what it holds (:class:`FileScan`) and how a chunk is read.
 
 Both ways of reading a file share this module: through its summary and indexes
-(:mod:`.bag_index`) and record by record when the summary is missing or damaged
-(:mod:`.bag_recovery`).  A message travels between them as a :data:`RawMessage`,
+(:mod:`.index`) and record by record when the summary is missing or damaged
+(:mod:`.recovery`).  A message travels between them as a :data:`RawMessage`,
 ``(channel, log_time_ns, publish_time_ns, cdr_bytes)``; decoding is :mod:`.cdr`'s job.
 """
 

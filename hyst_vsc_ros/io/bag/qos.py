@@ -7,7 +7,7 @@ Version 9 spells the policies as lower-case names (``reliable``, ``keep_last``..
 up to 8 used the integer values of the ``rmw_qos_*_policy_t`` enums, which
 :meth:`QosProfile.from_dict` still accepts.
 
-They are written with :func:`~hyst_vsc_ros.io.yaml_dump.dump_yaml`, which lays them out as
+They are written with :func:`~.yaml_dump.dump_yaml`, which lays them out as
 yaml-cpp does in rosbag2.
 """
 

@@ -19,8 +19,8 @@ from typing import IO, Any
 from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from .bag_file import FileScan, RawMessage, chunk_messages, decompress_chunk, time_window
 from .errors import PARSE_ERRORS, BagError
+from .mcap_file import FileScan, RawMessage, chunk_messages, decompress_chunk, time_window
 
 
 def scan_sequential(f: IO[bytes], path: Path, size: int, note: str) -> FileScan:

@@ -17,9 +17,9 @@ the way ``ros2 bag record -s mcap`` (rosbag2 Jazzy) lays them out, so ``ros2 bag
   and summary offsets.
 
 Chunks go to the operating system as soon as they are full (the file is unbuffered), so a
-process killed with SIGKILL leaves a file that :mod:`hyst_vsc_ros.io.bag_reader` recovers up
+process killed with SIGKILL leaves a file that :mod:`.reader` recovers up
 to its last complete chunk.  ``metadata.yaml`` is written by :meth:`BagWriter.close`.
-Messages given as mappings are built by :func:`hyst_vsc_ros.io.cdr.build_message`.
+Messages given as mappings are built by :func:`.cdr.build_message`.
 """
 
 from __future__ import annotations
@@ -36,9 +36,8 @@ from mcap.writer import CompressionType, Writer
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
-from .. import __version__
-from .bag_directory import FileSink, prepare_directory
 from .cdr import build_message
+from .directory import FileSink, prepare_directory
 from .errors import BagError
 from .qos import QosProfile, as_qos_profile, qos_profiles_to_yaml
 from .yaml_dump import dump_yaml
@@ -50,7 +49,8 @@ DEFAULT_CHUNK_SIZE = 768 * 1024
 #: Name of the MCAP metadata record holding the serialized bag metadata.
 ROSBAG2_METADATA_NAME = "rosbag2"
 ROS_DISTRO = "jazzy"
-LIBRARY = f"hyst_vsc_ros {__version__}; mcap-python {mcap.__version__}"
+#: What the MCAP header names as the library that wrote the file, unless told.
+LIBRARY = f"mcap-python {mcap.__version__}"
 
 _COMPRESSION = {
     "zstd": CompressionType.ZSTD,
@@ -95,6 +95,8 @@ class BagWriter:
     typestore : rosbags Typestore, optional
         Message definitions; default is ROS 2 Jazzy's.  Pass a store with your own types
         registered to record custom messages.
+    library : str, optional
+        The MCAP header's ``library`` (who wrote the file); default :data:`LIBRARY`.
 
     Raises
     ------
@@ -118,6 +120,7 @@ class BagWriter:
         chunk_size: int = DEFAULT_CHUNK_SIZE,
         compression: str | None = "zstd",
         typestore: Any = None,
+        library: str = LIBRARY,
     ) -> None:
         self._path = Path(path)
         if self._path.suffix == ".mcap":
@@ -146,7 +149,7 @@ class BagWriter:
                 chunk_size=chunk_size,
                 compression=_COMPRESSION[compression],
             )
-            self._writer.start(profile="ros2", library=LIBRARY)
+            self._writer.start(profile="ros2", library=library)
             self._writer.add_metadata(ROSBAG2_METADATA_NAME, self._rosbag2_record())
         except BaseException:
             self._sink.close()
@@ -189,7 +192,7 @@ class BagWriter:
             ROS 2 type name, e.g. ``"sensor_msgs/msg/JointState"``; must be known to the
             typestore (its definition goes into the MCAP schema).
         qos : QosProfile, mapping, rclpy QoSProfile or None
-            The QoS offered by the publisher (see :func:`~hyst_vsc_ros.io.qos.as_qos_profile`);
+            The QoS offered by the publisher (see :func:`~.qos.as_qos_profile`);
             default reliable, volatile, keep_last 10.
 
         Raises
