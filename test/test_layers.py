@@ -165,3 +165,17 @@ def test_the_checks_find_an_upward_import_and_a_circle(tmp_path):
     graph = import_graph(copy)
     assert upward_imports(graph) == ["core.metrics -> cli"]
     assert circles(graph) == [["io.pairing", "io.runlog"]]
+
+
+def test_each_package_map_lists_every_module():
+    """The ``__init__`` docstring of each package names each of its modules and folders."""
+    unlisted = {}
+    for init in sorted(PACKAGE.rglob("__init__.py")):
+        doc = ast.get_docstring(ast.parse(init.read_text())) or ""
+        words = set(doc.replace("/", " ").replace(",", " ").replace(":", " ").split())
+        here = [p.stem for p in init.parent.glob("*.py") if p.name != "__init__.py"]
+        here += [p.name for p in init.parent.iterdir() if (p / "__init__.py").is_file()]
+        missing = sorted(n for n in here if n not in words)
+        if missing:
+            unlisted[str(init.relative_to(PACKAGE))] = missing
+    assert unlisted == {}

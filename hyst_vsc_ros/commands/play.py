@@ -7,45 +7,21 @@ Usage::
     hyst-vsc play LOG [...]
 
 LOG is a bag directory or ``.mcap`` file (a ROS run from the recorder, an offline run
-from ``hyst-vsc simulate``, or any ROS 2 MCAP bag).  The node is
-:class:`hyst_vsc_ros.nodes.player_node.Player` (name ``player``): one publisher per
-topic, of the recorded type, publishing the recorded CDR bytes as they are.
-
-Timing.  Message k is published at ``wall_0 + (log_time_k - origin) / rate``, with
-``origin`` = the log's first log time + ``--start-offset`` and ``wall_0`` the start of
-the playback; messages before ``origin`` are skipped.  ``--fast`` ignores the timing
-(as fast as the transport takes them: in batches, see the node's module); ``--loop``
-starts again at the end.  Log time is the recorder's
-receive time (ROS runs) or the simulated time (offline runs), so an offline log plays
-in simulated real time.
-
-Topics.  All of the log's topics except ``/rosout`` and ``/parameter_events``
-(``--include-ros-topics`` adds them); ``--topics`` names exactly the ones to play.
-Names are the recorded (absolute) ones; ``--ros-args -r /v:=/other`` remaps them.
-
-QoS.  Reliability and durability as recorded, KEEP_LAST deep enough to hold the whole
-log (:func:`~hyst_vsc_ros.nodes.player_node.publisher_qos`), so no message a reliable
-subscriber has not acknowledged is overwritten.  Before the first
-message the player waits ``--delay`` seconds (discovery: messages published before a
-subscriber has matched are lost for it), and with ``--wait-for-subscribers SEC`` until
-every publisher has a subscriber (at most SEC seconds) and then ``--delay``.  With
-``--start-paused`` it waits instead until its ``~/resume`` service
-(``/player/resume``, std_srvs/srv/Trigger) is called, like ``ros2 bag play
---start-paused``: a subscriber that has seen the player's publishers on its own side
-(``Subscription.get_publisher_count()``) can then start the playback knowing that no
-message will be dropped for want of discovery.  It then says ``player: resumed by a
-call of ...`` on stderr, and warns if the reply to that call could not be sent (the
-middleware drops it when it has not yet matched the caller: the node's module, Resume).
-
-Delivery.  At the end it waits until every reliable subscriber has acknowledged every
-message (at most ``--ack-timeout`` seconds, default 5): Fast DDS acknowledges, and
-resends what a reader lost, on its heartbeat (every 3 s), so an early exit would lose
-those messages.  A topic that is not acknowledged in time is named on stderr with its
-message and subscriber counts (exit code 3); a topic with no subscriber at the end is
-named in a warning (its messages reached nobody).
+from ``hyst-vsc simulate``, or any ROS 2 MCAP bag).  The node
+(:class:`hyst_vsc_ros.nodes.player_node.Player`, name ``player``) publishes the recorded
+CDR bytes on one publisher per topic, with the recorded reliability and durability.
+Message k goes out at ``wall_0 + (log_time_k - origin) / rate``, ``origin`` = the first
+log time + ``--start-offset``; ``--fast`` ignores the timing, ``--loop`` starts again at
+the end.  All topics but ``/rosout`` and ``/parameter_events`` (``--include-ros-topics``
+adds them; ``--topics`` names exactly the ones to play; ``--ros-args -r`` remaps them).
+Before the first message it waits ``--delay`` seconds (with ``--wait-for-subscribers``
+first for a subscriber on every topic), or with ``--start-paused`` until ``~/resume``
+(std_srvs/srv/Trigger) is called.  At the end it waits at most ``--ack-timeout`` seconds
+until every reliable subscriber acknowledged every message.
 
 Exit codes: 0 every message acknowledged (or Ctrl-C / SIGTERM); 2 bad options or an
-unreadable log; 3 some topic not acknowledged within ``--ack-timeout``.
+unreadable log; 3 some topic not acknowledged within ``--ack-timeout`` (named on
+stderr).  In full: docs/user-guide.md ("play").
 """
 
 from __future__ import annotations

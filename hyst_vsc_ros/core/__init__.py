@@ -18,4 +18,8 @@ batch_law            the laws of N loops in one pass (same arithmetic as laws, b
 batch_kernels        compiled loop forms of the batch simulator's hot parts (numba)
 batch_sim            N closed loops advanced together, each equal to simulate
 metrics              settling time, errors, chattering, effort, loop-interior use, segments
+excitation           an input that visits every line of the characteristic (identification)
+identify             the ten hysteresis parameters, and a guaranteed box, from (v_k, u_k)
+identify_path        the exact map (eqs. 4-6) over a whole input record, vectorised
+identify_box         set-membership bounds of a line from samples with a bounded error
 """

@@ -4,40 +4,22 @@ Every caller that decides what a control sample does uses this object: the contr
 node (:mod:`hyst_vsc_ros.nodes.controller_node`), the offline simulator
 (:func:`hyst_vsc_ros.core.simulate.simulate`) and the re-simulation of a log
 (``hyst-vsc resim --controller``).  As in ros2_controllers' single ``update()``, the
-whole per-sample policy lives in :meth:`ControlStep.update`:
-
-=============  =============================================================  ======
-status         what happens                                                   code
-=============  =============================================================  ======
-``ok``         v = law.compute(x_k) (finite)                                  0
-``no_state``   no state yet: the last safe command is held, law not called    1
-``stale``      the state is older than ``stale_limit`` seconds: held, ditto   2
-``nonfinite``  the law returned a non-finite v: the last safe command held    3
-``law_failed`` the law raised: the last safe command held                     4
-``rejected``   the state is not plausible (non-finite, or beyond               5
-               ``state_bound``): the last safe command held, law not called
-``clipped``    the law's v was beyond ``v_max``: v = ±``v_max`` is sent       6
-=============  =============================================================  ======
-
-Every row counts the rejected states and the clipped commands so far (``rejected``,
-``clipped``); a caller that drops a state without a step (a timer-driven node) counts it
-with :meth:`ControlStep.count_rejected`, so the next row still says so.
-
-A law with ``decide(x)`` and ``commit(out)`` (``SlidingModeLaw``: ``compute`` is the two
-in a row) is called as the two, with the command handed to the optional ``send`` in
-between: a node publishes v before the law's bookkeeping is done, and the outputs
-are the same whether or not v is sent early.
-
-The last safe command starts at ``v0`` (``initial.v``) and is the last v that was
-published, so ``v`` is never NaN or inf, and a state that is not fresh never reaches
-the law.  A live parameter change goes through :meth:`ControlStep.retune`: the new law
-takes what the old one knows of the actuator through its own
-``carry_state_from(old)`` (or ``reset(last v)`` for laws without one), from the next
-step on, and the change is remembered with the step index it took effect at.
+whole per-sample policy lives in :meth:`ControlStep.update`: v = law.compute(x_k)
+(status ``ok``), or the last safe command held when there is no state yet, the state is
+stale or not plausible (the law is not called), or the law fails or returns a non-finite
+v; a v beyond ``v_max`` is clipped.  The last safe command starts at ``v0``
+(``initial.v``), so ``v`` is never NaN or inf.  Every row counts the rejected states
+and the clipped commands so far (:meth:`ControlStep.count_rejected` for a state dropped
+without a step).  A law with ``decide(x)`` and ``commit(out)`` is called as the two, with
+the command handed to the optional ``send`` in between (a node publishes v before the
+law's bookkeeping; the outputs are the same).  A live parameter change goes through
+:meth:`ControlStep.retune` (the new law takes over the old one's knowledge of the
+actuator, from the next step on).
 
 The diagnostics schema is defined here once: :data:`DIAG_FIELDS` (the order of a
 ``controller/diagnostics`` row) and :data:`STATUS_CODES`; segments are coded with
-:data:`hyst_vsc_ros.core.laws.SEGMENT_CODES`.
+:data:`hyst_vsc_ros.core.laws.SEGMENT_CODES`.  Each status with its code, and the rules
+of hold, send and retune: docs/log-format.md ("The status of a control step").
 """
 
 from __future__ import annotations

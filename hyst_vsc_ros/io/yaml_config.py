@@ -21,11 +21,8 @@ loaded: an unknown key (or a key of another node in a node's own section, or an 
 section) is a :class:`ParamsFileError` naming the section and the closest valid names.
 Offline runs (``hyst-vsc simulate`` ...) resolve the sections for the root namespace.
 
-The file is read defensively (a parameter file is a few kilobytes): at most
-:data:`MAX_FILE_BYTES`, at most :data:`MAX_NODES` YAML nodes once every alias is
-expanded (an "alias bomb" is refused before it is built), and a key given twice in
-one mapping (one section, or the top level) is an error instead of the last one
-silently winning.
+The file is read defensively: at most :data:`MAX_FILE_BYTES`, and within the bounds of
+:func:`~hyst_vsc_ros.io.bag.yaml_load.load_bounded` (no alias bomb, no key given twice).
 """
 
 from __future__ import annotations

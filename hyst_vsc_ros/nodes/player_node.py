@@ -5,43 +5,18 @@ The command line (``ros2 run hyst_vsc_ros player LOG ...``, ``hyst-vsc play LOG 
 topic, of the recorded type, and publishes the recorded CDR bytes as they are (rclpy's
 ``Publisher.publish`` accepts ``bytes``; nothing is deserialized).
 
-Timing.  Message k is published at ``wall_0 + (log_time_k - origin) / rate``, with
-``origin`` = the log's first log time + ``start_offset`` and ``wall_0`` the start of
-the playback; messages before ``origin`` are skipped.  ``fast`` ignores the timing: the
-messages go out in batches of :data:`FAST_BATCH` with a pause of :data:`FAST_PAUSE_S`
-between batches (see Delivery).  The schedule itself is
-:func:`hyst_vsc_ros.io.playback.paced` (no ROS; checked with a simulated clock).
-
-QoS.  Reliability and durability as recorded (the channel's ``offered_qos_profiles``),
-KEEP_LAST with a depth of at least the number of messages of the topic in the log
-(and at least the recorded depth and :data:`PLAYER_DEPTH`): the writer never drops a
-message a reliable reader has not acknowledged yet.
-
-Delivery (why ``--fast`` could lose messages, measured 2026-12-15 on the 2-core test
-machine with Fast DDS over loopback).  An unpaced burst overflows the receiving
-transport: of 2 x 2000 messages published in 0.1 s to one reliable subscriber, 995 of
-one topic were not received; a reliable writer resends what a reader lost only when
-the reader asks, on the writer's heartbeat (every 3 s), and the player's former
-KEEP_LAST 1000 history had by then overwritten what was lost, so those messages could
-never arrive, and the final acknowledgement wait did not report its time-out.  Now
-(i) the history holds every message of the log, (ii) ``fast`` pauses between batches
-(the same 2 x 2000 messages then arrived complete, in 0.17-0.45 s, in 5 of 5 runs), and
-(iii) :meth:`Player.wait_acked` reports each topic whose reliable subscribers did not
-acknowledge everything in time.  A subscriber with a KEEP_LAST history whose callbacks
-fall behind still keeps only its newest ``depth`` samples: DDS acknowledges on
-reception, so no publisher can see that loss (play such a node at ``--rate 1``, or
-give it a deeper history).
-
-Resume (``--start-paused``).  A client that sees the service (``wait_for_service``) knows
-only that ITS side matched the server; Fast DDS sends the reply only if the server's
-reply writer has matched the client's reply reader within ~100 ms of the request
-(rmw_fastrtps ``__rmw_send_response``), else it drops the reply and rclpy warns
-"failed to send response (timeout)", though the request was served.  Under load that
-discovery lags, so the player says on stderr that it resumed (``player: resumed by a
-call of ...``) and, when the reply was dropped, that the caller gets no answer: who
-waits for the playback waits for that line or for the messages, not for the reply.
+Timing: message k is due at ``wall_0 + (log_time_k - origin) / rate``
+(:func:`hyst_vsc_ros.io.playback.paced`, no ROS); ``fast`` sends batches of
+:data:`FAST_BATCH` with a pause of :data:`FAST_PAUSE_S` between them, because an unpaced
+burst overflows the receiving transport.  QoS: reliability and durability as recorded
+(the channel's ``offered_qos_profiles``), KEEP_LAST at least as deep as the topic's
+message count in the log (and the recorded depth, and :data:`PLAYER_DEPTH`), so the
+writer never drops a message a reliable reader has not acknowledged;
+:meth:`Player.wait_acked` names each topic not acknowledged in time.  ``~/resume``
+(``--start-paused``) says on stderr that it resumed, and whether the middleware dropped
+the reply.  Why each of these is needed, measured: docs/user-guide.md ("How the player
+delivers every message").
 """
-
 
 from __future__ import annotations
 
@@ -218,7 +193,7 @@ class Player(Node):
         return count
 
     def wait_for_resume(self) -> bool:
-        """Serve ``~/resume`` (std_srvs/srv/Trigger) until it is called (Resume).
+        """Serve ``~/resume`` (std_srvs/srv/Trigger) until it is called (docs/user-guide.md).
 
         Returns
         -------

@@ -61,15 +61,12 @@ from .timing import degraded
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
-    "RUN_END_RECORD",
     "RUN_END_TOPIC",
-    "RUN_NODES",
     "STATUS_TOPIC",
     "RecorderNode",
     "RecorderOptions",
     "build_parser",
     "main",
-    "run_config",
 ]
 
 #: Uncompressed bytes per MCAP chunk: ~0.12 s of a run at its default rates.

@@ -10,6 +10,7 @@ figures     the Section 5 figures (Fig. 3 panels, Fig. 4 comparison), the compar
             two runs, the Monte Carlo summary
 certify     the robustness certificate
 design_map  the (λ, ε) design map
+identify    ``hyst-vsc identify``: the record in the (v, u) plane and the residuals
 
 ``plot_characteristic`` and ``plot_path`` are importable from here, and ``exact_path``
 (:mod:`hyst_vsc_ros.core.hysteresis_path`); they are loaded on first use.
