@@ -311,3 +311,21 @@ def proc_cpu_seconds(pid: int) -> float:
     with open(f"/proc/{pid}/stat") as f:
         fields = f.read().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def recorded_run(bag: Path) -> tuple[dict[int, tuple[float, float]], Any, Any]:
+    """A recorded run: its joint states by stamp (ns) -> (x1, x2), and /v and /u in order
+    (numpy arrays)."""
+    import numpy as np
+
+    from hyst_vsc_ros.io.bag import open_bag
+
+    reader = open_bag(bag)
+    states = {}
+    for item in reader.messages(["/joint_states"]):
+        s = item.message.header.stamp
+        states[s.sec * 1_000_000_000 + s.nanosec] = (item.message.position[0],
+                                                     item.message.velocity[0])
+    v = np.array([i.message.data for i in reader.messages(["/v"])])
+    u = np.array([i.message.data for i in reader.messages(["/u"])])
+    return states, v, u

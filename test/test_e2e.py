@@ -18,7 +18,17 @@ import time
 
 import numpy as np
 import pytest
-from ros_helpers import CONFIG, DOMAIN_ID, FIG3, PY, ROOT, Probe, lockstep_config, ros_env
+from ros_helpers import (
+    CONFIG,
+    DOMAIN_ID,
+    FIG3,
+    PY,
+    ROOT,
+    Probe,
+    lockstep_config,
+    recorded_run,
+    ros_env,
+)
 
 from hyst_vsc_ros import experiment
 from hyst_vsc_ros.core.control_step import DIAG_FIELDS, ControlStep
@@ -146,13 +156,7 @@ def test_recorded_sim_run_equals_offline_bit_for_bit_with_a_live_change(tmp_path
     assert 1000 <= j < 2000  # set after t = 1 s, before the end
 
     reader = open_bag(bag)
-    states = {}
-    for item in reader.messages(["/joint_states"]):
-        s = item.message.header.stamp
-        states[s.sec * 1_000_000_000 + s.nanosec] = (item.message.position[0],
-                                                     item.message.velocity[0])
-    v = np.array([i.message.data for i in reader.messages(["/v"])])
-    u = np.array([i.message.data for i in reader.messages(["/u"])])
+    states, v, u = recorded_run(bag)
     diag = np.array([i.message.data for i in reader.messages(["/controller/diagnostics"])])
     steps = round(duration * 1000) + 1
     x_off, v_off, u_off = _offline_with_change(j, x_ref, steps)

@@ -12,9 +12,8 @@ import time
 
 import numpy as np
 import pytest
-from ros_helpers import FIG3, PY, lockstep_config, ros_env
+from ros_helpers import FIG3, PY, lockstep_config, recorded_run, ros_env
 
-from hyst_vsc_ros.io.bag import open_bag
 from hyst_vsc_ros.offline import Run
 
 pytestmark = pytest.mark.ros
@@ -41,14 +40,7 @@ def _finish(proc: subprocess.Popen, timeout: float = 180.0) -> tuple[int, str]:
 def _equals_offline(bag, config, duration: float | None) -> None:
     """The log's states, v and u are the offline run's, bit for bit (``duration`` None:
     as long as the log, an open-ended run stopped by a signal)."""
-    reader = open_bag(bag)
-    states = {}
-    for item in reader.messages(["/joint_states"]):
-        s = item.message.header.stamp
-        states[s.sec * 1_000_000_000 + s.nanosec] = (item.message.position[0],
-                                                     item.message.velocity[0])
-    v = np.array([i.message.data for i in reader.messages(["/v"])])
-    u = np.array([i.message.data for i in reader.messages(["/u"])])
+    states, v, u = recorded_run(bag)
     open_ended = duration is None
     if duration is None:
         duration = (len(states) - 1) * 1e-3

@@ -235,13 +235,8 @@ class BagWriter:
             )
             self._topics[name] = _Topic(name, msgtype, profile, channel_id, type_hash)
 
-    def write(
-        self,
-        topic: str,
-        data: bytes | bytearray | memoryview,
-        log_time_ns: int,
-        publish_time_ns: int | None = None,
-    ) -> None:
+    def write(self, topic: str, data: bytes | bytearray | memoryview, log_time_ns: int,
+              publish_time_ns: int | None = None) -> None:
         """Write one already CDR-serialized message (e.g. from a ``raw=True`` subscription).
 
         Parameters
@@ -257,24 +252,14 @@ class BagWriter:
         """
         self._append(self._topic(topic), data, log_time_ns, publish_time_ns)
 
-    def write_msg(
-        self,
-        topic: str,
-        msg: Any,
-        log_time_ns: int,
-        publish_time_ns: int | None = None,
-    ) -> None:
+    def write_msg(self, topic: str, msg: Any, log_time_ns: int,
+                  publish_time_ns: int | None = None) -> None:
         """Serialize a message to CDR (ROS-free, with rosbags) and write it.
 
-        Parameters
-        ----------
-        topic : str
-            A topic declared with :meth:`add_topic`.
-        msg : mapping or rosbags message
-            Field values.  Nested messages may be mappings too; missing fields take their
-            ROS defaults (0, ``""``, empty sequence); numeric arrays may be lists.
-        log_time_ns, publish_time_ns : int
-            As in :meth:`write`.
+        ``msg`` (a mapping or a rosbags message) holds the field values: nested messages
+        may be mappings too, missing fields take their ROS defaults (0, ``""``, empty
+        sequence), numeric arrays may be lists.  The other parameters are those of
+        :meth:`write`.
         """
         entry = self._topic(topic)
         try:
