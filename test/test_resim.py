@@ -49,6 +49,7 @@ def test_a_log_names_this_package_as_its_writer(offline_log):
         library = make_reader(f).get_header().library
     assert library.startswith(f"hyst_vsc_ros {__version__}; mcap-python ")
 
+
 def rewrite(src: Path, dst: Path, *, drop=(), change=None, config=None,
             chunk_size: int = 768 * 1024) -> Path:
     """Copy a log message by message; ``change(topic, k, raw) -> raw`` edits messages,
