@@ -5,8 +5,7 @@ point margin, another bank size, a set point), Lemma 3.1, the classic SMC (ε > 
 ε = 0) and PD baselines, the backlash and dead-zone configs, the mass-spring-damper,
 and runs that diverge; every run has its own TRUE plant and actuator (seed), and is
 compared sample by sample with :func:`hyst_vsc_ros.core.simulate.simulate` of the same
-objects: max |Δx|, |Δv|, |Δu| <= 1e-9 and the same labels, divergence and metrics,
-with the numpy path and with the compiled (numba) kernels.
+objects: max |Δx|, |Δv|, |Δu| <= 1e-9 and the same labels, divergence and metrics.
 """
 
 from __future__ import annotations
@@ -69,7 +68,7 @@ def _cases(seeds=SEEDS):
     return out
 
 
-def _mixed_batch(compiled, seeds=SEEDS, n_diverging=4):
+def _mixed_batch(seeds=SEEDS, n_diverging=4):
     """(plants, actuators, x0, BatchResult, progress calls) of every case with every
     seed, then ``n_diverging`` diverging runs."""
     built = _cases(seeds)
@@ -86,18 +85,15 @@ def _mixed_batch(compiled, seeds=SEEDS, n_diverging=4):
     states = [a.state for a in acts]
     calls = []
     res = simulate_batch(plants, acts, laws, x0, DURATION, 1e-3, 1e-4, max_state=MAX_STATE,
-                         progress=lambda done, total: calls.append((done, total)),
-                         compiled=compiled)
+                         progress=lambda done, total: calls.append((done, total)))
     # the inputs were read, not changed
     assert [a.state for a in acts] == states
     return plants, acts, x0, res, calls
 
 
-@pytest.fixture(scope="module", params=[False, True], ids=["numpy", "numba"])
-def mixed(request):
-    if request.param:
-        pytest.importorskip("numba")
-    return _mixed_batch(request.param)
+@pytest.fixture(scope="module")
+def mixed():
+    return _mixed_batch()
 
 
 def _scalar(plant, act, law_factory, x0):
@@ -121,9 +117,8 @@ def test_every_run_equals_the_scalar_simulator(mixed):
 
 def test_one_run_of_each_case_equals_the_scalar_simulator():
     """The fast tier's share of the test above: one seed of every case and one
-    diverging run, in one batch with the default kernels (numba when installed; the
-    slow test runs both), against the scalar simulator."""
-    plants, acts, x0, res, _ = _mixed_batch(None, SEEDS[:1], 1)
+    diverging run, in one batch, against the scalar simulator."""
+    plants, acts, x0, res, _ = _mixed_batch(SEEDS[:1], 1)
     assert len(res) == len(CASES) + 1 and list(np.flatnonzero(res.diverged)) == [len(CASES)]
     _assert_each_run_equals_the_scalar_simulator(plants, acts, _law_factories(SEEDS[:1], 1),
                                                  x0, res)

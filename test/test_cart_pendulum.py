@@ -115,17 +115,13 @@ def test_beyond_a_right_angle_the_law_holds_its_command():
     assert out.segment == "hold" and "not > 0" in out.reason
 
 
-@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "numba"])
-def test_batch_runs_equal_the_scalar_simulator_bit_for_bit(compiled):
+def test_batch_runs_equal_the_scalar_simulator_bit_for_bit():
     """The batch engine has no pendulum code: each run goes by the model's scalar forms."""
-    if compiled:
-        pytest.importorskip("numba")
     runs = [Run.from_file(FILE, {"seed": seed, **extra}) for seed, extra in
             [(1, {}), (2, {"law": "lemma"}), (3, {"law": "smc"}), (4, {"epsilon": 0.0})]]
     built = [r.build() for r in runs]
     res = simulate_batch([b["plant"] for b in built], [b["actuator"] for b in built],
-                         [b["law"] for b in built], [b["x0"] for b in built], 0.5,
-                         compiled=compiled)
+                         [b["law"] for b in built], [b["x0"] for b in built], 0.5)
     for i, (run, b) in enumerate(zip(runs, built, strict=True)):
         act = b["actuator"]
         ref = simulate(b["plant"], ExtendedHysteresis(act.params, *act.state),

@@ -32,16 +32,12 @@ from typing import Any
 import numpy as np
 
 from .baseline import ClassicSMC, PDController
-from .batch_kernels import KERNELS
 from .control_step import ControlStep
-from .laws import SEGMENT_CODES, SlidingModeLaw, SlidingSurface
+from .laws import SEGMENT_CODES, SlidingModeLaw, SlidingSurface, decide_all, law_table
 
 __all__ = ["BatchLawOutput", "BatchLaws"]
 
 _HOLD = SEGMENT_CODES["hold"]
-_BLEND = SEGMENT_CODES["blend"]
-_SEGS = ("i", "b", "r", "s", "t", "l")  # codes 0..5 of SEGMENT_CODES
-_F_MIN = 1e-12
 _NAN = float("nan")
 
 
@@ -122,160 +118,42 @@ def _surface(laws: Sequence[Any], what: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 class _SlidingGroup:
-    """Theorem 3.1 / Lemma 3.1 laws (SlidingModeLaw), one estimator class."""
+    """Theorem 3.1 / Lemma 3.1 laws (SlidingModeLaw), one estimator class: the law's
+    own kernel over N (:func:`~hyst_vsc_ros.core.laws.decide_all`)."""
 
-    def __init__(self, laws: Sequence[SlidingModeLaw], compiled: bool = False) -> None:
-        self.compiled = compiled
-        self.lam, self.x_ref = _surface(laws, "sliding-mode law")
+    def __init__(self, laws: Sequence[SlidingModeLaw]) -> None:
+        lam, _ = _surface(laws, "sliding-mode law")
         self.nominal = _Nominal([law.plant for law in laws], [law.rho_plant for law in laws],
-                                self.lam)
-        self.eps = np.array([law.epsilon for law in laws], dtype=float)
-        self.rho_d = np.array([law.rho_d for law in laws], dtype=float)
-        self.margin_rule = np.array([law.theta.rule == "margin" for law in laws])
-        self.fraction = np.array([law.theta.fraction for law in laws], dtype=float)
-        self.offset = np.array([law.theta.offset for law in laws], dtype=float)
-        n = len(laws)
-        shape = (n, len(_SEGS))
-        self.m_hat, self.c_hat = np.zeros(shape), np.zeros(shape)
-        self.rho_m, self.rho_c = np.zeros(shape), np.zeros(shape)
-        self.lo_c, self.hi_c = np.zeros(shape), np.zeros(shape)
-        self.shifted, self.usable = np.zeros(shape, bool), np.zeros(shape, bool)
-        for i, law in enumerate(laws):
-            for j, name in enumerate(_SEGS):
-                sg = law._segs[name]
-                self.m_hat[i, j], self.c_hat[i, j] = sg.m_hat, sg.c_hat
-                self.rho_m[i, j], self.rho_c[i, j] = sg.rho_m, sg.rho_c
-                self.shifted[i, j], self.usable[i, j] = sg.kind == "shifted", sg.usable
-                self.lo_c[i, j], self.hi_c[i, j] = law._limits(name)
-        self.up = self._orders([law.segments_up for law in laws])
-        self.down = self._orders([law.segments_down for law in laws])
-        self.rows = np.arange(n)
-        self.last_v = np.array([law._last_v for law in laws], dtype=float)
+                                lam)
+        self.table = law_table(laws)
+        self.last_v = np.array([law.last_v for law in laws], dtype=float)
         est_cls = type(laws[0].estimator)
         if not callable(getattr(est_cls, "batch", None)):
             raise TypeError(f"{est_cls.__name__} has no batch(estimators) classmethod: the "
                             f"batch simulator needs its batch protocol (v_r_max, v_l_min, "
                             f"update, reset)")
         self.estimator = est_cls.batch([law.estimator for law in laws])
-        if not compiled and getattr(self.estimator, "compiled", False):
-            self.estimator.compiled = False  # numpy everywhere when asked
-        if compiled:
-            self._plant = np.ascontiguousarray(np.stack([
-                self.lam, self.x_ref, self.rho_d, self.eps]))
-            self._seg = np.ascontiguousarray(np.stack([
-                self.m_hat, self.c_hat, self.rho_m, self.rho_c, self.lo_c, self.hi_c,
-                self.shifted.astype(float), self.usable.astype(float)]))
-            self._theta = np.ascontiguousarray(np.stack([
-                self.margin_rule.astype(float), self.fraction, self.offset]))
-
-    @staticmethod
-    def _orders(orders: Sequence[tuple[str, ...]]) -> np.ndarray:
-        width = max(len(o) for o in orders)
-        out = np.full((len(orders), width), -1, dtype=np.intp)
-        for i, o in enumerate(orders):
-            out[i, :len(o)] = [SEGMENT_CODES[j] for j in o]
-        return out
 
     def reset(self, v0: np.ndarray) -> None:
         self.last_v = np.asarray(v0, dtype=float).copy()
         self.estimator.reset(self.last_v)
 
-    def _pick(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """ThetaRule.pick, element by element."""
-        inner = lo + self.fraction * (hi - lo)
-        inner = np.where(self.margin_rule, np.minimum(lo + self.offset, inner), inner)
-        return np.where(np.isinf(hi), lo + self.offset, inner)
-
-    def _branch(self, up: bool, w: np.ndarray, r: np.ndarray, rho: np.ndarray,
-                v_r_max: np.ndarray, v_l_min: np.ndarray) -> tuple[np.ndarray, ...]:
-        """SlidingModeLaw.branch for every run: (v, segment code, Θ); hold: (nan, 7, nan)."""
-        order = self.up if up else self.down
-        n = len(w)
-        v = np.full(n, _NAN)
-        seg = np.full(n, _HOLD, dtype=np.intp)
-        theta = np.full(n, _NAN)
-        done = np.zeros(n, dtype=bool)
-        for pos in range(order.shape[1]):
-            code = order[:, pos]
-            if pos and not np.any(~done & (code >= 0)):
-                break
-            jj = np.where(code >= 0, code, 0)
-            idx = (self.rows, jj)
-            m_hat, c_hat = self.m_hat[idx], self.c_hat[idx]
-            rho_m, rho_c = self.rho_m[idx], self.rho_c[idx]
-            shifted = self.shifted[idx]
-            v_e = np.where(shifted, c_hat - w / (r * m_hat), -c_hat / m_hat - w / (r * m_hat))
-            num = np.where(
-                shifted,
-                rho + r * (m_hat + rho_m) * rho_c + r * rho_m * np.abs(c_hat - v_e),
-                rho + r * rho_c + r * rho_m * np.abs(v_e))
-            f_bar = np.maximum(num / (r * (m_hat - rho_m)), _F_MIN)
-            if up:
-                lo = np.maximum(np.maximum(v_e + f_bar, v_r_max), self.lo_c[idx])
-                hi = self.hi_c[idx]
-                th = self._pick((lo - v_e) / f_bar, (hi - v_e) / f_bar)
-                v_j = v_e + th * f_bar
-            else:
-                lo = self.lo_c[idx]
-                hi = np.minimum(np.minimum(v_e - f_bar, v_l_min), self.hi_c[idx])
-                th = self._pick((v_e - hi) / f_bar, (v_e - lo) / f_bar)
-                v_j = v_e - th * f_bar
-            ok = ((code >= 0) & ~done & self.usable[idx] & np.isfinite(v_e)
-                  & np.isfinite(f_bar) & (lo < hi))
-            v = np.where(ok, v_j, v)
-            seg = np.where(ok, code, seg)
-            theta = np.where(ok, th, theta)
-            done |= ok
-        return v, seg, theta
-
-    def _compute_compiled(self, x1: np.ndarray, x2: np.ndarray, v_r_max: np.ndarray,
-                          v_l_min: np.ndarray) -> BatchLawOutput:
+    def compute(self, x1: np.ndarray, x2: np.ndarray) -> BatchLawOutput:
+        """SlidingModeLaw.compute for every run (then the estimators are driven)."""
+        v_r_max = np.ascontiguousarray(self.estimator.v_r_max(), dtype=float)
+        v_l_min = np.ascontiguousarray(self.estimator.v_l_min(), dtype=float)
         n = len(x1)
         out = BatchLawOutput(v=np.empty(n), s=np.empty(n), segment=np.empty(n, np.intp),
                              theta=np.empty(n), feasible=np.empty(n, bool),
                              v_r_max=v_r_max, v_l_min=v_l_min)
-        w, r, rho = self.nominal.terms(x1, x2)
-        KERNELS.sliding_law(np.ascontiguousarray(x1), np.ascontiguousarray(x2),
-                            np.ascontiguousarray(w, dtype=float),
-                            np.ascontiguousarray(r, dtype=float),
-                            np.ascontiguousarray(rho, dtype=float),
-                            np.ascontiguousarray(v_r_max), np.ascontiguousarray(v_l_min),
-                            self._plant, self._seg, self._theta, self.up, self.down,
-                            self.last_v, out.v, out.s, out.segment, out.theta, out.feasible)
+        w, r, rho = (np.ascontiguousarray(np.broadcast_to(a, (n,)), dtype=float)
+                     for a in self.nominal.terms(x1, x2))
+        decide_all(self.table, np.ascontiguousarray(x1), np.ascontiguousarray(x2), w, r, rho,
+                   v_r_max, v_l_min, self.last_v, out.v, out.s, out.segment, out.theta,
+                   out.feasible)
+        # a held run passes its last command, which is its estimator's input: no move
         self.estimator.update(out.v)
         return out
-
-    def compute(self, x1: np.ndarray, x2: np.ndarray) -> BatchLawOutput:
-        """SlidingModeLaw.compute for every run (then the estimators are driven)."""
-        v_r_max = self.estimator.v_r_max()
-        v_l_min = self.estimator.v_l_min()
-        if self.compiled:
-            return self._compute_compiled(x1, x2, v_r_max, v_l_min)
-        s = x2 + self.lam * (x1 - self.x_ref)
-        w, r, rho = self.nominal.terms(x1, x2)
-        rho = rho + self.rho_d * 1.0
-        eps_pos = self.eps > 0
-        sigma = np.where(eps_pos, s / np.where(eps_pos, self.eps, 1.0), np.sign(s))
-        sigma = np.minimum(1.0, np.maximum(-1.0, sigma))
-        v_up, seg_up, th_up = self._branch(True, w, r, rho, v_r_max, v_l_min)
-        v_dn, seg_dn, th_dn = self._branch(False, w, r, rho, v_r_max, v_l_min)
-        low, high = sigma <= -1.0, sigma >= 1.0
-        blend = v_up * (1.0 - sigma) / 2.0 + v_dn * (1.0 + sigma) / 2.0
-        v = np.where(low, v_up, np.where(high, v_dn, blend))
-        seg = np.where(low, seg_up, np.where(high, seg_dn, _BLEND))
-        theta = np.where(low, th_up, np.where(high, th_dn, _NAN))
-        finite_x = np.isfinite(x1) & np.isfinite(x2) & np.isfinite(s)
-        hold = ~finite_x | ~(np.isfinite(r) & (r > 0)) | ~np.isfinite(v)
-        branch_held = (((sigma < 1.0) & (seg_up == _HOLD))
-                       | ((sigma > -1.0) & (seg_dn == _HOLD)))
-        v = np.where(hold, self.last_v, v)
-        self.last_v = v
-        # a held run passes its last command, which is its bank's input: no move
-        self.estimator.update(v)
-        return BatchLawOutput(v=v, s=s, segment=np.where(hold, _HOLD, seg),
-                              theta=np.where(hold, _NAN, theta),
-                              feasible=~hold & ~branch_held, v_r_max=v_r_max,
-                              v_l_min=v_l_min)
 
 
 class _SMCGroup:
@@ -371,11 +249,8 @@ class _ScalarGroup:
 
 
 #: The batch form of each law class; a law of another class runs by :class:`_ScalarGroup`.
-BATCH_FORMS: dict[type, Callable[[Sequence[Any], bool], Any]] = {
-    SlidingModeLaw: lambda laws, compiled: _SlidingGroup(laws, compiled=compiled),
-    ClassicSMC: lambda laws, compiled: _SMCGroup(laws),
-    PDController: lambda laws, compiled: _PDGroup(laws),
-}
+BATCH_FORMS: dict[type, Callable[[Sequence[Any]], Any]] = {
+    SlidingModeLaw: _SlidingGroup, ClassicSMC: _SMCGroup, PDController: _PDGroup}
 
 
 class BatchLaws:
@@ -386,12 +261,9 @@ class BatchLaws:
     laws : sequence
         Scalar laws (read, not modified): those of :data:`BATCH_FORMS` in one pass,
         any other ``Controller`` run by run with its own ``compute``.
-    compiled : bool
-        Sliding-mode laws by :func:`~hyst_vsc_ros.core.batch_kernels.sliding_law`
-        (numba; same numbers), else numpy.
     """
 
-    def __init__(self, laws: Sequence[Any], *, compiled: bool = False) -> None:
+    def __init__(self, laws: Sequence[Any]) -> None:
         keys: dict[tuple[type, type], list[int]] = {}
         for i, law in enumerate(laws):
             keys.setdefault((type(law), type(getattr(law, "estimator", None))), []).append(i)
@@ -400,7 +272,7 @@ class BatchLaws:
         for (kind, _), idx in keys.items():
             members = [laws[i] for i in idx]
             form = BATCH_FORMS.get(kind)
-            group = form(members, compiled) if form is not None else _ScalarGroup(members)
+            group = form(members) if form is not None else _ScalarGroup(members)
             self.groups.append((np.array(idx, dtype=np.intp), group))
         self.single = len(self.groups) == 1
 

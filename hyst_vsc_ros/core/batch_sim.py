@@ -35,7 +35,6 @@ from typing import Any
 import numpy as np
 
 from .batch import BatchHysteresis, BatchParams
-from .batch_kernels import KERNELS
 from .batch_law import BatchLaws
 from .hysteresis import ExtendedHysteresis, HysteresisParams
 from .laws import SEGMENT_CODES
@@ -130,8 +129,7 @@ class _Plants:
     """TRUE plants of the batch, grouped by model, each group advanced by its model's
     ``batch_zoh`` (or run by run with its scalar integrator when it has none)."""
 
-    def __init__(self, plants: Sequence[Plant], period: float, dt: float,
-                 compiled: bool) -> None:
+    def __init__(self, plants: Sequence[Plant], period: float, dt: float) -> None:
         steps = substeps(period, dt)
         groups: dict[type, list[int]] = {}
         for i, p in enumerate(plants):
@@ -144,7 +142,7 @@ class _Plants:
         for cls, idx in groups.items():
             members = [plants[i] for i in idx]
             batch = getattr(cls, "batch_zoh", None)
-            fn = (batch(members, steps, compiled) if batch is not None
+            fn = (batch(members, steps) if batch is not None
                   else _scalar_zoh(members, period, dt))
             self.groups.append((np.array(idx, dtype=np.intp), fn))
 
@@ -163,8 +161,7 @@ def simulate_batch(plants: Sequence[Plant], actuators: Sequence[ExtendedHysteres
                    laws: Sequence[Any], x0: Any, duration: float,
                    control_period: float = 1e-3, dt: float = 1e-4, *,
                    max_state: float = 1e6,
-                   progress: Callable[[int, int], None] | None = None,
-                   compiled: bool | None = None) -> BatchResult:
+                   progress: Callable[[int, int], None] | None = None) -> BatchResult:
     """Run N closed loops together (module docstring).
 
     Parameters
@@ -183,14 +180,7 @@ def simulate_batch(plants: Sequence[Plant], actuators: Sequence[ExtendedHysteres
         A run stops (diverged) when any |x_i| exceeds it or is not finite.
     progress : callable(done_steps, total_steps), optional
         Called about every 1 % of the samples.
-    compiled : bool, optional
-        Use the numba kernels of :mod:`~hyst_vsc_ros.core.batch_kernels` (default: when
-        numba is installed); False: numpy only (same numbers).
     """
-    if compiled is None:
-        compiled = KERNELS is not None
-    elif compiled and KERNELS is None:
-        raise ImportError("simulate_batch(compiled=True) needs numba")
     n = len(plants)
     if not (len(actuators) == len(laws) == n) or n == 0:
         raise ValueError(f"need as many plants, actuators and laws (>= 1), got {n}, "
@@ -207,13 +197,13 @@ def simulate_batch(plants: Sequence[Plant], actuators: Sequence[ExtendedHysteres
     for a in actuators:
         if not isinstance(a, ExtendedHysteresis):
             raise TypeError(f"actuators must be ExtendedHysteresis, got {type(a).__name__}")
-    truth = _Plants(plants, control_period, dt, compiled)
+    truth = _Plants(plants, control_period, dt)
     n_steps = round(duration / control_period)
     big = n_steps + 1
     states = np.array([a.state for a in actuators], dtype=float)
     hyst = BatchHysteresis(BatchParams([a.params for a in actuators]), states[:, 0],
                            states[:, 1])
-    law = BatchLaws(laws, compiled=compiled)
+    law = BatchLaws(laws)
     v_hold = hyst.v.copy()
     law.reset(v_hold)
     rec = {name: np.empty((big, n)) for name in

@@ -27,6 +27,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .kernels import jit
 from .uncertainty import UncertaintyBox
 from .working_point import make_estimator
 
@@ -39,6 +40,9 @@ __all__ = [
     "UP_SEGMENTS",
     "DOWN_SEGMENTS",
     "SEGMENT_CODES",
+    "decide",
+    "decide_all",
+    "law_table",
 ]
 
 UP_SEGMENTS: tuple[str, ...] = ("i", "b", "r", "s")
@@ -51,6 +55,138 @@ SEGMENT_CODES: dict[str, int] = {
 }
 
 _F_MIN = 1e-12
+_HOLD, _BLEND, _NONE = SEGMENT_CODES["hold"], SEGMENT_CODES["blend"], -1
+_SEGS = ("i", "b", "r", "s", "t", "l")  # codes 0..5 of SEGMENT_CODES
+_NAMES = {**{c: n for n, c in SEGMENT_CODES.items()}, _NONE: ""}
+_WHY = {1: "m̂ - rho_m <= 0", 2: "non-finite v_e or f̄", 3: "empty interval"}
+
+#: One sliding-mode law's parameter set as the kernels read it (a row of
+#: :func:`law_table`): the surface (λ, x_ref), ρ_d, ε, the Θ rule, per segment code j
+#: (``_SEGS``) m̂, ĉ, ρ_m, ρ_c, its robust corner range and kind, and the orders tried
+#: (segment codes, -1 after the last).
+LAW_DTYPE = np.dtype([
+    ("lam", "f8"), ("x_ref", "f8"), ("rho_d", "f8"), ("eps", "f8"),
+    ("margin_rule", "i8"), ("fraction", "f8"), ("offset", "f8"),
+    *((name, "f8", (6,)) for name in ("m_hat", "c_hat", "rho_m", "rho_c", "corner_lo",
+                                      "corner_hi")),
+    ("shifted", "i8", (6,)), ("usable", "i8", (6,)), ("up", "i8", (6,)), ("down", "i8", (6,)),
+])
+
+
+def law_table(laws: Any) -> np.ndarray:
+    """The :data:`LAW_DTYPE` rows of the sliding-mode laws, one per law (N,)."""
+    return np.concatenate([law.table for law in laws])
+
+
+@jit
+def v_e_f_bar(p: Any, j: int, w: float, r: float, rho: float) -> tuple[float, float]:
+    """v_e^(j), eq. (8), and f̄_j (corrected for k = r, l) of segment code j."""
+    m_hat, c_hat, rho_m, rho_c = p.m_hat[j], p.c_hat[j], p.rho_m[j], p.rho_c[j]
+    if p.shifted[j]:
+        v_e = c_hat - w / (r * m_hat)
+        num = rho + r * (m_hat + rho_m) * rho_c + r * rho_m * abs(c_hat - v_e)
+    else:
+        v_e = -c_hat / m_hat - w / (r * m_hat)
+        num = rho + r * rho_c + r * rho_m * abs(v_e)
+    return v_e, num / (r * (m_hat - rho_m))
+
+
+@jit
+def branch(p: Any, up: bool, w: float, r: float, rho: float, v_r_max: float,
+           v_l_min: float, why: np.ndarray) -> tuple[float, int, float]:
+    """(v, segment code, Θ) of the s < 0 (``up``) or s > 0 branch: the first feasible
+    segment of the theorem's order, Θ by the Θ rule; (nan, hold, nan) if none, and then
+    ``why[pos]`` = (reason code of ``_WHY``, lo, hi) of each segment tried."""
+    order = p.up if up else p.down
+    for pos in range(order.shape[0]):
+        j = order[pos]
+        if j < 0:
+            break
+        if not p.usable[j]:
+            why[pos, 0], why[pos, 1], why[pos, 2] = 1.0, 0.0, 0.0
+            continue
+        v_e, f_bar = v_e_f_bar(p, j, w, r, rho)
+        f_bar = max(f_bar, _F_MIN)
+        if up:
+            lo, hi = max(max(v_e + f_bar, v_r_max), p.corner_lo[j]), p.corner_hi[j]
+        else:
+            lo, hi = p.corner_lo[j], min(min(v_e - f_bar, v_l_min), p.corner_hi[j])
+        if not (math.isfinite(v_e) and math.isfinite(f_bar)):
+            why[pos, 0], why[pos, 1], why[pos, 2] = 2.0, lo, hi
+            continue
+        if not lo < hi:
+            why[pos, 0], why[pos, 1], why[pos, 2] = 3.0, lo, hi
+            continue
+        if up:
+            th_lo, th_hi = (lo - v_e) / f_bar, (hi - v_e) / f_bar
+        else:
+            th_lo, th_hi = (v_e - hi) / f_bar, (v_e - lo) / f_bar
+        if math.isinf(th_hi):  # the Θ rule (ThetaRule.pick)
+            theta = th_lo + p.offset
+        else:
+            theta = th_lo + p.fraction * (th_hi - th_lo)
+            if p.margin_rule:
+                theta = min(th_lo + p.offset, theta)
+        return (v_e + theta * f_bar if up else v_e - theta * f_bar), j, theta
+    return math.nan, _HOLD, math.nan
+
+
+@jit
+def decide(table: np.ndarray, i: int, s: float, w: float, r: float, rho: float,
+           ds2: float, v_r_max: float, v_l_min: float, why: np.ndarray
+           ) -> tuple[float, int, float, bool, int, int, float, int]:
+    """Theorem 3.1 of law ``table[i]`` at one state: (v, code, Θ, feasible, code_up,
+    code_down, σ, held).
+
+    ``s`` the surface value, ``w``, ``r``, ``rho`` = ds/dx h, ds/dx g, ρ(x) of the
+    nominal plant, ``ds2`` = ∂s/∂x2 (ρ_d's weight).  ``held``: 0 a command; 1 s not
+    finite, 2 r not > 0, 3 no finite command (``why`` of each held branch: [0] s < 0,
+    [1] s > 0); then v = nan.
+    """
+    nan, p = math.nan, table[i]
+    if not math.isfinite(s):
+        return nan, _HOLD, nan, False, _NONE, _NONE, nan, 1
+    if not (math.isfinite(r) and r > 0):
+        return nan, _HOLD, nan, False, _NONE, _NONE, nan, 2
+    rho = rho + p.rho_d * abs(ds2)
+    eps = p.eps
+    sigma = s / eps if eps > 0 else math.copysign(1.0, s) if s != 0 else 0.0
+    sigma = min(1.0, max(-1.0, sigma))
+    v_up, c_up, th_up = nan, _NONE, nan
+    v_dn, c_dn, th_dn = nan, _NONE, nan
+    if sigma < 1.0:
+        v_up, c_up, th_up = branch(p, True, w, r, rho, v_r_max, v_l_min, why[0])
+    if sigma > -1.0:
+        v_dn, c_dn, th_dn = branch(p, False, w, r, rho, v_r_max, v_l_min, why[1])
+    if sigma <= -1.0:
+        v, code, theta = v_up, c_up, th_up
+    elif sigma >= 1.0:
+        v, code, theta = v_dn, c_dn, th_dn
+    else:
+        v = v_up * (1.0 - sigma) / 2.0 + v_dn * (1.0 + sigma) / 2.0
+        code, theta = _BLEND, nan
+    if not math.isfinite(v):
+        return nan, _HOLD, nan, False, c_up, c_dn, sigma, 3
+    feasible = code != _HOLD and c_up != _HOLD and c_dn != _HOLD
+    return v, code, theta, feasible, c_up, c_dn, sigma, 0
+
+
+@jit
+def decide_all(table: np.ndarray, x1: np.ndarray, x2: np.ndarray, w: np.ndarray,
+               r: np.ndarray, rho: np.ndarray, v_r_max: np.ndarray, v_l_min: np.ndarray,
+               last_v: np.ndarray, out_v: np.ndarray, out_s: np.ndarray,
+               out_seg: np.ndarray, out_theta: np.ndarray, out_feas: np.ndarray) -> None:
+    """:func:`decide` for N laws (rows of ``table``) on s = x2 + λ (x1 - x_ref); a held
+    law gives its ``last_v`` (updated in place with every command)."""
+    why = np.empty((2, 6, 3))
+    for i in range(x1.shape[0]):
+        s = x2[i] + table[i].lam * (x1[i] - table[i].x_ref)
+        v, code, theta, feasible, _, _, _, held = decide(table, i, s, w[i], r[i], rho[i], 1.0,
+                                                         v_r_max[i], v_l_min[i], why)
+        if held:
+            v = last_v[i]
+        last_v[i] = v
+        out_s[i], out_v[i], out_seg[i], out_theta[i], out_feas[i] = s, v, code, theta, feasible
 
 
 @dataclass
@@ -129,17 +265,6 @@ class ThetaRule:
 
 
 @dataclass
-class _Segment:
-    name: str
-    m_hat: float
-    c_hat: float
-    rho_m: float
-    rho_c: float
-    kind: str  # "affine": u = m v + c ; "shifted": u = m (v - c)
-    usable: bool
-
-
-@dataclass
 class SlidingModeLaw:
     """Theorem 3.1 (default segments) or Lemma 3.1 (``lemma()``), with a boundary layer.
 
@@ -195,6 +320,8 @@ class SlidingModeLaw:
         for seg in (*self.segments_up, *self.segments_down):
             if seg not in SEGMENT_CODES or SEGMENT_CODES[seg] > 5:
                 raise ValueError(f"unknown segment {seg!r}")
+        if max(len(self.segments_up), len(self.segments_down)) > len(_SEGS):
+            raise ValueError(f"at most {len(_SEGS)} segments are tried per branch")
         self.set_box(self.box)
         self._last_v = float(self.v0)
 
@@ -206,17 +333,30 @@ class SlidingModeLaw:
     # ------------------------------------------------------------------ setup
     def set_box(self, box: UncertaintyBox) -> None:
         """Use new uncertainty bounds from the next step on (rebuilds the estimator)."""
-        n = box.nominal
-        segs = {}
-        for j in ("s", "i", "b", "t", "r", "l"):
-            m_hat, c_aff = n.slope_offset(j)
-            kind = "shifted" if j in ("r", "l") else "affine"
-            c_hat = getattr(n, f"c_{j}") if kind == "shifted" else c_aff
-            segs[j] = _Segment(j, m_hat, c_hat, box.slope_bound(j), box.offset_bound(j),
-                               kind, box.law_segment_usable(j))
-        self._segs = segs
-        self._corners = box.corner_bounds()
-        self._limit_table = self._limit_table_of(self._corners)
+        n, c = box.nominal, box.corner_bounds()
+        inf = math.inf
+        corners = {"i": (-inf, c["v4"][0]), "b": (c["v4"][1], c["v2"][0]),
+                   "r": (c["v2"][1], c["v3"][0]), "s": (c["v3"][1], inf),
+                   "t": (c["v1"][1], c["v3"][0]), "l": (c["v4"][1], c["v1"][0])}
+        table = np.zeros(1, dtype=LAW_DTYPE)
+        row = table[0]
+        surf = self.surface
+        row["lam"], row["x_ref"] = getattr(surf, "lam", math.nan), getattr(surf, "x_ref", 0.0)
+        row["rho_d"], row["eps"] = self.rho_d, self.epsilon
+        row["margin_rule"] = self.theta.rule == "margin"
+        row["fraction"], row["offset"] = self.theta.fraction, self.theta.offset
+        for j, name in enumerate(_SEGS):
+            m_hat, c_aff = n.slope_offset(name)
+            shifted = name in ("r", "l")
+            row["m_hat"][j] = m_hat
+            row["c_hat"][j] = getattr(n, f"c_{name}") if shifted else c_aff
+            row["rho_m"][j], row["rho_c"][j] = box.slope_bound(name), box.offset_bound(name)
+            row["corner_lo"][j], row["corner_hi"][j] = corners[name]
+            row["shifted"][j], row["usable"][j] = shifted, box.law_segment_usable(name)
+        for key, order in (("up", self.segments_up), ("down", self.segments_down)):
+            row[key] = [SEGMENT_CODES[j] for j in order] + [_NONE] * (6 - len(order))
+        self.table = table
+        self._why = np.zeros((2, 6, 3))
         v_now = getattr(self, "_last_v", self.v0)
         self.box = box
         self.estimator = make_estimator(self.wp_method, box, bank_size=self.bank_size,
@@ -257,74 +397,19 @@ class SlidingModeLaw:
     # ------------------------------------------------------------------ pieces
     def v_e_and_f_bar(self, j: str, w: float, r: float, rho: float) -> tuple[float, float]:
         """v_e^(j), eq. (8), and f̄_j (corrected for k = r, l) at the current state."""
-        sg = self._segs[j]
-        if sg.kind == "affine":
-            v_e = -sg.c_hat / sg.m_hat - w / (r * sg.m_hat)
-            num = rho + r * sg.rho_c + r * sg.rho_m * abs(v_e)
-        else:
-            v_e = sg.c_hat - w / (r * sg.m_hat)
-            num = rho + r * (sg.m_hat + sg.rho_m) * sg.rho_c + r * sg.rho_m * abs(sg.c_hat - v_e)
-        return v_e, num / (r * (sg.m_hat - sg.rho_m))
-
-    def _limits(self, j: str) -> tuple[float, float]:
-        """Robust abscissa range of segment j: (largest lower corner, smallest upper corner)."""
-        return self._limit_table[j]
-
-    @staticmethod
-    def _limit_table_of(c: Mapping[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
-        """:meth:`_limits` of every segment from the box's corner bounds (once per box)."""
-        inf = math.inf
-        return {
-            "i": (-inf, c["v4"][0]),
-            "b": (c["v4"][1], c["v2"][0]),
-            "r": (c["v2"][1], c["v3"][0]),
-            "s": (c["v3"][1], inf),
-            "t": (c["v1"][1], c["v3"][0]),
-            "l": (c["v4"][1], c["v1"][0]),
-        }
+        return v_e_f_bar(self.table[0], SEGMENT_CODES[j], w, r, rho)
 
     def branch(self, up: bool, w: float, r: float, rho: float, v_r_max: float,
                v_l_min: float) -> tuple[float, str, float, str]:
-        """(v, segment, Θ, why) of the s < 0 (``up``) or s > 0 branch.
+        """(v, segment, Θ, why) of the s < 0 (``up``) or s > 0 branch (:func:`branch`):
+        ``why`` is empty when a segment is feasible, else says why each was not."""
+        v, code, theta = branch(self.table[0], up, w, r, rho, v_r_max, v_l_min, self._why[0])
+        return v, _NAMES[code], theta, self._why_text(0, up) if code == _HOLD else ""
 
-        The first feasible segment of the theorem's order is used; ``why`` is empty then,
-        and otherwise says why each segment was infeasible (segment ``"hold"``).
-        """
+    def _why_text(self, k: int, up: bool) -> str:
         order = self.segments_up if up else self.segments_down
-        skipped = []
-        for j in order:
-            sg = self._segs[j]
-            if not sg.usable:
-                skipped.append((j, "m̂ - rho_m <= 0", 0.0, 0.0))
-                continue
-            v_e, f_bar = self.v_e_and_f_bar(j, w, r, rho)
-            f_bar = max(f_bar, _F_MIN)
-            corner_lo, corner_hi = self._limits(j)
-            if up:
-                lo = max(v_e + f_bar, v_r_max, corner_lo)
-                hi = corner_hi
-            else:
-                lo = corner_lo
-                hi = min(v_e - f_bar, v_l_min, corner_hi)
-            if not (math.isfinite(v_e) and math.isfinite(f_bar)):
-                skipped.append((j, "non-finite v_e or f̄", lo, hi))
-                continue
-            if not lo < hi:
-                skipped.append((j, "empty interval", lo, hi))
-                continue
-            if up:
-                th_lo = (lo - v_e) / f_bar
-                th_hi = (hi - v_e) / f_bar
-                theta = self.theta.pick(th_lo, th_hi)
-                v = v_e + theta * f_bar
-            else:
-                th_lo = (v_e - hi) / f_bar
-                th_hi = (v_e - lo) / f_bar
-                theta = self.theta.pick(th_lo, th_hi)
-                v = v_e - theta * f_bar
-            return v, j, theta, ""
-        why = ", ".join(f"{j}: {what} ({lo:.4g}, {hi:.4g})" for j, what, lo, hi in skipped)
-        return math.nan, "hold", math.nan, why or "no segment"
+        return ", ".join(f"{j}: {_WHY[int(what)]} ({lo:.4g}, {hi:.4g})" for j, (what, lo, hi)
+                         in zip(order, self._why[k], strict=False)) or "no segment"
 
     # ------------------------------------------------------------------ step
     def compute(self, x: np.ndarray) -> LawOutput:
@@ -347,7 +432,8 @@ class SlidingModeLaw:
             self.estimator.update(out.v)
 
     def decide(self, x: np.ndarray) -> LawOutput:
-        """The command v for state x (Theorem 3.1), without :meth:`commit`'s bookkeeping.
+        """The command v for state x (Theorem 3.1, the kernel :func:`decide`), without
+        :meth:`commit`'s bookkeeping.
 
         A finite v comes with a segment other than ``"hold"``; otherwise the output is the
         fallback (:meth:`_hold`).
@@ -357,7 +443,7 @@ class SlidingModeLaw:
         s = self.surface.value(x)
         v_r_max = self.estimator.v_r_max()
         v_l_min = self.estimator.v_l_min()
-        if not (all(math.isfinite(a) for a in x) and math.isfinite(s)):
+        if not all(math.isfinite(a) for a in x):
             return self._hold(s, v_r_max, v_l_min, "non-finite state")
         if scalar:
             h1, h2, g1, g2 = self.plant.hg2(*x)
@@ -369,39 +455,22 @@ class SlidingModeLaw:
             ds = self.surface.grad(x)
             w = float(ds @ self.plant.h(x))
             r = float(ds @ self.plant.g(x))
-        if not (math.isfinite(r) and r > 0):
+        rho = float(self.plant.delta_bound(x, ds, self.rho_plant))
+        v, code, theta, feasible, c_up, c_dn, sigma, held = decide(
+            self.table, 0, s, w, r, rho, float(ds[-1]), v_r_max, v_l_min, self._why)
+        if held == 1:
+            return self._hold(s, v_r_max, v_l_min, "non-finite state")
+        if held == 2:
             return self._hold(s, v_r_max, v_l_min, f"r(x) = ds/dx g(x) = {r} is not > 0")
-        rho = float(self.plant.delta_bound(x, ds, self.rho_plant)) + self.rho_d * abs(ds[-1])
-        eps = self.epsilon
-        sigma = (s / eps if eps > 0 else math.copysign(1.0, s) if s != 0 else 0.0)
-        sigma = min(1.0, max(-1.0, sigma))
-        need_up, need_down = sigma < 1.0, sigma > -1.0
-        v_up = v_down = math.nan
-        seg_up = seg_down = ""
-        th_up = th_down = math.nan
-        why = []
-        if need_up:
-            v_up, seg_up, th_up, why_up = self.branch(True, w, r, rho, v_r_max, v_l_min)
-            if why_up:
-                why.append(f"s<0 branch infeasible: {why_up}")
-        if need_down:
-            v_down, seg_down, th_down, why_dn = self.branch(False, w, r, rho, v_r_max, v_l_min)
-            if why_dn:
-                why.append(f"s>0 branch infeasible: {why_dn}")
-        if sigma <= -1.0:
-            v, seg, theta = v_up, seg_up, th_up
-        elif sigma >= 1.0:
-            v, seg, theta = v_down, seg_down, th_down
-        else:
-            v = v_up * (1.0 - sigma) / 2.0 + v_down * (1.0 + sigma) / 2.0
-            seg, theta = "blend", math.nan
-        if not math.isfinite(v):
+        seg_up, seg_down = _NAMES[c_up], _NAMES[c_dn]
+        if held:
+            why = [f"s{'<' if k == 0 else '>'}0 branch infeasible: {self._why_text(k, k == 0)}"
+                   for k, code_k in enumerate((c_up, c_dn)) if code_k == _HOLD]
             out = self._hold(s, v_r_max, v_l_min, "; ".join(why) or "non-finite command")
             out.segment_up, out.segment_down, out.sigma = seg_up, seg_down, sigma
             return out
-        feasible = seg != "hold" and "hold" not in (seg_up, seg_down)
-        return LawOutput(v=v, s=s, segment=seg, theta=theta, feasible=feasible,
-                         reason="; ".join(why), v_r_max=v_r_max, v_l_min=v_l_min,
+        return LawOutput(v=v, s=s, segment=_NAMES[code], theta=theta, feasible=feasible,
+                         reason="", v_r_max=v_r_max, v_l_min=v_l_min,
                          segment_up=seg_up, segment_down=seg_down, sigma=sigma)
 
     def _hold(self, s: float, v_r_max: float, v_l_min: float, reason: str) -> LawOutput:

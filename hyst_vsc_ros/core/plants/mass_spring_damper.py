@@ -63,39 +63,21 @@ class MassSpringDamper(Plant):
 
     # ------------------------------------------------------------ batch forms
     @classmethod
-    def batch_zoh(cls, plants: Sequence[MassSpringDamper], steps: Sequence[float],
-                  compiled: bool) -> Callable[..., tuple[np.ndarray, np.ndarray]]:
-        """``rk4_two_state`` with :meth:`two_state_rhs` for N plants at once (numpy, or
-        the compiled :func:`~hyst_vsc_ros.core.batch_kernels.rk4_mass_spring`)."""
+    def batch_zoh(cls, plants: Sequence[MassSpringDamper], steps: Sequence[float]
+                  ) -> Callable[..., tuple[np.ndarray, np.ndarray]]:
+        """``rk4_two_state`` with :meth:`two_state_rhs` for N plants at once (the
+        compiled :func:`~hyst_vsc_ros.core.batch_kernels.rk4_mass_spring`)."""
         k = np.array([p.k for p in plants], dtype=float)
         c = np.array([p.c for p in plants], dtype=float)
         inv_m = np.array([1.0 / p.m for p in plants], dtype=float)
-        plan = tuple((h, 0.5 * h, h / 6.0) for h in steps)
-        plan_arr = np.array(plan, dtype=float)
-        if compiled:
-            from ..batch_kernels import KERNELS
-
-            def advance_compiled(x1: np.ndarray, x2: np.ndarray, u: np.ndarray
-                                 ) -> tuple[np.ndarray, np.ndarray]:
-                o1, o2 = np.empty_like(x1), np.empty_like(x2)
-                KERNELS.rk4_mass_spring(k, c, inv_m, plan_arr, x1, x2, u, o1, o2)
-                return o1, o2
-
-            return advance_compiled
+        plan_arr = np.array([(h, 0.5 * h, h / 6.0) for h in steps], dtype=float)
+        from ..batch_kernels import rk4_mass_spring
 
         def advance(x1: np.ndarray, x2: np.ndarray, u: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray]:
-            for h, hh, h6 in plan:
-                a1, b1 = x2, (u - k * x1 - c * x2) * inv_m
-                p1, p2 = x1 + hh * a1, x2 + hh * b1
-                a2, b2 = p2, (u - k * p1 - c * p2) * inv_m
-                q1, q2 = x1 + hh * a2, x2 + hh * b2
-                a3, b3 = q2, (u - k * q1 - c * q2) * inv_m
-                r1, r2 = x1 + h * a3, x2 + h * b3
-                a4, b4 = r2, (u - k * r1 - c * r2) * inv_m
-                x1 = x1 + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-                x2 = x2 + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-            return x1, x2
+            o1, o2 = np.empty_like(x1), np.empty_like(x2)
+            rk4_mass_spring(k, c, inv_m, plan_arr, x1, x2, u, o1, o2)
+            return o1, o2
 
         return advance
 

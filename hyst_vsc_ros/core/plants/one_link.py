@@ -96,40 +96,21 @@ class OneLinkRobot(Plant):
 
     # ------------------------------------------------------------ batch forms
     @classmethod
-    def batch_zoh(cls, plants: Sequence[OneLinkRobot], steps: Sequence[float],
-                  compiled: bool) -> Callable[..., tuple[np.ndarray, np.ndarray]]:
-        """:meth:`zoh_kernel` for N plants at once, element by element (numpy, or the
+    def batch_zoh(cls, plants: Sequence[OneLinkRobot], steps: Sequence[float]
+                  ) -> Callable[..., tuple[np.ndarray, np.ndarray]]:
+        """:meth:`zoh_kernel` for N plants at once, element by element (the
         compiled :func:`~hyst_vsc_ros.core.batch_kernels.rk4_one_link`)."""
         a1 = np.array([p.alpha1 for p in plants], dtype=float)
         a2 = np.array([p.alpha2 for p in plants], dtype=float)
         a3 = np.array([p.alpha3 for p in plants], dtype=float)
-        plan = tuple((h, 0.5 * h, h / 6.0) for h in steps)
-        plan_arr = np.array(plan, dtype=float)
-        if compiled:
-            from ..batch_kernels import KERNELS
-
-            def advance_compiled(x1: np.ndarray, x2: np.ndarray, u: np.ndarray
-                                 ) -> tuple[np.ndarray, np.ndarray]:
-                o1, o2 = np.empty_like(x1), np.empty_like(x2)
-                KERNELS.rk4_one_link(a1, a2, a3, plan_arr, x1, x2, u, o1, o2)
-                return o1, o2
-
-            return advance_compiled
-        cos, sin = np.cos, np.sin
+        plan_arr = np.array([(h, 0.5 * h, h / 6.0) for h in steps], dtype=float)
+        from ..batch_kernels import rk4_one_link
 
         def advance(x1: np.ndarray, x2: np.ndarray, u: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray]:
-            for h, hh, h6 in plan:
-                b1 = -a1 * x2 + a2 * x2 * x2 * cos(x1) - a3 * sin(x1) + u
-                y1, y2 = x1 + hh * x2, x2 + hh * b1
-                b2 = -a1 * y2 + a2 * y2 * y2 * cos(y1) - a3 * sin(y1) + u
-                z1, z2 = x1 + hh * y2, x2 + hh * b2
-                b3 = -a1 * z2 + a2 * z2 * z2 * cos(z1) - a3 * sin(z1) + u
-                w1, w2 = x1 + h * z2, x2 + h * b3
-                b4 = -a1 * w2 + a2 * w2 * w2 * cos(w1) - a3 * sin(w1) + u
-                x1 = x1 + h6 * (x2 + 2.0 * y2 + 2.0 * z2 + w2)
-                x2 = x2 + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-            return x1, x2
+            o1, o2 = np.empty_like(x1), np.empty_like(x2)
+            rk4_one_link(a1, a2, a3, plan_arr, x1, x2, u, o1, o2)
+            return o1, o2
 
         return advance
 
