@@ -42,7 +42,6 @@ except ImportError:  # run from a source checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from hyst_vsc_ros.core.batch_sim import simulate_batch
 from hyst_vsc_ros.commands.sweep import SweepSpec
-from hyst_vsc_ros.core.batch_kernels import KERNELS
 from hyst_vsc_ros.core.hysteresis import ExtendedHysteresis
 from hyst_vsc_ros.core.plants import OneLinkRobot
 from hyst_vsc_ros.core.simulate import simulate
@@ -143,9 +142,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skip-control", action="store_true", help="no python-control part")
     args = ap.parse_args(argv)
     spec = SweepSpec(Run.from_file(args.params), 0, args.duration)
-    kernel = "numba kernels" if KERNELS is not None else "numpy only"
-    if KERNELS is not None:  # compile (or load the cache) outside the timing
-        bench_batch(SweepSpec(Run.from_file(args.params), 0, 0.01), 2)
+    kernel = "numba kernels"
+    bench_batch(SweepSpec(Run.from_file(args.params), 0, 0.01), 2)  # compile / load the cache
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     batch_wall = bench_batch(spec, args.runs)
     per_scalar, ref = bench_scalar(spec, args.subset)

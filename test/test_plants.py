@@ -31,14 +31,17 @@ def exact_zoh(plant: MassSpringDamper, x0, u: float, period: float) -> np.ndarra
 
 
 class NoFastPath(MassSpringDamper):
-    """The same plant without the scalar fast path (exercises the generic integrator)."""
+    """The same plant without the scalar fast paths (exercises the generic integrator)."""
 
     def two_state_rhs(self):
         return None
 
+    def zoh_kernel(self, steps):
+        return None
+
 
 class NoKernel(OneLinkRobot):
-    """Eq. (11) without the inlined kernel (exercises the two_state_rhs path)."""
+    """Eq. (11) without the compiled kernel (exercises the Python form of the one RK4)."""
 
     def zoh_kernel(self, steps):
         return None

@@ -3,19 +3,19 @@
 Modules
 -------
 hysteresis           extended hysteresis characteristic, eqs. (3)-(6), scalar actuator
-kernels              each formula once, compiled: the hysteresis move (eqs. 4-6)
+kernels              each formula once, compiled: the ``jit`` wrapper, the hysteresis move
 hysteresis_path      the exact (v, u) path under a sampled input, test inputs
 batch                the same map for N independent actuators at once; working-point banks
 uncertainty          Assumption 2.1: nominal values, bounds, worst-case corners
-laws                 Lemma 3.1 and Theorem 3.1 (sliding-mode laws), boundary layer, Θ rule
+laws                 Lemma 3.1 and Theorem 3.1 (sliding-mode laws, one compiled decide)
 working_point        the working-point estimators (v_r^max, v_l^min without measuring u)
 working_point_bound  the default estimator: a bound over the whole box
-plants/              plant interface and registry, one file a model (eq. 11 robot, ...), RK4
+plants/              plant interface and registry, one file a model with its compiled
+                     right-hand side (eq. 11 robot, ...), the one RK4 (ZOH)
 baseline             PD and classic SMC laws that ignore the hysteresis (for comparison)
 control_step         one control sample (hold, guards, retune) for node and simulator alike
 simulate             offline sampled closed loop
-batch_law            the laws of N loops in one pass (same arithmetic as laws, baseline)
-batch_kernels        compiled loop forms of the batch simulator's hot parts (numba)
+batch_law            the laws of N loops in one pass (the laws' kernels, the baselines)
 batch_sim            N closed loops advanced together, each equal to simulate
 metrics              settling time, errors, chattering, effort, loop-interior use, segments
 """

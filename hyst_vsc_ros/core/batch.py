@@ -4,7 +4,7 @@ The move of every actuator is the one kernel :func:`hyst_vsc_ros.core.kernels.mo
 (the scalar actuator's own map), run over N by the compiled loop
 :func:`~hyst_vsc_ros.core.kernels.move_all` on a record array of the actuators'
 geometries; the working-point banks of N controllers (:class:`BatchBank`) move by the
-same kernel inside :func:`~hyst_vsc_ros.core.batch_kernels.bank_step`.
+same kernel inside :func:`bank_step`.
 """
 
 from __future__ import annotations
@@ -13,9 +13,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .batch_kernels import bank_step
 from .hysteresis import PARAM_NAMES, HysteresisError, HysteresisParams
-from .kernels import GEOMETRY_FIELDS, geometry_table, move_all
+from .kernels import GEOMETRY_FIELDS, geometry_table, jit, move, move_all
 
 __all__ = ["BatchBank", "BatchHysteresis", "BatchParams", "concat_params"]
 
@@ -156,11 +155,49 @@ def concat_params(parts: Sequence[BatchParams]) -> BatchParams:
 _BANK_FIELDS = (*PARAM_NAMES, "v1", "v2", "v3", "v4", "u3", "u4", "c_s", "c_i")
 
 
+@jit
+def bank_step(geo, inv_rb, inv_lt, bv, bu, v, rise_max, fall_min):  # pragma: no cover
+    """Move bank i from bv[i] to v[i] (in place; each member by the kernel
+    :func:`~hyst_vsc_ros.core.kernels.move`), then its (max rising, min falling) hit.
+
+    ``geo`` (R, M) records of the members' geometries (:func:`.kernels.geometry_table`
+    fields), ``inv_rb``, ``inv_lt`` (R, M): 1/(m_r - m_b), 1/(m_l - m_t); R = 1 (shared
+    sets) or N.
+    """
+    n, width = bu.shape
+    shared = geo.shape[0] == 1
+    for i in range(n):
+        vi, b = v[i], bv[i]
+        row = 0 if shared else i
+        r_best, f_best = -np.inf, np.inf
+        for m in range(width):
+            g = geo[row, m]
+            u = bu[i, m]
+            if vi != b:
+                u = move(g, b, u, vi)
+                bu[i, m] = u
+            if vi >= g.v3 or vi <= g.v4:
+                rise = fall = vi
+            else:
+                r_v = g.m_r * (vi - g.c_r)
+                l_v = g.m_l * (vi - g.c_l)
+                lo = max(g.m_b * vi + g.c_b, r_v)
+                hi = min(g.m_t * vi + g.c_t, l_v)
+                tol = 1e-9 * (1.0 + abs(u))
+                rise = vi if u <= lo + tol else min(vi + (u - r_v) * inv_rb[row, m], g.v3)
+                fall = vi if u >= hi - tol else max(vi - (l_v - u) * inv_lt[row, m], g.v4)
+            r_best = max(r_best, rise)
+            f_best = min(f_best, fall)
+        bv[i] = vi
+        rise_max[i] = r_best
+        fall_min[i] = f_best
+
+
 class BatchBank:
     """The working-point banks of N controllers advanced together (batch protocol).
 
     The update and the hits run in one compiled pass,
-    :func:`~hyst_vsc_ros.core.batch_kernels.bank_step` (``compiled`` False: its Python
+    :func:`bank_step` (``compiled`` False: its Python
     form, the same numbers, for small checks).
 
     The batch form of :class:`~hyst_vsc_ros.core.working_point.WorkingPointEstimator`:

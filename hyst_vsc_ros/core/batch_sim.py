@@ -17,9 +17,9 @@ practice bit for bit: the same IEEE operations in the same order), tested on run
 covering ε = 0, the Lemma law, both baselines, backlash, dead zone and the
 mass-spring-damper, diverging runs included.
 
-The kernels are numba's when it is installed (:mod:`.batch_kernels`), numpy's
-otherwise, with the same numbers; the measured costs of each part are in
-docs/benchmarks.md ("Batch simulator: cost per control sample").  The working-point
+Each part runs the scalar code's compiled kernel over N (the law's
+:func:`~hyst_vsc_ros.core.laws.decide_all`, the move, each model's ``advance_kernel``);
+costs in docs/benchmarks.md ("Batch simulator: cost per control sample").  The working-point
 estimator is pluggable by its class: the law asks ``v_r_max()``, ``v_l_min()`` and
 calls ``update(v)`` through the batch protocol.
 """
@@ -39,7 +39,7 @@ from .batch_law import BatchLaws
 from .hysteresis import ExtendedHysteresis, HysteresisParams
 from .laws import SEGMENT_CODES
 from .metrics import Metrics, classify_array, compute_metrics
-from .plants import Plant, make_zoh, substeps
+from .plants import Plant, make_zoh, plan, substeps
 from .simulate import SimResult
 
 __all__ = ["BatchResult", "simulate_batch"]
@@ -127,22 +127,21 @@ def _scalar_zoh(plants: Sequence[Plant], period: float, dt: float
 
 class _Plants:
     """TRUE plants of the batch, grouped by model, each group advanced by its model's
-    ``batch_zoh`` (or run by run with its scalar integrator when it has none)."""
+    compiled ``advance_kernel`` (or run by run with its scalar integrator without one)."""
 
     def __init__(self, plants: Sequence[Plant], period: float, dt: float) -> None:
-        steps = substeps(period, dt)
+        steps = plan(substeps(period, dt))
         groups: dict[type, list[int]] = {}
         for i, p in enumerate(plants):
             if p.n != 2:
                 raise TypeError(f"the batch simulator runs 2-state plants, got "
                                 f"{type(p).__name__} with {p.n}; use core.simulate.simulate")
             groups.setdefault(type(p), []).append(i)
-        self.n = len(plants)
         self.groups = []
         for cls, idx in groups.items():
             members = [plants[i] for i in idx]
-            batch = getattr(cls, "batch_zoh", None)
-            fn = (batch(members, steps) if batch is not None
+            kernel = cls.advance_kernel
+            fn = (_compiled_zoh(kernel, cls.kernel_table(members), steps) if kernel is not None
                   else _scalar_zoh(members, period, dt))
             self.groups.append((np.array(idx, dtype=np.intp), fn))
 
@@ -155,6 +154,17 @@ class _Plants:
         for idx, fn in self.groups:
             n1[idx], n2[idx] = fn(x1[idx], x2[idx], u[idx])
         return n1, n2
+
+
+def _compiled_zoh(kernel: Any, table: np.ndarray, steps: np.ndarray
+                  ) -> Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, ...]]:
+    def step(x1: np.ndarray, x2: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, ...]:
+        o1, o2 = np.empty_like(x1), np.empty_like(x2)
+        kernel(table, np.ascontiguousarray(x1), np.ascontiguousarray(x2),
+               np.ascontiguousarray(u), steps, o1, o2)
+        return o1, o2
+
+    return step
 
 
 def simulate_batch(plants: Sequence[Plant], actuators: Sequence[ExtendedHysteresis],

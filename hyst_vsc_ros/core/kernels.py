@@ -61,13 +61,21 @@ if numba is not None:
     _first_compilation_note()
 
 
-def jit(fn: Callable[..., Any]) -> Any:
+def jit(fn: Callable[..., Any] | None = None, *, inline: bool = False) -> Any:
     """``fn`` compiled by numba on first use (cached on disk; x/0 gives inf/nan as in
-    numpy), or ``fn`` itself without numba.  The Python form is ``.py_func``."""
+    numpy), or ``fn`` itself without numba.  The Python form is ``.py_func``.
+
+    ``inline``: compiled into each caller (``@jit(inline=True)``).  A kernel that takes
+    another kernel as an argument must be: numba's cache keeps no function that passes a
+    kernel to a compiled call, so the caller names its kernel and the body is inlined.
+    """
+    if fn is None:
+        return lambda f: jit(f, inline=inline)
     if numba is None:  # pragma: no cover - depends on the installation
         fn.py_func = fn  # type: ignore[attr-defined]
         return fn
-    return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
+    return numba.njit(cache=True, nogil=True, error_model="numpy",
+                      inline="always" if inline else "never")(fn)
 
 
 def geometry_table(params: Sequence[Any]) -> np.ndarray:

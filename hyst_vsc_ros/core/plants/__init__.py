@@ -19,7 +19,7 @@ import importlib
 import pkgutil
 
 from .base import PLANTS, Plant, PlantError, PlantParam, TwoStateRhs, plant_class
-from .integrate import integrate_zoh, make_zoh, rk4_step, rk4_two_state, substeps
+from .integrate import integrate_zoh, make_zoh, plan, rk4, rk4_step, rk4_two_state, substeps
 
 from .one_link import OneLinkRobot  # isort: skip  (the paper's plant is registered first)
 from .mass_spring_damper import MassSpringDamper  # isort: skip
@@ -28,5 +28,5 @@ for _module in pkgutil.iter_modules(__path__):  # every other model, by file nam
     importlib.import_module(f"{__name__}.{_module.name}")
 
 __all__ = ["PLANTS", "MassSpringDamper", "OneLinkRobot", "Plant", "PlantError", "PlantParam",
-           "TwoStateRhs", "integrate_zoh", "make_zoh", "plant_class", "rk4_step",
+           "TwoStateRhs", "integrate_zoh", "make_zoh", "plan", "plant_class", "rk4", "rk4_step",
            "rk4_two_state", "substeps"]

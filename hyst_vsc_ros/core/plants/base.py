@@ -25,6 +25,7 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -192,14 +193,34 @@ class Plant(ABC):
                 raise PlantError(f"bound of {k} must be finite and >= 0, got {b}")
         return out
 
-    # ------------------------------------------------------------ fast paths
+    # ------------------------------------------------------------ kernels
+    #: The model's compiled right-hand side ``rhs(p, x1, x2, u) -> (x1', x2')`` on its
+    #: parameters by name (a row of :meth:`kernel_table`), or None.
+    rhs_kernel: ClassVar[Any] = None
+    #: Its compiled ``advance(table, x1, x2, u, steps, o1, o2)``: one control period of
+    #: every plant of ``table`` (:func:`~.integrate.rk4_all` of ``rhs_kernel``), or None.
+    advance_kernel: ClassVar[Any] = None
+
+    def kernel_params(self) -> dict[str, float]:
+        """The values ``rhs_kernel`` reads by name: the parameters (and known constants)."""
+        return self.params()
+
+    @classmethod
+    def kernel_table(cls, plants: Sequence[Plant]) -> np.ndarray:
+        """A record array (N,) of the :meth:`kernel_params` of each plant."""
+        rows = [p.kernel_params() for p in plants]
+        dtype = np.dtype([(name, np.float64) for name in rows[0]])
+        return np.array([tuple(row.values()) for row in rows], dtype=dtype)
 
     def two_state_rhs(self) -> TwoStateRhs | None:
         """Scalar (x1, x2, u) -> (x1', x2') for a 2-state plant, or None (use :meth:`f`).
 
-        By default h + g u from :meth:`hg2`; a model may bind its formula inline.  The
-        closure binds the current parameter values: call it again after changing them.
+        The Python form of ``rhs_kernel`` if the model has one, else h + g u from
+        :meth:`hg2`.  The closure binds the current parameter values: call it again
+        after changing them.
         """
+        if type(self).rhs_kernel is not None:
+            return _KernelRhs(self)
         hg2 = getattr(self, "hg2", None)
         if self.n != 2 or hg2 is None:
             return None
@@ -212,15 +233,37 @@ class Plant(ABC):
 
     def zoh_kernel(self, steps: Sequence[float]
                    ) -> Callable[[tuple[float, ...], float], tuple[float, ...]] | None:
-        """Optional plant-specific ZOH integrator over the given RK4 sub-steps, or None.
-
-        Must compute exactly the scheme of :func:`integrate_zoh`; used by :func:`make_zoh`.
-        """
-        return None
+        """``advance(x, u)`` over the given RK4 sub-steps by the model's compiled
+        ``advance_kernel`` (:func:`~.integrate.make_zoh` uses it), or None."""
+        if type(self).advance_kernel is None:
+            return None
+        rhs, plan = _KernelRhs(self), np.array([(h, 0.5 * h, h / 6.0) for h in steps])
+        return lambda x, u: rhs.advance(x[0], x[1], u, plan)
 
     def __repr__(self) -> str:
         inner = ", ".join(f"{k}={v:.6g}" for k, v in self.params().items())
         return f"{type(self).__name__}({inner})"
+
+
+class _KernelRhs:
+    """A plant's ``rhs_kernel`` with its current parameters: called, its Python form;
+    :meth:`advance`, the compiled RK4 (ZOH) of the model's ``advance_kernel``."""
+
+    def __init__(self, plant: Plant) -> None:
+        values = plant.kernel_params()
+        self._rhs, self._p = type(plant).rhs_kernel.py_func, SimpleNamespace(**values)
+        self._advance, self._table = type(plant).advance_kernel, plant.kernel_table([plant])
+        self._io = tuple(np.zeros(1) for _ in range(5))
+
+    def __call__(self, x1: float, x2: float, u: float) -> tuple[float, float]:
+        return self._rhs(self._p, x1, x2, u)
+
+    def advance(self, x1: float, x2: float, u: float, plan: Any) -> tuple[float, float]:
+        """The state after the sub-steps ``plan`` (rows h, h/2, h/6) with u held."""
+        a, b, c, o1, o2 = self._io
+        a[0], b[0], c[0] = x1, x2, u
+        self._advance(self._table, a, b, c, plan, o1, o2)
+        return float(o1[0]), float(o2[0])
 
 
 def _rel_map(names: Sequence[str], rel: float | Mapping[str, float]) -> dict[str, float]:

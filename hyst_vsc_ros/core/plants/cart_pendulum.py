@@ -19,12 +19,28 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
+from ..kernels import jit
 from .base import Plant, PlantError, PlantParam
+from .integrate import rk4_all
 
-__all__ = ["CartPendulum"]
+__all__ = ["CartPendulum", "advance", "rhs"]
+
+
+@jit
+def rhs(p: Any, x1: float, x2: float, u: float) -> tuple[float, float]:
+    """h(x) + g(x) u, the parameters by name."""
+    return x2 + 0.0 * u, p.omega2 * math.sin(x1) - p.beta * x2 + p.kappa * math.cos(x1) * u
+
+
+@jit
+def advance(table: np.ndarray, x1: np.ndarray, x2: np.ndarray, u: np.ndarray,
+            steps: np.ndarray, o1: np.ndarray, o2: np.ndarray) -> None:
+    """One control period of every plant of ``table`` (:func:`.integrate.rk4_all`)."""
+    rk4_all(rhs, table, x1, x2, u, steps, o1, o2)
 
 
 class CartPendulum(Plant):
@@ -34,6 +50,7 @@ class CartPendulum(Plant):
 
     model = "cart_pendulum"
     description = "cart_pendulum"
+    rhs_kernel, advance_kernel = rhs, advance
     state_names = ("angle", "angular_velocity")
     parameters = (
         PlantParam("omega2", 14.715, "cart_pendulum: ω² = 3 g / (2 l) [1/s²]"),
@@ -46,6 +63,9 @@ class CartPendulum(Plant):
             raise PlantError(f"input gain kappa must be finite and > 0, got {kappa}")
         self.kappa = kappa
         self._set_params({"omega2": omega2, "beta": beta})
+
+    def kernel_params(self) -> dict[str, float]:
+        return {**self.params(), "kappa": self.kappa}
 
     def hg2(self, x1: float, x2: float) -> tuple[float, float, float, float]:
         """h and g of the pendulum in scalar math."""

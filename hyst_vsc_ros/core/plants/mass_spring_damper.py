@@ -4,12 +4,28 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from .base import Plant, PlantError, PlantParam, TwoStateRhs
+from ..kernels import jit
+from .base import Plant, PlantError, PlantParam
+from .integrate import rk4_all
 
-__all__ = ["MassSpringDamper"]
+__all__ = ["MassSpringDamper", "advance", "rhs"]
+
+
+@jit
+def rhs(p: Any, x1: float, x2: float, u: float) -> tuple[float, float]:
+    """x1' = x2, x2' = (u - k x1 - c x2) / m, the parameters by name (inv_m = 1/m)."""
+    return x2, (u - p.k * x1 - p.c * x2) * p.inv_m
+
+
+@jit
+def advance(table: np.ndarray, x1: np.ndarray, x2: np.ndarray, u: np.ndarray,
+            steps: np.ndarray, o1: np.ndarray, o2: np.ndarray) -> None:
+    """One control period of every plant of ``table`` (:func:`.integrate.rk4_all`)."""
+    rk4_all(rhs, table, x1, x2, u, steps, o1, o2)
 
 
 class MassSpringDamper(Plant):
@@ -24,6 +40,7 @@ class MassSpringDamper(Plant):
 
     model = "mass_spring_damper"
     description = "mass_spring_damper"
+    rhs_kernel, advance_kernel = rhs, advance
     state_names = ("position", "velocity")
     parameters = (
         PlantParam("k", 4.0, "mass_spring_damper: x2' = -(k x1 + c x2)/m + u/m, m = 1"),
@@ -53,34 +70,10 @@ class MassSpringDamper(Plant):
         x1, x2 = float(x[0]), float(x[1])
         return np.array([[0.0, 0.0], [-x1 / self.m, -x2 / self.m]])
 
-    def two_state_rhs(self) -> TwoStateRhs:
-        k, c, inv_m = self.k, self.c, 1.0 / self.m
-
-        def rhs(x1: float, x2: float, u: float) -> tuple[float, float]:
-            return x2, (u - k * x1 - c * x2) * inv_m
-
-        return rhs
+    def kernel_params(self) -> dict[str, float]:
+        return {"k": self.k, "c": self.c, "inv_m": 1.0 / self.m}
 
     # ------------------------------------------------------------ batch forms
-    @classmethod
-    def batch_zoh(cls, plants: Sequence[MassSpringDamper], steps: Sequence[float]
-                  ) -> Callable[..., tuple[np.ndarray, np.ndarray]]:
-        """``rk4_two_state`` with :meth:`two_state_rhs` for N plants at once (the
-        compiled :func:`~hyst_vsc_ros.core.batch_kernels.rk4_mass_spring`)."""
-        k = np.array([p.k for p in plants], dtype=float)
-        c = np.array([p.c for p in plants], dtype=float)
-        inv_m = np.array([1.0 / p.m for p in plants], dtype=float)
-        plan_arr = np.array([(h, 0.5 * h, h / 6.0) for h in steps], dtype=float)
-        from ..batch_kernels import rk4_mass_spring
-
-        def advance(x1: np.ndarray, x2: np.ndarray, u: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray]:
-            o1, o2 = np.empty_like(x1), np.empty_like(x2)
-            rk4_mass_spring(k, c, inv_m, plan_arr, x1, x2, u, o1, o2)
-            return o1, o2
-
-        return advance
-
     @classmethod
     def batch_terms(cls, plants: Sequence[MassSpringDamper],
                     rho: Sequence[Mapping[str, float]], lam: np.ndarray

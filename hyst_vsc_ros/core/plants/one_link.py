@@ -4,12 +4,28 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from .base import Plant, PlantError, PlantParam, TwoStateRhs
+from ..kernels import jit
+from .base import Plant, PlantError, PlantParam
+from .integrate import rk4_all
 
-__all__ = ["OneLinkRobot"]
+__all__ = ["OneLinkRobot", "advance", "rhs"]
+
+
+@jit
+def rhs(p: Any, x1: float, x2: float, u: float) -> tuple[float, float]:
+    """x' of eq. (11), the parameters by name."""
+    return x2, -p.alpha1 * x2 + p.alpha2 * x2 * x2 * math.cos(x1) - p.alpha3 * math.sin(x1) + u
+
+
+@jit
+def advance(table: np.ndarray, x1: np.ndarray, x2: np.ndarray, u: np.ndarray,
+            steps: np.ndarray, o1: np.ndarray, o2: np.ndarray) -> None:
+    """One control period of every plant of ``table`` (:func:`.integrate.rk4_all`)."""
+    rk4_all(rhs, table, x1, x2, u, steps, o1, o2)
 
 
 class OneLinkRobot(Plant):
@@ -27,6 +43,7 @@ class OneLinkRobot(Plant):
 
     model = "one_link"
     description = "one_link (eq. 11)"
+    rhs_kernel, advance_kernel = rhs, advance
     state_names = ("x1", "x2")
     parameters = (
         PlantParam("alpha1", 1.0, "one_link, eq. 11: α̂ = (1/T, m a, m g a)"),
@@ -62,58 +79,7 @@ class OneLinkRobot(Plant):
         return abs(float(ds_dx[1])) * (r1 * abs(x2) + r2 * x2 * x2 * abs(math.cos(x1))
                                        + r3 * abs(math.sin(x1)))
 
-    def two_state_rhs(self) -> TwoStateRhs:
-        a1, a2, a3 = self.alpha1, self.alpha2, self.alpha3
-        cos, sin = math.cos, math.sin
-
-        def rhs(x1: float, x2: float, u: float) -> tuple[float, float]:
-            return x2, -a1 * x2 + a2 * x2 * x2 * cos(x1) - a3 * sin(x1) + u
-
-        return rhs
-
-    def zoh_kernel(self, steps: Sequence[float]
-                   ) -> Callable[[tuple[float, ...], float], tuple[float, float]]:
-        """RK4 over ``steps`` with eq. (11) written inline (no calls per stage: ~20 % faster)."""
-        a1, a2, a3 = self.alpha1, self.alpha2, self.alpha3
-        cos, sin = math.cos, math.sin
-        plan = tuple((h, 0.5 * h, h / 6.0) for h in steps)
-
-        def advance(x: tuple[float, ...], u: float) -> tuple[float, float]:
-            x1, x2 = x[0], x[1]
-            for h, hh, h6 in plan:
-                b1 = -a1 * x2 + a2 * x2 * x2 * cos(x1) - a3 * sin(x1) + u
-                y1, y2 = x1 + hh * x2, x2 + hh * b1
-                b2 = -a1 * y2 + a2 * y2 * y2 * cos(y1) - a3 * sin(y1) + u
-                z1, z2 = x1 + hh * y2, x2 + hh * b2
-                b3 = -a1 * z2 + a2 * z2 * z2 * cos(z1) - a3 * sin(z1) + u
-                w1, w2 = x1 + h * z2, x2 + h * b3
-                b4 = -a1 * w2 + a2 * w2 * w2 * cos(w1) - a3 * sin(w1) + u
-                x1 += h6 * (x2 + 2.0 * y2 + 2.0 * z2 + w2)
-                x2 += h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-            return x1, x2
-
-        return advance
-
     # ------------------------------------------------------------ batch forms
-    @classmethod
-    def batch_zoh(cls, plants: Sequence[OneLinkRobot], steps: Sequence[float]
-                  ) -> Callable[..., tuple[np.ndarray, np.ndarray]]:
-        """:meth:`zoh_kernel` for N plants at once, element by element (the
-        compiled :func:`~hyst_vsc_ros.core.batch_kernels.rk4_one_link`)."""
-        a1 = np.array([p.alpha1 for p in plants], dtype=float)
-        a2 = np.array([p.alpha2 for p in plants], dtype=float)
-        a3 = np.array([p.alpha3 for p in plants], dtype=float)
-        plan_arr = np.array([(h, 0.5 * h, h / 6.0) for h in steps], dtype=float)
-        from ..batch_kernels import rk4_one_link
-
-        def advance(x1: np.ndarray, x2: np.ndarray, u: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray]:
-            o1, o2 = np.empty_like(x1), np.empty_like(x2)
-            rk4_one_link(a1, a2, a3, plan_arr, x1, x2, u, o1, o2)
-            return o1, o2
-
-        return advance
-
     @classmethod
     def batch_terms(cls, plants: Sequence[OneLinkRobot], rho: Sequence[Mapping[str, float]],
                     lam: np.ndarray) -> Callable[..., tuple[np.ndarray, ...]]:
