@@ -1,24 +1,17 @@
-"""The control laws of N independent loops evaluated in one pass (numpy, per sample).
+"""The control laws of N independent loops evaluated in one pass, per sample.
 
 :class:`BatchLaws` takes the scalar law objects as built by
-:func:`hyst_vsc_ros.experiment.make_law` (Theorem 3.1 / Lemma 3.1
-:class:`~hyst_vsc_ros.core.laws.SlidingModeLaw`, the baselines
-:class:`~hyst_vsc_ros.core.baseline.ClassicSMC` and
-:class:`~hyst_vsc_ros.core.baseline.PDController`, kinds may differ from run to run),
-reads their settings and computes, for states x (N, 2), what each law's ``compute``
-would return: v, s, the segment code (:data:`~hyst_vsc_ros.core.laws.SEGMENT_CODES`),
-Θ, feasibility, v_r^max and v_l^min.  Every formula is written with the same operations
-in the same order as the scalar code (eqs. 8-10 and Theorem 3.1 in
-:mod:`~hyst_vsc_ros.core.laws`, the baselines in :mod:`~hyst_vsc_ros.core.baseline`),
-so each run gives the scalar numbers; the scalar laws stay the reference and the
-equality is tested.  The working-point estimator of a sliding-mode law is batched by
-its own class: ``type(law.estimator).batch(estimators)`` (see
-:meth:`~hyst_vsc_ros.core.working_point.WorkingPointEstimator.batch`).
-
-Nominal plants: any registered 2-state model, by its ``batch_terms`` (or run by run
-with the scalar arithmetic), with the surface s = x2 + λ (x1 - x_ref)
-(:class:`~hyst_vsc_ros.core.laws.SlidingSurface`).
-The reason strings of the scalar laws are not produced.
+:func:`hyst_vsc_ros.experiment.make_law` (kinds may differ from run to run) and
+computes, for states x (N, 2), what each law's ``compute`` would return: v, s, the
+segment code (:data:`~hyst_vsc_ros.core.laws.SEGMENT_CODES`), Θ, feasibility, v_r^max
+and v_l^min.  Theorem 3.1 / Lemma 3.1 laws run the law's own compiled kernel over N
+(:func:`~hyst_vsc_ros.core.laws.decide_all`), their estimators by their class's batch
+form (``type(law.estimator).batch(estimators)``); the baselines
+(:mod:`~hyst_vsc_ros.core.baseline`) by element-wise forms with the scalar operations;
+any other law run by run through :class:`ControlStep`.  Each run gives the scalar
+numbers (tested).  Nominal plants: any registered 2-state model, by its
+``batch_terms`` (or run by run with the scalar arithmetic), with the surface
+s = x2 + λ (x1 - x_ref).  The reason strings of the scalar laws are not produced.
 """
 
 from __future__ import annotations

@@ -19,9 +19,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
+from .kernels import jit
 from .uncertainty import UncertaintyBox
 
 __all__ = ["BatchWorkingPointBound", "WorkingPointBound"]
@@ -87,19 +89,139 @@ def _tables(box: UncertaintyBox) -> dict[str, object]:
     return out
 
 
-def _pad_stack(hulls: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """(N, K) slopes and intercepts; shorter hulls repeat their first line."""
-    k = max(len(h) for h in hulls)
-    table = np.stack([np.vstack([h, np.repeat(h[:1], k - len(h), axis=0)]) for h in hulls])
-    return table[:, :, 0], table[:, :, 1]
+_STATE = ("v", "h_hi", "h_lo", "g_lo", "g_hi")
+_SCALARS = ("kappa_min", "kappa_max", "mu_min", "mu_max", "v1_lo", "v1_hi", "v2_lo", "v2_hi",
+            "v3_lo", "v3_hi", "v4_lo", "v4_hi", "margin", *_STATE)
+#: The envelopes of (b) (max: +, min: -), in the order of a record's ``lines``.
+_ENVELOPES = tuple(k + side for k in (*_RATIOS, *_GUARDS) for side in "+-")
+(_TR_HI, _TR_LO, _LR_R_HI, _LR_R_LO, _LB_HI, _LB_LO, _LR_L_HI, _LR_L_LO, _TB_HI, _TB_LO,
+ _LB_RAW_HI, _LB_RAW_LO, _TR_RAW_HI, _TR_RAW_LO) = range(len(_ENVELOPES))
+
+
+def _bound_table(boxes: Sequence[UncertaintyBox], margin: np.ndarray) -> np.ndarray:
+    """One record a box: its (b)-(e) values by name, its state and its envelopes
+    (``lines[e]``: (slope, intercept) rows of envelope e of ``_ENVELOPES``, padded to one
+    width, a power of two, by repeating the first line)."""
+    cache: dict[tuple, dict[str, object]] = {}  # a sweep's runs share one box's values
+    tables = []
+    for box in boxes:
+        key = (tuple(box.nominal.as_dict().items()), tuple(sorted(box.rho_m.items())),
+               tuple(sorted(box.rho_c.items())))
+        if key not in cache:
+            cache[key] = _tables(box)
+        tables.append(cache[key])
+    longest = max(len(t[e]) for t in tables for e in _ENVELOPES)
+    width = 1 << max(2, (longest - 1).bit_length())
+    dtype = np.dtype([*((n, np.float64) for n in _SCALARS), ("lift_b", np.int64),
+                      ("lift_t", np.int64),
+                      ("lines", np.float64, (len(_ENVELOPES), width, 2))])
+    out = np.zeros(len(boxes), dtype=dtype)
+    for row, t, m in zip(out, tables, margin, strict=True):
+        for n in ("kappa", "mu", "v1", "v2", "v3", "v4"):
+            low, high = t[n]
+            row[f"{n}_min" if n in ("kappa", "mu") else f"{n}_lo"] = low
+            row[f"{n}_max" if n in ("kappa", "mu") else f"{n}_hi"] = high
+        row["lift_b"], row["lift_t"], row["margin"] = t["lift_b"], t["lift_t"], m
+        for k, e in enumerate(_ENVELOPES):
+            lines = t[e]
+            row["lines"][k] = np.vstack([lines, np.repeat(lines[:1], width - len(lines), 0)])
+    return out
+
+
+@jit
+def _env(p: Any, e: int, upper: bool, v: float) -> float:
+    """Envelope e at v: max (``upper``) or min over its lines of a v + b."""
+    lines = p.lines[e]
+    best = lines[0, 0] * v + lines[0, 1]
+    for k in range(1, lines.shape[0]):
+        y = lines[k, 0] * v + lines[k, 1]
+        best = max(best, y) if upper else min(best, y)
+    return best
+
+
+@jit
+def rising_caps(p: Any, v: float) -> tuple[float, float]:
+    """(H̄, H̲) at v, eq. (b)."""
+    tol = _ON * (1.0 + abs(v))
+    if v <= p.v4_lo or _env(p, _TB_HI, True, v) <= 0.0:
+        h_hi = v
+    else:
+        a = min(_env(p, _TR_HI, True, v), _env(p, _LR_R_HI, True, v))
+        h_hi = max(v, min(v + a, p.v3_hi))
+    if (v <= p.v4_hi or _env(p, _TB_LO, False, v) <= tol
+            or _env(p, _LB_RAW_LO, False, v) <= tol):
+        h_lo = v
+    else:
+        a = min(_env(p, _TR_LO, False, v), _env(p, _LR_R_LO, False, v))
+        h_lo = max(v, min(v + a, p.v3_lo))
+    return h_hi, h_lo
+
+
+@jit
+def falling_caps(p: Any, v: float) -> tuple[float, float]:
+    """(G̲, Ḡ) at v, eq. (b)."""
+    tol = _ON * (1.0 + abs(v))
+    if v >= p.v3_hi or _env(p, _TB_HI, True, v) <= 0.0:
+        g_lo = v
+    else:
+        b = min(_env(p, _LB_HI, True, v), _env(p, _LR_L_HI, True, v))
+        g_lo = min(v, max(v - b, p.v4_lo))
+    if (v >= p.v3_lo or _env(p, _TB_LO, False, v) <= tol
+            or _env(p, _TR_RAW_LO, False, v) <= tol):
+        g_hi = v
+    else:
+        b = min(_env(p, _LB_LO, False, v), _env(p, _LR_L_LO, False, v))
+        g_hi = min(v, max(v - b, p.v4_hi))
+    return g_lo, g_hi
+
+
+@jit
+def bound_reset(table: np.ndarray, v0: np.ndarray) -> None:
+    """Every bound of ``table`` restarts at v0[i] with the output anywhere in Sigma_B."""
+    for i in range(table.shape[0]):
+        p, v = table[i], v0[i]
+        p.v, p.h_lo, p.g_hi = v, v, v
+        p.h_hi = rising_caps(p, v)[0]
+        p.g_lo = falling_caps(p, v)[0]
+
+
+@jit
+def bound_update(table: np.ndarray, vs: np.ndarray) -> None:
+    """Every bound of ``table`` accounts for its command vs[i]: steps (c), (d), (e)."""
+    for i in range(table.shape[0]):
+        p, v = table[i], vs[i]
+        v_old = p.v
+        delta = abs(v - v_old)
+        on = _ON * (1.0 + abs(v_old))
+        if v > v_old:
+            g_lo_cap, g_hi_cap = falling_caps(p, v)
+            lift = p.lift_t and v_old > p.v1_lo and p.g_hi >= v_old - on
+            g0 = min(p.g_lo, p.v1_lo) if lift else p.g_lo
+            g_lo = max(min(g0 + delta * p.mu_min, v), g_lo_cap)
+            if not p.lift_t and p.g_lo >= v_old - on and v_old - on > p.v1_hi:
+                g_lo = v
+            p.g_hi = max(min(p.g_hi + delta * p.mu_max, v), g_hi_cap)
+            p.g_lo = g_lo
+            p.h_hi, p.h_lo = max(p.h_hi, v), max(p.h_lo, v)
+        elif v < v_old:
+            h_hi_cap, h_lo_cap = rising_caps(p, v)
+            lift = p.lift_b and v_old < p.v2_hi and p.h_lo <= v_old + on
+            h0 = max(p.h_hi, p.v2_hi) if lift else p.h_hi
+            h_hi = min(max(h0 + delta * p.kappa_max, v), h_hi_cap)
+            if not p.lift_b and p.h_hi <= v_old + on and v_old + on < p.v2_lo:
+                h_hi = v
+            p.h_lo = min(max(p.h_lo + delta * p.kappa_min, v), h_lo_cap)
+            p.h_hi = h_hi
+            p.g_lo, p.g_hi = min(p.g_lo, v), min(p.g_hi, v)
+        p.v = v
 
 
 class BatchWorkingPointBound:
     """N guaranteed working-point bounds advanced together, arrays of shape (N,).
 
-    (b)-(e) of the module docstring on arrays, operation for operation as
-    :class:`WorkingPointBound` does them on floats (tested equal).  Each run has its
-    own box, margin and state.
+    The kernels :func:`bound_update` and :func:`bound_reset` over the N records of the
+    runs (the scalar :class:`WorkingPointBound` is N = 1).  Each run has its own box,
+    margin and state.
 
     Parameters
     ----------
@@ -115,117 +237,55 @@ class BatchWorkingPointBound:
                  v0: float | np.ndarray = 0.0) -> None:
         if len(boxes) == 0:
             raise ValueError("BatchWorkingPointBound needs at least one box")
-        cache: dict[tuple, dict[str, object]] = {}  # a sweep's runs share one box's values
-        tables = []
-        for box in boxes:
-            key = (tuple(box.nominal.as_dict().items()), tuple(sorted(box.rho_m.items())),
-                   tuple(sorted(box.rho_c.items())))
-            if key not in cache:
-                cache[key] = _tables(box)
-            tables.append(cache[key])
-        n = len(boxes)
-        self._lines = {f"{k}{s}": _pad_stack([t[f"{k}{s}"] for t in tables])
-                       for k in (*_RATIOS, *_GUARDS) for s in "+-"}
-        col = lambda key, j=None: np.array(  # noqa: E731
-            [t[key] if j is None else t[key][j] for t in tables], dtype=float)
-        self.kappa_min, self.kappa_max = col("kappa", 0), col("kappa", 1)
-        self.mu_min, self.mu_max = col("mu", 0), col("mu", 1)
-        self._v1_lo, self._v1_hi = col("v1", 0), col("v1", 1)
-        self._v2_lo, self._v2_hi = col("v2", 0), col("v2", 1)
-        self._v3_lo, self._v3_hi = col("v3", 0), col("v3", 1)
-        self._v4_lo, self._v4_hi = col("v4", 0), col("v4", 1)
-        self.lift_b = col("lift_b").astype(bool)
-        self.lift_t = col("lift_t").astype(bool)
-        self.margin = np.broadcast_to(np.asarray(margin, dtype=float), (n,)).copy()
-        if not np.all(self.margin >= 0):
+        margin = np.broadcast_to(np.asarray(margin, dtype=float), (len(boxes),))
+        if not np.all(margin >= 0):
             raise ValueError(f"margin must be >= 0, got {margin}")
-        self.v = np.zeros(n)
-        self.h_hi, self.h_lo, self.g_lo, self.g_hi = (np.zeros(n) for _ in range(4))
+        self.table = _bound_table(boxes, margin)
         self.reset(v0)
 
     def __len__(self) -> int:
-        return len(self.v)
+        return len(self.table)
 
-    # ------------------------------------------------------------------ (b)
-    def _env(self, key: str, v: np.ndarray) -> np.ndarray:
-        a, b = self._lines[key]
-        values = a * v[:, None] + b
-        return values.max(axis=1) if key.endswith("+") else values.min(axis=1)
+    @property
+    def v(self) -> np.ndarray:
+        """(N,) the last input of each run."""
+        return self.table["v"].copy()
 
-    def boundary_hits(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray,
-                                                    np.ndarray, np.ndarray]:
-        """(H̄, H̲, G̲, Ḡ) at v (N,): bounds of the hits of the boundary points, eq. (b)."""
-        env = self._env
-        tol = _ON * (1.0 + np.abs(v))
-        thin_r = (env("tb-", v) <= tol) | (env("lb_raw-", v) <= tol)
-        thin_f = (env("tb-", v) <= tol) | (env("tr_raw-", v) <= tol)
-        a_hi = np.minimum(env("tr+", v), env("lr_r+", v))
-        a_lo = np.minimum(env("tr-", v), env("lr_r-", v))
-        b_hi = np.minimum(env("lb+", v), env("lr_l+", v))
-        b_lo = np.minimum(env("lb-", v), env("lr_l-", v))
-        flat = env("tb+", v) <= 0.0  # t <= b for every p: the loop is a segment (dead zone)
-        h_hi = np.where((v <= self._v4_lo) | flat, v,
-                        np.maximum(v, np.minimum(v + a_hi, self._v3_hi)))
-        h_lo = np.where((v <= self._v4_hi) | thin_r, v,
-                        np.maximum(v, np.minimum(v + a_lo, self._v3_lo)))
-        g_lo = np.where((v >= self._v3_hi) | flat, v,
-                        np.minimum(v, np.maximum(v - b_hi, self._v4_lo)))
-        g_hi = np.where((v >= self._v3_lo) | thin_f, v,
-                        np.minimum(v, np.maximum(v - b_lo, self._v4_hi)))
-        return h_hi, h_lo, g_lo, g_hi
-
-    # ------------------------------------------------------------------ protocol
     def reset(self, v0: float | np.ndarray) -> None:
         """Start again at ``v0`` (scalar or (N,)) with the outputs anywhere in Sigma_B."""
-        v0 = np.broadcast_to(np.asarray(v0, dtype=float), self.v.shape).copy()
+        v0 = np.broadcast_to(np.asarray(v0, dtype=float), (len(self),)).copy()
         if not np.all(np.isfinite(v0)):
             raise ValueError("working-point estimator: non-finite input")
-        self.v = v0
-        self.h_hi, _, self.g_lo, _ = self.boundary_hits(v0)
-        self.h_lo, self.g_hi = v0.copy(), v0.copy()
+        bound_reset(self.table, v0)
 
     def update(self, v: float | np.ndarray) -> None:
         """Advance every run by its move to ``v`` (scalar or (N,)): steps (c), (d)."""
-        v = np.broadcast_to(np.asarray(v, dtype=float), self.v.shape).copy()
+        v = np.broadcast_to(np.asarray(v, dtype=float), (len(self),)).copy()
         if not np.all(np.isfinite(v)):
             raise ValueError("working-point estimator: non-finite command")
-        v_old = self.v
-        up, down = v > v_old, v < v_old
-        delta = np.abs(v - v_old)
-        h_hi_cap, h_lo_cap, g_lo_cap, g_hi_cap = self.boundary_hits(v)
-        on = _ON * (1.0 + np.abs(v_old))
-        # rising: (c), with the lift-off of a state exactly on t, and (e)
-        lift = self.lift_t & (v_old > self._v1_lo) & (self.g_hi >= v_old - on)
-        g0 = np.where(lift, np.minimum(self.g_lo, self._v1_lo), self.g_lo)
-        g_lo_up = np.maximum(np.minimum(g0 + delta * self.mu_min, v), g_lo_cap)
-        on_t = ~self.lift_t & (self.g_lo >= v_old - on) & (v_old - on > self._v1_hi)
-        g_lo_up = np.where(on_t, v, g_lo_up)
-        g_hi_up = np.maximum(np.minimum(self.g_hi + delta * self.mu_max, v), g_hi_cap)
-        # falling: (d), with the lift-off of a state exactly on b
-        lift = self.lift_b & (v_old < self._v2_hi) & (self.h_lo <= v_old + on)
-        h0 = np.where(lift, np.maximum(self.h_hi, self._v2_hi), self.h_hi)
-        h_hi_dn = np.minimum(np.maximum(h0 + delta * self.kappa_max, v), h_hi_cap)
-        on_b = ~self.lift_b & (self.h_hi <= v_old + on) & (v_old + on < self._v2_lo)
-        h_hi_dn = np.where(on_b, v, h_hi_dn)
-        h_lo_dn = np.minimum(np.maximum(self.h_lo + delta * self.kappa_min, v), h_lo_cap)
-        self.h_hi = np.where(up, np.maximum(self.h_hi, v), np.where(down, h_hi_dn, self.h_hi))
-        self.h_lo = np.where(up, np.maximum(self.h_lo, v), np.where(down, h_lo_dn, self.h_lo))
-        self.g_lo = np.where(up, g_lo_up, np.where(down, np.minimum(self.g_lo, v), self.g_lo))
-        self.g_hi = np.where(up, g_hi_up, np.where(down, np.minimum(self.g_hi, v), self.g_hi))
-        self.v = v
+        bound_update(self.table, v)
 
     def v_r_max(self) -> np.ndarray:
         """(N,) input beyond which a rising v surely reaches the ascending boundary."""
-        return self.h_hi + _ROUND * (1.0 + np.abs(self.h_hi)) + self.margin
+        h = self.table["h_hi"]
+        return h + _ROUND * (1.0 + np.abs(h)) + self.table["margin"]
 
     def v_l_min(self) -> np.ndarray:
         """(N,) input below which a falling v surely reaches the descending boundary."""
-        return self.g_lo - _ROUND * (1.0 + np.abs(self.g_lo)) - self.margin
+        g = self.table["g_lo"]
+        return g - _ROUND * (1.0 + np.abs(g)) - self.table["margin"]
+
+
+def _field(name: str, kind: type = float) -> property:
+    """The field ``name`` of a scalar bound's record, read and written by name."""
+    return property(lambda self: kind(self.table[name][0]),
+                    lambda self, value: self.table[name].__setitem__(0, value))
 
 
 class WorkingPointBound:
     """v_r^max and v_l^min guaranteed for every parameter set of the box and every
-    initial output in Sigma_B (proof in the module docstring).
+    initial output in Sigma_B (proof in the module docstring): the kernels of
+    :class:`BatchWorkingPointBound` on one record.
 
     Same interface as the bank (:class:`~.working_point.WorkingPointEstimator`):
     ``v_r_max()``, ``v_l_min()``, ``update(v)``, ``reset(v0)``, ``margin``.
@@ -240,104 +300,42 @@ class WorkingPointBound:
         Input the actuator starts from.
     """
 
+    v, h_hi, h_lo, g_lo, g_hi, margin = (_field(n) for n in (*_STATE, "margin"))
+    lift_b, lift_t = _field("lift_b", bool), _field("lift_t", bool)
+
     def __init__(self, box: UncertaintyBox, margin: float = 0.0, v0: float = 0.0) -> None:
         if not margin >= 0:
             raise ValueError(f"margin must be >= 0, got {margin}")
         self.box = box
-        self.margin = float(margin)
-        core = BatchWorkingPointBound([box], margin, v0)
-        # plain floats and tuples: the same operations as the batch class, without numpy's
-        # per-call overhead (tested equal)
-        self._lines = {k: tuple(zip(a[0].tolist(), b[0].tolist(), strict=True))
-                       for k, (a, b) in core._lines.items()}
-        names = ("kappa_min", "kappa_max", "mu_min", "mu_max", "_v1_lo", "_v1_hi", "_v2_lo",
-                 "_v2_hi", "_v3_lo", "_v3_hi", "_v4_lo", "_v4_hi")
-        for name in names:
-            setattr(self, name, float(getattr(core, name)[0]))
-        self.lift_b, self.lift_t = bool(core.lift_b[0]), bool(core.lift_t[0])
-        self.v = 0.0
-        self.h_hi = self.h_lo = self.g_lo = self.g_hi = 0.0
+        self.table = _bound_table([box], np.array([float(margin)]))
+        self._v = np.zeros(1)
         self.reset(v0)
-
-    def _env(self, key: str, v: float) -> float:
-        values = [a * v + b for a, b in self._lines[key]]
-        return max(values) if key.endswith("+") else min(values)
-
-    def _rising_caps(self, v: float) -> tuple[float, float]:
-        """(H̄, H̲) at v, eq. (b)."""
-        env = self._env
-        tol = _ON * (1.0 + abs(v))
-        if v <= self._v4_lo or env("tb+", v) <= 0.0:
-            h_hi = v
-        else:
-            h_hi = max(v, min(v + min(env("tr+", v), env("lr_r+", v)), self._v3_hi))
-        if v <= self._v4_hi or env("tb-", v) <= tol or env("lb_raw-", v) <= tol:
-            h_lo = v
-        else:
-            h_lo = max(v, min(v + min(env("tr-", v), env("lr_r-", v)), self._v3_lo))
-        return h_hi, h_lo
-
-    def _falling_caps(self, v: float) -> tuple[float, float]:
-        """(G̲, Ḡ) at v, eq. (b)."""
-        env = self._env
-        tol = _ON * (1.0 + abs(v))
-        if v >= self._v3_hi or env("tb+", v) <= 0.0:
-            g_lo = v
-        else:
-            g_lo = min(v, max(v - min(env("lb+", v), env("lr_l+", v)), self._v4_lo))
-        if v >= self._v3_lo or env("tb-", v) <= tol or env("tr_raw-", v) <= tol:
-            g_hi = v
-        else:
-            g_hi = min(v, max(v - min(env("lb-", v), env("lr_l-", v)), self._v4_hi))
-        return g_lo, g_hi
 
     def reset(self, v0: float) -> None:
         """Start again at input ``v0`` with the output anywhere in Sigma_B."""
         v0 = float(v0)
         if not math.isfinite(v0):
             raise ValueError(f"working-point estimator: non-finite input {v0}")
-        self.v = v0
-        self.h_hi, _ = self._rising_caps(v0)
-        self.g_lo, _ = self._falling_caps(v0)
-        self.h_lo = self.g_hi = v0
+        self._v[0] = v0
+        bound_reset(self.table, self._v)
 
     def update(self, v: float) -> None:
         """Account for the command just sent to the actuator: steps (c), (d), (e)."""
         v = float(v)
         if not math.isfinite(v):
             raise ValueError(f"working-point estimator: non-finite command {v}")
-        v_old = self.v
-        delta = abs(v - v_old)
-        on = _ON * (1.0 + abs(v_old))
-        if v > v_old:
-            g_lo_cap, g_hi_cap = self._falling_caps(v)
-            lift = self.lift_t and v_old > self._v1_lo and self.g_hi >= v_old - on
-            g0 = min(self.g_lo, self._v1_lo) if lift else self.g_lo
-            g_lo = max(min(g0 + delta * self.mu_min, v), g_lo_cap)
-            if not self.lift_t and self.g_lo >= v_old - on and v_old - on > self._v1_hi:
-                g_lo = v
-            self.g_hi = max(min(self.g_hi + delta * self.mu_max, v), g_hi_cap)
-            self.g_lo = g_lo
-            self.h_hi, self.h_lo = max(self.h_hi, v), max(self.h_lo, v)
-        elif v < v_old:
-            h_hi_cap, h_lo_cap = self._rising_caps(v)
-            lift = self.lift_b and v_old < self._v2_hi and self.h_lo <= v_old + on
-            h0 = max(self.h_hi, self._v2_hi) if lift else self.h_hi
-            h_hi = min(max(h0 + delta * self.kappa_max, v), h_hi_cap)
-            if not self.lift_b and self.h_hi <= v_old + on and v_old + on < self._v2_lo:
-                h_hi = v
-            self.h_lo = min(max(self.h_lo + delta * self.kappa_min, v), h_lo_cap)
-            self.h_hi = h_hi
-            self.g_lo, self.g_hi = min(self.g_lo, v), min(self.g_hi, v)
-        self.v = v
+        self._v[0] = v
+        bound_update(self.table, self._v)
 
     def v_r_max(self) -> float:
         """Input beyond which a rising v surely reaches the ascending boundary."""
-        return self.h_hi + _ROUND * (1.0 + abs(self.h_hi)) + self.margin
+        h = self.h_hi
+        return h + _ROUND * (1.0 + abs(h)) + self.margin
 
     def v_l_min(self) -> float:
         """Input below which a falling v surely reaches the descending boundary."""
-        return self.g_lo - _ROUND * (1.0 + abs(self.g_lo)) - self.margin
+        g = self.g_lo
+        return g - _ROUND * (1.0 + abs(g)) - self.margin
 
     def hit_bounds(self) -> tuple[float, float, float, float]:
         """(H_lo, H, G, G_hi): the enclosures of the rising and falling hits."""
@@ -351,6 +349,6 @@ class WorkingPointBound:
         out = BatchWorkingPointBound([e.box for e in estimators],
                                      np.array([e.margin for e in estimators]),
                                      np.array([e.v for e in estimators]))
-        for name in ("h_hi", "h_lo", "g_lo", "g_hi"):
-            setattr(out, name, np.array([getattr(e, name) for e in estimators]))
+        for name in (*_STATE, "lift_b", "lift_t"):
+            out.table[name] = [e.table[name][0] for e in estimators]
         return out
