@@ -265,14 +265,17 @@ def test_invalid_law_settings_are_rejected_with_the_condition():
 
 def test_working_point_bounds_equal_the_bank_extremes_of_the_batch_hits():
     """The estimator's fused computation equals max/min of BatchHysteresis hits."""
+    from hyst_vsc_ros.core.batch import BatchHysteresis
     from hyst_vsc_ros.core.working_point import WorkingPointEstimator
 
     est = WorkingPointEstimator(BOXES["section5"], bank_size=16, seed=3, margin=0.0)
+    ref = BatchHysteresis(est._params, np.full(len(est.u), est.v), est.u)
     rng = np.random.default_rng(7)
     for v in rng.uniform(-3, 3, 200):
         est.update(v)
-        assert est.v_r_max() == pytest.approx(est.bank.rising_hit().max(), abs=1e-12)
-        assert est.v_l_min() == pytest.approx(est.bank.falling_hit().min(), abs=1e-12)
+        ref.step(v)
+        assert est.v_r_max() == pytest.approx(ref.rising_hit().max(), abs=1e-12)
+        assert est.v_l_min() == pytest.approx(ref.falling_hit().min(), abs=1e-12)
 
 
 def test_working_point_bank_update_equals_the_general_batch_step():
@@ -280,13 +283,13 @@ def test_working_point_bank_update_equals_the_general_batch_step():
     from hyst_vsc_ros.core.working_point import WorkingPointEstimator
 
     est = WorkingPointEstimator(BOXES["section5"], bank_size=16, seed=3)
-    ref = BatchHysteresis(est.bank.params, est.bank.v.copy(), est.bank.u.copy())
+    ref = BatchHysteresis(est._params, np.full(len(est.u), est.v), est.u)
     rng = np.random.default_rng(8)
     for v in np.concatenate([rng.uniform(-3, 3, 300), np.repeat(0.4, 3)]):
         est.update(v)
         ref.step(v)
-        np.testing.assert_array_equal(est.bank.u, ref.u)
-        np.testing.assert_array_equal(est.bank.v, ref.v)
+        np.testing.assert_array_equal(est.u, ref.u)
+        assert np.all(ref.v == est.v)
 
 
 @pytest.mark.parametrize("config", ["fig3.yaml", "fig4_switching.yaml",

@@ -245,13 +245,13 @@ class BatchBank:
     @classmethod
     def from_estimators(cls, estimators: Sequence, *, compiled: bool | None = None
                         ) -> BatchBank:
-        """From bank estimators (``_params``, ``bank``, ``margin``), at their current state.
+        """From bank estimators (``_params``, ``margin``, ``v``, ``u``), at their current state.
 
         ``compiled``: use the numba kernel (default: when numba is installed).
         """
         ests = list(estimators)
         return cls([e._params for e in ests], [e.margin for e in ests],
-                   [float(e.bank.v[0]) for e in ests], [e.bank.u for e in ests],
+                   [e.v for e in ests], [e.u for e in ests],
                    compiled=compiled)
 
     def _kernel(self, v: np.ndarray) -> None:

@@ -9,6 +9,10 @@ run the same IEEE operations in the same order, so they give the same numbers.
 * :func:`move` -- the exact hysteresis map for one monotone move (eqs. 4-6);
 * :func:`move_all` -- :func:`move` for N actuators.
 
+The other kernels stand beside the formula they are: the law's ``decide``
+(:mod:`.laws`), the working-point bound (:mod:`.working_point_bound`), the bank
+(:mod:`.batch`), each plant's ``rhs`` and the one RK4 (:mod:`.plants`).
+
 numba compiles each kernel on first use and caches it on disk (numba's own
 ``__pycache__`` files, or its user-wide cache dir on a read-only install); without
 numba the Python forms run, with the same numbers.

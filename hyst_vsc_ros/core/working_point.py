@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .batch import BatchBank, BatchHysteresis, BatchParams
+from .batch import BatchBank, BatchParams
 from .uncertainty import UncertaintyBox
 from .working_point_bound import BatchWorkingPointBound, WorkingPointBound
 
@@ -40,7 +40,9 @@ METHODS: tuple[str, ...] = ("bound", "bank")
 
 
 class WorkingPointEstimator:
-    """Bank of model actuators giving v_r^max and v_l^min (see module docstring).
+    """Bank of model actuators giving v_r^max and v_l^min (see module docstring): the
+    batch bank :class:`~hyst_vsc_ros.core.batch.BatchBank` (its compiled kernel) of one
+    controller.
 
     Parameters
     ----------
@@ -63,70 +65,50 @@ class WorkingPointEstimator:
         if not margin >= 0:
             raise ValueError(f"margin must be >= 0, got {margin}")
         self.box = box
-        self.margin = float(margin)
         sets = [box.nominal, *box.vertices(bank_size - 1, seed)]
         self._params = BatchParams(sets + sets)
-        self._inv_rb = 1.0 / (self._params.m_r - self._params.m_b)
-        self._inv_lt = 1.0 / (self._params.m_l - self._params.m_t)
-        self._hits: tuple[float, float] | None = None
-        self.bank = BatchHysteresis(self._params, v0)
+        self._bank = BatchBank([self._params], [float(margin)], [float(v0)],
+                               [np.zeros(len(self._params))])
         self.reset(v0)
+
+    @property
+    def margin(self) -> float:
+        return float(self._bank.margin[0])
+
+    @margin.setter
+    def margin(self, value: float) -> None:
+        self._bank.margin[0] = float(value)
 
     def reset(self, v0: float) -> None:
         """Start again at input ``v0`` with the output anywhere in Sigma_B."""
-        v = np.full(len(self._params), float(v0))
-        lo, hi = self._params.lower(v), self._params.upper(v)
-        half = len(v) // 2
-        u = np.concatenate([lo[:half], hi[half:]])
-        self.bank.reset(v, u)
-        self._hits = None
+        self._bank.reset(float(v0))
 
     @property
     def v(self) -> float:
         """The last input the bank was driven with."""
-        return float(self.bank.v[0])
+        return float(self._bank.v[0])
+
+    @property
+    def u(self) -> np.ndarray:
+        """The outputs of the bank's members."""
+        return self._bank.u[0].copy()
 
     def update(self, v: float) -> None:
-        """Drive the bank with the command just sent to the actuator.
-
-        Every member receives the same input (:meth:`BatchHysteresis.step`, the kernel
-        :func:`~hyst_vsc_ros.core.kernels.move` of each member).
-        """
+        """Drive the bank with the command just sent to the actuator (each member by the
+        kernel :func:`~hyst_vsc_ros.core.kernels.move`)."""
         v = float(v)
         if not np.isfinite(v):
             raise ValueError(f"working-point estimator: non-finite command {v}")
-        if v == float(self.bank.v[0]):
-            return
-        self.bank.step(np.full(len(self.bank), v))
-        self._hits = None
-
-    def _hit_extremes(self) -> tuple[float, float]:
-        """(max rising hit, min falling hit) over the bank, one fused pass, cached per input.
-
-        Same formulas as :meth:`BatchHysteresis.rising_hit` / ``falling_hit``.
-        """
-        if self._hits is None:
-            p, v, u = self._params, self.bank.v, self.bank.u
-            outside = (v >= p.v3) | (v <= p.v4)
-            r_v = p.m_r * (v - p.c_r)
-            l_v = p.m_l * (v - p.c_l)
-            lo = np.maximum(p.m_b * v + p.c_b, r_v)
-            hi = np.minimum(p.m_t * v + p.c_t, l_v)
-            tol = 1e-9 * (1.0 + np.abs(u))
-            rise = np.minimum(v + (u - r_v) * self._inv_rb, p.v3)
-            fall = np.maximum(v - (l_v - u) * self._inv_lt, p.v4)
-            rise = np.where(outside | (u <= lo + tol), v, rise)
-            fall = np.where(outside | (u >= hi - tol), v, fall)
-            self._hits = (float(rise.max()), float(fall.min()))
-        return self._hits
+        if v != self.v:
+            self._bank.update(np.array([v]))
 
     def v_r_max(self) -> float:
         """Worst-case input at which a rising v reaches the ascending boundary."""
-        return self._hit_extremes()[0] + self.margin
+        return float(self._bank.v_r_max()[0])
 
     def v_l_min(self) -> float:
         """Worst-case input at which a falling v reaches the descending boundary."""
-        return self._hit_extremes()[1] - self.margin
+        return float(self._bank.v_l_min()[0])
 
     # -------------------------------------------------- batch protocol (core.batch_sim)
     @classmethod
@@ -136,7 +118,6 @@ class WorkingPointEstimator:
         ``update(v)``, ``reset(v0)``.  Used by :func:`~hyst_vsc_ros.core.batch_sim.
         simulate_batch`; another estimator class provides its own ``batch``."""
         return BatchBank.from_estimators(estimators)
-
 
 
 def make_estimator(method: str, box: UncertaintyBox, *, bank_size: int = 32,
