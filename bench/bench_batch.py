@@ -143,7 +143,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     spec = SweepSpec(Run.from_file(args.params), 0, args.duration)
     kernel = "numba kernels"
-    bench_batch(SweepSpec(Run.from_file(args.params), 0, 0.01), 2)  # compile / load the cache
+    warm = SweepSpec(Run.from_file(args.params), 0, 0.01)  # compile / load the caches
+    bench_batch(warm, 2)
+    bench_scalar(warm, 1)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     batch_wall = bench_batch(spec, args.runs)
     per_scalar, ref = bench_scalar(spec, args.subset)
