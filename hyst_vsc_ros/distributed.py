@@ -6,7 +6,9 @@ of completion, so the outcome does not depend on where or how the chunks ran:
 
 * ``scheduler=None``, ``workers=1``: in this process, one chunk after the other;
 * ``scheduler=None``, ``workers>1``: a ``multiprocessing`` pool on this machine
-  ("fork" start method where available);
+  ("fork" start method where available; ``warm_up()`` runs here first, so that the
+  forked workers inherit what it loaded, e.g. compiled kernels, instead of each loading
+  it again);
 * ``scheduler="tcp://HOST:PORT"`` (or a ``distributed.Client``): the chunks are
   submitted to that Dask scheduler.  Dask is optional (``pip install
   'hyst_vsc_ros[dask]'``); the workers need this package installed (same version).
@@ -63,10 +65,12 @@ def _indexed(job: tuple[Callable[[Any], Any], int, Any]) -> tuple[int, Any]:
 
 
 def _run_pool(fn: Callable[[Any], Any], chunks: Sequence[Any], workers: int,
-              progress: Progress | None, units_progress: Callable[[int], None] | None
-              ) -> list[Any]:
+              progress: Progress | None, units_progress: Callable[[int], None] | None,
+              warm_up: Callable[[], Any] | None = None) -> list[Any]:
     methods = mp.get_all_start_methods()
     ctx = mp.get_context("fork" if "fork" in methods else None)
+    if warm_up is not None and ctx.get_start_method() == "fork":
+        warm_up()
     out: list[Any] = [None] * len(chunks)
     done = 0
     counter = ctx.Value("q", 0)
@@ -189,7 +193,8 @@ def _run_dask(fn: Callable[[Any], Any], chunks: Sequence[Any], scheduler: Any,
 
 def run_chunks(chunks: Sequence[Any], fn: Callable[[Any], Any], scheduler: Any = None,
                progress: Progress | None = None, workers: int = 1,
-               units_progress: Callable[[int], None] | None = None) -> list[Any]:
+               units_progress: Callable[[int], None] | None = None,
+               warm_up: Callable[[], Any] | None = None) -> list[Any]:
     """``[fn(c) for c in chunks]`` here, on a local pool or on Dask (module docstring).
 
     Parameters
@@ -205,6 +210,8 @@ def run_chunks(chunks: Sequence[Any], fn: Callable[[Any], Any], scheduler: Any =
         Local processes when ``scheduler`` is None (>= 1).
     units_progress : callable(units), optional
         Work reported by the tasks with :func:`work_done` (module docstring).
+    warm_up : callable(), optional
+        Run in this process before a local pool forks (module docstring).
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
@@ -230,7 +237,7 @@ def run_chunks(chunks: Sequence[Any], fn: Callable[[Any], Any], scheduler: Any =
         finally:
             _SINK.pop("sink", None)
         return out
-    return _run_pool(fn, chunks, workers, progress, units_progress)
+    return _run_pool(fn, chunks, workers, progress, units_progress, warm_up)
 
 
 class ChunkMapper:
@@ -238,11 +245,12 @@ class ChunkMapper:
     monte_carlo_chunks`, bound to a scheduler and a number of local workers."""
 
     def __init__(self, scheduler: Any = None, workers: int = 1,
-                 units_progress: Callable[[int], None] | None = None) -> None:
+                 units_progress: Callable[[int], None] | None = None,
+                 warm_up: Callable[[], Any] | None = None) -> None:
         self.scheduler, self.workers = scheduler, int(workers)
-        self.units_progress = units_progress
+        self.units_progress, self.warm_up = units_progress, warm_up
 
     def __call__(self, fn: Callable[[Any], Any], chunks: Sequence[Any],
                  progress: Progress | None) -> list[Any]:
         return run_chunks(chunks, fn, self.scheduler, progress, self.workers,
-                          self.units_progress)
+                          self.units_progress, self.warm_up)

@@ -19,6 +19,7 @@ per-run metrics and the summary are written as JSON, and a PNG of the distributi
 from __future__ import annotations
 
 import argparse
+import copy
 import math
 import sys
 from collections.abc import Sequence
@@ -73,7 +74,7 @@ class SweepSpec:
         seed = self.base_seed + i
         plant_p = {**self.params["plant"], "seed": seed}
         act_p = {**self.params["actuator"], "seed": seed}
-        experiment.check(plant_p, "plant")
+        # Run.from_file checked every other value; the builders check the seed
         actuator = experiment.make_actuator(act_p)
         v0, u0 = actuator.state
         x0 = tuple(float(a) for a in experiment.initial_state(plant_p))
@@ -151,11 +152,25 @@ def run_sweep(spec: SweepSpec, n: int, *, engine: str = "batch", workers: int = 
         if progress:
             progress(min(n, done // samples), n)
 
+    warm = _WarmUp(spec, draws[0]) if engine == "batch" else None
     return monte_carlo_chunks(make_batch, draws, chunk_size,
-                              map_chunks=ChunkMapper(scheduler, workers, units),
+                              map_chunks=ChunkMapper(scheduler, workers, units, warm),
                               workers=workers,
                               seed=spec.base_seed, progress=progress,
                               metric_kwargs=spec.metric_kwargs)
+
+
+class _WarmUp:
+    """Load (or compile) the batch kernels in this process with one run of one sample,
+    before a local pool forks: its workers then inherit them instead of each loading
+    numba's cache again."""
+
+    def __init__(self, spec: SweepSpec, draw: Draw) -> None:
+        self.spec, self.draw = copy.copy(spec), draw
+        self.spec.duration = spec.control_period
+
+    def __call__(self) -> None:
+        BatchRun(self.spec)([self.draw])
 
 
 class _ScalarChunk:

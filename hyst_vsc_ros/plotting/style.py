@@ -241,17 +241,25 @@ def data_extents(ax: Axes) -> tuple[np.ndarray, list[Any]]:
                           and b.height > 0]
 
 
-def covered(fig: Figure, box: Any, exclude: Any = None) -> int:
+def covered(fig: Figure, box: Any, exclude: Any = None,
+            extents: dict[Any, tuple[np.ndarray, list[Any]]] | None = None) -> int:
     """How many data points and boxes of ``fig``'s axes (``exclude`` left out) lie
-    inside the display box ``box`` (shrunk by one pixel)."""
+    inside the display box ``box`` (shrunk by one pixel).
+
+    ``extents``: a cache of :func:`data_extents` by axes, filled as needed, for callers
+    that ask about several boxes while the layout stays the same.
+    """
     from matplotlib.transforms import Bbox
 
     inner = Bbox.from_extents(box.x0 + 1, box.y0 + 1, box.x1 - 1, box.y1 - 1)
+    extents = {} if extents is None else extents
     n = 0
     for ax in fig.get_axes():
         if ax is exclude or not ax.get_visible():
             continue
-        pts, boxes = data_extents(ax)
+        if ax not in extents:
+            extents[ax] = data_extents(ax)
+        pts, boxes = extents[ax]
         if len(pts):
             n += int(np.sum((pts[:, 0] > inner.x0) & (pts[:, 0] < inner.x1)
                             & (pts[:, 1] > inner.y0) & (pts[:, 1] < inner.y1)))
@@ -270,16 +278,17 @@ def tidy_legends(fig: Figure, passes: int = 3) -> None:
     for _ in range(passes):
         fig.draw_without_rendering()
         changed = outside = False
+        extents: dict[Any, Any] = {}  # the data do not move until the next draw
         for ax in fig.get_axes():
             leg = ax.get_legend()
             if leg is None or getattr(leg, "_hyst_fixed", False):
                 continue
-            if not covered(fig, leg.get_window_extent()):
+            if not covered(fig, leg.get_window_extent(), extents=extents):
                 continue
             changed = True
             for loc in _INSIDE:
                 _set_loc(leg, loc)
-                if not covered(fig, leg.get_window_extent()):
+                if not covered(fig, leg.get_window_extent(), extents=extents):
                     break
             else:
                 leg.set_bbox_to_anchor((1.02, 1.0), transform=ax.transAxes)
