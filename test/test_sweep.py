@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing as mp
+import os
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +23,7 @@ from hyst_vsc_ros.commands import sweep
 from hyst_vsc_ros.core.hysteresis import PARAM_NAMES, ExtendedHysteresis, HysteresisParams
 from hyst_vsc_ros.core.metrics import compute_metrics
 from hyst_vsc_ros.core.simulate import simulate
+from hyst_vsc_ros.distributed import run_chunks
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 
@@ -111,3 +114,26 @@ def test_sweep_summary_counts_every_run(tmp_path):
     assert doc["n"] == 5 and len(doc["runs"]) == 5
     ok = np.mean([r["success"] for r in doc["runs"]])
     assert doc["success_rate"] == pytest.approx(ok)
+
+
+_WARM: dict[str, int] = {}
+
+
+def _warm_up() -> None:
+    _WARM["by"] = os.getpid()
+
+
+def _who(chunk: list[int]) -> list[tuple[int | None, int]]:
+    return [(_WARM.get("by"), os.getpid()) for _ in chunk]
+
+
+@pytest.mark.skipif("fork" not in mp.get_all_start_methods(), reason="no fork start method")
+def test_a_local_pool_inherits_what_the_warm_up_loaded_in_the_parent():
+    _WARM.clear()
+    out = run_chunks([[0], [1], [2]], _who, workers=2, warm_up=_warm_up)
+    rows = [r for chunk in out for r in chunk]
+    assert len(rows) == 3
+    for warmed_by, pid in rows:
+        assert warmed_by == os.getpid() and pid != os.getpid()  # forked after the warm-up
+    _WARM.clear()
+    assert run_chunks([[0]], _who, workers=2, warm_up=_warm_up) == [[(None, os.getpid())]]
