@@ -113,6 +113,13 @@ def bench_control(params: str) -> float:
     return wall
 
 
+def _relative(arg: str) -> str:
+    """A path inside the checkout as it is written from the checkout's root."""
+    path = Path(arg)
+    return str(path.relative_to(ROOT)) if path.is_absolute() and path.is_relative_to(ROOT) \
+        else arg
+
+
 def _verdict(ok: bool) -> str:
     return "met" if ok else "MISSED"
 
@@ -140,8 +147,9 @@ def main(argv: list[str] | None = None) -> int:
     pc = math.nan if args.skip_control else bench_control(args.params)
     print(f"\nbench_sweep  {time.strftime('%Y-%m-%d %H:%M')}  {platform.machine()}, "
           f"{os.cpu_count()} cpus, python {platform.python_version()}")
-    print(f"command: {' '.join(Path(a).name if i == 0 else a for i, a in enumerate(base))}"
-          f" -n RUNS  (warm cache, median of {max(1, args.repeat)})")
+    shown = [Path(base[0]).name, *(_relative(a) for a in base[1:])]
+    print(f"command: {' '.join(shown)} -n RUNS  (warm cache, median of "
+          f"{max(1, args.repeat)})")
     print(f"{'runs':>6} {'wall [s]':>9} {'min-max':>13} {'cpu [s]':>8} {'load':>10}"
           f" {'target':>14}")
     for n, s in sweeps.items():
