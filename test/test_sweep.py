@@ -137,3 +137,13 @@ def test_a_local_pool_inherits_what_the_warm_up_loaded_in_the_parent():
         assert warmed_by == os.getpid() and pid != os.getpid()  # forked after the warm-up
     _WARM.clear()
     assert run_chunks([[0]], _who, workers=2, warm_up=_warm_up) == [[(None, os.getpid())]]
+
+
+@pytest.mark.parametrize("seed, n", [(-5, 10), (2**31 - 3, 5)])
+def test_a_seed_out_of_range_is_refused_before_anything_runs(tmp_path, capsys, seed, n):
+    out = tmp_path / "out"
+    code = sweep.main([str(CONFIG / "fig3.yaml"), "-n", str(n), "--seed", str(seed),
+                       "--duration", "0.01", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and not out.exists()
+    assert err.startswith("hyst-vsc sweep: error: seed must be") and err.count("\n") == 1

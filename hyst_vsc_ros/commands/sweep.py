@@ -220,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         spec = SweepSpec(run, args.seed, args.duration)
         check_duration(spec.duration)
         _check_size(args, spec)
-        spec.draw(args.runs - 1)  # the last seed is valid too
+        spec.draw(0), spec.draw(args.runs - 1)  # the first and last seeds are valid too
         out = output_path(args.out, args.force) if args.out else None
         if args.scheduler:
             from ..distributed import check_scheduler
