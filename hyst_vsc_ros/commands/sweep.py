@@ -206,7 +206,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--engine", choices=("batch", "scalar"), default="batch",
                     help="batch (default): chunks of runs advanced together; scalar: "
                          "the reference simulator, one run at a time")
-    ap.add_argument("--workers", type=worker_count, default=2, help="local processes (2)")
+    ap.add_argument("--workers", type=worker_count, default=2,
+                    help="local processes (2; on a machine busy with other jobs, 1 can be "
+                         "faster: each process pays the batch loop's fixed cost)")
     ap.add_argument("--chunk-size", type=positive_int, default=None,
                     help="runs per task (default: n / workers, at most 1000)")
     ap.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
