@@ -12,6 +12,7 @@ certify       the robustness certificate over the box
 design_map    final error, settling time, chattering and effort over a (λ, ε) grid
 excite        an identification input, and the actuator's answer
 identify      hysteresis parameters and box from data
+identify_plant  a plant's parameters and box from a record of it
 plot_loop     the hysteresis characteristic and exact paths
 play          republish a log with its timing (the ``player`` node's command line)
 report        metrics, plots and a JSON summary of a run log

@@ -9,6 +9,10 @@ run the same IEEE operations in the same order, so they give the same numbers.
 * :func:`move` -- the exact hysteresis map for one monotone move (eqs. 4-6);
 * :func:`move_all` -- :func:`move` for N actuators.
 
+The other kernels stand beside the formula they are: the law's ``decide``
+(:mod:`.laws`), the working-point bound (:mod:`.working_point_bound`), the bank
+(:mod:`.batch`), each plant's ``rhs`` and the one RK4 (:mod:`.plants`).
+
 numba compiles each kernel on first use and caches it on disk (numba's own
 ``__pycache__`` files, or its user-wide cache dir on a read-only install); without
 numba the Python forms run, with the same numbers.
@@ -61,13 +65,21 @@ if numba is not None:
     _first_compilation_note()
 
 
-def jit(fn: Callable[..., Any]) -> Any:
+def jit(fn: Callable[..., Any] | None = None, *, inline: bool = False) -> Any:
     """``fn`` compiled by numba on first use (cached on disk; x/0 gives inf/nan as in
-    numpy), or ``fn`` itself without numba.  The Python form is ``.py_func``."""
+    numpy), or ``fn`` itself without numba.  The Python form is ``.py_func``.
+
+    ``inline``: compiled into each caller (``@jit(inline=True)``).  A kernel that takes
+    another kernel as an argument must be: numba's cache keeps no function that passes a
+    kernel to a compiled call, so the caller names its kernel and the body is inlined.
+    """
+    if fn is None:
+        return lambda f: jit(f, inline=inline)
     if numba is None:  # pragma: no cover - depends on the installation
         fn.py_func = fn  # type: ignore[attr-defined]
         return fn
-    return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
+    return numba.njit(cache=True, nogil=True, error_model="numpy",
+                      inline="always" if inline else "never")(fn)
 
 
 def geometry_table(params: Sequence[Any]) -> np.ndarray:
