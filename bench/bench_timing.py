@@ -426,7 +426,8 @@ def _tree_cpu(root) -> dict[str, float]:
             continue
         mod = next((c for c in cmd if c.startswith("hyst_vsc_ros.")), "?")
         name = ("bringup" if mod == "hyst_vsc_ros.cli" else
-                mod.rsplit(".", 1)[-1].removesuffix("_node").replace("record", "recorder"))
+                mod.rsplit(".", 1)[-1].removesuffix("_node"))
+        name = "recorder" if name == "record" else name
         out[name] = out.get(name, 0.0) + t.user + t.system
     return out
 

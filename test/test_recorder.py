@@ -37,7 +37,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String  # noqa: E402
 
 from hyst_vsc_ros import experiment, topics  # noqa: E402
-from hyst_vsc_ros.io.bag_reader import open_bag  # noqa: E402
+from hyst_vsc_ros.io.bag import open_bag  # noqa: E402
 from hyst_vsc_ros.io.playback import paced  # noqa: E402
 from hyst_vsc_ros.io.runlog import CONFIG_RECORD  # noqa: E402
 from hyst_vsc_ros.nodes.messages import header_stamp_ns  # noqa: E402
@@ -503,7 +503,7 @@ def test_sigkill_leaves_a_prefix_that_reads_back(ros, tmp_path):
 def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
     """Recorder + the real actuator node (config/fig3.yaml): ``resim --actuator`` on that
     ROS log reproduces every recorded u exactly, including a rejected NaN input."""
-    from hyst_vsc_ros.commands.resim import resim_actuator
+    from hyst_vsc_ros.studies.resim import resim_actuator
 
     out = tmp_path / "act"
     run = Run.from_file(FIG3)

@@ -60,7 +60,7 @@ from typing import Any
 
 from .. import experiment, topics
 from ..argtypes import CommandParser, finite_float, params_file, positive_float
-from ..io.bag_directory import check_replaceable
+from ..io.bag.directory import check_replaceable
 from ..io.yaml_config import ParamsFileError, load_params_file, node_params
 from ..nodes.fastdds_shm import remove_stale_segments
 from ..offline import check_step_periods
@@ -71,7 +71,7 @@ from .processes import say as _say
 
 __all__ = ["NODES", "ProcSpec", "container_command", "main", "node_command"]
 
-RECORDER_MODULE = "hyst_vsc_ros.commands.record"
+RECORDER_MODULE = "hyst_vsc_ros.nodes.recorder_node"
 #: ``--single-process``: the process, and its module.
 CONTAINER = "sim_container"
 CONTAINER_MODULE = "hyst_vsc_ros.nodes.sim_container"

@@ -38,7 +38,7 @@ from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
 from ..experiment import ConfigError
-from ..io.bag_directory import check_replaceable
+from ..io.bag.directory import check_replaceable
 from .actuator_node import ActuatorNode
 from .controller_node import ControllerNode
 from .plant_node import PlantNode
