@@ -26,7 +26,8 @@ from ros_helpers import PY, ROOT, NodeProcess, Probe, ros_env, unique_ns
 pytestmark = pytest.mark.ros
 
 PKG = "hyst_vsc_ros"
-EXECUTABLES = ("plant", "actuator", "controller", "recorder", "player", "hyst-vsc")
+EXECUTABLES = ("plant", "actuator", "controller", "sim_container", "recorder", "player",
+               "exciter", "hyst-vsc")
 LAUNCH = ROOT / "launch" / "hyst_vsc.launch.py"
 
 
