@@ -20,6 +20,7 @@ Clock modes, the start handshake and live changes: docs/clock-modes.md.
 
 from __future__ import annotations
 
+import copy
 import json
 import time
 from typing import Any
@@ -71,6 +72,9 @@ class ControllerNode(Node):
                                     stale_limit=self._stale_limit(p), **step_limits(p))
         except ValueError as err:  # initial.v beyond v_max
             raise ConfigError(str(err)) from None
+        # numba loads (or, on a cold cache, compiles) the law's kernels now, on a copy,
+        # so that the first period is not late by that time
+        copy.deepcopy(self.step).update((0.0, 0.0))
         self.params.freeze_clock_mode()
         self.nameless = bool(p["accept_nameless_state"])
         self.state: tuple[tuple[float, float], float, int] | None = None  # x, stamp, rx ns

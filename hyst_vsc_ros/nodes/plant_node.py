@@ -79,6 +79,7 @@ class PlantNode(Node):
         self.rtf = float(p["real_time_factor"])
         self.step_timeout = float(p["step_timeout"])
         self._advance = make_zoh(self.plant, self.period, self.dt)
+        self._advance(self.x, 0.0)  # numba loads (or compiles) the kernel now, not in step 1
         #: sim: the index of the last state, at t = experiment.duration (as offline);
         #: duration 0: open-ended (until the node is stopped)
         duration = float(p["experiment.duration"])
