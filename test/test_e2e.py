@@ -122,13 +122,17 @@ def _offline_with_change(j: int, x_ref: float, steps: int):
 def test_recorded_sim_run_equals_offline_bit_for_bit_with_a_live_change(tmp_path, busy_core,
                                                                         single_process):
     """Three node processes and a recorder, or all of them in one process
-    (``--single-process``): the same run, the offline one."""
+    (``--single-process``): the same run, the offline one.
+
+    The run is open-ended and stopped by Ctrl-C one simulated second after the change:
+    a fixed duration at ``real_time_factor 0`` could end before the probe's parameter
+    client is ready (one process runs 2 s in under a second)."""
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
 
-    duration, t_change, x_ref = 2.0, 1.0, 0.2
+    t_change, t_after, x_ref = 1.0, 1.0, 0.2
     bag = tmp_path / "bag"
-    proc = _bringup([str(lockstep_config(tmp_path)), "--duration", str(duration),
+    proc = _bringup([str(lockstep_config(tmp_path)), "--duration", "0",
                      "--real-time-factor", "0",
                      "--record", str(bag), "--log-dir", str(tmp_path / "logs")]
                     + (["--single-process"] if single_process else []))
@@ -142,13 +146,20 @@ def test_recorded_sim_run_equals_offline_bit_for_bit_with_a_live_change(tmp_path
         # a client whose replies are known to reach the probe (Probe.param_client)
         client = probe.param_client("controller",
                                     lambda: log.read_text() if log.exists() else "", 60.0)
-        future = None
+        future, t_stop = None, None
         deadline = time.monotonic() + 120
         while proc.poll() is None and time.monotonic() < deadline:
             probe.spin_for(0.01)
-            if future is None and clock and clock[-1][1].clock.sec >= t_change:
+            t = clock[-1][1].clock.sec + clock[-1][1].clock.nanosec * 1e-9 if clock else 0.0
+            if future is None and t >= t_change:
                 future = client.set_parameters([Parameter("x_ref", value=x_ref)])
+            if t_stop is None and future is not None and future.done():
+                t_stop = t + t_after
+            if t_stop is not None and t >= t_stop:
+                proc.send_signal(signal.SIGINT)
+                break
         assert future is not None, "the set point was never changed"
+        assert t_stop is not None, "the change was never answered"
         result = probe.call(future)
         assert result.results[0].successful, result.results[0].reason
     finally:
@@ -162,12 +173,13 @@ def test_recorded_sim_run_equals_offline_bit_for_bit_with_a_live_change(tmp_path
                   controller_log.read_text())
     assert m, controller_log.read_text()
     j = int(m.group(1))
-    assert 1000 <= j < 2000  # set after t = 1 s, before the end
+    assert j >= 1000  # set after t = 1 s
 
     reader = open_bag(bag)
     states, v, u = recorded_run(bag)
     diag = np.array([i.message.data for i in reader.messages(["/controller/diagnostics"])])
-    steps = round(duration * 1000) + 1
+    steps = min(len(states), len(v), len(u))  # the steps recorded whole before Ctrl-C
+    assert steps > j + 500, (steps, j)  # Ctrl-C came a simulated second after the change
     x_off, v_off, u_off = _offline_with_change(j, x_ref, steps)
     before = Run.from_file(FIG3).simulate(duration=(j - 1) * 1e-3)
     assert np.array_equal(before.x, x_off[:j]) and np.array_equal(before.v, v_off[:j])
