@@ -170,8 +170,13 @@ def test_recorded_sim_run_equals_offline_bit_for_bit_with_a_live_change(tmp_path
 
 
 def test_bringup_reports_a_crashed_node_and_stops_the_others(tmp_path):
+    # --grace: how long bringup waits for a node to exit after SIGINT before SIGTERM.  A
+    # node spends ~0.25 s of CPU between SIGINT and its exit, most of it in the
+    # interpreter's and numba's teardown: over 2 s of wall time at load 14 on two cores,
+    # more than the 3 s this test gave at load 19.  A deadline, not a wait: each node is
+    # reaped as soon as it exits.
     proc = _bringup([str(FIG3), "--duration", "0", "--log-dir", str(tmp_path),
-                     "--grace", "3"])
+                     "--grace", "30"])
     lines, m = _read_until(proc, r"loop closed")
     assert m, "".join(lines)
     pids = {a: int(b) for a, b in re.findall(r"started (\w+) \(pid (\d+)\)", "".join(lines))}
