@@ -14,7 +14,6 @@ import os
 import signal
 import socket
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -52,6 +51,34 @@ def pytest_report_header(config):
         "claimed: no other process on this machine uses it" if _DOMAIN_CLAIM is not None
         else "every domain looked busy: from the pid")
     return f"ROS_DOMAIN_ID={DOMAIN_ID} ({how}), ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"
+
+
+_ctrl_c = False  # SIGINT has come (pytest_sessionstart)
+
+
+def pytest_sessionstart(session):
+    """Ctrl-C stops the run after the test it interrupts.  pytest stops on a
+    ``KeyboardInterrupt`` that leaves a test, but a test's ``finally: assert proc.stop()
+    == 0`` replaces it by an AssertionError (the node got the SIGINT too, or was cut in
+    its start-up), and the run would go on with the next test.  A SIGINT that is ignored
+    (a background job of a non-interactive shell) stays ignored."""
+    previous = signal.getsignal(signal.SIGINT)
+    if previous is signal.SIG_IGN or not callable(previous):
+        return
+
+    def on_sigint(signum, frame):
+        global _ctrl_c
+        _ctrl_c = True
+        previous(signum, frame)  # Python's handler: raises KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, on_sigint)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    yield
+    if _ctrl_c:
+        item.session.shouldstop = "interrupted by Ctrl-C (SIGINT)"
 
 
 def pytest_collection_modifyitems(config, items):
@@ -137,9 +164,9 @@ def no_process_outlives_its_module(request):
             os.kill(pid, signal.SIGTERM)
         except ProcessLookupError:
             pass
-    deadline = time.monotonic() + 10
-    while any(_running(pid) for pid, _ in left) and time.monotonic() < deadline:
-        time.sleep(0.05)
+    from ros_helpers import poll
+
+    poll(lambda: not any(_running(pid) for pid, _ in left), 10.0, 0.05)
     for pid, _ in left:
         if _running(pid):
             try:
