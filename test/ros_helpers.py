@@ -173,6 +173,28 @@ def ensure_rclpy() -> None:
         _rclpy_ready = True
 
 
+def _probe_executor(context: Any) -> Any:
+    """The nodes' executor (``EventsExecutor``; ``SingleThreadedExecutor`` where rclpy has
+    none).  A probe takes every message of 1 kHz topics (``v`` and the diagnostics: two
+    per control step): with the SingleThreadedExecutor that costs ~230 us of CPU per
+    message, more than the controller spends on the step, so on a loaded machine the
+    probe falls behind without bound (seconds after a few seconds) and waits for rows
+    that sit unread in its reader; the EventsExecutor takes ~70 us."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor(context=context)
+    # EventsExecutor() enables faulthandler on sys.stderr, which needs a file descriptor:
+    # under pytest's capsys it has none, so it is given the process's own stderr
+    stderr, sys.stderr = sys.stderr, sys.__stderr__
+    try:
+        return EventsExecutor(context=context)
+    finally:
+        sys.stderr = stderr
+
+
 class Probe:
     """An in-process node that publishes, records and calls services for a test."""
 
@@ -184,7 +206,6 @@ class Probe:
         at the next periodic one); one created together with the nodes does not.
         """
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
 
         self.context = None
@@ -194,7 +215,7 @@ class Probe:
         else:
             ensure_rclpy()
         self.node = rclpy.create_node(name, namespace=ns, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = _probe_executor(self.context)
         self.executor.add_node(self.node)
         self.ns = ns
         self.received: dict[str, list[tuple[float, Any]]] = {}
@@ -304,6 +325,31 @@ def diag_rows(box: list[tuple[float, Any]], since: float = -math.inf) -> list[di
 
     return [dict(zip(topics.CONTROLLER_DIAG_FIELDS, m.data, strict=True))
             for t, m in box if t > since]
+
+
+class DiagRows:
+    """The rows of a probe's ``controller/diagnostics`` box from index ``start`` on, as
+    :func:`diag_rows` gives them, each parsed once: ``rows()`` parses only what arrived
+    since its last call, ``times`` holds their receive times.
+
+    For the predicates of :meth:`Probe.spin_until`, which run after every message the
+    probe takes.  One that parses every row received so far costs O(rows) per message
+    (~0.1 s per check at 1000 rows on a loaded machine): a probe behind a 1 kHz
+    controller then falls further behind with each row, and a wait on "a row computed
+    after X" times out while such rows wait unread in its reader.
+    """
+
+    def __init__(self, box: list[tuple[float, Any]], start: int = 0) -> None:
+        self.box = box
+        self.start = start
+        self.rows: list[dict[str, float]] = []
+        self.times: list[float] = []
+
+    def __call__(self) -> list[dict[str, float]]:
+        new = self.box[self.start + len(self.rows):]
+        self.times += [t for t, _ in new]
+        self.rows += diag_rows(new)
+        return self.rows
 
 
 def proc_cpu_seconds(pid: int) -> float:

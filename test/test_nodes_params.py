@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from ros_helpers import (
     FIG3,
+    DiagRows,
     NodeProcess,
     Probe,
     diag_rows,
@@ -51,8 +52,8 @@ class Harness:
         self.probe.node.create_timer(
             0.005, lambda: pub.publish(joint_state(*X, stamp_ns=clock.now().nanoseconds)))
         self.client = self.probe.param_client("controller", self.proc.output)
-        ok = self.probe.spin_until(lambda: any(r["stale"] == 0 for r in diag_rows(self.diag)),
-                                   30.0)
+        parsed = DiagRows(self.diag)  # each row parsed once: the check runs per message
+        ok = self.probe.spin_until(lambda: any(r["stale"] == 0 for r in parsed()), 30.0)
         assert ok, self.proc.output()
 
     # ------------------------------------------------------------------ services

@@ -14,7 +14,17 @@ import subprocess
 import time
 
 import pytest
-from ros_helpers import FIG3, PY, NodeProcess, Probe, diag_rows, joint_state, ros_env, unique_ns
+from ros_helpers import (
+    FIG3,
+    PY,
+    DiagRows,
+    NodeProcess,
+    Probe,
+    diag_rows,
+    joint_state,
+    ros_env,
+    unique_ns,
+)
 
 from hyst_vsc_ros import experiment
 from hyst_vsc_ros.core.control_step import STATUS_CODES, ControlStep
@@ -117,7 +127,7 @@ def test_wall_controller_under_1khz_of_bad_states_goes_on_bounded_and_counts(tmp
         js_pub.publish(joint_state(0.01, 0.0, 1_000_000_000 + 1_000_000 * len(sent)))
         sent.append("good")
         last_t = 1.0 + 1e-3 * (len(sent) - 1)
-        assert probe.spin_until(lambda: diag_rows(diag) and abs(
+        assert probe.spin_until(lambda: bool(diag) and abs(  # the newest row only
             diag_rows(diag[-1:])[0]["t_state"] - last_t) < 1e-7, 60.0), proc.output()[-2000:]
         assert proc.running, proc.output()[-2000:]
         rows = [r for r in diag_rows(diag) if r["t_state"] >= 0.5]
@@ -186,8 +196,8 @@ def test_a_second_publisher_of_joint_states_holds_the_controller_and_is_named(tm
                     return True
             return False
 
-        assert feed_until(lambda: any(r["status"] == 0 for r in diag_rows(diag))), \
-            proc.output()
+        parsed = DiagRows(diag)  # each row parsed once: the check runs every 4 ms
+        assert feed_until(lambda: any(r["status"] == 0 for r in parsed())), proc.output()
         stranger = Probe(ns, name="intruder", fresh=True)
         s_pub = stranger.publisher(JointState, "joint_states")
         assert feed_until(lambda: "publishers: " in proc.output()), proc.output()[-2000:]
@@ -202,7 +212,7 @@ def test_a_second_publisher_of_joint_states_holds_the_controller_and_is_named(tm
         assert "dropping joint state: untrusted" in proc.output()
         stranger.close()
         stranger = None
-        assert feed_until(lambda: diag_rows(diag)[-1]["t_state"] > t_end + 0.05, 30.0), \
+        assert feed_until(lambda: diag_rows(diag[-1:])[0]["t_state"] > t_end + 0.05, 30.0), \
             proc.output()[-2000:]
         assert "only the plant publishes joint_states again" in proc.output()
         rows = diag_rows(diag)
