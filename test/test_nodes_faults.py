@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from ros_helpers import (
     FIG3,
+    DiagRows,
     NodeProcess,
     Probe,
     diag_rows,
@@ -342,7 +343,12 @@ def test_sim_controller_answers_each_state_once_and_drops_bad_ones(probe_ns, tmp
         assert proc.stop() == 0, proc.output()
 
 
-_WALL_TIMER = {"clock": "wall", "control_trigger": "timer"}
+#: A wall-clock controller on a timer, at 200 Hz: the probe takes every ``v`` and every
+#: diagnostics row (two messages a step) in Python; at 1 kHz that is more CPU a step than
+#: the controller spends on it, so on a loaded machine the probe's lag grows without
+#: bound and a wait for "the rows after X" times out while they sit unread in its reader.
+#: What these tests check (stale after n periods, hold, recovery) is in periods.
+_WALL_TIMER = {"clock": "wall", "control_trigger": "timer", "control_rate_hz": 200.0}
 
 
 def _feed(probe, js_pub, x1: float, x2: float, seconds: float, done=None,
@@ -374,7 +380,7 @@ def test_timer_controller_never_publishes_non_finite_v_and_detects_stale_states(
     vs = probe.subscribe(Float64, "v")
     diag = probe.subscribe(Float64MultiArray, "controller/diagnostics")
     js_pub = probe.publisher(JointState, "joint_states")
-    # stale_periods 20 at 1 kHz: 20 ms
+    # stale_periods 20 at 200 Hz: 100 ms
     proc = NodeProcess("controller", tmp_path, ns=ns, params=_WALL_TIMER)
     clock = probe.node.get_clock()
     try:
@@ -387,8 +393,11 @@ def test_timer_controller_never_publishes_non_finite_v_and_detects_stale_states(
         assert all(r["segment"] == SEGMENT_CODES["hold"] for r in rows)
         assert all(r["status"] == STATUS_CODES["no_state"] for r in rows)
 
+        views: dict[int, DiagRows] = {}  # rows parsed once each, by start index
+
         def fresh_rows(start: int = 0) -> list[dict]:
-            return [r for r in diag_rows(diag[start:]) if r["stale"] == 0]
+            return [r for r in views.setdefault(start, DiagRows(diag, start))()
+                    if r["stale"] == 0]
 
         _feed(probe, js_pub, 0.3, -0.5, 0.3, lambda: len(fresh_rows()) > 50)  # the law runs
         fresh = fresh_rows()
@@ -398,28 +407,39 @@ def test_timer_controller_never_publishes_non_finite_v_and_detects_stale_states(
         bad = JointState(name=["link"], position=[1.0], velocity=[])
         t_bad = clock.now().nanoseconds * 1e-9
         n_before = len(diag)
+        rejected0 = fresh[-1]["rejected"]  # no state was dropped in the fresh phase
+        since_bad = DiagRows(diag, n_before)
+
+        def held(r: dict) -> bool:
+            """A stale row computed after a bad state was dropped.  Not just any stale
+            row received after ``n_before``: a probe that lags on a loaded machine still
+            receives rows of the fresh phase then, which such a machine may have starved
+            for more than 20 ms (stale, then fresh again)."""
+            return r["status"] == STATUS_CODES["stale"] and r["rejected"] > rejected0
+
         for x in [(NAN, 0.0), (0.0, INF), (NAN, NAN)] * 40:
             js_pub.publish(joint_state(*x, clock.now().nanoseconds))
             js_pub.publish(bad)
             probe.spin_for(0.002)
-        assert probe.spin_until(lambda: any(
-            r["status"] == STATUS_CODES["stale"] for r in diag_rows(diag[n_before:])), 10.0)
+        assert probe.spin_until(lambda: any(held(r) for r in since_bad()), 10.0)
         rows = diag_rows(diag)
-        # the first stale row after the bad states began (a loaded machine may also have
-        # starved the fresh phase for a moment: that is not what is checked here)
-        first = next(i for i, r in enumerate(rows)
-                     if i >= n_before and r["status"] == STATUS_CODES["stale"])
+        first = next(i for i, r in enumerate(rows) if i >= n_before and held(r))
         ok = [r for r in rows[:first] if r["status"] == STATUS_CODES["ok"]]
         v_hold = ok[-1]["v"]  # the last command of the law
         assert all(r["v"] == v_hold and r["stale"] == 1 for r in rows[first:])  # held
         used = [r["t_state"] for r in diag_rows(diag) if not math.isnan(r["t_state"])]
         assert used and max(used) < t_bad  # the bad states were never used
-        # recovery with fresh states
+        # recovery with fresh states: the law runs on them again.  Every row received
+        # from here on was computed after the held one (all stale until the new states);
+        # a stale row between fresh ones is a probe starved for 20 ms, not checked here
         n = len(diag)
+        t_rec = clock.now().nanoseconds * 1e-9
         _feed(probe, js_pub, 0.3, -0.5, 0.3, lambda: len(fresh_rows(n)) > 20)
-        rec = diag_rows(diag[n:])
-        assert rec[-1]["stale"] == 0 and any(r["stale"] == 0 for r in rec[-20:])
-        assert len(vs) > 500
+        rec = fresh_rows(n)
+        assert len(rec) > 20 and all(r["t_state"] >= t_rec for r in rec)
+        assert all(r["segment"] != SEGMENT_CODES["hold"] for r in rec)
+        # one v per step all along (the controller keeps stepping: wait for the count)
+        assert probe.spin_until(lambda: len(vs) > 500, 30.0), len(vs)
         assert all(math.isfinite(m.data) for _, m in vs)
         out = proc.output()
         assert "state is stale" in out and "dropping joint state" in out
@@ -450,13 +470,16 @@ def test_stale_detection_after_n_periods_and_live_stale_periods(probe_ns, tmp_pa
             probe.spin_for(0.002)
         t_last = clock.now().nanoseconds * 1e-9
         js_pub.publish(joint_state(0.1, 0.0, clock.now().nanoseconds))
-        n = len(diag)
         t_pause = time.monotonic()
+        pause = DiagRows(diag, len(diag))
+        after: list[tuple[float, dict]] = []  # the rows from the last state on
 
         def rows() -> list[tuple[float, dict]]:
-            got = diag[n:]
-            return [(t - t_pause, r) for (t, _), r in zip(got, diag_rows(got), strict=True)
-                    if r["t_state"] >= t_last]
+            k = len(pause.rows)
+            new = pause()[k:]
+            after.extend((t - t_pause, r) for t, r in zip(pause.times[k:], new, strict=True)
+                         if r["t_state"] >= t_last)
+            return after
 
         assert probe.spin_until(lambda: done(rows()), deadline), rows()[-3:]
         out = rows()
@@ -478,10 +501,13 @@ def test_stale_detection_after_n_periods_and_live_stale_periods(probe_ns, tmp_pa
             lambda rs: any(r["stale"] == 1 for _, r in rs) and rs[-1][1]["stale"] == 1)]
         first = stale.index(1)
         assert all(s == 1 for s in stale[first:])
-        # a live, much larger limit (100 s): the same kind of pause stays fresh
+        # a live, much larger limit (500 s): the same kind of pause stays fresh
         res = probe.call(client.set_parameters([Parameter("stale_periods", value=100000)]))
         assert res.results[0].successful
-        timed = pause_until(lambda rs: any(dt > 0.3 for dt, _ in rs))
+        # until a row 300 steps after the first one from the last state: that state is
+        # then over 300 periods (1.5 s) old (the controller's own count, not the probe's
+        # receive time, which a loaded machine delays)
+        timed = pause_until(lambda rs: bool(rs) and rs[-1][1]["step"] - rs[0][1]["step"] > 300)
         assert all(r["stale"] == 0 for _, r in timed)  # well past 50 periods, not stale
     finally:
         assert proc.stop() == 0, proc.output()
