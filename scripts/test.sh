@@ -16,7 +16,12 @@ set +e
 rc=$?
 set -e
 if [ "$rc" -eq 5 ]; then
-  echo "[test] pytest collected no tests (exit 5): nothing matched the selection"
-  exit 0
+  # exit 5: no test collected.  With a selection (-k, -m, a path) that is an answer;
+  # without one the whole suite collected nothing, which must not pass as a green run
+  if [ "$#" -gt 0 ]; then
+    echo "[test] pytest collected no tests (exit 5): nothing matched the selection $*"
+    exit 0
+  fi
+  echo "[test] error: pytest collected no tests from the whole suite (exit 5)" >&2
 fi
 exit "$rc"
