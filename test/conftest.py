@@ -53,32 +53,35 @@ def pytest_report_header(config):
     return f"ROS_DOMAIN_ID={DOMAIN_ID} ({how}), ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"
 
 
-_ctrl_c = False  # SIGINT has come (pytest_sessionstart)
+_ctrl_c = False  # SIGINT or SIGTERM has come (pytest_sessionstart)
 
 
 def pytest_sessionstart(session):
-    """Ctrl-C stops the run after the test it interrupts.  pytest stops on a
-    ``KeyboardInterrupt`` that leaves a test, but a test's ``finally: assert proc.stop()
-    == 0`` replaces it by an AssertionError (the node got the SIGINT too, or was cut in
-    its start-up), and the run would go on with the next test.  A SIGINT that is ignored
-    (a background job of a non-interactive shell) stays ignored."""
-    previous = signal.getsignal(signal.SIGINT)
-    if previous is signal.SIG_IGN or not callable(previous):
-        return
+    """Ctrl-C (SIGINT) and SIGTERM (``timeout``, a CI job cancelled) stop the run after
+    the test they interrupt, through the tests' own cleanup.
 
-    def on_sigint(signum, frame):
+    pytest stops on a ``KeyboardInterrupt`` that leaves a test, but a test's ``finally:
+    assert proc.stop() == 0`` replaces it by an AssertionError (the node got the SIGINT
+    too, or was cut in its start-up), and the run would go on with the next test.
+    SIGTERM would end pytest at once: no ``finally``, no atexit, and every node started
+    in a session of its own (:class:`ros_helpers.NodeProcess`) would run on for ever.
+    A signal that is ignored (SIGINT in a background job of a non-interactive shell)
+    stays ignored."""
+    def interrupt(signum, frame):
         global _ctrl_c
         _ctrl_c = True
-        previous(signum, frame)  # Python's handler: raises KeyboardInterrupt
+        raise KeyboardInterrupt(signal.Signals(signum).name)
 
-    signal.signal(signal.SIGINT, on_sigint)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(sig) in (signal.default_int_handler, signal.SIG_DFL):
+            signal.signal(sig, interrupt)
 
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item, nextitem):
     yield
     if _ctrl_c:
-        item.session.shouldstop = "interrupted by Ctrl-C (SIGINT)"
+        item.session.shouldstop = "interrupted by a signal (SIGINT or SIGTERM)"
 
 
 def pytest_collection_modifyitems(config, items):
