@@ -72,9 +72,22 @@ def pytest_sessionstart(session):
         _ctrl_c = True
         raise KeyboardInterrupt(signal.Signals(signum).name)
 
+    previous = {}
     for sig in (signal.SIGINT, signal.SIGTERM):
         if signal.getsignal(sig) in (signal.default_int_handler, signal.SIG_DFL):
-            signal.signal(sig, interrupt)
+            previous[sig] = signal.signal(sig, interrupt)
+
+    def restore_in_child() -> None:
+        # a child forked by a test keeps the usual actions: Pool.terminate() SIGTERMs
+        # its workers and waits for them to die (with this handler one lived on, in a
+        # queue lock, and the run hung)
+        for sig, handler in previous.items():
+            try:
+                signal.signal(sig, handler)
+            except ValueError:  # forked from a thread other than the main one
+                pass
+
+    os.register_at_fork(after_in_child=restore_in_child)
 
 
 @pytest.hookimpl(hookwrapper=True)
