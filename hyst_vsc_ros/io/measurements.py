@@ -137,7 +137,7 @@ def _read_csv(path: Path) -> Record:
 
 
 def _open_log(path: Path) -> Any:
-    from .bag_reader import BagError, open_bag
+    from .bag import BagError, open_bag
 
     try:
         return open_bag(path)
@@ -276,10 +276,10 @@ def write_record_log(path: str | Path, t: np.ndarray, v: np.ndarray, u: np.ndarr
     t_state the sample time.
     """
     from .bag import BagWriter
-    from .runlog import CONFIG_RECORD, abs_topic, diag_layout
+    from .runlog import CONFIG_RECORD, LIBRARY, abs_topic, diag_layout
 
     region = np.full(len(t), math.nan) if region is None else np.asarray(region, float)
-    with BagWriter(path, overwrite=overwrite) as bag:
+    with BagWriter(path, overwrite=overwrite, library=LIBRARY) as bag:
         for name in (topics.V, topics.U, topics.ACTUATOR_STATE):
             bag.add_topic(abs_topic(name), topics.TYPES[name])
         bag.add_metadata(CONFIG_RECORD, {"kind": "offline",
@@ -303,10 +303,10 @@ def write_plant_log(path: str | Path, t: np.ndarray, x: np.ndarray, u: np.ndarra
     u[k - 1], 0 for the first), with ``config`` as the ``hyst_vsc_ros.config`` record
     (e.g. ``true_plant``); :func:`read_plant_record` reads it back."""
     from .bag import BagWriter
-    from .runlog import CONFIG_RECORD, abs_topic
+    from .runlog import CONFIG_RECORD, LIBRARY, abs_topic
 
     topic = abs_topic(topics.JOINT_STATES)
-    with BagWriter(path, overwrite=overwrite) as bag:
+    with BagWriter(path, overwrite=overwrite, library=LIBRARY) as bag:
         bag.add_topic(topic, topics.TYPES[topics.JOINT_STATES])
         bag.add_metadata(CONFIG_RECORD, {"kind": "offline",
                                          "config": json.dumps(config, default=str)})
