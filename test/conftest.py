@@ -14,7 +14,6 @@ import os
 import signal
 import socket
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -52,6 +51,50 @@ def pytest_report_header(config):
         "claimed: no other process on this machine uses it" if _DOMAIN_CLAIM is not None
         else "every domain looked busy: from the pid")
     return f"ROS_DOMAIN_ID={DOMAIN_ID} ({how}), ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"
+
+
+_ctrl_c = False  # SIGINT or SIGTERM has come (pytest_sessionstart)
+
+
+def pytest_sessionstart(session):
+    """Ctrl-C (SIGINT) and SIGTERM (``timeout``, a CI job cancelled) stop the run after
+    the test they interrupt, through the tests' own cleanup.
+
+    pytest stops on a ``KeyboardInterrupt`` that leaves a test, but a test's ``finally:
+    assert proc.stop() == 0`` replaces it by an AssertionError (the node got the SIGINT
+    too, or was cut in its start-up), and the run would go on with the next test.
+    SIGTERM would end pytest at once: no ``finally``, no atexit, and every node started
+    in a session of its own (:class:`ros_helpers.NodeProcess`) would run on for ever.
+    A signal that is ignored (SIGINT in a background job of a non-interactive shell)
+    stays ignored."""
+    def interrupt(signum, frame):
+        global _ctrl_c
+        _ctrl_c = True
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(sig) in (signal.default_int_handler, signal.SIG_DFL):
+            previous[sig] = signal.signal(sig, interrupt)
+
+    def restore_in_child() -> None:
+        # a child forked by a test keeps the usual actions: Pool.terminate() SIGTERMs
+        # its workers and waits for them to die (with this handler one lived on, in a
+        # queue lock, and the run hung)
+        for sig, handler in previous.items():
+            try:
+                signal.signal(sig, handler)
+            except ValueError:  # forked from a thread other than the main one
+                pass
+
+    os.register_at_fork(after_in_child=restore_in_child)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    yield
+    if _ctrl_c:
+        item.session.shouldstop = "interrupted by a signal (SIGINT or SIGTERM)"
 
 
 def pytest_collection_modifyitems(config, items):
@@ -137,9 +180,9 @@ def no_process_outlives_its_module(request):
             os.kill(pid, signal.SIGTERM)
         except ProcessLookupError:
             pass
-    deadline = time.monotonic() + 10
-    while any(_running(pid) for pid, _ in left) and time.monotonic() < deadline:
-        time.sleep(0.05)
+    from ros_helpers import poll
+
+    poll(lambda: not any(_running(pid) for pid, _ in left), 10.0, 0.05)
     for pid, _ in left:
         if _running(pid):
             try:
