@@ -29,7 +29,7 @@ if TYPE_CHECKING:
 
 __all__ = ["BAD_INPUT", "add_set_argument", "check_outputs", "command_parser", "fail",
            "json_text", "load_run", "output_path", "params_parent", "parse_set",
-           "probe_writable"]
+           "probe_writable", "write_study"]
 
 #: Exceptions that mean "the input is wrong" (reported in one line, exit code 2).
 BAD_INPUT: tuple[type[Exception], ...] = (ConfigError, ValueError, FileExistsError,
@@ -212,3 +212,15 @@ def json_text(data: Any) -> str:
     did not reach, an unbounded interval) is written as ``null``, never as the
     ``NaN``/``Infinity`` that strict parsers (jq, JavaScript, serde) refuse."""
     return json.dumps(_finite_or_none(data), indent=1, default=str, allow_nan=False)
+
+
+def write_study(out: Path, name: str, study: Any, args: argparse.Namespace, run: Run,
+                figure: Any, title: str) -> None:
+    """A study's ``<name>.json`` (its ``as_dict()`` with the parameter file and the
+    overrides) and ``<name>.png`` (``figure(study, path, title=...)``) in ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    data = study.as_dict()
+    data.update({"params_file": str(args.params), "overrides": run.overrides})
+    (out / f"{name}.json").write_text(json_text(data))
+    png = figure(study, out / f"{name}.png", title=title)
+    print(f"wrote {out / f'{name}.json'} and {png}", file=sys.stderr)

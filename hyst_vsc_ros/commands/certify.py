@@ -34,10 +34,10 @@ from ._common import (
     check_scheduler_argument,
     command_parser,
     fail,
-    json_text,
     output_path,
     parse_set,
     task_mapper,
+    write_study,
 )
 from .limits import BATCH_BYTES_PER_STEP, RUN_SUMMARY_BYTES, check_duration, check_memory, steps
 
@@ -168,13 +168,8 @@ def main(argv: list[str] | None = None) -> int:
     if out is not None:
         from ..plotting.certify import certificate_figure
 
-        out.mkdir(parents=True, exist_ok=True)
-        data = cert.as_dict()
-        data.update({"params_file": str(args.params), "overrides": run.overrides})
-        (out / "certificate.json").write_text(json_text(data))
-        png = certificate_figure(cert, out / "certificate.png",
-                                 title=f"{Path(args.params).name}: robustness certificate")
-        print(f"wrote {out / 'certificate.json'} and {png}", file=sys.stderr)
+        write_study(out, "certificate", cert, args, run, certificate_figure,
+                    f"{Path(args.params).name}: robustness certificate")
     paper_failed = [r for r in cert.failures() if r["law"] in SLIDING]
     return 1 if paper_failed else 0
 

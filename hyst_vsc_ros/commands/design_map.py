@@ -37,10 +37,10 @@ from ._common import (
     check_scheduler_argument,
     command_parser,
     fail,
-    json_text,
     output_path,
     parse_set,
     task_mapper,
+    write_study,
 )
 from .limits import BATCH_BYTES_PER_STEP, RUN_SUMMARY_BYTES, check_duration, check_memory, steps
 
@@ -139,13 +139,8 @@ def main(argv: list[str] | None = None) -> int:
     if out is not None:
         from ..plotting.design_map import design_map_figure
 
-        out.mkdir(parents=True, exist_ok=True)
-        data = dm.as_dict()
-        data.update({"params_file": str(args.params), "overrides": run.overrides})
-        (out / "design_map.json").write_text(json_text(data))
-        png = design_map_figure(dm, out / "design_map.png",
-                                title=f"{Path(args.params).name}: design map of {args.law}")
-        print(f"wrote {out / 'design_map.json'} and {png}", file=sys.stderr)
+        write_study(out, "design_map", dm, args, run, design_map_figure,
+                    f"{Path(args.params).name}: design map of {args.law}")
     return 1 if dm.diverged.any() else 0
 
 
