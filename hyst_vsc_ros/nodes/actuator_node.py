@@ -79,6 +79,7 @@ class ActuatorNode(Node):
         self.subscription = self.create_subscription(Float64, topics.V, self._on_v,
                                                      control_qos())
         self._gate_start = time.monotonic()
+        self._announced_to: int | None = None  # readers of actuator/state until the first v
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._gate = self.create_timer(_GATE_PERIOD_S, self._on_gate, clock=steady)
         self._guard = self.create_timer(GUARD_PERIOD_S, self._on_guard, clock=steady)
@@ -101,6 +102,15 @@ class ActuatorNode(Node):
             self.get_logger().error(f"stopping: {found} (run each system in a namespace or "
                                     "a ROS_DOMAIN_ID of its own: docs/ros-guide.md)")
             self.exit_code = 2
+        if self._announced_to is not None:  # announced, no v yet: a new reader gets it too
+            readers = self.state_publisher.get_subscription_count()
+            if readers > self._announced_to:
+                # e.g. the plant this announcement matched was another system's, refused
+                # and gone, and this run's plant came after it (VOLATILE: it missed it)
+                self._publish_state(math.nan)
+                self.get_logger().info("a new reader of the actuator's state before the "
+                                       "first v: initial state published again")
+            self._announced_to = readers
 
     def _on_gate(self) -> None:
         """Announce the initial state once the outputs reach their readers."""
@@ -112,10 +122,12 @@ class ActuatorNode(Node):
         self._gate.cancel()
         self.destroy_timer(self._gate)
         self._publish_state(math.nan)
+        self._announced_to = self.state_publisher.get_subscription_count()
         self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited)}: "
                                f"initial state published")
 
     def _on_v(self, msg: Float64) -> None:
+        self._announced_to = None
         u: float | None = None
         try:
             u = self.actuator.step(msg.data)
