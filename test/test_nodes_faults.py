@@ -111,6 +111,63 @@ def test_actuator_ignores_non_finite_v_keeps_state_and_counts(probe_ns, tmp_path
         assert proc.stop() == 0, proc.output()
 
 
+@pytest.mark.parametrize("probe_ns", ["plant"], indirect=True)
+def test_actuator_announces_again_to_a_reader_that_comes_before_the_first_v(probe_ns,
+                                                                            tmp_path):
+    """The announcement is VOLATILE: a reader of ``actuator/state`` that matches after it
+    and before the first v (the plant of this run, when the first announcement went to
+    another system's plant that was refused and left) gets it again; after the first v,
+    a new reader gets no announcement."""
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64, Float64MultiArray
+
+    probe, ns = probe_ns
+    states = probe.subscribe(Float64MultiArray, "actuator/state")
+    v_pub = probe.publisher(Float64, "v")
+    clock_pub = probe.publisher(Clock, "/clock")
+    proc = NodeProcess("actuator", tmp_path, ns=ns)
+    late = Probe(ns, name="late_reader")
+    try:
+        _ready(proc, "initial state")
+
+        def announced() -> bool:
+            clock_pub.publish(Clock())
+            return bool(states)
+
+        assert probe.spin_until(announced, 30.0), proc.output()
+        late_states = late.subscribe(Float64MultiArray, "actuator/state")
+
+        def both() -> bool:
+            late.spin_for(0.01)
+            return bool(late_states)
+
+        assert probe.spin_until(both, 30.0), proc.output()
+        row = dict(zip(topics.ACTUATOR_STATE_FIELDS, late_states[0][1].data, strict=True))
+        assert math.isnan(row["t_state"])  # the announcement, not an answer
+        assert proc.wait_for_output("initial state published again", 10.0), proc.output()
+        v_pub.publish(Float64(data=0.5))
+        assert probe.spin_until(lambda: len(states) >= 3, 10.0), proc.output()
+        assert not math.isnan(states[-1][1].data[-1])  # the answer to v
+        third = Probe(ns, name="third_reader")
+        try:
+            third_states = third.subscribe(Float64MultiArray, "actuator/state")
+
+            def answered() -> bool:  # a v per try until the new reader has a row
+                v_pub.publish(Float64(data=0.5))
+                probe.spin_for(0.01)
+                third.spin_for(0.01)
+                return bool(third_states)
+
+            assert probe.spin_until(answered, 30.0), proc.output()
+            assert all(not math.isnan(m.data[-1]) for _, m in third_states)  # answers only
+            assert proc.output().count("published again") == 1
+        finally:
+            third.close()
+    finally:
+        late.close()
+        assert proc.stop() == 0, proc.output()
+
+
 @pytest.mark.parametrize("executor", ["events", "single"])
 @pytest.mark.parametrize("probe_ns", ["plant"], indirect=True)
 def test_actuator_stamps_each_answer_with_the_clock_sent_before_its_v(probe_ns, executor,
@@ -173,6 +230,9 @@ def test_sim_plant_steps_on_the_matching_answer_and_goes_on_when_late(probe_ns, 
                                                          "real_time_factor": 0.0})
     p = _file_params("plant")
     advance = make_zoh(experiment.true_plant(p), 1e-3, p["integration_step"])
+    # numba's first compiled call in this process (~1 s) now, not while the plant waits
+    # step_timeout (0.3 s) for the answer computed after it
+    advance(tuple(experiment.initial_state(p)), 0.0)
     try:
         _ready(proc, "initial state")
         _start_plant(probe, proc, state_pub, js)
