@@ -18,14 +18,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from .laws import LawKind, LawOutput, register_law
-from .plants import Plant
+from .kernels import jit
+from .laws import LawKind, LawOutput, SlidingSurface, register_law
 
-__all__ = ["ClassicSMC", "PDController", "Surface"]
+if TYPE_CHECKING:
+    from .plants import Plant
+
+__all__ = ["ClassicSMC", "PDController", "Surface", "pd_command", "smc_command"]
 
 _NAN = float("nan")
 
@@ -38,10 +41,34 @@ class Surface(Protocol):
     def grad(self, x: np.ndarray) -> np.ndarray: ...
 
 
-def _saturate(v: float, v_max: float | None) -> float:
-    if v_max is None:
+@jit
+def saturate(v: float, v_max: float) -> float:
+    """v clipped to [-v_max, v_max] (v_max = inf: v itself, nan included)."""
+    if v_max == math.inf:
         return v
     return min(v_max, max(-v_max, v))
+
+
+@jit
+def pd_command(kp: float, kd: float, x_ref: float, v_bias: float, v_max: float, x1: float,
+               x2: float) -> float:
+    """The PD command v_bias - k_p (x1 - x_ref) - k_d x2, saturated (inf: none)."""
+    return saturate(v_bias - kp * (x1 - x_ref) - kd * x2, v_max)
+
+
+@jit
+def smc_command(eta: float, epsilon: float, gain: float, v_max: float, s: float, w: float,
+                r: float, rho: float) -> float:
+    """The classic SMC command -(w + (ρ + η) sat(s/ε)) / (r k_a), saturated (inf: none)."""
+    if epsilon > 0:
+        sat = min(1.0, max(-1.0, s / epsilon))
+    else:
+        sat = math.copysign(1.0, s) if s != 0 else 0.0
+    return saturate(-(w + (rho + eta) * sat) / (r * gain), v_max)
+
+
+def _limit(v_max: float | None) -> float:
+    return math.inf if v_max is None else v_max
 
 
 class PDController:
@@ -68,7 +95,7 @@ class PDController:
 
     def compute(self, x: np.ndarray) -> LawOutput:
         x1, x2 = float(x[0]), float(x[1])
-        v = _saturate(self.v_bias - self.kp * (x1 - self.x_ref) - self.kd * x2, self.v_max)
+        v = _pd(self.kp, self.kd, self.x_ref, self.v_bias, _limit(self.v_max), x1, x2)
         s = float(self.surface.value(x)) if self.surface is not None else _NAN
         self.last_v = v
         return LawOutput(v=v, s=s, segment="pd", theta=_NAN, feasible=True, reason="",
@@ -119,29 +146,48 @@ class ClassicSMC:
         self.last_v = float(v0)
 
     def compute(self, x: np.ndarray) -> LawOutput:
-        x = np.asarray(x, dtype=float)
-        s = float(self.surface.value(x))
-        if not (np.all(np.isfinite(x)) and math.isfinite(s)):
-            return self._hold(s, "non-finite state")
-        ds = np.asarray(self.surface.grad(x), dtype=float)
-        w = float(ds @ self.plant.h(x))
-        r = float(ds @ self.plant.g(x))
-        if not (math.isfinite(r) and r > 0):
-            return self._hold(s, f"r(x) = ds/dx g(x) = {r} is not > 0")
-        rho = self.plant.delta_bound(x, ds, self.rho_plant)
-        if self.epsilon > 0:
-            sat = min(1.0, max(-1.0, s / self.epsilon))
+        out = self.evaluate(x, self.last_v)
+        if out.segment != "hold":
+            self.last_v = out.v
+        return out
+
+    def evaluate(self, x: np.ndarray, last_v: float) -> LawOutput:
+        """:meth:`compute` without its bookkeeping: the output at x, ``last_v`` the
+        command a hold keeps (the kernel :func:`smc_command`)."""
+        surf = self.surface
+        if type(surf) is SlidingSurface and callable(getattr(self.plant, "hg2", None)):
+            x1, x2 = float(x[0]), float(x[1])
+            s = surf.value((x1, x2))
+            if not (math.isfinite(x1) and math.isfinite(x2) and math.isfinite(s)):
+                return self._hold(s, "non-finite state", last_v)
+            h1, h2, g1, g2 = self.plant.hg2(x1, x2)
+            lam = surf.lam
+            ds: Any = (lam, 1.0)
+            w, r = lam * h1 + 1.0 * h2, lam * g1 + 1.0 * g2
         else:
-            sat = math.copysign(1.0, s) if s != 0 else 0.0
-        v = _saturate(-(w + (rho + self.eta) * sat) / (r * self.actuator_gain), self.v_max)
-        self.last_v = v
+            x = np.asarray(x, dtype=float)
+            s = float(surf.value(x))
+            if not (np.all(np.isfinite(x)) and math.isfinite(s)):
+                return self._hold(s, "non-finite state", last_v)
+            ds = np.asarray(surf.grad(x), dtype=float)
+            w = float(ds @ self.plant.h(x))
+            r = float(ds @ self.plant.g(x))
+        if not (math.isfinite(r) and r > 0):
+            return self._hold(s, f"r(x) = ds/dx g(x) = {r} is not > 0", last_v)
+        rho = self.plant.delta_bound(x, ds, self.rho_plant)
+        v = _smc(self.eta, self.epsilon, self.actuator_gain, _limit(self.v_max), s, w, r, rho)
         return LawOutput(v=v, s=s, segment="smc", theta=_NAN, feasible=True, reason="",
                          v_r_max=_NAN, v_l_min=_NAN)
 
-    def _hold(self, s: float, reason: str) -> LawOutput:
-        return LawOutput(v=self.last_v, s=s, segment="hold", theta=_NAN, feasible=False,
-                         reason=f"fallback, holding v={self.last_v:.6g}: {reason}",
+    @staticmethod
+    def _hold(s: float, reason: str, last_v: float) -> LawOutput:
+        return LawOutput(v=last_v, s=s, segment="hold", theta=_NAN, feasible=False,
+                         reason=f"fallback, holding v={last_v:.6g}: {reason}",
                          v_r_max=_NAN, v_l_min=_NAN)
+
+
+#: The kernels' Python forms: one sample from Python costs less than a compiled call.
+_pd, _smc = pd_command.py_func, smc_command.py_func
 
 
 register_law(LawKind("smc", "classic SMC assuming u = v", lambda ctx: ClassicSMC(

@@ -156,41 +156,50 @@ _BANK_FIELDS = (*PARAM_NAMES, "v1", "v2", "v3", "v4", "u3", "u4", "c_s", "c_i")
 
 
 @jit
-def bank_step(geo, inv_rb, inv_lt, bv, bu, v, rise_max, fall_min):  # pragma: no cover
-    """Move bank i from bv[i] to v[i] (in place; each member by the kernel
+def bank_row(geo: np.ndarray, inv_rb: np.ndarray, inv_lt: np.ndarray, b: float,
+             bu: np.ndarray, v: float) -> tuple[float, float]:
+    """Move one bank's members from the input b to v (``bu`` in place; each by the kernel
     :func:`~hyst_vsc_ros.core.kernels.move`), then its (max rising, min falling) hit.
 
-    ``geo`` (R, M) records of the members' geometries (:func:`.kernels.geometry_table`
-    fields), ``inv_rb``, ``inv_lt`` (R, M): 1/(m_r - m_b), 1/(m_l - m_t); R = 1 (shared
-    sets) or N.
+    ``geo`` (M,) records of the members' geometries (:func:`.kernels.geometry_table`
+    fields), ``inv_rb``, ``inv_lt`` (M,): 1/(m_r - m_b), 1/(m_l - m_t).
     """
-    n, width = bu.shape
+    r_best, f_best = -np.inf, np.inf
+    for m in range(bu.shape[0]):
+        g = geo[m]
+        u = bu[m]
+        if v != b:
+            u = move(g, b, u, v)
+            bu[m] = u
+        if v >= g.v3 or v <= g.v4:
+            rise = fall = v
+        else:
+            r_v = g.m_r * (v - g.c_r)
+            l_v = g.m_l * (v - g.c_l)
+            lo = max(g.m_b * v + g.c_b, r_v)
+            hi = min(g.m_t * v + g.c_t, l_v)
+            tol = 1e-9 * (1.0 + abs(u))
+            rise = v if u <= lo + tol else min(v + (u - r_v) * inv_rb[m], g.v3)
+            fall = v if u >= hi - tol else max(v - (l_v - u) * inv_lt[m], g.v4)
+        r_best = max(r_best, rise)
+        f_best = min(f_best, fall)
+    return r_best, f_best
+
+
+@jit
+def bank_step(geo: np.ndarray, inv_rb: np.ndarray, inv_lt: np.ndarray, bv: np.ndarray,
+              bu: np.ndarray, v: np.ndarray, rise_max: np.ndarray, fall_min: np.ndarray
+              ) -> None:
+    """:func:`bank_row` of every bank i, from bv[i] to v[i] (then bv[i] = v[i]).
+
+    ``geo``, ``inv_rb``, ``inv_lt`` (R, M): R = 1 (shared sets) or N.
+    """
     shared = geo.shape[0] == 1
-    for i in range(n):
-        vi, b = v[i], bv[i]
+    for i in range(bu.shape[0]):
         row = 0 if shared else i
-        r_best, f_best = -np.inf, np.inf
-        for m in range(width):
-            g = geo[row, m]
-            u = bu[i, m]
-            if vi != b:
-                u = move(g, b, u, vi)
-                bu[i, m] = u
-            if vi >= g.v3 or vi <= g.v4:
-                rise = fall = vi
-            else:
-                r_v = g.m_r * (vi - g.c_r)
-                l_v = g.m_l * (vi - g.c_l)
-                lo = max(g.m_b * vi + g.c_b, r_v)
-                hi = min(g.m_t * vi + g.c_t, l_v)
-                tol = 1e-9 * (1.0 + abs(u))
-                rise = vi if u <= lo + tol else min(vi + (u - r_v) * inv_rb[row, m], g.v3)
-                fall = vi if u >= hi - tol else max(vi - (l_v - u) * inv_lt[row, m], g.v4)
-            r_best = max(r_best, rise)
-            f_best = min(f_best, fall)
-        bv[i] = vi
-        rise_max[i] = r_best
-        fall_min[i] = f_best
+        rise_max[i], fall_min[i] = bank_row(geo[row], inv_rb[row], inv_lt[row], bv[i],
+                                            bu[i], v[i])
+        bv[i] = v[i]
 
 
 class BatchBank:

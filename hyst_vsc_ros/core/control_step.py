@@ -31,7 +31,8 @@ from typing import Any
 
 from .laws import SEGMENT_CODES, LawOutput
 
-__all__ = ["DIAG_FIELDS", "STATUS_CODES", "ControlStep", "Retune", "StepOutput", "carry_over"]
+__all__ = ["DIAG_FIELDS", "STATUS_CODES", "ControlStep", "Retune", "StepOutput", "carry_over",
+           "rejection_message"]
 
 #: Field order of one diagnostics row (``controller/diagnostics``, its
 #: ``layout.dim[0].label`` comma-joined).  t_state: stamp of the state used [s] (NaN:
@@ -188,9 +189,9 @@ class ControlStep:
         why = self.implausible(x)
         if why:
             self.rejected += 1
-            return self._held(send, "rejected", f"rejected state: {why}; holding "
-                              f"v={self.v_safe:.6g} ({self.rejected} rejected so far)",
-                              _NAN, None, t_state, x, k, n)
+            return self._held(send, "rejected",
+                              rejection_message(why, self.v_safe, self.rejected), _NAN, None,
+                              t_state, x, k, n)
         if age > self.stale_limit:
             return self._held(send, "stale", f"state is stale ({age * 1e3:.1f} ms old, "
                               f"limit {self.stale_limit * 1e3:.1f} ms); holding "
@@ -266,6 +267,11 @@ class ControlStep:
         event = Retune(self.steps, dict(changes or {}))
         self.retunes.append(event)
         return event
+
+
+def rejection_message(why: str, v_safe: float, count: int) -> str:
+    """The message of a ``rejected`` step (``why``: :meth:`ControlStep.implausible`)."""
+    return f"rejected state: {why}; holding v={v_safe:.6g} ({count} rejected so far)"
 
 
 def _fmt(x: Sequence[float]) -> str:

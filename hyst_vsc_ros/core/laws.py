@@ -404,12 +404,12 @@ class SlidingModeLaw:
         """(v, segment, Θ, why) of the s < 0 (``up``) or s > 0 branch (:func:`branch`):
         ``why`` is empty when a segment is feasible, else says why each was not."""
         v, code, theta = branch(self.table[0], up, w, r, rho, v_r_max, v_l_min, self._why[0])
-        return v, _NAMES[code], theta, self._why_text(0, up) if code == _HOLD else ""
+        return v, _NAMES[code], theta, self._why_text(self._why, 0, up) if code == _HOLD else ""
 
-    def _why_text(self, k: int, up: bool) -> str:
+    def _why_text(self, why: np.ndarray, k: int, up: bool) -> str:
         order = self.segments_up if up else self.segments_down
         return ", ".join(f"{j}: {_WHY[int(what)]} ({lo:.4g}, {hi:.4g})" for j, (what, lo, hi)
-                         in zip(order, self._why[k], strict=False)) or "no segment"
+                         in zip(order, why[k], strict=False)) or "no segment"
 
     # ------------------------------------------------------------------ step
     def compute(self, x: np.ndarray) -> LawOutput:
@@ -438,13 +438,18 @@ class SlidingModeLaw:
         A finite v comes with a segment other than ``"hold"``; otherwise the output is the
         fallback (:meth:`_hold`).
         """
+        return self.decide_at(x, self.estimator.v_r_max(), self.estimator.v_l_min(),
+                              self._last_v, self._why)
+
+    def decide_at(self, x: np.ndarray, v_r_max: float, v_l_min: float, last_v: float,
+                  why: np.ndarray) -> LawOutput:
+        """:meth:`decide` with the estimator's limits and the last command given (the
+        simulator rebuilds a hold's reason with it); ``why`` (2, 6, 3) is scratch."""
         scalar = self._scalar and len(x) == 2
         x = (float(x[0]), float(x[1])) if scalar else np.asarray(x, dtype=float)
         s = self.surface.value(x)
-        v_r_max = self.estimator.v_r_max()
-        v_l_min = self.estimator.v_l_min()
         if not all(math.isfinite(a) for a in x):
-            return self._hold(s, v_r_max, v_l_min, "non-finite state")
+            return self._hold(s, v_r_max, v_l_min, "non-finite state", last_v)
         if scalar:
             h1, h2, g1, g2 = self.plant.hg2(*x)
             lam = self.surface.lam
@@ -457,26 +462,31 @@ class SlidingModeLaw:
             r = float(ds @ self.plant.g(x))
         rho = float(self.plant.delta_bound(x, ds, self.rho_plant))
         v, code, theta, feasible, c_up, c_dn, sigma, held = decide(
-            self.table, 0, s, w, r, rho, float(ds[-1]), v_r_max, v_l_min, self._why)
+            self.table, 0, s, w, r, rho, float(ds[-1]), v_r_max, v_l_min, why)
         if held == 1:
-            return self._hold(s, v_r_max, v_l_min, "non-finite state")
+            return self._hold(s, v_r_max, v_l_min, "non-finite state", last_v)
         if held == 2:
-            return self._hold(s, v_r_max, v_l_min, f"r(x) = ds/dx g(x) = {r} is not > 0")
+            return self._hold(s, v_r_max, v_l_min, f"r(x) = ds/dx g(x) = {r} is not > 0",
+                              last_v)
         seg_up, seg_down = _NAMES[c_up], _NAMES[c_dn]
         if held:
-            why = [f"s{'<' if k == 0 else '>'}0 branch infeasible: {self._why_text(k, k == 0)}"
-                   for k, code_k in enumerate((c_up, c_dn)) if code_k == _HOLD]
-            out = self._hold(s, v_r_max, v_l_min, "; ".join(why) or "non-finite command")
+            text = [f"s{'<' if k == 0 else '>'}0 branch infeasible: "
+                    f"{self._why_text(why, k, k == 0)}"
+                    for k, code_k in enumerate((c_up, c_dn)) if code_k == _HOLD]
+            out = self._hold(s, v_r_max, v_l_min, "; ".join(text) or "non-finite command",
+                             last_v)
             out.segment_up, out.segment_down, out.sigma = seg_up, seg_down, sigma
             return out
         return LawOutput(v=v, s=s, segment=_NAMES[code], theta=theta, feasible=feasible,
                          reason="", v_r_max=v_r_max, v_l_min=v_l_min,
                          segment_up=seg_up, segment_down=seg_down, sigma=sigma)
 
-    def _hold(self, s: float, v_r_max: float, v_l_min: float, reason: str) -> LawOutput:
+    @staticmethod
+    def _hold(s: float, v_r_max: float, v_l_min: float, reason: str, last_v: float
+              ) -> LawOutput:
         """Safe fallback: keep the last command (the actuator then does not move)."""
-        return LawOutput(v=self._last_v, s=s, segment="hold", theta=math.nan, feasible=False,
-                         reason=f"fallback, holding v={self._last_v:.6g}: {reason}",
+        return LawOutput(v=last_v, s=s, segment="hold", theta=math.nan, feasible=False,
+                         reason=f"fallback, holding v={last_v:.6g}: {reason}",
                          v_r_max=v_r_max, v_l_min=v_l_min)
 
 

@@ -13,7 +13,9 @@ Samples k = 0 .. K-1 with K = round(duration / T) + 1, so the last row is at
 t = duration (the controller and actuator are evaluated there too; its u is not
 integrated).  A non-finite command never reaches the actuator: the previous applied
 input is held (v_{-1} is the actuator's initial input).  The run stops early, with
-``diverged = True``, if the state becomes non-finite or exceeds ``max_state``.
+``diverged = True``, if the state becomes non-finite or exceeds ``max_state``.  A
+configuration the compiled loop knows (:func:`~.closed_loop.supported`) runs there
+(:mod:`.closed_loop`, the same numbers), any other in this module's Python loop.
 """
 
 from __future__ import annotations
@@ -26,12 +28,20 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from .control_step import ControlStep
+from . import closed_loop
+from .control_step import STATUS_CODES, ControlStep, rejection_message
 from .hysteresis import ExtendedHysteresis
+from .laws import SEGMENT_CODES, SlidingModeLaw, SlidingSurface
 from .metrics import classify_array
 from .plants import Plant, make_zoh
 
-__all__ = ["Actuator", "SimResult", "simulate"]
+__all__ = ["LABELS", "Actuator", "SimResult", "simulate"]
+
+#: The segment name of each code of :data:`~.laws.SEGMENT_CODES` (an object array).
+LABELS = np.empty(max(SEGMENT_CODES.values()) + 1, dtype=object)
+for _name, _code in SEGMENT_CODES.items():
+    LABELS[_code] = _name
+_HOLD, _REJECTED, _OK = SEGMENT_CODES["hold"], STATUS_CODES["rejected"], STATUS_CODES["ok"]
 
 
 class Actuator(Protocol):
@@ -180,7 +190,8 @@ def simulate(plant_true: Plant, actuator: Actuator, controller: Any, x0: Any,
              duration: float, control_period: float = 1e-3, dt: float = 1e-4,
              surface: Any = None, *, reset_controller: bool = True,
              max_state: float = 1e6, meta: Mapping[str, Any] | None = None,
-             step_limits: Mapping[str, float] | None = None) -> SimResult:
+             step_limits: Mapping[str, float] | None = None,
+             compiled: bool | None = None) -> SimResult:
     """Run the sampled closed loop (module docstring) and record every sample.
 
     Parameters
@@ -204,6 +215,9 @@ def simulate(plant_true: Plant, actuator: Actuator, controller: Any, x0: Any,
     step_limits : mapping, optional
         ``v_max`` and ``state_bound`` of the control step (:class:`ControlStep`; its
         defaults otherwise), as the controller node has them.
+    compiled : bool, optional
+        The compiled loop (True: raise TypeError if it cannot run this configuration) or
+        the Python loop (False); default: the compiled one when it can.
     """
     x = tuple(float(a) for a in np.asarray(x0, dtype=float).ravel())
     if len(x) != plant_true.n:
@@ -214,14 +228,70 @@ def simulate(plant_true: Plant, actuator: Actuator, controller: Any, x0: Any,
         raise ValueError(f"duration must be finite and >= 0, got {duration}")
     if not (math.isfinite(max_state) and max_state > 0):
         raise ValueError(f"max_state must be finite and > 0, got {max_state}")
+    step = ControlStep(controller, float(actuator.state[0]), reset=reset_controller,
+                       **dict(step_limits or {}))
+    info = dict(state_names=tuple(plant_true.state_names), control_period=float(control_period),
+                dt=float(dt), meta=dict(meta or {}))
+    if compiled is not False:
+        why = (closed_loop.supported(plant_true, actuator, controller)
+               or ("" if surface is None or type(surface) is SlidingSurface
+                   else "a custom surface"))
+        if not why:
+            return _compiled(plant_true, actuator, step, x, duration, control_period, dt,
+                             surface, max_state, info)
+        if compiled:
+            raise TypeError(f"the compiled loop cannot run this configuration: {why}")
+    return _python(plant_true, actuator, step, x, duration, control_period, dt, surface,
+                   max_state, info)
+
+
+def _compiled(plant: Plant, actuator: ExtendedHysteresis, step: ControlStep,
+              x: tuple[float, ...], duration: float, control_period: float, dt: float,
+              surface: Any, max_state: float, info: dict[str, Any]) -> SimResult:
+    """The run in the compiled loop (:mod:`.closed_loop`, N = 1); the actuator and the
+    law are left as the Python loop leaves them."""
+    law = step.law
+    kernel, setup, state, rec = closed_loop.prepare(
+        [plant], [actuator], [law], np.array([x]), duration, control_period, dt,
+        max_state=max_state, v_max=step.v_max, state_bound=step.state_bound,
+        surface=surface, reset=False)
+    start = time.perf_counter()
+    kernel(setup, state, rec, 0, setup.n_steps + 1)
+    closed_loop.write_back(state, actuator, law)
+    k = int(rec.last[0]) + 1
+    xs = np.column_stack([rec.x1[0, :k], rec.x2[0, :k]])
+    v, u, seg, status = rec.v[0, :k], rec.u[0, :k], rec.segment[0, :k], rec.status[0, :k]
+    v_raw, vr, vl = rec.v_raw[0, :k], rec.v_r_max[0, :k], rec.v_l_min[0, :k]
+    reason = _obj([""] * k)
+    rejected, scratch = 0, np.zeros((2, 6, 3))
+    for j in np.flatnonzero((seg == _HOLD) | (status == _REJECTED)).tolist():
+        if status[j] == _REJECTED:  # the messages of ControlStep and the law's fallbacks
+            rejected += 1
+            reason[j] = rejection_message(step.implausible(xs[j]), float(v[j]), rejected)
+        elif type(law) is SlidingModeLaw:
+            reason[j] = law.decide_at(xs[j], float(vr[j]), float(vl[j]), float(v_raw[j]),
+                                      scratch).reason
+        else:
+            reason[j] = law.evaluate(xs[j], float(v_raw[j])).reason
+    region = classify_array(actuator.params, v, u)
+    return SimResult(
+        t=np.arange(k) * control_period, x=xs, v=v.copy(), u=u.copy(), s=rec.s[0, :k].copy(),
+        segment=LABELS[seg], theta=rec.theta[0, :k].copy(),
+        feasible=rec.feasible[0, :k].copy(), region=region, v_raw=v_raw.copy(),
+        nonfinite_v=status != _OK, reason=reason, v_r_max=vr.copy(), v_l_min=vl.copy(),
+        diverged=bool(rec.diverged[0]), wall_time=time.perf_counter() - start, **info)
+
+
+def _python(plant_true: Plant, actuator: Actuator, step: ControlStep, x: tuple[float, ...],
+            duration: float, control_period: float, dt: float, surface: Any,
+            max_state: float, info: dict[str, Any]) -> SimResult:
+    """The run in Python, through :meth:`ControlStep.update` sample by sample."""
     advance = make_zoh(plant_true, control_period, dt)
     n_steps = round(duration / control_period)
     s_fn = _surface_fn(surface)
     # regions of an ExtendedHysteresis are classified after the run, vectorised
     exact_params = actuator.params if isinstance(actuator, ExtendedHysteresis) else None
     region_fn = None if exact_params is not None else getattr(actuator, "region", None)
-    step = ControlStep(controller, float(actuator.state[0]), reset=reset_controller,
-                       **dict(step_limits or {}))
 
     cols: dict[str, list[Any]] = {name: [] for name in _ARRAY_FIELDS}
     ts, xs, vs, us, ss = cols["t"], cols["x"], cols["v"], cols["u"], cols["s"]
@@ -289,7 +359,4 @@ def simulate(plant_true: Plant, actuator: Actuator, controller: Any, x0: Any,
         theta=np.array(ths, dtype=float), feasible=np.array(feas, dtype=bool),
         region=region, v_raw=np.array(raws), nonfinite_v=np.array(bad, dtype=bool),
         reason=_obj(why), v_r_max=np.array(vrs, dtype=float),
-        v_l_min=np.array(vls, dtype=float), state_names=tuple(plant_true.state_names),
-        control_period=float(control_period), dt=float(dt), diverged=diverged,
-        wall_time=wall, meta=dict(meta or {}),
-    )
+        v_l_min=np.array(vls, dtype=float), diverged=diverged, wall_time=wall, **info)

@@ -96,12 +96,17 @@ _SCALARS = ("kappa_min", "kappa_max", "mu_min", "mu_max", "v1_lo", "v1_hi", "v2_
 _ENVELOPES = tuple(k + side for k in (*_RATIOS, *_GUARDS) for side in "+-")
 (_TR_HI, _TR_LO, _LR_R_HI, _LR_R_LO, _LB_HI, _LB_LO, _LR_L_HI, _LR_L_LO, _TB_HI, _TB_LO,
  _LB_RAW_HI, _LB_RAW_LO, _TR_RAW_HI, _TR_RAW_LO) = range(len(_ENVELOPES))
+#: One bound's record: its box's values of (b)-(e) by name and its state (the envelopes
+#: are a separate array, whose width varies from box to box).
+BOUND_DTYPE = np.dtype([*((n, np.float64) for n in _SCALARS), ("lift_b", np.int64),
+                        ("lift_t", np.int64)])
 
 
-def _bound_table(boxes: Sequence[UncertaintyBox], margin: np.ndarray) -> np.ndarray:
-    """One record a box: its (b)-(e) values by name, its state and its envelopes
-    (``lines[e]``: (slope, intercept) rows of envelope e of ``_ENVELOPES``, padded to one
-    width, a power of two, by repeating the first line)."""
+def _bound_table(boxes: Sequence[UncertaintyBox], margin: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """One record a box (its (b)-(e) values by name and its state, :data:`BOUND_DTYPE`)
+    and its envelopes (``lines[i, e]``: (slope, intercept) rows of envelope e of
+    ``_ENVELOPES``, padded to one width by repeating the first line)."""
     cache: dict[tuple, dict[str, object]] = {}  # a sweep's runs share one box's values
     tables = []
     for box in boxes:
@@ -110,110 +115,130 @@ def _bound_table(boxes: Sequence[UncertaintyBox], margin: np.ndarray) -> np.ndar
         if key not in cache:
             cache[key] = _tables(box)
         tables.append(cache[key])
-    longest = max(len(t[e]) for t in tables for e in _ENVELOPES)
-    width = 1 << max(2, (longest - 1).bit_length())
-    dtype = np.dtype([*((n, np.float64) for n in _SCALARS), ("lift_b", np.int64),
-                      ("lift_t", np.int64),
-                      ("lines", np.float64, (len(_ENVELOPES), width, 2))])
-    out = np.zeros(len(boxes), dtype=dtype)
+    out = np.zeros(len(boxes), dtype=BOUND_DTYPE)
+    envelopes = []
     for row, t, m in zip(out, tables, margin, strict=True):
         for n in ("kappa", "mu", "v1", "v2", "v3", "v4"):
             low, high = t[n]
             row[f"{n}_min" if n in ("kappa", "mu") else f"{n}_lo"] = low
             row[f"{n}_max" if n in ("kappa", "mu") else f"{n}_hi"] = high
         row["lift_b"], row["lift_t"], row["margin"] = t["lift_b"], t["lift_t"], m
-        for k, e in enumerate(_ENVELOPES):
-            lines = t[e]
-            row["lines"][k] = np.vstack([lines, np.repeat(lines[:1], width - len(lines), 0)])
-    return out
+        envelopes.append([t[e] for e in _ENVELOPES])
+    return out, pad_lines(envelopes)
+
+
+def pad_lines(envelopes: Sequence[Sequence[np.ndarray]]) -> np.ndarray:
+    """(N, len(_ENVELOPES), width, 2): each envelope's lines, padded to one width (a
+    power of two) by repeating its first line (which changes no maximum or minimum)."""
+    longest = max(len(lines) for env in envelopes for lines in env)
+    width = 1 << max(2, (longest - 1).bit_length())
+    return np.array([[np.vstack([lines, np.repeat(lines[:1], width - len(lines), 0)])
+                      for lines in env] for env in envelopes], dtype=np.float64)
 
 
 @jit
-def _env(p: Any, e: int, upper: bool, v: float) -> float:
+def _env(lines: np.ndarray, e: int, upper: bool, v: float) -> float:
     """Envelope e at v: max (``upper``) or min over its lines of a v + b."""
-    lines = p.lines[e]
-    best = lines[0, 0] * v + lines[0, 1]
-    for k in range(1, lines.shape[0]):
-        y = lines[k, 0] * v + lines[k, 1]
+    env = lines[e]
+    best = env[0, 0] * v + env[0, 1]
+    for k in range(1, env.shape[0]):
+        y = env[k, 0] * v + env[k, 1]
         best = max(best, y) if upper else min(best, y)
     return best
 
 
 @jit
-def rising_caps(p: Any, v: float) -> tuple[float, float]:
+def rising_caps(p: Any, lines: np.ndarray, v: float) -> tuple[float, float]:
     """(H̄, H̲) at v, eq. (b)."""
     tol = _ON * (1.0 + abs(v))
-    if v <= p.v4_lo or _env(p, _TB_HI, True, v) <= 0.0:
+    if v <= p.v4_lo or _env(lines, _TB_HI, True, v) <= 0.0:
         h_hi = v
     else:
-        a = min(_env(p, _TR_HI, True, v), _env(p, _LR_R_HI, True, v))
+        a = min(_env(lines, _TR_HI, True, v), _env(lines, _LR_R_HI, True, v))
         h_hi = max(v, min(v + a, p.v3_hi))
-    if (v <= p.v4_hi or _env(p, _TB_LO, False, v) <= tol
-            or _env(p, _LB_RAW_LO, False, v) <= tol):
+    if (v <= p.v4_hi or _env(lines, _TB_LO, False, v) <= tol
+            or _env(lines, _LB_RAW_LO, False, v) <= tol):
         h_lo = v
     else:
-        a = min(_env(p, _TR_LO, False, v), _env(p, _LR_R_LO, False, v))
+        a = min(_env(lines, _TR_LO, False, v), _env(lines, _LR_R_LO, False, v))
         h_lo = max(v, min(v + a, p.v3_lo))
     return h_hi, h_lo
 
 
 @jit
-def falling_caps(p: Any, v: float) -> tuple[float, float]:
+def falling_caps(p: Any, lines: np.ndarray, v: float) -> tuple[float, float]:
     """(G̲, Ḡ) at v, eq. (b)."""
     tol = _ON * (1.0 + abs(v))
-    if v >= p.v3_hi or _env(p, _TB_HI, True, v) <= 0.0:
+    if v >= p.v3_hi or _env(lines, _TB_HI, True, v) <= 0.0:
         g_lo = v
     else:
-        b = min(_env(p, _LB_HI, True, v), _env(p, _LR_L_HI, True, v))
+        b = min(_env(lines, _LB_HI, True, v), _env(lines, _LR_L_HI, True, v))
         g_lo = min(v, max(v - b, p.v4_lo))
-    if (v >= p.v3_lo or _env(p, _TB_LO, False, v) <= tol
-            or _env(p, _TR_RAW_LO, False, v) <= tol):
+    if (v >= p.v3_lo or _env(lines, _TB_LO, False, v) <= tol
+            or _env(lines, _TR_RAW_LO, False, v) <= tol):
         g_hi = v
     else:
-        b = min(_env(p, _LB_LO, False, v), _env(p, _LR_L_LO, False, v))
+        b = min(_env(lines, _LB_LO, False, v), _env(lines, _LR_L_LO, False, v))
         g_hi = min(v, max(v - b, p.v4_hi))
     return g_lo, g_hi
 
 
 @jit
-def bound_reset(table: np.ndarray, v0: np.ndarray) -> None:
-    """Every bound of ``table`` restarts at v0[i] with the output anywhere in Sigma_B."""
-    for i in range(table.shape[0]):
-        p, v = table[i], v0[i]
-        p.v, p.h_lo, p.g_hi = v, v, v
-        p.h_hi = rising_caps(p, v)[0]
-        p.g_lo = falling_caps(p, v)[0]
+def bound_start(p: Any, lines: np.ndarray, v: float) -> None:
+    """Bound record ``p`` restarts at input v with the output anywhere in Sigma_B."""
+    p.v, p.h_lo, p.g_hi = v, v, v
+    p.h_hi = rising_caps(p, lines, v)[0]
+    p.g_lo = falling_caps(p, lines, v)[0]
 
 
 @jit
-def bound_update(table: np.ndarray, vs: np.ndarray) -> None:
-    """Every bound of ``table`` accounts for its command vs[i]: steps (c), (d), (e)."""
+def bound_move(p: Any, lines: np.ndarray, v: float) -> None:
+    """Bound record ``p`` accounts for the command v: steps (c), (d), (e)."""
+    v_old = p.v
+    delta = abs(v - v_old)
+    on = _ON * (1.0 + abs(v_old))
+    if v > v_old:
+        g_lo_cap, g_hi_cap = falling_caps(p, lines, v)
+        lift = p.lift_t and v_old > p.v1_lo and p.g_hi >= v_old - on
+        g0 = min(p.g_lo, p.v1_lo) if lift else p.g_lo
+        g_lo = max(min(g0 + delta * p.mu_min, v), g_lo_cap)
+        if not p.lift_t and p.g_lo >= v_old - on and v_old - on > p.v1_hi:
+            g_lo = v
+        p.g_hi = max(min(p.g_hi + delta * p.mu_max, v), g_hi_cap)
+        p.g_lo = g_lo
+        p.h_hi, p.h_lo = max(p.h_hi, v), max(p.h_lo, v)
+    elif v < v_old:
+        h_hi_cap, h_lo_cap = rising_caps(p, lines, v)
+        lift = p.lift_b and v_old < p.v2_hi and p.h_lo <= v_old + on
+        h0 = max(p.h_hi, p.v2_hi) if lift else p.h_hi
+        h_hi = min(max(h0 + delta * p.kappa_max, v), h_hi_cap)
+        if not p.lift_b and p.h_hi <= v_old + on and v_old + on < p.v2_lo:
+            h_hi = v
+        p.h_lo = min(max(p.h_lo + delta * p.kappa_min, v), h_lo_cap)
+        p.h_hi = h_hi
+        p.g_lo, p.g_hi = min(p.g_lo, v), min(p.g_hi, v)
+    p.v = v
+
+
+@jit
+def bound_limits(h_hi: float, g_lo: float, margin: float) -> tuple[float, float]:
+    """(v_r^max, v_l^min) reported from the enclosures H and G (round-off and margin)."""
+    return (h_hi + _ROUND * (1.0 + abs(h_hi)) + margin,
+            g_lo - _ROUND * (1.0 + abs(g_lo)) - margin)
+
+
+@jit
+def bound_reset(table: np.ndarray, lines: np.ndarray, v0: np.ndarray) -> None:
+    """:func:`bound_start` of every record of ``table`` at v0[i]."""
     for i in range(table.shape[0]):
-        p, v = table[i], vs[i]
-        v_old = p.v
-        delta = abs(v - v_old)
-        on = _ON * (1.0 + abs(v_old))
-        if v > v_old:
-            g_lo_cap, g_hi_cap = falling_caps(p, v)
-            lift = p.lift_t and v_old > p.v1_lo and p.g_hi >= v_old - on
-            g0 = min(p.g_lo, p.v1_lo) if lift else p.g_lo
-            g_lo = max(min(g0 + delta * p.mu_min, v), g_lo_cap)
-            if not p.lift_t and p.g_lo >= v_old - on and v_old - on > p.v1_hi:
-                g_lo = v
-            p.g_hi = max(min(p.g_hi + delta * p.mu_max, v), g_hi_cap)
-            p.g_lo = g_lo
-            p.h_hi, p.h_lo = max(p.h_hi, v), max(p.h_lo, v)
-        elif v < v_old:
-            h_hi_cap, h_lo_cap = rising_caps(p, v)
-            lift = p.lift_b and v_old < p.v2_hi and p.h_lo <= v_old + on
-            h0 = max(p.h_hi, p.v2_hi) if lift else p.h_hi
-            h_hi = min(max(h0 + delta * p.kappa_max, v), h_hi_cap)
-            if not p.lift_b and p.h_hi <= v_old + on and v_old + on < p.v2_lo:
-                h_hi = v
-            p.h_lo = min(max(p.h_lo + delta * p.kappa_min, v), h_lo_cap)
-            p.h_hi = h_hi
-            p.g_lo, p.g_hi = min(p.g_lo, v), min(p.g_hi, v)
-        p.v = v
+        bound_start(table[i], lines[i], v0[i])
+
+
+@jit
+def bound_update(table: np.ndarray, lines: np.ndarray, vs: np.ndarray) -> None:
+    """:func:`bound_move` of every record of ``table`` with its command vs[i]."""
+    for i in range(table.shape[0]):
+        bound_move(table[i], lines[i], vs[i])
 
 
 class BatchWorkingPointBound:
@@ -240,7 +265,7 @@ class BatchWorkingPointBound:
         margin = np.broadcast_to(np.asarray(margin, dtype=float), (len(boxes),))
         if not np.all(margin >= 0):
             raise ValueError(f"margin must be >= 0, got {margin}")
-        self.table = _bound_table(boxes, margin)
+        self.table, self.lines = _bound_table(boxes, margin)
         self.reset(v0)
 
     def __len__(self) -> int:
@@ -256,24 +281,24 @@ class BatchWorkingPointBound:
         v0 = np.broadcast_to(np.asarray(v0, dtype=float), (len(self),)).copy()
         if not np.all(np.isfinite(v0)):
             raise ValueError("working-point estimator: non-finite input")
-        bound_reset(self.table, v0)
+        bound_reset(self.table, self.lines, v0)
 
     def update(self, v: float | np.ndarray) -> None:
         """Advance every run by its move to ``v`` (scalar or (N,)): steps (c), (d)."""
         v = np.broadcast_to(np.asarray(v, dtype=float), (len(self),)).copy()
         if not np.all(np.isfinite(v)):
             raise ValueError("working-point estimator: non-finite command")
-        bound_update(self.table, v)
+        bound_update(self.table, self.lines, v)
 
     def v_r_max(self) -> np.ndarray:
         """(N,) input beyond which a rising v surely reaches the ascending boundary."""
-        h = self.table["h_hi"]
-        return h + _ROUND * (1.0 + np.abs(h)) + self.table["margin"]
+        t = self.table  # bound_limits element by element (the same operations)
+        return t["h_hi"] + _ROUND * (1.0 + np.abs(t["h_hi"])) + t["margin"]
 
     def v_l_min(self) -> np.ndarray:
         """(N,) input below which a falling v surely reaches the descending boundary."""
-        g = self.table["g_lo"]
-        return g - _ROUND * (1.0 + np.abs(g)) - self.table["margin"]
+        t = self.table
+        return t["g_lo"] - _ROUND * (1.0 + np.abs(t["g_lo"])) - t["margin"]
 
 
 def _field(name: str, kind: type = float) -> property:
@@ -307,7 +332,7 @@ class WorkingPointBound:
         if not margin >= 0:
             raise ValueError(f"margin must be >= 0, got {margin}")
         self.box = box
-        self.table = _bound_table([box], np.array([float(margin)]))
+        self.table, self.lines = _bound_table([box], np.array([float(margin)]))
         self._v = np.zeros(1)
         self.reset(v0)
 
@@ -317,7 +342,7 @@ class WorkingPointBound:
         if not math.isfinite(v0):
             raise ValueError(f"working-point estimator: non-finite input {v0}")
         self._v[0] = v0
-        bound_reset(self.table, self._v)
+        bound_reset(self.table, self.lines, self._v)
 
     def update(self, v: float) -> None:
         """Account for the command just sent to the actuator: steps (c), (d), (e)."""
@@ -325,17 +350,15 @@ class WorkingPointBound:
         if not math.isfinite(v):
             raise ValueError(f"working-point estimator: non-finite command {v}")
         self._v[0] = v
-        bound_update(self.table, self._v)
+        bound_update(self.table, self.lines, self._v)
 
     def v_r_max(self) -> float:
         """Input beyond which a rising v surely reaches the ascending boundary."""
-        h = self.h_hi
-        return h + _ROUND * (1.0 + abs(h)) + self.margin
+        return _limits(self.h_hi, 0.0, self.margin)[0]
 
     def v_l_min(self) -> float:
         """Input below which a falling v surely reaches the descending boundary."""
-        g = self.g_lo
-        return g - _ROUND * (1.0 + abs(g)) - self.margin
+        return _limits(0.0, self.g_lo, self.margin)[1]
 
     def hit_bounds(self) -> tuple[float, float, float, float]:
         """(H_lo, H, G, G_hi): the enclosures of the rising and falling hits."""
@@ -343,12 +366,15 @@ class WorkingPointBound:
 
     @classmethod
     def batch(cls, estimators: Sequence[WorkingPointBound]) -> BatchWorkingPointBound:
-        """The estimators as one batch over N runs, their current states kept."""
+        """The estimators as one batch over N runs, their current states kept (their
+        records and envelopes copied, nothing recomputed)."""
         if len(estimators) == 0:
             raise ValueError("batch needs at least one estimator")
-        out = BatchWorkingPointBound([e.box for e in estimators],
-                                     np.array([e.margin for e in estimators]),
-                                     np.array([e.v for e in estimators]))
-        for name in (*_STATE, "lift_b", "lift_t"):
-            out.table[name] = [e.table[name][0] for e in estimators]
+        out = BatchWorkingPointBound.__new__(BatchWorkingPointBound)
+        out.table = np.concatenate([e.table for e in estimators])
+        out.lines = pad_lines([list(e.lines[0]) for e in estimators])
         return out
+
+
+#: The reported limits (:func:`bound_limits`), in its Python form for one bound.
+_limits = bound_limits.py_func

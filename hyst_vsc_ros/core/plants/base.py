@@ -176,6 +176,10 @@ class Plant(ABC):
         the parameters and g is known, Δf(x, u) = Φ(x) Δp for every u and the supremum
         is Σ_p rho[p] |ds/dx · Φ_p(x)|.
         """
+        kernel = type(self).rho_kernel
+        if kernel is not None:  # the model's closed form
+            return kernel.py_func(self, self._bounds_vector(rho), float(x[0]), float(x[1]),
+                                  float(ds_dx[0]), float(ds_dx[1]))
         bounds = np.array(self._bounds_vector(rho))
         phi = self.regressor(np.asarray(x, dtype=float))
         proj = np.asarray(ds_dx, dtype=float) @ phi
@@ -200,6 +204,14 @@ class Plant(ABC):
     #: Its compiled ``advance(table, x1, x2, u, steps, o1, o2)``: one control period of
     #: every plant of ``table`` (:func:`~.integrate.rk4_all` of ``rhs_kernel``), or None.
     advance_kernel: ClassVar[Any] = None
+    #: ``hg(p, x1, x2) -> (h1, h2, g1, g2)``, h and g of eq. (1) (what :meth:`hg2` gives).
+    hg_kernel: ClassVar[Any] = None
+    #: ``rho(p, b, x1, x2, ds1, ds2)``: :meth:`delta_bound` in closed form, ``b`` the
+    #: bounds in ``param_names`` order.
+    rho_kernel: ClassVar[Any] = None
+    #: The whole-run closed loop of this model (:func:`~..closed_loop.run_loop` of its
+    #: three kernels), or None: then the simulators run it in Python.
+    loop_kernel: ClassVar[Any] = None
 
     def kernel_params(self) -> dict[str, float]:
         """The values ``rhs_kernel`` reads by name: the parameters (and known constants)."""

@@ -18,16 +18,16 @@ not a state here (its servo loop keeps it in range).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
+from .. import closed_loop as _loop
 from ..kernels import jit
 from .base import Plant, PlantError, PlantParam
 from .integrate import rk4_all
 
-__all__ = ["CartPendulum", "advance", "rhs"]
+__all__ = ["CartPendulum", "advance", "hg", "loop", "rho", "rhs"]
 
 
 @jit
@@ -43,6 +43,24 @@ def advance(table: np.ndarray, x1: np.ndarray, x2: np.ndarray, u: np.ndarray,
     rk4_all(rhs, table, x1, x2, u, steps, o1, o2)
 
 
+@jit
+def hg(p: Any, x1: float, x2: float) -> tuple[float, float, float, float]:
+    """h and g of the pendulum."""
+    return x2, p.omega2 * math.sin(x1) - p.beta * x2, 0.0, p.kappa * math.cos(x1)
+
+
+@jit
+def rho(p: Any, b: Any, x1: float, x2: float, ds1: float, ds2: float) -> float:
+    """ρ(x) = |∂s/∂x2| (ρ_ω² |sin x1| + ρ_β |x2|) (closed form of the regressor bound)."""
+    return abs(ds2) * (b[0] * abs(math.sin(x1)) + b[1] * abs(x2))
+
+
+@jit
+def loop(setup: Any, state: Any, rec: Any, k0: int, k1: int) -> None:
+    """The whole-run closed loop of this model (:func:`~..closed_loop.run_loop`)."""
+    _loop.run_loop(rhs, hg, rho, setup, state, rec, k0, k1)
+
+
 class CartPendulum(Plant):
     """h(x) = [x2, ω² sin x1 - β x2], g(x) = [0, κ cos x1], Φ(x) = [[0, 0], [sin x1, -x2]],
     so ρ(x) = |∂s/∂x2| (ρ_ω² |sin x1| + ρ_β |x2|).  Default: a 1 m rod (ω² = 14.715 1/s²,
@@ -50,7 +68,8 @@ class CartPendulum(Plant):
 
     model = "cart_pendulum"
     description = "cart_pendulum"
-    rhs_kernel, advance_kernel = rhs, advance
+    rhs_kernel, advance_kernel, loop_kernel = rhs, advance, loop
+    hg_kernel, rho_kernel = hg, rho
     state_names = ("angle", "angular_velocity")
     parameters = (
         PlantParam("omega2", 14.715, "cart_pendulum: ω² = 3 g / (2 l) [1/s²]"),
@@ -68,16 +87,9 @@ class CartPendulum(Plant):
         return {**self.params(), "kappa": self.kappa}
 
     def hg2(self, x1: float, x2: float) -> tuple[float, float, float, float]:
-        """h and g of the pendulum in scalar math."""
-        return x2, self.omega2 * math.sin(x1) - self.beta * x2, 0.0, self.kappa * math.cos(x1)
+        """h and g of the pendulum in scalar math (the kernel :func:`hg`)."""
+        return hg.py_func(self, x1, x2)
 
     def regressor(self, x: np.ndarray) -> np.ndarray:
         x1, x2 = float(x[0]), float(x[1])
         return np.array([[0.0, 0.0], [math.sin(x1), -x2]])
-
-    def delta_bound(self, x: np.ndarray, ds_dx: np.ndarray,
-                    rho: Mapping[str, float]) -> float:
-        """ρ(x) = |∂s/∂x2| (ρ_ω² |sin x1| + ρ_β |x2|) (closed form of the regressor bound)."""
-        r_w, r_b = self._bounds_vector(rho)
-        x1, x2 = float(x[0]), float(x[1])
-        return abs(float(ds_dx[1])) * (r_w * abs(math.sin(x1)) + r_b * abs(x2))

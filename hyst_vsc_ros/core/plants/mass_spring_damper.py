@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+from .. import closed_loop as _loop
 from ..kernels import jit
 from .base import Plant, PlantError, PlantParam
 from .integrate import rk4_all
 
-__all__ = ["MassSpringDamper", "advance", "rhs"]
+__all__ = ["MassSpringDamper", "advance", "hg", "loop", "rho", "rhs"]
 
 
 @jit
@@ -28,6 +28,24 @@ def advance(table: np.ndarray, x1: np.ndarray, x2: np.ndarray, u: np.ndarray,
     rk4_all(rhs, table, x1, x2, u, steps, o1, o2)
 
 
+@jit
+def hg(p: Any, x1: float, x2: float) -> tuple[float, float, float, float]:
+    """h = A x and g = B of the linear plant."""
+    return x2, (-p.k * x1 - p.c * x2) / p.m, 0.0, 1.0 / p.m
+
+
+@jit
+def rho(p: Any, b: Any, x1: float, x2: float, ds1: float, ds2: float) -> float:
+    """ρ(x) = |∂s/∂x2| (ρ_k |x1| + ρ_c |x2|) / m (closed form of the regressor bound)."""
+    return abs(ds2) * (b[0] * abs(x1) + b[1] * abs(x2)) / p.m
+
+
+@jit
+def loop(setup: Any, state: Any, rec: Any, k0: int, k1: int) -> None:
+    """The whole-run closed loop of this model (:func:`~..closed_loop.run_loop`)."""
+    _loop.run_loop(rhs, hg, rho, setup, state, rec, k0, k1)
+
+
 class MassSpringDamper(Plant):
     """Linear mass-spring-damper with known mass m and uncertain k, c::
 
@@ -40,7 +58,8 @@ class MassSpringDamper(Plant):
 
     model = "mass_spring_damper"
     description = "mass_spring_damper"
-    rhs_kernel, advance_kernel = rhs, advance
+    rhs_kernel, advance_kernel, loop_kernel = rhs, advance, loop
+    hg_kernel, rho_kernel = hg, rho
     state_names = ("position", "velocity")
     parameters = (
         PlantParam("k", 4.0, "mass_spring_damper: x2' = -(k x1 + c x2)/m + u/m, m = 1"),
@@ -63,32 +82,12 @@ class MassSpringDamper(Plant):
         return np.array([0.0, 1.0 / self.m])
 
     def hg2(self, x1: float, x2: float) -> tuple[float, float, float, float]:
-        """h and g in scalar math (see :class:`Plant`, fast paths)."""
-        return x2, (-self.k * x1 - self.c * x2) / self.m, 0.0, 1.0 / self.m
+        """h and g in scalar math (the kernel :func:`hg`)."""
+        return hg.py_func(self, x1, x2)
 
     def regressor(self, x: np.ndarray) -> np.ndarray:
         x1, x2 = float(x[0]), float(x[1])
         return np.array([[0.0, 0.0], [-x1 / self.m, -x2 / self.m]])
 
     def kernel_params(self) -> dict[str, float]:
-        return {"k": self.k, "c": self.c, "inv_m": 1.0 / self.m}
-
-    # ------------------------------------------------------------ batch forms
-    @classmethod
-    def batch_terms(cls, plants: Sequence[MassSpringDamper],
-                    rho: Sequence[Mapping[str, float]], lam: np.ndarray
-                    ) -> Callable[..., tuple[np.ndarray, ...]]:
-        """(w, r, ρ) of N nominal plants for s = x2 + λ (x1 - x_ref): the scalar law's
-        h, g = B and the regressor bound, element by element."""
-        k = np.array([p.k for p in plants], dtype=float)
-        c = np.array([p.c for p in plants], dtype=float)
-        m = np.array([p.m for p in plants], dtype=float)
-        bounds = [p._bounds_vector(b) for p, b in zip(plants, rho, strict=True)]
-        r1, r2 = (np.array(col, dtype=float) for col in zip(*bounds, strict=True))
-
-        def terms(x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, ...]:
-            h2 = (-k * x1 - c * x2) / m
-            return lam * x2 + h2, 1.0 / m, np.abs(-x1 / m) * r1 + np.abs(-x2 / m) * r2
-
-        return terms
-
+        return {"k": self.k, "c": self.c, "m": self.m, "inv_m": 1.0 / self.m}
