@@ -14,9 +14,9 @@ plants/              plant interface and registry, one file a model with its com
                      right-hand side (eq. 11 robot, ...), the one RK4 (ZOH)
 baseline             PD and classic SMC laws that ignore the hysteresis (for comparison)
 control_step         one control sample (hold, guards, retune) for node and simulator alike
-simulate             offline sampled closed loop
-batch_law            the laws of N loops in one pass (the laws' kernels, the baselines)
-batch_sim            N closed loops advanced together, each equal to simulate
+closed_loop          the whole closed-loop run compiled, for N runs (simulate, batch_sim)
+simulate             offline sampled closed loop (compiled, or in Python for custom objects)
+batch_sim            N closed loops run together, each equal to simulate
 metrics              settling time, errors, chattering, effort, loop-interior use, segments
 excitation           an input that visits every line of the characteristic (identification)
 identify             the ten hysteresis parameters, and a guaranteed box, from (v_k, u_k)

@@ -1,31 +1,20 @@
-"""N independent closed loops advanced together, one control sample at a time.
+"""N independent closed loops run together: the compiled loop over N runs.
 
 Run i has its own TRUE plant, TRUE actuator, law (kinds may differ: Theorem 3.1,
-Lemma 3.1, classic SMC, PD), initial state and set point.  At every sample t_k = k T
-all runs do what :func:`hyst_vsc_ros.core.simulate.simulate` does for one::
-
-    out_k = law.compute(x_k)                  # BatchLaws, the scalar laws' arithmetic
-    v_k   = out_k.v if finite else v_{k-1}    (nonfinite_v)
-    u_k   = actuator.step(v_k)                # BatchHysteresis, eqs. (4)-(6)
-    x_{k+1} = RK4 over the sub-steps of T with u_k held (ZOH), the plants' own formulas
-
-with K = round(duration / T) + 1 samples; a run whose state leaves |x_i| <= max_state
-(or is not finite) stops there (``diverged``; its ``last`` valid sample is the one
-before) and is frozen while the others go on.  The scalar simulator stays the
-reference: each run equals it, max |Δx|, |Δv|, |Δu| <= 1e-9 over the whole run (in
-practice bit for bit: the same IEEE operations in the same order), tested on runs
-covering ε = 0, the Lemma law, both baselines, backlash, dead zone and the
-mass-spring-damper, diverging runs included.
-
-Each part runs the scalar code's compiled kernel over N (the law's
-:func:`~hyst_vsc_ros.core.laws.decide_all`, the move, each model's ``advance_kernel``);
-costs in docs/benchmarks.md ("Batch simulator: cost per control sample").  The working-point
-estimator is pluggable by its class: the law asks ``v_r_max()``, ``v_l_min()`` and
-calls ``update(v)`` through the batch protocol.
+Lemma 3.1, classic SMC, PD), initial state and set point, and is what
+:func:`hyst_vsc_ros.core.simulate.simulate` makes of it (its law reset with its
+actuator's initial input, ControlStep's default limits): bit for bit, as both run the
+same compiled loop (:mod:`.closed_loop`), the runs of one plant model in one call, run
+after run.  A run the compiled loop cannot take (a custom law, plant or actuator,
+:func:`~.closed_loop.supported`) runs in :func:`~.simulate.simulate`'s Python loop on
+copies of its objects.  K = round(duration / T) + 1 samples; a run whose state leaves
+|x_i| <= max_state (or is not finite) stops there (``diverged``; ``last`` is its last
+recorded sample).  Costs in docs/benchmarks.md ("Batch simulation").
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -34,19 +23,15 @@ from typing import Any
 
 import numpy as np
 
-from .batch import BatchHysteresis, BatchParams
-from .batch_law import BatchLaws
+from . import closed_loop
+from .control_step import STATUS_CODES
 from .hysteresis import ExtendedHysteresis, HysteresisParams
 from .laws import SEGMENT_CODES
 from .metrics import Metrics, classify_array, compute_metrics
-from .plants import Plant, make_zoh, plan, substeps
-from .simulate import SimResult
+from .plants import Plant
+from .simulate import LABELS, SimResult, simulate
 
 __all__ = ["BatchResult", "simulate_batch"]
-
-_LABELS = np.empty(max(SEGMENT_CODES.values()) + 1, dtype=object)
-for _name, _code in SEGMENT_CODES.items():
-    _LABELS[_code] = _name
 
 
 @dataclass
@@ -90,7 +75,7 @@ class BatchResult:
         v, u = self.v[i, :k].copy(), self.u[i, :k].copy()
         return SimResult(
             t=self.t[:k].copy(), x=self.x[i, :k].copy(), v=v, u=u, s=self.s[i, :k].copy(),
-            segment=_LABELS[self.segment[i, :k]].astype(object),
+            segment=LABELS[self.segment[i, :k]],
             theta=self.theta[i, :k].copy(), feasible=self.feasible[i, :k].copy(),
             region=classify_array(self.hyst[i], v, u), v_raw=self.v_raw[i, :k].copy(),
             nonfinite_v=self.nonfinite_v[i, :k].copy(),
@@ -103,68 +88,6 @@ class BatchResult:
         """:func:`~hyst_vsc_ros.core.metrics.compute_metrics` of every run against its
         TRUE actuator (keywords as there, e.g. ``target``)."""
         return [compute_metrics(self.run(i), self.hyst[i], **kwargs) for i in range(len(self))]
-
-
-def _scalar_zoh(plants: Sequence[Plant], period: float, dt: float
-                ) -> Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, ...]]:
-    """ZOH RK4 of plants whose model has no batch form: each run by its scalar
-    integrator (:func:`~hyst_vsc_ros.core.plants.make_zoh`, the same numbers); a step
-    that fails (e.g. cos(inf)) gives nan, which stops the run as diverged."""
-    advance = [make_zoh(p, period, dt) for p in plants]
-
-    def step(x1: np.ndarray, x2: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, ...]:
-        n1, n2 = np.empty_like(x1), np.empty_like(x2)
-        for i, fn in enumerate(advance):
-            a, b, ui = float(x1[i]), float(x2[i]), float(u[i])
-            try:
-                n1[i], n2[i] = fn((a, b), ui)
-            except (ValueError, OverflowError):
-                n1[i] = n2[i] = math.nan
-        return n1, n2
-
-    return step
-
-
-class _Plants:
-    """TRUE plants of the batch, grouped by model, each group advanced by its model's
-    compiled ``advance_kernel`` (or run by run with its scalar integrator without one)."""
-
-    def __init__(self, plants: Sequence[Plant], period: float, dt: float) -> None:
-        steps = plan(substeps(period, dt))
-        groups: dict[type, list[int]] = {}
-        for i, p in enumerate(plants):
-            if p.n != 2:
-                raise TypeError(f"the batch simulator runs 2-state plants, got "
-                                f"{type(p).__name__} with {p.n}; use core.simulate.simulate")
-            groups.setdefault(type(p), []).append(i)
-        self.groups = []
-        for cls, idx in groups.items():
-            members = [plants[i] for i in idx]
-            kernel = cls.advance_kernel
-            fn = (_compiled_zoh(kernel, cls.kernel_table(members), steps) if kernel is not None
-                  else _scalar_zoh(members, period, dt))
-            self.groups.append((np.array(idx, dtype=np.intp), fn))
-
-    def advance(self, x1: np.ndarray, x2: np.ndarray, u: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """States after one control period with u held."""
-        if len(self.groups) == 1:
-            return self.groups[0][1](x1, x2, u)
-        n1, n2 = np.empty_like(x1), np.empty_like(x2)
-        for idx, fn in self.groups:
-            n1[idx], n2[idx] = fn(x1[idx], x2[idx], u[idx])
-        return n1, n2
-
-
-def _compiled_zoh(kernel: Any, table: np.ndarray, steps: np.ndarray
-                  ) -> Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, ...]]:
-    def step(x1: np.ndarray, x2: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, ...]:
-        o1, o2 = np.empty_like(x1), np.empty_like(x2)
-        kernel(table, np.ascontiguousarray(x1), np.ascontiguousarray(x2),
-               np.ascontiguousarray(u), steps, o1, o2)
-        return o1, o2
-
-    return step
 
 
 def simulate_batch(plants: Sequence[Plant], actuators: Sequence[ExtendedHysteresis],
@@ -207,58 +130,74 @@ def simulate_batch(plants: Sequence[Plant], actuators: Sequence[ExtendedHysteres
     for a in actuators:
         if not isinstance(a, ExtendedHysteresis):
             raise TypeError(f"actuators must be ExtendedHysteresis, got {type(a).__name__}")
-    truth = _Plants(plants, control_period, dt)
+    for p in plants:
+        if p.n != 2:
+            raise TypeError(f"the batch simulator runs 2-state plants, got "
+                            f"{type(p).__name__} with {p.n}; use core.simulate.simulate")
     n_steps = round(duration / control_period)
     big = n_steps + 1
-    states = np.array([a.state for a in actuators], dtype=float)
-    hyst = BatchHysteresis(BatchParams([a.params for a in actuators]), states[:, 0],
-                           states[:, 1])
-    law = BatchLaws(laws)
-    v_hold = hyst.v.copy()
-    law.reset(v_hold)
-    rec = {name: np.empty((big, n)) for name in
-           ("x1", "x2", "v", "u", "s", "v_raw", "theta", "v_r_max", "v_l_min")}
-    seg = np.empty((big, n), dtype=np.int8)
-    feas = np.empty((big, n), dtype=bool)
-    bad = np.empty((big, n), dtype=bool)
-    last = np.full(n, n_steps, dtype=np.intp)
-    active = np.ones(n, dtype=bool)
-    x1, x2 = x0[:, 0].copy(), x0[:, 1].copy()
+    groups: dict[type, list[int]] = {}
+    python = []
+    for i, (plant, act, law) in enumerate(zip(plants, actuators, laws, strict=True)):
+        if closed_loop.supported(plant, act, law):
+            python.append(i)
+        else:
+            groups.setdefault(type(plant), []).append(i)
     every = max(1, n_steps // 100)
     start = time.perf_counter()
-    with np.errstate(all="ignore"):
-        for k in range(big):
-            out = law.compute(x1, x2)
-            nonfinite = ~np.isfinite(out.v)
-            v = np.where(nonfinite, v_hold, out.v)
-            u = hyst.step(v)
-            v_hold = v
-            rec["x1"][k], rec["x2"][k], rec["v"][k], rec["u"][k] = x1, x2, v, u
-            rec["s"][k], rec["v_raw"][k], rec["theta"][k] = out.s, out.v, out.theta
-            rec["v_r_max"][k], rec["v_l_min"][k] = out.v_r_max, out.v_l_min
-            seg[k], feas[k], bad[k] = out.segment, out.feasible, nonfinite
-            if k == n_steps:
-                break
-            n1, n2 = truth.advance(x1, x2, u)
-            # nan compares False, so this also catches non-finite states
-            stop = active & ~((np.abs(n1) <= max_state) & (np.abs(n2) <= max_state))
-            if stop.any():
-                last[stop] = k
-                active &= ~stop
-                n1, n2 = np.where(active, n1, x1), np.where(active, n2, x2)
-            x1, x2 = n1, n2
-            if progress is not None and (k + 1) % every == 0:
-                progress(k + 1, n_steps)
+    loops = []
+    for idx in groups.values():
+        loops.append((idx, closed_loop.prepare(
+            [plants[i] for i in idx], [actuators[i] for i in idx], [laws[i] for i in idx],
+            x0[idx], duration, control_period, dt, max_state=max_state)))
+    for k0 in range(0, big, every if progress is not None else big):
+        k1 = min(big, k0 + every) if progress is not None else big
+        for _, (kernel, setup, state, rec) in loops:
+            kernel(setup, state, rec, k0, k1)
+        if progress is not None and k1 <= n_steps:
+            progress(k1, n_steps)
+    if not python and len(loops) == 1:  # one plant model: its record is the result
+        out = _arrays(loops[0][1][3])
+    else:
+        out = {name: np.full((n, big), math.nan) for name in _FLOATS}
+        out.update(segment=np.zeros((n, big), np.int8), feasible=np.zeros((n, big), bool),
+                   nonfinite_v=np.zeros((n, big), bool), last=np.zeros(n, np.intp),
+                   diverged=np.zeros(n, bool), x=np.full((n, big, 2), math.nan))
+        for idx, (_, _, _, rec) in loops:
+            for name, arr in _arrays(rec).items():
+                out[name][idx] = arr
+    for i in python:  # on copies: the batch reads its objects, it does not change them
+        res = simulate(plants[i], copy.deepcopy(actuators[i]), copy.deepcopy(laws[i]), x0[i],
+                       duration, control_period, dt, max_state=max_state, compiled=False)
+        _fill_run(out, i, res)
     if progress is not None:
         progress(n_steps, n_steps)
     wall = time.perf_counter() - start
-    t = np.arange(big) * control_period
-    x = np.stack([rec["x1"].T, rec["x2"].T], axis=-1)
     return BatchResult(
-        t=t, x=x, v=rec["v"].T.copy(), u=rec["u"].T.copy(), s=rec["s"].T.copy(),
-        v_raw=rec["v_raw"].T.copy(), theta=rec["theta"].T.copy(),
-        v_r_max=rec["v_r_max"].T.copy(), v_l_min=rec["v_l_min"].T.copy(),
-        segment=seg.T.copy(), feasible=feas.T.copy(), nonfinite_v=bad.T.copy(),
-        diverged=~active, last=last, hyst=[a.params for a in actuators],
+        t=np.arange(big) * control_period, **out, hyst=[a.params for a in actuators],
         state_names=[tuple(p.state_names) for p in plants],
         control_period=float(control_period), dt=float(dt), wall_time=wall)
+
+
+_FLOATS = ("v", "u", "s", "v_raw", "theta", "v_r_max", "v_l_min")
+_OK = STATUS_CODES["ok"]
+
+
+def _arrays(rec: closed_loop.Record) -> dict[str, np.ndarray]:
+    """The compiled loop's record as the batch's arrays."""
+    out = {name: getattr(rec, name) for name in _FLOATS}
+    out.update(x=np.stack([rec.x1, rec.x2], axis=-1), segment=rec.segment,
+               feasible=rec.feasible, nonfinite_v=rec.status != _OK,
+               last=rec.last.astype(np.intp), diverged=rec.diverged)
+    return out
+
+
+def _fill_run(out: dict[str, np.ndarray], i: int, res: SimResult) -> None:
+    """A run of the Python loop into row i of the batch's arrays."""
+    k = len(res)
+    for name in _FLOATS:
+        out[name][i, :k] = getattr(res, name)
+    out["x"][i, :k] = res.x
+    out["segment"][i, :k] = [SEGMENT_CODES.get(str(g), SEGMENT_CODES["hold"]) for g in res.segment]
+    out["feasible"][i, :k], out["nonfinite_v"][i, :k] = res.feasible, res.nonfinite_v
+    out["last"][i], out["diverged"][i] = k - 1, res.diverged

@@ -15,13 +15,18 @@ The other kernels stand beside the formula they are: the law's ``decide``
 
 numba compiles each kernel on first use and caches it on disk (numba's own
 ``__pycache__`` files, or its user-wide cache dir on a read-only install); without
-numba the Python forms run, with the same numbers.
+numba the Python forms run, with the same numbers.  A kernel compiles others into
+itself (the whole-run loop: nearly all of them), so its cache is stamped with every
+file of this package, not only its own: an edit anywhere in core recompiles.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -61,8 +66,42 @@ def _first_compilation_note() -> None:
     event.register("numba:compile", _Note())
 
 
+def _stamp_with_the_package() -> None:
+    """Stamp the caches of this package's kernels with all of its files (numba stamps a
+    cache with the file of the function alone, and would keep a kernel that compiled in
+    an older version of another file)."""
+    from numba.core import caching
+
+    root = Path(__file__).resolve().parent
+
+    @functools.cache
+    def stamp() -> bytes:
+        digest = hashlib.sha256()
+        for path in sorted(root.rglob("*.py")):
+            digest.update(path.relative_to(root).as_posix().encode() + path.read_bytes())
+        return digest.digest()
+
+    def ours(base: type) -> type:
+        class Locator(base):  # type: ignore[misc, valid-type]
+            @classmethod
+            def from_function(cls, py_func: Any, py_file: str) -> Any:
+                if not Path(py_file).resolve().is_relative_to(root):
+                    return None
+                return super().from_function(py_func, py_file)
+
+            def get_source_stamp(self) -> bytes:
+                return stamp()
+
+        return Locator
+
+    kinds = (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator,
+             caching.UserWideCacheLocator)
+    caching.CacheImpl._locator_classes[:0] = [ours(kind) for kind in kinds]
+
+
 if numba is not None:
     _first_compilation_note()
+    _stamp_with_the_package()
 
 
 def jit(fn: Callable[..., Any] | None = None, *, inline: bool = False) -> Any:
