@@ -4,8 +4,8 @@ One mixed batch of 60 runs: Theorem 3.1 (ε > 0, ε = 0, Θ rule ``margin``, a w
 point margin, another bank size, a set point), Lemma 3.1, the classic SMC (ε > 0 and
 ε = 0) and PD baselines, the backlash and dead-zone configs, the mass-spring-damper,
 and runs that diverge; every run has its own TRUE plant and actuator (seed), and is
-compared sample by sample with :func:`hyst_vsc_ros.core.simulate.simulate` of the same
-objects: max |Δx|, |Δv|, |Δu| <= 1e-9 and the same labels, divergence and metrics.
+compared sample by sample with :func:`hyst_vsc_ros.core.simulate.simulate`'s Python
+loop on the same objects: bit for bit, the same labels, divergence and metrics.
 """
 
 from __future__ import annotations
@@ -99,7 +99,7 @@ def mixed():
 def _scalar(plant, act, law_factory, x0):
     law = law_factory()
     return simulate(plant, ExtendedHysteresis(act.params, *act.state), law, x0, DURATION,
-                    1e-3, 1e-4, max_state=MAX_STATE)
+                    1e-3, 1e-4, max_state=MAX_STATE, compiled=False)
 
 
 def _law_factories(seeds=SEEDS, n_diverging=4):
@@ -125,36 +125,23 @@ def test_one_run_of_each_case_equals_the_scalar_simulator():
 
 
 def _assert_each_run_equals_the_scalar_simulator(plants, acts, factories, x0, res):
-    worst = {"x": 0.0, "v": 0.0, "u": 0.0}
     for i, (plant, act, make, x) in enumerate(zip(plants, acts, factories, x0, strict=True)):
         ref = _scalar(plant, act, make, x)
         got = res.run(i)
         assert len(got) == len(ref), i
         assert got.diverged == ref.diverged, i
-        for name in ("x", "v", "u"):
-            worst[name] = max(worst[name], float(np.max(np.abs(getattr(got, name)
-                                                               - getattr(ref, name)))))
-        np.testing.assert_allclose(got.s, ref.s, rtol=0, atol=1e-9, equal_nan=True)
-        np.testing.assert_allclose(got.theta, ref.theta, rtol=0, atol=1e-9, equal_nan=True)
-        np.testing.assert_allclose(got.v_r_max, ref.v_r_max, rtol=0, atol=1e-9,
-                                   equal_nan=True)
-        np.testing.assert_allclose(got.v_l_min, ref.v_l_min, rtol=0, atol=1e-9,
-                                   equal_nan=True)
+        for name in ("x", "v", "u", "s", "theta", "v_raw", "v_r_max", "v_l_min", "feasible",
+                     "nonfinite_v", "t"):
+            assert np.array_equal(getattr(got, name), getattr(ref, name), equal_nan=True), \
+                (i, name)
         assert list(got.segment) == list(ref.segment), i
         assert list(got.region) == list(ref.region), i
-        assert np.array_equal(got.feasible, ref.feasible), i
-        assert np.array_equal(got.nonfinite_v, ref.nonfinite_v), i
-        np.testing.assert_array_equal(got.t, ref.t)
         mine = compute_metrics(got, act.params).as_dict()
         theirs = compute_metrics(ref, act.params).as_dict()
         assert mine.keys() == theirs.keys()
         for k, a in mine.items():
             b = theirs[k]
-            if isinstance(a, float) and math.isfinite(a):
-                assert b == pytest.approx(a, rel=1e-9, abs=1e-9), (i, k)
-            else:
-                assert a == b or (a != a and b != b), (i, k)
-    assert max(worst.values()) <= 1e-9, worst
+            assert a == b or (a != a and b != b), (i, k)
 
 
 @pytest.mark.slow

@@ -243,3 +243,14 @@ def test_metrics_from_arrays_region_fallback_and_divergence():
     m2 = metrics_from_arrays(t, np.zeros(5), np.zeros(5), np.zeros(5), diverged=True)
     assert m2.diverged and m2.settling_time == math.inf and m2.final_error == math.inf
     assert math.isnan(m2.interior_fraction)
+
+
+def test_segment_usage_of_codes_equals_that_of_their_labels():
+    from hyst_vsc_ros.core.laws import SEGMENT_CODES
+
+    labels = np.array(["smc", "i", "b", "b", "blend", "b", "hold", "i"], dtype=object)
+    codes = np.array([SEGMENT_CODES[s] for s in labels], dtype=np.int8)
+    counts, fracs = segment_usage(codes)
+    assert (counts, fracs) == segment_usage(labels)
+    assert list(counts) == ["smc", "i", "b", "blend", "hold"]  # first appearance
+    assert counts["b"] == 3 and fracs["i"] == 0.25

@@ -82,7 +82,8 @@ class BatchResult:
             reason=np.full(k, "", dtype=object), v_r_max=self.v_r_max[i, :k].copy(),
             v_l_min=self.v_l_min[i, :k].copy(), state_names=self.state_names[i],
             control_period=self.control_period, dt=self.dt,
-            diverged=bool(self.diverged[i]), wall_time=self.wall_time / max(1, len(self)))
+            diverged=bool(self.diverged[i]), wall_time=self.wall_time / max(1, len(self)),
+            segment_code=self.segment[i, :k])
 
     def metrics(self, **kwargs: Any) -> list[Metrics]:
         """:func:`~hyst_vsc_ros.core.metrics.compute_metrics` of every run against its

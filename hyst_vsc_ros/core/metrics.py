@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from .hysteresis import HysteresisParams
+from .laws import SEGMENT_CODES
 
 __all__ = [
     "Metrics",
@@ -159,12 +160,22 @@ def interior_fraction(params: HysteresisParams, v: Any, u: Any, tol: float = 1e-
     return float(mask.mean()) if mask.size else math.nan
 
 
+_NAMES = {code: name for name, code in SEGMENT_CODES.items()}
+
+
 def segment_usage(segment: Sequence[str] | np.ndarray
                   ) -> tuple[dict[str, int], dict[str, float]]:
-    """(counts, fractions) of each label, in order of first appearance."""
-    labels = [str(s) for s in segment]
-    counts = dict(Counter(labels))
-    total = len(labels)
+    """(counts, fractions) of each label, in order of first appearance; ``segment`` the
+    labels or their integer codes (:data:`~.laws.SEGMENT_CODES`, counted by bincount)."""
+    arr = np.asarray(segment) if not isinstance(segment, np.ndarray) else segment
+    if arr.dtype.kind in "iu":
+        tally = np.bincount(arr.astype(np.intp), minlength=1)
+        present = np.flatnonzero(tally)
+        first = sorted(present.tolist(), key=lambda c: int(np.argmax(arr == c)))
+        counts = {_NAMES[c]: int(tally[c]) for c in first}
+    else:
+        counts = {str(k): c for k, c in Counter(arr.tolist()).items()}
+    total = len(arr)
     return counts, ({k: c / total for k, c in counts.items()} if total else {})
 
 
@@ -258,7 +269,9 @@ def compute_metrics(result: Any, params_true: HysteresisParams | None = None,
     """Metrics of a :class:`~hyst_vsc_ros.core.simulate.SimResult` (keywords as
     :func:`metrics_from_arrays`: target, band, absolute_band, tail_window, s_tol,
     interior_tol)."""
+    codes = getattr(result, "segment_code", None)
     return metrics_from_arrays(
-        result.t, result.x[:, 0], result.v, result.u, s=result.s, segment=result.segment,
+        result.t, result.x[:, 0], result.v, result.u, s=result.s,
+        segment=result.segment if codes is None else codes,
         feasible=result.feasible, nonfinite_v=result.nonfinite_v, region=result.region,
         params_true=params_true, diverged=result.diverged, **kwargs)

@@ -89,6 +89,9 @@ class SimResult:
     diverged: bool = False
     wall_time: float = float("nan")
     meta: dict[str, Any] = field(default_factory=dict)
+    #: ``segment`` as codes of :data:`~.laws.SEGMENT_CODES` when the run has them (the
+    #: compiled loop), for the metrics' counts; None otherwise.
+    segment_code: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def __len__(self) -> int:
         return len(self.t)
@@ -279,7 +282,8 @@ def _compiled(plant: Plant, actuator: ExtendedHysteresis, step: ControlStep,
         segment=LABELS[seg], theta=rec.theta[0, :k].copy(),
         feasible=rec.feasible[0, :k].copy(), region=region, v_raw=v_raw.copy(),
         nonfinite_v=status != _OK, reason=reason, v_r_max=vr.copy(), v_l_min=vl.copy(),
-        diverged=bool(rec.diverged[0]), wall_time=time.perf_counter() - start, **info)
+        diverged=bool(rec.diverged[0]), wall_time=time.perf_counter() - start,
+        segment_code=seg.copy(), **info)
 
 
 def _python(plant_true: Plant, actuator: Actuator, step: ControlStep, x: tuple[float, ...],
