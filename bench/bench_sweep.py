@@ -39,7 +39,6 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_batch  # its python-control comparison (it finds the package)
 
-from hyst_vsc_ros.commands.sweep import SweepSpec
 from hyst_vsc_ros.offline import Run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -98,18 +97,18 @@ def bench_sweeps(base: list[str], runs: list[int], repeat: int) -> dict[int, dic
 
 
 def bench_control(params: str) -> float:
-    """Seconds of python-control for run 0 of ``hyst-vsc sweep PARAMS`` (nan: absent)."""
-    spec = SweepSpec(Run.from_file(params), 0)
+    """Seconds of python-control for one run of the file (nan: absent)."""
+    run = Run.from_file(params)
     try:
         import control  # noqa: F401
     except ImportError:
         print("python-control is not installed (a bench-only extra: pip install -r "
               "requirements-bench.txt): its ratios are skipped")
         return math.nan
-    _, reference = bench_batch.bench_scalar(spec, 1)
-    wall, err = bench_batch.bench_python_control(spec, reference)
-    print(f"python-control run 0 ({spec.duration:g} s simulated): {wall:.2f} s, "
-          f"max |dx| to the scalar run {err:.1e}", file=sys.stderr)
+    reference = run.simulate()
+    wall, err = bench_batch.bench_python_control(run, run.duration, reference)
+    print(f"python-control run ({run.duration:g} s simulated): {wall:.2f} s, "
+          f"max |dx| to the simulate run {err:.1e}", file=sys.stderr)
     return wall
 
 
