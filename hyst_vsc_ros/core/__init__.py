@@ -3,20 +3,19 @@
 Modules
 -------
 hysteresis           extended hysteresis characteristic, eqs. (3)-(6), scalar actuator
-kernels              each formula once, compiled: the ``jit`` wrapper, the hysteresis move
+kernels              the ``jit`` wrapper (its cache), the hysteresis move: compiled once
 hysteresis_path      the exact (v, u) path under a sampled input, test inputs
 batch                the same map for N independent actuators at once; working-point banks
 uncertainty          Assumption 2.1: nominal values, bounds, worst-case corners
 laws                 Lemma 3.1 and Theorem 3.1 (sliding-mode laws, one compiled decide)
 working_point        the working-point estimators (v_r^max, v_l^min without measuring u)
 working_point_bound  the default estimator: a bound over the whole box
-plants/              plant interface and registry, one file a model with its compiled
-                     right-hand side (eq. 11 robot, ...), the one RK4 (ZOH)
+plants/              plant interface, registry, one file a model (its kernels), the RK4
 baseline             PD and classic SMC laws that ignore the hysteresis (for comparison)
 control_step         one control sample (hold, guards, retune) for node and simulator alike
-closed_loop          the whole closed-loop run compiled, for N runs (simulate, batch_sim)
-simulate             offline sampled closed loop (compiled, or in Python for custom objects)
-batch_sim            N closed loops run together, each equal to simulate
+closed_loop          the whole closed-loop run compiled, for N runs
+simulate             offline sampled closed loop (compiled; custom objects in Python)
+batch_sim            N closed loops at once (the compiled loop), each equal to simulate
 metrics              settling time, errors, chattering, effort, loop-interior use, segments
 excitation           an input that visits every line of the characteristic (identification)
 identify             the ten hysteresis parameters, and a guaranteed box, from (v_k, u_k)

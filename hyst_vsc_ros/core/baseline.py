@@ -26,7 +26,7 @@ from .kernels import jit
 from .laws import LawKind, LawOutput, SlidingSurface, register_law
 
 if TYPE_CHECKING:
-    from .plants import Plant
+    from .plants.base import Plant
 
 __all__ = ["ClassicSMC", "PDController", "Surface", "pd_command", "smc_command"]
 
