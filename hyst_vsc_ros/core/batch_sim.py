@@ -180,14 +180,14 @@ def simulate_batch(plants: Sequence[Plant], actuators: Sequence[ExtendedHysteres
         control_period=float(control_period), dt=float(dt), wall_time=wall)
 
 
-_FLOATS = ("v", "u", "s", "v_raw", "theta", "v_r_max", "v_l_min")
+_FLOATS = closed_loop.RECORDED
 _OK = STATUS_CODES["ok"]
 
 
 def _arrays(rec: closed_loop.Record) -> dict[str, np.ndarray]:
     """The compiled loop's record as the batch's arrays."""
     out = {name: getattr(rec, name) for name in _FLOATS}
-    out.update(x=np.stack([rec.x1, rec.x2], axis=-1), segment=rec.segment,
+    out.update(x=rec.x, segment=rec.segment,
                feasible=rec.feasible, nonfinite_v=rec.status != _OK,
                last=rec.last.astype(np.intp), diverged=rec.diverged)
     return out

@@ -36,7 +36,8 @@ from .plants.integrate import plan, rk4, substeps
 from .working_point import WorkingPointEstimator
 from .working_point_bound import BOUND_DTYPE, WorkingPointBound, bound_limits, bound_move
 
-__all__ = ["Record", "Setup", "State", "prepare", "run_loop", "supported", "write_back"]
+__all__ = ["RECORDED", "Record", "Setup", "State", "prepare", "run_loop", "supported",
+           "write_back"]
 
 #: Law kinds and estimator kinds of :attr:`Setup.kind` and :attr:`Setup.est`.
 SLIDING, SMC, PD = 0, 1, 2
@@ -100,23 +101,14 @@ class State(NamedTuple):
     why: np.ndarray          # (2, 6, 3) scratch of decide
 
 
-class Record(NamedTuple):
-    """One row per sample of each run, (N, K)."""
-
-    x1: np.ndarray
-    x2: np.ndarray
-    v: np.ndarray
-    u: np.ndarray
-    s: np.ndarray
-    v_raw: np.ndarray
-    theta: np.ndarray
-    v_r_max: np.ndarray
-    v_l_min: np.ndarray
-    segment: np.ndarray      # int8 SEGMENT_CODES
-    feasible: np.ndarray     # bool
-    status: np.ndarray       # int8 STATUS_CODES
-    last: np.ndarray         # (N,) index of the last sample
-    diverged: np.ndarray     # (N,) bool
+#: The float quantities recorded per sample (N, K), beside ``x`` (N, K, 2).
+RECORDED: tuple[str, ...] = ("v", "u", "s", "v_raw", "theta", "v_r_max", "v_l_min")
+#: One row per sample of each run: ``x`` (N, K, 2), the :data:`RECORDED` floats (N, K),
+#: ``segment`` and ``status`` (N, K) int8 codes of SEGMENT_CODES and STATUS_CODES,
+#: ``feasible`` (N, K) bool, ``last`` (N,) the index of the last sample, ``diverged`` (N,).
+Record = NamedTuple("Record", [("x", np.ndarray), *((n, np.ndarray) for n in RECORDED),
+                               *((n, np.ndarray) for n in ("segment", "feasible", "status",
+                                                           "last", "diverged"))])
 
 
 @jit
@@ -209,7 +201,7 @@ def run_loop(rhs: Any, hg: Any, rho: Any, setup: Setup, state: State, rec: Recor
             act_v = v
             if not math.isnan(setup.s_lam[i]):
                 s = x2 + setup.s_lam[i] * (x1 - setup.s_ref[i])
-            rec.x1[i, k], rec.x2[i, k], rec.v[i, k], rec.u[i, k] = x1, x2, v, act_u
+            rec.x[i, k, 0], rec.x[i, k, 1], rec.v[i, k], rec.u[i, k] = x1, x2, v, act_u
             rec.s[i, k], rec.v_raw[i, k], rec.theta[i, k] = s, v_raw, theta
             rec.v_r_max[i, k], rec.v_l_min[i, k], rec.segment[i, k] = vr, vl, code
             rec.feasible[i, k], rec.status[i, k], rec.last[i] = feasible, status, k
@@ -357,9 +349,10 @@ def prepare(plants: Sequence[Any], actuators: Sequence[Any], laws: Sequence[Any]
                   last_v=last_v, v_safe=v0.copy(), active=np.ones(n, dtype=bool), **moving,
                   why=why)
     big = n_steps + 1
-    rec = Record(*(np.empty((n, big)) for _ in range(9)), segment=np.empty((n, big), np.int8),
-                 feasible=np.empty((n, big), bool), status=np.empty((n, big), np.int8),
-                 last=np.zeros(n, np.int64), diverged=np.zeros(n, bool))
+    rec = Record(x=np.empty((n, big, 2)), **{name: np.empty((n, big)) for name in RECORDED},
+                 segment=np.empty((n, big), np.int8), feasible=np.empty((n, big), bool),
+                 status=np.empty((n, big), np.int8), last=np.zeros(n, np.int64),
+                 diverged=np.zeros(n, bool))
     return model.loop_kernel, setup, state, rec
 
 

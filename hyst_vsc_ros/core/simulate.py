@@ -262,7 +262,7 @@ def _compiled(plant: Plant, actuator: ExtendedHysteresis, step: ControlStep,
     kernel(setup, state, rec, 0, setup.n_steps + 1)
     closed_loop.write_back(state, actuator, law)
     k = int(rec.last[0]) + 1
-    xs = np.column_stack([rec.x1[0, :k], rec.x2[0, :k]])
+    xs = rec.x[0, :k].copy()
     v, u, seg, status = rec.v[0, :k], rec.u[0, :k], rec.segment[0, :k], rec.status[0, :k]
     v_raw, vr, vl = rec.v_raw[0, :k], rec.v_r_max[0, :k], rec.v_l_min[0, :k]
     reason = _obj([""] * k)
