@@ -17,7 +17,7 @@ numba compiles each kernel on first use and caches it on disk (numba's own
 ``__pycache__`` files, or its user-wide cache dir on a read-only install); without
 numba the Python forms run, with the same numbers.  A kernel compiles others into
 itself (the whole-run loop: nearly all of them), so its cache is stamped with every
-file of this package, not only its own: an edit anywhere in core recompiles.
+file of core that holds kernels (and the status codes), not only its own.
 """
 
 from __future__ import annotations
@@ -75,10 +75,12 @@ def _stamp_with_the_package() -> None:
     root = Path(__file__).resolve().parent
 
     @functools.cache
-    def stamp() -> bytes:
+    def stamp() -> bytes:  # the files with kernels, and the codes the loop compiles in
         digest = hashlib.sha256()
         for path in sorted(root.rglob("*.py")):
-            digest.update(path.relative_to(root).as_posix().encode() + path.read_bytes())
+            text = path.read_bytes()
+            if b"@jit" in text or path.name in ("kernels.py", "control_step.py"):
+                digest.update(path.relative_to(root).as_posix().encode() + text)
         return digest.digest()
 
     def ours(base: type) -> type:

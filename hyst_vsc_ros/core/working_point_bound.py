@@ -372,7 +372,9 @@ class WorkingPointBound:
             raise ValueError("batch needs at least one estimator")
         out = BatchWorkingPointBound.__new__(BatchWorkingPointBound)
         out.table = np.concatenate([e.table for e in estimators])
-        out.lines = pad_lines([list(e.lines[0]) for e in estimators])
+        shapes = {e.lines.shape for e in estimators}
+        out.lines = (np.concatenate([e.lines for e in estimators]) if len(shapes) == 1
+                     else pad_lines([list(e.lines[0]) for e in estimators]))
         return out
 
 
