@@ -130,11 +130,13 @@ def classify_array(params: HysteresisParams, v: Any, u: Any) -> np.ndarray:
     tol = 1e-7 * (1.0 + np.abs(u))
     on_lo = np.abs(u - lo) <= tol
     on_hi = np.abs(u - hi) <= tol
-    out = np.where(on_lo, np.where(v < p.v2, "b", "r"),
-                   np.where(on_hi, np.where(v < p.v1, "l", "t"), "interior"))
-    out = np.where(v <= p.v4, "i", out)
-    out = np.where(v >= p.v3, "s", out)
-    return out.astype(object)
+    code = np.where(on_lo, np.where(v < p.v2, 1, 2), np.where(on_hi, np.where(v < p.v1, 3, 4), 0))
+    code = np.where(v <= p.v4, 5, code)
+    return _REGIONS[np.where(v >= p.v3, 6, code)]
+
+
+#: The labels of :func:`classify_array` by their codes there (an object array of str).
+_REGIONS = np.array(["interior", "b", "r", "l", "t", "i", "s"], dtype=object)
 
 
 def interior_depth(params: HysteresisParams, v: Any, u: Any) -> np.ndarray:
