@@ -1,5 +1,6 @@
 """What the subcommands share: the one-line error parser, the arguments of a parameter
-file (one argparse parent), overrides, output paths, JSON of numpy values.
+file (one argparse parent), overrides, output paths, JSON of numpy values, the
+``identified.yaml`` of the identification commands.
 
 Bad input is reported as ``PROG: error: REASON`` on one line with exit code 2, before
 anything is written (:func:`command_parser`, :func:`load_run`, :func:`check_outputs`).
@@ -8,6 +9,7 @@ anything is written (:func:`command_parser`, :func:`load_run`, :func:`check_outp
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import os
@@ -20,16 +22,25 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
+from .. import experiment
 from ..argtypes import CommandParser, params_file, positive_float, positive_int, worker_count
 from ..experiment import SPECS, ConfigError
+from ..io.yaml_config import (
+    WILDCARD,
+    ParamsFileError,
+    dump_params_file,
+    load_params_file,
+    node_params,
+)
 from ..params_spec import closest
+from ..topics import NODES
 
 if TYPE_CHECKING:
     from ..offline import Run
 
 __all__ = ["BAD_INPUT", "add_set_argument", "check_outputs", "command_parser", "fail",
-           "json_text", "load_run", "output_path", "params_parent", "parse_set",
-           "probe_writable", "write_study"]
+           "identified_sections", "json_text", "load_base", "load_run", "output_path",
+           "params_parent", "parse_set", "probe_writable", "write_identified", "write_study"]
 
 #: Exceptions that mean "the input is wrong" (reported in one line, exit code 2).
 BAD_INPUT: tuple[type[Exception], ...] = (ConfigError, ValueError, FileExistsError,
@@ -224,3 +235,62 @@ def write_study(out: Path, name: str, study: Any, args: argparse.Namespace, run:
     (out / f"{name}.json").write_text(json_text(data))
     png = figure(study, out / f"{name}.png", title=title)
     print(f"wrote {out / f'{name}.json'} and {png}", file=sys.stderr)
+
+
+# ---------------------------------------------------------------- identified.yaml
+def load_base(ap: argparse.ArgumentParser, path: str, derive: Any) -> tuple[dict, Any]:
+    """The sections of the ``--base`` file ``path`` and ``derive(sections)``; a file that
+    cannot be read or derived from ends the command (one line, exit 2)."""
+    try:
+        base = load_params_file(path)
+        return base, derive(base)
+    except (ParamsFileError, ConfigError) as err:
+        ap.error(" ".join(str(err).split()))
+
+
+def identified_sections(ap: argparse.ArgumentParser, args: argparse.Namespace,
+                        base: dict[str, dict[str, Any]], values: dict[str, float]
+                        ) -> dict[str, dict[str, Any]]:
+    """The base file's sections with ``values`` set (in ``/**`` and wherever a section has
+    them), checked as every node checks its parameters; values that do not make a valid
+    file end the command (exit 2, naming ``args.input`` and ``args.base``)."""
+    out = copy.deepcopy(base)
+    if WILDCARD not in out:
+        out = {WILDCARD: {}, **out}
+    for name, flat in out.items():
+        for key, value in values.items():
+            if name == WILDCARD or key in flat:
+                flat[key] = float(value)
+    try:
+        for node in NODES:
+            experiment.check(node_params(out, node), node)
+    except ConfigError as err:
+        ap.error(f"{args.input}: the identified parameters do not make a valid file with "
+                 f"{args.base}: {err}")
+    return out
+
+
+def write_identified(out: Path, prog: str, args: argparse.Namespace,
+                     sections: dict[str, dict[str, Any]], record: str, values: str,
+                     json_name: str, data: dict[str, Any]) -> None:
+    """``out/identified.yaml``: ``sections`` under a comment naming ``prog``, the input
+    (``record``: what it held) and base files and what the ``values`` are; and
+    ``out/<json_name>``: ``data``."""
+    out.mkdir(parents=True, exist_ok=True)
+    head = (f"# Identified by {prog} from {Path(args.input).name} ({record}); {values}.\n"
+            f"# Everything else copied from {Path(args.base).name}.\n")
+    (out / "identified.yaml").write_text(head + dump_params_file(sections))
+    (out / json_name).write_text(json_text(data) + "\n")
+
+
+def report_identified(prog: str, out: Path, files: list[str], seconds: float,
+                      banner: str, no_box: str) -> int:
+    """The last lines of an identification command: ``no_box`` (a note, '' if a box was
+    computed), the banner as a warning, what was written; its exit code (1 with a
+    banner: written, but not to be trusted)."""
+    if no_box:
+        print(f"note: {no_box}", file=sys.stderr)
+    if banner:
+        print(f"{prog}: warning: {banner}", file=sys.stderr)
+    print(f"wrote {out}/{', '.join(files)} ({seconds:.2f} s)")
+    return 1 if banner else 0

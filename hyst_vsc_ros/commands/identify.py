@@ -24,7 +24,6 @@ do not visit (one line naming the rule, nothing written).
 
 from __future__ import annotations
 
-import copy
 import sys
 import time
 from pathlib import Path
@@ -38,15 +37,15 @@ from ..core.hysteresis import PARAM_NAMES, HysteresisParams
 from ..core.identify import LINES, Identification, IdentifyError, identify
 from ..core.uncertainty import OFFSET_KEYS, SLOPE_KEYS
 from ..io.measurements import MeasurementError, Record, read_record, write_csv
-from ..io.yaml_config import (
-    WILDCARD,
-    ParamsFileError,
-    dump_params_file,
-    load_params_file,
-    node_params,
+from ..io.yaml_config import node_params
+from ._common import (
+    check_outputs,
+    command_parser,
+    identified_sections,
+    load_base,
+    report_identified,
+    write_identified,
 )
-from ..topics import NODES
-from ._common import check_outputs, command_parser, json_text
 
 _HYST_KEYS = [f"hysteresis.{n}" for n in PARAM_NAMES]
 _RHO_KEYS = [f"rho.m_{j}" for j in SLOPE_KEYS] + [f"rho.c_{j}" for j in OFFSET_KEYS]
@@ -71,19 +70,6 @@ def identified_values(ident: Identification) -> tuple[dict[str, float], dict[str
     rho = {f"rho.m_{j}": box.rho_m[j] for j in SLOPE_KEYS}
     rho.update({f"rho.c_{j}": box.rho_c[j] for j in OFFSET_KEYS})
     return hyst, rho
-
-
-def identified_sections(base: dict[str, dict[str, Any]], values: dict[str, float]
-                        ) -> dict[str, dict[str, Any]]:
-    """The base file's sections with ``values`` set: in /** and wherever a section has them."""
-    out = copy.deepcopy(base)
-    if WILDCARD not in out:
-        out = {WILDCARD: {}, **out}
-    for name, flat in out.items():
-        for key, value in values.items():
-            if name == WILDCARD or key in flat:
-                flat[key] = float(value)
-    return out
 
 
 def summary(record: Record, ident: Identification, seconds: float) -> dict[str, Any]:
@@ -138,11 +124,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--force", action="store_true", help="overwrite an existing output")
     args = ap.parse_args(argv)
     (out,) = check_outputs(ap, [args.out], args.force)
-    try:
-        base = load_params_file(args.base)
-        prior = experiment.hysteresis_nominal(node_params(base, "controller"))
-    except (ParamsFileError, experiment.ConfigError) as err:
-        ap.error(" ".join(str(err).split()))
+    base, prior = load_base(ap, args.base, lambda base: experiment.hysteresis_nominal(
+        node_params(base, "controller")))
     try:
         record = read_record(args.input)
     except MeasurementError as err:
@@ -153,15 +136,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         ident = identify(record.v, record.u, noise=args.noise, prior=prior,
                          refine=not args.no_refine)
-        hyst, rho = identified_values(ident)
-        sections = identified_sections(base, {**hyst, **rho})
-        for node in NODES:
-            experiment.check(node_params(sections, node), node)
     except IdentifyError as err:
         ap.error(f"{args.input}: {err}")
-    except experiment.ConfigError as err:
-        ap.error(f"{args.input}: the identified parameters do not make a valid file with "
-                 f"{args.base}: {err}")
+    hyst, rho = identified_values(ident)
+    sections = identified_sections(ap, args, base, {**hyst, **rho})
     seconds = time.perf_counter() - start
     data = summary(record, ident, seconds)
     banner = ""
@@ -170,15 +148,12 @@ def main(argv: list[str] | None = None) -> int:
                   f"bound {args.noise:g}: the data are not this hysteresis model within "
                   f"delta (wrong bound, drift, or another model); do not trust the box")
     data["consistent"] = not banner
-    out.mkdir(parents=True, exist_ok=True)
-    head = (f"# Identified by hyst-vsc identify from {Path(args.input).name} "
-            f"({len(record)} samples); hysteresis.* = "
-            + ("the guaranteed box's centre, rho.m_*/rho.c_* its half widths for the noise "
-               f"bound {args.noise:g}" if ident.box is not None else
-               "the estimate; rho.* copied from the base (no --noise: no box)")
-            + f".\n# Everything else copied from {Path(args.base).name}.\n")
-    (out / "identified.yaml").write_text(head + dump_params_file(sections))
-    (out / "identify.json").write_text(json_text(data) + "\n")
+    write_identified(out, "hyst-vsc identify", args, sections, f"{len(record)} samples",
+                     "hysteresis.* = " + (
+                         "the guaranteed box's centre, rho.m_*/rho.c_* its half widths for "
+                         f"the noise bound {args.noise:g}" if ident.box is not None else
+                         "the estimate; rho.* copied from the base (no --noise: no box)"),
+                     "identify.json", data)
     v0, u0 = record.v, record.u
     write_csv(out / "samples.csv", record.t, v0, u0, {
         "u_identified": u0 - ident.residual,
@@ -194,14 +169,11 @@ def main(argv: list[str] | None = None) -> int:
                         truth=HysteresisParams.from_mapping(truth) if truth else None,
                         base_rho=_base_rho(base))
     _print_table(ident, data)
-    if ident.box is None:
-        print("note: no --noise given: identified.yaml keeps the base file's rho.*; give a "
-              "bound on the measurement error to get a guaranteed box", file=sys.stderr)
-    if banner:
-        print(f"hyst-vsc identify: warning: {banner}", file=sys.stderr)
-    print(f"wrote {out}/identified.yaml, identify.json, samples.csv"
-          + ("" if args.no_plot else ", identify.png") + f" ({seconds:.2f} s)")
-    return 1 if banner else 0
+    return report_identified(
+        "hyst-vsc identify", out, ["identified.yaml", "identify.json", "samples.csv"]
+        + ([] if args.no_plot else ["identify.png"]), seconds, banner,
+        "" if ident.box is not None else "no --noise given: identified.yaml keeps the base "
+        "file's rho.*; give a bound on the measurement error to get a guaranteed box")
 
 
 def _base_rho(base: dict[str, dict[str, Any]]) -> dict[str, float]:
@@ -226,9 +198,6 @@ def _print_table(ident: Identification, data: dict[str, Any]) -> None:
     res = data["residual"]
     rows.append(f"residual rms {res['rms']:.3g}, max {res['max_abs']:.3g}")
     print("\n".join(rows))
-
-
-
 
 
 if __name__ == "__main__":

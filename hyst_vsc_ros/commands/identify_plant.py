@@ -40,10 +40,15 @@ from ..core.identify_plant import (
     identify_plant,
 )
 from ..io.measurements import MeasurementError, PlantRecord, read_plant_record
-from ..io.yaml_config import ParamsFileError, dump_params_file, load_params_file, node_params
-from ..topics import NODES
-from ._common import check_outputs, command_parser, json_text
-from .identify import identified_sections
+from ..io.yaml_config import node_params
+from ._common import (
+    check_outputs,
+    command_parser,
+    identified_sections,
+    load_base,
+    report_identified,
+    write_identified,
+)
 
 
 def _windows(text: str) -> tuple[int, ...]:
@@ -109,14 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--force", action="store_true", help="overwrite an existing output")
     args = ap.parse_args(argv)
     (out,) = check_outputs(ap, [args.out], args.force)
-    try:
-        base = load_params_file(args.base)
-        flat = node_params(base, "plant")
-        plant = experiment.plant_nominal(flat)
-        prior_rho = experiment.plant_bounds(flat)
-        model = str(flat.get("plant.model", experiment.SPECS["plant.model"].default))
-    except (ParamsFileError, experiment.ConfigError) as err:
-        ap.error(" ".join(str(err).split()))
+    base, (plant, prior_rho, model) = load_base(ap, args.base, _prior)
     try:
         record = read_plant_record(args.input)
     except MeasurementError as err:
@@ -132,17 +130,12 @@ def main(argv: list[str] | None = None) -> int:
                                noise_x=(d1, d2) if with_box else None, noise_u=du,
                                prior_rho=prior_rho, windows=args.windows,
                                jerk_bound=args.jerk_bound)
-        values = {f"plant.{k}": v for k, v in ident.estimate.items()}
-        if ident.box is not None:
-            values.update({f"rho.{k}": v for k, v in ident.half_widths().items()})
-        sections = identified_sections(base, values)
-        for node in NODES:
-            experiment.check(node_params(sections, node), node)
     except PlantIdentifyError as err:
         ap.error(f"{args.input}: {err}")
-    except experiment.ConfigError as err:
-        ap.error(f"{args.input}: the identified parameters do not make a valid file with "
-                 f"{args.base}: {err}")
+    values = {f"plant.{k}": v for k, v in ident.estimate.items()}
+    if ident.box is not None:
+        values.update({f"rho.{k}": v for k, v in ident.half_widths().items()})
+    sections = identified_sections(ap, args, base, values)
     seconds = time.perf_counter() - start
     data = summary(record, ident, model, seconds)
     reasons = list(ident.notes)
@@ -152,15 +145,12 @@ def main(argv: list[str] | None = None) -> int:
                        "samples, so the held-u model of the strips does not hold")
     banner = "; ".join(reasons)
     data["consistent"] = not banner
-    out.mkdir(parents=True, exist_ok=True)
-    head = (f"# Identified by hyst-vsc identify-plant from {Path(args.input).name} "
-            f"({len(record)} samples, model {model}); plant.* = "
-            + ("the guaranteed box's centre, rho.* its half widths for the noise bounds "
-               f"x1 {d1:g}, x2 {d2:g}, u {du:g}" if ident.box is not None else
-               "the fit; rho.* copied from the base (no noise bounds: no box)")
-            + f".\n# Everything else copied from {Path(args.base).name}.\n")
-    (out / "identified.yaml").write_text(head + dump_params_file(sections))
-    (out / "identify_plant.json").write_text(json_text(data) + "\n")
+    write_identified(out, "hyst-vsc identify-plant", args, sections,
+                     f"{len(record)} samples, model {model}", "plant.* = " + (
+                         "the guaranteed box's centre, rho.* its half widths for the noise "
+                         f"bounds x1 {d1:g}, x2 {d2:g}, u {du:g}" if ident.box is not None
+                         else "the fit; rho.* copied from the base (no noise bounds: no box)"),
+                     "identify_plant.json", data)
     if not args.no_plot:
         from ..plotting.identify_plant import identify_plant_figure
 
@@ -171,15 +161,19 @@ def main(argv: list[str] | None = None) -> int:
             title=f"hyst-vsc identify-plant: {Path(args.input).name} ({model})"
                   + (f", noise bounds x1 {d1:g}, x2 {d2:g}, u {du:g}" if with_box else ""))
     _print_table(ident, prior_rho)
-    if ident.box is None:
-        print("note: no noise bounds given: identified.yaml keeps the base file's rho.*; "
-              "give bounds on the measurement errors (--noise-x1/-x2/-u) to get a "
-              "guaranteed box", file=sys.stderr)
-    if banner:
-        print(f"hyst-vsc identify-plant: warning: {banner}", file=sys.stderr)
-    print(f"wrote {out}/identified.yaml, identify_plant.json"
-          + ("" if args.no_plot else ", identify_plant.png") + f" ({seconds:.2f} s)")
-    return 1 if banner else 0
+    return report_identified(
+        "hyst-vsc identify-plant", out, ["identified.yaml", "identify_plant.json"]
+        + ([] if args.no_plot else ["identify_plant.png"]), seconds, banner,
+        "" if ident.box is not None else "no noise bounds given: identified.yaml keeps the "
+        "base file's rho.*; give bounds on the measurement errors (--noise-x1/-x2/-u) to "
+        "get a guaranteed box")
+
+
+def _prior(base: dict[str, dict[str, Any]]) -> tuple[Any, dict[str, float], str]:
+    """The base file's nominal plant, its prior box (rho.*) and its model name."""
+    flat = node_params(base, "plant")
+    return (experiment.plant_nominal(flat), experiment.plant_bounds(flat),
+            str(flat.get("plant.model", experiment.SPECS["plant.model"].default)))
 
 
 def _print_table(ident: PlantIdentification, prior_rho: dict[str, float]) -> None:
