@@ -41,14 +41,7 @@ from ..core.identify_plant import (
 )
 from ..io.measurements import MeasurementError, PlantRecord, read_plant_record
 from ..io.yaml_config import node_params
-from ._common import (
-    check_outputs,
-    command_parser,
-    identified_sections,
-    load_base,
-    report_identified,
-    write_identified,
-)
+from . import _common as common
 
 
 def _windows(text: str) -> tuple[int, ...]:
@@ -94,7 +87,7 @@ def summary(record: PlantRecord, ident: PlantIdentification, model: str,
 
 def main(argv: list[str] | None = None) -> int:
     """``hyst-vsc identify-plant``; exit code 0, 1 (not to be trusted) or 2 (bad input)."""
-    ap = command_parser("hyst-vsc identify-plant", __doc__)
+    ap = common.command_parser("hyst-vsc identify-plant", __doc__)
     ap.add_argument("input", help="run log (bag directory or .mcap) or CSV with header "
                                   "t,x1,x2,u")
     ap.add_argument("--out", type=output_dir, required=True, help="output directory")
@@ -113,8 +106,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-plot", action="store_true", help="do not write identify_plant.png")
     ap.add_argument("--force", action="store_true", help="overwrite an existing output")
     args = ap.parse_args(argv)
-    (out,) = check_outputs(ap, [args.out], args.force)
-    base, (plant, prior_rho, model) = load_base(ap, args.base, _prior)
+    (out,) = common.check_outputs(ap, [args.out], args.force)
+    base, (plant, prior_rho, model) = common.load_base(ap, args.base, _prior)
     try:
         record = read_plant_record(args.input)
     except MeasurementError as err:
@@ -135,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     values = {f"plant.{k}": v for k, v in ident.estimate.items()}
     if ident.box is not None:
         values.update({f"rho.{k}": v for k, v in ident.half_widths().items()})
-    sections = identified_sections(ap, args, base, values)
+    sections = common.identified_sections(ap, args, base, values)
     seconds = time.perf_counter() - start
     data = summary(record, ident, model, seconds)
     reasons = list(ident.notes)
@@ -145,12 +138,12 @@ def main(argv: list[str] | None = None) -> int:
                        "samples, so the held-u model of the strips does not hold")
     banner = "; ".join(reasons)
     data["consistent"] = not banner
-    write_identified(out, "hyst-vsc identify-plant", args, sections,
-                     f"{len(record)} samples, model {model}", "plant.* = " + (
-                         "the guaranteed box's centre, rho.* its half widths for the noise "
-                         f"bounds x1 {d1:g}, x2 {d2:g}, u {du:g}" if ident.box is not None
-                         else "the fit; rho.* copied from the base (no noise bounds: no box)"),
-                     "identify_plant.json", data)
+    common.write_identified(
+        out, "hyst-vsc identify-plant", args, sections, f"{len(record)} samples, model {model}",
+        "plant.* = " + ("the guaranteed box's centre, rho.* its half widths for the noise "
+                        f"bounds x1 {d1:g}, x2 {d2:g}, u {du:g}" if ident.box is not None
+                        else "the fit; rho.* copied from the base (no noise bounds: no box)"),
+        "identify_plant.json", data)
     if not args.no_plot:
         from ..plotting.identify_plant import identify_plant_figure
 
@@ -161,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
             title=f"hyst-vsc identify-plant: {Path(args.input).name} ({model})"
                   + (f", noise bounds x1 {d1:g}, x2 {d2:g}, u {du:g}" if with_box else ""))
     _print_table(ident, prior_rho)
-    return report_identified(
+    return common.report_identified(
         "hyst-vsc identify-plant", out, ["identified.yaml", "identify_plant.json"]
         + ([] if args.no_plot else ["identify_plant.png"]), seconds, banner,
         "" if ident.box is not None else "no noise bounds given: identified.yaml keeps the "
