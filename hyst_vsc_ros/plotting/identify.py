@@ -21,6 +21,7 @@ from ..core.identify import LINES, Identification
 from ..core.identify_path import SEGMENT_LABELS
 from .figures import SEGMENT_COLORS, add_banner
 from .loop import plot_characteristic
+from .style import save
 
 __all__ = ["envelope", "identify_figure", "thin_plane"]
 
@@ -147,7 +148,4 @@ def identify_figure(t: np.ndarray, v: np.ndarray, u: np.ndarray, ident: Identifi
         fig.suptitle(title)
     if banner:
         add_banner(fig, banner)
-    out = Path(out_png)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    return out
+    return save(fig, out_png)

@@ -17,6 +17,7 @@ from matplotlib.figure import Figure
 from ..core.identify_plant import PlantIdentification
 from .figures import add_banner
 from .identify import envelope
+from .style import save
 
 __all__ = ["identify_plant_figure"]
 
@@ -75,7 +76,4 @@ def identify_plant_figure(t: np.ndarray, x: np.ndarray, u: np.ndarray,
         fig.suptitle(title)
     if banner:
         add_banner(fig, banner)
-    out = Path(out_png)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    return out
+    return save(fig, out_png)
