@@ -16,6 +16,8 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,35 +38,34 @@ class MeasurementError(ValueError):
     """The record breaks a rule; the message names the file and the rule."""
 
 
-@dataclass
-class Record:
-    """A measured actuator record: times [s] from the first sample, inputs, outputs."""
+@dataclass(kw_only=True)
+class _Measured:
+    """What every record has: times, the file read, its kind and the log's config."""
 
-    t: np.ndarray
+    source: str
+    kind: str  # "csv" or "log"
+    config: dict[str, Any] = field(default_factory=dict)
+    t: np.ndarray  # [s] from the first sample
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+@dataclass(kw_only=True)
+class Record(_Measured):
+    """A measured actuator record: times t, inputs v, outputs u."""
+
     v: np.ndarray
     u: np.ndarray
-    source: str
-    kind: str  # "csv" or "log"
-    config: dict[str, Any] = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return len(self.t)
 
 
-@dataclass
-class PlantRecord:
-    """A measured plant record: times [s] from the first sample, states (K, 2), and the
-    inputs u (K - 1,), u[k] held from t[k] to t[k + 1]."""
+@dataclass(kw_only=True)
+class PlantRecord(_Measured):
+    """A measured plant record: times t, states x (K, 2), and the inputs u (K - 1,),
+    u[k] held from t[k] to t[k + 1]."""
 
-    t: np.ndarray
     x: np.ndarray
     u: np.ndarray
-    source: str
-    kind: str  # "csv" or "log"
-    config: dict[str, Any] = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return len(self.t)
 
 
 def _check(path: Path, t: np.ndarray, v: np.ndarray, u: np.ndarray, rows: str,
@@ -133,7 +134,7 @@ def _read_csv(path: Path) -> Record:
     arr = _csv_columns(path, _COLUMNS)
     t, v, u = arr[:, 0], arr[:, 1], arr[:, 2]
     _check(path, t, v, u, "data row")
-    return Record(t - t[0], v, u, str(path), "csv")
+    return Record(t=t - t[0], v=v, u=u, source=str(path), kind="csv")
 
 
 def _open_log(path: Path) -> Any:
@@ -155,39 +156,40 @@ def _log_config(reader: Any) -> dict[str, Any]:
         return {}
 
 
-def _read_log(path: Path) -> Record:
+def _log_topic(path: Path, name: str, what: str) -> tuple[Any, str]:
+    """The open log and its topic ``.../name`` (the first, in any namespace)."""
     reader = _open_log(path)
-    suffix = "/" + topics.ACTUATOR_STATE
-    found = sorted(t for t in reader.topics() if t.endswith(suffix))
+    found = sorted(t for t in reader.topics() if t.endswith("/" + name))
     if not found:
         present = ", ".join(sorted(reader.topics())) or "none"
-        raise MeasurementError(f"{path}: no {suffix} topic (the actuator's v, u); topics "
-                               f"present: {present}")
+        raise MeasurementError(f"{path}: no /{name} topic ({what}); topics present: "
+                               f"{present}")
+    return reader, found[0]
+
+
+def _read_log(path: Path) -> Record:
+    reader, topic = _log_topic(path, topics.ACTUATOR_STATE, "the actuator's v, u")
     rows, stamps = [], []
-    for item in reader.messages([found[0]]):
+    for item in reader.messages([topic]):
         data = list(item.message.data)
         if len(data) >= 2:
             rows.append(data[:2])
             stamps.append(item.log_time_ns)
     arr = np.asarray(rows, dtype=float).reshape(-1, 2)
     t = (np.asarray(stamps, dtype=np.int64) - (stamps[0] if stamps else 0)) * 1e-9
-    _check(path, t, arr[:, 0], arr[:, 1], f"{found[0]} message")
-    return Record(t, arr[:, 0], arr[:, 1], str(path), "log", _log_config(reader))
+    _check(path, t, arr[:, 0], arr[:, 1], f"{topic} message")
+    return Record(t=t, v=arr[:, 0], u=arr[:, 1], source=str(path), kind="log",
+                  config=_log_config(reader))
 
 
 _PLANT_COLUMNS = ("t", "x1", "x2", "u")
 
 
 def _read_plant_log(path: Path) -> PlantRecord:
-    reader = _open_log(path)
-    suffix = "/" + topics.JOINT_STATES
-    found = sorted(t for t in reader.topics() if t.endswith(suffix))
-    if not found:
-        present = ", ".join(sorted(reader.topics())) or "none"
-        raise MeasurementError(f"{path}: no {suffix} topic (the plant's x1, x2 and the u "
-                               f"it applied); topics present: {present}")
+    reader, topic = _log_topic(path, topics.JOINT_STATES,
+                               "the plant's x1, x2 and the u it applied")
     rows = []
-    for item in reader.messages([found[0]]):
+    for item in reader.messages([topic]):
         m = item.message
         stamp = m.header.stamp
         if len(m.position) and len(m.velocity) and len(m.effort):
@@ -196,17 +198,17 @@ def _read_plant_log(path: Path) -> PlantRecord:
     stamps = np.array([r[0] for r in rows], dtype=np.int64)
     arr = np.array([r[1:] for r in rows], dtype=float).reshape(-1, 3)
     t = (stamps - (stamps[0] if len(stamps) else 0)) * 1e-9
-    _check(path, t, arr[:, 0], arr[:, 1], f"{found[0]} message", ("t", "x1", "x2", "u"),
-           (arr[:, 2],))
+    _check(path, t, arr[:, 0], arr[:, 1], f"{topic} message", _PLANT_COLUMNS, (arr[:, 2],))
     # the effort of state k + 1 is the u applied from state k to state k + 1
-    return PlantRecord(t, arr[:, :2], arr[1:, 2], str(path), "log", _log_config(reader))
+    return PlantRecord(t=t, x=arr[:, :2], u=arr[1:, 2], source=str(path), kind="log",
+                       config=_log_config(reader))
 
 
 def _read_plant_csv(path: Path) -> PlantRecord:
     arr = _csv_columns(path, _PLANT_COLUMNS)
     t = arr[:, 0]
     _check(path, t, arr[:, 1], arr[:, 2], "data row", _PLANT_COLUMNS, (arr[:, 3],))
-    return PlantRecord(t - t[0], arr[:, 1:3], arr[:-1, 3], str(path), "csv")
+    return PlantRecord(t=t - t[0], x=arr[:, 1:3], u=arr[:-1, 3], source=str(path), kind="csv")
 
 
 def _is_log(path: Path) -> bool:
@@ -265,6 +267,22 @@ def write_csv(path: str | Path, t: np.ndarray, v: np.ndarray, u: np.ndarray | No
     return path
 
 
+@contextmanager
+def _log_writer(path: str | Path, overwrite: bool, config: dict[str, Any],
+                names: tuple[str, ...]) -> Iterator[Any]:
+    """A run-log writer with the topics ``names`` and ``config`` as its
+    ``hyst_vsc_ros.config`` record (kind offline), closed at the end."""
+    from .bag import BagWriter
+    from .runlog import CONFIG_RECORD, LIBRARY, abs_topic
+
+    with BagWriter(path, overwrite=overwrite, library=LIBRARY) as bag:
+        for name in names:
+            bag.add_topic(abs_topic(name), topics.TYPES[name])
+        bag.add_metadata(CONFIG_RECORD, {"kind": "offline",
+                                         "config": json.dumps(config, default=str)})
+        yield bag
+
+
 def write_record_log(path: str | Path, t: np.ndarray, v: np.ndarray, u: np.ndarray,
                      config: dict[str, Any], *, region: np.ndarray | None = None,
                      overwrite: bool = False) -> Path:
@@ -275,15 +293,11 @@ def write_record_log(path: str | Path, t: np.ndarray, v: np.ndarray, u: np.ndarr
     region code of each state (``actuator/state``'s field; NaN if not given) and
     t_state the sample time.
     """
-    from .bag import BagWriter
-    from .runlog import CONFIG_RECORD, LIBRARY, abs_topic, diag_layout
+    from .runlog import abs_topic, diag_layout
 
     region = np.full(len(t), math.nan) if region is None else np.asarray(region, float)
-    with BagWriter(path, overwrite=overwrite, library=LIBRARY) as bag:
-        for name in (topics.V, topics.U, topics.ACTUATOR_STATE):
-            bag.add_topic(abs_topic(name), topics.TYPES[name])
-        bag.add_metadata(CONFIG_RECORD, {"kind": "offline",
-                                         "config": json.dumps(config, default=str)})
+    with _log_writer(path, overwrite, config, (topics.V, topics.U, topics.ACTUATOR_STATE)
+                     ) as bag:
         layout = diag_layout(topics.ACTUATOR_STATE_FIELDS)
         for k in range(len(t)):
             t_ns = round(float(t[k]) * 1e9)
@@ -302,14 +316,10 @@ def write_plant_log(path: str | Path, t: np.ndarray, x: np.ndarray, u: np.ndarra
     it (stamp t_k, position x1, velocity x2, effort = the u applied before the state:
     u[k - 1], 0 for the first), with ``config`` as the ``hyst_vsc_ros.config`` record
     (e.g. ``true_plant``); :func:`read_plant_record` reads it back."""
-    from .bag import BagWriter
-    from .runlog import CONFIG_RECORD, LIBRARY, abs_topic
+    from .runlog import abs_topic
 
     topic = abs_topic(topics.JOINT_STATES)
-    with BagWriter(path, overwrite=overwrite, library=LIBRARY) as bag:
-        bag.add_topic(topic, topics.TYPES[topics.JOINT_STATES])
-        bag.add_metadata(CONFIG_RECORD, {"kind": "offline",
-                                         "config": json.dumps(config, default=str)})
+    with _log_writer(path, overwrite, config, (topics.JOINT_STATES,)) as bag:
         for k in range(len(t)):
             t_ns = round(float(t[k]) * 1e9)
             bag.write_msg(topic, {
