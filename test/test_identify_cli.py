@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from cli_checks import assert_refused, log_of_v_only
 
 from hyst_vsc_ros import cli
 from hyst_vsc_ros.core.hysteresis import PARAM_NAMES, HysteresisParams
-from hyst_vsc_ros.io.bag import BagWriter
 from hyst_vsc_ros.io.yaml_config import load_params_file, node_params
 from hyst_vsc_ros.offline import Run
 
@@ -120,26 +120,15 @@ def _rows(n: int, t=None, v=None) -> str:
 ])
 def test_bad_input_is_one_line_naming_the_rule_and_nothing_is_written(make, rule, tmp_path,
                                                                       capsys):
-    src = make(tmp_path)
     out = tmp_path / "out"
-    code = cli.main(["identify", str(src), "--base", str(FIG3), "--out", str(out)])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2
-    assert rule in err[-1], err
-    assert not any("Traceback" in line for line in err)
-    assert not out.exists()
+    assert_refused(["identify", str(make(tmp_path)), "--base", str(FIG3), "--out", str(out)],
+                   rule, out, capsys)
 
 
 def test_a_log_without_actuator_state_is_refused(tmp_path, capsys):
-    bag = tmp_path / "bag"
-    with BagWriter(bag) as w:
-        w.add_topic("/v", "std_msgs/msg/Float64")
-        for k in range(20):
-            w.write_msg("/v", {"data": float(k)}, k * 1000)
     out = tmp_path / "out"
-    assert cli.main(["identify", str(bag), "--base", str(FIG3), "--out", str(out)]) == 2
-    assert "no /actuator/state topic" in capsys.readouterr().err
-    assert not out.exists()
+    assert_refused(["identify", str(log_of_v_only(tmp_path / "bag")), "--base", str(FIG3),
+                    "--out", str(out)], "no /actuator/state topic", out, capsys)
 
 
 def test_an_existing_output_is_not_overwritten_without_force(excited, tmp_path, capsys):

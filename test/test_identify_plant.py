@@ -15,13 +15,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_checks import assert_refused, log_of_v_only
 
 from hyst_vsc_ros import cli
 from hyst_vsc_ros.core.identify_box import BoxError, strip_box
 from hyst_vsc_ros.core.identify_plant import PlantIdentifyError, identify_plant
 from hyst_vsc_ros.core.identify_plant_excitation import plant_record
 from hyst_vsc_ros.core.plants import PLANTS, Plant
-from hyst_vsc_ros.io.bag import BagWriter
 
 ROOT = Path(__file__).resolve().parents[1]
 FIG3 = ROOT / "config" / "fig3.yaml"
@@ -254,27 +254,15 @@ def _rows(n: int, t: np.ndarray | None = None) -> str:
 ])
 def test_bad_input_is_one_line_naming_the_rule_and_nothing_is_written(make, rule, tmp_path,
                                                                       capsys):
-    src = make(tmp_path)
     out = tmp_path / "out"
-    code = cli.main(["identify-plant", str(src), "--base", str(FIG3), "--out", str(out),
-                     "--noise-x2", "1e-3"])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2
-    assert rule in err[-1], err
-    assert not any("Traceback" in line for line in err)
-    assert not out.exists()
+    assert_refused(["identify-plant", str(make(tmp_path)), "--base", str(FIG3), "--out",
+                    str(out), "--noise-x2", "1e-3"], rule, out, capsys)
 
 
 def test_a_log_without_joint_states_is_refused(tmp_path, capsys):
-    bag = tmp_path / "bag"
-    with BagWriter(bag) as w:
-        w.add_topic("/v", "std_msgs/msg/Float64")
-        for k in range(20):
-            w.write_msg("/v", {"data": float(k)}, k * 1000)
     out = tmp_path / "out"
-    assert cli.main(["identify-plant", str(bag), "--base", str(FIG3), "--out", str(out)]) == 2
-    assert "no /joint_states topic" in capsys.readouterr().err
-    assert not out.exists()
+    assert_refused(["identify-plant", str(log_of_v_only(tmp_path / "bag")), "--base",
+                    str(FIG3), "--out", str(out)], "no /joint_states topic", out, capsys)
 
 
 def test_a_wall_clock_log_is_written_with_a_banner_and_exit_code_1(tmp_path, capsys):
