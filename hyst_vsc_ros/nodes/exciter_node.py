@@ -19,9 +19,7 @@ parameters: an error naming the rule, exit 2.
 from __future__ import annotations
 
 import json
-import signal
 import sys
-import threading
 import time
 from typing import Any
 
@@ -41,6 +39,7 @@ from ..core.hysteresis import PARAM_NAMES
 from ..core.uncertainty import OFFSET_KEYS, SLOPE_KEYS
 from .parameters import _coerce_overrides, _overrides, as_double, descriptor
 from .qos import control_qos
+from .spin import run_node
 from .start_gate import outputs_ready, required_readers
 
 __all__ = ["EXCITATION_TOPIC", "ExciterNode", "main"]
@@ -119,7 +118,8 @@ class ExciterNode(Node):
         self.spec = _spec(values)
         self.t, self.v = excitation(self.spec)
         self.k = 0
-        self.exit_code: int | None = None
+        self.exit_code = 0
+        self.finished = False  # the sequence is out: the process ends
         self.publisher = self.create_publisher(Float64, topics.V, control_qos())
         latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                              reliability=ReliabilityPolicy.RELIABLE,
@@ -154,7 +154,12 @@ class ExciterNode(Node):
         if self.k == len(self.v):
             self._timer.cancel()
             self.get_logger().info(f"done: {self.k} samples published")
-            self.exit_code = 0
+            self.finished = True
+
+    def destroy_node(self) -> None:
+        if not self.finished:
+            self.get_logger().warn(f"stopped after {self.k} of {len(self.v)} samples")
+        super().destroy_node()
 
 
 def _spec(values: dict[str, Any]) -> ExcitationSpec:
@@ -180,38 +185,7 @@ def _spec(values: dict[str, Any]) -> ExcitationSpec:
 def main(args: list[str] | None = None) -> int:
     """``ros2 run hyst_vsc_ros exciter [--ros-args ...]``: 0 when the sequence is out,
     0 on SIGINT/SIGTERM (stopped early, said in the log), 2 for invalid parameters."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.logging import get_logger
-    from rclpy.signals import SignalHandlerOptions
-
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in
-                (signal.SIGINT, signal.SIGTERM)}
-    node: ExciterNode | None = None
-    code = 0
-    executor = SingleThreadedExecutor()
-    try:
-        node = ExciterNode()
-        executor.add_node(node)
-        while not stop.is_set() and rclpy.ok() and node.exit_code is None:
-            executor.spin_once(timeout_sec=0.1)
-        if node.exit_code is None:
-            node.get_logger().warn(f"stopped after {node.k} of {len(node.v)} samples")
-        else:
-            code = node.exit_code
-    except experiment.ConfigError as err:
-        get_logger("exciter").error(f"invalid parameters: {err}")
-        code = 2
-    finally:
-        executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-    return code
+    return run_node(ExciterNode, args, "exciter", __doc__, own_params=_OWN)
 
 
 if __name__ == "__main__":

@@ -41,7 +41,7 @@ output (or ``ros2 param get`` the value back).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
 from typing import Any
 
 import yaml
@@ -143,12 +143,14 @@ def check_overrides(node: Node) -> None:
             raise ConfigError(unknown_key_message(name, where, experiment.SPECS))
 
 
-def check_param_rules(argv: Sequence[str]) -> None:
+def check_param_rules(argv: Sequence[str], own: Collection[str] = ()) -> None:
     """Every ``-p name:=value`` rule after ``--ros-args`` names a parameter and fits its spec.
 
     Needed because rcl keeps the file's value when a later ``-p`` changes its type (after
     a file with ``lambda: 7.0``, ``-p lambda:=fast`` leaves 7.0, silently).  Values are read
     as YAML, as rcl reads them; a ``node:name:=value`` rule is checked by ``name``.
+    ``own``: names of the node's parameters outside the specs (the exciter's), known here,
+    their values checked by the node's own descriptors when it declares them.
 
     Raises
     ------
@@ -167,9 +169,9 @@ def check_param_rules(argv: Sequence[str]) -> None:
             if not sep:
                 continue  # rcl rejects it itself
             name = name.rsplit(":", 1)[-1]
-            if not is_known(name, experiment.SPECS):
+            if not is_known(name, [*experiment.SPECS, *own]):
                 raise ConfigError(unknown_key_message(name, f"for {arg} {rule}",
-                                                      experiment.SPECS))
+                                                      [*experiment.SPECS, *own]))
             if name not in experiment.SPECS:
                 continue  # rclpy's own (use_sim_time, ...)
             try:

@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import signal
 import sys
 import threading
 import time
@@ -56,7 +55,7 @@ from .graph_guard import strangers
 from .messages import PARAMETER_EVENTS, ROSOUT, STAMP_TYPES, header_stamp_ns, message_class
 from .ros_args import check_ros_args
 from .run_parameters import RUN_NODES, RunParameters, run_config
-from .spin import make_executor
+from .spin import make_executor, stop_on_signals
 from .timing import degraded
 
 __all__ = [
@@ -571,12 +570,12 @@ def main(args: list[str] | None = None) -> int:
         compression=ns.compression, flush_period=ns.flush_period,
         config_timeout=ns.config_timeout, progress_period=ns.progress_period)
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
+    with stop_on_signals() as stop:
+        return _record(options, stop)
 
-    def on_signal(signum: int, frame: object) -> None:
-        stop.set()
 
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+def _record(options: RecorderOptions, stop: threading.Event) -> int:
+    """Build the node, record until ``stop``, the run's end or a refusal; the exit code."""
     node: RecorderNode | None = None
     executor = make_executor()
     code = 0
@@ -614,8 +613,6 @@ def main(args: list[str] | None = None) -> int:
                 executor.shutdown()
                 node.destroy_node()
         rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
     return code
 
 

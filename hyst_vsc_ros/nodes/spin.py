@@ -22,7 +22,8 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Collection, Iterable, Iterator
+from contextlib import contextmanager
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
@@ -41,7 +42,8 @@ from .parameters import check_param_rules
 from .ros_args import check_ros_args, usage, wants_help
 from .scheduling import MIDDLEWARE_NICE, renice_other_threads, set_fifo_priority
 
-__all__ = ["EXECUTOR_ENV", "EXECUTORS", "make_executor", "run_node", "run_nodes"]
+__all__ = ["EXECUTOR_ENV", "EXECUTORS", "make_executor", "run_node", "run_nodes",
+           "stop_on_signals"]
 
 #: Environment variable selecting the executor of every node process.
 EXECUTOR_ENV = "HYST_VSC_EXECUTOR"
@@ -86,16 +88,17 @@ def _apply_rt_priority(node: Node) -> None:
                               f" ({why})"))
 
 
-def _refuse_args(argv: list[str], name: str, doc: str, stray_ok: bool = False
-                 ) -> int | None:
+def _refuse_args(argv: list[str], name: str, doc: str, stray_ok: bool = False,
+                 own_params: Collection[str] = ()) -> int | None:
     """The exit code for a command line that must not start the node (None: start it);
-    ``stray_ok``: arguments outside ``--ros-args`` are the caller's (already parsed)."""
+    ``stray_ok``: arguments outside ``--ros-args`` are the caller's (already parsed);
+    ``own_params``: the node's parameters outside the specs (``check_param_rules``)."""
     if wants_help(argv):
         print(usage(name, doc))
         return 0
     try:
         check_ros_args(argv)
-        check_param_rules(argv)
+        check_param_rules(argv, own_params)
         stray = remove_ros_args(argv)[1:]
     except ConfigError as err:
         print(f"{name}: error: {err}", file=sys.stderr)
@@ -110,16 +113,34 @@ def _refuse_args(argv: list[str], name: str, doc: str, stray_ok: bool = False
     return None
 
 
+@contextmanager
+def stop_on_signals() -> Iterator[threading.Event]:
+    """An event that SIGINT and SIGTERM set while in the block (rclpy's handlers are not
+    installed); the previous handlers are back after it."""
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: object) -> None:
+        stop.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
-             name: str = "hyst_vsc", doc: str = "") -> int:
+             name: str = "hyst_vsc", doc: str = "", own_params: Collection[str] = ()) -> int:
     """Init rclpy, build the node, spin until SIGINT/SIGTERM; the exit code of ``main``
     (:func:`run_nodes` with one node)."""
-    return run_nodes(lambda: [make_node()], args, name, doc)
+    return run_nodes(lambda: [make_node()], args, name, doc, own_params=own_params)
 
 
 def run_nodes(make_nodes: Callable[[], Iterable[Node]], args: list[str] | None = None,
               name: str = "hyst_vsc", doc: str = "", *, stray_ok: bool = False,
-              before_destroy: Callable[[list[Node], Executor], None] | None = None) -> int:
+              before_destroy: Callable[[list[Node], Executor], None] | None = None,
+              own_params: Collection[str] = ()) -> int:
     """Init rclpy, build the nodes into one executor, spin until SIGINT/SIGTERM, a node
     that stopped itself (``exit_code``) or every node's run is over (``finished``).
 
@@ -134,7 +155,7 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args: list[str] | None =
     from rclpy.signals import SignalHandlerOptions
 
     argv = list(sys.argv if args is None else args)
-    refused = _refuse_args(argv, name, doc, stray_ok)
+    refused = _refuse_args(argv, name, doc, stray_ok, own_params)
     if refused is not None:
         return refused
     try:
@@ -142,48 +163,41 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args: list[str] | None =
     except RCLError as err:  # e.g. a parameter file rcl cannot parse
         print(f"{name}: error: invalid ROS arguments: {_first_line(err)}", file=sys.stderr)
         return 2
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: object) -> None:
-        stop.set()
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    nodes: list[Node] = []
-    executor: Executor | None = None
-    code = 0
-    try:
-        executor = make_executor()
-        for node in make_nodes():  # kept as each one exists (a generator: destroyed below
-            # even when a later one fails)
-            nodes.append(node)
-        ranked = [n for n in nodes if n.has_parameter("rt_priority")]
-        if ranked:
-            _apply_rt_priority(ranked[0])
-        for node in nodes:
-            executor.add_node(node)
-        while (not stop.is_set() and rclpy.ok()
-               and not any(getattr(n, "exit_code", 0) for n in nodes)
-               and not all(getattr(n, "finished", False) for n in nodes)):
-            executor.spin_once(timeout_sec=0.1)
-        # a node that stopped itself says why
-        code = max((int(getattr(n, "exit_code", 0)) for n in nodes), default=0)
-        if before_destroy is not None:
-            before_destroy(nodes, executor)
-    except ConfigError as err:
-        get_logger(name).error(f"invalid parameters: {err}")
-        code = 2
-    except (RCLError, InvalidTopicNameException, InvalidNodeNameException,
-            InvalidNamespaceException) as err:  # a name rcl refuses when it is used
-        get_logger(name).error(f"invalid ROS arguments: {_first_line(err)}")
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        for node in reversed(nodes):
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+    with stop_on_signals() as stop:
+        nodes: list[Node] = []
+        executor: Executor | None = None
+        code = 0
+        try:
+            executor = make_executor()
+            for node in make_nodes():  # kept as each one exists (a generator: destroyed below
+                # even when a later one fails)
+                nodes.append(node)
+            ranked = [n for n in nodes if n.has_parameter("rt_priority")]
+            if ranked:
+                _apply_rt_priority(ranked[0])
+            for node in nodes:
+                executor.add_node(node)
+            while (not stop.is_set() and rclpy.ok()
+                   and not any(getattr(n, "exit_code", 0) for n in nodes)
+                   and not all(getattr(n, "finished", False) for n in nodes)):
+                executor.spin_once(timeout_sec=0.1)
+            # a node that stopped itself says why
+            code = max((int(getattr(n, "exit_code", 0)) for n in nodes), default=0)
+            if before_destroy is not None:
+                before_destroy(nodes, executor)
+        except ConfigError as err:
+            get_logger(name).error(f"invalid parameters: {err}")
+            code = 2
+        except (RCLError, InvalidTopicNameException, InvalidNodeNameException,
+                InvalidNamespaceException) as err:  # a name rcl refuses when it is used
+            get_logger(name).error(f"invalid ROS arguments: {_first_line(err)}")
+            code = 2
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            if executor is not None:
+                executor.shutdown()
+            for node in reversed(nodes):
+                node.destroy_node()
+            rclpy.try_shutdown()
     return code
