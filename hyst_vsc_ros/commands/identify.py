@@ -87,6 +87,7 @@ def summary(record: Record, ident: Identification, seconds: float) -> dict[str, 
         "residual": {"rms": float(np.sqrt(np.mean(ident.residual ** 2))),
                      "max_abs": float(np.max(np.abs(ident.residual)))},
         "refine": ident.refine, "notes": ident.notes,
+        "excitation": record.config.get("excitation"),
         "samples_per_line": {
             name: {"count": len(ident.samples(name)),
                    "ranges": _ranges(ident.samples(name))} for name in LINES},

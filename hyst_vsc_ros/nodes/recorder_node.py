@@ -51,6 +51,7 @@ from ..io.bag import BagError, BagWriter
 from ..io.bag.directory import check_replaceable
 from ..io.bag.qos import QosProfile, as_qos_profile
 from ..io.runlog import CONFIG_RECORD, LIBRARY, RUN_END_RECORD
+from .exciter_node import EXCITATION_TOPIC
 from .graph_guard import strangers
 from .messages import PARAMETER_EVENTS, ROSOUT, STAMP_TYPES, header_stamp_ns, message_class
 from .ros_args import check_ros_args
@@ -165,9 +166,11 @@ class RecorderNode(Node):
         self.finished = False  # the run is over: finish the bag and exit
         self.run_end: dict[str, Any] | None = None
         self.plant_status: dict[str, Any] = {}
+        self.excitation: dict[str, Any] | None = None
         latched = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(String, RUN_END_TOPIC, self._on_run_end, latched)
         self.create_subscription(String, topics.PLANT_STATUS, self._on_plant_status, latched)
+        self.create_subscription(String, EXCITATION_TOPIC, self._on_excitation, latched)
         for name in self._topic_list(options.topics):
             self._subscribe_or_defer(name)
         self._remote = RunParameters(self, RUN_NODES)
@@ -314,6 +317,18 @@ class RecorderNode(Node):
                                        "bag (the plant's exit_when_done)")
                 self.finished = True
 
+    def _on_excitation(self, msg: String) -> None:
+        """The exciter's spec: the configuration's ``excitation`` (rewritten if written)."""
+        try:
+            spec = json.loads(msg.data)
+        except ValueError:
+            self.get_logger().warn(f"ignoring an excitation spec that is not JSON: {msg.data!r}")
+            return
+        if isinstance(spec, dict) and spec != self.excitation:
+            self.excitation = spec
+            if self._config_written is not None:
+                self._write_config(self._remote.values())
+
     def _second_system(self) -> str:
         """Two publishers of one run topic it records ('' if none)."""
         for rel, owner in _OWNERS.items():
@@ -441,6 +456,8 @@ class RecorderNode(Node):
             params, start_ns=self._start_ns, namespace=self.get_namespace(),
             nodes=self._remote.fqns(), extra=self._remote.extras(),
             revision=self._revision)
+        if self.excitation is not None:
+            config["excitation"] = self.excitation
         for what, why in config["errors"].items():
             self.get_logger().warn(f"cannot derive {what} from the fetched parameters: {why}")
         self.bag.add_metadata(CONFIG_RECORD, {"kind": "ros", "config": json.dumps(config)})
