@@ -23,7 +23,14 @@ import numpy as np
 import yaml
 
 from .. import experiment
-from ..argtypes import CommandParser, params_file, positive_float, positive_int, worker_count
+from ..argtypes import (
+    CommandParser,
+    output_dir,
+    params_file,
+    positive_float,
+    positive_int,
+    worker_count,
+)
 from ..experiment import SPECS, ConfigError
 from ..io.yaml_config import (
     WILDCARD,
@@ -39,7 +46,8 @@ if TYPE_CHECKING:
     from ..offline import Run
 
 __all__ = ["BAD_INPUT", "add_set_argument", "check_outputs", "command_parser", "fail",
-           "identified_sections", "json_text", "load_base", "load_run", "output_path",
+           "add_study_arguments", "identified_sections", "json_text", "load_base", "load_run",
+           "load_study", "output_path", "task_mapper",
            "params_parent", "parse_set", "probe_writable", "write_identified", "write_study"]
 
 #: Exceptions that mean "the input is wrong" (reported in one line, exit code 2).
@@ -130,9 +138,12 @@ def load_run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Run:
     return run
 
 
-def add_task_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--chunk``, ``--workers`` and ``--scheduler``: where the batches of runs go
-    (certify, design-map)."""
+def add_study_arguments(parser: argparse.ArgumentParser, name: str) -> None:
+    """What every study (certify, design-map) takes besides its own: ``--duration`` per
+    run, where the batches go (``--chunk``, ``--workers``, ``--scheduler``), ``--out`` for
+    ``<name>.json`` and ``.png``, ``--force`` and ``--set``."""
+    parser.add_argument("--duration", type=positive_float, default=3.0,
+                        help="seconds per run (3)")
     parser.add_argument("--chunk", type=positive_int, default=256,
                         help="runs per batch, one task each (256)")
     parser.add_argument("--workers", type=worker_count, default=1,
@@ -140,14 +151,27 @@ def add_task_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                         help="run the tasks on this Dask scheduler (see "
                              "docs/batch-and-dask.md)")
+    parser.add_argument("--out", type=output_dir, default=None,
+                        help=f"directory for {name}.json and .png")
+    parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    add_set_argument(parser)
 
 
-def check_scheduler_argument(args: argparse.Namespace) -> None:
-    """A ``--scheduler`` that cannot be reached raises (before anything is written)."""
+def load_study(args: argparse.Namespace) -> tuple[Run, Path | None]:
+    """The run of a study's ``params`` with ``--set`` and its checked ``--out`` (None if
+    not given); a bad duration or file, an output that exists or a ``--scheduler`` that
+    cannot be reached raises (before anything is written)."""
+    from ..offline import Run
+    from .limits import check_duration
+
+    check_duration(args.duration)
+    run = Run.from_file(args.params, parse_set(args.set))
+    out = output_path(args.out, args.force) if args.out else None
     if args.scheduler:
         from ..distributed import check_scheduler
 
         check_scheduler(args.scheduler)
+    return run, out
 
 
 def task_mapper(args: argparse.Namespace) -> Any:

@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 from .. import experiment
-from ..argtypes import non_negative_int, output_dir, params_file, positive_float
+from ..argtypes import non_negative_int, params_file, positive_float
 from ..core.batch_sim import simulate_batch
 from ..core.hysteresis import PARAM_NAMES
 from ..experiment import ConfigError
@@ -28,18 +28,8 @@ from ..offline import Run
 from ..params_spec import BOUND_MAX
 from ..progress import ProgressBar
 from ..studies.certify import SLIDING, certify, plan_cases
-from ._common import (
-    add_set_argument,
-    add_task_arguments,
-    check_scheduler_argument,
-    command_parser,
-    fail,
-    output_path,
-    parse_set,
-    task_mapper,
-    write_study,
-)
-from .limits import BATCH_BYTES_PER_STEP, RUN_SUMMARY_BYTES, check_duration, check_memory, steps
+from ._common import add_study_arguments, command_parser, fail, load_study, task_mapper, write_study
+from .limits import BATCH_BYTES_PER_STEP, RUN_SUMMARY_BYTES, check_memory, steps
 
 LAWS = ("theorem", "lemma", "smc", "pd")
 METHODS = ("bound", "bank")
@@ -83,8 +73,6 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--x1", type=_floats, default=(-1.0, 1.0), help="initial x1 grid (-1,1)")
     ap.add_argument("--x2", type=_floats, default=(-1.0, 1.0), help="initial x2 grid (-1,1)")
     ap.add_argument("--x-ref", type=_floats, default=(0.0, 0.5), help="set points (0,0.5)")
-    ap.add_argument("--duration", type=positive_float, default=3.0,
-                    help="seconds per run (3)")
     ap.add_argument("--tail-tol", type=positive_float, default=0.02,
                     help="success: |x1 - x_ref| <= this over the last second (0.02 rad)")
     ap.add_argument("--max-full", type=non_negative_int, default=256,
@@ -92,11 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "strength-3 design (256)")
     ap.add_argument("--seed", type=non_negative_int, default=0,
                     help="seed of the random draws (0)")
-    add_task_arguments(ap)
-    ap.add_argument("--out", type=output_dir, default=None,
-                    help="directory for certificate.json and .png")
-    ap.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    add_set_argument(ap)
+    add_study_arguments(ap, "certificate")
     return ap
 
 
@@ -125,11 +109,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     prog = "hyst-vsc certify"
     try:
-        check_duration(args.duration)
-        run = Run.from_file(args.params, parse_set(args.set))
-        out = output_path(args.out, args.force) if args.out else None
+        run, out = load_study(args)
         _check_size(args, run)
-        check_scheduler_argument(args)
         plan = plan_cases(run, n_random=args.runs, laws=args.law, methods=args.methods,
                           x1=args.x1, x2=args.x2, x_ref=args.x_ref, seed=args.seed,
                           max_full=args.max_full)

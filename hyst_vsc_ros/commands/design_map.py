@@ -20,29 +20,17 @@ import numpy as np
 
 from ..argtypes import (
     non_negative_int,
-    output_dir,
     params_file,
     positive_float,
     positive_int,
 )
 from ..core.batch_sim import simulate_batch
 from ..experiment import ConfigError
-from ..offline import Run
 from ..params_spec import BOUND_MAX
 from ..progress import ProgressBar
 from ..studies.design_map import design_map, grid
-from ._common import (
-    add_set_argument,
-    add_task_arguments,
-    check_scheduler_argument,
-    command_parser,
-    fail,
-    output_path,
-    parse_set,
-    task_mapper,
-    write_study,
-)
-from .limits import BATCH_BYTES_PER_STEP, RUN_SUMMARY_BYTES, check_duration, check_memory, steps
+from ._common import add_study_arguments, command_parser, fail, load_study, task_mapper, write_study
+from .limits import BATCH_BYTES_PER_STEP, RUN_SUMMARY_BYTES, check_memory, steps
 
 
 def _grid(spec: str) -> np.ndarray:
@@ -81,19 +69,13 @@ def build_parser() -> argparse.ArgumentParser:
                     help="λ grid START:STOP:NUM (2:12:11)")
     ap.add_argument("--epsilon", dest="epsilons", type=_grid, default="0:0.2:11",
                     help="ε grid START:STOP:NUM (0:0.2:11)")
-    ap.add_argument("--duration", type=positive_float, default=3.0,
-                    help="seconds per run (3)")
     ap.add_argument("--draws", type=positive_int, default=1,
                     help="TRUE parameter draws per grid point, worst kept (1: the file's)")
     ap.add_argument("--seed", type=non_negative_int, default=0,
                     help="first seed when --draws > 1 (0)")
     ap.add_argument("--band", type=positive_float, default=0.02,
                     help="settling band |x1 - x_ref| [rad] (0.02)")
-    add_task_arguments(ap)
-    ap.add_argument("--out", type=output_dir, default=None,
-                    help="directory for design_map.json and .png")
-    ap.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    add_set_argument(ap)
+    add_study_arguments(ap, "design_map")
     return ap
 
 
@@ -104,16 +86,13 @@ def main(argv: list[str] | None = None) -> int:
         lambdas, epsilons = args.lambdas, args.epsilons
         if (lambdas <= 0).any() or (epsilons < 0).any():
             raise ValueError("need lambda > 0 and epsilon >= 0 on the whole grid")
-        check_duration(args.duration)
-        run = Run.from_file(args.params, parse_set(args.set))
-        out = output_path(args.out, args.force) if args.out else None
+        run, out = load_study(args)
         n = len(lambdas) * len(epsilons) * args.draws
         n_steps = steps(args.duration, 1.0 / run.control_period)
         check_memory(f"{n:,} runs of {n_steps:,} steps", n * RUN_SUMMARY_BYTES
                      + min(args.chunk, n) * n_steps * BATCH_BYTES_PER_STEP * args.workers,
                      "a coarser grid, fewer --draws, a shorter --duration or a smaller "
                      "--chunk")
-        check_scheduler_argument(args)
     except (ConfigError, ValueError, FileExistsError, OSError, ImportError,
             argparse.ArgumentTypeError) as err:
         return fail(prog, err)
