@@ -47,8 +47,8 @@ if TYPE_CHECKING:
 
 __all__ = ["BAD_INPUT", "add_set_argument", "check_outputs", "command_parser", "fail",
            "add_study_arguments", "identified_sections", "json_text", "load_base", "load_run",
-           "load_study", "output_path", "task_mapper",
-           "params_parent", "parse_set", "probe_writable", "write_identified", "write_study"]
+           "load_study", "output_path",
+           "params_parent", "parse_set", "probe_writable", "write_identified", "finish_study"]
 
 #: Exceptions that mean "the input is wrong" (reported in one line, exit code 2).
 BAD_INPUT: tuple[type[Exception], ...] = (ConfigError, ValueError, FileExistsError,
@@ -157,30 +157,24 @@ def add_study_arguments(parser: argparse.ArgumentParser, name: str) -> None:
     add_set_argument(parser)
 
 
-def load_study(args: argparse.Namespace) -> tuple[Run, Path | None]:
-    """The run of a study's ``params`` with ``--set`` and its checked ``--out`` (None if
-    not given); a bad duration or file, an output that exists or a ``--scheduler`` that
-    cannot be reached raises (before anything is written)."""
+def load_study(args: argparse.Namespace) -> tuple[Run, Path | None, Any]:
+    """The run of a study's ``params`` with ``--set``, its checked ``--out`` (None if not
+    given) and the mapper of ``--scheduler`` / ``--workers`` (None: the tasks run here);
+    a bad duration or file, an output that exists or a ``--scheduler`` that cannot be
+    reached raises (before anything is written)."""
     from ..offline import Run
     from .limits import check_duration
 
     check_duration(args.duration)
     run = Run.from_file(args.params, parse_set(args.set))
     out = output_path(args.out, args.force) if args.out else None
+    if not (args.scheduler or args.workers > 1):
+        return run, out, None
+    from ..distributed import ChunkMapper, check_scheduler
+
     if args.scheduler:
-        from ..distributed import check_scheduler
-
         check_scheduler(args.scheduler)
-    return run, out
-
-
-def task_mapper(args: argparse.Namespace) -> Any:
-    """The mapper of ``--scheduler`` / ``--workers``, or None: the tasks run here."""
-    if args.scheduler or args.workers > 1:
-        from ..distributed import ChunkMapper
-
-        return ChunkMapper(args.scheduler, args.workers)
-    return None
+    return run, out, ChunkMapper(args.scheduler, args.workers)
 
 
 def probe_writable(path: str | Path) -> None:
@@ -249,15 +243,26 @@ def json_text(data: Any) -> str:
     return json.dumps(_finite_or_none(data), indent=1, default=str, allow_nan=False)
 
 
-def write_study(out: Path, name: str, study: Any, args: argparse.Namespace, run: Run,
-                figure: Any, title: str) -> None:
-    """A study's ``<name>.json`` (its ``as_dict()`` with the parameter file and the
-    overrides) and ``<name>.png`` (``figure(study, path, title=...)``) in ``out``."""
+def finish_study(out: Path | None, name: str, study: Any, args: argparse.Namespace, run: Run,
+                 figure: str, title: str, engine: str = "") -> None:
+    """The study's wall-time line on stderr and, with ``--out``, its ``<name>.json`` (its
+    ``as_dict()`` with the parameter file and the overrides) and ``<name>.png``
+    (``figure``: ``module.function`` of :mod:`hyst_vsc_ros.plotting`, imported only then,
+    called as ``function(study, path, title=title)``)."""
+    where = args.scheduler or f"{args.workers} local process(es)"
+    print(f"wall time {study.wall_time:.1f} s ({engine + ', ' if engine else ''}{where})",
+          file=sys.stderr)
+    if out is None:
+        return
+    import importlib
+
+    module, function = figure.rsplit(".", 1)
+    draw = getattr(importlib.import_module(f"..plotting.{module}", __package__), function)
     out.mkdir(parents=True, exist_ok=True)
     data = study.as_dict()
     data.update({"params_file": str(args.params), "overrides": run.overrides})
     (out / f"{name}.json").write_text(json_text(data))
-    png = figure(study, out / f"{name}.png", title=title)
+    png = draw(study, out / f"{name}.png", title=title)
     print(f"wrote {out / f'{name}.json'} and {png}", file=sys.stderr)
 
 

@@ -28,7 +28,7 @@ from ..offline import Run
 from ..params_spec import BOUND_MAX
 from ..progress import ProgressBar
 from ..studies.certify import SLIDING, certify, plan_cases
-from ._common import add_study_arguments, command_parser, fail, load_study, task_mapper, write_study
+from ._common import add_study_arguments, command_parser, fail, finish_study, load_study
 from .limits import BATCH_BYTES_PER_STEP, RUN_SUMMARY_BYTES, check_memory, steps
 
 LAWS = ("theorem", "lemma", "smc", "pd")
@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     prog = "hyst-vsc certify"
     try:
-        run, out = load_study(args)
+        run, out, mapper = load_study(args)
         _check_size(args, run)
         plan = plan_cases(run, n_random=args.runs, laws=args.law, methods=args.methods,
                           x1=args.x1, x2=args.x2, x_ref=args.x_ref, seed=args.seed,
@@ -123,7 +123,6 @@ def main(argv: list[str] | None = None) -> int:
           f"states x {len(args.x_ref)} set points", file=sys.stderr)
     n = len(plan.cases)
     bar = ProgressBar(n, label="certify")
-    mapper = task_mapper(args)
 
     def progress(done: int, total: int) -> None:  # run-samples here, chunks elsewhere
         bar(done * n // max(total, 1), n)
@@ -144,13 +143,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{int(d['success_differs'])}, max |d final error| "
               f"{d['final_error.max_abs_diff']:.3g}, mean d(v_r^max - v) "
               f"{d['v_r_max_minus_v.mean_diff']:.3g}")
-    where = args.scheduler or f"{args.workers} local process(es)"
-    print(f"wall time {cert.wall_time:.1f} s ({cert.engine}, {where})", file=sys.stderr)
-    if out is not None:
-        from ..plotting.certify import certificate_figure
-
-        write_study(out, "certificate", cert, args, run, certificate_figure,
-                    f"{Path(args.params).name}: robustness certificate")
+    finish_study(out, "certificate", cert, args, run, "certify.certificate_figure",
+                 f"{Path(args.params).name}: robustness certificate", cert.engine)
     paper_failed = [r for r in cert.failures() if r["law"] in SLIDING]
     return 1 if paper_failed else 0
 

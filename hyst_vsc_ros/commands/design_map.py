@@ -29,7 +29,7 @@ from ..experiment import ConfigError
 from ..params_spec import BOUND_MAX
 from ..progress import ProgressBar
 from ..studies.design_map import design_map, grid
-from ._common import add_study_arguments, command_parser, fail, load_study, task_mapper, write_study
+from ._common import add_study_arguments, command_parser, fail, finish_study, load_study
 from .limits import BATCH_BYTES_PER_STEP, RUN_SUMMARY_BYTES, check_memory, steps
 
 
@@ -86,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         lambdas, epsilons = args.lambdas, args.epsilons
         if (lambdas <= 0).any() or (epsilons < 0).any():
             raise ValueError("need lambda > 0 and epsilon >= 0 on the whole grid")
-        run, out = load_study(args)
+        run, out, mapper = load_study(args)
         n = len(lambdas) * len(epsilons) * args.draws
         n_steps = steps(args.duration, 1.0 / run.control_period)
         check_memory(f"{n:,} runs of {n_steps:,} steps", n * RUN_SUMMARY_BYTES
@@ -103,7 +103,6 @@ def main(argv: list[str] | None = None) -> int:
     def progress(done: int, total: int) -> None:
         bar(done * n // max(total, 1), n)
 
-    mapper = task_mapper(args)
     dm = design_map(run, args.law, lambdas, epsilons, simulate_batch, duration=args.duration,
                     n_draws=args.draws, seed=args.seed, band=args.band, chunk=args.chunk,
                     mapper=mapper, progress=progress)
@@ -113,13 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     for p in dm.front_points():
         print(f"{p['lambda']:8.3g} {p['epsilon']:8.3g} {p['final_error']:12.4g} "
               f"{p['chattering']:11.4g}")
-    where = args.scheduler or f"{args.workers} local process(es)"
-    print(f"wall time {dm.wall_time:.1f} s ({where})", file=sys.stderr)
-    if out is not None:
-        from ..plotting.design_map import design_map_figure
-
-        write_study(out, "design_map", dm, args, run, design_map_figure,
-                    f"{Path(args.params).name}: design map of {args.law}")
+    finish_study(out, "design_map", dm, args, run, "design_map.design_map_figure",
+                 f"{Path(args.params).name}: design map of {args.law}")
     return 1 if dm.diverged.any() else 0
 
 
