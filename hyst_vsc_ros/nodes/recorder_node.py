@@ -294,23 +294,29 @@ class RecorderNode(Node):
             self._subscribe(channel)
 
     # ---------------------------------------------------------------- timers
-    def _on_run_end(self, msg: String) -> None:
+    def _json_object(self, msg: String, what: str) -> dict[str, Any] | None:
+        """The JSON object ``msg`` holds, or None (with a warning naming ``what``, if any)."""
         try:
             info = json.loads(msg.data)
         except ValueError:
-            self.get_logger().warn(f"ignoring a run-end report that is not JSON: {msg.data!r}")
-            return
-        if isinstance(info, dict):
+            info = None
+        if not isinstance(info, dict):
+            if what:
+                self.get_logger().warn(f"ignoring {what} that is not a JSON object: "
+                                       f"{msg.data!r}")
+            return None
+        return info
+
+    def _on_run_end(self, msg: String) -> None:
+        info = self._json_object(msg, "a run-end report")
+        if info is not None:
             self.run_end = info
             self._status_dirty = True
             self._publish_status()
 
     def _on_plant_status(self, msg: String) -> None:
-        try:
-            info = json.loads(msg.data)
-        except ValueError:
-            return
-        if isinstance(info, dict):
+        info = self._json_object(msg, "")
+        if info is not None:
             self.plant_status = info
             if info.get("done") and info.get("exit_when_done") and not self.finished:
                 self.get_logger().info("the run is over (the plant says so); finishing the "
@@ -319,12 +325,8 @@ class RecorderNode(Node):
 
     def _on_excitation(self, msg: String) -> None:
         """The exciter's spec: the configuration's ``excitation`` (rewritten if written)."""
-        try:
-            spec = json.loads(msg.data)
-        except ValueError:
-            self.get_logger().warn(f"ignoring an excitation spec that is not JSON: {msg.data!r}")
-            return
-        if isinstance(spec, dict) and spec != self.excitation:
+        spec = self._json_object(msg, "an excitation spec")
+        if spec is not None and spec != self.excitation:
             self.excitation = spec
             if self._config_written is not None:
                 self._write_config(self._remote.values())
