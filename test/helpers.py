@@ -1,9 +1,11 @@
-"""Checks the identification commands' tests share: a refusal is one line, nothing written."""
+"""Helpers the tests of several files share (no ROS needed): a command's refusal, logs."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
+
+from mcap.reader import make_reader
 
 from hyst_vsc_ros import cli
 from hyst_vsc_ros.io.bag import BagWriter
@@ -27,3 +29,20 @@ def log_of_v_only(path: Path) -> Path:
         for k in range(20):
             w.write_msg("/v", {"data": float(k)}, k * 1000)
     return path
+
+
+def copy_layout(reader: Any, bag: BagWriter) -> None:
+    """The topics and the metadata records (but rosbag2's own) of ``reader`` into ``bag``:
+    a copy of a log whose messages the caller writes, changed as the test needs."""
+    for topic, info in reader.topics().items():
+        bag.add_topic(topic, info.msgtype)
+    for name, data in reader.metadata().items():
+        if name != "rosbag2":
+            bag.add_metadata(name, data)
+
+
+def mcap_records(mcap: Path) -> tuple[Any, Any, list[Any]]:
+    """The header, the summary and the metadata records of an MCAP file (mcap's reader)."""
+    with mcap.open("rb") as f:
+        reader = make_reader(f)
+        return reader.get_header(), reader.get_summary(), list(reader.iter_metadata())

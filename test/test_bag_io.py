@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from helpers import mcap_records
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
@@ -161,11 +162,7 @@ def mcap_file(bag_dir):
 
 # ---------------------------------------------------------------------- (a) mcap layout
 def test_mcap_layout_matches_rosbag2(sample_bag):
-    with mcap_file(sample_bag).open("rb") as f:
-        reader = make_reader(f)
-        header = reader.get_header()
-        summary = reader.get_summary()
-        records = list(reader.iter_metadata())
+    header, summary, records = mcap_records(mcap_file(sample_bag))
 
     assert header.profile == "ros2"
     assert header.library == "a recorder 1.2"

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_checks import assert_refused, log_of_v_only
+from helpers import assert_refused, log_of_v_only
 
 from hyst_vsc_ros import cli
 from hyst_vsc_ros.core.identify_box import BoxError, strip_box

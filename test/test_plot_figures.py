@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import copy_layout
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import PathCollection, QuadMesh
@@ -302,11 +303,7 @@ def test_resim_controller_runs_on_the_states_clock_not_the_log_clock(tmp_path):
     src = open_bag(tmp_path / "run" / "log")
     slow = tmp_path / "slow"
     with BagWriter(slow) as bag:  # every row logged 5 times later than its sim stamp
-        for topic, info in src.topics().items():
-            bag.add_topic(topic, info.msgtype)
-        for name, data in src.metadata().items():
-            if name != "rosbag2":
-                bag.add_metadata(name, data)
+        copy_layout(src, bag)
         for item in src.messages(raw=True):
             bag.write(item.topic, bytes(item.message), 5 * item.log_time_ns,
                       5 * item.log_time_ns)

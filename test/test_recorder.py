@@ -20,14 +20,16 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 import yaml
-from mcap.reader import make_reader
 
 rclpy = pytest.importorskip("rclpy")
 
+from helpers import mcap_records  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -169,6 +171,20 @@ class Publisher:
 
     def destroy(self) -> None:
         self.node.destroy_node()
+
+
+@contextmanager
+def recording(out: Path, ns: str, config_timeout: str) -> Iterator[tuple[Recorder, Publisher]]:
+    """The recorder in ``ns`` and a publisher of the run topics, matched; killed and
+    destroyed after the block."""
+    rec = Recorder(out, "--config-timeout", config_timeout, ros_args=("-r", f"__ns:={ns}"))
+    pub = Publisher(namespace=ns)
+    try:
+        pub.wait_matched(rec)
+        yield rec, pub
+    finally:
+        rec.stop(signal.SIGKILL)
+        pub.destroy()
 
 
 def stamp(k: int) -> tuple[int, int]:
@@ -316,11 +332,7 @@ def test_status_topic_says_ready_once_every_publisher_matched(recorded):
 
 def test_mcap_layout_is_rosbag2s(recorded):
     out = recorded["out"]
-    with mcap_path(out).open("rb") as f:
-        reader = make_reader(f)
-        header = reader.get_header()
-        summary = reader.get_summary()
-        records = list(reader.iter_metadata())
+    header, summary, records = mcap_records(mcap_path(out))
     assert header.profile == "ros2"
     schemas = {s.name: s for s in summary.schemas.values()}
     for schema in schemas.values():
@@ -440,17 +452,11 @@ def test_parameter_change_and_rosout_are_recorded(recorded):
 def test_sigterm_finalizes_and_namespace_and_config_timeout(ros, tmp_path):
     out = tmp_path / "ns_run"
     ns = unique_ns("t_ns")
-    rec = Recorder(out, "--config-timeout", "0.5", ros_args=("-r", f"__ns:={ns}"))
-    pub = Publisher(namespace=ns)
-    try:
-        pub.wait_matched(rec)
+    with recording(out, ns, "0.5") as (rec, pub):
         pub.run(100)
         rec.wait_for(f"wrote {CONFIG_RECORD}")
         rec.wait_counts({ns + t: 100 for t in RUN_TOPICS})
         code = rec.stop(signal.SIGTERM)
-    finally:
-        rec.stop(signal.SIGKILL)
-        pub.destroy()
     assert code == 0, rec.text()
     assert f"no parameters from {ns}/plant, {ns}/actuator, {ns}/controller" in rec.text()
     assert (out / "metadata.yaml").is_file()
@@ -470,16 +476,10 @@ def test_sigterm_finalizes_and_namespace_and_config_timeout(ros, tmp_path):
 def test_sigkill_leaves_a_prefix_that_reads_back(ros, tmp_path):
     out = tmp_path / "killed"
     ns = unique_ns("kill")
-    rec = Recorder(out, "--config-timeout", "0", ros_args=("-r", f"__ns:={ns}"))
-    pub = Publisher(namespace=ns)
-    try:
-        pub.wait_matched(rec)
+    with recording(out, ns, "0") as (rec, pub):
         pub.run(600)  # 1.2 s
         rec.stop(signal.SIGKILL)
         pub.run(100, start=600)  # still publishing while it is dead
-    finally:
-        rec.stop(signal.SIGKILL)
-        pub.destroy()
     assert rec.proc.returncode == -signal.SIGKILL
     assert not (out / "metadata.yaml").exists()
     bag = open_bag(out)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import copy_layout
 from matplotlib.image import imread
 
 from hyst_vsc_ros.cli import main as cli
@@ -55,11 +56,7 @@ def recorded(src: Path, dst: Path, *, diag_from: float = 0.0, state_from: float 
     other = list(open_bag(states_of).messages([STATE], raw=True)) if states_of else None
     k_state = k_diag = 0
     with BagWriter(dst) as bag:
-        for topic, info in reader.topics().items():
-            bag.add_topic(topic, info.msgtype)
-        for name, data in reader.metadata().items():
-            if name != "rosbag2":
-                bag.add_metadata(name, data)
+        copy_layout(reader, bag)
         for item in reader.messages(raw=True):
             t = item.log_time_ns
             raw = bytes(item.message)

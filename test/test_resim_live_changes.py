@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import copy_layout
 
 from hyst_vsc_ros import experiment, topics
 from hyst_vsc_ros.commands import resim
@@ -274,11 +275,7 @@ def test_a_log_that_misses_the_first_steps_names_the_reason(tmp_path, capsys):
     reader = open_bag(full)
     late = tmp_path / "late"
     with BagWriter(late) as bag:
-        for topic, info in reader.topics().items():
-            bag.add_topic(topic, info.msgtype)
-        for name, data in reader.metadata().items():
-            if name != "rosbag2":
-                bag.add_metadata(name, data)
+        copy_layout(reader, bag)
         for k, item in enumerate(reader.messages(["/controller/diagnostics"], raw=True)):
             if k >= 100 and not 300 <= k < 310:  # late, and 10 rows lost on the way
                 bag.write(item.topic, bytes(item.message), item.log_time_ns,
