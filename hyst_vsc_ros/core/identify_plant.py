@@ -3,27 +3,17 @@
 The plant is x' = h0(x) + Φ(x) p + g(x) u (eq. 1 with :meth:`Plant.regressor`): affine
 in its parameters p, u_k held from t_k to t_(k+1) (zero-order hold).  Integrating the
 equation of a state x_i over a window [t_k, t_(k+M)], with the trapezoid rule on each
-interval, gives one linear equation in p per window (docs/identification.md, "The
-plant")::
+interval, gives one strip in parameter space per window::
 
     y_w = a_w · p + e_w,    |e_w| <= E_w
 
-y_w = x_i(t_(k+M)) - x_i(t_k) - Σ_j T_j/2 [(h0_i + g_i u_j)(x_j) + (h0_i + g_i u_j)(x_(j+1))],
-a_w = Σ_j T_j/2 [Φ_i(x_j) + Φ_i(x_(j+1))], and E_w the sum of
-
-* the measurement error of x_i at the window's two ends: 2 δ_i;
-* the trapezoid rule's error on each interval: T_j³/12 · J_j, J_j a bound on
-  |x_i'''| in the interval (the model along the data, times :data:`SAFETY_JERK`);
-* the measurement errors of x and u through the model terms: T_j/2 times their
-  largest change over the error box of each sample (its corners, times
-  :data:`SAFETY_CORNERS`), the parameters' magnitudes bounded by the prior box, then
-  by the box found (recomputed while that tightens it).
-
-Each window is a strip in parameter space; the box is the tightest axis-aligned box
-of their intersection (2P linear programs, :func:`.identify_box.strip_box`).  Windows
-of several lengths are used together: a long one divides the end-point error 2 δ_i by
-a long integral, a short one follows fast motion.  The estimate is a weighted least
-squares fit over the windows with the model's estimate of the trapezoid error removed.
+E_w adds the measurement error at the window's ends, the trapezoid rule's error (a
+bound on |x_i'''| from the model along the data, times :data:`SAFETY_JERK`) and the
+measurement errors through the model terms (times :data:`SAFETY_CORNERS`); the table
+and its reasons: docs/identification.md, "The plant".  The box is the tightest
+axis-aligned box of the strips' intersection (2P linear programs,
+:func:`.identify_box.strip_box`), over windows of several lengths; the estimate is a
+weighted least-squares fit with the model's estimate of the trapezoid error removed.
 """
 
 from __future__ import annotations

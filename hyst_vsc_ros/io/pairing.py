@@ -4,20 +4,13 @@ A run log holds two streams recorded independently: ``controller/diagnostics`` (
 row per control step, with the command v it published) and ``actuator/state`` (one
 row per command the actuator received: the v it applied, its output u, and the count
 of rejected non-finite inputs).  The recorder may match the two publishers seconds
-apart, lose the start or the end of either, and the command sequence repeats values
-(a saturated or held command), so pairing by position or in a small window can give
-every row the wrong u without noticing.
-
-:func:`pair_commands` pairs by content at any offset between the streams:
-
-1. *anchors*: finite command values that occur exactly once in each stream pair
-   themselves; the anchors that keep both orders (the longest chain increasing in both
-   indices) give the offset between the streams, piecewise between anchors;
-2. without anchors (a log whose commands all repeat), the offset comes from the log
-   time stamps: the first state logged at or after each command;
-3. every pair is *verified*: the state's v equals the command exactly, or the command
-   is non-finite and the state counts one more rejected input; states are used once
-   and in order.
+apart and lose the start or the end of either, and commands repeat (a saturated or
+held command), so pairing by position or in a small window can give every row the
+wrong u without noticing.  :func:`pair_commands` pairs by content at any offset: unique
+command values as *anchors* (the longest chain increasing in both streams gives the
+offset, piecewise), the log time stamps where there are none, and every pair
+*verified* (the state's v equals the command exactly, or the command is non-finite and
+the state counts one more rejected input), each state used once and in order.
 
 A command that cannot be paired gets no u.  It is acceptable only *outside* the
 actuator's recording (logged before its first or after its last state); one inside

@@ -1,26 +1,16 @@
 """Read ROS 2 parameter files (``node: ros__parameters: ...``) as rcl reads them.
 
-A file holds sections keyed by a node name pattern, as rcl (``rcl_yaml_param_parser``)
-and rclpy match them against a node's fully qualified name:
-
-* ``/**`` matches every node in every namespace;
-* ``/**/controller`` matches a node named ``controller`` in any namespace
-  (``/controller``, ``/robot1/controller``, ``/a/b/controller``);
-* ``/*/controller`` matches it one namespace level down (``/robot1/controller``);
-* ``controller`` or ``/controller`` matches only ``/controller`` (root namespace), and
-  ``/robot1/controller`` only that node.
-
-All matching sections apply, in the order they first appear (a later one wins);
-``-p name:=value`` on a node's command line is stored in the ``/**`` section, so it wins
-over the file only where no later node section sets the same name -- the shipped configs
-therefore keep every value under ``/**``.  Nested mappings become dotted names
-(``hysteresis: {m_r: 5.0}`` → ``hysteresis.m_r``), exactly as rclpy names them.
+A file holds sections keyed by a node name pattern (``/**``, ``/**/controller``,
+``/*/controller``, ``controller``), matched against a node's fully qualified name as
+rcl and rclpy match them; all matching sections apply, in the order they first appear
+(a later one wins), and ``-p name:=value`` is stored in ``/**`` (docs/parameters.md,
+"Parameter files" and "-p overrides the file").  Nested mappings become dotted names
+(``hysteresis: {m_r: 5.0}`` → ``hysteresis.m_r``), as rclpy names them.
 
 Every key is checked against :data:`hyst_vsc_ros.params_spec.SPECS` when the file is
 loaded: an unknown key (or a key of another node in a node's own section, or an unknown
 section) is a :class:`ParamsFileError` naming the section and the closest valid names.
 Offline runs (``hyst-vsc simulate`` ...) resolve the sections for the root namespace.
-
 The file is read defensively: at most :data:`MAX_FILE_BYTES`, and within the bounds of
 :func:`~hyst_vsc_ros.io.bag.yaml_load.load_bounded` (no alias bomb, no key given twice).
 """
