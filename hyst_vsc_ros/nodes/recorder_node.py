@@ -584,10 +584,7 @@ def main(args: list[str] | None = None) -> int:
         print(f"recorder: error: {err} (--overwrite replaces a bag directory)",
               file=sys.stderr)
         return 2
-    options = RecorderOptions(
-        out=ns.out, topics=ns.topics, overwrite=ns.overwrite, chunk_size=ns.chunk_size,
-        compression=ns.compression, flush_period=ns.flush_period,
-        config_timeout=ns.config_timeout, progress_period=ns.progress_period)
+    options = RecorderOptions(**vars(ns))  # one field per option, named alike
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     with stop_on_signals() as stop:
         return _record(options, stop)
