@@ -294,7 +294,7 @@ def resim_controller(log: str | Path, edits: dict[str, Any] | None = None) -> di
             out = step.update(np.array(x), age=math.inf if held else 0.0)
         v_new[k] = out.v
         seg_new[k] = out.row()[_SEGMENT]
-    ctx.warnings += _change_notes(tally, events, ret_rec, edits)
+    ctx.warnings += _change_notes(tally, events, ret_rec)
     if "step" in index:
         ctx.warnings += _step_notes(np.array([float(i.message.data[index["step"]])
                                               for i in items]))
@@ -353,7 +353,7 @@ def _apply_recorded(changes: dict[str, Any], recorded_values: dict[str, Any],
 
 
 def _change_notes(tally: dict[str, int], left: list[tuple[int, dict]],
-                  ret_rec: np.ndarray, edits: dict[str, Any]) -> list[str]:
+                  ret_rec: np.ndarray) -> list[str]:
     """Warnings on the recorded live changes: what was applied, skipped, or does not
     agree with the retunes the controller counted."""
     notes = []
