@@ -46,3 +46,16 @@ def mcap_records(mcap: Path) -> tuple[Any, Any, list[Any]]:
     with mcap.open("rb") as f:
         reader = make_reader(f)
         return reader.get_header(), reader.get_summary(), list(reader.iter_metadata())
+
+
+def ros2_schemas(summary: Any) -> dict[str, Any]:
+    """The schemas of an MCAP summary by name, checked as rosbag2 writes them: ros2msg
+    text, JointState's with its dependencies in ``MSG:`` sections."""
+    schemas = {s.name: s for s in summary.schemas.values()}
+    for schema in schemas.values():
+        assert schema.encoding == "ros2msg"
+    js = schemas["sensor_msgs/msg/JointState"].data.decode()
+    assert js.startswith("std_msgs/Header header\n")
+    assert "=" * 80 + "\nMSG: std_msgs/Header\n" in js
+    assert "=" * 80 + "\nMSG: builtin_interfaces/Time\n" in js
+    return schemas

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from helpers import mcap_records
+from helpers import mcap_records, ros2_schemas
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
@@ -167,14 +167,8 @@ def test_mcap_layout_matches_rosbag2(sample_bag):
     assert header.profile == "ros2"
     assert header.library == "a recorder 1.2"
 
-    schemas = {s.name: s for s in summary.schemas.values()}
+    schemas = ros2_schemas(summary)
     assert set(schemas) == {msgtype for msgtype, _ in SAMPLE.values()}
-    for schema in schemas.values():
-        assert schema.encoding == "ros2msg"
-    js_text = schemas["sensor_msgs/msg/JointState"].data.decode()
-    assert js_text.startswith("std_msgs/Header header\n")
-    assert "=" * 80 + "\nMSG: std_msgs/Header\n" in js_text
-    assert "=" * 80 + "\nMSG: builtin_interfaces/Time\n" in js_text
     pe_text = schemas["rcl_interfaces/msg/ParameterEvent"].data.decode()
     assert "MSG: rcl_interfaces/ParameterValue" in pe_text
 

@@ -29,7 +29,7 @@ import yaml
 
 rclpy = pytest.importorskip("rclpy")
 
-from helpers import mcap_records  # noqa: E402
+from helpers import mcap_records, ros2_schemas  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -334,13 +334,7 @@ def test_mcap_layout_is_rosbag2s(recorded):
     out = recorded["out"]
     header, summary, records = mcap_records(mcap_path(out))
     assert header.profile == "ros2"
-    schemas = {s.name: s for s in summary.schemas.values()}
-    for schema in schemas.values():
-        assert schema.encoding == "ros2msg"
-    js = schemas["sensor_msgs/msg/JointState"].data.decode()
-    assert js.startswith("std_msgs/Header header\n")
-    assert "=" * 80 + "\nMSG: std_msgs/Header\n" in js
-    assert "=" * 80 + "\nMSG: builtin_interfaces/Time\n" in js
+    ros2_schemas(summary)
     channels = {c.topic: c for c in summary.channels.values()}
     ns = recorded["ns"]
     for topic in RUN_TOPICS:
