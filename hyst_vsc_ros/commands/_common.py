@@ -48,7 +48,8 @@ if TYPE_CHECKING:
 __all__ = ["BAD_INPUT", "add_set_argument", "check_outputs", "command_parser", "fail",
            "add_study_arguments", "identified_sections", "json_text", "load_base", "load_run",
            "load_study", "output_path",
-           "params_parent", "parse_set", "probe_writable", "write_identified", "finish_study"]
+           "params_parent", "parse_set", "probe_writable", "truth_summary", "write_identified",
+           "finish_study"]
 
 #: Exceptions that mean "the input is wrong" (reported in one line, exit code 2).
 BAD_INPUT: tuple[type[Exception], ...] = (ConfigError, ValueError, FileExistsError,
@@ -297,6 +298,17 @@ def identified_sections(ap: argparse.ArgumentParser, args: argparse.Namespace,
         ap.error(f"{args.input}: the identified parameters do not make a valid file with "
                  f"{args.base}: {err}")
     return out
+
+
+def truth_summary(truth: dict[str, float], estimate: dict[str, float], fit: dict[str, float],
+                  inside: bool | None) -> dict[str, Any]:
+    """The ``truth`` of an identification's JSON: the TRUE values a log holds, the
+    relative errors of the estimate and of the fit, whether the box holds them."""
+    def rel(values: dict[str, float]) -> dict[str, float]:
+        return {k: abs(values[k] - x) / max(abs(x), 1e-12) for k, x in truth.items()}
+
+    return {"params": truth, "relative_error": rel(estimate), "relative_error_fit": rel(fit),
+            "inside_box": inside}
 
 
 def write_identified(out: Path, prog: str, args: argparse.Namespace,

@@ -44,11 +44,9 @@ from ._common import (
     identified_sections,
     load_base,
     report_identified,
+    truth_summary,
     write_identified,
 )
-
-_HYST_KEYS = [f"hysteresis.{n}" for n in PARAM_NAMES]
-_RHO_KEYS = [f"rho.m_{j}" for j in SLOPE_KEYS] + [f"rho.c_{j}" for j in OFFSET_KEYS]
 
 
 def _ranges(idx: np.ndarray) -> list[list[int]]:
@@ -100,13 +98,8 @@ def summary(record: Record, ident: Identification, seconds: float) -> dict[str, 
     truth = record.config.get("true_hysteresis")
     if truth:
         p = HysteresisParams.from_mapping(truth)
-        data["truth"] = {
-            "params": p.as_dict(),
-            "relative_error": {k: abs(getattr(est, k) - x) / max(abs(x), 1e-12)
-                               for k, x in p.as_dict().items()},
-            "relative_error_fit": {k: abs(getattr(ident.params, k) - x) / max(abs(x), 1e-12)
-                                   for k, x in p.as_dict().items()},
-            "inside_box": ident.contains(p) if ident.box is not None else None}
+        data["truth"] = truth_summary(p.as_dict(), est.as_dict(), ident.params.as_dict(),
+                                      ident.contains(p) if ident.box is not None else None)
     return data
 
 

@@ -74,14 +74,9 @@ def summary(record: PlantRecord, ident: PlantIdentification, model: str,
         data["half_width"] = ident.half_widths()
     truth = record.config.get("true_plant")
     if truth and set(ident.names) <= set(truth):
-        est = ident.estimate
-        data["truth"] = {
-            "params": {k: float(truth[k]) for k in ident.names},
-            "relative_error": {k: abs(est[k] - truth[k]) / max(abs(truth[k]), 1e-12)
-                               for k in ident.names},
-            "relative_error_fit": {k: abs(ident.fit[k] - truth[k]) / max(abs(truth[k]), 1e-12)
-                                   for k in ident.names},
-            "inside_box": ident.contains(truth) if ident.box is not None else None}
+        data["truth"] = common.truth_summary(
+            {k: float(truth[k]) for k in ident.names}, ident.estimate, ident.fit,
+            ident.contains(truth) if ident.box is not None else None)
     return data
 
 

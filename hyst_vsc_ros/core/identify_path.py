@@ -18,14 +18,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .hysteresis import PARAM_NAMES
-
 __all__ = ["SEGMENT_LABELS", "corners", "directions", "geometry_ok", "labels", "runs",
            "simulate_path"]
 
 #: Label codes of :func:`labels`: the six lines, then the interior (inner lines).
 SEGMENT_LABELS: tuple[str, ...] = ("i", "b", "r", "s", "t", "l", "interior")
-_IDX = {name: k for k, name in enumerate(PARAM_NAMES)}
 
 
 def corners(theta: np.ndarray) -> dict[str, float]:

@@ -83,7 +83,6 @@ _ROS_TYPES = {
     PARAMETER_EVENTS: "rcl_interfaces/msg/ParameterEvent",
     ROSOUT: "rcl_interfaces/msg/Log",
 }
-_SERVICE_TIMEOUT_S = 5.0
 _GRAPH_PERIOD_S = 0.25
 _DRAIN_S = 5.0  # seconds the process drains what is queued after the spin
 
