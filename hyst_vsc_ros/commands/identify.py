@@ -12,7 +12,8 @@ parameter consistent with the used samples.  Writes
   box centre (or, without ``--noise``, the estimate) and ``rho.m_*``, ``rho.c_*`` = the
   box's half widths (without ``--noise``: the base file's, said on stderr); every other
   value copied; ``hyst-vsc certify DIR/identified.yaml`` runs on it as is;
-* ``DIR/identify.json``: estimate, line fits, box, residuals, the samples used per line;
+* ``DIR/identify.json``: estimate, line fits, box, residuals, the samples used per line,
+  the excitation spec and the TRUE parameters if the log has them;
 * ``DIR/samples.csv``: per sample t, v, u, the identified map's u, its segment and
   whether it was used;
 * ``DIR/identify.png``: the (v, u) plane and the residuals over time.
