@@ -15,9 +15,9 @@ import math
 import os
 import sys
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 import yaml
@@ -45,11 +45,13 @@ from ..topics import NODES
 if TYPE_CHECKING:
     from ..offline import Run
 
-__all__ = ["BAD_INPUT", "add_set_argument", "check_outputs", "command_parser", "fail",
-           "add_study_arguments", "identified_sections", "json_text", "load_base", "load_run",
-           "load_study", "output_path",
-           "params_parent", "parse_set", "probe_writable", "truth_summary", "write_identified",
-           "finish_study"]
+__all__ = ["BAD_INPUT", "add_set_argument", "add_study_arguments", "check_outputs",
+           "command_parser", "fail", "finish_study", "identified_sections", "json_text",
+           "load_base", "load_run", "load_study", "output_path", "params_parent",
+           "parse_set", "probe_writable", "report_identified", "truth_summary",
+           "write_identified"]
+
+_T = TypeVar("_T")
 
 #: Exceptions that mean "the input is wrong" (reported in one line, exit code 2).
 BAD_INPUT: tuple[type[Exception], ...] = (ConfigError, ValueError, FileExistsError,
@@ -268,7 +270,9 @@ def finish_study(out: Path | None, name: str, study: Any, args: argparse.Namespa
 
 
 # ---------------------------------------------------------------- identified.yaml
-def load_base(ap: argparse.ArgumentParser, path: str, derive: Any) -> tuple[dict, Any]:
+def load_base(ap: argparse.ArgumentParser, path: str,
+              derive: Callable[[dict[str, dict[str, Any]]], _T]
+              ) -> tuple[dict[str, dict[str, Any]], _T]:
     """The sections of the ``--base`` file ``path`` and ``derive(sections)``; a file that
     cannot be read or derived from ends the command (one line, exit 2)."""
     try:
