@@ -121,7 +121,7 @@ def test_every_runtime_import_is_covered_by_an_exec_key():
 
 def test_every_test_import_is_covered_by_a_key():
     keys = _keys(("depend", "exec_depend", "test_depend"))
-    own = {"hyst_vsc_ros", "ros_helpers", "reference"}
+    own = {"hyst_vsc_ros", "ros_helpers", "reference", "helpers"}
     mods = _third_party(_imports(sorted((ROOT / "test").glob("*.py"))), own)
     known = {**IMPORT_KEYS, **TEST_IMPORT_KEYS}
     missing = {m for m in mods if known.get(m) not in keys}
