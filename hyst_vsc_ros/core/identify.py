@@ -1,23 +1,14 @@
 """Identify the ten hysteresis parameters, and a guaranteed box, from a record (v_k, u_k).
 
-Steps (docs/identification.md):
-
-1. **Initial estimate** from the record alone: where the output is single valued at the
-   two ends of the v range the state is on s (top) and i (bottom); in between, the
-   upper envelope of the samples is the descending boundary min(t, l) and the lower
-   envelope the ascending one max(b, r), each fitted as two lines with the best break.
-2. **Classification**: the record is simulated with the estimate from the first
-   sample's state (:mod:`.identify_path`) and each sample takes the segment of the
-   simulated state (a line, or the interior); samples within ``margin`` (in v) of a
-   change of segment (corners, where an inner line meets the boundary) are left out,
-   so that an error in the estimate cannot put a sample on the wrong line.
-3. **Line fits**: least squares on each line's samples; classification and fits are
-   repeated with the new estimate.
-4. **Refinement**: ``scipy.optimize.least_squares`` on the output error of the exact
-   map simulated on the recorded v.
-5. **Box** (with a noise bound delta): each line's (slope, intercept) set by strips and
-   LPs (:mod:`.identify_box`), the parameters' intervals by interval arithmetic; the
-   margin is widened until it covers three times the corner uncertainty of the box.
+Steps (docs/identification.md, "What each step does"): an initial estimate from the
+record alone (s and i where u is single valued at the ends, the envelopes between them
+fitted as two lines each); classification of each sample by the segment of the record
+simulated with the estimate (:mod:`.identify_path`), leaving out samples within
+``margin`` of a change of segment; line fits, repeated with the new estimate; the
+output-error refinement of the exact map (``scipy.optimize.least_squares``); with a
+noise bound, the box: each line's (slope, intercept) set by strips and LPs
+(:mod:`.identify_box`), the parameters by interval arithmetic, the margin widened until
+it covers three times the box's corner uncertainty.
 
 A line the record does not visit (too few samples away from its corners) is an
 :class:`IdentifyError` naming the line and the v range it needs.

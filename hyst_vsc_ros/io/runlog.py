@@ -2,19 +2,11 @@
 
 The same layout for a ROS run (written by the recorder node from the live topics) and
 for an offline run (written here from a :class:`~hyst_vsc_ros.core.simulate.SimResult`
-with simulated time stamps), so every tool (report, replay, re-simulation) works on both.
-
-Topics (absolute names in the bag, types in :mod:`hyst_vsc_ros.topics`):
-``/joint_states``, ``/v``, ``/u``, ``/controller/diagnostics``, ``/actuator/state``
-(+ ``/parameter_events`` and ``/rosout`` in ROS runs).
-
-Metadata: an MCAP metadata record ``hyst_vsc_ros.config`` with keys ``kind``
-(``"ros"`` or ``"offline"``) and ``config`` (JSON: the effective parameters of every
-node, the TRUE plant and actuator parameters, initial state, package version), enough
-to reproduce and analyse the run from the log alone.  Parameter changes of a ROS run
-are in ``/parameter_events``.  A ROS run's recorder adds ``hyst_vsc_ros.run_end`` when
-it stops (why the run ended, its planned duration, whether it was degraded): see
-:func:`run_completeness` and docs/log-format.md.
+with simulated time stamps), so every tool (report, replay, re-simulation) works on
+both: the run topics of :mod:`hyst_vsc_ros.topics`, the ``hyst_vsc_ros.config``
+metadata record (:func:`run_config`: enough to reproduce and analyse the run from the
+log alone) and, from a ROS run's recorder, ``hyst_vsc_ros.run_end``
+(:func:`run_completeness`).  Topics, fields and records: docs/log-format.md.
 """
 
 from __future__ import annotations

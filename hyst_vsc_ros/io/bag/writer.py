@@ -2,19 +2,11 @@
 
 A bag is a directory ``<name>/`` holding ``<name>_0.mcap`` and ``metadata.yaml``, laid out
 the way ``ros2 bag record -s mcap`` (rosbag2 Jazzy) lays them out, so ``ros2 bag info``,
-``ros2 bag play``, Foxglove and the ``rosbags`` library open them:
-
-* MCAP header profile ``ros2``;
-* one schema per message type, named ``pkg/msg/Type``, encoding ``ros2msg``, holding the
-  concatenated ``.msg`` text of the type and its dependencies (sections separated by a line
-  of 80 ``=`` and ``MSG: pkg/Type``), as rosbag2's ``LocalMessageDefinitionSource`` does;
-* one channel per topic, message encoding ``cdr``, with channel metadata
-  ``offered_qos_profiles`` (YAML string) and ``topic_type_hash`` (RIHS01);
-* an MCAP metadata record ``rosbag2`` with key ``serialized_metadata`` holding the bag
-  metadata YAML, written once when the file is opened and again before it is closed,
-  like rosbag2's MCAP storage plugin;
-* chunked and compressed (zstd by default) with message indexes, chunk indexes, statistics
-  and summary offsets.
+``ros2 bag play``, Foxglove and the ``rosbags`` library open them: profile ``ros2``,
+``ros2msg`` schemas with their dependencies in ``MSG:`` sections (as rosbag2's
+``LocalMessageDefinitionSource``), ``cdr`` channels with ``offered_qos_profiles`` and
+``topic_type_hash``, the ``rosbag2`` metadata record at open and at close, compressed
+chunks with indexes, statistics and summary (docs/log-format.md, "Layout").
 
 Chunks go to the operating system as soon as they are full (the file is unbuffered), so a
 process killed with SIGKILL leaves a file that :mod:`.reader` recovers up
