@@ -1,19 +1,12 @@
-"""An input sequence that makes the hysteresis show every line (docs/identification.md).
+"""An input sequence that makes the hysteresis show every line (docs/identification.md,
+"What each step does": Excitation).
 
-The sequence is piecewise linear in time between way points, sampled at ``rate_hz``.
-It repeats blocks of
-
-1. a full loop ``v_max -> v_min -> v_max``: beyond v3 the output is on s, beyond v4 on
-   i, and the two sweeps between them trace the descending boundary (t, then l) and
-   the ascending one (b, then r);
-2. reversals at random levels inside ``[inner_min, inner_max]`` (meant to be [v4, v3]),
-   each a turn of the input: minor loops on the inner slopes m_b (rising) and m_t
-   (falling) and pieces of the boundary they run into;
-3. an excursion to the other extreme, so the next reversals start from the other side.
-
-Each ramp has its own speed, drawn log-uniformly in ``[speed_min, speed_max]`` (units of
-v per second): the map is rate independent, a real device's sampling is not.  The same
-spec and seed give the same sequence, bit for bit.
+Piecewise linear in time between way points, sampled at ``rate_hz``: blocks of a full
+loop ``v_max -> v_min -> v_max`` (s, t, l, i, b, r all traced), reversals at random
+levels inside ``[inner_min, inner_max]`` (minor loops on m_b and m_t) and an excursion
+to the other extreme; each ramp at its own speed, log-uniform in ``[speed_min,
+speed_max]`` (v units per second).  The same spec and seed give the same sequence,
+bit for bit.
 """
 
 from __future__ import annotations

@@ -1,20 +1,13 @@
 """Design map: how λ (the surface s = x2 + λ (x1 - x_ref)) and ε (the boundary layer)
-trade accuracy against chattering for one law.
+trade accuracy against chattering for one law (docs/certificate-and-design-map.md,
+"Design map").
 
 For every (λ, ε) of a grid the closed loop of a parameter file is run for each TRUE
 parameter set given (the file's own draw, or several draws from its boxes; the worst
-value over the draws is kept) and four metrics are recorded:
-
-* final error |x1(T) - x_ref|;
-* settling time into |x1 - x_ref| <= ``band`` (absolute, rad; inf if never);
-* chattering: the total variation of the actuator output, sum_k |u_{k+1} - u_k|;
-* control effort: the integral of |u| over the run (ZOH).
-
-The Pareto front of accuracy against chattering is the set of grid points not
-dominated in (final error, chattering): no other point is at least as good in both and
-better in one.  A designer picks ε (and λ) on that front.  The runs are simulated by
-``engine``, a callable with the signature of
-:func:`hyst_vsc_ros.core.batch_sim.simulate_batch`.
+value over the draws is kept): final error, settling time into ``band``, chattering
+(total variation of u) and control effort (∫|u| dt).  The Pareto front is the set of
+grid points not dominated in (final error, chattering).  ``engine`` simulates the runs,
+with the signature of :func:`hyst_vsc_ros.core.batch_sim.simulate_batch`.
 """
 
 from __future__ import annotations
