@@ -16,8 +16,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -267,22 +265,6 @@ def write_csv(path: str | Path, t: np.ndarray, v: np.ndarray, u: np.ndarray | No
     return path
 
 
-@contextmanager
-def _log_writer(path: str | Path, overwrite: bool, config: dict[str, Any],
-                names: tuple[str, ...]) -> Iterator[Any]:
-    """A run-log writer with the topics ``names`` and ``config`` as its
-    ``hyst_vsc_ros.config`` record (kind offline), closed at the end."""
-    from .bag import BagWriter
-    from .runlog import CONFIG_RECORD, LIBRARY, abs_topic
-
-    with BagWriter(path, overwrite=overwrite, library=LIBRARY) as bag:
-        for name in names:
-            bag.add_topic(abs_topic(name), topics.TYPES[name])
-        bag.add_metadata(CONFIG_RECORD, {"kind": "offline",
-                                         "config": json.dumps(config, default=str)})
-        yield bag
-
-
 def write_record_log(path: str | Path, t: np.ndarray, v: np.ndarray, u: np.ndarray,
                      config: dict[str, Any], *, region: np.ndarray | None = None,
                      overwrite: bool = False) -> Path:
@@ -293,11 +275,11 @@ def write_record_log(path: str | Path, t: np.ndarray, v: np.ndarray, u: np.ndarr
     region code of each state (``actuator/state``'s field; NaN if not given) and
     t_state the sample time.
     """
-    from .runlog import abs_topic, diag_layout
+    from .runlog import abs_topic, diag_layout, offline_log
 
     region = np.full(len(t), math.nan) if region is None else np.asarray(region, float)
-    with _log_writer(path, overwrite, config, (topics.V, topics.U, topics.ACTUATOR_STATE)
-                     ) as bag:
+    with offline_log(path, config, (topics.V, topics.U, topics.ACTUATOR_STATE),
+                     overwrite=overwrite) as bag:
         layout = diag_layout(topics.ACTUATOR_STATE_FIELDS)
         for k in range(len(t)):
             t_ns = round(float(t[k]) * 1e9)
@@ -316,16 +298,12 @@ def write_plant_log(path: str | Path, t: np.ndarray, x: np.ndarray, u: np.ndarra
     it (stamp t_k, position x1, velocity x2, effort = the u applied before the state:
     u[k - 1], 0 for the first), with ``config`` as the ``hyst_vsc_ros.config`` record
     (e.g. ``true_plant``); :func:`read_plant_record` reads it back."""
-    from .runlog import abs_topic
+    from .runlog import abs_topic, joint_state_msg, offline_log
 
     topic = abs_topic(topics.JOINT_STATES)
-    with _log_writer(path, overwrite, config, (topics.JOINT_STATES,)) as bag:
+    with offline_log(path, config, (topics.JOINT_STATES,), overwrite=overwrite) as bag:
         for k in range(len(t)):
             t_ns = round(float(t[k]) * 1e9)
-            bag.write_msg(topic, {
-                "header": {"stamp": {"sec": t_ns // 1_000_000_000,
-                                     "nanosec": t_ns % 1_000_000_000}, "frame_id": ""},
-                "name": [topics.JOINT_NAME], "position": [float(x[k, 0])],
-                "velocity": [float(x[k, 1])],
-                "effort": [float(u[k - 1]) if k else 0.0]}, t_ns)
+            bag.write_msg(topic, joint_state_msg(t_ns, float(x[k, 0]), float(x[k, 1]),
+                                                 float(u[k - 1]) if k else 0.0), t_ns)
     return Path(path)

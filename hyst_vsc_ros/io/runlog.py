@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,7 +32,7 @@ from .pairing import pair_commands
 
 __all__ = ["CONFIG_RECORD", "LIBRARY", "RUN_END_RECORD", "LogContext", "RunData", "write_sim_log",
            "load_run", "abs_topic", "diag_layout", "run_completeness", "run_config",
-           "SEGMENT_NAMES"]
+           "SEGMENT_NAMES", "joint_state_msg", "offline_log"]
 
 CONFIG_RECORD = "hyst_vsc_ros.config"
 RUN_END_RECORD = "hyst_vsc_ros.run_end"
@@ -51,8 +52,30 @@ def diag_layout(fields: tuple[str, ...]) -> dict[str, Any]:
             "data_offset": 0}
 
 
-def _stamp(t_ns: int) -> dict[str, int]:
-    return {"sec": int(t_ns // 1_000_000_000), "nanosec": int(t_ns % 1_000_000_000)}
+def joint_state_msg(t_ns: int, x1: float, x2: float, effort: float) -> dict[str, Any]:
+    """The ``joint_states`` message of a state at ``t_ns``, as the plant node writes it
+    (``effort``: the u applied before the state)."""
+    return {"header": {"stamp": {"sec": int(t_ns // 1_000_000_000),
+                                 "nanosec": int(t_ns % 1_000_000_000)}, "frame_id": ""},
+            "name": [topics.JOINT_NAME], "position": [x1], "velocity": [x2],
+            "effort": [effort]}
+
+
+@contextmanager
+def offline_log(path: str | Path, config: dict[str, Any], names: Iterable[str], *,
+                overwrite: bool = False,
+                metadata: Mapping[str, Mapping[str, str]] | None = None
+                ) -> Iterator[BagWriter]:
+    """An offline run log being written: the topics ``names``, ``config`` as its
+    :data:`CONFIG_RECORD` (kind offline) and the ``metadata`` records; closed after."""
+    with BagWriter(path, overwrite=overwrite, library=LIBRARY) as bag:
+        for name in names:
+            bag.add_topic(abs_topic(name), topics.TYPES[name])
+        bag.add_metadata(CONFIG_RECORD, {"kind": "offline",
+                                         "config": json.dumps(config, default=str)})
+        for name, values in (metadata or {}).items():
+            bag.add_metadata(name, dict(values))
+        yield bag
 
 
 def run_config(params: Mapping[str, Mapping[str, Any]], *, source: str,
@@ -129,21 +152,13 @@ def write_sim_log(result: Any, path: str | Path, config: dict[str, Any], *,
     status = np.where(~x_ok, STATUS_CODES["rejected"], np.where(
         np.asarray(result.nonfinite_v, dtype=bool), STATUS_CODES["nonfinite"],
         np.where(clip, STATUS_CODES["clipped"], STATUS_CODES["ok"]))).astype(float)
-    with BagWriter(path, overwrite=overwrite, library=LIBRARY) as bag:
-        for name in order:
-            bag.add_topic(abs_topic(name), topics.TYPES[name])
-        bag.add_metadata(CONFIG_RECORD, {"kind": "offline",
-                                         "config": json.dumps(config, default=str)})
-        for name, values in (metadata or {}).items():
-            bag.add_metadata(name, dict(values))
+    with offline_log(path, config, order, overwrite=overwrite, metadata=metadata) as bag:
         u_prev = 0.0
         for k in range(len(result.t)):
             t_ns = round(float(result.t[k]) * 1e9)
             x1, x2 = float(result.x[k, 0]), float(result.x[k, 1])
-            bag.write_msg(abs_topic(topics.JOINT_STATES), {
-                "header": {"stamp": _stamp(t_ns), "frame_id": ""},
-                "name": [topics.JOINT_NAME], "position": [x1], "velocity": [x2],
-                "effort": [u_prev]}, t_ns)
+            bag.write_msg(abs_topic(topics.JOINT_STATES), joint_state_msg(t_ns, x1, x2, u_prev),
+                          t_ns)
             v, u = float(result.v[k]), float(result.u[k])
             bag.write_msg(abs_topic(topics.V), {"data": v}, t_ns)
             fields = {
