@@ -466,6 +466,34 @@ def test_sigterm_finalizes_and_namespace_and_config_timeout(ros, tmp_path):
     assert [values("/v", m.message) for m in items] == expected("/v", 100)
 
 
+def test_an_exciter_spec_after_the_config_record_rewrites_it(ros, tmp_path):
+    """The exciter's latched spec (``exciter/excitation``) goes into the configuration
+    even when it comes after the record was written (revision 2); one that is not a
+    JSON object is ignored with a warning."""
+    out = tmp_path / "exc"
+    ns = unique_ns("t_exc")
+    rec = Recorder(out, "--config-timeout", "0", ros_args=("-r", f"__ns:={ns}"))
+    node = Node("exciter", namespace=ns)
+    spec = {"duration": 0.5, "seed": 3, "rate_hz": 1000.0}
+    try:
+        rec.wait_for(f"wrote {CONFIG_RECORD} (revision 1")
+        pub = node.create_publisher(String, "exciter/excitation", QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        assert poll(lambda: pub.get_subscription_count() > 0, 20), rec.text()
+        pub.publish(String(data="[1, 2]"))
+        rec.wait_for("ignoring an excitation spec that is not a JSON object")
+        pub.publish(String(data=json.dumps(spec)))
+        rec.wait_for(f"wrote {CONFIG_RECORD} (revision 2")
+        code = rec.stop(signal.SIGINT)
+    finally:
+        rec.stop(signal.SIGKILL)
+        node.destroy_node()
+    assert code == 0, rec.text()
+    config = json.loads(open_bag(out).metadata()[CONFIG_RECORD]["config"])
+    assert config["revision"] == 2 and config["excitation"] == spec
+
+
 # ---------------------------------------------------------------------- SIGKILL
 def test_sigkill_leaves_a_prefix_that_reads_back(ros, tmp_path):
     out = tmp_path / "killed"
