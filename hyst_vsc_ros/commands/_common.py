@@ -15,7 +15,7 @@ import math
 import os
 import sys
 import tempfile
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
@@ -47,7 +47,7 @@ if TYPE_CHECKING:
 
 __all__ = ["BAD_INPUT", "add_set_argument", "add_study_arguments", "check_outputs",
            "command_parser", "fail", "finish_study", "identified_sections", "json_text",
-           "load_base", "load_run", "load_study", "output_path", "params_parent",
+           "load_base", "load_run", "load_study", "output_path", "param_table", "params_parent",
            "parse_set", "probe_writable", "report_identified", "truth_summary",
            "write_identified"]
 
@@ -313,6 +313,26 @@ def truth_summary(truth: dict[str, float], estimate: dict[str, float], fit: dict
 
     return {"params": truth, "relative_error": rel(estimate), "relative_error_fit": rel(fit),
             "inside_box": inside}
+
+
+def param_table(what: str, estimate: Mapping[str, float],
+                box: Mapping[str, tuple[float, float]] | None, width: int = 6,
+                prior: Mapping[str, float] | None = None) -> list[str]:
+    """The lines of an identification's table: each parameter's ``what`` (estimate or
+    centre) and, with a box, its bounds and half width (and the ``prior`` rho)."""
+    head = f"{'param':<{width}} {what:>12} "
+    if box:
+        head += f"{'box low':>12} {'box high':>12} {'half width':>11}"
+        head += f" {'prior rho':>10}" if prior is not None else ""
+    rows = [head]
+    for k, value in estimate.items():
+        line = f"{k:<{width}} {value:12.6g} "
+        if box:
+            lo, hi = box[k]
+            line += f"{lo:12.6g} {hi:12.6g} {0.5 * (hi - lo):11.3g}"
+            line += f" {prior[k]:10.3g}" if prior is not None else ""
+        rows.append(line)
+    return rows
 
 
 def write_identified(out: Path, prog: str, args: argparse.Namespace,

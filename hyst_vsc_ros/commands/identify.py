@@ -44,6 +44,7 @@ from ._common import (
     command_parser,
     identified_sections,
     load_base,
+    param_table,
     report_identified,
     truth_summary,
     write_identified,
@@ -178,15 +179,8 @@ def _base_rho(base: dict[str, dict[str, Any]]) -> dict[str, float]:
 
 
 def _print_table(ident: Identification, data: dict[str, Any]) -> None:
-    what = "centre" if ident.box else "estimate"
-    rows = [f"{'param':<6} {what:>12} " + (f"{'box low':>12} {'box high':>12} "
-                                                  f"{'half width':>11}" if ident.box else "")]
-    for k in PARAM_NAMES:
-        line = f"{k:<6} {getattr(ident.estimate, k):12.6g} "
-        if ident.box:
-            lo, hi = ident.box[k]
-            line += f"{lo:12.6g} {hi:12.6g} {0.5 * (hi - lo):11.3g}"
-        rows.append(line)
+    rows = param_table("centre" if ident.box else "estimate",
+                       {k: getattr(ident.estimate, k) for k in PARAM_NAMES}, ident.box)
     rows.append("samples used per line: " + ", ".join(
         f"{k} {v['count']}" for k, v in data["samples_per_line"].items())
         + f"; not used {data['not_used']} (interior or within {ident.margin:.3g} of a corner)")

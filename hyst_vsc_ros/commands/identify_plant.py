@@ -165,18 +165,9 @@ def _prior(base: dict[str, dict[str, Any]]) -> tuple[Any, dict[str, float], str]
 
 
 def _print_table(ident: PlantIdentification, prior_rho: dict[str, float]) -> None:
-    what = "centre" if ident.box else "fit"
-    head = f"{'param':<8} {what:>12} "
-    if ident.box:
-        head += f"{'box low':>12} {'box high':>12} {'half width':>11} {'prior rho':>10}"
-    rows = [head]
-    est = ident.estimate
-    for k in ident.names:
-        line = f"{k:<8} {est[k]:12.6g} "
-        if ident.box:
-            lo, hi = ident.box[k]
-            line += f"{lo:12.6g} {hi:12.6g} {0.5 * (hi - lo):11.3g} {prior_rho[k]:10.3g}"
-        rows.append(line)
+    rows = common.param_table("centre" if ident.box else "fit",
+                              {k: ident.estimate[k] for k in ident.names}, ident.box, 8,
+                              prior_rho)
     if ident.box:
         b = ident.budget
         rows.append(f"{ident.strips} strips (windows {','.join(map(str, ident.windows))}); "
