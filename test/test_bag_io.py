@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from helpers import mcap_records, ros2_schemas
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
@@ -161,23 +162,13 @@ def mcap_file(bag_dir):
 
 # ---------------------------------------------------------------------- (a) mcap layout
 def test_mcap_layout_matches_rosbag2(sample_bag):
-    with mcap_file(sample_bag).open("rb") as f:
-        reader = make_reader(f)
-        header = reader.get_header()
-        summary = reader.get_summary()
-        records = list(reader.iter_metadata())
+    header, summary, records = mcap_records(mcap_file(sample_bag))
 
     assert header.profile == "ros2"
     assert header.library == "a recorder 1.2"
 
-    schemas = {s.name: s for s in summary.schemas.values()}
+    schemas = ros2_schemas(summary)
     assert set(schemas) == {msgtype for msgtype, _ in SAMPLE.values()}
-    for schema in schemas.values():
-        assert schema.encoding == "ros2msg"
-    js_text = schemas["sensor_msgs/msg/JointState"].data.decode()
-    assert js_text.startswith("std_msgs/Header header\n")
-    assert "=" * 80 + "\nMSG: std_msgs/Header\n" in js_text
-    assert "=" * 80 + "\nMSG: builtin_interfaces/Time\n" in js_text
     pe_text = schemas["rcl_interfaces/msg/ParameterEvent"].data.decode()
     assert "MSG: rcl_interfaces/ParameterValue" in pe_text
 

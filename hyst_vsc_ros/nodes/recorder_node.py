@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import signal
 import sys
 import threading
 import time
@@ -52,11 +51,12 @@ from ..io.bag import BagError, BagWriter
 from ..io.bag.directory import check_replaceable
 from ..io.bag.qos import QosProfile, as_qos_profile
 from ..io.runlog import CONFIG_RECORD, LIBRARY, RUN_END_RECORD
+from .exciter_node import EXCITATION_TOPIC
 from .graph_guard import strangers
 from .messages import PARAMETER_EVENTS, ROSOUT, STAMP_TYPES, header_stamp_ns, message_class
 from .ros_args import check_ros_args
 from .run_parameters import RUN_NODES, RunParameters, run_config
-from .spin import make_executor
+from .spin import make_executor, stop_on_signals
 from .timing import degraded
 
 __all__ = [
@@ -83,7 +83,6 @@ _ROS_TYPES = {
     PARAMETER_EVENTS: "rcl_interfaces/msg/ParameterEvent",
     ROSOUT: "rcl_interfaces/msg/Log",
 }
-_SERVICE_TIMEOUT_S = 5.0
 _GRAPH_PERIOD_S = 0.25
 _DRAIN_S = 5.0  # seconds the process drains what is queued after the spin
 
@@ -166,9 +165,11 @@ class RecorderNode(Node):
         self.finished = False  # the run is over: finish the bag and exit
         self.run_end: dict[str, Any] | None = None
         self.plant_status: dict[str, Any] = {}
+        self.excitation: dict[str, Any] | None = None
         latched = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(String, RUN_END_TOPIC, self._on_run_end, latched)
         self.create_subscription(String, topics.PLANT_STATUS, self._on_plant_status, latched)
+        self.create_subscription(String, EXCITATION_TOPIC, self._on_excitation, latched)
         for name in self._topic_list(options.topics):
             self._subscribe_or_defer(name)
         self._remote = RunParameters(self, RUN_NODES)
@@ -292,28 +293,42 @@ class RecorderNode(Node):
             self._subscribe(channel)
 
     # ---------------------------------------------------------------- timers
-    def _on_run_end(self, msg: String) -> None:
+    def _json_object(self, msg: String, what: str) -> dict[str, Any] | None:
+        """The JSON object ``msg`` holds, or None (with a warning naming ``what``, if any)."""
         try:
             info = json.loads(msg.data)
         except ValueError:
-            self.get_logger().warn(f"ignoring a run-end report that is not JSON: {msg.data!r}")
-            return
-        if isinstance(info, dict):
+            info = None
+        if not isinstance(info, dict):
+            if what:
+                self.get_logger().warn(f"ignoring {what} that is not a JSON object: "
+                                       f"{msg.data!r}")
+            return None
+        return info
+
+    def _on_run_end(self, msg: String) -> None:
+        info = self._json_object(msg, "a run-end report")
+        if info is not None:
             self.run_end = info
             self._status_dirty = True
             self._publish_status()
 
     def _on_plant_status(self, msg: String) -> None:
-        try:
-            info = json.loads(msg.data)
-        except ValueError:
-            return
-        if isinstance(info, dict):
+        info = self._json_object(msg, "")
+        if info is not None:
             self.plant_status = info
             if info.get("done") and info.get("exit_when_done") and not self.finished:
                 self.get_logger().info("the run is over (the plant says so); finishing the "
                                        "bag (the plant's exit_when_done)")
                 self.finished = True
+
+    def _on_excitation(self, msg: String) -> None:
+        """The exciter's spec: the configuration's ``excitation`` (rewritten if written)."""
+        spec = self._json_object(msg, "an excitation spec")
+        if spec is not None and spec != self.excitation:
+            self.excitation = spec
+            if self._config_written is not None:
+                self._write_config(self._remote.values())
 
     def _second_system(self) -> str:
         """Two publishers of one run topic it records ('' if none)."""
@@ -442,6 +457,8 @@ class RecorderNode(Node):
             params, start_ns=self._start_ns, namespace=self.get_namespace(),
             nodes=self._remote.fqns(), extra=self._remote.extras(),
             revision=self._revision)
+        if self.excitation is not None:
+            config["excitation"] = self.excitation
         for what, why in config["errors"].items():
             self.get_logger().warn(f"cannot derive {what} from the fetched parameters: {why}")
         self.bag.add_metadata(CONFIG_RECORD, {"kind": "ros", "config": json.dumps(config)})
@@ -566,17 +583,14 @@ def main(args: list[str] | None = None) -> int:
         print(f"recorder: error: {err} (--overwrite replaces a bag directory)",
               file=sys.stderr)
         return 2
-    options = RecorderOptions(
-        out=ns.out, topics=ns.topics, overwrite=ns.overwrite, chunk_size=ns.chunk_size,
-        compression=ns.compression, flush_period=ns.flush_period,
-        config_timeout=ns.config_timeout, progress_period=ns.progress_period)
+    options = RecorderOptions(**vars(ns))  # one field per option, named alike
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
+    with stop_on_signals() as stop:
+        return _record(options, stop)
 
-    def on_signal(signum: int, frame: object) -> None:
-        stop.set()
 
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+def _record(options: RecorderOptions, stop: threading.Event) -> int:
+    """Build the node, record until ``stop``, the run's end or a refusal; the exit code."""
     node: RecorderNode | None = None
     executor = make_executor()
     code = 0
@@ -614,8 +628,6 @@ def main(args: list[str] | None = None) -> int:
                 executor.shutdown()
                 node.destroy_node()
         rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
     return code
 
 
