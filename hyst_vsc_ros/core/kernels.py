@@ -96,9 +96,13 @@ def _stamp_with_the_package() -> None:
 
         return Locator
 
-    kinds = (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator,
-             caching.UserWideCacheLocator)
-    caching.CacheImpl._locator_classes[:0] = [ours(kind) for kind in kinds]
+    # numba's names (older releases prefix them with "_"); without them numba's own stamp
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    kinds = [getattr(caching, name, None) or getattr(caching, "_" + name, None) for name in
+             ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")]
+    if impl is not None and isinstance(getattr(impl, "_locator_classes", None), list) \
+            and None not in kinds:
+        impl._locator_classes[:0] = [ours(kind) for kind in kinds]
 
 
 if numba is not None:
