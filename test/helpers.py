@@ -22,6 +22,19 @@ def assert_refused(argv: list[str], rule: str, out: Path, capsys: Any) -> None:
     assert not out.exists()
 
 
+def node_refusal(proc: Any, timeout: float) -> str:
+    """The output of a node process (``ros_helpers.NodeProcess``) that must refuse to
+    start: it ends within ``timeout`` s with exit code 2 and no traceback."""
+    try:
+        proc.popen.wait(timeout=timeout)
+    finally:
+        proc.stop()
+    out = proc.output()
+    assert proc.popen.returncode == 2, out
+    assert "Traceback" not in out
+    return out
+
+
 def log_of_v_only(path: Path) -> Path:
     """A run log with 20 messages on ``/v`` and no other topic."""
     with BagWriter(path) as w:

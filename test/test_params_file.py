@@ -14,6 +14,7 @@ from contextlib import contextmanager
 from typing import Any
 
 import pytest
+from helpers import node_refusal
 from ros_helpers import CONFIG, FIG3
 
 from hyst_vsc_ros import experiment
@@ -114,16 +115,9 @@ def test_an_unknown_key_in_a_file_stops_the_node_process_with_exit_2(tmp_path):
     bad = tmp_path / "typo.yaml"
     bad.write_text(FIG3.read_text() + "/**/controller:\n  ros__parameters:\n    lamda: 3.0\n")
     ns = unique_ns("typo")
-    proc = NodeProcess("controller", tmp_path, ns=ns, params_file=bad)
-    try:
-        proc.popen.wait(timeout=60)
-    finally:
-        proc.stop()
-    out = proc.output()
-    assert proc.popen.returncode == 2, out
+    out = node_refusal(NodeProcess("controller", tmp_path, ns=ns, params_file=bad), 60)
     assert (f"unknown parameter 'lamda' for node {ns}/controller (--params-file or -p); "
             f"did you mean 'lambda'?") in out, out
-    assert "Traceback" not in out
 
 
 
@@ -151,12 +145,6 @@ def test_p_rules_are_checked_before_rcl_can_drop_them(rule, why):
 def test_a_bad_p_rule_stops_the_node_process_with_exit_2(tmp_path):
     from ros_helpers import NodeProcess, unique_ns
 
-    proc = NodeProcess("controller", tmp_path, ns=unique_ns("badp"), params={"lambda": "fast"})
-    try:
-        proc.popen.wait(timeout=60)
-    finally:
-        proc.stop()
-    out = proc.output()
-    assert proc.popen.returncode == 2, out
+    out = node_refusal(NodeProcess("controller", tmp_path, ns=unique_ns("badp"),
+                                   params={"lambda": "fast"}), 60)
     assert "-p lambda:=fast: lambda must be a number, got 'fast'" in out, out
-    assert "Traceback" not in out
