@@ -35,15 +35,21 @@ def test_the_test_set_is_the_runtime_set_plus_test_tools():
     assert "bash scripts/setup_env.sh\n" in (ROOT / "scripts" / "demo.sh").read_text()
 
 
-def test_a_ros_command_without_rclpy_is_one_line_and_exit_2(monkeypatch, capsys):
-    fake = types.ModuleType("fake_ros_command")
+def _fake_command(monkeypatch, command: str, missing: str) -> None:
+    """``hyst-vsc COMMAND`` runs a module whose ``main`` raises the ModuleNotFoundError
+    of an import of ``missing``."""
+    fake = types.ModuleType(f"fake_{command}_command")
 
     def main(argv):
-        raise ModuleNotFoundError("No module named 'rclpy'", name="rclpy")
+        raise ModuleNotFoundError(f"No module named '{missing}'", name=missing)
 
     fake.main = main
-    monkeypatch.setitem(sys.modules, "fake_ros_command", fake)
-    monkeypatch.setitem(cli.COMMANDS, "fake", ("fake_ros_command", "needs ROS"))
+    monkeypatch.setitem(sys.modules, fake.__name__, fake)
+    monkeypatch.setitem(cli.COMMANDS, command, (fake.__name__, f"needs {missing}"))
+
+
+def test_a_ros_command_without_rclpy_is_one_line_and_exit_2(monkeypatch, capsys):
+    _fake_command(monkeypatch, "fake", "rclpy")
     assert cli.main(["fake"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["hyst-vsc fake: needs ROS 2 (rclpy is not installed): source a ROS 2 "
@@ -51,14 +57,7 @@ def test_a_ros_command_without_rclpy_is_one_line_and_exit_2(monkeypatch, capsys)
 
 
 def test_another_missing_module_is_not_hidden(monkeypatch):
-    fake = types.ModuleType("fake_broken_command")
-
-    def main(argv):
-        raise ModuleNotFoundError("No module named 'numpyy'", name="numpyy")
-
-    fake.main = main
-    monkeypatch.setitem(sys.modules, "fake_broken_command", fake)
-    monkeypatch.setitem(cli.COMMANDS, "broken", ("fake_broken_command", "a bug"))
+    _fake_command(monkeypatch, "broken", "numpyy")
     with pytest.raises(ModuleNotFoundError) as err:
         cli.main(["broken"])
     assert err.value.name == "numpyy"
