@@ -88,6 +88,14 @@ def cli(args: list[str], capsys) -> tuple[int, str, str]:
     return code, out.out, out.err
 
 
+def refused(args: list[str], capsys, *parts: str) -> None:
+    """``hyst-vsc resim ARGS`` exits 2 with every one of ``parts`` in its stderr."""
+    code, _, err = cli(args, capsys)
+    assert code == 2, err
+    for part in parts:
+        assert part in err, err
+
+
 # ---------------------------------------------------------------------- (a) actuator
 def test_actuator_resim_of_an_offline_log_is_exact(offline_log, tmp_path, capsys):
     code, out, _ = cli([str(offline_log), "--actuator", "--out", str(tmp_path), "--check"],
@@ -149,30 +157,23 @@ def test_without_u_the_state_rows_suffice(offline_log, tmp_path, capsys):
     no_u = rewrite(offline_log, tmp_path / "no_u", drop=("/u",))
     result = resim_actuator(no_u)
     assert result["source"] == "state" and result["comparisons"]["u"]["max_abs_diff"] == 0
-    code, _, err = cli([str(no_u), "--actuator", "--source", "topics", "--out",
-                        str(tmp_path)], capsys)
-    assert code == 2
-    assert "/u" in err and str(no_u) in err
+    refused([str(no_u), "--actuator", "--source", "topics", "--out", str(tmp_path)], capsys,
+            "/u", str(no_u))
 
 
 def test_no_actuator_topics_is_an_error_naming_the_topic(offline_log, tmp_path, capsys):
     bare = rewrite(offline_log, tmp_path / "bare", drop=("/u", "/actuator/state"))
-    code, _, err = cli([str(bare), "--actuator", "--out", str(tmp_path)], capsys)
-    assert code == 2
-    assert "no /u topic" in err and str(bare) in err
-    code, _, err = cli([str(bare), "--actuator", "--source", "state", "--out",
-                        str(tmp_path)], capsys)
-    assert code == 2
-    assert "no /actuator/state topic" in err and str(bare) in err
+    refused([str(bare), "--actuator", "--out", str(tmp_path)], capsys,
+            "no /u topic", str(bare))
+    refused([str(bare), "--actuator", "--source", "state", "--out", str(tmp_path)], capsys,
+            "no /actuator/state topic", str(bare))
 
 
 def test_actuator_parameters_cannot_be_edited(offline_log, tmp_path, capsys):
-    code, _, err = cli([str(offline_log), "--actuator", "--set", "lambda=5", "--out",
-                        str(tmp_path)], capsys)
-    assert code == 2 and "truth" in err
-    code, _, err = cli([str(offline_log), "--controller", "--set", "seed=3", "--out",
-                        str(tmp_path)], capsys)
-    assert code == 2 and "seed" in err and "not a parameter of the controller" in err
+    refused([str(offline_log), "--actuator", "--set", "lambda=5", "--out", str(tmp_path)],
+            capsys, "truth")
+    refused([str(offline_log), "--controller", "--set", "seed=3", "--out", str(tmp_path)],
+            capsys, "seed", "not a parameter of the controller")
 
 
 # ---------------------------------------------------------------------- (b) controller
@@ -216,18 +217,15 @@ def test_controller_resim_with_lambda_changed(offline_log, tmp_path, capsys):
 
 def test_controller_needs_its_diagnostics(offline_log, tmp_path, capsys):
     no_diag = rewrite(offline_log, tmp_path / "no_diag", drop=("/controller/diagnostics",))
-    code, _, err = cli([str(no_diag), "--controller", "--out", str(tmp_path)], capsys)
-    assert code == 2
-    assert "/controller/diagnostics" in err and str(no_diag) in err
+    refused([str(no_diag), "--controller", "--out", str(tmp_path)], capsys,
+            "/controller/diagnostics", str(no_diag))
 
 
 def test_bad_edits_are_reported(offline_log, tmp_path, capsys):
-    code, _, err = cli([str(offline_log), "--controller", "--set", "nope=1", "--out",
-                        str(tmp_path)], capsys)
-    assert code == 2 and "nope" in err
-    code, _, err = cli([str(offline_log), "--controller", "--set", "lambda=-1", "--out",
-                        str(tmp_path)], capsys)
-    assert code == 2 and "lambda" in err
+    refused([str(offline_log), "--controller", "--set", "nope=1", "--out", str(tmp_path)],
+            capsys, "nope")
+    refused([str(offline_log), "--controller", "--set", "lambda=-1", "--out", str(tmp_path)],
+            capsys, "lambda")
 
 
 def test_resim_json_keeps_both_modes(offline_log, tmp_path, capsys):
@@ -236,8 +234,8 @@ def test_resim_json_keeps_both_modes(offline_log, tmp_path, capsys):
     doc = json.loads((tmp_path / "resim.json").read_text())
     assert doc["log"] == str(offline_log) and {"actuator", "controller"} <= set(doc)
     other = rewrite(offline_log, tmp_path / "other")
-    code, _, err = cli([str(other), "--actuator", "--out", str(tmp_path)], capsys)
-    assert code == 2 and "--force" in err  # another log's resim.json is not replaced
+    # another log's resim.json is not replaced
+    refused([str(other), "--actuator", "--out", str(tmp_path)], capsys, "--force")
     assert cli([str(other), "--actuator", "--out", str(tmp_path), "--force"], capsys)[0] == 0
 
 
@@ -259,24 +257,21 @@ def test_truncated_log_is_resimulated_up_to_its_last_chunk(offline_log, tmp_path
 def test_log_cut_inside_its_header_is_an_error_naming_the_file(offline_log, tmp_path, capsys):
     bad = tmp_path / "tiny.mcap"
     bad.write_bytes((offline_log / f"{offline_log.name}_0.mcap").read_bytes()[:20])
-    code, _, err = cli([str(bad), "--actuator", "--out", str(tmp_path)], capsys)
-    assert code == 2 and str(bad) in err
+    refused([str(bad), "--actuator", "--out", str(tmp_path)], capsys, str(bad))
 
 
 def test_junk_and_foreign_logs_are_errors_naming_the_file(tmp_path, capsys):
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"this is not a bag at all")
-    code, _, err = cli([str(junk), "--controller", "--out", str(tmp_path)], capsys)
-    assert code == 2 and str(junk) in err
+    refused([str(junk), "--controller", "--out", str(tmp_path)], capsys, str(junk))
     foreign = tmp_path / "foreign"
     with BagWriter(foreign) as bag:
         bag.add_topic("/chatter", "std_msgs/msg/String")
         bag.write_msg("/chatter", {"data": "hello"}, 1)
-    code, _, err = cli([str(foreign), "--actuator", "--out", str(tmp_path)], capsys)
-    assert code == 2 and str(foreign) in err and CONFIG_RECORD in err
+    refused([str(foreign), "--actuator", "--out", str(tmp_path)], capsys,
+            str(foreign), CONFIG_RECORD)
     missing = tmp_path / "absent"
-    code, _, err = cli([str(missing), "--actuator", "--out", str(tmp_path)], capsys)
-    assert code == 2 and str(missing) in err
+    refused([str(missing), "--actuator", "--out", str(tmp_path)], capsys, str(missing))
 
 
 # ------------------------------------------------ hand-built logs with closed-form outputs
