@@ -169,13 +169,6 @@ def test_no_actuator_topics_is_an_error_naming_the_topic(offline_log, tmp_path, 
             "no /actuator/state topic", str(bare))
 
 
-def test_actuator_parameters_cannot_be_edited(offline_log, tmp_path, capsys):
-    refused([str(offline_log), "--actuator", "--set", "lambda=5", "--out", str(tmp_path)],
-            capsys, "truth")
-    refused([str(offline_log), "--controller", "--set", "seed=3", "--out", str(tmp_path)],
-            capsys, "seed", "not a parameter of the controller")
-
-
 # ---------------------------------------------------------------------- (b) controller
 def test_controller_resim_without_edits_is_exact(offline_log, tmp_path, capsys):
     code, _, _ = cli([str(offline_log), "--controller", "--out", str(tmp_path), "--check"],
@@ -221,11 +214,14 @@ def test_controller_needs_its_diagnostics(offline_log, tmp_path, capsys):
             "/controller/diagnostics", str(no_diag))
 
 
-def test_bad_edits_are_reported(offline_log, tmp_path, capsys):
-    refused([str(offline_log), "--controller", "--set", "nope=1", "--out", str(tmp_path)],
-            capsys, "nope")
-    refused([str(offline_log), "--controller", "--set", "lambda=-1", "--out", str(tmp_path)],
-            capsys, "lambda")
+@pytest.mark.parametrize(("mode", "edit", "parts"), [
+    ("--actuator", "lambda=5", ("truth",)),  # the actuator's parameters cannot be edited
+    ("--controller", "seed=3", ("seed", "not a parameter of the controller")),
+    ("--controller", "nope=1", ("nope",)),
+    ("--controller", "lambda=-1", ("lambda",)),
+])
+def test_bad_edits_are_reported(offline_log, tmp_path, capsys, mode, edit, parts):
+    refused([str(offline_log), mode, "--set", edit, "--out", str(tmp_path)], capsys, *parts)
 
 
 def test_resim_json_keeps_both_modes(offline_log, tmp_path, capsys):
