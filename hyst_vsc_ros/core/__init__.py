@@ -14,6 +14,7 @@ plants/              plant interface, registry, one file a model (its kernels), 
 baseline             PD and classic SMC laws that ignore the hysteresis (for comparison)
 control_step         one control sample (hold, guards, retune) for node and simulator alike
 closed_loop          the whole closed-loop run compiled, for N runs
+steps                the per-step arrays of a run (t, x, v, u, s, segment, theta, feasible)
 simulate             offline sampled closed loop (compiled; custom objects in Python)
 batch_sim            N closed loops at once (the compiled loop), each equal to simulate
 metrics              settling time, errors, chattering, effort, loop-interior use, segments

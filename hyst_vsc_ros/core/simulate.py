@@ -34,6 +34,7 @@ from .hysteresis import ExtendedHysteresis
 from .laws import SEGMENT_CODES, SlidingModeLaw, SlidingSurface
 from .metrics import classify_array
 from .plants import Plant, make_zoh
+from .steps import STEP_FIELDS, StepArrays
 
 __all__ = ["LABELS", "Actuator", "SimResult", "simulate"]
 
@@ -53,30 +54,21 @@ class Actuator(Protocol):
     def step(self, v: float) -> float: ...
 
 
-_ARRAY_FIELDS = ("t", "x", "v", "u", "s", "segment", "theta", "feasible", "region",
-                 "v_raw", "nonfinite_v", "reason", "v_r_max", "v_l_min")
+_ARRAY_FIELDS = (*STEP_FIELDS, "region", "v_raw", "nonfinite_v", "reason", "v_r_max",
+                 "v_l_min")
 
 
 @dataclass
-class SimResult:
+class SimResult(StepArrays):
     """A closed-loop run, one row per control sample (see the module docstring).
 
-    Arrays (K = number of samples): ``t`` (K,), ``x`` (K, n), ``v`` applied input,
-    ``u`` actuator output, ``s`` sliding variable, ``segment`` (str) and ``theta`` used
-    by the law, ``feasible`` (bool), ``region`` (actuator region of (v_k, u_k):
-    ``'interior'`` or a segment name, ``''`` if the actuator cannot tell), ``v_raw``
-    the controller's own output (may be nan), ``nonfinite_v`` (bool, v_raw was not
-    finite and the previous input was held), ``reason`` (str), ``v_r_max``, ``v_l_min``.
+    The arrays of :class:`~.steps.StepArrays` (t, x, v, u, s, segment, theta,
+    feasible), and ``region`` (actuator region of (v_k, u_k): ``'interior'`` or a
+    segment name, ``''`` if the actuator cannot tell), ``v_raw`` the controller's own
+    output (may be nan), ``nonfinite_v`` (bool, v_raw was not finite and the previous
+    input was held), ``reason`` (str), ``v_r_max``, ``v_l_min``.
     """
 
-    t: np.ndarray
-    x: np.ndarray
-    v: np.ndarray
-    u: np.ndarray
-    s: np.ndarray
-    segment: np.ndarray
-    theta: np.ndarray
-    feasible: np.ndarray
     region: np.ndarray
     v_raw: np.ndarray
     nonfinite_v: np.ndarray

@@ -25,6 +25,7 @@ from .. import __version__, experiment, topics
 from ..core.control_step import STATUS_CODES
 from ..core.hysteresis import HysteresisParams
 from ..core.laws import SEGMENT_CODES
+from ..core.steps import StepArrays
 from ..params_spec import step_limits
 from .bag import BagError, BagReader, BagWriter, open_bag
 from .bag.writer import LIBRARY as _MCAP_LIBRARY
@@ -288,28 +289,20 @@ def _degraded(text: Any) -> list[str]:
 
 
 @dataclass
-class RunData:
+class RunData(StepArrays):
     """A run read back from a log, aligned per control sample.
 
-    ``t`` is the time of the joint state each control step used (s, from the first),
-    ``x`` (K, 2), ``v`` the command, ``u`` the actuator output that answered it,
-    ``s``, ``segment`` (str), ``theta``, ``feasible``, ``stale`` per step; ``config``
-    the logged configuration (may be empty for a foreign log); ``kind`` "ros" or
-    "offline"; ``warnings`` what was missing; ``paired`` per step whether u is that of
-    the actuator state answering the step's command (:mod:`hyst_vsc_ros.io.pairing`;
-    u is nan where it is not) and ``pairing`` the summary (``ok`` False: u of this log
-    cannot be trusted and must not be reported).
+    The arrays of :class:`~hyst_vsc_ros.core.steps.StepArrays`: ``t`` is the time of
+    the joint state each control step used (s, from the first), ``x`` (K, 2), ``v`` the
+    command, ``u`` the actuator output that answered it; ``stale`` per step; ``path``
+    the log; ``config`` the logged configuration (may be empty for a foreign log);
+    ``kind`` "ros" or "offline"; ``warnings`` what was missing; ``paired`` per step
+    whether u is that of the actuator state answering the step's command
+    (:mod:`hyst_vsc_ros.io.pairing`; u is nan where it is not) and ``pairing`` the
+    summary (``ok`` False: u of this log cannot be trusted and must not be reported).
     """
 
     path: Path
-    t: np.ndarray
-    x: np.ndarray
-    v: np.ndarray
-    u: np.ndarray
-    s: np.ndarray
-    segment: np.ndarray
-    theta: np.ndarray
-    feasible: np.ndarray
     stale: np.ndarray
     config: dict[str, Any] = field(default_factory=dict)
     kind: str = ""
