@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .hysteresis import PARAM_NAMES, HysteresisError, HysteresisParams
-from .kernels import GEOMETRY_FIELDS, geometry_table, jit, move, move_all
+from .kernels import GEOMETRY_FIELDS, bounds_all, geometry_table, jit, move, move_all
 
 __all__ = ["BatchBank", "BatchHysteresis", "BatchParams", "concat_params"]
 
@@ -43,23 +43,27 @@ class BatchParams:
         self.u4 = np.array([p.u4 for p in self.sets])
         self.c_s = np.array([p.c_s for p in self.sets])
         self.c_i = np.array([p.c_i for p in self.sets])
+        #: The sets as the kernels read them (:func:`~.kernels.geometry_table`).
+        self.geometry = geometry_table(self.sets)
 
     def __len__(self) -> int:
         return len(self.sets)
 
+    def bounds(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(L(v), U(v)) of every actuator at its input v (N,): the kernels
+        :func:`~hyst_vsc_ros.core.kernels.lower`, :func:`~hyst_vsc_ros.core.kernels.upper`."""
+        v = np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=float), (len(self),)))
+        lo, hi = np.empty(len(v)), np.empty(len(v))
+        bounds_all(self.geometry, v, lo, hi)
+        return lo, hi
+
     def lower(self, v: np.ndarray) -> np.ndarray:
         """Ascending boundary L(v) of every actuator (i, b, r, s)."""
-        band = np.maximum(self.m_b * v + self.c_b, self.m_r * (v - self.c_r))
-        return self._outside(v, band)
+        return self.bounds(v)[0]
 
     def upper(self, v: np.ndarray) -> np.ndarray:
         """Descending boundary U(v) of every actuator (i, l, t, s)."""
-        band = np.minimum(self.m_t * v + self.c_t, self.m_l * (v - self.c_l))
-        return self._outside(v, band)
-
-    def _outside(self, v: np.ndarray, band: np.ndarray) -> np.ndarray:
-        out = np.where(v >= self.v3, self.m_s * v + self.c_s, band)
-        return np.where(v <= self.v4, self.m_i * v + self.c_i, out)
+        return self.bounds(v)[1]
 
 
 class BatchHysteresis:
@@ -80,7 +84,7 @@ class BatchHysteresis:
                  v0: float | np.ndarray = 0.0, u0: float | np.ndarray | None = None,
                  *, project: bool = False) -> None:
         self.params = params if isinstance(params, BatchParams) else BatchParams(params)
-        self._geometry = geometry_table(self.params.sets)
+        self._geometry = self.params.geometry
         n = len(self.params)
         self.v = np.zeros(n)
         self.u = np.zeros(n)
@@ -94,7 +98,7 @@ class BatchHysteresis:
         """Set the states; same rule as :meth:`ExtendedHysteresis.reset`."""
         n = len(self.params)
         v0 = np.broadcast_to(np.asarray(v0, dtype=float), (n,)).copy()
-        lo, hi = self.params.lower(v0), self.params.upper(v0)
+        lo, hi = self.params.bounds(v0)
         u0 = 0.5 * (lo + hi) if u0 is None else np.broadcast_to(
             np.asarray(u0, dtype=float), (n,)).copy()
         if not (np.all(np.isfinite(v0)) and np.all(np.isfinite(u0))):
@@ -149,6 +153,7 @@ def concat_params(parts: Sequence[BatchParams]) -> BatchParams:
     out.sets = tuple(s for p in parts for s in p.sets)
     for name in (*PARAM_NAMES, "v1", "v2", "v3", "v4", "u3", "u4", "c_s", "c_i"):
         setattr(out, name, np.concatenate([getattr(p, name) for p in parts]))
+    out.geometry = np.concatenate([p.geometry for p in parts]).view(np.recarray)
     return out
 
 
@@ -273,19 +278,18 @@ class BatchBank:
         return len(self.sizes)
 
     def _bounds(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """BatchParams.lower / upper at the inputs v (N, 1)."""
-        band_lo = np.maximum(self.m_b * v + self.c_b, self.m_r * (v - self.c_r))
-        band_hi = np.minimum(self.m_t * v + self.c_t, self.m_l * (v - self.c_l))
-        out = []
-        for band in (band_lo, band_hi):
-            band = np.where(v >= self.v3, self.m_s * v + self.c_s, band)
-            out.append(np.where(v <= self.v4, self.m_i * v + self.c_i, band))
-        return out[0], out[1]
+        """L(v), U(v) (N, M) of every member of bank i at its input v[i] (the kernels)."""
+        shape = (len(v), self._geometry.shape[1])
+        geo = np.broadcast_to(self._geometry, shape).ravel().view(np.recarray)
+        at = np.repeat(v, shape[1])
+        lo, hi = np.empty(at.size), np.empty(at.size)
+        (bounds_all if self.compiled else bounds_all.py_func)(geo, at, lo, hi)
+        return lo.reshape(shape), hi.reshape(shape)
 
     def reset(self, v0: float | np.ndarray) -> None:
         """Each bank restarts at its v0 with both boundaries of Sigma_B (estimator rule)."""
         self.v = np.broadcast_to(np.asarray(v0, dtype=float), self.sizes.shape).copy()
-        lo, hi = self._bounds(self.v[:, None])
+        lo, hi = self._bounds(self.v)
         self.u = np.where(self._upper_half, hi, lo)
         self._hits = None
 

@@ -28,7 +28,9 @@ from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
+from .kernels import lower as _lower_kernel
 from .kernels import move
+from .kernels import upper as _upper_kernel
 
 __all__ = [
     "PARAM_NAMES",
@@ -235,20 +237,14 @@ class HysteresisParams:
         raise KeyError(f"unknown segment {segment!r}; expected one of {SEGMENTS}")
 
     def lower(self, v: float) -> float:
-        """Ascending boundary of Sigma_B: i, b, r, s from left to right."""
-        if v >= self.v3:
-            return self.m_s * v + self.c_s
-        if v <= self.v4:
-            return self.m_i * v + self.c_i
-        return max(self.m_b * v + self.c_b, self.m_r * (v - self.c_r))
+        """Ascending boundary of Sigma_B: i, b, r, s from left to right
+        (the kernel :func:`.kernels.lower`)."""
+        return _lower(self, v)
 
     def upper(self, v: float) -> float:
-        """Descending boundary of Sigma_B: i, l, t, s from left to right."""
-        if v >= self.v3:
-            return self.m_s * v + self.c_s
-        if v <= self.v4:
-            return self.m_i * v + self.c_i
-        return min(self.m_t * v + self.c_t, self.m_l * (v - self.c_l))
+        """Descending boundary of Sigma_B: i, l, t, s from left to right
+        (the kernel :func:`.kernels.upper`)."""
+        return _upper(self, v)
 
 
 def geometry_problem(p: HysteresisParams) -> str:
@@ -368,6 +364,7 @@ class ExtendedHysteresis:
 #: The exact map of one monotone move (eqs. 4-6): the kernel :func:`.kernels.move`, whose
 #: Python form reads a HysteresisParams by name (one sample: no compiled call needed).
 _move = move.py_func
+_lower, _upper = _lower_kernel.py_func, _upper_kernel.py_func
 
 
 def _rising_hit(p: HysteresisParams, v: float, u: float) -> float:

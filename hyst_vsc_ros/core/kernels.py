@@ -7,7 +7,9 @@ of a record array (:func:`geometry_table`) when a compiled loop calls it over N.
 run the same IEEE operations in the same order, so they give the same numbers.
 
 * :func:`move` -- the exact hysteresis map for one monotone move (eqs. 4-6);
-* :func:`move_all` -- :func:`move` for N actuators.
+* :func:`move_all` -- :func:`move` for N actuators;
+* :func:`lower`, :func:`upper` -- the boundaries L(v), U(v) of Sigma_B, and
+  :func:`bounds_all` for N.
 
 The other kernels stand beside the formula they are: the law's ``decide``
 (:mod:`.laws`), the working-point bound (:mod:`.working_point_bound`), the bank
@@ -31,7 +33,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["GEOMETRY_FIELDS", "geometry_table", "jit", "move", "move_all"]
+__all__ = ["GEOMETRY_FIELDS", "bounds_all", "geometry_table", "jit", "lower", "move",
+           "move_all", "upper"]
 
 try:
     import numba
@@ -134,6 +137,34 @@ def geometry_table(params: Sequence[Any]) -> np.ndarray:
     for i, p in enumerate(params):
         table[i] = tuple(float(getattr(p, name)) for name in GEOMETRY_FIELDS)
     return table.view(np.recarray)
+
+
+@jit
+def lower(g: Any, v: float) -> float:
+    """Ascending boundary L(v) of Sigma_B: i, b, r, s from left to right."""
+    if v >= g.v3:
+        return g.m_s * v + g.c_s
+    if v <= g.v4:
+        return g.m_i * v + g.c_i
+    return max(g.m_b * v + g.c_b, g.m_r * (v - g.c_r))
+
+
+@jit
+def upper(g: Any, v: float) -> float:
+    """Descending boundary U(v) of Sigma_B: i, l, t, s from left to right."""
+    if v >= g.v3:
+        return g.m_s * v + g.c_s
+    if v <= g.v4:
+        return g.m_i * v + g.c_i
+    return min(g.m_t * v + g.c_t, g.m_l * (v - g.c_l))
+
+
+@jit
+def bounds_all(g: np.ndarray, v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+    """``lo[i], hi[i] = lower(g[i], v[i]), upper(g[i], v[i])`` for every actuator i."""
+    for i in range(v.shape[0]):
+        lo[i] = lower(g[i], v[i])
+        hi[i] = upper(g[i], v[i])
 
 
 @jit
