@@ -66,6 +66,11 @@ def _role(role: str, ns: str, mode: str, steps: int, duration: float, sink: str,
     from hyst_vsc_ros.nodes.timing import PeriodStats
 
     sim = mode == "sim"
+    trace = os.environ.get("HYST_VSC_HOPS_TRACE")
+    if trace:  # wall_hops.py: stamps at every callback and publish
+        from wall_hops import install
+
+        install(trace, f"skel_{role}")
     rclpy.init()
     node = rclpy.create_node(f"skel_{role}", namespace=ns)
     if sim and role != "S":
