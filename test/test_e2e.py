@@ -311,20 +311,23 @@ def test_single_process_records_and_stops_on_sigint(tmp_path):
     assert states >= 1000 and rows in (states, states + 1)  # + the initial announcement
 
 
-@pytest.mark.parametrize("argv, why", [
-    (["--single-process", "--clock", "wall"], "--single-process runs sim mode only"),
-])
-def test_single_process_refuses_wall_mode(argv, why):
-    proc = _bringup([str(FIG3), *argv])
-    assert proc.wait(timeout=60) == 2
+def test_single_process_runs_wall_mode_for_its_duration(tmp_path):
+    """``--single-process --clock wall``: one process, the wall-clock loop for the given
+    seconds, then bringup stops it (exit code 0) and the plant's timing line is logged."""
+    proc = _bringup([str(FIG3), "--single-process", "--clock", "wall", "--duration", "1",
+                     "--log-dir", str(tmp_path / "logs")])
+    rc = proc.wait(timeout=120)
     err = proc.stderr.read()
-    assert why in err and "started" not in err, err
+    assert rc == 0, err
+    assert re.findall(r"started (\w+)", err) == ["sim_container"], err
+    assert "t = 1.0 s: duration reached" in err and "sim_container: stopped cleanly" in err
+    log = (tmp_path / "logs" / "sim_container.log").read_text()
+    assert re.search(r'\[plant\]: timing: \{"steps": [1-9]', log), log
 
 
 @pytest.mark.parametrize("before, after, why", [
     (["--overwrite"], [], "--overwrite needs --record OUT_DIR"),
     (["stray"], [], "unexpected argument 'stray'"),
-    ([], ["-p", "clock:=wall"], "sim_container runs sim mode only"),
     ([], ["-p", "lamda:=7.0"], "lamda"),
 ])
 def test_sim_container_refuses_a_bad_command_line_with_one_line(before, after, why, tmp_path):

@@ -6,8 +6,8 @@ Usage::
                      [--real-time-factor F] [--domain-id N] [--log-dir DIR]
                      [--executor {events,single}] [--single-process]
 
-``--single-process`` (sim mode): the nodes, and the recorder with ``--record``, run as
-one process with one executor instead (``python -m hyst_vsc_ros.nodes.sim_container``,
+``--single-process`` (either clock mode): the nodes, and the recorder with ``--record``,
+run as one process with one executor instead (``python -m hyst_vsc_ros.nodes.sim_container``,
 the ``sim_container`` executable; its log is ``DIR/sim_container.log``): the same run
 and log, without a process boundary on each of a step's messages (docs/benchmarks.md).
 
@@ -362,9 +362,9 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--executor", choices=("events", "single"), default=None,
                     help="rclpy executor of the nodes (HYST_VSC_EXECUTOR; default events)")
     ap.add_argument("--single-process", action="store_true",
-                    help="sim mode: the nodes (and the recorder) in one process and one "
-                         "executor, as ROS 2 composition does (the sim_container "
-                         "executable; the same run, faster: docs/benchmarks.md)")
+                    help="the nodes (and the recorder) in one process and one executor, "
+                         "as ROS 2 composition does (the sim_container executable; the "
+                         "same run, faster, in either clock mode: docs/benchmarks.md)")
     ap.add_argument("--grace", type=positive_float, default=5.0,
                     help="seconds between SIGINT, SIGTERM and SIGKILL when stopping")
     ap.add_argument("--discovery-timeout", type=positive_float, default=DISCOVERY_S,
@@ -408,10 +408,6 @@ def main(argv: list[str] | None = None) -> int:
         file_duration, clock, period = _check_params(params, overrides)
     except (ParamsFileError, experiment.ConfigError) as err:
         _say(f"error: {err}")
-        return 2
-    if args.single_process and clock != "sim":
-        _say("error: --single-process runs sim mode only (clock: sim); a wall-clock loop "
-             "runs one process per node")
         return 2
     duration = file_duration if args.duration is None else args.duration
     spec = experiment.SPECS["experiment.duration"]

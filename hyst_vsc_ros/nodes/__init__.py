@@ -8,7 +8,7 @@ controller_node  ``controller``: the sliding-mode law (nominal models and bounds
 recorder_node    ``recorder``: a run's topics into a ROS 2 bag (``hyst-vsc record``)
 player_node      ``player``: a log's topics republished with their timing
 exciter_node     ``exciter``: the identification input on the actuator's command topic
-sim_container    ``sim_container``: the three nodes (and the recorder) in one process, sim mode
+sim_container    ``sim_container``: the three nodes (and the recorder) in one process (either clock)
 spin             the body of every node's ``main``: init, executor, signals, exit codes
 parameters       node parameters from the parameter table: descriptors, live-change guards
 run_parameters   the run's configuration as the recorder captures it
