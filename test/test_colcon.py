@@ -5,19 +5,15 @@ The package source is copied into ``<tmp>/src`` and built with ``colcon build
 (``ament_index_python.get_package_prefix`` with ``AMENT_PREFIX_PATH`` = the install
 prefix, then ``lib/hyst_vsc_ros/<exe>``) and started with ``--ros-args -r __node:=...``
 and only the INSTALLED package on ``PYTHONPATH``.  ``ros2 launch`` is not available
-here: the launch file is parsed, and executed against stand-ins of ``launch`` /
-``launch_ros`` that record the actions it creates.
+here: the launch file is tested in ``test_launch.py``.
 """
 
 from __future__ import annotations
 
-import ast
 import os
 import shutil
 import signal
 import subprocess
-import sys
-import types
 from pathlib import Path
 
 import pytest
@@ -28,7 +24,6 @@ pytestmark = pytest.mark.ros
 PKG = "hyst_vsc_ros"
 EXECUTABLES = ("plant", "actuator", "controller", "sim_container", "recorder", "player",
                "exciter", "hyst-vsc")
-LAUNCH = ROOT / "launch" / "hyst_vsc.launch.py"
 
 
 @pytest.fixture(scope="module")
@@ -123,69 +118,3 @@ def test_installed_nodes_import_the_installed_package(install, tmp_path):
                          cwd=tmp_path, capture_output=True, text=True, timeout=60)
     assert res.returncode == 0 and "bringup" in res.stdout, res.stdout + res.stderr
 
-
-# ------------------------------------------------------------------ launch file
-def test_launch_file_parses_and_names_the_three_executables():
-    tree = ast.parse(LAUNCH.read_text(), filename=str(LAUNCH))
-    funcs = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
-    assert "generate_launch_description" in funcs
-    strings = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)
-               and isinstance(n.value, str)}
-    assert {"recorder", "fig3.yaml", "params_file", "record", "wait_for_recorder",
-            "hyst_vsc_ros"} <= strings  # the three node names come from topics.NODES
-    calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)
-             and getattr(n.func, "id", "") == "Node"]
-    assert calls and all(any(k.arg == "executable" for k in c.keywords) for c in calls)
-
-
-class _Recorded:
-    """Stand-in for a launch action / substitution: remembers its arguments."""
-
-    def __init__(self, *args, **kwargs) -> None:
-        self.args, self.kwargs = args, kwargs
-
-
-def test_launch_file_creates_the_three_nodes_with_the_installed_params_file(monkeypatch):
-    fake = {
-        "launch": types.ModuleType("launch"),
-        "launch.actions": types.ModuleType("launch.actions"),
-        "launch.conditions": types.ModuleType("launch.conditions"),
-        "launch.substitutions": types.ModuleType("launch.substitutions"),
-        "launch_ros": types.ModuleType("launch_ros"),
-        "launch_ros.actions": types.ModuleType("launch_ros.actions"),
-        "launch_ros.parameter_descriptions": types.ModuleType(
-            "launch_ros.parameter_descriptions"),
-        "ament_index_python": types.ModuleType("ament_index_python"),
-        "ament_index_python.packages": types.ModuleType("ament_index_python.packages"),
-    }
-    fake["launch"].LaunchDescription = _Recorded
-    for name in ("DeclareLaunchArgument", "SetEnvironmentVariable"):
-        setattr(fake["launch.actions"], name, type(name, (_Recorded,), {}))
-    fake["launch.conditions"].IfCondition = _Recorded
-    fake["launch.substitutions"].LaunchConfiguration = type("LC", (_Recorded,), {})
-    fake["launch_ros.actions"].Node = type("Node", (_Recorded,), {})
-    fake["launch_ros.parameter_descriptions"].ParameterValue = type("PV", (_Recorded,), {})
-    fake["ament_index_python.packages"].get_package_share_directory = (
-        lambda pkg: f"/opt/ws/install/{pkg}/share/{pkg}")
-    for name, mod in fake.items():
-        monkeypatch.setitem(sys.modules, name, mod)
-    ns: dict = {}
-    exec(compile(LAUNCH.read_text(), str(LAUNCH), "exec"), ns)
-    ld = ns["generate_launch_description"]()
-    actions = ld.args[0]
-    nodes = [a for a in actions if type(a).__name__ == "Node"]
-    by_exe = {n.kwargs["executable"]: n for n in nodes}
-    assert set(by_exe) == {"plant", "actuator", "controller", "recorder"}
-    for exe in ("plant", "actuator", "controller"):
-        node = by_exe[exe]
-        assert node.kwargs["package"] == PKG and node.kwargs["name"] == exe
-        params, gate = node.kwargs["parameters"]
-        assert params.args == ("params_file",)
-        # record:=true gates the start on the recorder, as bringup --record does
-        value = gate["wait_for_recorder"]
-        assert value.args[0].args == ("record",) and value.kwargs == {"value_type": bool}
-    assert "condition" in by_exe["recorder"].kwargs
-    assert nodes[0] is by_exe["recorder"]  # started first
-    args = {a.args[0]: a.kwargs for a in actions if type(a).__name__ == "DeclareLaunchArgument"}
-    assert args["params_file"]["default_value"] == (
-        "/opt/ws/install/hyst_vsc_ros/share/hyst_vsc_ros/config/fig3.yaml")
