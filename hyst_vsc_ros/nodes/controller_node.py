@@ -23,6 +23,7 @@ from __future__ import annotations
 import copy
 import json
 import time
+from collections import deque
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
@@ -88,6 +89,7 @@ class ControllerNode(Node):
         self._layout = [MultiArrayDimension(label=",".join(topics.CONTROLLER_DIAG_FIELDS),
                                             size=len(topics.CONTROLLER_DIAG_FIELDS),
                                             stride=len(topics.CONTROLLER_DIAG_FIELDS))]
+        self._rows: deque[StepOutput] = deque()  # steps whose row is not out yet
         recorder = bool(p["wait_for_recorder"])
         self._need_v = required_readers(["actuator"], recorder)
         self._need_diag = required_readers([], recorder)
@@ -211,7 +213,23 @@ class ControllerNode(Node):
         self.v_publisher.publish(Float64(data=v))
 
     def _publish(self, out: StepOutput) -> None:
-        """After v is out: the diagnostics row and the log lines of the step."""
+        """After v is out: the step's row and log lines go out from a task of the
+        executor, queued after the v: an executor that runs its events in order (the
+        EventsExecutor; one process: ``sim_container``) runs the actuator's step on v
+        first.  With a process per node v is out either way."""
+        self._rows.append(out)
+        executor = self.executor
+        if executor is None:
+            self.publish_rows()
+        else:
+            executor.create_task(self.publish_rows)
+
+    def publish_rows(self) -> None:
+        """The rows (and log lines) of the steps not published yet, in step order."""
+        while self._rows:
+            self._publish_row(self._rows.popleft())
+
+    def _publish_row(self, out: StepOutput) -> None:
         diag = Float64MultiArray(data=out.row())
         diag.layout.dim = self._layout
         self.diag_publisher.publish(diag)
@@ -235,6 +253,7 @@ class ControllerNode(Node):
         self._was_stale = stale
 
     def destroy_node(self) -> None:
+        self.publish_rows()  # a row whose task the executor did not run any more
         if self.timer is not None:
             self.get_logger().info("timing: " + json.dumps(self.timing.summary()))
         super().destroy_node()

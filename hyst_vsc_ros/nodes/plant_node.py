@@ -50,6 +50,10 @@ MAX_GAP = 1.0
 MAX_STATE = 1e6
 _GATE_PERIOD_S = 0.02
 _STATUS_PERIOD_S = 1.0
+#: Wall mode: the node clock's time [ns].  The node clock is ROS time without
+#: ``use_sim_time`` (frozen at start-up), which rcl reads from the system clock, as this
+#: does without building an rclpy ``Time`` on the way to each state (a few µs a tick).
+_wall_ns = time.time_ns
 _U = topics.ACTUATOR_STATE_FIELDS.index("u")
 _T_STATE = topics.ACTUATOR_STATE_FIELDS.index("t_state")
 
@@ -215,7 +219,7 @@ class PlantNode(Node):
             self._publish_step()
         else:  # wall: u comes on ``u``; the rows were only needed for u0
             self.destroy_subscription(self.state_sub)
-            self._t_last = self.get_clock().now().nanoseconds
+            self._t_last = _wall_ns()
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(self.period, self._on_timer)
             self._publish(self._t_last)
@@ -262,7 +266,7 @@ class PlantNode(Node):
             return
         if self._t_last is not None and self.exit_code == 0:
             try:
-                self._advance_wall(self.get_clock().now().nanoseconds)
+                self._advance_wall(_wall_ns())
             except DivergenceError as err:
                 self._stop(str(err))
                 return
@@ -323,7 +327,7 @@ class PlantNode(Node):
             if self.k < 0:
                 self._try_start()
             elif not self.sim:
-                now = self.get_clock().now().nanoseconds
+                now = _wall_ns()
                 self.timing.tick(now)
                 self._advance_wall(now)
                 self._publish(self._t_last)

@@ -109,6 +109,8 @@ def _finish(nodes: list[Node], executor: Executor) -> None:
     for node in reversed(nodes):
         if node not in recorders:
             executor.remove_node(node)
+            if isinstance(node, ControllerNode):
+                node.publish_rows()  # a step's row still queued: the recorder takes it
     for rec in recorders:
         if rec.exit_code:
             rec.bag.close()
