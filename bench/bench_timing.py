@@ -10,10 +10,16 @@ hop done in the subscription's callback):
 * ring of three: one message passed A -> B -> C -> A; round trips per second (a
   sim-mode step is such a ring: plant -> controller -> actuator -> plant).
 
-Each floor is measured with every executor of ``FLOOR_EXECUTORS`` (the nodes' own
-EventsExecutor and the SingleThreadedExecutor) and is the fastest of them; the output
-names the one that won (``won``) and gives all (``by_executor``).  A node figure better
-than its floor is reported as a bug in the floor.
+Each floor is measured with every configuration of ``FLOOR_EXECUTORS`` (the nodes' own
+EventsExecutor, the SingleThreadedExecutor, and the EventsExecutor with Fast DDS on UDP
+only) and is the fastest of them; the output names the one that won (``won``) and
+gives all (``by_executor``).  A node figure better than its floor is reported as a bug
+in the floor.  A floor process that gets no message for 2 s while timing looks in its
+reader: a message there that the executor was never woken for is taken by hand
+(``lost_wakeups_taken``), and process 0 with none waiting sends the round trip again
+(``round_trips_resent``); both are counted in the output.  The ping-pong is also
+measured between two nodes in one process (``pingpong_one_process``: the floor of wall
+mode in one process), as the ring of three is (``ring3_one_process``).
 
 The loop's message skeleton (:mod:`loop_skeleton`): three bare processes with the
 nodes' executor, topics, types, QoS and readers and no compute -- sim mode without and
@@ -25,10 +31,12 @@ Sim mode (``hyst-vsc bringup --real-time-factor 0``, ``--steps`` steps): steps p
 second between the plant's "connected" and "run complete" log lines, without and with
 the recorder, and their ratio to the ring.
 
-Wall mode at ``plant_rate_hz`` (1 kHz) for ``--duration`` s: the plant's rate, missed
-periods and p99 period (its ``timing:`` line), the joint state -> u latency p50 / p99
-(``actuator/state`` row time - the stamp of the state the controller used, one host,
-one clock) and its ratio to the ping-pong RTT p50, CPU per node.  Last, the targets
+Wall mode at ``plant_rate_hz`` (1 kHz) for ``--duration`` s, with a process per node
+and in one process (``sim_container``): the plant's rate, missed periods and p99 period
+(its ``timing:`` line), the joint state -> u latency p50 / p99 (``actuator/state`` row
+time - the stamp of the state the controller used, one host, one clock) and its ratio
+to the ping-pong RTT p50 (one process: also to the one-process ping-pong), CPU per
+process.  Last, the targets
 (sim steps/s with the recorder >= 0.70 x ring; wall missed periods <= 1 %, latency p50
 <= 1.5 x RTT p50, p99 period <= 2 ms) with the nodes' figure, the floor (the skeleton's,
 plus the warm compute on the step's path for the sim rate and the latency) and a
@@ -74,8 +82,11 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 PY = sys.executable
 
 
-def _env() -> dict[str, str]:
+def _env(config: str = "") -> dict[str, str]:
+    """The children's environment; ``config``: a floor configuration (its transport)."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    if config.endswith("+udp"):  # Fast DDS without its shared-memory transport
+        env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
     return env
 
@@ -92,11 +103,17 @@ def _say(text: str) -> None:
 
 # ---------------------------------------------------------------------- floors
 _PROBE, _DONE = -1.0, -2.0  # ring messages that are not timed: connection probe, end
+#: Seconds without a message while timing after which a ring process looks in its reader.
+_STALL_S = 2.0
 
 
-#: Executor configurations a floor is measured with; the floor is the fastest of them
-#: (``events`` is the nodes' own: :func:`hyst_vsc_ros.nodes.spin.make_executor`).
-FLOOR_EXECUTORS: tuple[str, ...] = ("events", "single")
+#: Configurations a floor is measured with; the floor is the fastest of them.  An
+#: executor (``events`` is the nodes' own: :func:`hyst_vsc_ros.nodes.spin.make_executor`),
+#: ``+udp``: Fast DDS with UDP only (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``; the default
+#: adds shared memory, which in some runs stopped delivering one direction of the
+#: ping-pong: docs/benchmarks.md).
+FLOOR_EXECUTORS: tuple[str, ...] = ("events", "single", "events+udp")
+_RUN = iter(range(1, 1 << 30))  # a namespace of its own for each ring
 
 
 def _role(role: str, ns: str, count: int, ring: int, rt_priority: int = 0,
@@ -121,7 +138,7 @@ def _role(role: str, ns: str, count: int, ring: int, rt_priority: int = 0,
     rclpy.init()
     i = int(role)
     node = rclpy.create_node(f"r{i}", namespace=ns)
-    executor = make_executor(executor_name)
+    executor = make_executor(executor_name.split("+")[0])
     executor.add_node(node)
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(Float64, f"hop{(i + 1) % ring}", qos)
@@ -145,7 +162,32 @@ def _role(role: str, ns: str, count: int, ring: int, rt_priority: int = 0,
         else:
             got.append(m.data)
 
-    node.create_subscription(Float64, f"hop{i}", on_message, qos)
+    sub = node.create_subscription(Float64, f"hop{i}", on_message, qos)
+    stall = {"seen": 0, "since": time.monotonic(), "woken": 0, "resent": 0}
+
+    def watch() -> None:
+        """A ring that went quiet for _STALL_S while timing: a message in this process's
+        reader that the executor was never woken for is taken by hand (counted as a lost
+        wake-up); process 0 with nothing waiting sends the round trip again (counted)."""
+        n = len(got) + len(rtt)
+        if n != stall["seen"] or not (timing[0] or (i != 0 and n)):
+            stall["seen"], stall["since"] = n, time.monotonic()
+            return
+        if time.monotonic() - stall["since"] < _STALL_S:
+            return
+        stall["since"] = time.monotonic()
+        waiting = sub.handle.take_message(Float64, False)
+        if waiting is not None:
+            stall["woken"] += 1
+            _say(f"ring of {ring}, process {i}: a message waited {_STALL_S:g} s in the "
+                 "reader without a wake-up of the executor; taken by hand")
+            on_message(waiting[0])
+        elif i == 0 and timing[0] and len(rtt) < count:
+            stall["resent"] += 1
+            _say(f"ring of {ring}, process 0: no answer for {_STALL_S:g} s and none waiting; "
+                 "sending the round trip again")
+            sent[0] = msg.data = clock()
+            pub.publish(msg)
 
     def spin_until(condition, seconds: float, what: str) -> None:
         end = time.monotonic() + seconds
@@ -153,6 +195,7 @@ def _role(role: str, ns: str, count: int, ring: int, rt_priority: int = 0,
             if time.monotonic() > end:
                 raise SystemExit(f"ring of {ring}, process {i}: {what} within {seconds:g} s")
             executor.spin_once(timeout_sec=0.05)
+            watch()
 
     spin_until(lambda: pub.get_subscription_count() >= 1
                and node.count_publishers(f"hop{i}") >= 1, 60, "not matched")
@@ -183,13 +226,19 @@ def _role(role: str, ns: str, count: int, ring: int, rt_priority: int = 0,
         print(json.dumps({"executor": executor_name,
                           "rtt_ms_p50": 1e3 * float(np.percentile(rtt, 50)),
                           "rtt_ms_p99": 1e3 * float(np.percentile(rtt, 99)),
-                          "round_trips_per_s": count / total}), flush=True)
+                          "round_trips_per_s": count / total,
+                          "lost_wakeups_taken": stall["woken"],
+                          "round_trips_resent": stall["resent"]}), flush=True)
     else:
         def finished() -> bool:
             return bool(got) and (got[-1] == _DONE
                                   or sum(1 for d in got if d >= 0.0) >= count)
 
         spin_until(finished, 300, "no end")
+        if os.environ.get("HYST_VSC_RING_DEBUG"):
+            timed = [d for d in got if d >= 0.0]
+            _say(f"ring of {ring}, process {i}: done after {len(timed)} timed messages "
+                 f"(last {got[-1]!r}; distinct {len(set(timed))})")
     executor.shutdown()
     node.destroy_node()
     rclpy.try_shutdown()
@@ -208,7 +257,7 @@ def _ring_in_process(ns: str, count: int, ring: int, rt_priority: int = 0,
     from hyst_vsc_ros.nodes.spin import make_executor
 
     rclpy.init()
-    executor = make_executor(executor_name)
+    executor = make_executor(executor_name.split("+")[0])
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     nodes = [rclpy.create_node(f"r{i}", namespace=ns) for i in range(ring)]
     pubs = [n.create_publisher(Float64, f"hop{(i + 1) % ring}", qos)
@@ -279,10 +328,11 @@ def _ring_in_process(ns: str, count: int, ring: int, rt_priority: int = 0,
 def bench_ring_in_process(size: int, count: int, rt_priority: int = 0,
                           executor_name: str = "events") -> dict:
     """:func:`_ring_in_process` in a process of its own; its figures."""
-    ns = f"/ring{size}_1p_{executor_name}_{os.getpid()}"
+    ns = f"/ring{size}_1p_{executor_name.replace('+', '_')}_{os.getpid()}_{next(_RUN)}"
     done = subprocess.run([PY, __file__, "--role", "all", "--ns", ns, "--count", str(count),
                            "--ring", str(size), "--rt-priority", str(rt_priority),
-                           "--executor", executor_name], env=_env(), capture_output=True,
+                           "--executor", executor_name], env=_env(executor_name),
+                          capture_output=True,
                           text=True, timeout=300)
     lines = done.stdout.strip().splitlines()
     if done.returncode != 0 or not lines:
@@ -293,10 +343,11 @@ def bench_ring_in_process(size: int, count: int, rt_priority: int = 0,
 
 def bench_ring(size: int, count: int, rt_priority: int = 0,
                executor_name: str = "events") -> dict:
-    ns = f"/ring{size}_{executor_name}_{os.getpid()}"
+    ns = f"/ring{size}_{executor_name.replace('+', '_')}_{os.getpid()}_{next(_RUN)}"
     procs = [subprocess.Popen([PY, __file__, "--role", str(i), "--ns", ns, "--count",
                                str(count), "--ring", str(size), "--rt-priority",
-                               str(rt_priority), "--executor", executor_name], env=_env(),
+                               str(rt_priority), "--executor", executor_name],
+                              env=_env(executor_name),
                               stdout=subprocess.PIPE, text=True) for i in range(size)]
     out = procs[0].communicate(timeout=300)[0]
     for i, p in enumerate(procs[1:], start=1):
@@ -474,55 +525,76 @@ def bench_sim(params: Path, steps: int, record: bool, tmp: Path, rt_priority: in
 
 
 # ---------------------------------------------------------------------- wall mode
-def bench_wall(params: Path, duration: float, tmp: Path, rt_priority: int = 0) -> dict:
+def bench_wall(params: Path, duration: float, tmp: Path, rt_priority: int = 0,
+               single_process: bool = False) -> dict:
+    """The nodes in wall mode for ``duration`` s (``single_process``: ``sim_container``
+    with ``clock: wall``): the plant's timing line, the joint state -> u latency from
+    the probe's rows, CPU per process.  The probe takes its two topics raw with the
+    EventsExecutor and reads them afterwards (as the skeleton's probe readers do: the
+    least it can take from the two cores the loop runs on)."""
     import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import deserialize_message
     from std_msgs.msg import Float64MultiArray
 
     from hyst_vsc_ros import topics
 
-    ns = f"/wall_{os.getpid()}"
-    procs = {n: subprocess.Popen([PY, "-m", f"hyst_vsc_ros.nodes.{n}_node", "--ros-args",
-                                  "--params-file", str(params), "-r", f"__ns:={ns}", "-p",
-                                  "clock:=wall", "-p", "experiment.duration:=1000000.0",
-                                  "-p", f"rt_priority:={rt_priority}"],
-                                 env=_env(), stdout=open(tmp / f"{n}.log", "w"),
-                                 stderr=subprocess.STDOUT) for n in topics.NODES}
+    ns = f"/wall_{os.getpid()}_{next(_RUN)}"
+    ros = ["--ros-args", "--params-file", str(params), "-r", f"__ns:={ns}", "-p",
+           "clock:=wall", "-p", "experiment.duration:=1000000.0",
+           "-p", f"rt_priority:={rt_priority}"]
+    modules = ({"sim_container": "hyst_vsc_ros.nodes.sim_container"} if single_process else
+               {n: f"hyst_vsc_ros.nodes.{n}_node" for n in topics.NODES})
+    procs = {n: subprocess.Popen([PY, "-m", m, *ros], env=_env(),
+                                 stdout=open(tmp / f"{n}.log", "w"),
+                                 stderr=subprocess.STDOUT) for n, m in modules.items()}
     rclpy.init()
     node = rclpy.create_node("bench_probe", namespace=ns)
+    executor = EventsExecutor()
+    executor.add_node(node)
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    diag: list[tuple[float, float]] = []  # (t_state, v) per step
-    rows: list[tuple[float, float]] = []  # (time of the row, v)
+    raw_diag: list[bytes] = []
+    raw_rows: list[bytes] = []
+    node.create_subscription(Float64MultiArray, topics.CONTROLLER_DIAGNOSTICS,
+                             raw_diag.append, qos, raw=True)
+    node.create_subscription(Float64MultiArray, topics.ACTUATOR_STATE, raw_rows.append, qos,
+                             raw=True)
+    try:
+        end = time.monotonic() + 60
+        while not raw_diag and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.1)
+        cpu0 = {n: _cpu(p.pid) for n, p in procs.items()}
+        t0 = time.monotonic()
+        n0, r0 = len(raw_diag), len(raw_rows)
+        while time.monotonic() - t0 < duration:
+            executor.spin_once(timeout_sec=0.1)
+        cpu = {n: (_cpu(p.pid) - cpu0[n]) / duration for n, p in procs.items()}
+    except ExternalShutdownException:
+        raise RuntimeError("wall mode: the probe's context was shut down") from None
+    finally:
+        for p in procs.values():
+            p.send_signal(signal.SIGINT)
+        for n, p in procs.items():
+            _reap(p, 30, f"the {n} process (wall mode)")
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
     i_t = topics.CONTROLLER_DIAG_FIELDS.index("t_state")
     i_v = topics.CONTROLLER_DIAG_FIELDS.index("v")
-    node.create_subscription(Float64MultiArray, topics.CONTROLLER_DIAGNOSTICS,
-                             lambda m: diag.append((m.data[i_t], m.data[i_v])), qos)
-    node.create_subscription(Float64MultiArray, topics.ACTUATOR_STATE,
-                             lambda m: rows.append((m.data[4], m.data[0])), qos)
-    end = time.monotonic() + 60
-    while not diag and time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.1)
-    cpu0 = {n: _cpu(p.pid) for n, p in procs.items()}
-    t0 = time.monotonic()
-    n0, r0 = len(diag), len(rows)
-    while time.monotonic() - t0 < duration:
-        rclpy.spin_once(node, timeout_sec=0.1)
-    cpu = {n: (_cpu(p.pid) - cpu0[n]) / duration for n, p in procs.items()}
-    for p in procs.values():
-        p.send_signal(signal.SIGINT)
-    for n, p in procs.items():
-        _reap(p, 30, f"the {n} node (wall mode)")
-    node.destroy_node()
-    rclpy.try_shutdown()
-    d = diag[n0:]
+    d = [(m.data[i_t], m.data[i_v]) for m in
+         (deserialize_message(b, Float64MultiArray) for b in raw_diag[n0:])]
+    rows = [(m.data[4], m.data[0]) for m in
+            (deserialize_message(b, Float64MultiArray) for b in raw_rows[r0:])]
     # the actuator's row for a v carries that v: pair them by value (a v that repeats,
     # e.g. a held one, is left out)
     seen: dict[float, list[float]] = {}
-    for t_row, v in rows[r0:]:
+    for t_row, v in rows:
         if np.isfinite(t_row):
             seen.setdefault(v, []).append(t_row)
     lat = np.array([seen[v][0] - t for t, v in d if len(seen.get(v, ())) == 1])
-    plant = (tmp / "plant.log").read_text()
+    plant = (tmp / (("sim_container" if single_process else "plant") + ".log")).read_text()
     timing = _summary(plant)
     return {"plant": timing, "steps": len(d), "latency_pairs": len(lat),
             "latency_ms_p50": 1e3 * float(np.percentile(lat, 50)) if len(lat) else None,
@@ -585,7 +657,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-_FLOORS = ("pingpong", "ring3", "ring3_one_process")
+_FLOORS = ("pingpong", "pingpong_one_process", "ring3", "ring3_one_process")
 
 
 def conditions(runs: list[dict]) -> dict:
@@ -605,6 +677,14 @@ def table(runs: list[dict]) -> str:
         lines.append(f"  {row['target']}: {row['nodes_median']:.3f} ({lo:.3f}-{hi:.3f}), "
                      f"floor {row['floor_median']:.3f}, limit {row['limit']:g}, met in "
                      f"{row['nodes_met_in']}/{row['runs']}: {row['verdict_of_medians']}")
+    if "wall_one_process" in runs[0]:
+        own = [r["wall_one_process"]["latency_p50_over_one_process_rtt_p50"] for r in runs]
+        own = [x for x in own if x is not None]
+        if own:
+            lines.append("  wall one process: latency p50 / its own floor (the one-process "
+                         "ping-pong RTT p50): " + ", ".join(f"{x:.2f}" for x in own)
+                         + f", median {float(np.median(own)):.2f} (below 1: a bug in the "
+                         "floor)")
     cond = conditions(runs)
     lines.append("  load average (1 min, start/end of each run): " + ", ".join(
         f"{a:.1f}/{b:.1f}" for a, b in cond["load_average_1min"]))
@@ -640,15 +720,17 @@ def one_run(args: argparse.Namespace) -> dict:
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         if wall:
-            _say("floor: ping-pong, " + " and ".join(FLOOR_EXECUTORS) + " executors")
+            _say("floor: ping-pong, " + ", ".join(FLOOR_EXECUTORS))
             out["pingpong"] = best_floor(2, args.count, args.rt_priority)
             _say(f"floor: ping-pong: {out['pingpong']['won']} won")
+            _say("floor: ping-pong in one process, " + ", ".join(FLOOR_EXECUTORS))
+            out["pingpong_one_process"] = best_floor(2, args.count, args.rt_priority, True)
+            _say(f"floor: ping-pong in one process: {out['pingpong_one_process']['won']} won")
         if sim:
-            _say("floor: ring of three, " + " and ".join(FLOOR_EXECUTORS) + " executors")
+            _say("floor: ring of three, " + ", ".join(FLOOR_EXECUTORS))
             out["ring3"] = best_floor(3, args.count, args.rt_priority)
             _say(f"floor: ring of three: {out['ring3']['won']} won")
-            _say("floor: ring of three in one process, " + " and ".join(FLOOR_EXECUTORS)
-                 + " executors")
+            _say("floor: ring of three in one process, " + ", ".join(FLOOR_EXECUTORS))
             out["ring3_one_process"] = best_floor(3, args.count, args.rt_priority, True)
             _say(f"floor: ring of three in one process: {out['ring3_one_process']['won']} "
                  "won")
@@ -700,6 +782,17 @@ def _wall_part(args: argparse.Namespace, out: dict, tmp: Path) -> None:
     p50 = out["wall"]["latency_ms_p50"]
     out["wall"]["latency_p50_over_rtt_p50"] = (
         p50 / out["pingpong"]["rtt_ms_p50"] if p50 is not None else None)
+    _say(f"wall mode in one process, {args.duration:g} s")
+    one_dir = tmp / "wall_one_process"
+    one_dir.mkdir()
+    one = out["wall_one_process"] = bench_wall(args.params, args.duration, one_dir,
+                                               args.rt_priority, single_process=True)
+    p50 = one["latency_ms_p50"]
+    one["latency_p50_over_rtt_p50"] = (p50 / out["pingpong"]["rtt_ms_p50"]
+                                       if p50 is not None else None)
+    # against its own floor, the ping-pong of two nodes in one process (>= 1 or a bug)
+    one["latency_p50_over_one_process_rtt_p50"] = (
+        p50 / out["pingpong_one_process"]["rtt_ms_p50"] if p50 is not None else None)
 
 
 def summarize(runs: list[dict]) -> list[dict]:
@@ -770,6 +863,23 @@ def targets(out: dict) -> list[dict]:
              (skel["latency_ms_p50"] + 1e3 * work_s) / rtt, 1.5, False),
             ("wall period p99 [ms]", wall["plant"]["period_ms_p99"], skel["period_ms_p99"],
              2.0, False),
+        ]
+    if "wall_one_process" in out:
+        rtt = out["pingpong"]["rtt_ms_p50"]
+        one = out["wall_one_process"]
+        lat = (one["latency_ms_p50"] / rtt if one["latency_ms_p50"] is not None
+               else math.inf)
+        # floors: the ping-pong of two nodes in one process (plus the warm path work)
+        # and, for the timer's figures, a perfect 1 kHz timer
+        rows += [
+            ("wall one process: missed periods (fraction)",
+             one["plant"]["missed_periods"] / max(one["plant"]["steps"], 1), 0.0, 0.01,
+             False),
+            ("wall one process: latency p50 / RTT p50",
+             lat, (out["pingpong_one_process"]["rtt_ms_p50"] + 1e3 * work_s) / rtt, 1.5,
+             False),
+            ("wall one process: period p99 [ms]", one["plant"]["period_ms_p99"], 1.0, 2.0,
+             False),
         ]
     return [{"target": name, "nodes": round(a, 4), "floor": round(b, 4), "limit": lim,
              "higher_is_better": hi, "verdict": _verdict(a, b, lim, hi)}
