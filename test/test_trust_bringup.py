@@ -156,3 +156,29 @@ def test_bad_bringup_input_is_refused_before_any_process_starts(make, args, expe
     assert len(lines) == 1 and expected in lines[0], err
     assert "started" not in err
     assert sorted(p.name for p in tmp_path.rglob("*")) == before  # nothing written
+
+
+def test_a_degraded_run_ends_with_a_warning_and_a_flag_that_report_shows(tmp_path, capsys):
+    """Sim mode asked for 1000 simulated seconds per wall second (a million steps a
+    second, far beyond any loop of messages between nodes): the run is degraded by
+    construction.  Bring-up ends with a WARNING line, the log's run-end record carries
+    the sentence, and ``report`` names it; the run itself is still the offline run."""
+    from hyst_vsc_ros.commands import report
+
+    bag = tmp_path / "bag"
+    config = lockstep_config(tmp_path)
+    rc, err = _finish(_bringup([str(config), "--single-process", "--duration", str(DURATION),
+                                "--real-time-factor", "1000", "--record", str(bag)]))
+    assert rc == 0, err
+    warning = re.search(r"WARNING: degraded run: (sim mode: .* slower than asked .*)", err)
+    assert warning, err
+    end = _run_end(bag)
+    assert end["reason"] == "completed", end
+    assert json.loads(end["degraded"]) == [warning.group(1)]
+    _equals_offline(bag, config, DURATION)
+    code = report.main([str(bag), "--out", str(tmp_path / "report")])
+    shown = capsys.readouterr().err
+    assert code == 0, shown
+    assert f"DEGRADED run: {warning.group(1)}" in shown, shown
+    doc = json.loads((tmp_path / "report" / "report.json").read_text())
+    assert doc["completeness"]["degraded"] == [warning.group(1)]
