@@ -15,11 +15,12 @@ EventsExecutor, the SingleThreadedExecutor, and the EventsExecutor with Fast DDS
 only) and is the fastest of them; the output names the one that won (``won``) and
 gives all (``by_executor``).  A node figure better than its floor is reported as a bug
 in the floor.  A floor process that gets no message for 2 s while timing looks in its
-reader: a message there that the executor was never woken for is taken by hand
-(``lost_wakeups_taken``), and process 0 with none waiting sends the round trip again
-(``round_trips_resent``); both are counted in the output.  The ping-pong is also
-measured between two nodes in one process (``pingpong_one_process``: the floor of wall
-mode in one process), as the ring of three is (``ring3_one_process``).
+reader: a message there that the executor was never woken for is taken by hand and
+counted (``lost_wakeups_taken``).  The other processes wait until their last message is
+acknowledged before they exit (a writer destroyed right after its publish can take the
+sample along: process 0 then waited for the last round trip until its deadline).  The
+ping-pong is also measured between two nodes in one process (``pingpong_one_process``:
+the floor of wall mode in one process), as the ring of three is (``ring3_one_process``).
 
 The loop's message skeleton (:mod:`loop_skeleton`): three bare processes with the
 nodes' executor, topics, types, QoS and readers and no compute -- sim mode without and
@@ -110,8 +111,7 @@ _STALL_S = 2.0
 #: Configurations a floor is measured with; the floor is the fastest of them.  An
 #: executor (``events`` is the nodes' own: :func:`hyst_vsc_ros.nodes.spin.make_executor`),
 #: ``+udp``: Fast DDS with UDP only (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``; the default
-#: adds shared memory, which in some runs stopped delivering one direction of the
-#: ping-pong: docs/benchmarks.md).
+#: adds shared memory, which the nodes use).
 FLOOR_EXECUTORS: tuple[str, ...] = ("events", "single", "events+udp")
 _RUN = iter(range(1, 1 << 30))  # a namespace of its own for each ring
 
@@ -130,6 +130,7 @@ def _role(role: str, ns: str, count: int, ring: int, rt_priority: int = 0,
     least a process of this message set can do per message.
     """
     import rclpy
+    from rclpy.duration import Duration
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64
 
@@ -163,12 +164,12 @@ def _role(role: str, ns: str, count: int, ring: int, rt_priority: int = 0,
             got.append(m.data)
 
     sub = node.create_subscription(Float64, f"hop{i}", on_message, qos)
-    stall = {"seen": 0, "since": time.monotonic(), "woken": 0, "resent": 0}
+    stall = {"seen": 0, "since": time.monotonic(), "woken": 0}
 
     def watch() -> None:
         """A ring that went quiet for _STALL_S while timing: a message in this process's
         reader that the executor was never woken for is taken by hand (counted as a lost
-        wake-up); process 0 with nothing waiting sends the round trip again (counted)."""
+        wake-up in the output; none was seen in the runs of docs/benchmarks.md)."""
         n = len(got) + len(rtt)
         if n != stall["seen"] or not (timing[0] or (i != 0 and n)):
             stall["seen"], stall["since"] = n, time.monotonic()
@@ -182,12 +183,6 @@ def _role(role: str, ns: str, count: int, ring: int, rt_priority: int = 0,
             _say(f"ring of {ring}, process {i}: a message waited {_STALL_S:g} s in the "
                  "reader without a wake-up of the executor; taken by hand")
             on_message(waiting[0])
-        elif i == 0 and timing[0] and len(rtt) < count:
-            stall["resent"] += 1
-            _say(f"ring of {ring}, process 0: no answer for {_STALL_S:g} s and none waiting; "
-                 "sending the round trip again")
-            sent[0] = msg.data = clock()
-            pub.publish(msg)
 
     def spin_until(condition, seconds: float, what: str) -> None:
         end = time.monotonic() + seconds
@@ -227,18 +222,20 @@ def _role(role: str, ns: str, count: int, ring: int, rt_priority: int = 0,
                           "rtt_ms_p50": 1e3 * float(np.percentile(rtt, 50)),
                           "rtt_ms_p99": 1e3 * float(np.percentile(rtt, 99)),
                           "round_trips_per_s": count / total,
-                          "lost_wakeups_taken": stall["woken"],
-                          "round_trips_resent": stall["resent"]}), flush=True)
+                          "lost_wakeups_taken": stall["woken"]}), flush=True)
     else:
         def finished() -> bool:
             return bool(got) and (got[-1] == _DONE
                                   or sum(1 for d in got if d >= 0.0) >= count)
 
         spin_until(finished, 300, "no end")
-        if os.environ.get("HYST_VSC_RING_DEBUG"):
-            timed = [d for d in got if d >= 0.0]
-            _say(f"ring of {ring}, process {i}: done after {len(timed)} timed messages "
-                 f"(last {got[-1]!r}; distinct {len(set(timed))})")
+        # the last message passed on must reach the next process before this one goes:
+        # a writer destroyed right after its publish may take the sample along, and
+        # process 0 then waits for that round trip until its deadline (the "stall" of
+        # the EventsExecutor's ping-pong in earlier runs: docs/benchmarks.md)
+        if not pub.wait_for_all_acked(Duration(seconds=10)):
+            _say(f"ring of {ring}, process {i}: the last message was not acknowledged "
+                 "within 10 s")
     executor.shutdown()
     node.destroy_node()
     rclpy.try_shutdown()
