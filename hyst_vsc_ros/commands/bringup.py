@@ -6,42 +6,22 @@ Usage::
                      [--real-time-factor F] [--domain-id N] [--log-dir DIR]
                      [--executor {events,single}] [--single-process]
 
-``--single-process`` (either clock mode): the nodes, and the recorder with ``--record``,
-run as one process with one executor instead (``python -m hyst_vsc_ros.nodes.sim_container``,
-the ``sim_container`` executable; its log is ``DIR/sim_container.log``): the same run
-and log, without a process boundary on each of a step's messages (docs/benchmarks.md).
-
 Each node runs as ``python -m hyst_vsc_ros.nodes.<x>_node --ros-args --params-file
-PARAMS -r __node:=<x>`` in its own process group, all with the same ``ROS_DOMAIN_ID``
-(``--domain-id``, else the environment's, else a domain no process on this machine uses,
-claimed for the run: :mod:`.domain`; bringup says which) and
-``ROS_AUTOMATIC_DISCOVERY_RANGE`` (default ``LOCALHOST``).  On a given domain bringup
-first looks for another system (a node named like one of the run's, a publisher of
-``/clock``, ``joint_states``, ``v`` or ``u``) and refuses to start, naming it (exit 2);
-the nodes and the recorder keep watching (:mod:`hyst_vsc_ros.nodes.graph_guard`).  ``--clock``,
-``--real-time-factor`` and ``--rt-priority`` override the file (``-p clock:=...``);
-``--executor`` sets ``HYST_VSC_EXECUTOR``.  With ``--record OUT_DIR`` the recorder is
-started first and every node gets ``-p wait_for_recorder:=true``: they start the loop only once the
-recorder reads their topics, so the log begins at x0 (the same parameter the launch
-file's ``record:=true`` sets; docs/clock-modes.md).
-
-The run lasts ``--duration`` seconds (default: ``experiment.duration`` of the file; 0:
-open-ended): in sim mode simulated seconds on ``/clock`` (the run ends once the plant is
-past ``duration``), in wall mode seconds from the first joint state; or until Ctrl-C /
-SIGTERM.  At the end bringup tells the recorder how the run ended (its
-``hyst_vsc_ros.run_end`` record) and prints a WARNING line for a degraded run (more than
-1 % missed periods in wall mode, more than 10 % slower than ``real_time_factor`` in sim
-mode; :func:`hyst_vsc_ros.nodes.timing.degraded`).  A small rclpy "watcher" node in
-this process follows ``/clock`` (sim) or ``joint_states`` (wall).  Progress goes to stderr.
-
-Stopping: SIGINT to each process (nodes in reverse start order, the recorder last),
-then SIGTERM after ``--grace`` seconds, then SIGKILL.  Exit code: 0 if every process
-ran until asked to stop and then exited with 0; 1 if one crashed, needed SIGKILL, or
-the loop never closed; 2 for a usage or parameter error (nothing started: an existing
-``--record`` path without ``--overwrite``, ``--overwrite`` on a directory that is not a
-bag, a value out of its range), another system on the domain, or when a node stopped
-itself with exit code 2 (e.g. a diverging plant, a second system): bringup names the node
-and its reason.
+PARAMS -r __node:=<x>`` in its own process group (``--single-process``: all of them, and
+the recorder, in one ``sim_container`` process), all on one ``ROS_DOMAIN_ID``
+(``--domain-id``, the environment's, or a free one claimed by :mod:`.domain`) with
+``ROS_AUTOMATIC_DISCOVERY_RANGE`` (default ``LOCALHOST``); a domain with another system
+on it is refused (:mod:`hyst_vsc_ros.nodes.graph_guard`).  ``--clock``,
+``--real-time-factor`` and ``--rt-priority`` become ``-p`` rules, ``--executor`` sets
+``HYST_VSC_EXECUTOR``; ``--record`` starts the recorder first and sets
+``wait_for_recorder``.  A small "watcher" node here follows ``/clock`` (sim) or
+``joint_states`` (wall) until ``--duration``; at the end bringup sends the recorder its
+``run_end`` record and warns of a degraded run (:func:`hyst_vsc_ros.nodes.timing.degraded`).
+Stopping: SIGINT (the nodes in reverse start order, the recorder last), SIGTERM, SIGKILL,
+``--grace`` seconds apart.  Exit code 0; 1 for a crash, a SIGKILL or a loop that never
+closed; 2 for bad input, another system, or a node that exited with 2.  The details:
+docs/user-guide.md#bringup, docs/ros-guide.md#several-systems-side-by-side and
+docs/clock-modes.md#a-degraded-run.
 """
 
 from __future__ import annotations

@@ -2,8 +2,7 @@
 
 Modules
 -------
-hysteresis           extended hysteresis characteristic, eqs. (3)-(6), scalar actuator
-kernels              the ``jit`` wrapper (its cache), the hysteresis move: compiled once
+hysteresis, kernels  extended hysteresis, eqs. (3)-(6), scalar; ``jit`` (cache), its move
 hysteresis_path      the exact (v, u) path under a sampled input, test inputs
 batch                the same map for N independent actuators at once; working-point banks
 uncertainty          Assumption 2.1: nominal values, bounds, worst-case corners
@@ -13,10 +12,8 @@ working_point_bound  the default estimator: a bound over the whole box
 plants/              plant interface, registry, one file a model (its kernels), the RK4
 baseline             PD and classic SMC laws that ignore the hysteresis (for comparison)
 control_step         one control sample (hold, guards, retune) for node and simulator alike
-closed_loop          the whole closed-loop run compiled, for N runs
-steps                the per-step arrays of a run (t, x, v, u, s, segment, theta, feasible)
-simulate             offline sampled closed loop (compiled; custom objects in Python)
-batch_sim            N closed loops at once (the compiled loop), each equal to simulate
+closed_loop, steps   the whole run compiled, for N runs; a run's per-step arrays (t, x, v, u, ...)
+simulate, batch_sim  offline sampled closed loop; N of them at once, each equal to simulate
 metrics              settling time, errors, chattering, effort, loop-interior use, segments
 excitation           an input that visits every line of the characteristic (identification)
 identify             the ten hysteresis parameters, and a guaranteed box, from (v_k, u_k)
