@@ -6,34 +6,21 @@ a ``FloatingPointRange`` / ``IntegerRange`` from its bounds, the choices in
 ``additional_constraints``, ``read_only`` unless the parameter may change while the node
 runs) and guards live changes with the three rclpy parameter callbacks:
 
-* pre-set: for a DOUBLE parameter, an INTEGER value becomes a DOUBLE
-  (``ros2 param set /controller lambda 7`` sets 7.0) and so does a STRING that parses as a
-  number (``ros2 param set /controller epsilon 1e-3``: YAML 1.1 reads ``1e-3`` and ``nan``
-  as strings); the usual range check follows, so ``nan`` gets rclpy's range message.  The
-  same holds for start-up values (``-p epsilon:=1e-3``);
-* on-set (validation, no side effects on the node): values equal to the current ones
-  are skipped (``ros2 param load`` of an unchanged dump changes, logs and rebuilds
-  nothing); the candidate parameter set (current values with the changes) is checked by
-  ``experiment.check``, which builds the core objects and returns them; a
-  :class:`~hyst_vsc_ros.experiment.ConfigError` rejects the whole request with its text
-  as the reason, so the service answers *why* (e.g. ``m̂ - rho <= 0`` for a slope bound);
-* post-set: the accepted values are stored, the object built by the on-set check is
-  kept in :attr:`NodeParameters.built` and the node's ``apply`` callback uses it (the
-  controller's law: one live change builds it once).
+* pre-set: for a DOUBLE parameter, an INTEGER value, or a STRING that parses as a number
+  (YAML 1.1 reads ``1e-3`` and ``nan`` as strings), becomes a DOUBLE; rclpy's type,
+  ``read_only`` and range checks follow (NaN is out of every range);
+* on-set (no side effects on the node): values equal to the current ones are skipped;
+  the candidate set (current values with the changes) is checked by ``experiment.check``,
+  which builds the core objects; a :class:`~hyst_vsc_ros.experiment.ConfigError` rejects
+  the whole request with its text as the reason;
+* post-set: the accepted values are stored, and the object the on-set check built is
+  kept in :attr:`NodeParameters.built` for the node's ``apply`` callback (built once).
 
-Start-up: an override (``--params-file`` / ``-p``) whose name is no parameter of this
-package nor of rclpy (``lamda``) is a :class:`ConfigError` naming the closest valid names,
-and so is a ``-p`` rule whose value does not fit its spec (:func:`check_param_rules`); the
-node then exits 2 (:func:`~hyst_vsc_ros.nodes.spin.run_node`).
-
-rclpy runs type, ``read_only`` and range checks before the on-set callback: their
-reasons are rclpy's (``Wrong parameter type, expected 'Type.DOUBLE' got 'Type.STRING'``,
-``Trying to set a read-only parameter: hysteresis.m_r.``, ``Parameter lambda out of
-range ...`` -- NaN is out of every range).  ``set_parameters_atomically`` is all or
-nothing; ``set_parameters`` (what ``ros2 param set`` and ``ros2 param load`` call) sets
-each parameter on its own, in order, as in every ROS 2 node.  ``ros2 param set`` prints
-``Setting parameter failed: <reason>`` on a rejection but exits 0: scripts must read its
-output (or ``ros2 param get`` the value back).
+At start-up an override whose name is no parameter of this package nor of rclpy, or a
+``-p`` rule whose value does not fit its spec (:func:`check_param_rules`), is a
+:class:`ConfigError`; the node exits 2 (:func:`~hyst_vsc_ros.nodes.spin.run_node`).  The
+rules as a user sees them (rclpy's reasons, ``ros2 param set`` exiting 0 on a rejection):
+docs/parameters.md#live-changes and the sections before it.
 
 ``python -m hyst_vsc_ros.nodes.parameters`` prints the parameter table of docs/ros-guide.md.
 """

@@ -8,23 +8,14 @@ its data is due instead of waiting for other processes' time slices.  0 (the def
 leaves the normal scheduler.
 
 The middleware's own threads (receive, discovery, the asynchronous writer) stay with
-the normal scheduler, at nice :data:`MIDDLEWARE_NICE` (-10): each message passes a
-receive thread before the executor's thread sees it, so on a loaded machine they are
-on the loop's path too; a nice value gives them a larger share of the normal scheduler,
-and a nice thread that spins cannot starve anything (docs/benchmarks.md, "Wall mode
-under load").  Fast DDS's shared-memory transport waits on interprocess locks
-that can spin, and a spinning ``SCHED_FIFO`` thread starves the thread it waits for on
-its CPU: with every thread of the processes under SCHED_FIFO, a process of this
-package's benchmark once spun at the kernel's real-time throttling limit (94 % of a
-core) for minutes, deaf to SIGTERM; the same is reported for Fast DDS with real-time
-threads (eProsima/Fast-DDS#5272) and for boost's locks under SCHED_FIFO in ROS 1
-(ros/ros_comm#1429).  Threads the executor's thread starts later inherit its policy;
-the middleware starts its threads when the node is created, before this is applied.
-
-It needs ``CAP_SYS_NICE`` or an ``rtprio`` limit of at least N
-(``/etc/security/limits.conf``, as the ROS 2 real-time guide sets up); without it the
-node warns and runs with the normal scheduler.  Sim mode does not need it: the lockstep
-gives the same run at any speed.
+the normal scheduler, at nice :data:`MIDDLEWARE_NICE` (-10): every message passes one
+before the executor's thread sees it, and a nice thread that spins cannot starve
+anything, while a spinning ``SCHED_FIFO`` thread (Fast DDS's shared-memory locks can
+spin) starves the thread it waits for on its CPU.  Without ``CAP_SYS_NICE`` or an
+``rtprio`` limit of at least N the node warns and runs with the normal scheduler.  Why,
+and what was seen with every thread under SCHED_FIFO:
+docs/ros-guide.md#real-time-priority-wall-mode; figures: docs/benchmarks.md ("Wall mode
+under load").
 """
 
 from __future__ import annotations
