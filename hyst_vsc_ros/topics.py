@@ -1,43 +1,15 @@
-"""Nodes, topic names, message types, QoS choices and row layouts (ROS-free constants).
+"""Nodes, topic names, message types, QoS depths and row layouts (ROS-free constants).
 
 All names are relative (except ``/clock``), so a namespace (``--ros-args -r
 __ns:=/robot1``) moves them and each one is remappable (``--ros-args -r v:=/other/v``).
-Clock modes, the start handshake and how a u is matched to its state:
-docs/clock-modes.md.
-
-=========================  =============================  =========  ======================
-topic                      type                           publisher  subscribers
-=========================  =============================  =========  ======================
-``joint_states``           sensor_msgs/msg/JointState     plant      controller, recorder
-``v``                      std_msgs/msg/Float64           controller actuator, recorder
-``u``                      std_msgs/msg/Float64           actuator   plant (wall), recorder
-``actuator/state``         std_msgs/msg/Float64MultiArray actuator   plant, recorder
-``controller/diagnostics`` std_msgs/msg/Float64MultiArray controller recorder
-``plant/diagnostics``      std_msgs/msg/Float64MultiArray plant      recorder (late steps)
-``/clock``                 rosgraph_msgs/msg/Clock        plant      every node (sim mode)
-``plant/status``           std_msgs/msg/String (JSON)     plant      bringup, recorder,
-                                                                     nodes (run end)
-=========================  =============================  =========  ======================
+The table of topics (type, publisher, subscribers, content) and the reason for each QoS
+choice: docs/ros-guide.md#topics-and-qos.  Clock modes, the start handshake and how a u
+is matched to its state: docs/clock-modes.md.
 
 One step in sim mode: the plant publishes ``/clock`` = t_k and joint state k; the
 controller answers with one v and one diagnostics row; the actuator with one u and one
 ``actuator/state`` row stamped t_k, which is what the plant waits for before it
 integrates to t_(k+1).
-
-QoS (chosen on purpose):
-
-* every run topic: RELIABLE, VOLATILE, KEEP_LAST :data:`DEPTH_CONTROL` (1000) on both
-  sides.  The hysteresis has memory (a lost v at a reversal changes every later u),
-  the lockstep needs every answer, and the recorder must lose nothing at the lockstep
-  rate: a writer keeps a second of samples for a reader that falls behind.  Volatile:
-  a restarted node must not act on old states.
-* the controller's ``joint_states`` reader in wall mode with the timer trigger: depth 1
-  (only the newest state matters; a backlog would be stale).
-* ``/clock``: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1, so a reader that matches late
-  (``hyst-vsc bringup``'s watcher, ``ros2 topic echo``, after a fast run has ended) still
-  gets the current time; rclpy's own time source reads it BEST_EFFORT, VOLATILE, which is
-  compatible.  The actuator reads it RELIABLE because it stamps its rows with it.
-* the recorder subscribes RELIABLE with depth :data:`DEPTH_RECORDER`.
 """
 
 from __future__ import annotations
@@ -75,7 +47,7 @@ TYPES: dict[str, str] = {
 #: Name of the single joint in JointState messages.
 JOINT_NAME = "link"
 
-#: Depths of the QoS profiles described above (all RELIABLE, VOLATILE, KEEP_LAST).
+#: Depths of the QoS profiles (all RELIABLE, VOLATILE, KEEP_LAST): docs/ros-guide.md#topics-and-qos.
 DEPTH_CONTROL = 1000
 DEPTH_DIAGNOSTICS = 1000
 DEPTH_RECORDER = 1000

@@ -1,4 +1,4 @@
-"""QoS profiles of the run topics (the reason for each choice: :mod:`hyst_vsc_ros.topics`)."""
+"""QoS profiles of the run topics (the reason for each choice: docs/ros-guide.md#topics-and-qos)."""
 
 from __future__ import annotations
 

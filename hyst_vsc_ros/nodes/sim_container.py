@@ -7,28 +7,17 @@ Usage::
 
 The nodes of a run as one process with one executor, as ROS 2 composition puts
 components in one container: the same node classes, names, topics, QoS, parameters
-and start handshake as ``ros2 run hyst_vsc_ros plant`` etc., so the run, its log and
-(sim mode) its equality with the offline simulation are the same; only the process
-boundaries go (a lockstep step is six messages, each a wake-up of another process
-otherwise; in wall mode a state's way to its u crosses two: docs/benchmarks.md).
-``--ros-args`` apply to every node of the process (a ``-p`` or ``-r`` rule, the
-parameter file's ``/**`` and per-node sections), so ``-r __node:=...`` cannot rename
-one node: use a namespace (``-r __ns:=/robot1``), or a node-prefixed rule
-(``-r plant:joint_states:=/other``).  With ``--record OUT_DIR`` the recorder
-(:mod:`.recorder_node`) joins the same executor and every node gets
-``wait_for_recorder: true``; on SIGINT / SIGTERM, or once the run is over with
-``exit_when_done``, the loop's nodes leave the executor first, then the recorder takes
-what is still queued and closes the bag.
-
-Both clock modes.  ``clock: wall``: the callbacks of the three nodes take turns in the
-one executor thread (``rt_priority`` puts that thread under SCHED_FIFO), so a step
-slower than a period delays the plant's next tick: the plant still integrates up to
-the time of each tick (the state follows the wall clock, as with a process per node),
-the periods it skipped are counted as missed (the plant's ``timing:`` line, the run's
-``degraded`` flag), and the controller's stale-state hold works on its own timer as
-before.  Exit code as a node's (:func:`.spin.run_nodes`): 0, or 2 for a bad command
-line, parameter or output, a node that stopped itself with 2 (a diverging plant, a
-second system).
+and start handshake as ``ros2 run hyst_vsc_ros plant`` etc., so the run and its log are
+the same; only the process boundaries go.  ``--ros-args`` apply to every node of the
+process, so ``-r __node:=...`` would rename all of them: use a namespace or a
+node-prefixed rule (``-r plant:joint_states:=/other``).  With ``--record OUT_DIR`` the
+recorder (:mod:`.recorder_node`) joins the executor and every node gets
+``wait_for_recorder: true``; at the end the loop's nodes leave the executor first, then
+the recorder takes what is still queued and closes the bag.  Both clock modes (in wall
+mode the three nodes' callbacks take turns in the one thread; periods a slow step
+skipped are counted as missed).  Exit code as a node's (:func:`.spin.run_nodes`): 0, or
+2 for a bad command line, parameter or output, or a node that stopped itself with 2.
+The details: docs/ros-guide.md#one-process; the latency: docs/benchmarks.md.
 """
 
 from __future__ import annotations
