@@ -3,7 +3,9 @@
 Read from the source with ``ast`` (nothing is imported), every import counted, the ones
 inside functions too.  :data:`LAYERS` is the table of the README's "Where things are": a
 part may import only parts of a lower layer (and itself).  The checks are run on a copy
-of the package with an upward import and a circle put in, and must find both.
+of the package with an upward import and a circle put in, and must find both.  Also:
+each package's ``__init__`` docstring names all its modules, and no module docstring is
+over :data:`MAX_DOCSTRING_LINES` lines (checked against a copy with one a line over).
 """
 
 from __future__ import annotations
@@ -165,6 +167,39 @@ def test_the_checks_find_an_upward_import_and_a_circle(tmp_path):
     graph = import_graph(copy)
     assert upward_imports(graph) == ["core.metrics -> cli"]
     assert circles(graph) == [["io.pairing", "io.runlog"]]
+
+
+#: The most lines a module docstring may have: the detail goes to docs/*.md, and the
+#: docstring cites the section.
+MAX_DOCSTRING_LINES = 25
+
+
+def long_docstrings(root: Path = PACKAGE) -> dict[str, int]:
+    """Module (path under ``root``) -> lines of its docstring, for each one over the limit."""
+    found = {}
+    for path in sorted(root.rglob("*.py")):
+        doc = ast.get_docstring(ast.parse(path.read_text()), clean=False) or ""
+        if len(doc.splitlines()) > MAX_DOCSTRING_LINES:
+            found[str(path.relative_to(root))] = len(doc.splitlines())
+    return found
+
+
+def test_every_module_docstring_is_short():
+    assert long_docstrings() == {}
+
+
+def test_the_docstring_check_finds_a_long_one(tmp_path):
+    """A copy with one docstring at the limit and one a line over: only the second is named."""
+    copy = tmp_path / "hyst_vsc_ros"
+    shutil.copytree(PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    for name, lines in (("metrics.py", MAX_DOCSTRING_LINES), ("laws.py", MAX_DOCSTRING_LINES + 1)):
+        path = copy / "core" / name
+        body = ast.parse(path.read_text()).body[0]
+        assert isinstance(body, ast.Expr) and isinstance(body.value.value, str), name
+        text = path.read_text().splitlines(keepends=True)
+        doc = "\n".join(f"line {i}" for i in range(lines))
+        path.write_text(f'"""{doc}"""\n' + "".join(text[body.end_lineno:]))
+    assert long_docstrings(copy) == {str(Path("core", "laws.py")): MAX_DOCSTRING_LINES + 1}
 
 
 def test_each_package_map_lists_every_module():
