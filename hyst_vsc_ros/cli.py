@@ -30,6 +30,7 @@ import importlib
 import sys
 
 from . import __version__
+from .progress import stdout_gone
 
 __all__ = ["main", "COMMANDS"]
 
@@ -77,8 +78,18 @@ def main(argv: list[str] | None = None) -> int:
 
     ``-h`` prints the commands (exit 0), ``--version`` the version; no command at all
     prints the commands on stderr with exit code 2, as a command line that is wrong.
+    A reader of the output that leaves early (``hyst-vsc report LOG | head``) ends the
+    command quietly with exit code 141, as SIGPIPE ends a shell tool, not a traceback.
     """
-    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        return _dispatch(sys.argv[1:] if argv is None else list(argv))
+    except BrokenPipeError:
+        stdout_gone()
+        return 141
+
+
+
+def _dispatch(argv: list[str]) -> int:
     if not argv:
         print(_usage(), file=sys.stderr)
         return 2

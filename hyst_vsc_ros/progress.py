@@ -1,5 +1,7 @@
 """Progress output for the commands (presentation only; core code takes a callback).
 
+:func:`stdout_gone` ends the output of a command whose reader left (``| head``).
+
 Core functions that run for a while accept ``progress: callable(done, total) | None``
 and never print.  :class:`ProgressBar` is such a callable: it draws
 ``label [#####-----] 50/100 (50%) 3.2 s, eta 3.2 s`` on a stream (stderr by default).
@@ -8,11 +10,12 @@ and never print.  :class:`ProgressBar` is such a callable: it draws
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from typing import TextIO
 
-__all__ = ["ProgressBar"]
+__all__ = ["ProgressBar", "stdout_gone"]
 
 
 class ProgressBar:
@@ -71,3 +74,11 @@ class ProgressBar:
             self._draw(force=True)
         self.stream.write("\n")
         self.stream.flush()
+
+
+def stdout_gone() -> None:
+    """Point stdout at /dev/null after its reader left (a BrokenPipeError), so that the
+    interpreter's last flush raises no second one."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)

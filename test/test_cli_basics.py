@@ -5,6 +5,7 @@ outputs that are not replaced without ``--force``."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -106,3 +107,28 @@ def test_resim_replaces_its_results_only_with_force(run_dir, tmp_path, capsys):
     again = json.loads((out / "resim.json").read_text())
     assert again["controller"] == json.loads(first)["controller"]  # same log, same answer
     assert set(again) == {"log", "controller", "actuator"}
+
+
+def _with_reader_gone(argv: list[str]) -> subprocess.CompletedProcess:
+    """Run ``argv`` with stdout a pipe whose reader has already left (as ``| head``
+    after its lines): every write to it fails with EPIPE, deterministically."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        return subprocess.run(argv, stdout=write_end, stderr=subprocess.PIPE, text=True,
+                              timeout=60)
+    finally:
+        os.close(write_end)
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["--version"]])
+def test_a_reader_that_leaves_ends_the_command_without_a_traceback(argv):
+    done = _with_reader_gone([str(EXE), *argv])
+    assert done.returncode == 141, done.stderr
+    assert "Traceback" not in done.stderr and "BrokenPipeError" not in done.stderr
+
+
+def test_a_node_s_help_to_a_reader_that_left_has_no_traceback():
+    done = _with_reader_gone([str(EXE.with_name("plant")), "--help"])
+    assert done.returncode == 141, done.stderr
+    assert "Traceback" not in done.stderr and "BrokenPipeError" not in done.stderr

@@ -38,6 +38,7 @@ from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
 from ..experiment import ConfigError
+from ..progress import stdout_gone
 from .parameters import check_param_rules
 from .ros_args import check_ros_args, usage, wants_help
 from .scheduling import MIDDLEWARE_NICE, renice_other_threads, set_fifo_priority
@@ -94,7 +95,11 @@ def _refuse_args(argv: list[str], name: str, doc: str, stray_ok: bool = False,
     ``stray_ok``: arguments outside ``--ros-args`` are the caller's (already parsed);
     ``own_params``: the node's parameters outside the specs (``check_param_rules``)."""
     if wants_help(argv):
-        print(usage(name, doc))
+        try:
+            print(usage(name, doc), flush=True)
+        except BrokenPipeError:  # `plant --help | head`: the reader left
+            stdout_gone()
+            return 141
         return 0
     try:
         check_ros_args(argv)
