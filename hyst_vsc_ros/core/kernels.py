@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["GEOMETRY_FIELDS", "bounds_all", "geometry_table", "jit", "lower", "move",
+__all__ = ["GEOMETRY_FIELDS", "band", "bounds_all", "geometry_table", "jit", "lower", "move",
            "move_all", "upper"]
 
 try:
@@ -165,6 +165,15 @@ def bounds_all(g: np.ndarray, v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> 
     for i in range(v.shape[0]):
         lo[i] = lower(g[i], v[i])
         hi[i] = upper(g[i], v[i])
+
+
+def band(params: Any, v: Any) -> tuple[np.ndarray, np.ndarray]:
+    """L(v) and U(v) of one actuator at every entry of ``v`` (:func:`lower`,
+    :func:`upper` through :func:`bounds_all`), each with the shape of ``v``."""
+    flat = np.array(v, dtype=float).ravel()
+    lo, hi = np.empty_like(flat), np.empty_like(flat)
+    bounds_all(np.repeat(geometry_table([params]), flat.size), flat, lo, hi)
+    return lo.reshape(np.shape(v)), hi.reshape(np.shape(v))
 
 
 @jit

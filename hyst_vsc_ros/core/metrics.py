@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from . import kernels
 from .hysteresis import HysteresisParams
 from .laws import SEGMENT_CODES
 
@@ -112,8 +113,7 @@ def interior_mask(params: HysteresisParams, v: Any, u: Any, tol: float = 1e-6) -
     """
     p = params
     v, u = _arr(v), _arr(u)
-    lo = np.maximum(p.m_b * v + p.c_b, p.m_r * (v - p.c_r))
-    hi = np.minimum(p.m_t * v + p.c_t, p.m_l * (v - p.c_l))
+    lo, hi = kernels.band(p, v)
     tau = np.maximum(tol, 1e-7 * (1.0 + np.abs(u)))
     return (v > p.v4) & (v < p.v3) & (u - lo > tau) & (hi - u > tau)
 
@@ -125,8 +125,7 @@ def classify_array(params: HysteresisParams, v: Any, u: Any) -> np.ndarray:
     """
     p = params
     v, u = _arr(v), _arr(u)
-    lo = np.maximum(p.m_b * v + p.c_b, p.m_r * (v - p.c_r))
-    hi = np.minimum(p.m_t * v + p.c_t, p.m_l * (v - p.c_l))
+    lo, hi = kernels.band(p, v)
     tol = 1e-7 * (1.0 + np.abs(u))
     on_lo = np.abs(u - lo) <= tol
     on_hi = np.abs(u - hi) <= tol
@@ -148,8 +147,7 @@ def interior_depth(params: HysteresisParams, v: Any, u: Any) -> np.ndarray:
     """
     p = params
     v, u = _arr(v), _arr(u)
-    lo = np.maximum(p.m_b * v + p.c_b, p.m_r * (v - p.c_r))
-    hi = np.minimum(p.m_t * v + p.c_t, p.m_l * (v - p.c_l))
+    lo, hi = kernels.band(p, v)
     width = hi - lo
     inside = (v > p.v4) & (v < p.v3) & (width > 0)
     depth = np.minimum(u - lo, hi - u) / np.where(inside, width, 1.0)
