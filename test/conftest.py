@@ -180,9 +180,9 @@ def no_process_outlives_its_module(request):
             os.kill(pid, signal.SIGTERM)
         except ProcessLookupError:
             pass
-    from ros_helpers import poll
+    from ros_helpers import wait_processes_end
 
-    poll(lambda: not any(_running(pid) for pid, _ in left), 10.0, 0.05)
+    wait_processes_end([pid for pid, _ in left], 10.0)
     for pid, _ in left:
         if _running(pid):
             try:

@@ -9,12 +9,17 @@ __ns:=/tN``), so leftovers of one test can never feed another.
 from __future__ import annotations
 
 import atexit
+import codecs
+import contextlib
+import fcntl
 import itertools
 import math
 import os
+import selectors
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -34,16 +39,154 @@ _ns_counter = itertools.count(1)
 LOST_REPLY = "failed to send response"
 
 
-def poll(condition: Callable[[], bool], timeout: float, interval: float = 0.02) -> bool:
-    """Check ``condition`` every ``interval`` s until it holds (True) or ``timeout`` s have
-    passed (its last value).  The one wait of the test helpers: every wait in the tests is
-    on a condition with a deadline, never a fixed sleep."""
-    end = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() >= end:
-            return condition()
-        time.sleep(interval)
-    return True
+class Notifier:
+    """Wakes whoever waits in :meth:`wait_until` each time :meth:`notify` is called, by
+    the callback or reader thread that changed what the predicate looks at.
+
+    The waits of the test helpers are on events, never on a clock tick: the predicate is
+    checked at once and again after each notification, under the condition's lock, so a
+    notification that comes between a check and the wait is not lost (a notifier changes
+    the state first, then calls :meth:`notify`, which takes the lock)."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+
+    def notify(self, *_: Any) -> None:
+        """Wake the waiters; any arguments (a callback's message, event or future) are
+        ignored, so that this can be given as the callback itself."""
+        with self._cond:
+            self._cond.notify_all()
+
+    def wait_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        """Until ``predicate()`` holds (True) or ``timeout`` s have passed (its last value)."""
+        with self._cond:
+            return self._cond.wait_for(predicate, max(0.0, timeout))
+
+
+def wait_processes_end(pids: Iterable[int], timeout: float | None) -> bool:
+    """Until every process of ``pids`` has ended (True) or ``timeout`` s have passed
+    (False; None: no deadline): a pidfd of each one, readable once it has exited (Linux
+    5.3)."""
+    fds = []
+    for pid in pids:
+        try:
+            fds.append(os.pidfd_open(pid))
+        except ProcessLookupError:
+            pass  # gone already
+    try:
+        end = None if timeout is None else time.monotonic() + timeout
+        with selectors.DefaultSelector() as sel:
+            for fd in fds:
+                sel.register(fd, selectors.EVENT_READ)
+            while sel.get_map():
+                left = None if end is None else max(0.0, end - time.monotonic())
+                ready = sel.select(left)
+                for key, _ in ready:
+                    sel.unregister(key.fd)
+                if not ready and left == 0.0:
+                    return False
+        return True
+    finally:
+        for fd in fds:
+            os.close(fd)
+
+
+def exit_event(popen: subprocess.Popen, notifier: Notifier) -> threading.Event:
+    """An Event set, and ``notifier`` notified, when ``popen``'s process exits (a thread
+    that waits on its pidfd), for a wait on "this, or the process ended"."""
+    ended = threading.Event()
+
+    def watch() -> None:
+        wait_processes_end([popen.pid], None)
+        ended.set()
+        notifier.notify()
+
+    threading.Thread(target=watch, daemon=True, name=f"exit of {popen.pid}").start()
+    return ended
+
+
+class ProcessOutput:
+    """What a child process writes to ``stream`` (a pipe), kept in memory and copied to
+    ``log_path``; and the child's exit.  A thread notifies ``notifier`` whenever there is
+    new output and at the end, so that a test waits for a line or the exit as an event.
+
+    :meth:`text` first reads what is in the pipe itself (it never blocks): what the child
+    wrote before it sent a message is in the text once that message has arrived, as it is
+    in a file the child writes (the tests assert on the log of what a node did).
+    :attr:`ended` is set once the child has exited and the pipe is drained.  The pipe is
+    given 1 MiB, so that a child that logs a lot while this process is busy does not
+    block in a write."""
+
+    def __init__(self, popen: subprocess.Popen, stream: Any, log_path: Path | None = None,
+                 notifier: Notifier | None = None) -> None:
+        self.popen = popen
+        self.notifier = notifier or Notifier()
+        self.ended = threading.Event()
+        self._stream = stream
+        self._fd = stream.fileno()
+        self._eof = False
+        self._decoder = codecs.getincrementaldecoder("utf-8")(errors="replace")
+        self._chunks: list[str] = []
+        self._lock = threading.Lock()
+        self._log = open(log_path, "w") if log_path is not None else None
+        os.set_blocking(self._fd, False)
+        with contextlib.suppress(OSError, AttributeError):  # Linux only; else 64 KiB
+            fcntl.fcntl(self._fd, fcntl.F_SETPIPE_SZ, 1 << 20)
+        pidfd = os.pidfd_open(popen.pid)  # not reaped yet: the pid is still this child's
+        threading.Thread(target=self._pump, args=(pidfd,), daemon=True,
+                         name=f"output of {popen.pid}").start()
+
+    def _drain(self) -> None:
+        """Read everything the pipe holds now (the caller's view is then up to date)."""
+        with self._lock:
+            if self._eof:
+                return
+            while not self._eof:
+                try:
+                    data = os.read(self._fd, 1 << 16)
+                except BlockingIOError:
+                    return
+                self._eof = not data
+                text = self._decoder.decode(data, final=self._eof)
+                if text:
+                    self._chunks.append(text)
+                    if self._log is not None:
+                        self._log.write(text)
+                        self._log.flush()
+            self._stream.close()  # at its end
+            if self._log is not None:
+                self._log.close()
+
+    def _pump(self, pidfd: int) -> None:
+        with selectors.DefaultSelector() as sel:
+            sel.register(self._fd, selectors.EVENT_READ, "out")
+            sel.register(pidfd, selectors.EVENT_READ, "exit")
+            while sel.get_map():
+                for key, _ in sel.select():
+                    if key.data == "exit":  # every write of the child is in the pipe
+                        sel.unregister(pidfd)
+                        os.close(pidfd)
+                        self._drain()
+                        self.ended.set()
+                    else:
+                        self._drain()
+                        if self._eof:  # (a grandchild may have held it open)
+                            sel.unregister(self._fd)
+                self.notifier.notify()  # not under self._lock: a predicate takes it
+
+    def text(self) -> str:
+        """Everything the child has written to the stream so far."""
+        self._drain()
+        with self._lock:
+            if len(self._chunks) > 1:
+                self._chunks[:] = ["".join(self._chunks)]
+            return self._chunks[0] if self._chunks else ""
+
+    def wait_for(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        """Until ``predicate()`` or the end of the child (:attr:`ended`); the predicate's
+        value then."""
+        self.notifier.wait_until(lambda: self.ended.is_set() or predicate(), timeout)
+        return predicate()
 
 
 def unique_ns(prefix: str = "t") -> str:
@@ -94,10 +237,10 @@ class NodeProcess:
         ros_args += list(extra_ros_args)
         self.argv = argv or [PY, "-m", f"hyst_vsc_ros.nodes.{kind}_node", *ros_args]
         self.log_path = Path(log_dir) / f"{kind}{ns.replace('/', '_')}.log"
-        self._log = open(self.log_path, "w")  # closed in stop()
         self.popen = subprocess.Popen(self.argv, env=ros_env(env), stdin=subprocess.DEVNULL,
-                                      stdout=self._log, stderr=subprocess.STDOUT,
+                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                       start_new_session=True)
+        self.out = ProcessOutput(self.popen, self.popen.stdout, self.log_path)
         _LIVE.add(self)
 
     @property
@@ -105,15 +248,13 @@ class NodeProcess:
         return self.popen.poll() is None
 
     def output(self) -> str:
-        if not self._log.closed:
-            self._log.flush()
-        return self.log_path.read_text(errors="replace")
+        """Its stdout and stderr so far."""
+        return self.out.text()
 
     def wait_for_output(self, text: str, timeout: float = 20.0) -> bool:
         """Until ``text`` is in the output (True), or the process ended or ``timeout``
         s passed without it (False)."""
-        poll(lambda: text in self.output() or not self.running, timeout, 0.05)
-        return text in self.output()
+        return self.out.wait_for(lambda: text in self.out.text(), timeout)
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int | None:
         """Send ``sig`` and wait; the exit code, or None if it had to be killed."""
@@ -125,9 +266,7 @@ class NodeProcess:
             except subprocess.TimeoutExpired:
                 self.popen.kill()
                 self.popen.wait()
-                self._log.close()
                 return None
-        self._log.close()
         return self.popen.returncode
 
 

@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
-from ros_helpers import poll
+from ros_helpers import ProcessOutput
 
 from hyst_vsc_ros.io.bag import BagError, BagWriter, open_bag
 from hyst_vsc_ros.io.bag.qos import (
@@ -567,6 +567,8 @@ CRASH_WRITER = textwrap.dedent(
     while True:
         bag.write_msg("/counter", {"data": float(i)}, 1_000_000_000 + 1000 * i)
         i += 1
+        if i % 64 == 0:
+            print(i, flush=True)  # progress: the test looks at the file's size then
     """
 )
 
@@ -581,16 +583,17 @@ def test_sigkill_leaves_recoverable_bag(tmp_path):
         env=env,
         text=True,
     )
+    out = ProcessOutput(proc, proc.stdout)
     try:
-        line = proc.stdout.readline()
-        assert line.strip() == "ready", proc.stderr.read()
+        ready = out.wait_for(lambda: out.text().startswith("ready\n"), 60)
+        assert ready, proc.stderr.read() if proc.poll() is not None else "writer not ready"
         target = mcap_file(path)
 
         def big() -> bool:
             return target.stat().st_size >= 64 * 1024  # a few dozen chunks
 
-        assert poll(lambda: big() or proc.poll() is not None, 60, 0.01), "writer too slow"
-        assert big(), proc.stderr.read()  # else the writer died first
+        assert out.wait_for(big, 60), (  # else the writer died first, or is too slow
+            proc.stderr.read() if proc.poll() is not None else "writer too slow")
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)

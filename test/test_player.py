@@ -38,10 +38,11 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from rcl_interfaces.msg import Log, ParameterEvent  # noqa: E402
+from rclpy.event_handler import SubscriptionEventCallbacks  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from ros_helpers import end_process, ensure_rclpy, poll, unique_ns  # noqa: E402
+from ros_helpers import Notifier, ProcessOutput, end_process, ensure_rclpy, unique_ns  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -92,7 +93,9 @@ RECORDED_TOPICS = ("/v", "/u", "/joint_states", "/rosout", "/parameter_events")
 
 class Sink(Node):
     """Stores (value, reception time, source time) per topic, times in ns, of the topics
-    under ``prefix``; ``resume`` calls the player's ``<prefix>/player/resume``."""
+    under ``prefix``; ``resume`` calls the player's ``<prefix>/player/resume``.
+    ``notifier`` is notified by each message and each (un)matched publisher, so that a
+    test waits for them as events (:meth:`wait_until`)."""
 
     def __init__(self, prefix: str) -> None:
         super().__init__("play_sink", namespace=prefix)
@@ -107,6 +110,8 @@ class Sink(Node):
         self.prefix = prefix
         self.lock = threading.Lock()
         self.got: dict[str, list] = {}
+        self.notifier = Notifier()
+        events = SubscriptionEventCallbacks(matched=self.notifier.notify)
         self.subs = {}
         for topic, cls, key in (("/v", Float64, lambda m: m.data),
                                 ("/u", Float64, lambda m: m.data),
@@ -114,7 +119,8 @@ class Sink(Node):
                                 ("/rosout", Log, lambda m: (m.name, m.msg)),
                                 ("/parameter_events", ParameterEvent, lambda m: m.node)):
             self.subs[topic] = self.create_subscription(cls, prefix + topic,
-                                                        self._callback(topic, key), qos)
+                                                        self._callback(topic, key), qos,
+                                                        event_callbacks=events)
         self.resume = self.create_client(Trigger, f"{prefix}/player/resume")
 
     def _callback(self, topic, key):
@@ -122,7 +128,19 @@ class Sink(Node):
             with self.lock:
                 self.got.setdefault(topic, []).append(
                     (key(msg), info["received_timestamp"], info["source_timestamp"]))
+            self.notifier.notify()  # outside self.lock: a waiting predicate takes it
         return on_message
+
+    def wait_until(self, predicate, timeout: float) -> bool:
+        """Until ``predicate()`` (True) or ``timeout`` s (its last value), checked after
+        each message, match, reply (:meth:`call_resume`) and line of a player run."""
+        return self.notifier.wait_until(predicate, timeout)
+
+    def call_resume(self):
+        """``~/resume`` called; the future notifies :attr:`notifier` when it is done."""
+        future = self.resume.call_async(Trigger.Request())
+        future.add_done_callback(self.notifier.notify)
+        return future
 
     def reset(self) -> None:
         with self.lock:
@@ -173,30 +191,23 @@ def run_player(bag: Path, *args: str, timeout: float = 60.0) -> subprocess.Compl
 
 
 class PlayerRun:
-    """The player as a subprocess whose stderr is read line by line as it comes (a thread),
-    so that a test can wait for what the player says while it runs."""
+    """The player as a subprocess whose stderr is read as it comes (a thread,
+    :class:`ros_helpers.ProcessOutput`), so that a test can wait for what the player says
+    while it runs: each line and the exit notify ``notifier``."""
 
-    def __init__(self, argv: list[str]) -> None:
-        self.proc = subprocess.Popen(argv, cwd=REPO, env=_env(), stderr=subprocess.PIPE,
-                                     text=True)
+    def __init__(self, argv: list[str], notifier: Notifier | None = None) -> None:
+        self.proc = subprocess.Popen(argv, cwd=REPO, env=_env(), stderr=subprocess.PIPE)
         self.args = argv
-        self._lines: list[str] = []
-        self._lock = threading.Lock()
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        for line in self.proc.stderr:
-            with self._lock:
-                self._lines.append(line)
+        self.out = ProcessOutput(self.proc, self.proc.stderr, notifier=notifier)
 
     def err(self) -> str:
-        with self._lock:
-            return "".join(self._lines)
+        """stderr so far (a snapshot: it does not wait, so it may be used in a predicate)."""
+        return self.out.text()
 
     @property
     def running(self) -> bool:
-        return self.proc.poll() is None
+        """Not exited, or exited with stderr still to read (:attr:`ProcessOutput.ended`)."""
+        return not self.out.ended.is_set()
 
     def send_signal(self, sig: int) -> None:
         self.proc.send_signal(sig)
@@ -205,8 +216,7 @@ class PlayerRun:
         """The exit code and all of stderr, once the player has exited (at most
         ``timeout`` s, else ``subprocess.TimeoutExpired``)."""
         code = self.proc.wait(timeout=timeout)
-        self._reader.join(timeout=timeout)
-        assert not self._reader.is_alive(), "the player's stderr was not closed"
+        assert self.out.ended.wait(timeout), "the player's stderr was not read to its end"
         return code, self.err()
 
     def end(self) -> None:
@@ -236,17 +246,19 @@ def started_paused(sink: Sink, bag: Path, *args: str,
     # the player's node also has its own /rosout and /parameter_events publishers
     need = {t: sink.subs[t].get_publisher_count() + (2 if t in ("/rosout",
             "/parameter_events") else 1) for t in topics}
-    run = PlayerRun([*PLAYER, str(bag), "--start-paused", *args, *sink.ros_args()])
+    run = PlayerRun([*PLAYER, str(bag), "--start-paused", *args, *sink.ros_args()],
+                    sink.notifier)
     try:
         deadline = time.monotonic() + 30
-        matched = poll(lambda: not run.running or all(
+        matched = sink.wait_until(lambda: not run.running or all(
             sink.subs[t].get_publisher_count() >= n for t, n in need.items()), 30)
         assert run.running, run.err()
         assert matched, "the player's publishers never matched"
         assert sink.resume.wait_for_service(timeout_sec=30)
-        future = sink.resume.call_async(Trigger.Request())
-        done = poll(lambda: RESUMED in run.err() and (future.done() or REPLY_LOST in run.err()),
-                    max(0.0, deadline - time.monotonic()), 0.01)
+        future = sink.call_resume()
+        done = sink.wait_until(
+            lambda: RESUMED in run.err() and (future.done() or REPLY_LOST in run.err()),
+            deadline - time.monotonic())
         assert done, f"the player did not say it resumed and answered:\n{run.err()}"
         if future.done():
             assert future.result().success, future.result().message
@@ -265,7 +277,7 @@ def play(sink: Sink, bag: Path, *args: str, topics: tuple[str, ...] = ("/v", "/u
 
 def settle(sink: Sink, topic: str, count: int, timeout: float = 5.0) -> None:
     """Until ``topic`` has ``count`` messages; fails the test if it does not in time."""
-    assert poll(lambda: len(sink.values(topic)) >= count, timeout), (
+    assert sink.wait_until(lambda: len(sink.values(topic)) >= count, timeout), (
         f"{topic}: {len(sink.values(topic))} of {count} messages after {timeout:g} s")
 
 
@@ -410,7 +422,7 @@ def test_ros_topics_are_skipped_unless_included(bag, sink):
     out = play(sink, bag, "--rate", "4", "--include-ros-topics",
                topics=("/v", "/rosout", "/parameter_events"))
     assert out.returncode == 0, out.stderr
-    assert poll(lambda: ("recorded_node", "recorded line") in sink.values("/rosout")
+    assert sink.wait_until(lambda: ("recorded_node", "recorded line") in sink.values("/rosout")
                 and "/recorded_node" in sink.values("/parameter_events"), 10), (
         sink.values("/rosout"), sink.values("/parameter_events"))
 
@@ -509,6 +521,7 @@ def test_a_dropped_resume_reply_is_said_and_the_player_plays(bag, sink, monkeypa
         try:
             assert client.wait_for_service(timeout_sec=30)
             future = client.call_async(Trigger.Request())
+            future.add_done_callback(sink.notifier.notify)
             thread.join(timeout=30)
             assert not thread.is_alive(), "the call did not resume the player"
         finally:
@@ -523,4 +536,4 @@ def test_a_dropped_resume_reply_is_said_and_the_player_plays(bag, sink, monkeypa
         assert "player: resumed by a call of /player/resume" in err, err
         assert (REPLY_LOST in err) == drop, err
         if not drop:
-            assert poll(future.done, 30) and future.result().success
+            assert sink.wait_until(future.done, 30) and future.result().success

@@ -28,11 +28,12 @@ from mcap.reader import make_reader
 
 rclpy = pytest.importorskip("rclpy")
 
+from rclpy.event_handler import PublisherEventCallbacks  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from ros_helpers import ensure_rclpy, poll, unique_ns  # noqa: E402
+from ros_helpers import Notifier, ProcessOutput, ensure_rclpy, exit_event, unique_ns  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String  # noqa: E402
 
@@ -71,7 +72,8 @@ def ros():
 
 
 class Recorder:
-    """The recorder subprocess; its stderr goes to a file that tests can poll."""
+    """The recorder subprocess; its output is read as it comes (and copied to a file),
+    so that a test waits for a line of it as an event."""
 
     def __init__(self, out: Path, *args: str, ros_args: tuple[str, ...] = ()) -> None:
         self.out = out
@@ -79,23 +81,24 @@ class Recorder:
         cmd = [sys.executable, "-m", "hyst_vsc_ros.nodes.recorder_node", str(out),
                "--progress-period", "0.5", *args, "--ros-args", "--log-level", "info",
                *ros_args]
-        self._file = self.log.open("w")
-        self.proc = subprocess.Popen(cmd, cwd=REPO, env=_env(), stdout=self._file,
+        self.proc = subprocess.Popen(cmd, cwd=REPO, env=_env(), stdout=subprocess.PIPE,
                                      stderr=subprocess.STDOUT)
+        self.output = ProcessOutput(self.proc, self.proc.stdout, self.log)
         self.wait_for("recorder: recording")
 
     def text(self) -> str:
-        return self.log.read_text()
+        return self.output.text()
 
     def wait_for(self, needle: str, timeout: float = 30.0) -> None:
-        poll(lambda: needle in self.text() or self.proc.poll() is not None, timeout, 0.05)
+        self.output.wait_for(lambda: needle in self.output.text(), timeout)
         assert needle in self.text() or self.proc.poll() is None, \
             f"recorder exited:\n{self.text()}"
         assert needle in self.text(), f"no {needle!r} in:\n{self.text()}"
 
-    def counts(self) -> dict[str, int]:
+    def counts(self, text: str | None = None) -> dict[str, int]:
         """Messages per topic in the recorder's latest progress line (every 0.5 s)."""
-        lines = [ln for ln in self.text().splitlines()
+        text = self.text() if text is None else text
+        lines = [ln for ln in text.splitlines()
                  if ln.startswith("recorder: ") and " messages in " in ln]
         if not lines:
             return {}
@@ -105,10 +108,11 @@ class Recorder:
 
     def wait_counts(self, at_least: dict[str, int], timeout: float = 30.0) -> dict[str, int]:
         """Wait until the recorder has written ``at_least`` messages of each topic."""
-        def enough() -> bool:
-            return all(self.counts().get(t, 0) >= n for t, n in at_least.items())
+        def enough(text: str | None = None) -> bool:
+            counts = self.counts(text)
+            return all(counts.get(t, 0) >= n for t, n in at_least.items())
 
-        poll(lambda: enough() or self.proc.poll() is not None, timeout, 0.05)
+        self.output.wait_for(lambda: enough(self.output.text()), timeout)
         assert enough() or self.proc.poll() is None, f"recorder exited:\n{self.text()}"
         assert enough(), f"{self.counts()} < {at_least}"
         return self.counts()
@@ -119,7 +123,7 @@ class Recorder:
         try:
             return self.proc.wait(timeout)
         finally:
-            self._file.close()
+            self.output.ended.wait(timeout)  # its output read to the end
 
 
 def _qos(depth: int) -> QoSProfile:
@@ -129,11 +133,18 @@ def _qos(depth: int) -> QoSProfile:
 
 
 class Publisher:
-    """Publishes step k of a known sequence on all five run topics."""
+    """Publishes step k of a known sequence on all five run topics; its node spins in
+    ``ros`` (the matched events: :meth:`wait_matched`)."""
 
-    def __init__(self, namespace: str = "/") -> None:
+    def __init__(self, ros: SingleThreadedExecutor, namespace: str = "/") -> None:
         self.node = Node("test_publisher", namespace=namespace)
-        make = self.node.create_publisher
+        self.ros = ros
+        self.notifier = Notifier()
+        events = PublisherEventCallbacks(matched=self.notifier.notify)
+
+        def make(*args):
+            return self.node.create_publisher(*args, event_callbacks=events)
+
         self.pubs = {
             "/joint_states": make(JointState, topics.JOINT_STATES, _qos(topics.DEPTH_CONTROL)),
             "/v": make(Float64, topics.V, _qos(topics.DEPTH_CONTROL)),
@@ -147,12 +158,14 @@ class Publisher:
         }
         self.sent = {t: 0 for t in self.pubs}
         self.sent_ns: dict[str, list[int]] = {}  # wall time just before each publish
+        ros.add_node(self.node)
 
     def wait_matched(self, recorder: Recorder, timeout: float = 20.0) -> None:
         """Until both sides matched: this side sees the subscriptions, and the recorder
         says its readers see every publisher (data sent earlier would be dropped)."""
-        assert poll(lambda: all(p.get_subscription_count() > 0 for p in self.pubs.values()),
-                    timeout), "the recorder never subscribed"
+        assert self.notifier.wait_until(
+            lambda: all(p.get_subscription_count() > 0 for p in self.pubs.values()),
+            timeout), "the recorder never subscribed"
         recorder.wait_for("ready: every run topic has a matched publisher", timeout)
 
     def publish_step(self, k: int) -> None:
@@ -168,6 +181,7 @@ class Publisher:
             self.publish_step(k)
 
     def destroy(self) -> None:
+        self.ros.remove_node(self.node)
         self.node.destroy_node()
 
 
@@ -262,7 +276,7 @@ def recorded(ros, tmp_path_factory):
     ns = unique_ns("rec")
     rec = Recorder(out, "--config-timeout", "30", ros_args=("-r", f"__ns:={ns}"))
     nodes = {}
-    pub = Publisher(namespace=ns)
+    pub = Publisher(ros, namespace=ns)
     status = StatusListener(f"{ns}/recorder/status")
     ros.add_node(status)
     try:
@@ -441,7 +455,7 @@ def test_sigterm_finalizes_and_namespace_and_config_timeout(ros, tmp_path):
     out = tmp_path / "ns_run"
     ns = unique_ns("t_ns")
     rec = Recorder(out, "--config-timeout", "0.5", ros_args=("-r", f"__ns:={ns}"))
-    pub = Publisher(namespace=ns)
+    pub = Publisher(ros, namespace=ns)
     try:
         pub.wait_matched(rec)
         pub.run(100)
@@ -471,7 +485,7 @@ def test_sigkill_leaves_a_prefix_that_reads_back(ros, tmp_path):
     out = tmp_path / "killed"
     ns = unique_ns("kill")
     rec = Recorder(out, "--config-timeout", "0", ros_args=("-r", f"__ns:={ns}"))
-    pub = Publisher(namespace=ns)
+    pub = Publisher(ros, namespace=ns)
     try:
         pub.wait_matched(rec)
         pub.run(600)  # 1.2 s
@@ -520,9 +534,14 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
     # the plant's readers of the actuator's outputs: what the actuator's start gate
     # waits for, and a count of what the actuator published
     got: dict[str, int] = {topics.U: 0, topics.ACTUATOR_STATE: 0}
+    notifier = Notifier()  # each count, match and the actuator's exit
+    actuator_ended = exit_event(actuator, notifier)
 
     def count(topic: str):
-        return lambda msg: got.__setitem__(topic, got[topic] + 1)
+        def on_message(msg) -> None:
+            got[topic] += 1
+            notifier.notify()
+        return on_message
 
     nodes["plant"].create_subscription(Float64, topics.U, count(topics.U),
                                        _qos(topics.DEPTH_CONTROL))
@@ -532,7 +551,10 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
     for node in nodes.values():
         ros.add_node(node)
     pub = Node("test_v_publisher", namespace=ns)
-    v_pub = pub.create_publisher(Float64, topics.V, _qos(topics.DEPTH_CONTROL))
+    v_pub = pub.create_publisher(Float64, topics.V, _qos(topics.DEPTH_CONTROL),
+                                 event_callbacks=PublisherEventCallbacks(
+                                     matched=notifier.notify))
+    ros.add_node(pub)
     inputs = [2.5 * math.sin(k / 25.0) * (1 + k / 200.0) for k in range(400)]
     inputs[150] = float("nan")
     try:
@@ -542,15 +564,15 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
         def input_open() -> bool:
             return v_pub.get_subscription_count() >= 2 and got[topics.ACTUATOR_STATE] >= 1
 
-        poll(lambda: input_open() or actuator.poll() is not None, 30)
+        notifier.wait_until(lambda: input_open() or actuator_ended.is_set(), 30)
         assert input_open() or actuator.poll() is None, "the actuator exited"
         assert input_open(), "the actuator never opened its input"
         period_ns = round(1e9 / RATE_HZ)
         for k in paced(range(len(inputs)), lambda k: k * period_ns, 0, 1.0):
             v_pub.publish(Float64(data=inputs[k]))
         # every output published (399 u: none for the NaN; 400 rows after the initial one)
-        assert poll(lambda: got[topics.U] >= 399 and got[topics.ACTUATOR_STATE] >= 401,
-                    30), got
+        assert notifier.wait_until(
+            lambda: got[topics.U] >= 399 and got[topics.ACTUATOR_STATE] >= 401, 30), got
         rec.wait_for(f"wrote {CONFIG_RECORD}")
         assert rec.stop(signal.SIGINT) == 0, rec.text()  # drains what reached it
         actuator.send_signal(signal.SIGINT)
@@ -559,6 +581,7 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
         if actuator.poll() is None:
             actuator.kill()
         rec.stop(signal.SIGKILL)
+        ros.remove_node(pub)
         pub.destroy_node()
         for node in nodes.values():
             ros.remove_node(node)
