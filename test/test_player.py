@@ -436,10 +436,12 @@ def test_loop_repeats_until_interrupted(bag, sink):
     assert code == 0, err
     got = sink.values("/v")
     assert len(got) >= 2.5 * N
+    # every pass whole and in order, the last one cut by the signal: how many passes
+    # that is depends on how soon this process got to send it (a pass takes 0.16 s)
     cycle = [v_value(k) for k in range(N)]
-    assert got[: 2 * N] == cycle + cycle
-    assert got[2 * N:] == cycle[: len(got) - 2 * N]
-    assert "complete passes" in err
+    passes = -(-len(got) // N)
+    assert got == (cycle * passes)[:len(got)]
+    assert f"({passes - 1} complete passes" in err or f"({passes} complete passes" in err, err
 
 
 STOPPED_READER = """
