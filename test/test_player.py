@@ -30,7 +30,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -42,6 +42,7 @@ from rclpy.event_handler import SubscriptionEventCallbacks  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.task import Future  # noqa: E402
 from ros_helpers import Notifier, ProcessOutput, end_process, ensure_rclpy, unique_ns  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
@@ -131,12 +132,12 @@ class Sink(Node):
             self.notifier.notify()  # outside self.lock: a waiting predicate takes it
         return on_message
 
-    def wait_until(self, predicate, timeout: float) -> bool:
+    def wait_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
         """Until ``predicate()`` (True) or ``timeout`` s (its last value), checked after
         each message, match, reply (:meth:`call_resume`) and line of a player run."""
         return self.notifier.wait_until(predicate, timeout)
 
-    def call_resume(self):
+    def call_resume(self) -> Future:
         """``~/resume`` called; the future notifies :attr:`notifier` when it is done."""
         future = self.resume.call_async(Trigger.Request())
         future.add_done_callback(self.notifier.notify)
