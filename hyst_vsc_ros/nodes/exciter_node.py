@@ -49,6 +49,10 @@ __all__ = ["EXCITATION_TOPIC", "ExciterNode", "main"]
 EXCITATION_TOPIC = "exciter/excitation"
 _DEFAULT = ExcitationSpec()
 _GATE_PERIOD_S = 0.02
+#: How long the node waits, once the sequence is out, for its readers to acknowledge
+#: it before it leaves: a reliable writer destroyed earlier takes the samples still
+#: on their way with it (the last ones, on a loaded machine).
+ACK_TIMEOUT_S = 10.0
 #: name -> (default, description, lo, hi); doubles unless the default is an int or str
 _OWN: dict[str, tuple[Any, str, float, float]] = {
     "excitation.duration": (_DEFAULT.duration, "length of the sequence [s]", 1e-3, 1e6),
@@ -181,6 +185,7 @@ def main(args: list[str] | None = None) -> int:
     """``ros2 run hyst_vsc_ros exciter [--ros-args ...]``: 0 when the sequence is out,
     0 on SIGINT/SIGTERM (stopped early, said in the log), 2 for invalid parameters."""
     import rclpy
+    from rclpy.duration import Duration
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.logging import get_logger
     from rclpy.signals import SignalHandlerOptions
@@ -201,6 +206,11 @@ def main(args: list[str] | None = None) -> int:
             node.get_logger().warn(f"stopped after {node.k} of {len(node.v)} samples")
         else:
             code = node.exit_code
+            if not node.publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
+                node.get_logger().warn(
+                    f"not every reader of {node.publisher.topic_name} acknowledged the "
+                    f"sequence within {ACK_TIMEOUT_S:g} s: its last samples may not have "
+                    f"reached them")
     except experiment.ConfigError as err:
         get_logger("exciter").error(f"invalid parameters: {err}")
         code = 2
