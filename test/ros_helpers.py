@@ -40,27 +40,50 @@ LOST_REPLY = "failed to send response"
 
 
 class Notifier:
-    """Wakes whoever waits in :meth:`wait_until` each time :meth:`notify` is called, by
-    the callback or reader thread that changed what the predicate looks at.
+    """Wakes whoever waits in :meth:`wait_until` once its predicate holds, checked by the
+    callback or reader thread that calls :meth:`notify` after changing what it looks at.
 
-    The waits of the test helpers are on events, never on a clock tick: the predicate is
-    checked at once and again after each notification, under the condition's lock, so a
-    notification that comes between a check and the wait is not lost (a notifier changes
-    the state first, then calls :meth:`notify`, which takes the lock)."""
+    The waits of the test helpers are on events, never on a clock tick.  The predicate
+    is evaluated in the notifying thread, and the waiting one is woken once, when it
+    holds: not at every message (a 1 kHz topic), where each wake-up would take the GIL
+    from the executor's thread and, on a loaded machine, stall it for a time slice.  So
+    predicates must be cheap and safe to call from another thread.  A notification that
+    comes between the first check and the registration of the wait is not lost: the
+    predicate is checked again once the wait is registered."""
 
     def __init__(self) -> None:
-        self._cond = threading.Condition()
+        self._lock = threading.Lock()
+        self._waits: list[tuple[Callable[[], bool], threading.Event]] = []
 
     def notify(self, *_: Any) -> None:
-        """Wake the waiters; any arguments (a callback's message, event or future) are
-        ignored, so that this can be given as the callback itself."""
-        with self._cond:
-            self._cond.notify_all()
+        """Wake each waiter whose predicate now holds; any arguments (a callback's
+        message, event or future) are ignored, so that this can be the callback itself."""
+        with self._lock:
+            waits = list(self._waits)
+        for predicate, woken in waits:
+            if woken.is_set():
+                continue
+            try:
+                holds = predicate()
+            except Exception:  # raised again in the waiter's own thread
+                holds = True
+            if holds:
+                woken.set()
 
     def wait_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
         """Until ``predicate()`` holds (True) or ``timeout`` s have passed (its last value)."""
-        with self._cond:
-            return self._cond.wait_for(predicate, max(0.0, timeout))
+        if predicate():
+            return True
+        entry = (predicate, threading.Event())
+        with self._lock:
+            self._waits.append(entry)
+        try:
+            if not predicate():
+                entry[1].wait(max(0.0, timeout))
+            return predicate()
+        finally:
+            with self._lock:
+                self._waits.remove(entry)
 
 
 def wait_processes_end(pids: Iterable[int], timeout: float | None) -> bool:

@@ -112,7 +112,8 @@ class Sink(Node):
         self.lock = threading.Lock()
         self.got: dict[str, list] = {}
         self.notifier = Notifier()
-        events = SubscriptionEventCallbacks(matched=self.notifier.notify)
+        events = SubscriptionEventCallbacks(matched=self.notifier.notify,
+                                            use_default_callbacks=False)
         self.subs = {}
         for topic, cls, key in (("/v", Float64, lambda m: m.data),
                                 ("/u", Float64, lambda m: m.data),

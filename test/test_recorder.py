@@ -140,7 +140,8 @@ class Publisher:
         self.node = Node("test_publisher", namespace=namespace)
         self.ros = ros
         self.notifier = Notifier()
-        events = PublisherEventCallbacks(matched=self.notifier.notify)
+        events = PublisherEventCallbacks(matched=self.notifier.notify,
+                                         use_default_callbacks=False)
 
         def make(*args):
             return self.node.create_publisher(*args, event_callbacks=events)
@@ -553,7 +554,7 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
     pub = Node("test_v_publisher", namespace=ns)
     v_pub = pub.create_publisher(Float64, topics.V, _qos(topics.DEPTH_CONTROL),
                                  event_callbacks=PublisherEventCallbacks(
-                                     matched=notifier.notify))
+                                     matched=notifier.notify, use_default_callbacks=False))
     ros.add_node(pub)
     inputs = [2.5 * math.sin(k / 25.0) * (1 + k / 200.0) for k in range(400)]
     inputs[150] = float("nan")
