@@ -16,6 +16,7 @@ import time
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
@@ -61,8 +62,12 @@ class ActuatorNode(Node):
                          (topics.ACTUATOR_STATE, "actuator")]
         self._trusted += [(topics.CLOCK, "plant")] if self.sim else []
         self.u_publisher = self.create_publisher(Float64, topics.U, control_qos())
-        self.state_publisher = self.create_publisher(Float64MultiArray, topics.ACTUATOR_STATE,
-                                                     control_qos())
+        # every reader ever matched (not the count now: one reader may leave as another
+        # comes between two looks, as a refused second system's plant and this run's do)
+        self._state_matches = 0
+        self.state_publisher = self.create_publisher(
+            Float64MultiArray, topics.ACTUATOR_STATE, control_qos(),
+            event_callbacks=PublisherEventCallbacks(matched=self._on_state_matched))
         self._layout = [MultiArrayDimension(label=",".join(topics.ACTUATOR_STATE_FIELDS),
                                             size=len(topics.ACTUATOR_STATE_FIELDS),
                                             stride=len(topics.ACTUATOR_STATE_FIELDS))]
@@ -79,7 +84,7 @@ class ActuatorNode(Node):
         self.subscription = self.create_subscription(Float64, topics.V, self._on_v,
                                                      control_qos())
         self._gate_start = time.monotonic()
-        self._announced_to: int | None = None  # readers of actuator/state until the first v
+        self._announced_to: int | None = None  # readers matched so far, until the first v
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._gate = self.create_timer(_GATE_PERIOD_S, self._on_gate, clock=steady)
         self._guard = self.create_timer(GUARD_PERIOD_S, self._on_guard, clock=steady)
@@ -95,6 +100,9 @@ class ActuatorNode(Node):
         self._clock_seen = True
         self._sim_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
 
+    def _on_state_matched(self, status: object) -> None:
+        self._state_matches = max(self._state_matches, int(getattr(status, "total_count", 0)))
+
     def _on_guard(self) -> None:
         """A second system on the actuator's topics or name stops it (exit code 2)."""
         found = "" if self.exit_code else find_second_system(self, self._trusted)
@@ -103,7 +111,7 @@ class ActuatorNode(Node):
                                     "a ROS_DOMAIN_ID of its own: docs/ros-guide.md)")
             self.exit_code = 2
         if self._announced_to is not None:  # announced, no v yet: a new reader gets it too
-            readers = self.state_publisher.get_subscription_count()
+            readers = self._state_matches
             if readers > self._announced_to:
                 # e.g. the plant this announcement matched was another system's, refused
                 # and gone, and this run's plant came after it (VOLATILE: it missed it)
@@ -122,7 +130,9 @@ class ActuatorNode(Node):
         self._gate.cancel()
         self.destroy_timer(self._gate)
         self._publish_state(math.nan)
-        self._announced_to = self.state_publisher.get_subscription_count()
+        # the matched events of the readers the gate counted may still be queued
+        self._announced_to = max(self._state_matches,
+                                 self.state_publisher.get_subscription_count())
         self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited)}: "
                                f"initial state published")
 
