@@ -20,14 +20,16 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 import yaml
-from mcap.reader import make_reader
 
 rclpy = pytest.importorskip("rclpy")
 
+from helpers import mcap_records, ros2_schemas  # noqa: E402
 from rclpy.event_handler import PublisherEventCallbacks  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
@@ -95,10 +97,9 @@ class Recorder:
             f"recorder exited:\n{self.text()}"
         assert needle in self.text(), f"no {needle!r} in:\n{self.text()}"
 
-    def counts(self, text: str | None = None) -> dict[str, int]:
+    def counts(self) -> dict[str, int]:
         """Messages per topic in the recorder's latest progress line (every 0.5 s)."""
-        text = self.text() if text is None else text
-        lines = [ln for ln in text.splitlines()
+        lines = [ln for ln in self.text().splitlines()
                  if ln.startswith("recorder: ") and " messages in " in ln]
         if not lines:
             return {}
@@ -108,11 +109,10 @@ class Recorder:
 
     def wait_counts(self, at_least: dict[str, int], timeout: float = 30.0) -> dict[str, int]:
         """Wait until the recorder has written ``at_least`` messages of each topic."""
-        def enough(text: str | None = None) -> bool:
-            counts = self.counts(text)
-            return all(counts.get(t, 0) >= n for t, n in at_least.items())
+        def enough() -> bool:
+            return all(self.counts().get(t, 0) >= n for t, n in at_least.items())
 
-        self.output.wait_for(lambda: enough(self.output.text()), timeout)
+        self.output.wait_for(enough, timeout)
         assert enough() or self.proc.poll() is None, f"recorder exited:\n{self.text()}"
         assert enough(), f"{self.counts()} < {at_least}"
         return self.counts()
@@ -184,6 +184,21 @@ class Publisher:
     def destroy(self) -> None:
         self.ros.remove_node(self.node)
         self.node.destroy_node()
+
+
+@contextmanager
+def recording(ros: SingleThreadedExecutor, out: Path, ns: str,
+              config_timeout: str) -> Iterator[tuple[Recorder, Publisher]]:
+    """The recorder in ``ns`` and a publisher of the run topics, matched; killed and
+    destroyed after the block."""
+    rec = Recorder(out, "--config-timeout", config_timeout, ros_args=("-r", f"__ns:={ns}"))
+    pub = Publisher(ros, namespace=ns)
+    try:
+        pub.wait_matched(rec)
+        yield rec, pub
+    finally:
+        rec.stop(signal.SIGKILL)
+        pub.destroy()
 
 
 def stamp(k: int) -> tuple[int, int]:
@@ -331,19 +346,9 @@ def test_status_topic_says_ready_once_every_publisher_matched(recorded):
 
 def test_mcap_layout_is_rosbag2s(recorded):
     out = recorded["out"]
-    with mcap_path(out).open("rb") as f:
-        reader = make_reader(f)
-        header = reader.get_header()
-        summary = reader.get_summary()
-        records = list(reader.iter_metadata())
+    header, summary, records = mcap_records(mcap_path(out))
     assert header.profile == "ros2"
-    schemas = {s.name: s for s in summary.schemas.values()}
-    for schema in schemas.values():
-        assert schema.encoding == "ros2msg"
-    js = schemas["sensor_msgs/msg/JointState"].data.decode()
-    assert js.startswith("std_msgs/Header header\n")
-    assert "=" * 80 + "\nMSG: std_msgs/Header\n" in js
-    assert "=" * 80 + "\nMSG: builtin_interfaces/Time\n" in js
+    ros2_schemas(summary)
     channels = {c.topic: c for c in summary.channels.values()}
     ns = recorded["ns"]
     for topic in RUN_TOPICS:
@@ -455,17 +460,11 @@ def test_parameter_change_and_rosout_are_recorded(recorded):
 def test_sigterm_finalizes_and_namespace_and_config_timeout(ros, tmp_path):
     out = tmp_path / "ns_run"
     ns = unique_ns("t_ns")
-    rec = Recorder(out, "--config-timeout", "0.5", ros_args=("-r", f"__ns:={ns}"))
-    pub = Publisher(ros, namespace=ns)
-    try:
-        pub.wait_matched(rec)
+    with recording(ros, out, ns, "0.5") as (rec, pub):
         pub.run(100)
         rec.wait_for(f"wrote {CONFIG_RECORD}")
         rec.wait_counts({ns + t: 100 for t in RUN_TOPICS})
         code = rec.stop(signal.SIGTERM)
-    finally:
-        rec.stop(signal.SIGKILL)
-        pub.destroy()
     assert code == 0, rec.text()
     assert f"no parameters from {ns}/plant, {ns}/actuator, {ns}/controller" in rec.text()
     assert (out / "metadata.yaml").is_file()
@@ -481,20 +480,46 @@ def test_sigterm_finalizes_and_namespace_and_config_timeout(ros, tmp_path):
     assert [values("/v", m.message) for m in items] == expected("/v", 100)
 
 
+def test_an_exciter_spec_after_the_config_record_rewrites_it(ros, tmp_path):
+    """The exciter's latched spec (``exciter/excitation``) goes into the configuration
+    even when it comes after the record was written (revision 2); one that is not a
+    JSON object is ignored with a warning."""
+    out = tmp_path / "exc"
+    ns = unique_ns("t_exc")
+    rec = Recorder(out, "--config-timeout", "0", ros_args=("-r", f"__ns:={ns}"))
+    node = Node("exciter", namespace=ns)
+    ros.add_node(node)  # its matched events
+    matched = Notifier()
+    spec = {"duration": 0.5, "seed": 3, "rate_hz": 1000.0}
+    try:
+        rec.wait_for(f"wrote {CONFIG_RECORD} (revision 1")
+        pub = node.create_publisher(String, "exciter/excitation", QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL), event_callbacks=PublisherEventCallbacks(
+                matched=matched.notify, use_default_callbacks=False))
+        assert matched.wait_until(lambda: pub.get_subscription_count() > 0, 20), rec.text()
+        pub.publish(String(data="[1, 2]"))
+        rec.wait_for("ignoring an excitation spec that is not a JSON object")
+        pub.publish(String(data=json.dumps(spec)))
+        rec.wait_for(f"wrote {CONFIG_RECORD} (revision 2")
+        code = rec.stop(signal.SIGINT)
+    finally:
+        rec.stop(signal.SIGKILL)
+        ros.remove_node(node)
+        node.destroy_node()
+    assert code == 0, rec.text()
+    config = json.loads(open_bag(out).metadata()[CONFIG_RECORD]["config"])
+    assert config["revision"] == 2 and config["excitation"] == spec
+
+
 # ---------------------------------------------------------------------- SIGKILL
 def test_sigkill_leaves_a_prefix_that_reads_back(ros, tmp_path):
     out = tmp_path / "killed"
     ns = unique_ns("kill")
-    rec = Recorder(out, "--config-timeout", "0", ros_args=("-r", f"__ns:={ns}"))
-    pub = Publisher(ros, namespace=ns)
-    try:
-        pub.wait_matched(rec)
+    with recording(ros, out, ns, "0") as (rec, pub):
         pub.run(600)  # 1.2 s
         rec.stop(signal.SIGKILL)
         pub.run(100, start=600)  # still publishing while it is dead
-    finally:
-        rec.stop(signal.SIGKILL)
-        pub.destroy()
     assert rec.proc.returncode == -signal.SIGKILL
     assert not (out / "metadata.yaml").exists()
     bag = open_bag(out)

@@ -1,5 +1,6 @@
 """What the subcommands share: the one-line error parser, the arguments of a parameter
-file (one argparse parent), overrides, output paths, JSON of numpy values.
+file (one argparse parent), overrides, output paths, JSON of numpy values, the
+``identified.yaml`` of the identification commands.
 
 Bad input is reported as ``PROG: error: REASON`` on one line with exit code 2, before
 anything is written (:func:`command_parser`, :func:`load_run`, :func:`check_outputs`).
@@ -8,28 +9,49 @@ anything is written (:func:`command_parser`, :func:`load_run`, :func:`check_outp
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import os
 import sys
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 import yaml
 
-from ..argtypes import CommandParser, params_file, positive_float, positive_int, worker_count
+from .. import experiment
+from ..argtypes import (
+    CommandParser,
+    output_dir,
+    params_file,
+    positive_float,
+    positive_int,
+    worker_count,
+)
 from ..experiment import SPECS, ConfigError
+from ..io.yaml_config import (
+    WILDCARD,
+    ParamsFileError,
+    dump_params_file,
+    load_params_file,
+    node_params,
+)
 from ..params_spec import closest
+from ..topics import NODES
 
 if TYPE_CHECKING:
     from ..offline import Run
 
-__all__ = ["BAD_INPUT", "add_set_argument", "check_outputs", "command_parser", "fail",
-           "json_text", "load_run", "output_path", "params_parent", "parse_set",
-           "probe_writable", "write_study"]
+__all__ = ["BAD_INPUT", "add_set_argument", "add_study_arguments", "check_outputs",
+           "command_parser", "fail", "finish_study", "identified_sections", "json_text",
+           "load_base", "load_run", "load_study", "output_path", "param_table", "params_parent",
+           "parse_set", "probe_writable", "report_identified", "truth_summary",
+           "write_identified"]
+
+_T = TypeVar("_T")
 
 #: Exceptions that mean "the input is wrong" (reported in one line, exit code 2).
 BAD_INPUT: tuple[type[Exception], ...] = (ConfigError, ValueError, FileExistsError,
@@ -119,9 +141,12 @@ def load_run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Run:
     return run
 
 
-def add_task_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--chunk``, ``--workers`` and ``--scheduler``: where the batches of runs go
-    (certify, design-map)."""
+def add_study_arguments(parser: argparse.ArgumentParser, name: str) -> None:
+    """What every study (certify, design-map) takes besides its own: ``--duration`` per
+    run, where the batches go (``--chunk``, ``--workers``, ``--scheduler``), ``--out`` for
+    ``<name>.json`` and ``.png``, ``--force`` and ``--set``."""
+    parser.add_argument("--duration", type=positive_float, default=3.0,
+                        help="seconds per run (3)")
     parser.add_argument("--chunk", type=positive_int, default=256,
                         help="runs per batch, one task each (256)")
     parser.add_argument("--workers", type=worker_count, default=1,
@@ -129,23 +154,30 @@ def add_task_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                         help="run the tasks on this Dask scheduler (see "
                              "docs/batch-and-dask.md)")
+    parser.add_argument("--out", type=output_dir, default=None,
+                        help=f"directory for {name}.json and .png")
+    parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    add_set_argument(parser)
 
 
-def check_scheduler_argument(args: argparse.Namespace) -> None:
-    """A ``--scheduler`` that cannot be reached raises (before anything is written)."""
+def load_study(args: argparse.Namespace) -> tuple[Run, Path | None, Any]:
+    """The run of a study's ``params`` with ``--set``, its checked ``--out`` (None if not
+    given) and the mapper of ``--scheduler`` / ``--workers`` (None: the tasks run here);
+    a bad duration or file, an output that exists or a ``--scheduler`` that cannot be
+    reached raises (before anything is written)."""
+    from ..offline import Run
+    from .limits import check_duration
+
+    check_duration(args.duration)
+    run = Run.from_file(args.params, parse_set(args.set))
+    out = output_path(args.out, args.force) if args.out else None
+    if not (args.scheduler or args.workers > 1):
+        return run, out, None
+    from ..distributed import ChunkMapper, check_scheduler
+
     if args.scheduler:
-        from ..distributed import check_scheduler
-
         check_scheduler(args.scheduler)
-
-
-def task_mapper(args: argparse.Namespace) -> Any:
-    """The mapper of ``--scheduler`` / ``--workers``, or None: the tasks run here."""
-    if args.scheduler or args.workers > 1:
-        from ..distributed import ChunkMapper
-
-        return ChunkMapper(args.scheduler, args.workers)
-    return None
+    return run, out, ChunkMapper(args.scheduler, args.workers)
 
 
 def probe_writable(path: str | Path) -> None:
@@ -214,13 +246,116 @@ def json_text(data: Any) -> str:
     return json.dumps(_finite_or_none(data), indent=1, default=str, allow_nan=False)
 
 
-def write_study(out: Path, name: str, study: Any, args: argparse.Namespace, run: Run,
-                figure: Any, title: str) -> None:
-    """A study's ``<name>.json`` (its ``as_dict()`` with the parameter file and the
-    overrides) and ``<name>.png`` (``figure(study, path, title=...)``) in ``out``."""
+def finish_study(out: Path | None, name: str, study: Any, args: argparse.Namespace, run: Run,
+                 figure: str, title: str, engine: str = "") -> None:
+    """The study's wall-time line on stderr and, with ``--out``, its ``<name>.json`` (its
+    ``as_dict()`` with the parameter file and the overrides) and ``<name>.png``
+    (``figure``: ``module.function`` of :mod:`hyst_vsc_ros.plotting`, imported only then,
+    called as ``function(study, path, title=title)``)."""
+    where = args.scheduler or f"{args.workers} local process(es)"
+    print(f"wall time {study.wall_time:.1f} s ({engine + ', ' if engine else ''}{where})",
+          file=sys.stderr)
+    if out is None:
+        return
+    import importlib
+
+    module, function = figure.rsplit(".", 1)
+    draw = getattr(importlib.import_module(f"..plotting.{module}", __package__), function)
     out.mkdir(parents=True, exist_ok=True)
     data = study.as_dict()
     data.update({"params_file": str(args.params), "overrides": run.overrides})
     (out / f"{name}.json").write_text(json_text(data))
-    png = figure(study, out / f"{name}.png", title=title)
+    png = draw(study, out / f"{name}.png", title=title)
     print(f"wrote {out / f'{name}.json'} and {png}", file=sys.stderr)
+
+
+# ---------------------------------------------------------------- identified.yaml
+def load_base(ap: argparse.ArgumentParser, path: str,
+              derive: Callable[[dict[str, dict[str, Any]]], _T]
+              ) -> tuple[dict[str, dict[str, Any]], _T]:
+    """The sections of the ``--base`` file ``path`` and ``derive(sections)``; a file that
+    cannot be read or derived from ends the command (one line, exit 2)."""
+    try:
+        base = load_params_file(path)
+        return base, derive(base)
+    except (ParamsFileError, ConfigError) as err:
+        ap.error(" ".join(str(err).split()))
+
+
+def identified_sections(ap: argparse.ArgumentParser, args: argparse.Namespace,
+                        base: dict[str, dict[str, Any]], values: dict[str, float]
+                        ) -> dict[str, dict[str, Any]]:
+    """The base file's sections with ``values`` set (in ``/**`` and wherever a section has
+    them), checked as every node checks its parameters; values that do not make a valid
+    file end the command (exit 2, naming ``args.input`` and ``args.base``)."""
+    out = copy.deepcopy(base)
+    if WILDCARD not in out:
+        out = {WILDCARD: {}, **out}
+    for name, flat in out.items():
+        for key, value in values.items():
+            if name == WILDCARD or key in flat:
+                flat[key] = float(value)
+    try:
+        for node in NODES:
+            experiment.check(node_params(out, node), node)
+    except ConfigError as err:
+        ap.error(f"{args.input}: the identified parameters do not make a valid file with "
+                 f"{args.base}: {err}")
+    return out
+
+
+def truth_summary(truth: dict[str, float], estimate: dict[str, float], fit: dict[str, float],
+                  inside: bool | None) -> dict[str, Any]:
+    """The ``truth`` of an identification's JSON: the TRUE values a log holds, the
+    relative errors of the estimate and of the fit, whether the box holds them."""
+    def rel(values: dict[str, float]) -> dict[str, float]:
+        return {k: abs(values[k] - x) / max(abs(x), 1e-12) for k, x in truth.items()}
+
+    return {"params": truth, "relative_error": rel(estimate), "relative_error_fit": rel(fit),
+            "inside_box": inside}
+
+
+def param_table(what: str, estimate: Mapping[str, float],
+                box: Mapping[str, tuple[float, float]] | None, width: int = 6,
+                prior: Mapping[str, float] | None = None) -> list[str]:
+    """The lines of an identification's table: each parameter's ``what`` (estimate or
+    centre) and, with a box, its bounds and half width (and the ``prior`` rho)."""
+    head = f"{'param':<{width}} {what:>12} "
+    if box:
+        head += f"{'box low':>12} {'box high':>12} {'half width':>11}"
+        head += f" {'prior rho':>10}" if prior is not None else ""
+    rows = [head]
+    for k, value in estimate.items():
+        line = f"{k:<{width}} {value:12.6g} "
+        if box:
+            lo, hi = box[k]
+            line += f"{lo:12.6g} {hi:12.6g} {0.5 * (hi - lo):11.3g}"
+            line += f" {prior[k]:10.3g}" if prior is not None else ""
+        rows.append(line)
+    return rows
+
+
+def write_identified(out: Path, prog: str, args: argparse.Namespace,
+                     sections: dict[str, dict[str, Any]], record: str, values: str,
+                     json_name: str, data: dict[str, Any]) -> None:
+    """``out/identified.yaml``: ``sections`` under a comment naming ``prog``, the input
+    (``record``: what it held) and base files and what the ``values`` are; and
+    ``out/<json_name>``: ``data``."""
+    out.mkdir(parents=True, exist_ok=True)
+    head = (f"# Identified by {prog} from {Path(args.input).name} ({record}); {values}.\n"
+            f"# Everything else copied from {Path(args.base).name}.\n")
+    (out / "identified.yaml").write_text(head + dump_params_file(sections))
+    (out / json_name).write_text(json_text(data) + "\n")
+
+
+def report_identified(prog: str, out: Path, files: list[str], seconds: float,
+                      banner: str, no_box: str) -> int:
+    """The last lines of an identification command: ``no_box`` (a note, '' if a box was
+    computed), the banner as a warning, what was written; its exit code (1 with a
+    banner: written, but not to be trusted)."""
+    if no_box:
+        print(f"note: {no_box}", file=sys.stderr)
+    if banner:
+        print(f"{prog}: warning: {banner}", file=sys.stderr)
+    print(f"wrote {out}/{', '.join(files)} ({seconds:.2f} s)")
+    return 1 if banner else 0

@@ -40,10 +40,8 @@ from ..core.identify_plant import (
     identify_plant,
 )
 from ..io.measurements import MeasurementError, PlantRecord, read_plant_record
-from ..io.yaml_config import ParamsFileError, dump_params_file, load_params_file, node_params
-from ..topics import NODES
-from ._common import check_outputs, command_parser, json_text
-from .identify import identified_sections
+from ..io.yaml_config import node_params
+from . import _common as common
 
 
 def _windows(text: str) -> tuple[int, ...]:
@@ -76,20 +74,15 @@ def summary(record: PlantRecord, ident: PlantIdentification, model: str,
         data["half_width"] = ident.half_widths()
     truth = record.config.get("true_plant")
     if truth and set(ident.names) <= set(truth):
-        est = ident.estimate
-        data["truth"] = {
-            "params": {k: float(truth[k]) for k in ident.names},
-            "relative_error": {k: abs(est[k] - truth[k]) / max(abs(truth[k]), 1e-12)
-                               for k in ident.names},
-            "relative_error_fit": {k: abs(ident.fit[k] - truth[k]) / max(abs(truth[k]), 1e-12)
-                                   for k in ident.names},
-            "inside_box": ident.contains(truth) if ident.box is not None else None}
+        data["truth"] = common.truth_summary(
+            {k: float(truth[k]) for k in ident.names}, ident.estimate, ident.fit,
+            ident.contains(truth) if ident.box is not None else None)
     return data
 
 
 def main(argv: list[str] | None = None) -> int:
     """``hyst-vsc identify-plant``; exit code 0, 1 (not to be trusted) or 2 (bad input)."""
-    ap = command_parser("hyst-vsc identify-plant", __doc__)
+    ap = common.command_parser("hyst-vsc identify-plant", __doc__)
     ap.add_argument("input", help="run log (bag directory or .mcap) or CSV with header "
                                   "t,x1,x2,u")
     ap.add_argument("--out", type=output_dir, required=True, help="output directory")
@@ -108,15 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-plot", action="store_true", help="do not write identify_plant.png")
     ap.add_argument("--force", action="store_true", help="overwrite an existing output")
     args = ap.parse_args(argv)
-    (out,) = check_outputs(ap, [args.out], args.force)
-    try:
-        base = load_params_file(args.base)
-        flat = node_params(base, "plant")
-        plant = experiment.plant_nominal(flat)
-        prior_rho = experiment.plant_bounds(flat)
-        model = str(flat.get("plant.model", experiment.SPECS["plant.model"].default))
-    except (ParamsFileError, experiment.ConfigError) as err:
-        ap.error(" ".join(str(err).split()))
+    (out,) = common.check_outputs(ap, [args.out], args.force)
+    base, (plant, prior_rho, model) = common.load_base(ap, args.base, _prior)
     try:
         record = read_plant_record(args.input)
     except MeasurementError as err:
@@ -132,17 +118,12 @@ def main(argv: list[str] | None = None) -> int:
                                noise_x=(d1, d2) if with_box else None, noise_u=du,
                                prior_rho=prior_rho, windows=args.windows,
                                jerk_bound=args.jerk_bound)
-        values = {f"plant.{k}": v for k, v in ident.estimate.items()}
-        if ident.box is not None:
-            values.update({f"rho.{k}": v for k, v in ident.half_widths().items()})
-        sections = identified_sections(base, values)
-        for node in NODES:
-            experiment.check(node_params(sections, node), node)
     except PlantIdentifyError as err:
         ap.error(f"{args.input}: {err}")
-    except experiment.ConfigError as err:
-        ap.error(f"{args.input}: the identified parameters do not make a valid file with "
-                 f"{args.base}: {err}")
+    values = {f"plant.{k}": v for k, v in ident.estimate.items()}
+    if ident.box is not None:
+        values.update({f"rho.{k}": v for k, v in ident.half_widths().items()})
+    sections = common.identified_sections(ap, args, base, values)
     seconds = time.perf_counter() - start
     data = summary(record, ident, model, seconds)
     reasons = list(ident.notes)
@@ -152,15 +133,12 @@ def main(argv: list[str] | None = None) -> int:
                        "samples, so the held-u model of the strips does not hold")
     banner = "; ".join(reasons)
     data["consistent"] = not banner
-    out.mkdir(parents=True, exist_ok=True)
-    head = (f"# Identified by hyst-vsc identify-plant from {Path(args.input).name} "
-            f"({len(record)} samples, model {model}); plant.* = "
-            + ("the guaranteed box's centre, rho.* its half widths for the noise bounds "
-               f"x1 {d1:g}, x2 {d2:g}, u {du:g}" if ident.box is not None else
-               "the fit; rho.* copied from the base (no noise bounds: no box)")
-            + f".\n# Everything else copied from {Path(args.base).name}.\n")
-    (out / "identified.yaml").write_text(head + dump_params_file(sections))
-    (out / "identify_plant.json").write_text(json_text(data) + "\n")
+    common.write_identified(
+        out, "hyst-vsc identify-plant", args, sections, f"{len(record)} samples, model {model}",
+        "plant.* = " + ("the guaranteed box's centre, rho.* its half widths for the noise "
+                        f"bounds x1 {d1:g}, x2 {d2:g}, u {du:g}" if ident.box is not None
+                        else "the fit; rho.* copied from the base (no noise bounds: no box)"),
+        "identify_plant.json", data)
     if not args.no_plot:
         from ..plotting.identify_plant import identify_plant_figure
 
@@ -171,30 +149,25 @@ def main(argv: list[str] | None = None) -> int:
             title=f"hyst-vsc identify-plant: {Path(args.input).name} ({model})"
                   + (f", noise bounds x1 {d1:g}, x2 {d2:g}, u {du:g}" if with_box else ""))
     _print_table(ident, prior_rho)
-    if ident.box is None:
-        print("note: no noise bounds given: identified.yaml keeps the base file's rho.*; "
-              "give bounds on the measurement errors (--noise-x1/-x2/-u) to get a "
-              "guaranteed box", file=sys.stderr)
-    if banner:
-        print(f"hyst-vsc identify-plant: warning: {banner}", file=sys.stderr)
-    print(f"wrote {out}/identified.yaml, identify_plant.json"
-          + ("" if args.no_plot else ", identify_plant.png") + f" ({seconds:.2f} s)")
-    return 1 if banner else 0
+    return common.report_identified(
+        "hyst-vsc identify-plant", out, ["identified.yaml", "identify_plant.json"]
+        + ([] if args.no_plot else ["identify_plant.png"]), seconds, banner,
+        "" if ident.box is not None else "no noise bounds given: identified.yaml keeps the "
+        "base file's rho.*; give bounds on the measurement errors (--noise-x1/-x2/-u) to "
+        "get a guaranteed box")
+
+
+def _prior(base: dict[str, dict[str, Any]]) -> tuple[Any, dict[str, float], str]:
+    """The base file's nominal plant, its prior box (rho.*) and its model name."""
+    flat = node_params(base, "plant")
+    return (experiment.plant_nominal(flat), experiment.plant_bounds(flat),
+            str(flat.get("plant.model", experiment.SPECS["plant.model"].default)))
 
 
 def _print_table(ident: PlantIdentification, prior_rho: dict[str, float]) -> None:
-    what = "centre" if ident.box else "fit"
-    head = f"{'param':<8} {what:>12} "
-    if ident.box:
-        head += f"{'box low':>12} {'box high':>12} {'half width':>11} {'prior rho':>10}"
-    rows = [head]
-    est = ident.estimate
-    for k in ident.names:
-        line = f"{k:<8} {est[k]:12.6g} "
-        if ident.box:
-            lo, hi = ident.box[k]
-            line += f"{lo:12.6g} {hi:12.6g} {0.5 * (hi - lo):11.3g} {prior_rho[k]:10.3g}"
-        rows.append(line)
+    rows = common.param_table("centre" if ident.box else "fit",
+                              {k: ident.estimate[k] for k in ident.names}, ident.box, 8,
+                              prior_rho)
     if ident.box:
         b = ident.budget
         rows.append(f"{ident.strips} strips (windows {','.join(map(str, ident.windows))}); "
