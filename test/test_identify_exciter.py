@@ -11,7 +11,7 @@ import re
 
 import numpy as np
 import pytest
-from ros_helpers import FIG3, PY, NodeProcess, Probe, poll, unique_ns
+from ros_helpers import FIG3, PY, NodeProcess, Probe, unique_ns
 
 from hyst_vsc_ros import experiment
 from hyst_vsc_ros.core.excitation import ExcitationSpec, excitation
@@ -82,8 +82,9 @@ def test_a_recording_of_the_exciter_keeps_its_spec_and_identify_reads_it(tmp_pat
         exciter.stop()
         # the recorder's progress lines count each topic: every answer of the actuator
         counts = re.compile(re.escape(f"{ns}/actuator/state ") + r"(\d+)")
-        assert poll(lambda: max(map(int, counts.findall(recorder.output())), default=0)
-                    >= 1000, 60, 0.1), recorder.output()
+        assert recorder.out.wait_for(  # at each line of its output
+            lambda: max(map(int, counts.findall(recorder.output())), default=0) >= 1000,
+            60), recorder.output()
     finally:
         actuator.stop()
         assert recorder.stop() == 0, recorder.output()

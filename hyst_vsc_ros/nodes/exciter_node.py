@@ -29,6 +29,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     ParameterType,
 )
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, String
@@ -48,6 +49,10 @@ __all__ = ["EXCITATION_TOPIC", "ExciterNode", "main"]
 EXCITATION_TOPIC = "exciter/excitation"
 _DEFAULT = ExcitationSpec()
 _GATE_PERIOD_S = 0.02
+#: How long the node waits, once the sequence is out, for its readers to acknowledge
+#: it before it leaves: a reliable writer destroyed earlier takes the samples still
+#: on their way with it (the last ones, on a loaded machine).
+ACK_TIMEOUT_S = 10.0
 #: name -> (default, description, lo, hi); doubles unless the default is an int or str
 _OWN: dict[str, tuple[Any, str, float, float]] = {
     "excitation.duration": (_DEFAULT.duration, "length of the sequence [s]", 1e-3, 1e6),
@@ -154,6 +159,11 @@ class ExciterNode(Node):
         if self.k == len(self.v):
             self._timer.cancel()
             self.get_logger().info(f"done: {self.k} samples published")
+            if not self.publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
+                self.get_logger().warn(
+                    f"not every reader of {self.publisher.topic_name} acknowledged the "
+                    f"sequence within {ACK_TIMEOUT_S:g} s: its last samples may not have "
+                    f"reached them")
             self.finished = True
 
     def destroy_node(self) -> None:
