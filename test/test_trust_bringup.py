@@ -182,3 +182,30 @@ def test_a_degraded_run_ends_with_a_warning_and_a_flag_that_report_shows(tmp_pat
     assert f"DEGRADED run: {warning.group(1)}" in shown, shown
     doc = json.loads((tmp_path / "report" / "report.json").read_text())
     assert doc["completeness"]["degraded"] == [warning.group(1)]
+
+
+_LATE = """
+import sys
+from hyst_vsc_ros.nodes.spin import ignore_late_signals
+ignore_late_signals()
+print("nodes gone", flush=True)
+sys.stdin.read()  # stands for an interpreter exit that a loaded machine makes slow
+sys.exit(int(sys.argv[1]))
+"""
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 0), (signal.SIGINT, 0),
+                                       (signal.SIGTERM, 3)])
+def test_a_signal_after_the_nodes_are_gone_leaves_the_run_s_own_exit_code(sig, code):
+    """bringup's SIGTERM after --grace must not turn a node that stopped cleanly, and is
+    only slow to leave the interpreter, into 'exit code -15'."""
+    proc = subprocess.Popen([PY, "-c", _LATE, str(code)], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True, env=ros_env())
+    try:
+        assert proc.stdout.readline().strip() == "nodes gone"
+        proc.send_signal(sig)
+        proc.stdin.close()  # the slow exit ends
+        assert proc.wait(timeout=60) == code
+    finally:
+        proc.kill()
+        proc.wait()

@@ -56,7 +56,7 @@ from .graph_guard import strangers
 from .messages import PARAMETER_EVENTS, ROSOUT, STAMP_TYPES, header_stamp_ns, message_class
 from .ros_args import check_ros_args
 from .run_parameters import RUN_NODES, RunParameters, run_config
-from .spin import make_executor, stop_on_signals
+from .spin import ignore_late_signals, make_executor, stop_on_signals
 from .timing import degraded
 
 __all__ = [
@@ -586,7 +586,10 @@ def main(args: list[str] | None = None) -> int:
     options = RecorderOptions(**vars(ns))  # one field per option, named alike
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     with stop_on_signals() as stop:
-        return _record(options, stop)
+        code = _record(options, stop)
+    if args is None:  # this process's own command line: a late signal is ignored
+        ignore_late_signals()
+    return code
 
 
 def _record(options: RecorderOptions, stop: threading.Event) -> int:

@@ -128,7 +128,7 @@ def main(args: list[str] | None = None) -> int:
             print(f"{NAME}: error: {err}", file=sys.stderr)
             return 2
     return run_nodes(lambda: _nodes(ns.record, ns.overwrite), argv, NAME, __doc__ or "",
-                     stray_ok=True, before_destroy=_finish)
+                     stray_ok=True, before_destroy=_finish, own_process=args is None)
 
 
 if __name__ == "__main__":

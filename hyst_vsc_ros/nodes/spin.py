@@ -43,8 +43,8 @@ from .parameters import check_param_rules
 from .ros_args import check_ros_args, usage, wants_help
 from .scheduling import MIDDLEWARE_NICE, renice_other_threads, set_fifo_priority
 
-__all__ = ["EXECUTOR_ENV", "EXECUTORS", "make_executor", "run_node", "run_nodes",
-           "stop_on_signals"]
+__all__ = ["EXECUTOR_ENV", "EXECUTORS", "ignore_late_signals", "make_executor", "run_node",
+           "run_nodes", "stop_on_signals"]
 
 #: Environment variable selecting the executor of every node process.
 EXECUTOR_ENV = "HYST_VSC_EXECUTOR"
@@ -145,7 +145,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
 def run_nodes(make_nodes: Callable[[], Iterable[Node]], args: list[str] | None = None,
               name: str = "hyst_vsc", doc: str = "", *, stray_ok: bool = False,
               before_destroy: Callable[[list[Node], Executor], None] | None = None,
-              own_params: Collection[str] = ()) -> int:
+              own_params: Collection[str] = (), own_process: bool | None = None) -> int:
     """Init rclpy, build the nodes into one executor, spin until SIGINT/SIGTERM, a node
     that stopped itself (``exit_code``) or every node's run is over (``finished``).
 
@@ -156,6 +156,8 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args: list[str] | None =
     ``before_destroy(nodes, executor)`` runs after the loop, before the nodes are
     destroyed (``nodes`` is the list they are destroyed from: a hook may take some).
     The exit code is the largest ``exit_code`` of the nodes (0 if none).
+    ``own_process`` (default: ``args is None``, the process's own command line): the
+    process ends after this call, so a late signal is ignored (:func:`ignore_late_signals`).
     """
     from rclpy.signals import SignalHandlerOptions
 
@@ -205,4 +207,19 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args: list[str] | None =
             for node in reversed(nodes):
                 node.destroy_node()
             rclpy.try_shutdown()
+    if args is None if own_process is None else own_process:
+        ignore_late_signals()
     return code
+
+
+def ignore_late_signals() -> None:
+    """From now on SIGINT and SIGTERM are ignored (SIGKILL is not): for a node process
+    whose nodes are gone and whose exit code is decided.
+
+    The interpreter's exit (and the middleware's C++ teardown after it) can take seconds
+    on a loaded machine, and bringup's SIGTERM after ``--grace`` would kill a node that
+    stopped cleanly (exit code -15 instead of its own).  Ignored, not a Python handler:
+    the interpreter puts the default action back for its handlers as it finalizes.
+    """
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, signal.SIG_IGN)
