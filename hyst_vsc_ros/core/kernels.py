@@ -161,10 +161,13 @@ def upper(g: Any, v: float) -> float:
 
 @jit
 def bounds_all(g: np.ndarray, v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
-    """``lo[i], hi[i] = lower(g[i], v[i]), upper(g[i], v[i])`` for every actuator i."""
+    """``lo[i], hi[i] = lower(g[i], v[i]), upper(g[i], v[i])`` for every actuator i; a
+    table of one row serves every v[i]."""
+    shared = g.shape[0] == 1
     for i in range(v.shape[0]):
-        lo[i] = lower(g[i], v[i])
-        hi[i] = upper(g[i], v[i])
+        row = g[0] if shared else g[i]
+        lo[i] = lower(row, v[i])
+        hi[i] = upper(row, v[i])
 
 
 def band(params: Any, v: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -172,7 +175,7 @@ def band(params: Any, v: Any) -> tuple[np.ndarray, np.ndarray]:
     :func:`upper` through :func:`bounds_all`), each with the shape of ``v``."""
     flat = np.array(v, dtype=float).ravel()
     lo, hi = np.empty_like(flat), np.empty_like(flat)
-    bounds_all(np.repeat(geometry_table([params]), flat.size), flat, lo, hi)
+    bounds_all(geometry_table([params]), flat, lo, hi)
     return lo.reshape(np.shape(v)), hi.reshape(np.shape(v))
 
 
