@@ -34,30 +34,25 @@ from .progress import stdout_gone
 
 __all__ = ["main", "COMMANDS"]
 
-#: subcommand → its one-line help; its module (with ``main(argv) -> int``) is
-#: ``hyst_vsc_ros.commands.<name, - as _>`` unless :data:`_MODULES` names another.
-_HELP: dict[str, str] = {
-    "bringup": "start plant, actuator, controller (and recorder)",
-    "simulate": "run a parameter file offline",
-    "sweep": "Monte Carlo over the uncertainty boxes",
-    "figures": "render the paper's Fig. 3 / Fig. 4 panels",
-    "plot-loop": "draw the hysteresis characteristic",
-    "record": "record a run's topics to MCAP",
-    "play": "republish a log with its timing",
-    "resim": "feed a log into a fresh actuator/controller",
-    "report": "metrics, four-panel PNG and JSON of a log",
-    "certify": "robustness certificate over the whole box",
-    "design-map": "metrics over a (lambda, epsilon) grid",
-    "excite": "identification input and the actuator's answer",
-    "identify": "hysteresis parameters and box from data",
-    "identify-plant": "plant parameters and box from data",
-}
-_MODULES = {"record": "hyst_vsc_ros.nodes.recorder_node"}
-
 #: subcommand → (module with ``main(argv) -> int``, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    name: (_MODULES.get(name, "hyst_vsc_ros.commands." + name.replace("-", "_")), help_)
-    for name, help_ in _HELP.items()}
+    "bringup": ("hyst_vsc_ros.commands.bringup",
+                "start plant, actuator, controller (and recorder)"),
+    "simulate": ("hyst_vsc_ros.commands.simulate", "run a parameter file offline"),
+    "sweep": ("hyst_vsc_ros.commands.sweep", "Monte Carlo over the uncertainty boxes"),
+    "figures": ("hyst_vsc_ros.commands.figures", "render the paper's Fig. 3 / Fig. 4 panels"),
+    "plot-loop": ("hyst_vsc_ros.commands.plot_loop", "draw the hysteresis characteristic"),
+    "record": ("hyst_vsc_ros.nodes.recorder_node", "record a run's topics to MCAP"),
+    "play": ("hyst_vsc_ros.commands.play", "republish a log with its timing"),
+    "resim": ("hyst_vsc_ros.commands.resim", "feed a log into a fresh actuator/controller"),
+    "report": ("hyst_vsc_ros.commands.report", "metrics, four-panel PNG and JSON of a log"),
+    "certify": ("hyst_vsc_ros.commands.certify", "robustness certificate over the whole box"),
+    "design-map": ("hyst_vsc_ros.commands.design_map", "metrics over a (lambda, epsilon) grid"),
+    "excite": ("hyst_vsc_ros.commands.excite", "identification input and the actuator's answer"),
+    "identify": ("hyst_vsc_ros.commands.identify", "hysteresis parameters and box from data"),
+    "identify-plant": ("hyst_vsc_ros.commands.identify_plant",
+                       "plant parameters and box from data"),
+}
 
 
 #: Modules that come from ROS 2 (or the extra "ros" of a pip install), not from PyPI.
@@ -86,7 +81,6 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:
         stdout_gone()
         return 141
-
 
 
 def _dispatch(argv: list[str]) -> int:
