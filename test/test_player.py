@@ -237,9 +237,15 @@ REPLY_LOST = "could not be sent (the middleware had not matched the caller's rep
 def started_paused(sink: Sink, bag: Path, *args: str,
                    topics: tuple[str, ...] = ("/v", "/u", "/joint_states")
                    ) -> Iterator[PlayerRun]:
-    """The player, started paused and resumed once this side's readers have matched its
-    publishers of ``topics`` (then no message is lost to discovery); killed on the way
-    out if it is still running, whatever happened.
+    """The player, started paused and resumed once its publishers of ``topics`` and this
+    side's readers have matched each other (then no message is lost to discovery);
+    killed on the way out if it is still running, whatever happened.
+
+    A match has two sides: that this side's reader sees the player's writer does not
+    mean the writer has matched the reader yet, and a VOLATILE writer sends nothing to
+    a reader it has not matched (a run under load lost the first 138 messages so).  So
+    the player is asked to wait for its subscribers (``--wait-for-subscribers``, the
+    writer's side) before it pauses, and this side waits for its readers' side.
 
     That it resumed is what the player says on stderr, not the reply to the call: the
     middleware drops a reply whose caller the server's side has not matched yet, though
@@ -248,8 +254,8 @@ def started_paused(sink: Sink, bag: Path, *args: str,
     # the player's node also has its own /rosout and /parameter_events publishers
     need = {t: sink.subs[t].get_publisher_count() + (2 if t in ("/rosout",
             "/parameter_events") else 1) for t in topics}
-    run = PlayerRun([*PLAYER, str(bag), "--start-paused", *args, *sink.ros_args()],
-                    sink.notifier)
+    run = PlayerRun([*PLAYER, str(bag), "--wait-for-subscribers", "30", "--start-paused",
+                     *args, *sink.ros_args()], sink.notifier)
     try:
         deadline = time.monotonic() + 30
         matched = sink.wait_until(lambda: not run.running or all(
@@ -262,6 +268,7 @@ def started_paused(sink: Sink, bag: Path, *args: str,
             lambda: RESUMED in run.err() and (future.done() or REPLY_LOST in run.err()),
             deadline - time.monotonic())
         assert done, f"the player did not say it resumed and answered:\n{run.err()}"
+        assert "not every topic has a subscriber" not in run.err(), run.err()
         if future.done():
             assert future.result().success, future.result().message
         yield run
