@@ -13,9 +13,11 @@ is a benchmark (``bench/bench_player.py``, against a bare publisher loop measure
 same run), not an assertion here.
 
 Delivery.  The player runs as a subprocess (``python -m hyst_vsc_ros.commands.play BAG
---start-paused ...``) and is resumed through its ``~/resume`` service only once the
-readers of this process see its publishers (``Subscription.get_publisher_count()``):
-discovery can lag by seconds, and a VOLATILE reader drops what arrives before it matched.
+--wait-for-subscribers 30 --start-paused ...``) and is resumed through its ``~/resume``
+service only once both sides of each match are made: its publishers have a subscriber
+(it pauses only then) and the readers of this process see its publishers
+(``Subscription.get_publisher_count()``).  Discovery can lag by seconds, on each side
+on its own, and a VOLATILE writer sends nothing to a reader it has not matched.
 A player exit code of 0 means every reliable subscriber acknowledged every message, so
 what is asserted about the messages is then waited for as a condition, never slept for.
 Every test has its own namespace: the player's node and service are in it and its
