@@ -134,3 +134,57 @@ def test_rt_priority_out_of_range_is_refused_at_start(tmp_path):
     assert proc.popen.wait(timeout=60) == 2, proc.output()
     out = proc.output()
     assert "rt_priority" in out and "99" in out and "Traceback" not in out, out
+
+
+def test_freeze_start_heap_collects_the_garbage_then_freezes_what_is_alive():
+    import gc
+    import weakref
+
+    from hyst_vsc_ros.nodes.spin import freeze_start_heap
+
+    class Thing:
+        pass
+
+    garbage, alive = Thing(), Thing()
+    garbage.me = garbage  # a cycle: only the collector frees it
+    gone = weakref.ref(garbage)
+    del garbage
+    try:
+        freeze_start_heap()
+        assert gone() is None  # collected before the freeze, not frozen with it
+        assert gc.get_freeze_count() > 0
+        # a frozen object is out of every generation: no collection walks it
+        assert not any(o is alive for o in gc.get_objects())
+    finally:
+        gc.unfreeze()
+    assert any(o is alive for o in gc.get_objects())
+
+
+FROZEN_NODE = """
+import gc, sys
+from rclpy.node import Node
+from hyst_vsc_ros.nodes.spin import run_nodes
+
+class Probe(Node):
+    def __init__(self):
+        super().__init__("freeze_probe")
+        self.finished = False
+        self.create_timer(0.01, self.tick)
+
+    def tick(self):
+        # the node was built before the spin: frozen with the rest of the start-up heap
+        print("frozen" if gc.get_freeze_count() > 0
+              and not any(o is self for o in gc.get_objects()) else "not frozen", flush=True)
+        self.finished = True
+
+sys.exit(run_nodes(lambda: [Probe()], ["probe"], "probe", own_process=True))
+"""
+
+
+@pytest.mark.ros
+def test_a_node_process_spins_with_its_start_up_heap_frozen():
+    pytest.importorskip("rclpy")
+    out = subprocess.run([sys.executable, "-c", FROZEN_NODE], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["frozen"], out.stdout + out.stderr

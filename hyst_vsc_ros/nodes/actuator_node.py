@@ -68,9 +68,11 @@ class ActuatorNode(Node):
         self.state_publisher = self.create_publisher(
             Float64MultiArray, topics.ACTUATOR_STATE, control_qos(),
             event_callbacks=PublisherEventCallbacks(matched=self._on_state_matched))
-        self._layout = [MultiArrayDimension(label=",".join(topics.ACTUATOR_STATE_FIELDS),
-                                            size=len(topics.ACTUATOR_STATE_FIELDS),
-                                            stride=len(topics.ACTUATOR_STATE_FIELDS))]
+        # one row message, refilled (a publish serializes it before it returns)
+        self._row = Float64MultiArray(data=[math.nan] * len(topics.ACTUATOR_STATE_FIELDS))
+        self._row.layout.dim = [MultiArrayDimension(
+            label=",".join(topics.ACTUATOR_STATE_FIELDS), size=len(topics.ACTUATOR_STATE_FIELDS),
+            stride=len(topics.ACTUATOR_STATE_FIELDS))]
         recorder = bool(p["wait_for_recorder"])
         self._need_state = required_readers(["plant"], recorder)
         self._need_u = required_readers(["plant"] if not self.sim else [], recorder)
@@ -150,15 +152,14 @@ class ActuatorNode(Node):
             self._publish_state(self._sim_ns * 1e-9)
         if u is not None:
             self.u_publisher.publish(Float64(data=u))
-        if not self.sim:
-            self._publish_state(self.get_clock().now().nanoseconds * 1e-9)
+        if not self.sim:  # the node clock without use_sim_time: the system clock (as rcl)
+            self._publish_state(time.time_ns() * 1e-9)
 
     def _publish_state(self, t_state: float) -> None:
         v, u = self.actuator.state
-        state = Float64MultiArray(data=[v, u, region_code(self.actuator.region()),
-                                        float(self.rejected), t_state])
-        state.layout.dim = self._layout
-        self.state_publisher.publish(state)
+        self._row.data = [v, u, region_code(self.actuator.region()), float(self.rejected),
+                          t_state]
+        self.state_publisher.publish(self._row)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -86,9 +86,11 @@ class ControllerNode(Node):
         self.v_publisher = self.create_publisher(Float64, topics.V, control_qos())
         self.diag_publisher = self.create_publisher(
             Float64MultiArray, topics.CONTROLLER_DIAGNOSTICS, diagnostics_qos())
-        self._layout = [MultiArrayDimension(label=",".join(topics.CONTROLLER_DIAG_FIELDS),
-                                            size=len(topics.CONTROLLER_DIAG_FIELDS),
-                                            stride=len(topics.CONTROLLER_DIAG_FIELDS))]
+        # one row message, refilled (a publish serializes it before it returns)
+        self._diag = Float64MultiArray()
+        self._diag.layout.dim = [MultiArrayDimension(
+            label=",".join(topics.CONTROLLER_DIAG_FIELDS),
+            size=len(topics.CONTROLLER_DIAG_FIELDS), stride=len(topics.CONTROLLER_DIAG_FIELDS))]
         self._rows: deque[StepOutput] = deque()  # steps whose row is not out yet
         recorder = bool(p["wait_for_recorder"])
         self._need_v = required_readers(["actuator"], recorder)
@@ -230,9 +232,8 @@ class ControllerNode(Node):
             self._publish_row(self._rows.popleft())
 
     def _publish_row(self, out: StepOutput) -> None:
-        diag = Float64MultiArray(data=out.row())
-        diag.layout.dim = self._layout
-        self.diag_publisher.publish(diag)
+        self._diag.data = out.row()
+        self.diag_publisher.publish(self._diag)
         if out.message:  # one call site per status: rclpy throttles per call site
             log = self.get_logger()
             if out.status == "no_state":

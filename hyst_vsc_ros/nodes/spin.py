@@ -12,12 +12,14 @@ executor is chosen with the environment variable
 ``HYST_VSC_EXECUTOR``: ``events`` (default; ``rclpy.experimental.EventsExecutor``, falls
 back to ``single`` where rclpy has none) or ``single`` (``SingleThreadedExecutor``).
 A node's ``rt_priority`` parameter, if > 0, is applied once the node exists
-(:mod:`.scheduling`).
+(:mod:`.scheduling`), and the start-up heap is frozen out of the garbage collector's
+reach before the spin (:func:`freeze_start_heap`).
 See docs/benchmarks.md ("Before the clock modes") for the measurements behind the default.
 """
 
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -43,8 +45,8 @@ from .parameters import check_param_rules
 from .ros_args import check_ros_args, usage, wants_help
 from .scheduling import MIDDLEWARE_NICE, renice_other_threads, set_fifo_priority
 
-__all__ = ["EXECUTOR_ENV", "EXECUTORS", "ignore_late_signals", "make_executor", "run_node",
-           "run_nodes", "stop_on_signals"]
+__all__ = ["EXECUTOR_ENV", "EXECUTORS", "freeze_start_heap", "ignore_late_signals",
+           "make_executor", "run_node", "run_nodes", "stop_on_signals"]
 
 #: Environment variable selecting the executor of every node process.
 EXECUTOR_ENV = "HYST_VSC_EXECUTOR"
@@ -64,6 +66,21 @@ def make_executor(name: str | None = None) -> Executor:
             return SingleThreadedExecutor()
         return EventsExecutor()
     return SingleThreadedExecutor()
+
+
+def freeze_start_heap() -> None:
+    """Collect once, then move every object alive now (the imported modules, numba's
+    kernels, the nodes) out of the collector's generations (``gc.freeze``).
+
+    A full collection walks every tracked object: with the start-up heap in the
+    generations (about 140 000 objects) one took 60-90 ms, a burst of missed periods of
+    a 1 kHz wall-mode loop every few seconds; frozen, a collection walks only what was
+    allocated since.  Objects frozen here that later become garbage in a cycle stay
+    allocated (bounded by the start-up heap).  Figures: docs/benchmarks.md ("Wall mode in
+    one process").
+    """
+    gc.collect()
+    gc.freeze()
 
 
 def _first_line(err: BaseException) -> str:
@@ -184,6 +201,7 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args: list[str] | None =
                 _apply_rt_priority(ranked[0])
             for node in nodes:
                 executor.add_node(node)
+            freeze_start_heap()
             while (not stop.is_set() and rclpy.ok()
                    and not any(getattr(n, "exit_code", 0) for n in nodes)
                    and not all(getattr(n, "finished", False) for n in nodes)):
