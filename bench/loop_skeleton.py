@@ -266,11 +266,13 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(run(args.mode, args.steps, args.duration, args.sink,
                              args.rt_priority)))
         return 0
+    from rclpy.executors import ExternalShutdownException
+
     try:
         _role(args.role, args.ns, args.mode, args.steps, args.duration, args.sink,
               args.rt_priority)
-    except KeyboardInterrupt:  # how run() stops the helpers
-        pass
+    except (KeyboardInterrupt, ExternalShutdownException):  # how run() stops the helpers
+        pass  # (rclpy's SIGINT handler may shut the context down first)
     return 0
 
 

@@ -15,6 +15,7 @@ import math
 import os
 import subprocess
 import sys
+import time
 
 import pytest
 from ros_helpers import FIG3, PY, DiagRows, NodeProcess, Probe, ros_env, unique_ns
@@ -79,6 +80,7 @@ def test_without_a_u_the_plant_holds_the_actuators_initial_one(tmp_path, probe):
 
     states = probe.subscribe(JointState, "joint_states")
     rows = probe.subscribe(Float64MultiArray, "actuator/state")
+    t_start = time.time()
     proc = _container(tmp_path, probe.ns, {"experiment.duration": 0.0},
                       ("-r", "actuator:u:=u_nowhere"))
     try:
@@ -86,8 +88,16 @@ def test_without_a_u_the_plant_holds_the_actuators_initial_one(tmp_path, probe):
             proc.output()
     finally:
         assert proc.stop(timeout=30) == 0, proc.output()
+    t_end = time.time()
     u0 = rows[0][1].data[1]  # the announcement (t_state NaN) carries the initial u
     assert math.isnan(rows[0][1].data[4])
+    # a row's t_state is the node clock, the system clock without use_sim_time (as the
+    # states' stamps): within the test's wall-clock span, in order
+    t_rows = [r.data[4] for _, r in rows[1:]]
+    assert all(t_start < t < t_end for t in t_rows)
+    assert all(b >= a for a, b in itertools.pairwise(t_rows))
+    first_stamp = states[0][1].header.stamp
+    assert t_rows[-1] > first_stamp.sec + first_stamp.nanosec * 1e-9
     assert {m.effort[0] for _, m in states} == {u0}  # held: the plant applied only u0
     assert len({r.data[1] for _, r in rows}) > 1  # while the actuator's u moved
 
