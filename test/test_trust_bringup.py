@@ -88,6 +88,56 @@ def test_two_bringups_on_one_domain_each_equal_offline_or_refuse_naming_the_othe
                 assert _run_end(bag)["reason"] != "completed", err
 
 
+def test_the_watcher_remembers_a_publisher_of_a_run_topic_that_is_gone(monkeypatch):
+    """A second system whose publisher of ``u`` ended before the other one appeared is
+    still a second system: the watcher never saw both at once, and remembers the first
+    (what let a bring-up that started next to a short run wait 60 s for a loop its
+    nodes had half closed with the other run's nodes, then fail without naming it)."""
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Float64
+
+    from hyst_vsc_ros.commands.bringup import _Watcher
+    from hyst_vsc_ros.commands.domain import claim_free_domain
+
+    claimed = claim_free_domain()  # a domain of its own: nothing else publishes u there
+    assert claimed is not None
+    domain, sock = claimed
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    watcher = _Watcher(sim=True)
+    node = watcher.node.__class__("stranger_probe", context=watcher.context)
+    executor = SingleThreadedExecutor(context=watcher.context)
+    executor.add_node(node)
+
+    def wait_until(predicate) -> bool:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            watcher.spin(0.05)
+            executor.spin_once(timeout_sec=0)
+        return predicate()
+
+    def publishers() -> int:
+        return len(watcher.node.get_publishers_info_by_topic("/u"))
+
+    try:
+        first = node.create_publisher(Float64, "/u", 10)
+        assert wait_until(lambda: publishers() == 1)
+        assert watcher.second_system() == ""  # one publisher: the run's own
+        node.destroy_publisher(first)
+        assert wait_until(lambda: publishers() == 0)
+        assert watcher.second_system() == ""  # gone, and still only one seen
+        node.create_publisher(Float64, "/u", 10)
+        assert wait_until(lambda: publishers() == 1)
+        found = watcher.second_system()
+        assert found == "2 publishers of /u since this run started: /stranger_probe (2 of them)"
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        watcher.close()
+        sock.close()
+
+
 def test_a_second_bringup_on_a_busy_domain_refuses_before_starting_anything(tmp_path):
     config = lockstep_config(tmp_path)
     first_bag, second_bag = tmp_path / "first", tmp_path / "second"

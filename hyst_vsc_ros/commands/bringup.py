@@ -35,6 +35,7 @@ import signal
 import sys
 import threading
 import time
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -61,10 +62,14 @@ POLL_S = 0.25
 LOOP_TIMEOUT = 60.0
 #: Seconds the watcher looks at a given domain for another system before anything starts.
 DISCOVERY_S = 2.0
+#: Seconds between the watcher's looks at the graph for a second system, once started.
+GRAPH_CHECK_S = 0.25
 #: Seconds to wait for the recorder to confirm the run-end report.
 RUN_END_ACK_S = 3.0
 #: Node names of a run (another node with one of them on the domain is another system).
 RUN_NODE_NAMES = (*NODES, "recorder")
+#: Topics of a run that only its own nodes publish (a publisher of one is another system).
+RUN_TOPICS = (topics.CLOCK, topics.JOINT_STATES, topics.V, topics.U, topics.ACTUATOR_STATE)
 
 
 def _param_rules(params: dict[str, Any] | None) -> list[str]:
@@ -167,6 +172,8 @@ class _Watcher:
         self.recorder_status: dict[str, Any] = {}
         self._sub: Any = None
         self._next_poll = 0.0
+        #: every publisher of a run topic seen since the start: {topic: {GID: info}}
+        self._publishers: dict[str, dict[bytes, Any]] = {}
         from std_msgs.msg import String
 
         from ..nodes.recorder_node import RUN_END_TOPIC, STATUS_TOPIC
@@ -208,7 +215,7 @@ class _Watcher:
                      if ns == "/" and n in RUN_NODE_NAMES]
             if found:
                 return f"node {found[0]}"
-            for topic in (topics.CLOCK, topics.JOINT_STATES, topics.V, topics.U):
+            for topic in RUN_TOPICS:
                 full = node.resolve_topic_name(topic)
                 for i in node.get_publishers_info_by_topic(full):
                     if not i.node_name.startswith("_NODE_NAME_UNKNOWN"):
@@ -221,21 +228,30 @@ class _Watcher:
         return ""
 
     def second_system(self) -> str:
-        """While the run runs: two nodes of one run name, or two publishers of a run
-        topic ('' if neither)."""
+        """Once the nodes are started: two nodes of one run name now, or two publishers
+        of a run topic since the start ('' if neither).
+
+        The publishers are told apart by their endpoint GID and remembered: a run's nodes
+        are started once (bringup stops when one exits), so a second publisher of a run
+        topic at any time is another system, also one that ended before this check saw
+        both at once (a short run next to this one's start: its states, clock and v may
+        have reached this run's nodes before its own plant was up)."""
         node = self.node
         try:
             names = node.get_node_names_and_namespaces()
             for name in RUN_NODE_NAMES:
                 if sum(1 for n, ns in names if ns == "/" and n == name) > 1:
                     return f"two nodes named /{name}"
-            for topic in (topics.CLOCK, topics.JOINT_STATES, topics.V, topics.U):
+            for topic in RUN_TOPICS:
                 full = node.resolve_topic_name(topic)
-                pubs = {(i.node_namespace, i.node_name)
-                        for i in node.get_publishers_info_by_topic(full)
-                        if not i.node_name.startswith("_NODE_NAME_UNKNOWN")}
-                if len(pubs) > 1:
-                    return f"{len(pubs)} publishers of {full}"
+                seen = self._publishers.setdefault(full, {})
+                for i in node.get_publishers_info_by_topic(full):
+                    seen[bytes(i.endpoint_gid)] = i  # its node's name once the graph has it
+                if len(seen) > 1:
+                    who = Counter(_endpoint_node(i) for i in seen.values())
+                    return (f"{len(seen)} publishers of {full} since this run started: "
+                            + ", ".join(f"{name} ({k} of them)" if k > 1 else name
+                                        for name, k in sorted(who.items())))
         except Exception:  # the graph query failed
             return ""
         return ""
@@ -303,6 +319,13 @@ class _Watcher:
             self.node.destroy_node()
         with contextlib.suppress(Exception):
             self._rclpy.try_shutdown(context=self.context)
+
+
+def _endpoint_node(info: Any) -> str:
+    """The node of a graph endpoint, as a user names it."""
+    if info.node_name.startswith("_NODE_NAME_UNKNOWN"):
+        return "a node not named yet"
+    return info.node_namespace.rstrip("/") + "/" + info.node_name
 
 
 def _latched() -> Any:
@@ -543,6 +566,13 @@ def _crash(bad: Proc, end: _End) -> int:
     return code
 
 
+def _second_system(found: str, end: _End) -> int:
+    _say(f"error: a second system on this domain: {found}; this run is not the run of its "
+         "file (docs/ros-guide.md)")
+    end.set("node_failed", f"a second system on the domain: {found}")
+    return 2
+
+
 def _run(specs: list[ProcSpec], procs: list[Proc], env: dict[str, str],
          log_dir: Path | None, duration: float, stop: _Stop, watcher: _Watcher,
          period: float, end_info: _End | None = None) -> int:
@@ -551,7 +581,12 @@ def _run(specs: list[ProcSpec], procs: list[Proc], env: dict[str, str],
         procs.append(start(spec, env, log_dir))
     # wait for the loop to close
     t_start = time.monotonic()
+    next_check = 0.0
     while watcher.first_state is None:
+        if time.monotonic() >= next_check:
+            next_check = time.monotonic() + GRAPH_CHECK_S
+            if found := watcher.second_system():
+                return _second_system(found, end_info)
         if stop.event.is_set():
             _say(f"stopping on signal {stop.signal} before the loop closed")
             end_info.set("interrupted", f"signal {stop.signal} before the loop closed")
@@ -574,12 +609,9 @@ def _run(specs: list[ProcSpec], procs: list[Proc], env: dict[str, str],
     while True:
         elapsed = watcher.elapsed()
         if time.monotonic() >= next_check or (duration > 0 and elapsed >= end):
-            next_check = time.monotonic() + 0.25
+            next_check = time.monotonic() + GRAPH_CHECK_S
             if found := watcher.second_system():
-                _say(f"error: a second system on this domain: {found}; this run is not "
-                     "the run of its file (docs/ros-guide.md)")
-                end_info.set("node_failed", f"a second system on the domain: {found}")
-                return 2
+                return _second_system(found, end_info)
         if duration > 0 and elapsed >= end:
             _say(f"t = {duration:.1f} s: duration reached")
             end_info.set("completed", f"duration of {duration:g} s reached")
