@@ -103,17 +103,20 @@ def test_without_a_u_the_plant_holds_the_actuators_initial_one(tmp_path, probe):
 
 
 def test_the_controllers_timer_holds_v_on_a_stale_state_in_one_process(tmp_path, probe):
-    """A plant at 10 Hz and the controller's timer at 1 kHz with a 20 ms stale limit:
-    between two states the rows go stale and v is held at the last command."""
+    """A plant at 50 Hz and the controller's timer at 1 kHz with a 5 ms stale limit:
+    between two states the rows go stale and v is held at the last command.  (At 10 Hz
+    the law, tuned for 1 kHz, drove the loop to diverge within about a second when the
+    timing jittered: the plant stopped with exit code 2, sometimes before the probe had
+    matched the diagnostics.)"""
     from std_msgs.msg import Float64MultiArray
 
     from hyst_vsc_ros.core.control_step import STATUS_CODES
 
     diag = probe.subscribe(Float64MultiArray, "controller/diagnostics")
     rows = DiagRows(diag)
-    proc = _container(tmp_path, probe.ns, {"experiment.duration": 0.0, "plant_rate_hz": 10.0,
+    proc = _container(tmp_path, probe.ns, {"experiment.duration": 0.0, "plant_rate_hz": 50.0,
                                            "control_trigger": "timer",
-                                           "control_rate_hz": 1000.0, "stale_periods": 20})
+                                           "control_rate_hz": 1000.0, "stale_periods": 5})
     ok, stale = STATUS_CODES["ok"], STATUS_CODES["stale"]
 
     def seen() -> bool:
@@ -122,8 +125,9 @@ def test_the_controllers_timer_holds_v_on_a_stale_state_in_one_process(tmp_path,
                 and any(a["status"] == ok and b["status"] == stale
                         for a, b in itertools.pairwise(r)))
 
-    try:
-        assert probe.spin_until(seen, 90.0), proc.output()
+    try:  # a container that stopped (exit code 2: a diverged state) fails at once
+        probe.spin_until(lambda: seen() or proc.popen.poll() is not None, 90.0)
+        assert seen(), proc.output()
     finally:
         assert proc.stop(timeout=30) == 0, proc.output()
     r = rows()
