@@ -628,3 +628,84 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
     actuator_model = experiment.make_actuator(run.params["actuator"])
     expected_u = [actuator_model.step(v) for v in inputs if v == v]
     assert [m.message.data for m in bag.messages([ns + "/u"])] == expected_u
+
+
+# ---------------------------------------------------------------------- a node that starts slowly
+def test_config_record_waits_for_a_node_that_is_there_but_not_answering_yet(tmp_path):
+    """A node that is in the graph but does not answer yet -- on a cold numba cache a
+    node compiles its kernels for ~15 s before it spins -- is waited for past
+    ``--config-timeout`` (with one line saying so), so the first record is whole; a
+    node that never came is still written without once the timeout has passed.  The
+    recorder runs in this process and its clock for the timeout is given to it (the
+    timeout itself is not what is tested, and a loaded machine would stretch it)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    from hyst_vsc_ros.nodes.recorder_node import RecorderNode, RecorderOptions
+
+    ensure_rclpy()
+    run = Run.from_file(FIG3)
+    executor = SingleThreadedExecutor()
+    made: list[Node] = []
+
+    def spin_until(predicate, timeout: float = 30.0) -> bool:
+        end = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        return predicate()
+
+    def recorder(name: str, ns: str) -> RecorderNode:
+        node = RecorderNode(RecorderOptions(out=tmp_path / name, config_timeout=1e6),
+                            namespace=ns)
+        made.append(node)
+        executor.add_node(node)
+        return node
+
+    def fake(kind: str, ns: str, spun: bool = True) -> FakeNode:
+        node = FakeNode(kind, run.params[kind], namespace=ns)
+        made.append(node)
+        if spun:
+            executor.add_node(node)
+        return node
+
+    try:
+        ns = unique_ns("slow")
+        rec = recorder("slow", ns)
+        for kind in ("plant", "actuator"):
+            fake(kind, ns)
+        controller = fake("controller", ns, spun=False)  # there, but not spinning yet
+        fqn = f"{ns}/controller"
+        assert spin_until(lambda: set(rec._remote.values()) == {"plant", "actuator"}
+                          and fqn in rec._remote.starting())
+        past_timeout = rec._started + 2e6
+        rec._maybe_write_config(past_timeout)
+        assert rec.status()["config_revision"] == 0  # not written without the controller
+        assert rec._noted_starting == {fqn}
+        executor.add_node(controller)  # it spins: it answers
+        assert spin_until(lambda: rec.status()["config_revision"] == 1)
+        rec.finish()
+        configs = [json.loads(r.metadata["config"]) for r in mcap_records(
+            mcap_path(tmp_path / "slow"))[2] if r.name == CONFIG_RECORD]
+        assert len(configs) == 1  # one record, whole: no revision needed
+        assert configs[0]["missing_nodes"] == []
+        want = {n: run.value("controller", n) for n in experiment.NODE_PARAMS["controller"]}
+        assert configs[0]["params"]["controller"] == want
+
+        # a node that never came does not hold the record up past the timeout
+        ns2 = unique_ns("slow")
+        rec2 = recorder("absent", ns2)
+        for kind in ("plant", "actuator"):
+            fake(kind, ns2)
+        assert spin_until(lambda: set(rec2._remote.values()) == {"plant", "actuator"})
+        rec2._maybe_write_config(rec2._started + 2e6)
+        assert rec2.status()["config_revision"] == 1 and not rec2._noted_starting
+        rec2.finish()
+        config = json.loads(open_bag(tmp_path / "absent").metadata()[CONFIG_RECORD]["config"])
+        assert config["missing_nodes"] == ["controller"]
+        assert set(config["params"]) == {"plant", "actuator"}
+    finally:
+        for node in made:
+            if isinstance(node, RecorderNode) and not node.bag.closed:
+                node.bag.close()
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()

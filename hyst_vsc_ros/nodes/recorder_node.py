@@ -137,8 +137,9 @@ class RecorderNode(Node):
         The bag cannot be created.
     """
 
-    def __init__(self, options: RecorderOptions) -> None:
-        super().__init__("recorder")
+    def __init__(self, options: RecorderOptions, **node_kwargs: Any) -> None:
+        """``node_kwargs`` go to :class:`rclpy.node.Node` (namespace, context)."""
+        super().__init__("recorder", **node_kwargs)
         self.options = options
         self._typestore = get_typestore(Stores.ROS2_JAZZY)
         self._start_ns = time.time_ns()
@@ -154,6 +155,7 @@ class RecorderNode(Node):
         self._last_flush = time.monotonic()
         self._last_progress = time.monotonic()
         self._config_written: dict[str, dict[str, Any]] | None = None
+        self._noted_starting: set[str] = set()  # nodes waited for past config_timeout
         self._revision = 0
         self._all_matched = False
         self._all_flowing = False
@@ -438,9 +440,15 @@ class RecorderNode(Node):
         params = self._remote.values()
         complete = len(params) == len(RUN_NODES)
         if self._config_written is None:
-            timed_out = now - self._started >= self.options.config_timeout
-            if not (complete or timed_out or final):
-                return
+            if not (complete or final):
+                if now - self._started < self.options.config_timeout:
+                    return
+                # the timeout is for nodes that never came; one that is there and has
+                # not answered yet is starting, and its parameters are waited for
+                starting = self._remote.starting()
+                if starting:
+                    self._note_starting(starting, now)
+                    return
             if not complete:
                 missing = self._remote.missing()
                 self.get_logger().warn(
@@ -450,6 +458,17 @@ class RecorderNode(Node):
         elif params == self._config_written:
             return
         self._write_config(params)
+
+    def _note_starting(self, starting: dict[str, float], now: float) -> None:
+        """One line for each node whose parameters the record waits for past the timeout."""
+        for fqn, appeared in starting.items():
+            if fqn not in self._noted_starting:
+                self._noted_starting.add(fqn)
+                self.get_logger().info(
+                    f"waiting for the parameters of {fqn}: in the graph for "
+                    f"{now - appeared:.1f} s and not answering yet (starting: a first run "
+                    f"compiles the numerical kernels); {CONFIG_RECORD} is written once "
+                    "it answers")
 
     def _write_config(self, params: dict[str, dict[str, Any]]) -> None:
         self._revision += 1
@@ -534,9 +553,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="close the open chunk after this many seconds (bounds the loss on "
                          "SIGKILL at low rates; default 0.5)")
     ap.add_argument("--config-timeout", type=non_negative_float, default=10.0,
-                    help="seconds to wait for plant, actuator and controller to answer "
-                         "before the configuration record is written without them "
-                         "(default 10)")
+                    help="seconds to wait for plant, actuator and controller to appear "
+                         "before the configuration record is written without those that "
+                         "did not (one that is there is waited for until it answers; "
+                         "default 10)")
     ap.add_argument("--progress-period", type=non_negative_float, default=5.0,
                     help="seconds between progress lines on stderr (0: none; default 5)")
     return ap

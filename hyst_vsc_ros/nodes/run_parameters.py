@@ -39,6 +39,7 @@ class _Remote:
     fqn: str
     client: AsyncParameterClient
     present: bool = False
+    appeared: float | None = None  # monotonic time it (re)appeared in the graph
     state: str = "absent"  # absent | waiting | listing | getting | done
     future: Any = None
     since: float = 0.0
@@ -78,6 +79,14 @@ class RunParameters:
     def missing(self) -> list[str]:
         return [r.fqn for r in self._remote.values() if r.values is None]
 
+    def starting(self) -> dict[str, float]:
+        """Fully qualified name → the time it appeared, of the nodes that are in the graph
+        with their parameter services but have not answered yet: they are starting (on a
+        cold numba cache a node compiles its kernels for seconds before it spins)."""
+        return {r.fqn: r.appeared for r in self._remote.values()
+                if r.values is None and r.present and r.appeared is not None
+                and r.client.services_are_ready()}
+
     def poll(self, now: float) -> None:
         """Track presence in the graph and advance each node's fetch (call periodically)."""
         try:
@@ -89,7 +98,7 @@ class RunParameters:
         for remote in self._remote.values():
             is_present = remote.fqn in present
             if is_present and not remote.present:
-                remote.state = "waiting"
+                remote.state, remote.appeared = "waiting", now
             elif not is_present and remote.present and remote.state != "done":
                 remote.state = "absent"
             remote.present = is_present
