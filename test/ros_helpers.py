@@ -417,13 +417,13 @@ class Probe:
         return predicate()
 
     def wait_subscribers(self, pub: Any, n: int = 1, timeout: float = 20.0) -> bool:
+        """Until the writer ``pub`` has matched ``n`` readers: before that, what it
+        publishes is lost for them (VOLATILE: a writer sends only to the readers it has
+        matched).  That the node's reader has matched this writer (its start gate, a
+        message it answered) is the other side of the match, and not this one.  A reader
+        that matches later than the writer gets what the writer's history still holds
+        (RELIABLE, KEEP_LAST ``depth``)."""
         return self.spin_until(lambda: pub.get_subscription_count() >= n, timeout)
-
-    def wait_publishers(self, topics: Iterable[str], n: int = 1, timeout: float = 20.0) -> bool:
-        """Until every topic (relative to the probe's namespace) has ``n`` publishers in the
-        graph, so that this probe's subscriptions get their first samples."""
-        return self.spin_until(
-            lambda: all(self.node.count_publishers(t) >= n for t in topics), timeout)
 
     def call(self, future: Any, timeout: float = 20.0) -> Any:
         if not self.spin_until(future.done, timeout):

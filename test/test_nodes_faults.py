@@ -85,6 +85,9 @@ def test_actuator_ignores_non_finite_v_keeps_state_and_counts(probe_ns, tmp_path
             return bool(states)
 
         assert probe.spin_until(announced, 30.0), proc.output()
+        # the actuator's reader has matched v_pub (its gate); v_pub's side as well, or
+        # the first v goes to no reader (VOLATILE)
+        assert probe.wait_subscribers(v_pub), proc.output()
         initial = dict(zip(topics.ACTUATOR_STATE_FIELDS, states[0][1].data, strict=True))
         assert math.isnan(initial["t_state"]) and len(states) == 1
         expected = experiment.make_actuator(_file_params("actuator"))  # same TRUE actuator
@@ -145,6 +148,7 @@ def test_actuator_announces_again_to_a_reader_that_comes_before_the_first_v(prob
         row = dict(zip(topics.ACTUATOR_STATE_FIELDS, late_states[0][1].data, strict=True))
         assert math.isnan(row["t_state"])  # the announcement, not an answer
         assert proc.wait_for_output("initial state published again", 10.0), proc.output()
+        assert probe.wait_subscribers(v_pub), proc.output()  # both sides of the match
         v_pub.publish(Float64(data=0.5))
         assert probe.spin_until(lambda: len(states) >= 3, 10.0), proc.output()
         assert not math.isnan(states[-1][1].data[-1])  # the answer to v
@@ -186,6 +190,7 @@ def test_actuator_stamps_each_answer_with_the_clock_sent_before_its_v(probe_ns, 
         _ready(proc, "initial state")
         assert probe.spin_until(lambda: (clock_pub.publish(Clock()), bool(states))[1],
                                 30.0), proc.output()
+        assert probe.wait_subscribers(v_pub), proc.output()  # both sides of the match
         for k in range(1, 31):
             tick = Clock()
             tick.clock.nanosec = k * 1_000_000
