@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import re
+import signal
 import subprocess
 from pathlib import Path
 
@@ -214,8 +215,11 @@ def test_a_recorded_run_with_live_changes_reproduces_exactly(tmp_path, capsys):
     from rosgraph_msgs.msg import Clock
 
     bag, logs = tmp_path / "bag", tmp_path / "logs"
+    # open-ended, stopped by Ctrl-C once every change was answered: in a run of fixed
+    # length the 202 round trips had to fit in its simulated seconds, which a loaded
+    # machine (slower service calls, not a slower plant) need not do
     proc = subprocess.Popen([PY, "-m", "hyst_vsc_ros.cli", "bringup",
-                             str(lockstep_config(tmp_path)), "--duration", "6",
+                             str(lockstep_config(tmp_path)), "--duration", "0",
                              "--record", str(bag), "--log-dir", str(logs),
                              "--domain-id", str(DOMAIN_ID)],
                             env=ros_env(), cwd=ROOT, stderr=subprocess.PIPE, text=True)
@@ -245,9 +249,11 @@ def test_a_recorded_run_with_live_changes_reproduces_exactly(tmp_path, capsys):
                 break
     finally:
         probe.close()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
     err = proc.stderr.read()
     assert proc.wait(timeout=120) == 0, err
-    assert len(answers) == len(requests), "the run ended before every change was made"
+    assert len(answers) == len(requests), f"bringup ended before every change was made: {err}"
     assert all(ok == (kind != "invalid") for kind, ok in answers), answers
     text = (logs / "controller.log").read_text()
     retuned = re.findall(r"retuned at step (\d+)", text)
