@@ -34,6 +34,12 @@ DOMAIN_ID = int(os.environ["ROS_DOMAIN_ID"])  # set by conftest.py
 
 _ns_counter = itertools.count(1)
 
+#: Seconds a node process may take to start: its imports and, on a cold numba cache (a
+#: fresh clone), the first compilation of its kernels, ~15 s under load.  A deadline
+#: for a wait on a condition (the wait ends as soon as it holds), there only so that a
+#: node that never starts fails the test instead of hanging it.
+START_S = 120.0
+
 #: What a server prints when Fast DDS drops its reply (see :meth:`Probe.param_client`);
 #: ``ros_env`` makes Python print that warning every time, not once.
 LOST_REPLY = "failed to send response"
@@ -274,7 +280,7 @@ class NodeProcess:
         """Its stdout and stderr so far."""
         return self.out.text()
 
-    def wait_for_output(self, text: str, timeout: float = 20.0) -> bool:
+    def wait_for_output(self, text: str, timeout: float = START_S) -> bool:
         """Until ``text`` is in the output (True), or the process ended or ``timeout``
         s passed without it (False)."""
         return self.out.wait_for(lambda: text in self.out.text(), timeout)
@@ -431,7 +437,7 @@ class Probe:
         return future.result()
 
     def param_client(self, node_name: str, server_output: Callable[[], str] | None = None,
-                     timeout: float = 30.0) -> Any:
+                     timeout: float = START_S) -> Any:
         """A parameter client of ``<probe ns>/<node_name>`` whose replies reach this probe.
 
         ``services_are_ready()`` only says that THIS side matched the server.  Fast DDS

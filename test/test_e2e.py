@@ -145,7 +145,7 @@ def test_recorded_sim_run_equals_offline_bit_for_bit_with_a_live_change(tmp_path
         log = controller_log
         # a client whose replies are known to reach the probe (Probe.param_client)
         client = probe.param_client("controller",
-                                    lambda: log.read_text() if log.exists() else "", 60.0)
+                                    lambda: log.read_text() if log.exists() else "")
         future, t_stop = None, None
         deadline = time.monotonic() + 120
         while proc.poll() is None and time.monotonic() < deadline:

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from ros_helpers import (
     FIG3,
+    START_S,
     DiagRows,
     NodeProcess,
     Probe,
@@ -60,7 +61,7 @@ def _row(u: float, t_state: float, v: float = 0.0):
 
 
 def _ready(proc: NodeProcess, text: str) -> None:
-    assert proc.wait_for_output(text, 30.0), proc.output()
+    assert proc.wait_for_output(text, START_S), proc.output()
 
 
 # ------------------------------------------------------------------ actuator

@@ -230,7 +230,7 @@ def test_a_recorded_run_with_live_changes_reproduces_exactly(tmp_path, capsys):
         clock = probe.subscribe(Clock, "/clock")
         log = logs / "controller.log"
         client = probe.param_client("controller",
-                                    lambda: log.read_text() if log.exists() else "", 60.0)
+                                    lambda: log.read_text() if log.exists() else "")
         assert probe.spin_until(lambda: clock and clock[-1][1].clock.sec >= 1, 120)
         requests = [("noop", Parameter("law", value="theorem")),
                     ("valid", Parameter("lambda", value=5.0))]

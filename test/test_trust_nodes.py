@@ -111,7 +111,7 @@ def test_wall_controller_under_1khz_of_bad_states_goes_on_bounded_and_counts(tmp
     proc = NodeProcess("controller", tmp_path, ns=ns, params=_WALL)
     kinds = _kinds()
     try:
-        assert proc.wait_for_output("controller (nominal", 30.0), proc.output()
+        assert proc.wait_for_output("controller (nominal"), proc.output()
         assert probe.wait_subscribers(js_pub, timeout=30.0), proc.output()
         # good states until one is answered: the controller's reader has matched
         assert probe.spin_until(lambda: (js_pub.publish(joint_state(0.01, 0.0, 0)),
@@ -183,7 +183,7 @@ def test_a_second_publisher_of_joint_states_holds_the_controller_and_is_named(tm
     proc = NodeProcess("controller", tmp_path, ns=ns, params={"clock": "wall"})
     stranger = None
     try:
-        assert proc.wait_for_output("controller (nominal", 30.0), proc.output()
+        assert proc.wait_for_output("controller (nominal"), proc.output()
         clock = plant.node.get_clock()
 
         def feed_until(cond, timeout=30.0) -> bool:
@@ -285,7 +285,7 @@ def test_use_sim_time_cannot_change_while_a_node_runs(tmp_path):
     probe = Probe(ns, name="probe")
     proc = NodeProcess("plant", tmp_path, ns=ns)
     try:
-        assert proc.wait_for_output("initial state", 30.0), proc.output()
+        assert proc.wait_for_output("initial state"), proc.output()
         client = probe.param_client("plant", proc.output)
         res = probe.call(client.set_parameters([Parameter("use_sim_time", value=False)]))
         assert not res.results[0].successful
@@ -422,7 +422,7 @@ def test_a_diverging_plant_names_the_input_that_drove_it(tmp_path):
     u_pub = probe.publisher(Float64, "u")
     proc = NodeProcess("plant", tmp_path, ns=ns, params={"clock": "wall"})
     try:
-        assert proc.wait_for_output("initial state", 30.0), proc.output()
+        assert proc.wait_for_output("initial state"), proc.output()
         assert probe.spin_until(lambda: (state_pub.publish(Float64MultiArray(
             data=[0.0, 0.0, -1.0, 0.0, NAN])), bool(js))[1], 30.0), proc.output()
         assert probe.wait_subscribers(u_pub, timeout=30.0)
