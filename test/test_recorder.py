@@ -35,7 +35,14 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from ros_helpers import Notifier, ProcessOutput, ensure_rclpy, exit_event, unique_ns  # noqa: E402
+from ros_helpers import (  # noqa: E402
+    START_S,
+    Notifier,
+    ProcessOutput,
+    ensure_rclpy,
+    exit_event,
+    unique_ns,
+)
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String  # noqa: E402
 
@@ -584,13 +591,13 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
     inputs = [2.5 * math.sin(k / 25.0) * (1 + k / 200.0) for k in range(400)]
     inputs[150] = float("nan")
     try:
-        for topic in ("/v", "/u", "/actuator/state"):
-            rec.wait_for(f"{ns}{topic}: publisher matched")
+        for topic in ("/v", "/u", "/actuator/state"):  # once the actuator has started
+            rec.wait_for(f"{ns}{topic}: publisher matched", START_S)
         # the actuator subscribes v only once its outputs reach the recorder and the plant
         def input_open() -> bool:
             return v_pub.get_subscription_count() >= 2 and got[topics.ACTUATOR_STATE] >= 1
 
-        notifier.wait_until(lambda: input_open() or actuator_ended.is_set(), 30)
+        notifier.wait_until(lambda: input_open() or actuator_ended.is_set(), START_S)
         assert input_open() or actuator.poll() is None, "the actuator exited"
         assert input_open(), "the actuator never opened its input"
         period_ns = round(1e9 / RATE_HZ)
