@@ -216,12 +216,23 @@ def _start_plant(probe, proc, state_pub, js, u0: float = 0.0) -> None:
     assert probe.spin_until(started, 30.0), proc.output()
 
 
+def _plant_states(probe, proc, js):
+    """``state(k)``: the plant's k-th joint state as ((x1, x2), effort), stamped t_k."""
+    def state(k: int):
+        assert probe.spin_until(lambda: len(js) > k, 10.0), proc.output()
+        m = js[k][1]
+        assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == k * 1_000_000
+        return (m.position[0], m.velocity[0]), m.effort[0]
+
+    return state
+
+
 @pytest.mark.parametrize("probe_ns", ["controller"], indirect=True)
-def test_sim_plant_steps_on_the_matching_answer_and_goes_on_when_late(probe_ns, tmp_path):
+def test_sim_plant_steps_on_the_matching_answer_and_ignores_others(probe_ns, tmp_path):
     """Lockstep: state k+1 = the offline ZOH step from state k with the u whose row is
-    stamped t_k; a row with another stamp is ignored, a non-finite u is not applied, and
-    without an answer the plant goes on after step_timeout with the held u (late step)."""
-    from rosgraph_msgs.msg import Clock
+    stamped t_k; a row with another stamp is ignored, a non-finite u is not applied.
+    ``step_timeout`` 60 s (as :func:`ros_helpers.lockstep_config`): this process answers
+    each state, and a stall of it on a loaded machine must not be a late step."""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
@@ -229,27 +240,17 @@ def test_sim_plant_steps_on_the_matching_answer_and_goes_on_when_late(probe_ns, 
 
     probe, ns = probe_ns
     js = probe.subscribe(JointState, "joint_states")
-    clock = probe.subscribe(Clock, "/clock")
     pdiag = probe.subscribe(Float64MultiArray, "plant/diagnostics")
     state_pub = probe.publisher(Float64MultiArray, "actuator/state")
-    proc = NodeProcess("plant", tmp_path, ns=ns, params={"step_timeout": 0.3,
+    proc = NodeProcess("plant", tmp_path, ns=ns, params={"step_timeout": 60.0,
                                                          "real_time_factor": 0.0})
     p = _file_params("plant")
     advance = make_zoh(experiment.true_plant(p), 1e-3, p["integration_step"])
-    # numba's first compiled call in this process (~1 s) now, not while the plant waits
-    # step_timeout (0.3 s) for the answer computed after it
-    advance(tuple(experiment.initial_state(p)), 0.0)
+    state = _plant_states(probe, proc, js)
     try:
         _ready(proc, "initial state")
         _start_plant(probe, proc, state_pub, js)
         x = tuple(experiment.initial_state(p))
-
-        def state(k: int):
-            assert probe.spin_until(lambda: len(js) > k, 10.0), proc.output()
-            m = js[k][1]
-            assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == k * 1_000_000
-            return (m.position[0], m.velocity[0]), m.effort[0]
-
         assert state(0) == (x, 0.0) and len(js) == 1  # x0 at t = 0, waiting for its u
         script = [0.0] * 20 + [0.5] * 20
         for k, u in enumerate(script):
@@ -257,19 +258,53 @@ def test_sim_plant_steps_on_the_matching_answer_and_goes_on_when_late(probe_ns, 
             x = advance(x, u)
             assert state(k + 1) == (x, u)  # bit for bit
         k = len(script)
-        assert probe.spin_until(lambda: clock[-1][1].clock.nanosec == k * 1_000_000, 10.0)
         state_pub.publish(_row(9.0, 999.0))  # an answer to another step: ignored
-        # no answer: after 0.3 s the plant goes on with the held u = 0.5
-        assert probe.spin_until(lambda: len(pdiag) >= 1, 10.0), proc.output()
-        late = dict(zip(topics.PLANT_DIAG_FIELDS, pdiag[0][1].data, strict=True))
-        assert late == {"t_state": k * 1e-3, "late_steps": 1.0, "ignored_answers": 1.0}
+        state_pub.publish(_row(NAN, k * 1e-3))  # answered, but not finite: held u
         x = advance(x, 0.5)
         assert state(k + 1) == (x, 0.5)
-        state_pub.publish(_row(NAN, (k + 1) * 1e-3))  # answered, but not finite: held u
-        x = advance(x, 0.5)
-        assert state(k + 2) == (x, 0.5)
-        out = proc.output()
-        assert "late step at t = 0.040000 s" in out and "ignoring an answer" in out
+        assert proc.wait_for_output("ignoring an answer to t = 999.000000 s"), proc.output()
+        assert not pdiag and "late step" not in proc.output()
+    finally:
+        assert proc.stop() == 0, proc.output()
+
+
+@pytest.mark.parametrize("probe_ns", ["controller"], indirect=True)
+def test_sim_plant_goes_on_with_the_held_u_after_step_timeout(probe_ns, tmp_path):
+    """No answer: after ``step_timeout`` wall seconds the plant goes on with the held u
+    (a late step), and counts the late steps and the ignored answers in
+    ``plant/diagnostics``.  Nothing is answered here, so how fast this process is does
+    not matter: the ignored answer is counted at whichever step it arrives."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from hyst_vsc_ros.core.plants import make_zoh
+
+    probe, ns = probe_ns
+    js = probe.subscribe(JointState, "joint_states")
+    pdiag = probe.subscribe(Float64MultiArray, "plant/diagnostics")
+    state_pub = probe.publisher(Float64MultiArray, "actuator/state")
+    proc = NodeProcess("plant", tmp_path, ns=ns, params={"step_timeout": 0.3,
+                                                         "real_time_factor": 0.0})
+    p = _file_params("plant")
+    advance = make_zoh(experiment.true_plant(p), 1e-3, p["integration_step"])
+    state = _plant_states(probe, proc, js)
+    try:
+        _ready(proc, "initial state")
+        _start_plant(probe, proc, state_pub, js, u0=0.25)
+        state_pub.publish(_row(9.0, 999.0))  # an answer to no step: ignored
+        x = tuple(experiment.initial_state(p))
+        assert state(0) == (x, 0.25)  # u0 from the announcement
+        for k in range(3):  # each state after a late step, with the held u
+            x = advance(x, 0.25)
+            assert state(k + 1) == (x, 0.25)
+        assert probe.spin_until(lambda: len(pdiag) >= 3 and pdiag[-1][1].data[2] == 1.0,
+                                10.0), proc.output()
+        rows = [dict(zip(topics.PLANT_DIAG_FIELDS, m.data, strict=True)) for _, m in pdiag]
+        assert [r["t_state"] for r in rows] == [k * 1e-3 for k in range(len(rows))]
+        assert [r["late_steps"] for r in rows] == [k + 1.0 for k in range(len(rows))]
+        ignored = [r["ignored_answers"] for r in rows]
+        assert set(ignored) <= {0.0, 1.0} and ignored == sorted(ignored)
+        assert "late step at t = 0.000000 s" in proc.output()
     finally:
         assert proc.stop() == 0, proc.output()
 
