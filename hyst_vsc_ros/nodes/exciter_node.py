@@ -159,11 +159,13 @@ class ExciterNode(Node):
         if self.k == len(self.v):
             self._timer.cancel()
             self.get_logger().info(f"done: {self.k} samples published")
-            if not self.publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
-                self.get_logger().warn(
-                    f"not every reader of {self.publisher.topic_name} acknowledged the "
-                    f"sequence within {ACK_TIMEOUT_S:g} s: its last samples may not have "
-                    f"reached them")
+            # the latched spec too: it lives only as long as this process does
+            for pub, what in ((self.publisher, "the sequence"),
+                              (self.spec_publisher, "the spec")):
+                if not pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
+                    self.get_logger().warn(
+                        f"not every reader of {pub.topic_name} acknowledged {what} within "
+                        f"{ACK_TIMEOUT_S:g} s: its last samples may not have reached them")
             self.finished = True
 
     def destroy_node(self) -> None:
