@@ -520,13 +520,6 @@ class DiagRows:
         return self.rows
 
 
-def proc_cpu_seconds(pid: int) -> float:
-    """utime + stime of a process from /proc/<pid>/stat."""
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def recorded_run(bag: Path) -> tuple[dict[int, tuple[float, float]], Any, Any]:
     """A recorded run: its joint states by stamp (ns) -> (x1, x2), and /v and /u in order
     (numpy arrays)."""
