@@ -285,8 +285,10 @@ class NodeProcess:
         s passed without it (False)."""
         return self.out.wait_for(lambda: text in self.out.text(), timeout)
 
-    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int | None:
-        """Send ``sig`` and wait; the exit code, or None if it had to be killed."""
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 30.0) -> int | None:
+        """Send ``sig`` and wait; the exit code, or None if it had to be killed after
+        ``timeout`` s (a node's exit takes ~0.25 s of CPU, seconds of wall time at a
+        load of 15 on two cores: the wait ends as soon as it has exited)."""
         _LIVE.discard(self)
         if self.running:
             self.popen.send_signal(sig)

@@ -667,7 +667,7 @@ def test_controller_guards_against_a_misbehaving_law(probe_ns):
 def test_node_exits_cleanly_on_signal(tmp_path, kind, ready, sig):
     proc = NodeProcess(kind, tmp_path, ns=unique_ns("sig"))
     _ready(proc, ready)
-    rc = proc.stop(sig, timeout=10.0)
+    rc = proc.stop(sig)
     out = proc.output()
     assert rc == 0, out
     assert "Traceback" not in out, out
