@@ -689,6 +689,7 @@ def test_config_record_waits_for_a_node_that_is_there_but_not_answering_yet(tmp_
         assert rec._noted_starting == {fqn}
         executor.add_node(controller)  # it spins: it answers
         assert spin_until(lambda: rec.status()["config_revision"] == 1)
+        executor.remove_node(rec)  # as the process does: the spin is over, then finish
         rec.finish()
         configs = [json.loads(r.metadata["config"]) for r in mcap_records(
             mcap_path(tmp_path / "slow"))[2] if r.name == CONFIG_RECORD]
@@ -705,6 +706,7 @@ def test_config_record_waits_for_a_node_that_is_there_but_not_answering_yet(tmp_
         assert spin_until(lambda: set(rec2._remote.values()) == {"plant", "actuator"})
         rec2._maybe_write_config(rec2._started + 2e6)
         assert rec2.status()["config_revision"] == 1 and not rec2._noted_starting
+        executor.remove_node(rec2)
         rec2.finish()
         config = json.loads(open_bag(tmp_path / "absent").metadata()[CONFIG_RECORD]["config"])
         assert config["missing_nodes"] == ["controller"]
