@@ -17,6 +17,7 @@ import pytest
 from ros_helpers import (
     FIG3,
     PY,
+    START_S,
     DiagRows,
     NodeProcess,
     Probe,
@@ -232,7 +233,7 @@ def test_a_second_publisher_of_joint_states_holds_the_controller_and_is_named(tm
         a.publisher(JointState, "joint_states")
         b.publisher(JointState, "joint_states")
         proc = NodeProcess("controller", tmp_path, ns=ns2, params={"clock": "wall"})
-        assert proc.popen.wait(timeout=60) == 2, proc.output()
+        assert proc.popen.wait(timeout=START_S) == 2, proc.output()  # refused in its gate
         errors = [line for line in proc.output().splitlines() if "[ERROR]" in line]
         assert len(errors) == 1 and "refusing to start" in errors[0], proc.output()
         assert f"{ns2}/intruder" in errors[0] and "Traceback" not in proc.output()
