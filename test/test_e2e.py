@@ -14,6 +14,7 @@ import os
 import re
 import signal
 import subprocess
+import threading
 import time
 
 import numpy as np
@@ -78,17 +79,29 @@ def _bringup(args: list[str], **kw) -> subprocess.Popen:
 
 def _read_until(proc: subprocess.Popen, pattern: str, timeout: float = 90.0
                 ) -> tuple[list[str], re.Match | None]:
-    """stderr lines of bringup up to the first matching ``pattern`` (or its end)."""
+    """stderr lines of bringup up to the first matching ``pattern`` (or its end).
+
+    A read waits for the next line: a bringup that says nothing more would hold it for
+    ever.  So at the deadline bringup is interrupted (SIGINT, as a user would; SIGKILL 30 s
+    later), which ends its output and the read."""
+    def interrupt(sig: int) -> None:
+        if proc.poll() is None:
+            proc.send_signal(sig)
+
+    watchdogs = [threading.Timer(timeout, interrupt, [signal.SIGINT]),
+                 threading.Timer(timeout + 30.0, interrupt, [signal.SIGKILL])]
+    for watchdog in watchdogs:
+        watchdog.start()
     lines: list[str] = []
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        line = proc.stderr.readline()
-        if not line:
-            break
-        lines.append(line)
-        if m := re.search(pattern, line):
-            return lines, m
-    return lines, None
+    try:
+        for line in iter(proc.stderr.readline, ""):
+            lines.append(line)
+            if m := re.search(pattern, line):
+                return lines, m
+        return lines, None
+    finally:
+        for watchdog in watchdogs:
+            watchdog.cancel()
 
 
 def _offline_with_change(j: int, x_ref: float, steps: int):
