@@ -325,6 +325,7 @@ def test_sim_clock_reaches_a_reader_that_matches_after_the_run_ended(probe_ns, t
     # exit_when_done false: the plant stays up after its run, as under hyst-vsc bringup
     proc = NodeProcess("plant", tmp_path, ns=ns, params={"experiment.duration": 0.005,
                                                          "real_time_factor": 0.0,
+                                                         "step_timeout": 60.0,
                                                          "exit_when_done": "false"})
     try:
         _ready(proc, "initial state")
