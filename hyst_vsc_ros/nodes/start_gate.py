@@ -17,9 +17,7 @@ the recorder, each node opens its input only when its outputs are connected
 (ROS graph) and every reader the graph knows has matched the writer.  A reader that
 never matches (incompatible QoS), or a named node that never comes, would block the
 start: after ``grace`` seconds the named readers that are there suffice (the nodes say
-so in their "connected after" line).  A named node that is in the graph but does not
-read the topic yet is starting (on a cold numba cache a node compiles its kernels for
-~15 s before it subscribes) and is waited for still.
+so in their "connected after" line).
 """
 
 from __future__ import annotations
@@ -63,23 +61,18 @@ def outputs_ready(node: Node, publisher: Any, required: frozenset[str],
         Node names (in ``node``'s namespace) that must read the topic.
     waited : float
         Wall seconds this node has waited so far; past ``grace`` only the required
-        readers must have matched, and a required node that is not in the graph at all
-        is not waited for.
+        readers must have matched.
     """
     try:
         infos = node.get_subscriptions_info_by_topic(publisher.topic_name)
-        ns = node.get_namespace()
-        present = ({n for n, n_ns in node.get_node_names_and_namespaces() if n_ns == ns}
-                   if waited >= grace else set())
     except Exception:  # graph query failed (shutting down)
         return False
+    ns = node.get_namespace()
     names = {i.node_name for i in infos if i.node_namespace == ns}
     matched = publisher.get_subscription_count()
     if waited < grace:
         return required <= names and matched >= len(infos)
-    # go on with the readers there are, but not without a named node that is there and
-    # starting: it reads the topic once its start-up (a first compilation) is over
-    return (required & present) <= names and matched >= len(required & names)
+    return matched >= len(required & names)  # go on with the readers there are
 
 
 def use_sim_time(node: Node) -> None:
