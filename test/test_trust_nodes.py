@@ -20,8 +20,10 @@ from ros_helpers import (
     START_S,
     DiagRows,
     NodeProcess,
+    Notifier,
     Probe,
     diag_rows,
+    exit_event,
     joint_state,
     ros_env,
     unique_ns,
@@ -250,10 +252,15 @@ def test_a_second_node_of_the_same_name_stops_with_one_line(tmp_path):
     first = NodeProcess("actuator", tmp_path / "1", ns=ns)
     second = NodeProcess("actuator", tmp_path / "2", ns=ns)
     try:
-        ended = [p for p in (first, second) if _wait_exit(p, 60.0)]
-        assert ended, first.output() + second.output()
+        # one of them, or both, stops: until the first exit (the other, alone once the
+        # first is gone, may well run on: not waited for)
+        notifier = Notifier()
+        exits = [exit_event(p.popen, notifier) for p in (first, second)]
+        assert notifier.wait_until(lambda: any(e.is_set() for e in exits), START_S), \
+            first.output() + second.output()
+        ended = [p for p, e in zip((first, second), exits, strict=True) if e.is_set()]
         for p in ended:
-            assert p.popen.returncode == 2
+            assert p.popen.wait(timeout=START_S) == 2, p.output()
             assert f"a second node named {ns}/actuator" in p.output(), p.output()
     finally:
         for p in (first, second):
