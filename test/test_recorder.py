@@ -520,13 +520,31 @@ def test_an_exciter_spec_after_the_config_record_rewrites_it(ros, tmp_path):
 
 
 # ---------------------------------------------------------------------- SIGKILL
+def _on_disk(out: Path, names: list[str]) -> int:
+    """The fewest messages of ``names`` an unfinished bag holds now (its closed chunks,
+    as open_bag recovers them)."""
+    try:
+        counts = open_bag(out).topics()
+    except Exception:  # nothing readable yet
+        return 0
+    return min(counts[n].count if n in counts else 0 for n in names)
+
+
 def test_sigkill_leaves_a_prefix_that_reads_back(ros, tmp_path):
+    """What the recorder has put on disk (chunks close every --flush-period s) survives a
+    SIGKILL; what came after is a valid prefix of the rest or lost.  The kill comes once
+    the first 600 steps are on disk (a condition: how far a loaded recorder lags behind
+    the publisher is the machine's), in the middle of 100 more."""
     out = tmp_path / "killed"
     ns = unique_ns("kill")
+    names = [ns + t for t in RUN_TOPICS]
     with recording(ros, out, ns, "0") as (rec, pub):
         pub.run(600)  # 1.2 s
+        # looked at at each of its progress lines (every 0.5 s), as the chunks close
+        assert rec.output.wait_for(lambda: _on_disk(out, names) >= 600, 30.0), rec.text()
+        pub.run(100, start=600)
         rec.stop(signal.SIGKILL)
-        pub.run(100, start=600)  # still publishing while it is dead
+        pub.run(100, start=700)  # still publishing while it is dead
     assert rec.proc.returncode == -signal.SIGKILL
     assert not (out / "metadata.yaml").exists()
     bag = open_bag(out)
@@ -539,10 +557,8 @@ def test_sigkill_leaves_a_prefix_that_reads_back(ros, tmp_path):
         total += n
         # all valid and in order: exactly the first n messages published
         assert got == expected(topic, n), topic
-        assert n < pub.sent[topic]
-    # the loss is bounded by the chunking (--flush-period 0.5 s at most at any rate)
-    # measured: ~2700 of 3000 kept (the last ~0.1 s lost)
-    assert total > 0.5 * 5 * 600, total
+        assert 600 <= n < pub.sent[topic]  # what was on disk is kept; not what came later
+    assert total >= len(RUN_TOPICS) * 600, total
     assert CONFIG_RECORD in bag.metadata()
 
 
@@ -607,7 +623,10 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
         assert notifier.wait_until(
             lambda: got[topics.U] >= 399 and got[topics.ACTUATOR_STATE] >= 401, 30), got
         rec.wait_for(f"wrote {CONFIG_RECORD}")
-        assert rec.stop(signal.SIGINT) == 0, rec.text()  # drains what reached it
+        # what reached this process's readers has not necessarily reached the recorder's
+        # (another process, slower on a loaded machine): its own counts, then the stop
+        rec.wait_counts({f"{ns}/v": 400, f"{ns}/u": 399, f"{ns}/actuator/state": 401})
+        assert rec.stop(signal.SIGINT) == 0, rec.text()
         actuator.send_signal(signal.SIGINT)
         assert actuator.wait(20) == 0
     finally:
