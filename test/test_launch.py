@@ -123,7 +123,7 @@ def test_the_default_starts_the_three_nodes_with_the_installed_params_file(launc
         assert value.args[0].args == ("record",) and value.kwargs == {"value_type": bool}
 
 
-@pytest.mark.parametrize("single, record", itertools.product(("false", "true"), repeat=2))
+@pytest.mark.parametrize("single, record", list(itertools.product(("false", "true"), repeat=2)))
 def test_each_set_up_starts_its_processes_with_the_same_parameters(launch, single, record):
     actions, args = launch
     config = {name: kw["default_value"] for name, kw in args.items()}
