@@ -34,6 +34,12 @@ DOMAIN_ID = int(os.environ["ROS_DOMAIN_ID"])  # set by conftest.py
 
 _ns_counter = itertools.count(1)
 
+#: Seconds a node process may take to start: its imports and, on a cold numba cache (a
+#: fresh clone), the first compilation of its kernels, ~15 s under load.  A deadline
+#: for a wait on a condition (the wait ends as soon as it holds), there only so that a
+#: node that never starts fails the test instead of hanging it.
+START_S = 120.0
+
 #: What a server prints when Fast DDS drops its reply (see :meth:`Probe.param_client`);
 #: ``ros_env`` makes Python print that warning every time, not once.
 LOST_REPLY = "failed to send response"
@@ -274,13 +280,15 @@ class NodeProcess:
         """Its stdout and stderr so far."""
         return self.out.text()
 
-    def wait_for_output(self, text: str, timeout: float = 20.0) -> bool:
+    def wait_for_output(self, text: str, timeout: float = START_S) -> bool:
         """Until ``text`` is in the output (True), or the process ended or ``timeout``
         s passed without it (False)."""
         return self.out.wait_for(lambda: text in self.out.text(), timeout)
 
-    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int | None:
-        """Send ``sig`` and wait; the exit code, or None if it had to be killed."""
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 30.0) -> int | None:
+        """Send ``sig`` and wait; the exit code, or None if it had to be killed after
+        ``timeout`` s (a node's exit takes ~0.25 s of CPU, seconds of wall time at a
+        load of 15 on two cores: the wait ends as soon as it has exited)."""
         _LIVE.discard(self)
         if self.running:
             self.popen.send_signal(sig)
@@ -417,13 +425,13 @@ class Probe:
         return predicate()
 
     def wait_subscribers(self, pub: Any, n: int = 1, timeout: float = 20.0) -> bool:
+        """Until the writer ``pub`` has matched ``n`` readers: before that, what it
+        publishes is lost for them (VOLATILE: a writer sends only to the readers it has
+        matched).  That the node's reader has matched this writer (its start gate, a
+        message it answered) is the other side of the match, and not this one.  A reader
+        that matches later than the writer gets what the writer's history still holds
+        (RELIABLE, KEEP_LAST ``depth``)."""
         return self.spin_until(lambda: pub.get_subscription_count() >= n, timeout)
-
-    def wait_publishers(self, topics: Iterable[str], n: int = 1, timeout: float = 20.0) -> bool:
-        """Until every topic (relative to the probe's namespace) has ``n`` publishers in the
-        graph, so that this probe's subscriptions get their first samples."""
-        return self.spin_until(
-            lambda: all(self.node.count_publishers(t) >= n for t in topics), timeout)
 
     def call(self, future: Any, timeout: float = 20.0) -> Any:
         if not self.spin_until(future.done, timeout):
@@ -431,7 +439,7 @@ class Probe:
         return future.result()
 
     def param_client(self, node_name: str, server_output: Callable[[], str] | None = None,
-                     timeout: float = 30.0) -> Any:
+                     timeout: float = START_S) -> Any:
         """A parameter client of ``<probe ns>/<node_name>`` whose replies reach this probe.
 
         ``services_are_ready()`` only says that THIS side matched the server.  Fast DDS
@@ -512,13 +520,6 @@ class DiagRows:
         self.times += [t for t, _ in new]
         self.rows += diag_rows(new)
         return self.rows
-
-
-def proc_cpu_seconds(pid: int) -> float:
-    """utime + stime of a process from /proc/<pid>/stat."""
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def recorded_run(bag: Path) -> tuple[dict[int, tuple[float, float]], Any, Any]:

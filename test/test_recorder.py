@@ -35,7 +35,14 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from ros_helpers import Notifier, ProcessOutput, ensure_rclpy, exit_event, unique_ns  # noqa: E402
+from ros_helpers import (  # noqa: E402
+    START_S,
+    Notifier,
+    ProcessOutput,
+    ensure_rclpy,
+    exit_event,
+    unique_ns,
+)
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String  # noqa: E402
 
@@ -513,13 +520,31 @@ def test_an_exciter_spec_after_the_config_record_rewrites_it(ros, tmp_path):
 
 
 # ---------------------------------------------------------------------- SIGKILL
+def _on_disk(out: Path, names: list[str]) -> int:
+    """The fewest messages of ``names`` an unfinished bag holds now (its closed chunks,
+    as open_bag recovers them)."""
+    try:
+        counts = open_bag(out).topics()
+    except Exception:  # nothing readable yet
+        return 0
+    return min(counts[n].count if n in counts else 0 for n in names)
+
+
 def test_sigkill_leaves_a_prefix_that_reads_back(ros, tmp_path):
+    """What the recorder has put on disk (chunks close every --flush-period s) survives a
+    SIGKILL; what came after is a valid prefix of the rest or lost.  The kill comes once
+    the first 600 steps are on disk (a condition: how far a loaded recorder lags behind
+    the publisher is the machine's), in the middle of 100 more."""
     out = tmp_path / "killed"
     ns = unique_ns("kill")
+    names = [ns + t for t in RUN_TOPICS]
     with recording(ros, out, ns, "0") as (rec, pub):
         pub.run(600)  # 1.2 s
+        # looked at at each of its progress lines (every 0.5 s), as the chunks close
+        assert rec.output.wait_for(lambda: _on_disk(out, names) >= 600, 30.0), rec.text()
+        pub.run(100, start=600)
         rec.stop(signal.SIGKILL)
-        pub.run(100, start=600)  # still publishing while it is dead
+        pub.run(100, start=700)  # still publishing while it is dead
     assert rec.proc.returncode == -signal.SIGKILL
     assert not (out / "metadata.yaml").exists()
     bag = open_bag(out)
@@ -532,10 +557,8 @@ def test_sigkill_leaves_a_prefix_that_reads_back(ros, tmp_path):
         total += n
         # all valid and in order: exactly the first n messages published
         assert got == expected(topic, n), topic
-        assert n < pub.sent[topic]
-    # the loss is bounded by the chunking (--flush-period 0.5 s at most at any rate)
-    # measured: ~2700 of 3000 kept (the last ~0.1 s lost)
-    assert total > 0.5 * 5 * 600, total
+        assert 600 <= n < pub.sent[topic]  # what was on disk is kept; not what came later
+    assert total >= len(RUN_TOPICS) * 600, total
     assert CONFIG_RECORD in bag.metadata()
 
 
@@ -584,13 +607,13 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
     inputs = [2.5 * math.sin(k / 25.0) * (1 + k / 200.0) for k in range(400)]
     inputs[150] = float("nan")
     try:
-        for topic in ("/v", "/u", "/actuator/state"):
-            rec.wait_for(f"{ns}{topic}: publisher matched")
+        for topic in ("/v", "/u", "/actuator/state"):  # once the actuator has started
+            rec.wait_for(f"{ns}{topic}: publisher matched", START_S)
         # the actuator subscribes v only once its outputs reach the recorder and the plant
         def input_open() -> bool:
             return v_pub.get_subscription_count() >= 2 and got[topics.ACTUATOR_STATE] >= 1
 
-        notifier.wait_until(lambda: input_open() or actuator_ended.is_set(), 30)
+        notifier.wait_until(lambda: input_open() or actuator_ended.is_set(), START_S)
         assert input_open() or actuator.poll() is None, "the actuator exited"
         assert input_open(), "the actuator never opened its input"
         period_ns = round(1e9 / RATE_HZ)
@@ -600,7 +623,10 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
         assert notifier.wait_until(
             lambda: got[topics.U] >= 399 and got[topics.ACTUATOR_STATE] >= 401, 30), got
         rec.wait_for(f"wrote {CONFIG_RECORD}")
-        assert rec.stop(signal.SIGINT) == 0, rec.text()  # drains what reached it
+        # what reached this process's readers has not necessarily reached the recorder's
+        # (another process, slower on a loaded machine): its own counts, then the stop
+        rec.wait_counts({f"{ns}/v": 400, f"{ns}/u": 399, f"{ns}/actuator/state": 401})
+        assert rec.stop(signal.SIGINT) == 0, rec.text()
         actuator.send_signal(signal.SIGINT)
         assert actuator.wait(20) == 0
     finally:
@@ -628,3 +654,86 @@ def test_ros_log_of_the_real_actuator_resimulates_exactly(ros, tmp_path):
     actuator_model = experiment.make_actuator(run.params["actuator"])
     expected_u = [actuator_model.step(v) for v in inputs if v == v]
     assert [m.message.data for m in bag.messages([ns + "/u"])] == expected_u
+
+
+# ---------------------------------------------------------------------- a node that starts slowly
+def test_config_record_waits_for_a_node_that_is_there_but_not_answering_yet(tmp_path):
+    """A node that is in the graph but does not answer yet -- on a cold numba cache a
+    node compiles its kernels for ~15 s before it spins -- is waited for past
+    ``--config-timeout`` (with one line saying so), so the first record is whole; a
+    node that never came is still written without once the timeout has passed.  The
+    recorder runs in this process and its clock for the timeout is given to it (the
+    timeout itself is not what is tested, and a loaded machine would stretch it)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    from hyst_vsc_ros.nodes.recorder_node import RecorderNode, RecorderOptions
+
+    ensure_rclpy()
+    run = Run.from_file(FIG3)
+    executor = SingleThreadedExecutor()
+    made: list[Node] = []
+
+    def spin_until(predicate, timeout: float = 30.0) -> bool:
+        end = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        return predicate()
+
+    def recorder(name: str, ns: str) -> RecorderNode:
+        node = RecorderNode(RecorderOptions(out=tmp_path / name, config_timeout=1e6),
+                            namespace=ns)
+        made.append(node)
+        executor.add_node(node)
+        return node
+
+    def fake(kind: str, ns: str, spun: bool = True) -> FakeNode:
+        node = FakeNode(kind, run.params[kind], namespace=ns)
+        made.append(node)
+        if spun:
+            executor.add_node(node)
+        return node
+
+    try:
+        ns = unique_ns("slow")
+        rec = recorder("slow", ns)
+        for kind in ("plant", "actuator"):
+            fake(kind, ns)
+        controller = fake("controller", ns, spun=False)  # there, but not spinning yet
+        fqn = f"{ns}/controller"
+        assert spin_until(lambda: set(rec._remote.values()) == {"plant", "actuator"}
+                          and fqn in rec._remote.starting())
+        past_timeout = rec._started + 2e6
+        rec._maybe_write_config(past_timeout)
+        assert rec.status()["config_revision"] == 0  # not written without the controller
+        assert rec._noted_starting == {fqn}
+        executor.add_node(controller)  # it spins: it answers
+        assert spin_until(lambda: rec.status()["config_revision"] == 1)
+        executor.remove_node(rec)  # as the process does: the spin is over, then finish
+        rec.finish()
+        configs = [json.loads(r.metadata["config"]) for r in mcap_records(
+            mcap_path(tmp_path / "slow"))[2] if r.name == CONFIG_RECORD]
+        assert len(configs) == 1  # one record, whole: no revision needed
+        assert configs[0]["missing_nodes"] == []
+        want = {n: run.value("controller", n) for n in experiment.NODE_PARAMS["controller"]}
+        assert configs[0]["params"]["controller"] == want
+
+        # a node that never came does not hold the record up past the timeout
+        ns2 = unique_ns("slow")
+        rec2 = recorder("absent", ns2)
+        for kind in ("plant", "actuator"):
+            fake(kind, ns2)
+        assert spin_until(lambda: set(rec2._remote.values()) == {"plant", "actuator"})
+        rec2._maybe_write_config(rec2._started + 2e6)
+        assert rec2.status()["config_revision"] == 1 and not rec2._noted_starting
+        executor.remove_node(rec2)
+        rec2.finish()
+        config = json.loads(open_bag(tmp_path / "absent").metadata()[CONFIG_RECORD]["config"])
+        assert config["missing_nodes"] == ["controller"]
+        assert set(config["params"]) == {"plant", "actuator"}
+    finally:
+        for node in made:
+            if isinstance(node, RecorderNode) and not node.bag.closed:
+                node.bag.close()
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()

@@ -17,10 +17,13 @@ import pytest
 from ros_helpers import (
     FIG3,
     PY,
+    START_S,
     DiagRows,
     NodeProcess,
+    Notifier,
     Probe,
     diag_rows,
+    exit_event,
     joint_state,
     ros_env,
     unique_ns,
@@ -111,7 +114,7 @@ def test_wall_controller_under_1khz_of_bad_states_goes_on_bounded_and_counts(tmp
     proc = NodeProcess("controller", tmp_path, ns=ns, params=_WALL)
     kinds = _kinds()
     try:
-        assert proc.wait_for_output("controller (nominal", 30.0), proc.output()
+        assert proc.wait_for_output("controller (nominal"), proc.output()
         assert probe.wait_subscribers(js_pub, timeout=30.0), proc.output()
         # good states until one is answered: the controller's reader has matched
         assert probe.spin_until(lambda: (js_pub.publish(joint_state(0.01, 0.0, 0)),
@@ -183,7 +186,7 @@ def test_a_second_publisher_of_joint_states_holds_the_controller_and_is_named(tm
     proc = NodeProcess("controller", tmp_path, ns=ns, params={"clock": "wall"})
     stranger = None
     try:
-        assert proc.wait_for_output("controller (nominal", 30.0), proc.output()
+        assert proc.wait_for_output("controller (nominal"), proc.output()
         clock = plant.node.get_clock()
 
         def feed_until(cond, timeout=30.0) -> bool:
@@ -232,7 +235,7 @@ def test_a_second_publisher_of_joint_states_holds_the_controller_and_is_named(tm
         a.publisher(JointState, "joint_states")
         b.publisher(JointState, "joint_states")
         proc = NodeProcess("controller", tmp_path, ns=ns2, params={"clock": "wall"})
-        assert proc.popen.wait(timeout=60) == 2, proc.output()
+        assert proc.popen.wait(timeout=START_S) == 2, proc.output()  # refused in its gate
         errors = [line for line in proc.output().splitlines() if "[ERROR]" in line]
         assert len(errors) == 1 and "refusing to start" in errors[0], proc.output()
         assert f"{ns2}/intruder" in errors[0] and "Traceback" not in proc.output()
@@ -249,10 +252,15 @@ def test_a_second_node_of_the_same_name_stops_with_one_line(tmp_path):
     first = NodeProcess("actuator", tmp_path / "1", ns=ns)
     second = NodeProcess("actuator", tmp_path / "2", ns=ns)
     try:
-        ended = [p for p in (first, second) if _wait_exit(p, 60.0)]
-        assert ended, first.output() + second.output()
+        # one of them, or both, stops: until the first exit (the other, alone once the
+        # first is gone, may well run on: not waited for)
+        notifier = Notifier()
+        exits = [exit_event(p.popen, notifier) for p in (first, second)]
+        assert notifier.wait_until(lambda: any(e.is_set() for e in exits), START_S), \
+            first.output() + second.output()
+        ended = [p for p, e in zip((first, second), exits, strict=True) if e.is_set()]
         for p in ended:
-            assert p.popen.returncode == 2
+            assert p.popen.wait(timeout=START_S) == 2, p.output()
             assert f"a second node named {ns}/actuator" in p.output(), p.output()
     finally:
         for p in (first, second):
@@ -285,7 +293,7 @@ def test_use_sim_time_cannot_change_while_a_node_runs(tmp_path):
     probe = Probe(ns, name="probe")
     proc = NodeProcess("plant", tmp_path, ns=ns)
     try:
-        assert proc.wait_for_output("initial state", 30.0), proc.output()
+        assert proc.wait_for_output("initial state"), proc.output()
         client = probe.param_client("plant", proc.output)
         res = probe.call(client.set_parameters([Parameter("use_sim_time", value=False)]))
         assert not res.results[0].successful
@@ -422,7 +430,7 @@ def test_a_diverging_plant_names_the_input_that_drove_it(tmp_path):
     u_pub = probe.publisher(Float64, "u")
     proc = NodeProcess("plant", tmp_path, ns=ns, params={"clock": "wall"})
     try:
-        assert proc.wait_for_output("initial state", 30.0), proc.output()
+        assert proc.wait_for_output("initial state"), proc.output()
         assert probe.spin_until(lambda: (state_pub.publish(Float64MultiArray(
             data=[0.0, 0.0, -1.0, 0.0, NAN])), bool(js))[1], 30.0), proc.output()
         assert probe.wait_subscribers(u_pub, timeout=30.0)

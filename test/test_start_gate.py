@@ -1,0 +1,62 @@
+"""The start gate's rule (hyst_vsc_ros.nodes.start_gate.outputs_ready) on a graph given
+here: which readers a node waits for before and after its grace."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from hyst_vsc_ros.nodes.start_gate import GRACE_S, outputs_ready
+
+NS = "/run"
+
+
+@dataclass
+class _Graph:
+    """A node's view of the graph: the readers of its topic and how many of them its
+    writer has matched."""
+
+    readers: list[tuple[str, str]] = field(default_factory=list)  # (node, namespace)
+    matched: int = 0
+
+    def get_namespace(self) -> str:
+        return NS
+
+    def get_subscriptions_info_by_topic(self, topic: str) -> list[SimpleNamespace]:
+        return [SimpleNamespace(node_name=n, node_namespace=ns) for n, ns in self.readers]
+
+    def publisher(self) -> SimpleNamespace:
+        return SimpleNamespace(topic_name=f"{NS}/joint_states",
+                               get_subscription_count=lambda: self.matched)
+
+
+def _ready(graph: _Graph, required: set[str], waited: float) -> bool:
+    return outputs_ready(graph, graph.publisher(), frozenset(required), waited)
+
+
+def test_before_the_grace_every_named_reader_and_every_match():
+    g = _Graph(readers=[("controller", NS)], matched=0)
+    assert not _ready(g, {"controller"}, 0.0)  # in the graph, not matched yet
+    g.matched = 1
+    assert _ready(g, {"controller"}, 0.0)
+    assert not _ready(g, {"controller", "recorder"}, 0.0)  # the recorder is not there
+    g.readers.append(("probe", NS))  # a reader the writer has not matched yet
+    assert not _ready(g, {"controller"}, GRACE_S - 0.01)
+    # a reader of that name in another namespace is another system's: not this one's
+    assert not _ready(_Graph(readers=[("controller", "/b")], matched=1), {"controller"}, 0.0)
+
+
+def test_after_the_grace_the_named_readers_that_are_there_suffice():
+    """A named reader that never came -- or whose node is there but does not read the
+    topic, e.g. remapped away (test_sim_container_wall) -- and a reader that never
+    matches (incompatible QoS) no longer hold the start."""
+    g = _Graph(readers=[("recorder", NS), ("stranger", NS)], matched=1)
+    assert not _ready(g, {"controller", "recorder"}, GRACE_S - 0.01)
+    assert _ready(g, {"controller", "recorder"}, GRACE_S)
+    assert _ready(_Graph(), {"plant"}, GRACE_S)  # nobody reads it: nothing to wait for
+    g.matched = 0  # but a named reader that is there must have matched
+    assert not _ready(g, {"controller", "recorder"}, 100 * GRACE_S)
