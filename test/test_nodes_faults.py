@@ -227,12 +227,10 @@ def _plant_states(probe, proc, js):
     return state
 
 
-@pytest.mark.parametrize("probe_ns", ["controller"], indirect=True)
-def test_sim_plant_steps_on_the_matching_answer_and_ignores_others(probe_ns, tmp_path):
-    """Lockstep: state k+1 = the offline ZOH step from state k with the u whose row is
-    stamped t_k; a row with another stamp is ignored, a non-finite u is not applied.
-    ``step_timeout`` 60 s (as :func:`ros_helpers.lockstep_config`): this process answers
-    each state, and a stall of it on a loaded machine must not be a late step."""
+def _sim_plant(probe_ns, tmp_path, step_timeout: float):
+    """A sim plant at ``real_time_factor`` 0 whose ``actuator/state`` this probe writes:
+    (probe, joint states, plant diagnostics, the row publisher, the process, its ZOH
+    step, the state reader of :func:`_plant_states`)."""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
@@ -242,15 +240,24 @@ def test_sim_plant_steps_on_the_matching_answer_and_ignores_others(probe_ns, tmp
     js = probe.subscribe(JointState, "joint_states")
     pdiag = probe.subscribe(Float64MultiArray, "plant/diagnostics")
     state_pub = probe.publisher(Float64MultiArray, "actuator/state")
-    proc = NodeProcess("plant", tmp_path, ns=ns, params={"step_timeout": 60.0,
+    proc = NodeProcess("plant", tmp_path, ns=ns, params={"step_timeout": step_timeout,
                                                          "real_time_factor": 0.0})
     p = _file_params("plant")
     advance = make_zoh(experiment.true_plant(p), 1e-3, p["integration_step"])
-    state = _plant_states(probe, proc, js)
+    return probe, js, pdiag, state_pub, proc, advance, _plant_states(probe, proc, js)
+
+
+@pytest.mark.parametrize("probe_ns", ["controller"], indirect=True)
+def test_sim_plant_steps_on_the_matching_answer_and_ignores_others(probe_ns, tmp_path):
+    """Lockstep: state k+1 = the offline ZOH step from state k with the u whose row is
+    stamped t_k; a row with another stamp is ignored, a non-finite u is not applied.
+    ``step_timeout`` 60 s (as :func:`ros_helpers.lockstep_config`): this process answers
+    each state, and a stall of it on a loaded machine must not be a late step."""
+    probe, js, pdiag, state_pub, proc, advance, state = _sim_plant(probe_ns, tmp_path, 60.0)
     try:
         _ready(proc, "initial state")
         _start_plant(probe, proc, state_pub, js)
-        x = tuple(experiment.initial_state(p))
+        x = tuple(experiment.initial_state(_file_params("plant")))
         assert state(0) == (x, 0.0) and len(js) == 1  # x0 at t = 0, waiting for its u
         script = [0.0] * 20 + [0.5] * 20
         for k, u in enumerate(script):
@@ -274,25 +281,12 @@ def test_sim_plant_goes_on_with_the_held_u_after_step_timeout(probe_ns, tmp_path
     (a late step), and counts the late steps and the ignored answers in
     ``plant/diagnostics``.  Nothing is answered here, so how fast this process is does
     not matter: the ignored answer is counted at whichever step it arrives."""
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
-
-    from hyst_vsc_ros.core.plants import make_zoh
-
-    probe, ns = probe_ns
-    js = probe.subscribe(JointState, "joint_states")
-    pdiag = probe.subscribe(Float64MultiArray, "plant/diagnostics")
-    state_pub = probe.publisher(Float64MultiArray, "actuator/state")
-    proc = NodeProcess("plant", tmp_path, ns=ns, params={"step_timeout": 0.3,
-                                                         "real_time_factor": 0.0})
-    p = _file_params("plant")
-    advance = make_zoh(experiment.true_plant(p), 1e-3, p["integration_step"])
-    state = _plant_states(probe, proc, js)
+    probe, js, pdiag, state_pub, proc, advance, state = _sim_plant(probe_ns, tmp_path, 0.3)
     try:
         _ready(proc, "initial state")
         _start_plant(probe, proc, state_pub, js, u0=0.25)
         state_pub.publish(_row(9.0, 999.0))  # an answer to no step: ignored
-        x = tuple(experiment.initial_state(p))
+        x = tuple(experiment.initial_state(_file_params("plant")))
         assert state(0) == (x, 0.25)  # u0 from the announcement
         for k in range(3):  # each state after a late step, with the held u
             x = advance(x, 0.25)
