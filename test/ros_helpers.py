@@ -321,6 +321,18 @@ def end_process(popen: subprocess.Popen, timeout: float = 10.0) -> None:
             popen.wait()
 
 
+def stderr_at_exit(popen: subprocess.Popen, timeout: float) -> str:
+    """All of ``popen``'s stderr (a text pipe) once it exited, at most ``timeout`` s;
+    a process that does not end by then is ended (:func:`end_process`) and the test
+    fails with what it said, instead of hanging on the pipe."""
+    try:
+        return popen.communicate(timeout=timeout)[1]
+    except subprocess.TimeoutExpired:
+        end_process(popen)
+        raise AssertionError(f"the process did not exit within {timeout:g} s: "
+                             f"{popen.communicate()[1]}") from None
+
+
 @atexit.register
 def _kill_leftovers() -> None:
     for proc in list(_LIVE):

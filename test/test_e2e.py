@@ -29,6 +29,7 @@ from ros_helpers import (
     lockstep_config,
     recorded_run,
     ros_env,
+    stderr_at_exit,
 )
 
 from hyst_vsc_ros import experiment
@@ -177,8 +178,8 @@ def test_recorded_sim_run_equals_offline_bit_for_bit_with_a_live_change(tmp_path
         assert result.results[0].successful, result.results[0].reason
     finally:
         probe.close()
-    err = proc.stderr.read()
-    assert proc.wait(timeout=60) == 0, err
+    err = stderr_at_exit(proc, 60)
+    assert proc.returncode == 0, err
     if single_process:
         assert re.findall(r"started (\w+)", err) == ["sim_container"], err
     assert '"late_steps": 0' in plant_log.read_text(), err

@@ -211,7 +211,7 @@ def test_an_edit_that_changes_v_fails_only_beyond_the_tolerance(tmp_path, capsys
 @pytest.mark.slow
 def test_a_recorded_run_with_live_changes_reproduces_exactly(tmp_path, capsys):
     from rclpy.parameter import Parameter
-    from ros_helpers import DOMAIN_ID, PY, ROOT, Probe, lockstep_config, ros_env
+    from ros_helpers import DOMAIN_ID, PY, ROOT, Probe, lockstep_config, ros_env, stderr_at_exit
     from rosgraph_msgs.msg import Clock
 
     bag, logs = tmp_path / "bag", tmp_path / "logs"
@@ -251,8 +251,8 @@ def test_a_recorded_run_with_live_changes_reproduces_exactly(tmp_path, capsys):
         probe.close()
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
-    err = proc.stderr.read()
-    assert proc.wait(timeout=120) == 0, err
+    err = stderr_at_exit(proc, 120)
+    assert proc.returncode == 0, err
     assert len(answers) == len(requests), f"bringup ended before every change was made: {err}"
     assert all(ok == (kind != "invalid") for kind, ok in answers), answers
     text = (logs / "controller.log").read_text()

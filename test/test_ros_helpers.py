@@ -10,7 +10,7 @@ import sys
 import threading
 import time
 
-from ros_helpers import Notifier, ProcessOutput, exit_event, wait_processes_end
+from ros_helpers import Notifier, ProcessOutput, exit_event, stderr_at_exit, wait_processes_end
 
 #: A child that writes a line, then a second one once it reads a line on stdin, then
 #: writes 300 KiB (more than a default pipe holds) and exits.
@@ -87,3 +87,21 @@ def test_a_notification_between_check_and_wait_is_not_lost():
         thread.start()
         assert notifier.wait_until(lambda b=box: bool(b), 30)
         thread.join()
+
+
+def _stderr_child(code: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
+
+
+def test_stderr_at_exit_is_all_of_it_and_a_process_that_hangs_fails_the_test():
+    said = "import sys; print('one', file=sys.stderr); print('two', file=sys.stderr)"
+    assert stderr_at_exit(_stderr_child(said), 60) == "one\ntwo\n"
+    hung = _stderr_child("import signal, sys; print('up', file=sys.stderr, flush=True); "
+                  "signal.pause()")
+    try:
+        stderr_at_exit(hung, 1.0)
+    except AssertionError as err:
+        assert "did not exit within 1 s: up" in str(err), err
+    else:
+        raise AssertionError("a process that never exits passed")
+    assert hung.returncode == -15  # ended by SIGTERM, not left running

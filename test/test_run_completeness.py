@@ -169,7 +169,7 @@ def test_a_recording_stopped_by_ctrl_c_is_reported_incomplete(tmp_path, capsys):
     import signal
     import subprocess
 
-    from ros_helpers import DOMAIN_ID, PY, ROOT, Probe, lockstep_config, ros_env
+    from ros_helpers import DOMAIN_ID, PY, ROOT, Probe, lockstep_config, ros_env, stderr_at_exit
     from rosgraph_msgs.msg import Clock
 
     bag = tmp_path / "bag"
@@ -187,8 +187,7 @@ def test_a_recording_stopped_by_ctrl_c_is_reported_incomplete(tmp_path, capsys):
         stopped_at = clock[-1][1].clock.sec + clock[-1][1].clock.nanosec * 1e-9
     finally:
         probe.close()
-        err = proc.stderr.read()
-        proc.wait(timeout=120)
+        err = stderr_at_exit(proc, 120)
     code, doc, out = _report(bag, tmp_path / "r", capsys)
     assert code == 0, out + err
     c = doc["completeness"]
