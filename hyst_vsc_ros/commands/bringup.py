@@ -219,8 +219,7 @@ class _Watcher:
                 full = node.resolve_topic_name(topic)
                 for i in node.get_publishers_info_by_topic(full):
                     if not i.node_name.startswith("_NODE_NAME_UNKNOWN"):
-                        return (f"a publisher of {full} (node "
-                                f"{i.node_namespace.rstrip('/')}/{i.node_name})")
+                        return f"a publisher of {full} (node {_endpoint_node(i)})"
                     if not named:
                         return f"a publisher of {full} (its node not named yet)"
         except Exception:  # the graph query failed
