@@ -124,6 +124,8 @@ def test_the_watcher_remembers_a_publisher_of_a_run_topic_that_is_gone(monkeypat
         first = node.create_publisher(Float64, "/u", 10)
         assert wait_until(lambda: publishers() == 1)
         assert watcher.second_system() == ""  # one publisher: the run's own
+        # before a start, the same publisher is another system, named by its node
+        assert watcher.other_system() == "node /stranger_probe (a publisher of /u)"
         node.destroy_publisher(first)
         assert wait_until(lambda: publishers() == 0)
         assert watcher.second_system() == ""  # gone, and still only one seen

@@ -219,7 +219,9 @@ class _Watcher:
                 full = node.resolve_topic_name(topic)
                 for i in node.get_publishers_info_by_topic(full):
                     if not i.node_name.startswith("_NODE_NAME_UNKNOWN"):
-                        return f"a publisher of {full} (node {_endpoint_node(i)})"
+                        # the node first, as when the node list shows it first (which
+                        # of the two discovery shows first is chance)
+                        return f"node {_endpoint_node(i)} (a publisher of {full})"
                     if not named:
                         return f"a publisher of {full} (its node not named yet)"
         except Exception:  # the graph query failed
