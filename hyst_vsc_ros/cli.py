@@ -18,9 +18,10 @@ Subcommands (each is also ``python -m <module>`` on its own)::
     hyst-vsc identify-plant LOG|CSV --base P --out DIR           plant parameters and box
 
 Any subcommand takes ``-h``; ``hyst-vsc --version`` prints the version.  Exit codes: 0
-done, 2 bad input (one line on stderr, nothing written; also no command at all), others
-as each command documents (e.g. 1: ``report`` could not pair u, ``sweep`` had failed
-runs).
+done, 2 bad input (one line on stderr, nothing written; also no command at all), 130
+interrupted (Ctrl-C: one line, no traceback; what was cut short is not left looking
+complete), others as each command documents (e.g. 1: ``report`` could not pair u,
+``sweep`` had failed runs).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ import importlib
 import sys
 
 from . import __version__
-from .progress import stdout_gone
+from .progress import end_open_line, stdout_gone
 
 __all__ = ["main", "COMMANDS"]
 
@@ -74,7 +75,8 @@ def main(argv: list[str] | None = None) -> int:
     ``-h`` prints the commands (exit 0), ``--version`` the version; no command at all
     prints the commands on stderr with exit code 2, as a command line that is wrong.
     A reader of the output that leaves early (``hyst-vsc report LOG | head``) ends the
-    command quietly with exit code 141, as SIGPIPE ends a shell tool, not a traceback.
+    command quietly with exit code 141, as SIGPIPE ends a shell tool, not a traceback;
+    Ctrl-C ends it with one line and exit code 130 (128 + SIGINT, as a shell reports it).
     """
     try:
         return _dispatch(sys.argv[1:] if argv is None else list(argv))
@@ -102,6 +104,11 @@ def _dispatch(argv: list[str]) -> int:
         return 2
     try:
         return int(importlib.import_module(COMMANDS[name][0]).main(rest) or 0)
+    except KeyboardInterrupt:
+        end_open_line()
+        print(f"hyst-vsc {name}: interrupted (Ctrl-C) before it finished: no output of it "
+              f"is complete", file=sys.stderr)
+        return 130
     except ModuleNotFoundError as err:
         if (err.name or "").split(".")[0] not in _ROS_MODULES:
             raise

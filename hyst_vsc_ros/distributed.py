@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import asyncio
 import multiprocessing as mp
+import signal
 import socket
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -56,6 +57,9 @@ class _Counter:
 
 
 def _init_pool(value: Any) -> None:
+    # Ctrl-C reaches the whole process group: the parent stops the pool (and says so
+    # once); a worker interrupted in a task would only add a traceback of its own
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _SINK["sink"] = _Counter(value)
 
 

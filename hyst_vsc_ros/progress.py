@@ -1,6 +1,7 @@
 """Progress output for the commands (presentation only; core code takes a callback).
 
-:func:`stdout_gone` ends the output of a command whose reader left (``| head``).
+:func:`stdout_gone` ends the output of a command whose reader left (``| head``);
+:func:`end_open_line` ends the line of a bar that an interrupt left open.
 
 Core functions that run for a while accept ``progress: callable(done, total) | None``
 and never print.  :class:`ProgressBar` is such a callable: it draws
@@ -15,7 +16,10 @@ import sys
 import time
 from typing import TextIO
 
-__all__ = ["ProgressBar", "stdout_gone"]
+__all__ = ["ProgressBar", "end_open_line", "stdout_gone"]
+
+#: The bars drawn and not yet closed (their line has no newline yet).
+_OPEN: set[ProgressBar] = set()
 
 
 class ProgressBar:
@@ -59,6 +63,7 @@ class ProgressBar:
             return  # the final state is drawn once
         self._last = now
         self._shown = self.done
+        _OPEN.add(self)
         elapsed = now - self.start
         frac = self.done / self.total if self.total else 1.0
         filled = round(frac * self.width)
@@ -74,6 +79,16 @@ class ProgressBar:
             self._draw(force=True)
         self.stream.write("\n")
         self.stream.flush()
+        _OPEN.discard(self)
+
+
+def end_open_line() -> None:
+    """End the line of every bar still open (an interrupt stopped its command), so that
+    what is said next starts on a line of its own."""
+    for bar in list(_OPEN):
+        bar.stream.write("\n")
+        bar.stream.flush()
+        _OPEN.discard(bar)
 
 
 def stdout_gone() -> None:

@@ -4,7 +4,8 @@ Builds the same objects the three nodes build from the same file, closes the loo
 one process (RK4 plant, exact hysteresis, the law at the controller's rate) and writes
 ``DIR/log/`` (a ROS 2 bag in the run-log layout, simulated time stamps) plus what
 ``hyst-vsc report`` writes for it (``DIR/report.png``, ``DIR/report.json``).  Exit
-codes: 0 written, 2 bad input (one line on stderr, nothing written).
+codes: 0 written, 2 bad input (one line on stderr, nothing written), 130 Ctrl-C (the
+log written so far says that it was interrupted; no report).
 """
 
 from __future__ import annotations
@@ -15,7 +16,12 @@ from pathlib import Path
 
 from ..argtypes import output_dir
 from ..io.runlog import write_sim_log
+from ..progress import ProgressBar, end_open_line
 from ._common import check_outputs, command_parser, load_run, params_parent
+
+#: Runs with more control samples than this show a progress bar while the log is written
+#: (about 1 s of writing).
+BAR_SAMPLES = 10_000
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -33,7 +39,18 @@ def main(argv: list[str] | None = None) -> int:
           file=sys.stderr)
     res = run.simulate(duration)
     out.mkdir(parents=True, exist_ok=True)
-    log = write_sim_log(res, out / "log", run.effective_config(), overwrite=args.force)
+    bar = ProgressBar(len(res.t), label="writing the log") if len(res.t) > BAR_SAMPLES else None
+    try:
+        log = write_sim_log(res, out / "log", run.effective_config(), overwrite=args.force,
+                            progress=bar)
+    except KeyboardInterrupt:
+        end_open_line()
+        print(f"hyst-vsc simulate: interrupted (Ctrl-C): {out / 'log'} holds the first part "
+              f"of the run and says so (report names it INCOMPLETE); no report written",
+              file=sys.stderr)
+        return 130
+    if bar is not None:
+        bar.close()
     print(f"wrote {log} ({len(res.t)} control samples, {time.perf_counter() - start:.1f} s)")
     if args.no_report:
         return 0

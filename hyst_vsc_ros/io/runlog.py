@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable, Iterator, Mapping
+import signal
+import threading
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -68,7 +70,12 @@ def offline_log(path: str | Path, config: dict[str, Any], names: Iterable[str], 
                 metadata: Mapping[str, Mapping[str, str]] | None = None
                 ) -> Iterator[BagWriter]:
     """An offline run log being written: the topics ``names``, ``config`` as its
-    :data:`CONFIG_RECORD` (kind offline) and the ``metadata`` records; closed after."""
+    :data:`CONFIG_RECORD` (kind offline) and the ``metadata`` records; closed after.
+
+    Interrupted while it is written (Ctrl-C), the log is closed with a
+    :data:`RUN_END_RECORD` of reason ``interrupted`` naming the last time written, so
+    that what it holds is read as the part of a run (:func:`run_completeness`), never as
+    the whole run."""
     with BagWriter(path, overwrite=overwrite, library=LIBRARY) as bag:
         for name in names:
             bag.add_topic(abs_topic(name), topics.TYPES[name])
@@ -76,7 +83,51 @@ def offline_log(path: str | Path, config: dict[str, Any], names: Iterable[str], 
                                          "config": json.dumps(config, default=str)})
         for name, values in (metadata or {}).items():
             bag.add_metadata(name, dict(values))
-        yield bag
+        try:
+            yield bag
+        except KeyboardInterrupt:
+            _mark_interrupted(bag, config)
+            raise
+
+
+class _DeferredInterrupt:
+    """Ctrl-C held back while messages are written: :meth:`check` raises the
+    KeyboardInterrupt between two samples, never inside a record being written (which
+    would leave a cut record in the chunk).  Outside the main thread, nothing changes."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._old: Any = None
+
+    def _hold(self, signum: int, frame: Any) -> None:
+        self.requested = True
+
+    def check(self) -> None:
+        if self.requested:
+            self.requested = False
+            raise KeyboardInterrupt
+
+    def __enter__(self) -> _DeferredInterrupt:
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._hold)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
+def _mark_interrupted(bag: BagWriter, config: Mapping[str, Any]) -> None:
+    """Add the run-end record of a log whose writing Ctrl-C stopped."""
+    written = bag.bag_metadata()
+    end = (written["starting_time"]["nanoseconds_since_epoch"]
+           + written["duration"]["nanoseconds"]) * 1e-9
+    planned, _ = _planned_duration(config, {})
+    bag.add_metadata(RUN_END_RECORD, {
+        "reason": "interrupted",
+        "detail": f"Ctrl-C while the offline log was written, after t = {end:.6g} s",
+        "planned_duration_s": "" if planned is None else repr(planned),
+        "degraded": "[]"})
 
 
 def run_config(params: Mapping[str, Mapping[str, Any]], *, source: str,
@@ -129,13 +180,17 @@ def run_config(params: Mapping[str, Mapping[str, Any]], *, source: str,
 
 def write_sim_log(result: Any, path: str | Path, config: dict[str, Any], *,
                   overwrite: bool = False,
-                  metadata: Mapping[str, Mapping[str, str]] | None = None) -> Path:
+                  metadata: Mapping[str, Mapping[str, str]] | None = None,
+                  progress: Callable[[int, int], None] | None = None) -> Path:
     """Write an offline run as a bag in the run-log layout (module docstring).
 
     Time stamps are simulated time (t = 0 at the start of the run).  Per control
     sample k: the plant's joint state at t_k (effort = the u applied before t_k), the
     controller's v and diagnostics, the actuator's u and state.  ``metadata``: more
     MCAP metadata records (name → string values), e.g. a :data:`RUN_END_RECORD`.
+    ``progress(done, total)``: samples written, every 1000 samples and at the end.
+    Ctrl-C stops the writing between two samples, and the log says that it was
+    interrupted (:func:`offline_log`).
     """
     order = [topics.JOINT_STATES, topics.V, topics.U, topics.CONTROLLER_DIAGNOSTICS,
              topics.ACTUATOR_STATE]
@@ -153,9 +208,14 @@ def write_sim_log(result: Any, path: str | Path, config: dict[str, Any], *,
     status = np.where(~x_ok, STATUS_CODES["rejected"], np.where(
         np.asarray(result.nonfinite_v, dtype=bool), STATUS_CODES["nonfinite"],
         np.where(clip, STATUS_CODES["clipped"], STATUS_CODES["ok"]))).astype(float)
-    with offline_log(path, config, order, overwrite=overwrite, metadata=metadata) as bag:
+    total = len(result.t)
+    with (offline_log(path, config, order, overwrite=overwrite, metadata=metadata) as bag,
+          _DeferredInterrupt() as interrupt):
         u_prev = 0.0
-        for k in range(len(result.t)):
+        for k in range(total):
+            if progress is not None and k % 1000 == 0:
+                progress(k, total)
+            interrupt.check()
             t_ns = round(float(result.t[k]) * 1e9)
             x1, x2 = float(result.x[k, 0]), float(result.x[k, 1])
             bag.write_msg(abs_topic(topics.JOINT_STATES), joint_state_msg(t_ns, x1, x2, u_prev),
@@ -181,6 +241,8 @@ def write_sim_log(result: Any, path: str | Path, config: dict[str, Any], *,
                            "data": [v, u, regions[k], float(rejected[k]), t_ns * 1e-9]},
                           t_ns)
             u_prev = u
+        if progress is not None:
+            progress(total, total)
     return Path(path)
 
 
