@@ -55,6 +55,8 @@ FILES = {
     "empty.yaml": "",
     "empty.mcap": "",
     "empty.csv": "",
+    "header_only.csv": "t,v,u\n",
+    "header_only_plant.csv": "t,x1,x2,u\n",
     "dup_key.yaml": _params("    lambda: 3.0\n    epsilon: 0.1\n    lambda: 5.0\n"),
     "dup_section.yaml": _params("    lambda: 3.0\n") + _params("    lambda: 5.0\n"),
     "dup_nested.yaml": _params("    hysteresis:\n      m_r: 5.0\n      m_r: 6.0\n"),

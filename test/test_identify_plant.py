@@ -174,6 +174,19 @@ def test_a_noise_bound_beyond_the_signal_is_refused():
         identify_plant(plant, t, x, u, noise_x=(0.0, 1e300))
 
 
+def test_windows_that_are_all_longer_than_the_record_are_refused():
+    """A record of 201 samples has 200 intervals: a window of 200 fits, 201 does not
+    (no strip at all: the fit had nothing to concatenate)."""
+    plant = nominal("one_link")
+    t, x, u = record(plant, 0.2, 1)
+    assert len(t) == 201
+    identify_plant(plant, t, x, u, windows=(200, 5000))  # the 200 fits, 5000 is skipped
+    with pytest.raises(PlantIdentifyError, match="every window is longer than the record: "
+                                                 "the shortest is 201 samples, the record "
+                                                 "has 200 intervals"):
+        identify_plant(plant, t, x, u, windows=(201, 5000))
+
+
 # ------------------------------------------------------------------ the command
 def _csv(path: Path, t: np.ndarray, x: np.ndarray, u: np.ndarray) -> Path:
     uu = np.append(u, u[-1])

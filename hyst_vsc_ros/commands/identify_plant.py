@@ -107,6 +107,10 @@ def main(argv: list[str] | None = None) -> int:
         record = read_plant_record(args.input)
     except MeasurementError as err:
         ap.error(str(err))
+    if min(args.windows) > len(record) - 1:
+        ap.error(f"argument --windows: every window is longer than the record: the "
+                 f"shortest is {min(args.windows):,} samples, {args.input} has "
+                 f"{len(record) - 1:,} intervals")
     noise = [args.noise_x1, args.noise_x2, args.noise_u]
     with_box = any(d is not None for d in noise)
     d1, d2, du = (float(d or 0.0) for d in noise)

@@ -300,6 +300,10 @@ def identify_plant(plant: Plant, t: Any, x: Any, u: Any, *,
     lengths = tuple(sorted({int(m) for m in windows}))
     if not lengths or lengths[0] < 1:
         raise PlantIdentifyError(f"window lengths must be integers >= 1, got {lengths}")
+    if lengths[0] > len(t) - 1:  # a window of m samples spans m intervals of the record
+        raise PlantIdentifyError(f"every window is longer than the record: the shortest "
+                                 f"is {lengths[0]:,} samples, the record has "
+                                 f"{len(t) - 1:,} intervals")
     names = plant.param_names
     p_nom = np.array([getattr(plant, n) for n in names], dtype=float)
     period = np.diff(t)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -117,7 +118,9 @@ def _csv_columns(path: Path, columns: tuple[str, ...]) -> np.ndarray:
             cols = [names.index(c) for c in columns]
             body = f.tell()
             try:  # numpy's C parser; on any problem, the slow path names the line
-                with np.errstate(all="ignore"):
+                with np.errstate(all="ignore"), warnings.catch_warnings():
+                    # a header without rows: the count is checked (and named) below
+                    warnings.simplefilter("ignore", UserWarning)
                     data = np.loadtxt(f, delimiter=",", usecols=cols, ndmin=2)
             except ValueError:
                 f.seek(body)
