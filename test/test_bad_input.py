@@ -56,6 +56,8 @@ FILES = {
     "empty.mcap": "",
     "empty.csv": "",
     "header_only.csv": "t,v,u\n",
+    "huge_sample.csv": "v\n0\n1\n1e308\n-1e308\n",
+    "long_signal.csv": "v\n" + "0.5\n" * 100_001,
     "header_only_plant.csv": "t,x1,x2,u\n",
     "dup_key.yaml": _params("    lambda: 3.0\n    epsilon: 0.1\n    lambda: 5.0\n"),
     "dup_section.yaml": _params("    lambda: 3.0\n") + _params("    lambda: 5.0\n"),

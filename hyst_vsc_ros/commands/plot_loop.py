@@ -30,13 +30,17 @@ from ..argtypes import (
 from ..core.hysteresis import PARAM_NAMES, HysteresisError, HysteresisParams
 from ..core.hysteresis_path import make_signal
 from ..core.uncertainty import UncertaintyBox, UncertaintyError
+from ..params_spec import BOUND_MAX
 from ._common import check_outputs, command_parser
 
 __all__ = ["PRESETS", "main", "read_signal_csv"]
 
 PROG = "hyst-vsc plot-loop"
-#: Most samples of a generated input (a figure shows a few thousand at most).
-MAX_SAMPLES = 10_000_000
+#: Most samples of an input, generated or read (a figure shows a few thousand at most;
+#: 10^5 samples draw in about 10 s, 10^6 took a minute, 10^7 ten).
+MAX_SAMPLES = 100_000
+#: Most samples a cycle of ``--cycles`` needs at least (fewer: the drawn path aliases).
+MIN_SAMPLES_PER_CYCLE = 2
 
 #: Parameter sets of ``--preset``.  The backlash uses a small c_t = -c_b so that the flat
 #: top and bottom are visible; the model equals a play operator while |u| < 1.5.
@@ -75,7 +79,31 @@ def read_signal_csv(path: str | Path) -> np.ndarray:
                 raise ValueError(f"{path}:{n}: not a number: {field!r}") from None
     if not values:
         raise ValueError(f"{path}: no input samples found")
+    if len(values) > MAX_SAMPLES:
+        raise ValueError(f"{path}: {len(values):,} samples; plot-loop draws at most "
+                         f"{MAX_SAMPLES:,} (plot a part of the record)")
     return np.array(values)
+
+
+def _check_signal(signal: np.ndarray, what: str) -> None:
+    """Every sample finite and within the range of ``initial.v`` (±BOUND_MAX)."""
+    bad = np.flatnonzero(~(np.abs(signal) <= BOUND_MAX))
+    if bad.size:
+        k = int(bad[0])
+        rule = "finite" if not np.isfinite(signal[k]) else f"of magnitude <= {BOUND_MAX:g}"
+        raise ValueError(f"sample {k + 1} of {what} must be {rule}, got {signal[k]:g} "
+                         f"({bad.size:,} such)")
+
+
+def _check_overrides(overrides: dict[str, float]) -> None:
+    """Each ``--m_r ...`` within the range of its ``hysteresis.*`` parameter."""
+    from ..experiment import ConfigError, checked_value
+
+    for name, value in overrides.items():
+        try:
+            checked_value({f"hysteresis.{name}": value}, f"hysteresis.{name}")
+        except ConfigError as err:
+            raise ValueError(f"argument --{name}: {err}") from None
 
 
 def _parser() -> CommandParser:
@@ -117,17 +145,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     (out,) = check_outputs(ap, [args.out], args.force)
     overrides = {k: getattr(args, k) for k in PARAM_NAMES if getattr(args, k) is not None}
     try:
+        _check_overrides(overrides)
+        for name in ("v0", "u0"):
+            value = getattr(args, name)
+            if value is not None and abs(value) > BOUND_MAX:
+                raise ValueError(f"argument --{name}: must be of magnitude <= "
+                                 f"{BOUND_MAX:g} (the range of initial.v), got {value:g}")
+    except ValueError as exc:
+        ap.error(str(exc))
+    try:
         params = PRESETS[args.preset].replace(**overrides)
     except HysteresisError as exc:
         ap.error(f"invalid hysteresis parameters: {exc}")
     signal: np.ndarray | None = None
     try:
         if args.signal in ("sine", "decaying"):
-            if args.samples < 2:
-                ap.error("argument --samples: must be >= 2")
+            if args.cycles is not None and args.cycles * MIN_SAMPLES_PER_CYCLE > args.samples:
+                raise ValueError(
+                    f"argument --cycles: {args.cycles:g} cycles in {args.samples:,} samples "
+                    f"would alias; at most --samples / {MIN_SAMPLES_PER_CYCLE} = "
+                    f"{args.samples / MIN_SAMPLES_PER_CYCLE:g}")
             signal = make_signal(args.signal, params, args.samples, args.cycles)
         elif args.signal != "none":
             signal = read_signal_csv(args.signal)
+            _check_signal(signal, f"the input signal {args.signal}")
     except ValueError as exc:
         ap.error(str(exc))
     box = None
