@@ -146,3 +146,36 @@ def test_excite_refuses_a_bad_range_with_one_line(tmp_path, capsys):
     assert cli.main(["excite", str(FIG3), "--out", str(out), "--v-min", "5"]) == 2
     assert "need v_min < v_max" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_excite_u_true_is_the_actuator_node_s_answer_bit_for_bit(excited):
+    """u_true is what the actuator node computes (its own map, sample by sample), so
+    that ``resim --actuator`` of a noise-free excite log reproduces it exactly (the
+    vectorised path of the identification differed by up to 3e-14 in 6042 of 20000
+    samples, and resim said the recorded run was not reproduced)."""
+    from hyst_vsc_ros import experiment
+
+    data = np.loadtxt(excited / "excitation.csv", delimiter=",", skiprows=1)
+    run = Run.from_file(FIG3)
+    actuator = experiment.make_actuator(run.params["actuator"], run.true_hysteresis())
+    assert np.array_equal(data[:, 3], actuator.run(data[:, 1]))
+
+
+def test_resim_of_a_noise_free_excite_log_is_exact(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert cli.main(["excite", str(FIG3), "--out", str(out), "--duration", "5"]) == 0
+    assert cli.main(["resim", str(out / "log"), "--actuator", "--out",
+                     str(tmp_path / "resim")]) == 0, capsys.readouterr().err
+    doc = json.loads((tmp_path / "resim" / "resim.json").read_text())
+    assert doc["actuator"]["comparisons"]["u"]["differing_steps"] == 0
+
+
+def test_excite_refuses_more_reversals_than_samples_at_once(tmp_path, capsys):
+    """--reversals 10**12 built way points for ever (a loop of 10^12 Python steps)."""
+    out = tmp_path / "out"
+    assert cli.main(["excite", str(FIG3), "--out", str(out), "--duration", "1",
+                     "--reversals", str(10**12)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and ("reversals must be <= the samples of the sequence (duration x "
+                              "rate_hz = 1,000), got 1,000,000,000,000") in err[0], err
+    assert not out.exists()

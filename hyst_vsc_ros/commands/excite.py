@@ -27,8 +27,10 @@ import numpy as np
 from .. import experiment
 from ..argtypes import non_negative_float, output_dir, positive_float, positive_int
 from ..core.excitation import ExcitationError, ExcitationSpec, excitation
-from ..core.identify_path import labels, simulate_path
+from ..core.hysteresis import ExtendedHysteresis
+from ..core.identify_path import labels
 from ..io.measurements import write_csv, write_record_log
+from ..progress import ProgressBar
 from ._common import check_outputs, command_parser, load_run, params_parent
 
 #: Default length of an excitation [s] (20 s at 1 kHz: the identification targets).
@@ -65,6 +67,25 @@ def add_spec_arguments(ap) -> None:
                     help="reversals per block (8)")
 
 
+#: Samples fed to the actuator between two updates of the progress bar; an excitation
+#: longer than 10 blocks shows one.
+BLOCK = 100_000
+
+
+def _answer(actuator: ExtendedHysteresis, v: np.ndarray) -> np.ndarray:
+    """The actuator's outputs under the inputs ``v``: its own map, sample by sample, as
+    the actuator node steps it (so that ``resim --actuator`` of the log is exact)."""
+    bar = ProgressBar(len(v), label="actuator") if len(v) > 10 * BLOCK else None
+    out = np.empty(len(v))
+    for k in range(0, len(v), BLOCK):
+        out[k:k + BLOCK] = actuator.run(v[k:k + BLOCK])
+        if bar is not None:
+            bar(min(k + BLOCK, len(v)))
+    if bar is not None:
+        bar.close()
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """``hyst-vsc excite``; exit code 0, or 2 for bad input (nothing written)."""
     ap = command_parser("hyst-vsc excite", __doc__, parents=[params_parent(
@@ -86,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"{args.params}: {err}")
     t, v = excitation(spec)
     v0, u0 = actuator.state
-    u_true = simulate_path(truth.as_array(), v, v0, u0)
+    u_true = _answer(actuator, v)
     rng = np.random.default_rng(args.noise_seed)
     delta = float(args.measurement_noise)
     u = u_true + (rng.uniform(-delta, delta, len(u_true)) if delta > 0 else 0.0)

@@ -91,6 +91,10 @@ class ExcitationSpec:
                     f"speed_max={self.speed_max}")
         if int(self.reversals) != self.reversals or self.reversals < 1:
             return f"reversals must be an integer >= 1, got {self.reversals}"
+        samples = max(round(self.duration * self.rate_hz), 1)
+        if self.reversals > samples:  # a reversal is a way point: at most one a sample
+            return (f"reversals must be <= the samples of the sequence (duration x "
+                    f"rate_hz = {samples:,}), got {self.reversals:,}")
         if int(self.seed) != self.seed or self.seed < 0:
             return f"seed must be an integer >= 0, got {self.seed}"
         return ""
