@@ -179,3 +179,17 @@ def test_excite_refuses_more_reversals_than_samples_at_once(tmp_path, capsys):
     assert len(err) == 1 and ("reversals must be <= the samples of the sequence (duration x "
                               "rate_hz = 1,000), got 1,000,000,000,000") in err[0], err
     assert not out.exists()
+
+
+def test_identify_from_a_recovered_log_says_so(excited, tmp_path, capsys):
+    mcap = next((excited / "log").glob("*.mcap")).read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(mcap[: len(mcap) * 2 // 3])
+    out = tmp_path / "id"
+    assert cli.main(["identify", str(cut), "--base", str(FIG3), "--out", str(out),
+                     "--noise", "1e-3", "--no-plot"]) == 0
+    err = capsys.readouterr().err
+    assert f"hyst-vsc identify: warning: recovered log: {cut}: " in err
+    doc = json.loads((out / "identify.json").read_text())
+    assert len(doc["warnings"]) == 1 and doc["warnings"][0].startswith("recovered log: ")
+    assert doc["samples"] < 20000

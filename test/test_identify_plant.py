@@ -245,6 +245,51 @@ def test_identify_plant_from_a_run_log_holds_the_true_plant(simulated, tmp_path,
     assert max(truth["relative_error_fit"].values()) < 1e-6
 
 
+def test_a_log_of_another_plant_model_than_the_base_s_is_refused(simulated, tmp_path,
+                                                                capsys):
+    """A one_link run identified as a mass_spring_damper gave a fit, exit code 0 and
+    ``consistent: true``: a model the data are not of, said nowhere."""
+    out = tmp_path / "out"
+    assert_refused(["identify-plant", str(simulated), "--base",
+                    str(ROOT / "config" / "mass_spring_damper.yaml"), "--out", str(out)],
+                   f"{simulated} is a run of a one_link plant (its logged configuration); "
+                   f"--base {ROOT / 'config' / 'mass_spring_damper.yaml'} names plant.model "
+                   f"mass_spring_damper", out, capsys)
+
+
+def test_a_recovered_log_is_named_on_stderr_in_the_json_and_the_title(simulated, tmp_path,
+                                                                     capsys, monkeypatch):
+    """A log cut short is read up to its last whole chunk, and the result says so."""
+    import json
+
+    from hyst_vsc_ros.plotting import identify_plant as plot
+
+    mcap = next(simulated.glob("*.mcap")).read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(mcap[: len(mcap) * 2 // 3])
+    titles: list[str] = []
+    draw = plot.identify_plant_figure
+    monkeypatch.setattr(plot, "identify_plant_figure",
+                        lambda *a, title="", **kw: titles.append(title) or draw(
+                            *a, title=title, **kw))
+    out = tmp_path / "id"
+    assert cli.main(["identify-plant", str(cut), "--base", str(FIG3), "--out",
+                     str(out)]) == 0
+    err = capsys.readouterr().err
+    line = next(x for x in err.splitlines() if "warning: recovered log" in x)
+    assert line.startswith(f"hyst-vsc identify-plant: warning: recovered log: {cut}: ")
+    assert line.endswith("only the part before the cut is used")
+    doc = json.loads((out / "identify_plant.json").read_text())
+    assert doc["warnings"] == [line.split("warning: ", 1)[1]]
+    assert 0 < doc["duration_s"] < 3.0
+    assert titles and titles[0].startswith("RECOVERED (truncated) log - ")
+    whole = cli.main(["identify-plant", str(simulated), "--base", str(FIG3), "--out",
+                      str(tmp_path / "whole")])
+    assert whole == 0 and "recovered" not in capsys.readouterr().err
+    assert json.loads((tmp_path / "whole" / "identify_plant.json").read_text())[
+        "warnings"] == []
+
+
 def _rows(n: int, t: np.ndarray | None = None) -> str:
     t = np.arange(n) * 1e-3 if t is None else t
     return "".join(f"{a!r},{math.sin(a)!r},{math.cos(a)!r},1.0\n" for a in map(float, t))

@@ -48,7 +48,7 @@ if TYPE_CHECKING:
 __all__ = ["BAD_INPUT", "add_set_argument", "add_study_arguments", "check_outputs",
            "command_parser", "fail", "finish_study", "identified_sections", "json_text",
            "load_base", "load_run", "load_study", "output_path", "param_table", "params_parent",
-           "parse_set", "probe_writable", "report_identified", "truth_summary",
+           "parse_set", "probe_writable", "record_title", "report_identified", "truth_summary",
            "write_identified"]
 
 _T = TypeVar("_T")
@@ -348,13 +348,20 @@ def write_identified(out: Path, prog: str, args: argparse.Namespace,
     (out / json_name).write_text(json_text(data) + "\n")
 
 
+def record_title(record: Any, title: str) -> str:
+    """The plot title of an identification from ``record``: a recovered log says so."""
+    return f"RECOVERED (truncated) log - {title}" if record.warnings else title
+
+
 def report_identified(prog: str, out: Path, files: list[str], seconds: float,
-                      banner: str, no_box: str) -> int:
+                      banner: str, no_box: str, warnings: Iterable[str] = ()) -> int:
     """The last lines of an identification command: ``no_box`` (a note, '' if a box was
-    computed), the banner as a warning, what was written; its exit code (1 with a
-    banner: written, but not to be trusted)."""
+    computed), the record's ``warnings`` and the banner as warnings, what was written;
+    its exit code (1 with a banner: written, but not to be trusted)."""
     if no_box:
         print(f"note: {no_box}", file=sys.stderr)
+    for line in warnings:
+        print(f"{prog}: warning: {line}", file=sys.stderr)
     if banner:
         print(f"{prog}: warning: {banner}", file=sys.stderr)
     print(f"wrote {out}/{', '.join(files)} ({seconds:.2f} s)")

@@ -45,6 +45,7 @@ from ._common import (
     identified_sections,
     load_base,
     param_table,
+    record_title,
     report_identified,
     truth_summary,
     write_identified,
@@ -77,6 +78,7 @@ def summary(record: Record, ident: Identification, seconds: float) -> dict[str, 
     est = ident.estimate
     data: dict[str, Any] = {
         "input": record.source, "kind": record.kind, "samples": len(record),
+        "warnings": record.warnings,
         "duration_s": float(record.t[-1]), "seconds": seconds, "noise": ident.noise,
         "margin_v": ident.margin,
         "estimate": est.as_dict(),
@@ -159,8 +161,10 @@ def main(argv: list[str] | None = None) -> int:
 
         truth = record.config.get("true_hysteresis")
         identify_figure(record.t, record.v, record.u, ident, out / "identify.png",
-                        title=f"hyst-vsc identify: {Path(args.input).name}"
-                              + (f", noise bound {args.noise:g}" if args.noise else ""),
+                        title=record_title(record, f"hyst-vsc identify: "
+                                                   f"{Path(args.input).name}"
+                                           + (f", noise bound {args.noise:g}"
+                                              if args.noise else "")),
                         banner=banner,
                         truth=HysteresisParams.from_mapping(truth) if truth else None,
                         base_rho=_base_rho(base))
@@ -169,7 +173,8 @@ def main(argv: list[str] | None = None) -> int:
         "hyst-vsc identify", out, ["identified.yaml", "identify.json", "samples.csv"]
         + ([] if args.no_plot else ["identify.png"]), seconds, banner,
         "" if ident.box is not None else "no --noise given: identified.yaml keeps the base "
-        "file's rho.*; give a bound on the measurement error to get a guaranteed box")
+        "file's rho.*; give a bound on the measurement error to get a guaranteed box",
+        record.warnings)
 
 
 def _base_rho(base: dict[str, dict[str, Any]]) -> dict[str, float]:

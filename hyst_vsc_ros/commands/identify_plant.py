@@ -60,7 +60,8 @@ def summary(record: PlantRecord, ident: PlantIdentification, model: str,
     """The content of identify_plant.json."""
     data: dict[str, Any] = {
         "input": record.source, "kind": record.kind, "samples": len(record),
-        "duration_s": float(record.t[-1]), "seconds": seconds, "model": model,
+        "warnings": record.warnings, "duration_s": float(record.t[-1]), "seconds": seconds,
+        "model": model,
         "noise": ident.noise, "windows": list(ident.windows), "strips": ident.strips,
         "lp_rows": ident.constraints,
         "estimate": ident.estimate,
@@ -107,6 +108,11 @@ def main(argv: list[str] | None = None) -> int:
         record = read_plant_record(args.input)
     except MeasurementError as err:
         ap.error(str(err))
+    logged = record.config.get("params", {}).get("plant", {}).get("plant.model")
+    if logged is not None and logged != model:
+        ap.error(f"{args.input} is a run of a {logged} plant (its logged configuration); "
+                 f"--base {args.base} names plant.model {model}: identify it with a base "
+                 f"file of the same model")
     if min(args.windows) > len(record) - 1:
         ap.error(f"argument --windows: every window is longer than the record: the "
                  f"shortest is {min(args.windows):,} samples, {args.input} has "
@@ -150,15 +156,16 @@ def main(argv: list[str] | None = None) -> int:
         identify_plant_figure(
             record.t, record.x, record.u, ident, plant.params(), prior_rho,
             out / "identify_plant.png", banner=banner, truth=truth,
-            title=f"hyst-vsc identify-plant: {Path(args.input).name} ({model})"
-                  + (f", noise bounds x1 {d1:g}, x2 {d2:g}, u {du:g}" if with_box else ""))
+            title=common.record_title(
+                record, f"hyst-vsc identify-plant: {Path(args.input).name} ({model})"
+                + (f", noise bounds x1 {d1:g}, x2 {d2:g}, u {du:g}" if with_box else "")))
     _print_table(ident, prior_rho)
     return common.report_identified(
         "hyst-vsc identify-plant", out, ["identified.yaml", "identify_plant.json"]
         + ([] if args.no_plot else ["identify_plant.png"]), seconds, banner,
         "" if ident.box is not None else "no noise bounds given: identified.yaml keeps the "
         "base file's rho.*; give bounds on the measurement errors (--noise-x1/-x2/-u) to "
-        "get a guaranteed box")
+        "get a guaranteed box", record.warnings)
 
 
 def _prior(base: dict[str, dict[str, Any]]) -> tuple[Any, dict[str, float], str]:

@@ -45,6 +45,9 @@ class _Measured:
     kind: str  # "csv" or "log"
     config: dict[str, Any] = field(default_factory=dict)
     t: np.ndarray  # [s] from the first sample
+    #: What a reader must know of the record: a log recovered from a cut-short file
+    #: holds only its first part.
+    warnings: list[str] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.t)
@@ -147,6 +150,11 @@ def _open_log(path: Path) -> Any:
         raise MeasurementError(str(err)) from None
 
 
+def _log_warnings(reader: Any) -> list[str]:
+    return [f"recovered log: {note}; only the part before the cut is used"
+            for note in reader.notes] if reader.recovered else []
+
+
 def _log_config(reader: Any) -> dict[str, Any]:
     from .runlog import CONFIG_RECORD
 
@@ -180,7 +188,7 @@ def _read_log(path: Path) -> Record:
     t = (np.asarray(stamps, dtype=np.int64) - (stamps[0] if stamps else 0)) * 1e-9
     _check(path, t, arr[:, 0], arr[:, 1], f"{topic} message")
     return Record(t=t, v=arr[:, 0], u=arr[:, 1], source=str(path), kind="log",
-                  config=_log_config(reader))
+                  config=_log_config(reader), warnings=_log_warnings(reader))
 
 
 _PLANT_COLUMNS = ("t", "x1", "x2", "u")
@@ -202,7 +210,7 @@ def _read_plant_log(path: Path) -> PlantRecord:
     _check(path, t, arr[:, 0], arr[:, 1], f"{topic} message", _PLANT_COLUMNS, (arr[:, 2],))
     # the effort of state k + 1 is the u applied from state k to state k + 1
     return PlantRecord(t=t, x=arr[:, :2], u=arr[1:, 2], source=str(path), kind="log",
-                       config=_log_config(reader))
+                       config=_log_config(reader), warnings=_log_warnings(reader))
 
 
 def _read_plant_csv(path: Path) -> PlantRecord:
