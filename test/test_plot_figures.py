@@ -267,6 +267,33 @@ def test_certificate_is_a_grid_readable_at_a4_width():
     assert sum(ax.get_visible() for ax in fig.axes) == 12  # 2 rows of 3 groups, 2 panels
 
 
+def test_the_certificate_s_failure_banner_fits_in_the_figure(tmp_path):
+    """Four failing groups make a banner wider than the figure: it wraps (add_banner),
+    where the certificate's own box ran off both edges, cutting the names of the
+    laws that failed."""
+    from matplotlib.image import imread
+
+    from hyst_vsc_ros.plotting.certify import certificate_figure
+
+    t = np.linspace(0, 1, 101)
+    worst = [{"t": t, "e": 1 + 0 * t, "v": 0 * t, "u": 0 * t, "source": "vertex",
+              "x0": (-1.0, -1.0), "x_ref": 0.5, "score": 1.0}]
+    groups = {}
+    for law, method in (("theorem", "bound"), ("theorem", "bank"), ("lemma", "bound"),
+                        ("lemma", "bank"), ("smc", ""), ("pd", "")):
+        g = Group(law, method, n=280, n_success=0, worst_runs=worst, t=t, envelope=1 + 0 * t)
+        groups[g.label] = g
+    cert = Certificate(Plan([], "oa3", ["a"] * 13, 32, 0, 2), groups, [], 1.0, 0.02, 1.0,
+                       "batch")
+    img = imread(certificate_figure(cert, tmp_path / "c.png"))
+    rgb = img[..., :3]
+    red = (rgb[..., 0] > 0.75) & (rgb[..., 1] < 0.4) & (rgb[..., 2] < 0.4)
+    height = red.shape[0]
+    band = red[int(0.35 * height): int(0.65 * height)]
+    assert band.sum() > 500  # the banner is there
+    assert not band[:, :4].any() and not band[:, -4:].any()  # and inside the figure
+
+
 def test_resim_plot_is_labelled(tmp_path):
     from hyst_vsc_ros.commands.resim_output import plot
     from hyst_vsc_ros.studies.resim import Comparison

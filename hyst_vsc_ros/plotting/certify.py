@@ -19,6 +19,7 @@ from matplotlib.lines import Line2D
 
 from ..studies.certify import SLIDING, Certificate
 from . import style
+from .figures import add_banner
 
 __all__ = ["certificate_figure", "certificate_figure_object"]
 
@@ -87,9 +88,7 @@ def certificate_figure_object(cert: Certificate, title: str = "") -> Figure:
              f"{cert.duration:g} s per run; errors floored at {floor:g} rad")
     fig.suptitle(head)
     if failed:
-        fig.text(0.5, 0.5, "FAILURES of the paper's laws: " + ", ".join(failed),
-                 ha="center", va="center", fontsize=11, color="white",
-                 bbox={"facecolor": "tab:red", "alpha": 0.85, "edgecolor": "none"})
+        add_banner(fig, "FAILURES of the paper's laws: " + ", ".join(failed))
     return fig
 
 

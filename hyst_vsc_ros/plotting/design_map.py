@@ -20,6 +20,7 @@ from matplotlib.lines import Line2D
 
 from ..studies.design_map import MAP_METRICS, DesignMap
 from . import style
+from .figures import add_banner
 
 __all__ = ["design_map_figure", "design_map_figure_object"]
 
@@ -117,9 +118,7 @@ def design_map_figure_object(dm: DesignMap, title: str = "") -> Figure:
     fig.suptitle(f"{head}: {len(dm.epsilons)} x {len(dm.lambdas)} grid, {dm.duration:g} s "
                  f"per run, {draws}")
     if dm.diverged.any():
-        fig.text(0.5, 0.5, f"DIVERGED at {int(dm.diverged.sum())} grid points", ha="center",
-                 va="center", fontsize=12, color="white",
-                 bbox={"facecolor": "tab:red", "alpha": 0.85, "edgecolor": "none"})
+        add_banner(fig, f"DIVERGED at {int(dm.diverged.sum())} grid points")
     return fig
 
 
