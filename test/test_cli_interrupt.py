@@ -127,3 +127,26 @@ def test_a_log_written_without_interrupt_has_no_run_end_record(tmp_path):
                   progress=lambda done, total: seen.append(done))
     assert RUN_END_RECORD not in open_bag(tmp_path / "log").metadata()
     assert seen == [0, 11] and load_run(tmp_path / "log").completeness["complete"]
+
+
+def test_a_log_made_by_another_command_meanwhile_is_refused_not_a_traceback(
+        tmp_path, capsys, monkeypatch):
+    """Two ``simulate --out same`` at once: both find ``same`` free, one makes
+    ``same/log`` first; the other said so with a traceback of the bag writer."""
+    from hyst_vsc_ros.cli import main as cli
+
+    out = tmp_path / "same"
+    simulate = Run.simulate
+
+    def and_the_other_command_writes(self, *args, **kwargs):
+        (out / "log").mkdir(parents=True)
+        (out / "log" / "metadata.yaml").write_text("the other run's")
+        return simulate(self, *args, **kwargs)
+
+    monkeypatch.setattr(Run, "simulate", and_the_other_command_writes)
+    assert cli(["simulate", str(FIG3), "--duration", "0.01", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and err[0].startswith("simulating"), err  # the one line
+    assert "already exists" in err[1] and "nothing overwritten" in err[1], err
+    assert (out / "log" / "metadata.yaml").read_text() == "the other run's"
+    assert sorted(p.name for p in out.iterdir()) == ["log"]

@@ -118,8 +118,13 @@ def main(argv: list[str] | None = None) -> int:
     config["measurement_noise"] = {"delta": delta, "seed": int(args.noise_seed)}
     config["initial_state"] = {"v": v0, "u": u0}
     out.mkdir(parents=True, exist_ok=True)
+    try:  # the log first: its directory is made exclusively
+        log = write_record_log(out / "log", t, v, u, config, region=region,
+                               overwrite=args.force)
+    except FileExistsError as err:  # checked free above: another command made it since
+        ap.error(f"{err} (made by another command since this one started?); nothing "
+                 f"overwritten")
     write_csv(out / "excitation.csv", t, v, u, {"u_true": u_true})
-    log = write_record_log(out / "log", t, v, u, config, region=region, overwrite=args.force)
     print(f"wrote {Path(out) / 'excitation.csv'} and {log}: {len(t)} samples, "
           f"{spec.duration:g} s at {spec.rate_hz:g} Hz, v in [{spec.v_min:.4g}, "
           f"{spec.v_max:.4g}]" + (f", noise bound {delta:g}" if delta > 0 else ""))

@@ -43,6 +43,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         log = write_sim_log(res, out / "log", run.effective_config(), overwrite=args.force,
                             progress=bar)
+    except FileExistsError as err:  # checked free above: another command made it since
+        end_open_line()
+        ap.error(f"{err} (made by another command since this one started?); nothing "
+                 f"overwritten")
     except KeyboardInterrupt:
         end_open_line()
         print(f"hyst-vsc simulate: interrupted (Ctrl-C): {out / 'log'} holds the first part "
