@@ -192,3 +192,26 @@ def test_the_pareto_labels_are_those_of_the_grid(drawn_map):
     as_json = dm.as_dict()
     assert as_json["lambda"] == LAMBDAS and as_json["epsilon"] == EPSILONS
     assert as_json["pareto_front"] == points
+
+
+def test_a_long_pareto_front_is_printed_in_twenty_rows_and_written_whole(tmp_path, capsys):
+    """On a fine grid every point can be on the front: 200 points were 200 lines (a
+    10 000-point grid printed 10 000); now 20 evenly spaced rows, both ends kept, and a
+    line saying where the rest is."""
+    import json
+
+    from hyst_vsc_ros.cli import main as cli
+
+    argv = ["design-map", str(CONFIG / "fig3.yaml"), "--lambda", "2:12:200", "--epsilon", "0",
+            "--duration", "0.01", "--out", str(tmp_path / "map")]
+    assert cli(argv) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    front = json.loads((tmp_path / "map" / "design_map.json").read_text())["pareto_front"]
+    assert len(front) > 20
+    rows = lines[2:-1]
+    assert len(rows) == 20
+    assert lines[-1] == (f"(20 of the {len(front)} points of the front, evenly spaced; "
+                         f"design_map.json has all)")
+    first, last = (f"{p['lambda']:8.4g} {p['epsilon']:8.4g} {p['final_error']:12.4g} "
+                   f"{p['chattering']:11.4g}" for p in (front[0], front[-1]))
+    assert rows[0] == first and rows[-1] == last

@@ -57,6 +57,8 @@ def _grid(spec: str) -> np.ndarray:
 
 #: Points of one grid axis at most (a map of 10^4 x 10^4 runs is already 10^8 runs).
 MAX_GRID = 10_000
+#: Rows of the Pareto front printed at most (a fine grid's front has thousands).
+FRONT_ROWS = 20
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -107,11 +109,19 @@ def main(argv: list[str] | None = None) -> int:
                     n_draws=args.draws, seed=args.seed, band=args.band, chunk=args.chunk,
                     mapper=mapper, progress=progress)
     bar.close()
+    front = dm.front_points()
+    shown = front if len(front) <= FRONT_ROWS else [
+        front[k] for k in np.unique(np.linspace(0, len(front) - 1, FRONT_ROWS).round()
+                                   .astype(int))]
     print(f"Pareto front of final error against chattering ({args.law}):")
     print(f"{'lambda':>8} {'epsilon':>8} {'final error':>12} {'chattering':>11}")
-    for p in dm.front_points():
-        print(f"{p['lambda']:8.3g} {p['epsilon']:8.3g} {p['final_error']:12.4g} "
+    for p in shown:
+        print(f"{p['lambda']:8.4g} {p['epsilon']:8.4g} {p['final_error']:12.4g} "
               f"{p['chattering']:11.4g}")
+    if len(shown) < len(front):
+        print(f"({len(shown)} of the {len(front):,} points of the front, evenly spaced; "
+              + ("design_map.json has all)" if args.out else "--out writes all to "
+                 "design_map.json)"))
     finish_study(out, "design_map", dm, args, run, "design_map.design_map_figure",
                  f"{Path(args.params).name}: design map of {args.law}")
     return 1 if dm.diverged.any() else 0
