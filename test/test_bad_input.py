@@ -45,6 +45,7 @@ def _params(body: str) -> str:
 FILES = {
     "neg_duration.yaml": _params("    experiment:\n      duration: -1.0\n"),
     "zero_duration.yaml": _params("    experiment:\n      duration: 0.0\n"),
+    "short_duration.yaml": _params("    experiment:\n      duration: 0.0005\n"),
     "nan_lambda.yaml": _params("    lambda: .nan\n"),
     "neg_lambda.yaml": _params("    lambda: -3.0\n"),
     "text_lambda.yaml": _params("    lambda: fast\n"),

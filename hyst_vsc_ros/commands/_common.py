@@ -130,10 +130,12 @@ def load_run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Run:
             where = args.params + (f" with --set {' '.join(args.set)}" if args.set else "")
             message = f"{where}: {message}"
         ap.error(message)
-    from .limits import SINGLE_BYTES_PER_STEP, check_memory, steps
+    from .limits import SINGLE_BYTES_PER_STEP, check_memory, check_period, steps
 
     n = steps(run.duration, 1.0 / run.control_period)
     try:
+        check_period(run.duration, run.control_period,
+                     "--duration" if args.duration is not None else "experiment.duration")
         check_memory(f"a run of {run.duration:g} s ({n:,} control steps)",
                      n * SINGLE_BYTES_PER_STEP, "shorten --duration / experiment.duration")
     except ValueError as err:
@@ -166,10 +168,11 @@ def load_study(args: argparse.Namespace) -> tuple[Run, Path | None, Any]:
     a bad duration or file, an output that exists or a ``--scheduler`` that cannot be
     reached raises (before anything is written)."""
     from ..offline import Run
-    from .limits import check_duration
+    from .limits import check_duration, check_period
 
     check_duration(args.duration)
     run = Run.from_file(args.params, parse_set(args.set))
+    check_period(args.duration, run.control_period)
     out = output_path(args.out, args.force) if args.out else None
     if not (args.scheduler or args.workers > 1):
         return run, out, None

@@ -16,7 +16,8 @@ from typing import Any
 from ..experiment import SPECS
 
 __all__ = ["BATCH_BYTES_PER_STEP", "MAX_DURATION", "RUN_SUMMARY_BYTES", "SINGLE_BYTES_PER_STEP",
-           "available_memory", "check_duration", "check_memory", "format_bytes", "steps"]
+           "available_memory", "check_duration", "check_memory", "check_period", "format_bytes",
+           "steps"]
 
 #: The batch simulator's record per run and step: 9 float64 series, a segment code and
 #: two flags (core/batch_sim.py), plus the working copies of one step.
@@ -74,6 +75,15 @@ def check_duration(value: Any, name: str = "--duration") -> float:
         raise ValueError(f"{name} must be <= {MAX_DURATION:g} s (the range of "
                          f"experiment.duration), got {value:g}")
     return value
+
+
+def check_period(duration: float, period: float, name: str = "--duration") -> None:
+    """A run must last at least one control period: a shorter one has no control step
+    after its first sample, so its metrics would describe nothing (ValueError)."""
+    if duration < period:
+        raise ValueError(f"{name} {duration:g} s is shorter than one control period "
+                         f"({period:g} s at control_rate_hz {1 / period:g}): the run would "
+                         f"have no control step")
 
 
 def steps(duration: float, rate_hz: float) -> int:

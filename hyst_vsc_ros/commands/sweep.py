@@ -41,6 +41,7 @@ from .limits import (
     SINGLE_BYTES_PER_STEP,
     check_duration,
     check_memory,
+    check_period,
     steps,
 )
 
@@ -221,6 +222,7 @@ def main(argv: list[str] | None = None) -> int:
         run = Run.from_file(args.params, overrides)  # validate before forking
         spec = SweepSpec(run, args.seed, args.duration)
         check_duration(spec.duration)
+        check_period(spec.duration, spec.control_period)
         _check_size(args, spec)
         spec.draw(0), spec.draw(args.runs - 1)  # the first and last seeds are valid too
         out = output_path(args.out, args.force) if args.out else None
