@@ -457,6 +457,7 @@ def test_a_degraded_run_is_named_from_the_plant_status():
     assert degraded({"clock": "sim", "real_time_factor": 2.0, "sim_s": 5.0,
                      "wall_s": 3.0}) == ["sim mode: 5 simulated s took 3.00 wall s at "
                                          "real_time_factor 2, 20 % slower than asked "
-                                         "(> 10 %)"]
+                                         "(> 10 %); lockstep: the results are those "
+                                         "of any pace"]
     assert degraded({"clock": "sim", "real_time_factor": 0.0, "sim_s": 5.0,
                      "wall_s": 100.0}) == []  # as fast as possible: no pace to miss

@@ -30,7 +30,8 @@ def degraded(status: Mapping[str, Any]) -> list[str]:
         if rtf > 0 and sim_s > 0 and wall_s > (1 + MAX_SLOWDOWN) * sim_s / rtf:
             out.append(f"sim mode: {sim_s:g} simulated s took {wall_s:.2f} wall s at "
                        f"real_time_factor {rtf:g}, {100 * (wall_s * rtf / sim_s - 1):.0f} % "
-                       f"slower than asked (> {100 * MAX_SLOWDOWN:g} %)")
+                       f"slower than asked (> {100 * MAX_SLOWDOWN:g} %); lockstep: the results "
+                       f"are those of any pace")
     return out
 
 

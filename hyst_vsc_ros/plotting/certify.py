@@ -87,9 +87,7 @@ def certificate_figure_object(cert: Certificate, title: str = "") -> Figure:
              f"{cert.duration:g} s per run; errors floored at {floor:g} rad")
     fig.suptitle(head)
     if failed:
-        fig.text(0.5, 0.5, "FAILURES of the paper's laws: " + ", ".join(failed),
-                 ha="center", va="center", fontsize=11, color="white",
-                 bbox={"facecolor": "tab:red", "alpha": 0.85, "edgecolor": "none"})
+        style.add_banner(fig, "FAILURES of the paper's laws: " + ", ".join(failed))
     return fig
 
 

@@ -117,9 +117,8 @@ def design_map_figure_object(dm: DesignMap, title: str = "") -> Figure:
     fig.suptitle(f"{head}: {len(dm.epsilons)} x {len(dm.lambdas)} grid, {dm.duration:g} s "
                  f"per run, {draws}")
     if dm.diverged.any():
-        fig.text(0.5, 0.5, f"DIVERGED at {int(dm.diverged.sum())} grid points", ha="center",
-                 va="center", fontsize=12, color="white",
-                 bbox={"facecolor": "tab:red", "alpha": 0.85, "edgecolor": "none"})
+        style.add_banner(fig, f"DIVERGED at {int(dm.diverged.sum())} of {dm.diverged.size} grid "
+                        f"points")
     return fig
 
 

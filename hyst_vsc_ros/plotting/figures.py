@@ -27,7 +27,7 @@ from matplotlib.ticker import MaxNLocator
 from ..core.hysteresis import HysteresisParams
 from ..core.metrics import settling_time as _settling_time
 from . import style
-from .style import SEGMENT_COLORS, quantity, styled
+from .style import SEGMENT_COLORS, add_banner, quantity, styled
 
 __all__ = ["SEGMENT_COLORS", "Marks", "add_banner", "compare_boundary_layer",
            "compare_boundary_layer_figure", "compare_runs", "compare_runs_figure",
@@ -316,20 +316,12 @@ def four_panel(result_or_arrays: Any, params_true: HysteresisParams, out_png: st
     Panel (d) draws the TRUE characteristic and marks every (v_k, u_k) used, coloured by
     the segment the law reported, each code explained in the legend (``zoom``: the loop
     region, with an inset of the whole range when points fall outside it).  ``banner``:
-    a warning written in red across the figure (data that cannot be trusted).
+    a warning in red above the panels (:func:`add_banner`).
     ``marks``: set point, ε, λ, plant (default x_ref = 0, no boundary layer shown).
     Returns the path written.
     """
     fig = four_panel_figure(result_or_arrays, params_true, title, zoom, banner, marks)
     return style.save(fig, out_png)
-
-
-def add_banner(fig: Figure, text: str) -> None:
-    """Write ``text`` in red on a white box across the middle of ``fig``."""
-    fig.text(0.5, 0.5, text, ha="center", va="center", fontsize=13, color="red",
-             wrap=True, zorder=10,
-             bbox={"boxstyle": "round", "facecolor": "white", "edgecolor": "red",
-                   "alpha": 0.92})
 
 
 @styled

@@ -10,6 +10,8 @@ width of an A4 page.
 from __future__ import annotations
 
 import functools
+import math
+import textwrap
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
@@ -19,7 +21,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-__all__ = ["DPI", "RC", "SEGMENT_COLORS", "SEGMENT_MEANING", "WIDTH", "covered",
+__all__ = ["DPI", "RC", "SEGMENT_COLORS", "SEGMENT_MEANING", "WIDTH", "add_banner", "covered",
            "data_extents", "fixed_legend", "new_figure",
            "figure_legend", "plant_units", "quantity", "save", "segment_legend_label", "styled",
            "tidy_legends", "zoom_steady"]
@@ -107,6 +109,41 @@ def save(fig: Figure, out_png: str | Path) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=DPI)
     return out
+
+
+def add_banner(fig: Figure, text: str) -> None:
+    """Write ``text`` in red on a white box in a band of its own at the top of ``fig``.
+
+    The figure grows by the band's height; the title and the panels keep their size
+    below it, so the warning covers no data.  Long lines are wrapped to the width.
+    """
+    size = 12.0
+    per_line = max(20, int(fig.get_figwidth() * 72 / (0.56 * size)))
+    lines: list[str] = []
+    for line in text.splitlines():  # wrapped into lines of about equal length
+        n = max(1, math.ceil(len(line) / per_line))
+        lines.extend(textwrap.wrap(line, max(20, math.ceil(len(line) / n) + 6)) or [""])
+    height = fig.get_figheight()
+    band = (len(lines) * 1.25 * size + 18) / 72  # inches: the lines and the box's margin
+    fig.set_figheight(height + band)
+    top = height / (height + band)  # the fraction below the band
+    panels = top
+    title = fig.get_suptitle()
+    if title:  # placed by hand: a layout engine would put it above the band
+        heading = fig.suptitle(title, y=top - 4 / 72 / (height + band), va="top")
+        heading.set_in_layout(False)
+        rows = title.count("\n") + 1
+        panels -= (rows * 1.4 * heading.get_fontsize() + 6) / 72 / (height + band)
+    engine = fig.get_layout_engine()
+    if engine is not None and "rect" in engine.get():
+        engine.set(rect=(0.0, 0.0, 1.0, panels))
+    else:  # a fixed layout (its top margin holds the title): the axes move down
+        for ax in fig.axes:
+            box = ax.get_position()
+            ax.set_position((box.x0, box.y0 * top, box.width, box.height * top))
+    fig.text(0.5, (1.0 + top) / 2, "\n".join(lines), ha="center", va="center",
+             fontsize=size, color="red", zorder=10,
+             bbox={"boxstyle": "round", "facecolor": "white", "edgecolor": "red"})
 
 
 def plant_units(plant: str | Mapping[str, Any] | None = None,
