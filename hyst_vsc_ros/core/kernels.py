@@ -8,8 +8,9 @@ run the same IEEE operations in the same order, so they give the same numbers.
 
 * :func:`move` -- the exact hysteresis map for one monotone move (eqs. 4-6);
 * :func:`move_all` -- :func:`move` for N actuators;
-* :func:`lower`, :func:`upper` -- the boundaries L(v), U(v) of Sigma_B, and
-  :func:`bounds_all` for N.
+* :func:`edges` -- the boundaries L(v), U(v) of Sigma_B (:func:`inner_edges` between
+  the corners), shared by the others (:func:`shared`); :func:`lower`, :func:`upper`
+  one each, :func:`bounds_all` for N.
 
 The other kernels stand beside the formula they are: the law's ``decide``
 (:mod:`.laws`), the working-point bound (:mod:`.working_point_bound`), the bank
@@ -33,8 +34,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["GEOMETRY_FIELDS", "band", "bounds_all", "geometry_table", "jit", "lower", "move",
-           "move_all", "upper"]
+__all__ = ["GEOMETRY_FIELDS", "band", "bounds_all", "edges", "geometry_table", "jit", "lower",
+           "inner_edges", "move", "move_all", "shared", "upper"]
 
 try:
     import numba
@@ -139,35 +140,57 @@ def geometry_table(params: Sequence[Any]) -> np.ndarray:
     return table.view(np.recarray)
 
 
+def shared(fn: Callable[..., Any]) -> Any:
+    """A helper that kernels and their Python forms both call: compiled into the kernel
+    that calls it (``numba.extending.register_jitable``), plain Python from Python (a
+    kernel called from Python would refuse the parameters of a scalar class)."""
+    if numba is None:  # pragma: no cover - depends on the installation
+        return fn
+    from numba.extending import register_jitable
+
+    return register_jitable(fn)
+
+
+@shared
+def inner_edges(g: Any, v: float) -> tuple[float, float]:
+    """L(v) = max(b, r), U(v) = min(t, l): the boundaries of Sigma_B between the corners
+    v4 < v < v3 (eq. 3)."""
+    return (max(g.m_b * v + g.c_b, g.m_r * (v - g.c_r)),
+            min(g.m_t * v + g.c_t, g.m_l * (v - g.c_l)))
+
+
+@shared
+def edges(g: Any, v: float) -> tuple[float, float]:
+    """L(v), U(v) at any v: beyond the corners only a half line is in Sigma_B (s for
+    v >= v3, i for v <= v4), between them :func:`inner_edges`."""
+    if v >= g.v3:
+        u = g.m_s * v + g.c_s
+        return u, u
+    if v <= g.v4:
+        u = g.m_i * v + g.c_i
+        return u, u
+    return inner_edges(g, v)
+
+
 @jit
 def lower(g: Any, v: float) -> float:
     """Ascending boundary L(v) of Sigma_B: i, b, r, s from left to right."""
-    if v >= g.v3:
-        return g.m_s * v + g.c_s
-    if v <= g.v4:
-        return g.m_i * v + g.c_i
-    return max(g.m_b * v + g.c_b, g.m_r * (v - g.c_r))
+    return edges(g, v)[0]
 
 
 @jit
 def upper(g: Any, v: float) -> float:
     """Descending boundary U(v) of Sigma_B: i, l, t, s from left to right."""
-    if v >= g.v3:
-        return g.m_s * v + g.c_s
-    if v <= g.v4:
-        return g.m_i * v + g.c_i
-    return min(g.m_t * v + g.c_t, g.m_l * (v - g.c_l))
+    return edges(g, v)[1]
 
 
 @jit
 def bounds_all(g: np.ndarray, v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
     """``lo[i], hi[i] = lower(g[i], v[i]), upper(g[i], v[i])`` for every actuator i; a
     table of one row serves every v[i]."""
-    shared = g.shape[0] == 1
+    one = g.shape[0] == 1
     for i in range(v.shape[0]):
-        row = g[0] if shared else g[i]
-        lo[i] = lower(row, v[i])
-        hi[i] = upper(row, v[i])
+        lo[i], hi[i] = edges(g[0] if one else g[i], v[i])
 
 
 def band(params: Any, v: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -202,8 +225,7 @@ def move(g: Any, v0: float, u0: float, v: float) -> float:
         if v0 >= g.v3:
             v0, u0 = g.v3, g.u3
         line = u0 + g.m_t * (v - v0)
-    lo = max(g.m_b * v + g.c_b, g.m_r * (v - g.c_r))
-    hi = min(g.m_t * v + g.c_t, g.m_l * (v - g.c_l))
+    lo, hi = inner_edges(g, v)
     return min(max(line, lo), hi)
 
 
