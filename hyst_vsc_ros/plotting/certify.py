@@ -19,7 +19,6 @@ from matplotlib.lines import Line2D
 
 from ..studies.certify import SLIDING, Certificate
 from . import style
-from .figures import add_banner
 
 __all__ = ["certificate_figure", "certificate_figure_object"]
 
@@ -88,7 +87,7 @@ def certificate_figure_object(cert: Certificate, title: str = "") -> Figure:
              f"{cert.duration:g} s per run; errors floored at {floor:g} rad")
     fig.suptitle(head)
     if failed:
-        add_banner(fig, "FAILURES of the paper's laws: " + ", ".join(failed))
+        style.add_banner(fig, "FAILURES of the paper's laws: " + ", ".join(failed))
     return fig
 
 

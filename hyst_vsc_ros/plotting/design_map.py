@@ -20,7 +20,6 @@ from matplotlib.lines import Line2D
 
 from ..studies.design_map import MAP_METRICS, DesignMap
 from . import style
-from .figures import add_banner
 
 __all__ = ["design_map_figure", "design_map_figure_object"]
 
@@ -118,7 +117,8 @@ def design_map_figure_object(dm: DesignMap, title: str = "") -> Figure:
     fig.suptitle(f"{head}: {len(dm.epsilons)} x {len(dm.lambdas)} grid, {dm.duration:g} s "
                  f"per run, {draws}")
     if dm.diverged.any():
-        add_banner(fig, f"DIVERGED at {int(dm.diverged.sum())} grid points")
+        style.add_banner(fig, f"DIVERGED at {int(dm.diverged.sum())} of {dm.diverged.size} grid "
+                        f"points")
     return fig
 
 
