@@ -132,3 +132,18 @@ def test_a_node_s_help_to_a_reader_that_left_has_no_traceback():
     done = _with_reader_gone([str(EXE.with_name("plant")), "--help"])
     assert done.returncode == 141, done.stderr
     assert "Traceback" not in done.stderr and "BrokenPipeError" not in done.stderr
+
+
+def test_report_of_a_long_log_says_what_it_does_next(run_dir, tmp_path, capsys, monkeypatch):
+    """The metrics and the four panels of a long log take seconds (about 8 s for 60 s
+    at 1 kHz): once the log is read, a line says so; a short log gets none."""
+    from hyst_vsc_ros.commands import report
+
+    log = run_dir / "log"
+    assert cli(["report", str(log), "--out", str(tmp_path / "short")]) == 0
+    assert "computing the metrics" not in capsys.readouterr().err
+    monkeypatch.setattr(report, "STATUS_STEPS", 100)  # the 0.2 s log has 201 steps
+    assert cli(["report", str(log), "--out", str(tmp_path / "long")]) == 0
+    first = capsys.readouterr().err.splitlines()[0]
+    assert first == (f"read {log}: 201 steps over 0.2 s; computing the metrics and drawing "
+                     f"{tmp_path / 'long' / 'report.png'} ...")

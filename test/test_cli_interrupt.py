@@ -66,11 +66,13 @@ def _interrupt_when(argv: list[str], started: str, cwd: Path) -> tuple[int, str]
 
 
 @pytest.mark.slow
-def test_ctrl_c_during_a_sweep_on_a_pool_ends_it_with_one_line_and_writes_nothing(tmp_path):
+@pytest.mark.parametrize("engine", ["batch", "scalar"])  # two kinds of pool
+def test_ctrl_c_during_a_sweep_on_a_pool_ends_it_with_one_line_and_writes_nothing(
+        engine, tmp_path):
     # runs counted by the bar: the pool's workers are inside their tasks
     code, err = _interrupt_when(
-        ["sweep", str(FIG3), "-n", "20000", "--workers", "2", "--out", "sweep"],
-        r"\] [1-9]\d*/20000", tmp_path)
+        ["sweep", str(FIG3), "-n", "20000", "--workers", "2", "--engine", engine,
+         "--out", "sweep"], r"\] [1-9]\d*/20000", tmp_path)
     assert code == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     last = err.strip().splitlines()[-1]

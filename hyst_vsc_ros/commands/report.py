@@ -33,6 +33,9 @@ from ..io.bag import BagError
 from ..io.runlog import RunData, load_run
 from ._common import command_parser, json_text, output_path
 
+#: Logs with more steps than this get a line on stderr once read: what is done next
+#: (the metrics and the plot of a 60 s log take about 8 s).
+STATUS_STEPS = 10_000
 #: Metrics computed from u: null when the log's u cannot be trusted.
 U_METRICS = ("control_effort", "interior_fraction", "mean_interior_depth")
 
@@ -107,6 +110,9 @@ def report(log: str | Path, out_dir: str | Path, *, force: bool = False,
     png = output_path(out_dir / "report.png", force)  # checked before the log is read
     js = output_path(out_dir / "report.json", force)
     run = load_run(log)
+    if len(run.t) > STATUS_STEPS:  # metrics and four panels of it take seconds
+        print(f"read {log}: {len(run.t):,} steps over {run.t[-1]:.4g} s; computing the "
+              f"metrics and drawing {png} ...", file=sys.stderr)
     out_dir.mkdir(parents=True, exist_ok=True)
     params = run.true_hysteresis()
     if params is None:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing as mp
+import signal
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -110,6 +111,9 @@ _WORKER: dict[str, Any] = {}
 
 
 def _init_worker(make_run: Callable[[Draw], Any], metric_kwargs: Mapping[str, Any]) -> None:
+    # Ctrl-C reaches the whole process group: the parent stops the pool (and says so
+    # once); a worker interrupted in a run would only add a traceback of its own
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _WORKER["make_run"] = make_run
     _WORKER["metric_kwargs"] = dict(metric_kwargs)
 
