@@ -193,3 +193,20 @@ def test_identify_from_a_recovered_log_says_so(excited, tmp_path, capsys):
     doc = json.loads((out / "identify.json").read_text())
     assert len(doc["warnings"]) == 1 and doc["warnings"][0].startswith("recovered log: ")
     assert doc["samples"] < 20000
+
+
+def test_excite_too_slow_to_pass_the_corners_says_so_with_exit_code_1(tmp_path, capsys):
+    """Ramps of 1e-300 .. 1e-3 v/s never leave v = 0 in 20 s: excite printed the
+    spec's range 'v in [-2.192, 2.557]' and exit code 0; now the samples' range, a
+    warning and exit code 1 (written, but identify will miss lines)."""
+    out = tmp_path / "slow"
+    assert cli.main(["excite", str(FIG3), "--out", str(out), "--speed-min", "1e-300",
+                     "--speed-max", "1e-3"]) == 1
+    captured = capsys.readouterr()
+    v = np.loadtxt(out / "excitation.csv", delimiter=",", skiprows=1)[:, 1]
+    assert f"v in [{v.min():.4g}, {v.max():.4g}]" in captured.out and v.max() < 1e-100
+    assert ("hyst-vsc excite: warning: the sequence reaches only v in [0, "
+            in captured.err) and "so identify will miss lines" in captured.err
+    assert cli.main(["excite", str(FIG3), "--out", str(tmp_path / "ok"), "--duration",
+                     "5"]) == 0  # the first full loop is done in 5 s
+    assert "warning" not in capsys.readouterr().err

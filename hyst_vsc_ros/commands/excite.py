@@ -13,8 +13,9 @@ worst corners, reversals inside [v4, v3], ramps of many speeds) at the file's
 
 ``--measurement-noise DELTA`` adds uniform noise in [-DELTA, DELTA] to the recorded u
 (a sensor's error; the TRUE u is in the CSV's ``u_true`` column).  On ROS the same
-sequence comes from the ``exciter`` node.  Exit codes: 0 written, 2 bad input (one
-line, nothing written).
+sequence comes from the ``exciter`` node.  Exit codes: 0 written, 1 written, but the
+sequence does not complete its first full loop (too slow or too short: a warning says
+so), 2 bad input (one line, nothing written).
 """
 
 from __future__ import annotations
@@ -125,9 +126,18 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"{err} (made by another command since this one started?); nothing "
                  f"overwritten")
     write_csv(out / "excitation.csv", t, v, u, {"u_true": u_true})
+    lo, hi = float(np.min(v)), float(np.max(v))
     print(f"wrote {Path(out) / 'excitation.csv'} and {log}: {len(t)} samples, "
-          f"{spec.duration:g} s at {spec.rate_hz:g} Hz, v in [{spec.v_min:.4g}, "
-          f"{spec.v_max:.4g}]" + (f", noise bound {delta:g}" if delta > 0 else ""))
+          f"{spec.duration:g} s at {spec.rate_hz:g} Hz, v in [{lo:.4g}, {hi:.4g}]"
+          + (f", noise bound {delta:g}" if delta > 0 else ""))
+    step = spec.speed_max / spec.rate_hz  # the most a ramp moves between two samples
+    if lo > spec.v_min + step or hi < spec.v_max - step:  # the first full loop not done
+        print(f"hyst-vsc excite: warning: the sequence reaches only v in [{lo:.4g}, "
+              f"{hi:.4g}] of its full loop [{spec.v_min:.4g}, {spec.v_max:.4g}] in "
+              f"{spec.duration:g} s: its ramps are too slow (--speed-min, --speed-max) or "
+              f"it is too short (--duration) to pass the loop's corners, so identify "
+              f"will miss lines", file=sys.stderr)
+        return 1
     return 0
 
 
