@@ -147,3 +147,25 @@ def test_a_seed_out_of_range_is_refused_before_anything_runs(tmp_path, capsys, s
     err = capsys.readouterr().err
     assert code == 2 and not out.exists()
     assert err.startswith("hyst-vsc sweep: error: seed must be") and err.count("\n") == 1
+
+
+def test_the_sweep_png_names_its_failed_runs_in_a_banner():
+    """A sweep with failed runs drew histograms of the rest that looked fine (only the
+    title's success rate said otherwise); now a red banner counts them by kind."""
+    from hyst_vsc_ros.plotting.figures import montecarlo_summary_figure
+    from hyst_vsc_ros.studies.montecarlo import MonteCarloResult
+
+    def run(i: int, **kw) -> dict:
+        base = {"index": i, "settling_time": 0.6, "final_error": 0.003,
+                "interior_fraction": 0.1, "total_variation": 390.0, "success": True}
+        return {**base, **kw}
+
+    runs = [run(0), run(1), run(2, success=False, diverged=True, settling_time=math.inf),
+            run(3, success=False, error="ValueError: x"),
+            run(4, success=False, settling_time=math.inf)]
+    mc = MonteCarloResult(runs, {}, 0.4, len(runs), 0, 1, 0.0)
+    texts = [" ".join(t.get_text().split()) for t in montecarlo_summary_figure(mc).texts]
+    assert ("FAILED runs: 3 of 5 (1 raised an error, 1 diverged, 1 did not settle); the "
+            "histograms bin only finite values") in texts
+    whole = MonteCarloResult(runs[:2], {}, 1.0, 2, 0, 1, 0.0)
+    assert not any("FAILED" in t.get_text() for t in montecarlo_summary_figure(whole).texts)

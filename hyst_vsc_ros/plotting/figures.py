@@ -529,7 +529,26 @@ def montecarlo_summary_figure(mc_or_runs: Any, title: str = "",
     head = title or "Monte Carlo"
     fig.suptitle(head + (f" - success rate {100 * rate:.1f} %" if rate is not None else ""))
     style.tidy_legends(fig)
+    failed = _failed_runs(mc_or_runs)
+    if failed:
+        style.add_banner(fig, failed)
     return fig
+
+
+def _failed_runs(mc_or_runs: Any) -> str:
+    """The banner of a sweep with runs that did not succeed ("" if none or unknown)."""
+    runs = getattr(mc_or_runs, "runs", None)
+    if not runs or "success" not in runs[0]:
+        return ""
+    bad = [r for r in runs if not r["success"]]
+    if not bad:
+        return ""
+    kinds = {"raised an error": sum(bool(r.get("error")) for r in bad),
+             "diverged": sum(bool(r.get("diverged")) and not r.get("error") for r in bad)}
+    kinds["did not settle"] = len(bad) - sum(kinds.values())
+    why = ", ".join(f"{n} {k}" for k, n in kinds.items() if n)
+    return (f"FAILED runs: {len(bad)} of {len(runs)} ({why}); the histograms bin only "
+            f"finite values")
 
 
 def montecarlo_summary(mc_or_runs: Any, out_png: str | Path, title: str = "",
