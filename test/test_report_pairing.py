@@ -260,3 +260,23 @@ def test_control_steps_missing_inside_a_log_are_named(sim, tmp_path):
     assert "not the whole run" in warning
     summary = report_cmd.report(tmp_path / "holes", tmp_path / "rep")
     assert warning in summary["warnings"]
+
+
+def test_steps_at_which_the_controller_held_its_command_are_named(tmp_path, capsys):
+    """A start beyond the controller's state_bound: every state is rejected and the
+    command held, so v is flat and the plot looked like a quiet run; now the count and
+    the reason are a warning, in the JSON and in the banner.  A normal run says nothing."""
+    out = tmp_path / "held"
+    assert cli(["simulate", str(FIG3), "--duration", "0.2", "--out", str(out), "--set",
+                "initial.x1=2000", "--set", "state_bound=1000"]) == 0
+    err = capsys.readouterr().err
+    line = ("HELD: the controller held its last command at 201 of 201 steps (state rejected "
+            "(beyond state_bound): 201); the law did not act there")
+    assert f"warning: {line}" in err
+    doc = json.loads((out / "report.json").read_text())
+    assert line in doc["warnings"]
+    assert _red_pixels(out / "report.png") > 500
+    quiet = tmp_path / "quiet"
+    assert cli(["simulate", str(FIG3), "--duration", "0.2", "--out", str(quiet)]) == 0
+    assert "HELD" not in capsys.readouterr().err
+    assert _red_pixels(quiet / "report.png") == 0

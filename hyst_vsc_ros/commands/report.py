@@ -68,13 +68,16 @@ def run_metrics(run: RunData) -> dict[str, Any]:
 
 
 def _banner(run: RunData) -> str:
-    """The plot's warning: u not paired, an incomplete or degraded run ("" if none)."""
+    """The plot's warning: u not paired, an incomplete or degraded run, steps at which
+    the controller held its command ("" if none)."""
     parts = []
     if not run.pairing.get("ok", False):
         parts.append(f"u NOT SHOWN: commands and actuator states cannot be paired\n"
                      f"({run.pairing.get('reason', 'unknown')})")
     if run.completeness.get("banner"):
         parts.append(run.completeness["banner"])
+    if run.held:
+        parts.append(run.held)
     return "\n".join(parts)
 
 

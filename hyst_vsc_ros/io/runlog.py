@@ -373,6 +373,8 @@ class RunData(StepArrays):
     paired: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     pairing: dict[str, Any] = field(default_factory=dict)
     completeness: dict[str, Any] = field(default_factory=dict)
+    #: '' or the sentence of :func:`_held_steps` (also in ``warnings``).
+    held: str = ""
 
     def true_hysteresis(self) -> HysteresisParams | None:
         """The actuator's TRUE parameters, if the log says."""
@@ -481,6 +483,9 @@ def load_run(path: str | Path) -> RunData:
                 f"{len(late)} late step(s), first at t = {late[0]:.6f} s: the plant got no "
                 f"u within step_timeout and applied the held u, so this sim run is not "
                 f"the lockstep run of its file")
+    held = _held_steps(col.get("status"))
+    if held:
+        warnings.append(held)
     complete = run_completeness(config, reader.metadata(), col["t_state"])
     warnings += complete["warnings"]
     t = col["t_state"] - col["t_state"][0]
@@ -491,7 +496,29 @@ def load_run(path: str | Path) -> RunData:
         s=col["s"], segment=seg, theta=col["theta"], feasible=col["feasible"] > 0.5,
         stale=col.get("stale", np.zeros(k)) > 0.5, config=config,
         kind=meta.get("kind", ""), recovered=bool(getattr(reader, "recovered", False)),
-        warnings=warnings, paired=paired, pairing=pairing.as_dict(), completeness=complete)
+        warnings=warnings, paired=paired, pairing=pairing.as_dict(), completeness=complete,
+        held=held)
+
+
+#: Step statuses (:data:`~hyst_vsc_ros.core.control_step.STATUS_CODES`) at which the
+#: controller held its last command instead of the law's, and why, for a reader.
+_HELD_WHY = {"rejected": "state rejected (beyond state_bound)",
+             "nonfinite": "non-finite command", "law_failed": "the law failed"}
+
+
+def _held_steps(status: np.ndarray | None) -> str:
+    """'' or a sentence: at how many steps the controller held its command, and why
+    (a log without the status field says nothing)."""
+    if status is None or not len(status):
+        return ""
+    counts = {why: int(np.sum(status == STATUS_CODES[name])) for name, why in
+              _HELD_WHY.items()}
+    total = sum(counts.values())
+    if not total:
+        return ""
+    parts = ", ".join(f"{why}: {n:,}" for why, n in counts.items() if n)
+    return (f"HELD: the controller held its last command at {total:,} of {len(status):,} "
+            f"steps ({parts}); the law did not act there")
 
 
 def _step_gaps(step: np.ndarray | None, t_state: np.ndarray) -> str:
