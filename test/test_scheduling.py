@@ -2,9 +2,10 @@
 
 The policy is checked with a fake ``sched_setscheduler`` (no privilege needed); a live
 controller process with ``rt_priority: 7`` is then read back from ``/proc``: its
-executor's (main) thread under SCHED_FIFO at 7 and the middleware's threads under the
-normal scheduler where this machine lets a process do that (a child process tries
-first), else a warning and the normal scheduler.
+executor's (main) thread under SCHED_FIFO at 7, Fast DDS's receive and event threads
+under SCHED_FIFO at 6 and its other threads under the normal scheduler at nice -10
+where this machine lets a process do that (a child process tries first), else a
+warning and the normal scheduler.
 """
 
 from __future__ import annotations
@@ -15,8 +16,13 @@ import sys
 
 import pytest
 
+from hyst_vsc_ros.nodes import scheduling
 from hyst_vsc_ros.nodes.scheduling import (
+    MIDDLEWARE_FIFO,
     MIDDLEWARE_NICE,
+    apply_rt_priority,
+    fifo_middleware_threads,
+    middleware_priority,
     renice_other_threads,
     set_fifo_priority,
 )
@@ -79,6 +85,95 @@ def test_a_refused_nice_value_is_said_and_a_vanished_thread_skipped():
     assert renice_other_threads(-10, setpriority=setter, tasks=lambda: [1]) is None
 
 
+#: The threads of a Fast DDS 2.14 participant as /proc names them (a sim_container's).
+FAST_DDS_THREADS = [(11, "python"), (12, "dds.shm.wdog"), (13, "dds.ev.0"),
+                    (14, "dds.udp.25910"), (15, "dds.shm.25911"), (16, "dds.udp.25911"),
+                    (17, "dds.asyn.0.0"), (18, "dds.shm.7000"), (19, "dds.udp.7000")]
+RECEIVE_AND_EVENTS = ["dds.ev.0", "dds.udp.25910", "dds.shm.25911", "dds.udp.25911",
+                      "dds.shm.7000", "dds.udp.7000"]
+
+
+def test_the_middleware_priority_is_one_below_the_executors_and_at_least_1():
+    assert [middleware_priority(p) for p in (99, 50, 2, 1)] == [98, 49, 1, 1]
+
+
+@needs_fifo
+def test_the_receive_and_event_threads_get_sched_fifo_and_no_other_thread():
+    fake = FakeScheduler()
+    names, why = fifo_middleware_threads(49, setscheduler=fake,
+                                         listed=lambda: FAST_DDS_THREADS)
+    assert why is None and names == RECEIVE_AND_EVENTS
+    assert fake.calls == [(tid, FIFO, 49) for tid, n in FAST_DDS_THREADS
+                          if n in RECEIVE_AND_EVENTS]
+    # the watchdog, the asynchronous sender, rclpy's threads, a name that only starts so
+    for name in ("dds.shm.wdog", "dds.asyn.0.0", "python", "dds.ev.x", "dds.udp.1x"):
+        assert not MIDDLEWARE_FIFO.fullmatch(name), name
+
+
+@needs_fifo
+def test_a_refused_middleware_thread_is_said_and_a_vanished_one_skipped():
+    def setter(tid: int, policy: int, param) -> None:
+        if tid == 13:
+            raise ProcessLookupError()
+        if tid == 15:
+            raise PermissionError(1, "Operation not permitted")
+
+    names, why = fifo_middleware_threads(49, setscheduler=setter,
+                                         listed=lambda: FAST_DDS_THREADS)
+    assert names == ["dds.udp.25910"]  # 13 ended, 15 refused: the rest left as they were
+    assert why == ("cannot give the middleware's thread dds.shm.25911 SCHED_FIFO priority "
+                   "49: Operation not permitted")
+
+
+@needs_fifo
+def test_rt_priority_refused_for_the_executor_leaves_every_thread_as_it_was(monkeypatch):
+    calls = []
+
+    def refuse(tid: int, policy: int, param) -> None:
+        calls.append(tid)
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    monkeypatch.setattr(os, "setpriority", lambda *a: calls.append(a))
+    applied, line = apply_rt_priority(50)
+    assert not applied and calls == [0]  # the executor's thread tried, nothing else
+    assert line.startswith("cannot use SCHED_FIFO priority 50: Operation not permitted")
+    assert line.endswith("; running with the normal scheduler")
+
+
+@needs_fifo
+def test_rt_priority_says_what_each_thread_got(monkeypatch):
+    calls, niced = [], []
+
+    def setter(tid: int, policy: int, param) -> None:
+        if tid == 18:
+            raise PermissionError(1, "Operation not permitted")
+        calls.append((tid, policy, param.sched_priority))
+
+    monkeypatch.setattr(os, "sched_setscheduler", setter)
+    monkeypatch.setattr(os, "setpriority", lambda which, tid, nice: niced.append((tid, nice)))
+    monkeypatch.setattr(scheduling, "threads", lambda: FAST_DDS_THREADS)
+    import threading
+
+    release = threading.Event()
+    other = threading.Thread(target=release.wait)
+    other.start()
+    try:
+        applied, line = apply_rt_priority(50)
+    finally:
+        release.set()
+        other.join()
+    assert applied
+    assert calls[0] == (0, FIFO, 50)  # the executor's thread first
+    assert calls[1:] == [(13, FIFO, 49), (14, FIFO, 49), (15, FIFO, 49), (16, FIFO, 49)]
+    assert (other.native_id, MIDDLEWARE_NICE) in niced  # every other thread: nice -10
+    assert threading.get_native_id() not in [tid for tid, _ in niced]
+    assert line == ("SCHED_FIFO priority 50 for the executor's thread, 49 for 4 of the "
+                    "middleware's threads (receive, events), nice -10 for the others "
+                    "(cannot give the middleware's thread dds.shm.7000 SCHED_FIFO "
+                    "priority 49: Operation not permitted)")
+
+
 def _nice(pid: int, tid: object) -> int:
     with open(f"/proc/{pid}/task/{tid}/stat") as f:
         return int(f.read().rsplit(")", 1)[1].split()[16])
@@ -109,13 +204,23 @@ def test_a_node_with_rt_priority_runs_its_executor_thread_under_sched_fifo(tmp_p
             pid = proc.popen.pid  # the main thread's id: it runs the executor
             assert os.sched_getscheduler(pid) == os.SCHED_FIFO
             assert os.sched_getparam(pid).sched_priority == 7
-            dds = [int(t) for t in os.listdir(f"/proc/{pid}/task")
-                   if _comm(pid, t).startswith("dds.")]  # Fast DDS names its threads
+            dds = {int(t): _comm(pid, t) for t in os.listdir(f"/proc/{pid}/task")
+                   if _comm(pid, t).startswith("dds.")}  # Fast DDS names its threads
+            fifo = {t: n for t, n in dds.items() if MIDDLEWARE_FIFO.fullmatch(n)}
             if os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp":
-                assert dds  # the middleware's threads (receive, discovery, writer)...
-            for tid in dds:  # ...keep the normal scheduler, at a higher weight
-                assert os.sched_getscheduler(tid) == os.SCHED_OTHER, _comm(pid, tid)
-                assert _nice(pid, tid) == MIDDLEWARE_NICE, _comm(pid, tid)
+                # its receive threads and its event thread...
+                assert any(n.startswith(("dds.shm.", "dds.udp.")) for n in fifo.values())
+                assert any(n.startswith("dds.ev.") for n in fifo.values()), dds
+                assert set(dds) - set(fifo), dds  # ...and others (watchdog, sender)
+            for tid, name in dds.items():
+                if tid in fifo:  # just below the executor's thread
+                    assert os.sched_getscheduler(tid) == os.SCHED_FIFO, name
+                    assert os.sched_getparam(tid).sched_priority == 6, name
+                else:  # the normal scheduler, at a higher weight
+                    assert os.sched_getscheduler(tid) == os.SCHED_OTHER, name
+                    assert _nice(pid, tid) == MIDDLEWARE_NICE, name
+            assert proc.wait_for_output(f"6 for {len(fifo)} of the middleware's threads",
+                                        30.0), proc.output()
         else:
             assert proc.wait_for_output("cannot use SCHED_FIFO priority 7", 30.0), \
                 proc.output()

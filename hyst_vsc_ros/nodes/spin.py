@@ -43,7 +43,7 @@ from ..experiment import ConfigError
 from ..progress import stdout_gone
 from .parameters import check_param_rules
 from .ros_args import check_ros_args, usage, wants_help
-from .scheduling import MIDDLEWARE_NICE, renice_other_threads, set_fifo_priority
+from .scheduling import apply_rt_priority
 
 __all__ = ["EXECUTOR_ENV", "EXECUTORS", "freeze_start_heap", "ignore_late_signals",
            "make_executor", "run_node", "run_nodes", "stop_on_signals"]
@@ -95,15 +95,11 @@ def _apply_rt_priority(node: Node) -> None:
     priority = int(node.get_parameter("rt_priority").value)
     if priority <= 0:
         return
-    why = set_fifo_priority(priority)
-    if why is not None:
-        node.get_logger().warn(f"{why}; running with the normal scheduler")
-        return
-    why = renice_other_threads(MIDDLEWARE_NICE)
-    node.get_logger().info(f"SCHED_FIFO priority {priority} for the executor's thread; the "
-                           "middleware's threads keep the normal scheduler"
-                           + (f", at nice {MIDDLEWARE_NICE}" if why is None else
-                              f" ({why})"))
+    applied, line = apply_rt_priority(priority)
+    if applied:
+        node.get_logger().info(line)
+    else:
+        node.get_logger().warn(line)
 
 
 def _refuse_args(argv: list[str], name: str, doc: str, stray_ok: bool = False,
