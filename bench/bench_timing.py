@@ -45,8 +45,8 @@ verdict.  ``--repeat N`` makes N whole runs in a row and adds, per target, the m
 and ranges of the nodes and the floor, the runs that met it and the verdict of the
 medians.  ``--rt-priority P``: every process of the loop (floors, skeleton, nodes; not
 the probe) runs its executor's thread under SCHED_FIFO at P once its node exists, as a
-node's ``rt_priority`` does (``hyst_vsc_ros.nodes.scheduling``: the middleware's threads
-keep the normal scheduler, at nice -10); the figures are then those of a
+node's ``rt_priority`` does (``hyst_vsc_ros.nodes.scheduling``: Fast DDS's receive and
+event threads at P - 1, its other threads at nice -10); the figures are then those of a
 real-time set-up, floors included.  ``--cpu-dma-latency US`` holds
 ``/dev/cpu_dma_latency`` at US µs for the run (PM QoS, as cyclictest does; with 0 an idle
 CPU polls instead of halting, so a woken process need not wait for its CPU to wake; it
