@@ -293,3 +293,48 @@ def test_a_node_process_spins_with_its_start_up_heap_frozen():
                          text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["frozen"], out.stdout + out.stderr
+
+
+#: Runs a command without CAP_SYS_NICE (util-linux ``setpriv``): SCHED_FIFO refused.
+NO_SYS_NICE = ["setpriv", "--bounding-set", "-sys_nice", "--inh-caps", "-sys_nice"]
+
+
+def _refused_here() -> bool:
+    """True when a child started with :data:`NO_SYS_NICE` may not use SCHED_FIFO."""
+    import shutil
+
+    if shutil.which("setpriv") is None:
+        return False
+    done = subprocess.run([*NO_SYS_NICE, sys.executable, "-c", TRY_FIFO], capture_output=True,
+                          text=True)
+    return done.returncode == 0 and done.stdout.strip() == "no"
+
+
+@pytest.mark.ros
+@needs_fifo
+def test_a_node_that_may_not_use_sched_fifo_warns_and_runs_with_the_normal_scheduler(tmp_path):
+    """The refused path for real: no thread of the process gets SCHED_FIFO (neither the
+    executor's nor the middleware's), the node says why, runs on and stops with 0."""
+    pytest.importorskip("rclpy")
+    from ros_helpers import FIG3, PY, NodeProcess, unique_ns
+
+    if not _refused_here():
+        pytest.skip("cannot start a process without CAP_SYS_NICE here (setpriv)")
+    ns = unique_ns("rt_refused")
+    argv = [*NO_SYS_NICE, PY, "-m", "hyst_vsc_ros.nodes.controller_node", "--ros-args",
+            "-r", f"__ns:={ns}", "--params-file", str(FIG3), "-p", "rt_priority:=7"]
+    proc = NodeProcess("controller", tmp_path, ns=ns, argv=argv)
+    try:
+        assert proc.wait_for_output("cannot use SCHED_FIFO priority 7: Operation not "
+                                    "permitted", 30.0), proc.output()
+        assert proc.wait_for_output("controller (nominal", 30.0), proc.output()
+        pid = proc.popen.pid  # setpriv execs the interpreter: the same process
+        tasks = os.listdir(f"/proc/{pid}/task")
+        assert any(_comm(pid, t).startswith("dds.") for t in tasks) or os.environ.get(
+            "RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp"
+        for tid in tasks:
+            assert os.sched_getscheduler(int(tid)) == os.SCHED_OTHER, _comm(pid, tid)
+        assert "running with the normal scheduler" in proc.output()
+        assert "for the executor's thread" not in proc.output()  # no success line
+    finally:
+        assert proc.stop() == 0, proc.output()
