@@ -30,8 +30,8 @@ from collections.abc import Callable
 __all__ = ["MIDDLEWARE_FIFO", "MIDDLEWARE_NICE", "apply_rt_priority", "fifo_middleware_threads",
            "middleware_priority", "renice_other_threads", "set_fifo_priority", "threads"]
 
-#: The nice value the other threads of a process get with ``rt_priority`` > 0 (the
-#: middleware's receive threads: each message passes one before the executor sees it).
+#: The nice value the other threads of a process get with ``rt_priority`` > 0 (rclpy's,
+#: and the middleware's that :data:`MIDDLEWARE_FIFO` leaves out).
 MIDDLEWARE_NICE = -10
 #: The threads (by the name Fast DDS gives them) that get ``SCHED_FIFO`` just below the
 #: executor's thread: the receive threads of its transports and its event thread.  Not
