@@ -10,7 +10,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from hyst_vsc_ros.nodes.start_gate import GRACE_S, outputs_ready
+from hyst_vsc_ros.nodes.start_gate import GRACE_S, late_note, missing_readers, outputs_ready
 
 NS = "/run"
 
@@ -60,3 +60,25 @@ def test_after_the_grace_the_named_readers_that_are_there_suffice():
     assert _ready(_Graph(), {"plant"}, GRACE_S)  # nobody reads it: nothing to wait for
     g.matched = 0  # but a named reader that is there must have matched
     assert not _ready(g, {"controller", "recorder"}, 100 * GRACE_S)
+
+
+def _missing(graph: _Graph, required: set[str]) -> list[str]:
+    return missing_readers(graph, graph.publisher(), frozenset(required))
+
+
+def test_the_connected_line_names_what_a_node_started_without():
+    """Past the grace a node says which named readers it started without and how many
+    readers its writer had not matched; before it, or with nothing missing, nothing."""
+    g = _Graph(readers=[("controller", NS), ("stranger", NS)], matched=1)
+    topic = f"{NS}/joint_states"
+    assert _missing(g, {"controller", "recorder"}) == [f"recorder reading {topic}",
+                                                       f"1 unmatched reader of {topic}"]
+    assert late_note(GRACE_S, _missing(g, {"controller", "recorder"})) == (
+        f" (after {GRACE_S:g} s: starting without recorder reading {topic}, "
+        f"1 unmatched reader of {topic})")
+    assert late_note(GRACE_S - 0.01, ["anything"]) == ""  # before the grace: not late
+    g.matched = 2
+    assert _missing(g, {"controller"}) == []
+    assert late_note(100 * GRACE_S, _missing(g, {"controller"})) == ""  # all there: no note
+    assert _missing(_Graph(readers=[("a", NS), ("b", NS), ("c", NS)]), set()) == [
+        f"3 unmatched readers of {topic}"]

@@ -28,7 +28,14 @@ from .graph_guard import GUARD_PERIOD_S, find_second_system
 from .parameters import NodeParameters, log_values
 from .qos import control_qos
 from .spin import run_node
-from .start_gate import follow_run_end, outputs_ready, required_readers, use_sim_time
+from .start_gate import (
+    follow_run_end,
+    missing_readers,
+    note_waiting,
+    outputs_ready,
+    required_readers,
+    use_sim_time,
+)
 from .start_gate import late_note as _late_note
 
 __all__ = ["ActuatorNode", "main", "region_code"]
@@ -125,17 +132,24 @@ class ActuatorNode(Node):
     def _on_gate(self) -> None:
         """Announce the initial state once the outputs reach their readers."""
         waited = time.monotonic() - self._gate_start
-        if not (self._clock_seen and self.subscription.get_publisher_count() > 0
-                and outputs_ready(self, self.state_publisher, self._need_state, waited)
-                and outputs_ready(self, self.u_publisher, self._need_u, waited)):
+        outputs = ((self.state_publisher, self._need_state), (self.u_publisher, self._need_u))
+        has_v = self.subscription.get_publisher_count() > 0
+        if not (self._clock_seen and has_v
+                and all(outputs_ready(self, pub, need, waited) for pub, need in outputs)):
+            note_waiting(self, waited, [
+                "" if self._clock_seen else f"the plant's {topics.CLOCK}",
+                "" if has_v else f"a publisher of {self.subscription.topic_name} (the "
+                "controller)",
+                *(w for pub, need in outputs for w in missing_readers(self, pub, need))])
             return
+        missing = [w for pub, need in outputs for w in missing_readers(self, pub, need)]
         self._gate.cancel()
         self.destroy_timer(self._gate)
         self._publish_state(math.nan)
         # the matched events of the readers the gate counted may still be queued
         self._announced_to = max(self._state_matches,
                                  self.state_publisher.get_subscription_count())
-        self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited)}: "
+        self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited, missing)}: "
                                f"initial state published")
 
     def _on_v(self, msg: Float64) -> None:

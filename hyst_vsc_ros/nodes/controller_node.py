@@ -40,7 +40,14 @@ from .graph_guard import GUARD_PERIOD_S, find_second_system, second_node, strang
 from .parameters import NodeParameters, log_values
 from .qos import control_qos, diagnostics_qos
 from .spin import run_node
-from .start_gate import follow_run_end, outputs_ready, required_readers, use_sim_time
+from .start_gate import (
+    follow_run_end,
+    missing_readers,
+    note_waiting,
+    outputs_ready,
+    required_readers,
+    use_sim_time,
+)
 from .start_gate import late_note as _late_note
 from .timing import PeriodStats
 
@@ -56,7 +63,7 @@ class ControllerNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         """``node_kwargs`` go to :class:`rclpy.node.Node` (namespace, context, overrides)."""
         super().__init__("controller", **node_kwargs)
-        self.params = NodeParameters(self, "controller", apply=self._apply)
+        self.params = NodeParameters(self, "controller", apply=self._apply, build=False)
         p = self.params.values
         self.sim = p["clock"] == "sim"
         if self.sim and float(p["control_rate_hz"]) != float(p["plant_rate_hz"]):
@@ -67,7 +74,17 @@ class ControllerNode(Node):
             use_sim_time(self)
         self.event_driven = self.sim or p["control_trigger"] == "event"
         self.period_ns = round(1e9 / float(p["control_rate_hz"]))
-        # the law was built once, by the start-up check
+        # the reader first, before the law is built (seconds on a cold numba cache): a
+        # controller in the graph reads joint_states (start_gate); a state that comes
+        # before the gate opens is held (sim: every one; wall: the newest) and answered
+        # then.  sim: every state is answered (the plant waits for each); wall: only the
+        # newest matters -- answering a backlog of old ones would add their delay
+        self._open = False
+        self._early: deque[tuple[bytes, int]] = deque(maxlen=None if self.sim else 1)
+        self.subscription = self.create_subscription(
+            JointState, topics.JOINT_STATES, self._on_joint_state,
+            control_qos(depth=topics.DEPTH_CONTROL if self.sim else 1), raw=True)
+        self.params.build()  # the start-up check builds the law (ConfigError: exit 2)
         try:
             self.step = ControlStep(self.params.built, float(p["initial.v"]),
                                     stale_limit=self._stale_limit(p), **step_limits(p))
@@ -95,7 +112,6 @@ class ControllerNode(Node):
         recorder = bool(p["wait_for_recorder"])
         self._need_v = required_readers(["actuator"], recorder)
         self._need_diag = required_readers([], recorder)
-        self.subscription = None
         self.timer = None
         self.timing = PeriodStats(self.period_ns * 1e-9)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -116,7 +132,7 @@ class ControllerNode(Node):
 
     # -------------------------------------------------------------- start
     def _on_gate(self) -> None:
-        """Subscribe to ``joint_states`` once ``v`` and the diagnostics reach their readers."""
+        """Answer ``joint_states`` once ``v`` and the diagnostics reach their readers."""
         waited = time.monotonic() - self._gate_start
         found = find_second_system(self, ((topics.JOINT_STATES, "plant"),
                                           (topics.V, "controller"), *self._clock_owner))
@@ -124,27 +140,29 @@ class ControllerNode(Node):
             self._stop(f"{found}; refusing to start (run each system in a namespace or "
                        "a ROS_DOMAIN_ID of its own: docs/ros-guide.md)")
             return
-        if not (outputs_ready(self, self.v_publisher, self._need_v, waited)
-                and outputs_ready(self, self.diag_publisher, self._need_diag, waited)):
+        outputs = ((self.v_publisher, self._need_v), (self.diag_publisher, self._need_diag))
+        if not all(outputs_ready(self, pub, need, waited) for pub, need in outputs):
+            note_waiting(self, waited, [w for pub, need in outputs
+                                        for w in missing_readers(self, pub, need)])
             return
+        missing = [w for pub, need in outputs for w in missing_readers(self, pub, need)]
         self._gate.cancel()
         self.destroy_timer(self._gate)
-        # sim: every state is answered (the plant waits for each); wall: only the newest
-        # state matters -- answering a backlog of old ones would add their delay
-        depth = topics.DEPTH_CONTROL if self.sim else 1
-        self.subscription = self.create_subscription(
-            JointState, topics.JOINT_STATES, self._on_joint_state, control_qos(depth=depth),
-            raw=True)
+        self._open = True
         if not self.event_driven:
             self.timer = self.create_timer(self.period_ns * 1e-9, self._on_timer)
-        self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited)}; "
+        self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited, missing)}; "
                                + ("one v per joint state" if self.event_driven else
-                                  f"timer at {1e9 / self.period_ns:g} Hz"))
+                                  f"timer at {1e9 / self.period_ns:g} Hz")
+                               + (f"; answering {len(self._early)} state(s) that came "
+                                  "before" if self._early else ""))
+        while self._early and not self.exit_code:
+            self._take_state(*self._early.popleft())
 
     def _on_guard(self) -> None:
         """Running: a second controller or v publisher stops the node; a second publisher
         of ``joint_states`` makes every state untrusted (held, counted) while it is there."""
-        if self.subscription is None:
+        if not self._open:
             return
         found = (second_node(self) or strangers(self, topics.V, "controller")
                  or (self.sim and strangers(self, topics.CLOCK, "plant")))
@@ -172,6 +190,13 @@ class ControllerNode(Node):
 
     # -------------------------------------------------------------- callbacks
     def _on_joint_state(self, raw: bytes) -> None:
+        if not self._open:  # answered once the gate opens (its outputs reach the readers)
+            self._early.append((raw, self._steady.now().nanoseconds))
+            return
+        self._take_state(raw)
+
+    def _take_state(self, raw: bytes, rx_ns: int | None = None) -> None:
+        """One joint state (raw CDR), received at ``rx_ns`` (steady clock; None: now)."""
         # raw CDR: the three numbers a step needs, without building the whole message
         try:
             stamp_ns, x1, x2 = read_joint(raw, topics.JOINT_NAME, nameless=self.nameless)
@@ -190,7 +215,8 @@ class ControllerNode(Node):
         if why:
             self._reject_state(why)
             return
-        self.state = ((x1, x2), stamp, self._steady.now().nanoseconds)
+        self.state = ((x1, x2), stamp, self._steady.now().nanoseconds if rx_ns is None
+                      else rx_ns)
 
     def _reject_state(self, why: str) -> None:
         """A message not taken as a state: no step (in sim mode an answer to it would

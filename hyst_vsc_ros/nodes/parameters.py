@@ -69,9 +69,6 @@ LIVE: dict[str, frozenset[str]] = {
 _PARAM_TYPE = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
                str: ParameterType.PARAMETER_STRING, bool: ParameterType.PARAMETER_BOOL}
 
-_PARAM_TYPE = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
-               str: ParameterType.PARAMETER_STRING, bool: ParameterType.PARAMETER_BOOL}
-
 
 def descriptor(spec: ParamSpec, read_only: bool) -> ParameterDescriptor:
     """The ROS descriptor of one parameter spec (type from its default)."""
@@ -206,6 +203,10 @@ class NodeParameters:
     apply : callable, optional
         ``apply(values, changed)`` after a change was accepted (both are dicts);
         :attr:`built` then holds the object validation built from ``values``.
+    build : bool
+        Validate (build) the start-up values now (default); False: the node calls
+        :meth:`build` itself, e.g. after creating its readers (the controller: building
+        its law compiles numba kernels on a cold cache, seconds).
 
     Attributes
     ----------
@@ -217,13 +218,14 @@ class NodeParameters:
     Raises
     ------
     ConfigError
-        If the start-up values (defaults, ``-p``, ``--params-file``) are invalid.
+        If the start-up values (defaults, ``-p``, ``--params-file``) are invalid (with
+        ``build=False``: a wrong type or range here, the rest from :meth:`build`).
     """
 
     def __init__(self, node: Node, kind: str, *, dynamic: Iterable[str] | None = None,
                  validate: Callable[[dict[str, Any]], Any] | None = None,
-                 apply: Callable[[dict[str, Any], dict[str, Any]], None] | None = None
-                 ) -> None:
+                 apply: Callable[[dict[str, Any], dict[str, Any]], None] | None = None,
+                 build: bool = True) -> None:
         self.node = node
         self.kind = kind
         self.names: tuple[str, ...] = tuple(experiment.NODE_PARAMS[kind])
@@ -242,10 +244,18 @@ class NodeParameters:
             except Exception as err:  # rclpy: InvalidParameterTypeException / ValueException
                 raise ConfigError(f"{name}: {err}") from None
         self.values: dict[str, Any] = {n: node.get_parameter(n).value for n in self.names}
-        self.built: Any = self._validate(dict(self.values))
+        self.built: Any = None
+        if build:
+            self.build()
         node.add_pre_set_parameters_callback(self._pre_set)
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._post_set)
+
+    def build(self) -> Any:
+        """Validate the current values and keep what that built (:attr:`built`); raises
+        :class:`ConfigError` naming the rule."""
+        self.built = self._validate(dict(self.values))
+        return self.built
 
     # ---------------------------------------------------------------- callbacks
     def _pre_set(self, params: list[Parameter]) -> list[Parameter]:

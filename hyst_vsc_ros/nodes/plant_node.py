@@ -38,7 +38,14 @@ from .graph_guard import GUARD_PERIOD_S, find_second_system
 from .parameters import NodeParameters, log_values
 from .qos import clock_qos, control_qos
 from .spin import run_node
-from .start_gate import RECORDER_NODE, outputs_ready, required_readers, use_sim_time
+from .start_gate import (
+    RECORDER_NODE,
+    missing_readers,
+    note_waiting,
+    outputs_ready,
+    required_readers,
+    use_sim_time,
+)
 from .start_gate import late_note as _late_note
 from .timing import PeriodStats
 
@@ -83,7 +90,6 @@ class PlantNode(Node):
         self.rtf = float(p["real_time_factor"])
         self.step_timeout = float(p["step_timeout"])
         self._advance = make_zoh(self.plant, self.period, self.dt)
-        self._advance(self.x, 0.0)  # numba loads (or compiles) the kernel now, not in step 1
         #: sim: the index of the last state, at t = experiment.duration (as offline);
         #: duration 0: open-ended (until the node is stopped)
         duration = float(p["experiment.duration"])
@@ -131,7 +137,6 @@ class PlantNode(Node):
                 QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._gate_start = time.monotonic()
         self._last_clock_pub = 0.0
         self.timing = PeriodStats(self.period)
         self._rhs = self.plant.two_state_rhs() if self.plant.n == 2 else None
@@ -150,6 +155,10 @@ class PlantNode(Node):
                    {"x1": self.x[0], "x2": self.x[1], "plant_rate_hz": p["plant_rate_hz"],
                     "integration_step": self.dt, "seed": p["seed"], "clock": p["clock"],
                     "real_time_factor": self.rtf, "step_timeout": self.step_timeout})
+        # last, once its readers exist (start_gate): numba loads (or, on a cold cache,
+        # compiles) the kernel now, not in step 1
+        self._advance(self.x, 0.0)
+        self._gate_start = time.monotonic()
 
     # -------------------------------------------------------------- start
     def _on_recorder_status(self, msg: String) -> None:
@@ -197,17 +206,15 @@ class PlantNode(Node):
         if self.sim and waited - self._last_clock_pub >= _GATE_PERIOD_S:
             self._last_clock_pub = waited  # t = 0 until the start, so nodes see the clock
             self.clock_publisher.publish(ClockMsg())
-        if not (math.isfinite(self.u) and self._recorder_ready
-                and outputs_ready(self, self.publisher, self._need_states, waited)):
-            if waited > 5.0:
-                self.get_logger().info(
-                    "waiting for " + ", ".join(w for w, ok in (
-                        ("the actuator's initial state", math.isfinite(self.u)),
-                        ("the recorder", self._recorder_ready),
-                        ("the readers of joint_states", outputs_ready(
-                            self, self.publisher, self._need_states, waited))) if not ok),
-                    throttle_duration_sec=5.0)
+        readers_ok = outputs_ready(self, self.publisher, self._need_states, waited)
+        if not (math.isfinite(self.u) and self._recorder_ready and readers_ok):
+            note_waiting(self, waited, [
+                "" if math.isfinite(self.u) else "the actuator's initial state",
+                "" if self._recorder_ready else "the recorder to be ready",
+                *([] if readers_ok else
+                  missing_readers(self, self.publisher, self._need_states))])
             return
+        missing = missing_readers(self, self.publisher, self._need_states)
         self.k = 0
         self._t0_wall = time.monotonic()
         if self.sim:
@@ -223,7 +230,7 @@ class PlantNode(Node):
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(self.period, self._on_timer)
             self._publish(self._t_last)
-        self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited)}: the "
+        self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited, missing)}: the "
                                f"loop starts at x0 with u = {self.u:.6g} "
                                f"({'sim' if self.sim else 'wall'} clock)")
 

@@ -5,19 +5,26 @@ A DDS sample published before the writer has matched a reader is lost for that r
 the recorder, each node opens its input only when its outputs are connected
 (docs/clock-modes.md, "Start"):
 
-* controller: subscribes ``joint_states`` once ``v`` has matched the actuator (and
-  ``v``, ``controller/diagnostics`` the recorder, with ``wait_for_recorder``);
+* controller: answers ``joint_states`` once ``v`` has matched the actuator (and
+  ``v``, ``controller/diagnostics`` the recorder, with ``wait_for_recorder``); a state
+  that comes before is held until then;
 * actuator: publishes its initial state on ``actuator/state`` (``t_state`` NaN) once
   that topic has matched the plant (and the recorder), its ``v`` subscription has
   matched a publisher and, in sim mode, it has seen the plant's ``/clock``;
 * plant: publishes x0 once ``joint_states`` has matched the controller (and the
   recorder), and it has received the actuator's initial state (which gives u0).
 
+Every node creates its readers as it appears in the graph, before its slow start-up
+work (on a cold numba cache the controller compiles its law for seconds), and its
+outputs only after it: a node in the graph reads what it will read, and the node that
+waits for its outputs waits while it starts.
+
 :func:`outputs_ready` is the test for one publisher: the named nodes read the topic
 (ROS graph) and every reader the graph knows has matched the writer.  A reader that
-never matches (incompatible QoS), or a named node that never comes, would block the
-start: after ``grace`` seconds the named readers that are there suffice (the nodes say
-so in their "connected after" line).
+never matches (incompatible QoS), a named node that never comes, or one that is there
+and reads another topic (remapped) would block the start: after ``grace`` seconds the
+named readers that are there suffice, and the node names in its "connected" line what
+it started without (:func:`missing_readers`, :func:`late_note`).
 """
 
 from __future__ import annotations
@@ -28,19 +35,53 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-__all__ = ["GRACE_S", "RECORDER_NODE", "follow_run_end", "late_note", "outputs_ready",
-           "required_readers", "use_sim_time"]
+__all__ = ["GRACE_S", "RECORDER_NODE", "WAIT_NOTE_S", "follow_run_end", "late_note",
+           "missing_readers", "note_waiting", "outputs_ready", "required_readers",
+           "use_sim_time"]
 
 #: Name of the recorder node (in the run's namespace).
 RECORDER_NODE = "recorder"
 #: Wall seconds after which a node starts with the readers that are there.
 GRACE_S = 10.0
+#: Wall seconds of waiting after which a node says what it waits for (every 5 s).
+WAIT_NOTE_S = 5.0
 
 
-def late_note(waited: float) -> str:
-    """What a node adds to its "connected" line when it stopped waiting for its readers."""
-    return (f" (after {GRACE_S:g} s without every reader: starting with those there are)"
-            if waited >= GRACE_S else "")
+def late_note(waited: float, missing: Iterable[str]) -> str:
+    """What a node adds to its "connected" line when it stopped waiting for readers:
+    ``missing`` (:func:`missing_readers` of its outputs), '' before the grace or if
+    nothing is missing."""
+    missing = list(missing)
+    if waited < GRACE_S or not missing:
+        return ""
+    return f" (after {GRACE_S:g} s: starting without {', '.join(missing)})"
+
+
+def missing_readers(node: Node, publisher: Any, required: frozenset[str]) -> list[str]:
+    """What ``publisher`` lacks for :func:`outputs_ready` before its grace, in words:
+    each named node that reads no such topic (``controller reading /joint_states``) and
+    the readers the writer has not matched (``1 unmatched reader of /v``)."""
+    topic = publisher.topic_name
+    try:
+        infos = node.get_subscriptions_info_by_topic(topic)
+    except Exception:  # graph query failed (shutting down)
+        return []
+    ns = node.get_namespace()
+    names = {i.node_name for i in infos if i.node_namespace == ns}
+    out = [f"{name} reading {topic}" for name in sorted(required - names)]
+    unmatched = len(infos) - publisher.get_subscription_count()
+    if unmatched > 0:
+        out.append(f"{unmatched} unmatched reader{'s' if unmatched > 1 else ''} of {topic}")
+    return out
+
+
+def note_waiting(node: Node, waited: float, waiting_for: Iterable[str]) -> None:
+    """After :data:`WAIT_NOTE_S`, one INFO line every 5 s naming what the node's start
+    still waits for (nothing if ``waiting_for`` is empty)."""
+    items = [w for w in waiting_for if w]
+    if waited > WAIT_NOTE_S and items:
+        node.get_logger().info(f"waiting {waited:.1f} s for " + ", ".join(items),
+                               throttle_duration_sec=5.0)
 
 
 def required_readers(nodes: Iterable[str], wait_for_recorder: bool) -> frozenset[str]:
@@ -49,7 +90,7 @@ def required_readers(nodes: Iterable[str], wait_for_recorder: bool) -> frozenset
 
 
 def outputs_ready(node: Node, publisher: Any, required: frozenset[str],
-                  waited: float = 0.0, grace: float = GRACE_S) -> bool:
+                  waited: float = 0.0, grace: float | None = None) -> bool:
     """True when ``publisher`` has matched its readers (module docstring).
 
     Parameters
@@ -60,9 +101,10 @@ def outputs_ready(node: Node, publisher: Any, required: frozenset[str],
     required : frozenset of str
         Node names (in ``node``'s namespace) that must read the topic.
     waited : float
-        Wall seconds this node has waited so far; past ``grace`` only the required
-        readers must have matched.
+        Wall seconds this node has waited so far; past ``grace`` (default
+        :data:`GRACE_S`) only the required readers that are there must have matched.
     """
+    grace = GRACE_S if grace is None else grace
     try:
         infos = node.get_subscriptions_info_by_topic(publisher.topic_name)
     except Exception:  # graph query failed (shutting down)
