@@ -29,7 +29,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     ParameterType,
 )
-from rclpy.duration import Duration
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, String
@@ -38,6 +38,7 @@ from .. import experiment, topics
 from ..core.excitation import ExcitationError, ExcitationSpec, excitation
 from ..core.hysteresis import PARAM_NAMES
 from ..core.uncertainty import OFFSET_KEYS, SLOPE_KEYS
+from .acks import AckWait
 from .parameters import _coerce_overrides, _overrides, as_double, descriptor
 from .qos import control_qos
 from .spin import run_node
@@ -51,7 +52,8 @@ _DEFAULT = ExcitationSpec()
 _GATE_PERIOD_S = 0.02
 #: How long the node waits, once the sequence is out, for its readers to acknowledge
 #: it before it leaves: a reliable writer destroyed earlier takes the samples still
-#: on their way with it (the last ones, on a loaded machine).
+#: on their way with it (the last ones, on a loaded machine).  The wait does not block
+#: the executor (:class:`.acks.AckWait`): Ctrl-C ends it at once.
 ACK_TIMEOUT_S = 10.0
 #: name -> (default, description, lo, hi); doubles unless the default is an int or str
 _OWN: dict[str, tuple[Any, str, float, float]] = {
@@ -135,8 +137,11 @@ class ExciterNode(Node):
         self.get_logger().info(f"excitation {text}: {len(self.v)} samples")
         self._need = required_readers(["actuator"], bool(values["wait_for_recorder"]))
         self._gate_start = time.monotonic()
-        self._gate = self.create_timer(_GATE_PERIOD_S, self._on_gate)
+        # wall periods: with use_sim_time the node clock (the samples' clock) is /clock
+        self._gate = self.create_timer(_GATE_PERIOD_S, self._on_gate,
+                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._timer = None
+        self._acks: AckWait | None = None
 
     def _on_gate(self) -> None:
         waited = time.monotonic() - self._gate_start
@@ -159,18 +164,25 @@ class ExciterNode(Node):
         if self.k == len(self.v):
             self._timer.cancel()
             self.get_logger().info(f"done: {self.k} samples published")
-            # the latched spec too: it lives only as long as this process does
-            for pub, what in ((self.publisher, "the sequence"),
-                              (self.spec_publisher, "the spec")):
-                if not pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
-                    self.get_logger().warn(
-                        f"not every reader of {pub.topic_name} acknowledged {what} within "
-                        f"{ACK_TIMEOUT_S:g} s: its last samples may not have reached them")
-            self.finished = True
+            # the latched spec too: it lives only as long as this process does; the
+            # executor serves services, parameters and Ctrl-C meanwhile
+            self._acks = AckWait(self, ((self.publisher, "the sequence"),
+                                        (self.spec_publisher, "the spec")),
+                                 ACK_TIMEOUT_S, self._on_acked)
+
+    def _on_acked(self, unacked: list[tuple[Any, str]]) -> None:
+        for pub, what in unacked:
+            self.get_logger().warn(
+                f"not every reader of {pub.topic_name} acknowledged {what} within "
+                f"{ACK_TIMEOUT_S:g} s: its last samples may not have reached them")
+        self.finished = True
 
     def destroy_node(self) -> None:
-        if not self.finished:
+        if not self.finished and self.k < len(self.v):
             self.get_logger().warn(f"stopped after {self.k} of {len(self.v)} samples")
+        elif not self.finished:
+            self.get_logger().warn("stopped before every reader acknowledged the sequence: "
+                                   "its last samples may not have reached them")
         super().destroy_node()
 
 

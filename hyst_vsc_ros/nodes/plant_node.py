@@ -24,7 +24,6 @@ from typing import Any
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
@@ -34,6 +33,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
 from .. import experiment, topics
 from ..core.plants import integrate_zoh, make_zoh, rk4_two_state, substeps
+from .acks import AckWait
 from .graph_guard import GUARD_PERIOD_S, find_second_system
 from .parameters import NodeParameters, log_values
 from .qos import clock_qos, control_qos
@@ -96,6 +96,7 @@ class PlantNode(Node):
         self.last_k = round(duration / self.period) if duration > 0 else None
         self.done = False
         self.finished = False  # the run is over and the node exits (exit_when_done)
+        self._acks: AckWait | None = None  # the wait for the last acknowledgements
         self.exit_when_done = bool(p["exit_when_done"])
         self.duration = duration
         self._t_done: float | None = None
@@ -246,7 +247,7 @@ class PlantNode(Node):
             elif self.k >= 0:
                 self.get_logger().info("the actuator (re)joined")
             return
-        if not self.sim or self.k < 0:
+        if not self.sim or self.k < 0 or self.done:
             return
         if self._waiting and round(t_state * 1e9) == self.k * self.period_ns:
             if math.isfinite(u):
@@ -394,11 +395,12 @@ class PlantNode(Node):
         if not self.exit_when_done:
             return
         self.timer.cancel()
-        deadline = time.monotonic() + 2.0
-        for pub in (self.status_publisher, self.clock_publisher, self.publisher):
-            left = deadline - time.monotonic()
-            if pub is not None and left > 0:
-                pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+        # without blocking the executor (Ctrl-C, services meanwhile)
+        self._acks = AckWait(self, ((self.status_publisher, "the status"),
+                                    (self.clock_publisher, "the clock"),
+                                    (self.publisher, "the last state")), 2.0, self._exit)
+
+    def _exit(self, unacked: list[tuple[Any, str]]) -> None:
         self.get_logger().info("the run is over; exiting (exit_when_done)")
         self.finished = True
 

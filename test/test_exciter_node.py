@@ -1,0 +1,70 @@
+"""The exciter node's end: it waits for its readers' acknowledgements without blocking.
+
+Its reader here is a process named ``actuator`` that stops itself (SIGSTOP) at the first
+sample it receives, so the rest of the sequence is never acknowledged: the exciter waits
+up to ``ACK_TIMEOUT_S`` for it, and a Ctrl-C meanwhile ends it at once, saying what may
+be lost.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import textwrap
+
+import pytest
+from ros_helpers import PY, START_S, NodeProcess, ProcessOutput, ros_env, unique_ns
+
+pytestmark = pytest.mark.ros
+
+_STOPPING_READER = textwrap.dedent('''
+    import os, signal, sys
+    import rclpy
+    from std_msgs.msg import Float64
+    from hyst_vsc_ros import topics
+    from hyst_vsc_ros.nodes.qos import control_qos
+    rclpy.init()
+    node = rclpy.create_node("actuator", namespace=sys.argv[1])
+    def first(msg):
+        print("got the first v; stopping", flush=True)
+        os.kill(os.getpid(), signal.SIGSTOP)
+    node.create_subscription(Float64, topics.V, first, control_qos())
+    print("reading v", flush=True)
+    try:
+        rclpy.spin(node)
+    except KeyboardInterrupt:
+        pass
+''')
+
+
+def test_ctrl_c_ends_the_wait_for_acknowledgements_at_once(tmp_path):
+    ns = unique_ns("exc")
+    reader = subprocess.Popen([PY, "-c", _STOPPING_READER, ns], env=ros_env(),
+                              stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, start_new_session=True)
+    reader_out = ProcessOutput(reader, reader.stdout, tmp_path / "reader.log")
+    exciter = None
+    try:
+        assert reader_out.wait_for(lambda: "reading v" in reader_out.text(), START_S), \
+            reader_out.text()
+        exciter = NodeProcess("exciter", tmp_path, ns=ns,
+                              params={"excitation.duration": 0.2})
+        assert exciter.wait_for_output("done: 200 samples published", START_S), \
+            exciter.output()
+        assert "got the first v" in reader_out.text()
+        # its reader is stopped: the wait for its acknowledgements lasts ACK_TIMEOUT_S,
+        # and the node is still serving its executor meanwhile
+        assert exciter.stop(signal.SIGINT, timeout=START_S) == 0, exciter.output()
+        log = exciter.output()
+        assert "stopped before every reader acknowledged the sequence" in log, log
+        assert "not every reader of" not in log, log  # ended by Ctrl-C, not the timeout
+    finally:
+        if exciter is not None:
+            exciter.stop()
+        reader.send_signal(signal.SIGCONT)
+        reader.send_signal(signal.SIGINT)
+        try:
+            reader.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            reader.kill()
+            reader.wait()
