@@ -35,6 +35,7 @@ from typing import Any
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -175,9 +176,13 @@ class RecorderNode(Node):
         for name in self._topic_list(options.topics):
             self._subscribe_or_defer(name)
         self._remote = RunParameters(self, RUN_NODES)
-        self._graph_timer = self.create_timer(_GRAPH_PERIOD_S, self._on_graph_timer)
+        # wall periods (steady clock): with use_sim_time the node clock is /clock, which
+        # stands at 0 until the loop starts -- and the loop waits for this node's "ready"
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._graph_timer = self.create_timer(_GRAPH_PERIOD_S, self._on_graph_timer,
+                                              clock=steady)
         self._flush_timer = self.create_timer(min(options.flush_period, 1.0),
-                                              self._on_flush_timer)
+                                              self._on_flush_timer, clock=steady)
         self._graph_poll()
 
     # ---------------------------------------------------------------- topics
@@ -460,10 +465,14 @@ class RecorderNode(Node):
         self._write_config(params)
 
     def _note_starting(self, starting: dict[str, float], now: float) -> None:
-        """One line for each node whose parameters the record waits for past the timeout."""
+        """One line for each node whose parameters the record waits for past the timeout
+        (none for one already named when its services did not answer in time)."""
+        noted = self._remote.noted()  # said so already when its services were slow
         for fqn, appeared in starting.items():
             if fqn not in self._noted_starting:
                 self._noted_starting.add(fqn)
+                if fqn in noted:
+                    continue
                 self.get_logger().info(
                     f"waiting for the parameters of {fqn}: in the graph for "
                     f"{now - appeared:.1f} s and not answering yet (starting: a first run "

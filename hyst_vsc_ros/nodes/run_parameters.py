@@ -46,6 +46,7 @@ class _Remote:
     names: list[str] = field(default_factory=list)
     values: dict[str, Any] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    noted: bool = False  # said once that it does not answer yet (since it appeared)
 
 
 class RunParameters:
@@ -79,6 +80,10 @@ class RunParameters:
     def missing(self) -> list[str]:
         return [r.fqn for r in self._remote.values() if r.values is None]
 
+    def noted(self) -> set[str]:
+        """Fully qualified names of the nodes already said to be starting (one line each)."""
+        return {r.fqn for r in self._remote.values() if r.noted}
+
     def starting(self) -> dict[str, float]:
         """Fully qualified name → the time it appeared, of the nodes that are in the graph
         with their parameter services but have not answered yet: they are starting (on a
@@ -98,7 +103,7 @@ class RunParameters:
         for remote in self._remote.values():
             is_present = remote.fqn in present
             if is_present and not remote.present:
-                remote.state, remote.appeared = "waiting", now
+                remote.state, remote.appeared, remote.noted = "waiting", now, False
             elif not is_present and remote.present and remote.state != "done":
                 remote.state = "absent"
             remote.present = is_present
@@ -109,8 +114,18 @@ class RunParameters:
             if remote.future.done():
                 self._on_response(remote, now)
             elif now - remote.since > _SERVICE_TIMEOUT_S:
-                self.node.get_logger().warn(f"no answer from {remote.fqn} parameter services "
-                                            f"within {_SERVICE_TIMEOUT_S:g} s; retrying")
+                # a node in the graph whose services do not answer is starting (it builds
+                # its objects before it spins: seconds, on a cold numba cache) -- or its
+                # reply was lost (a reply writer not matched yet drops it): ask again
+                if not remote.noted:
+                    remote.noted = True
+                    self.node.get_logger().info(
+                        f"waiting for the parameters of {remote.fqn}: in the graph for "
+                        f"{now - (remote.appeared or now):.1f} s, not answering yet "
+                        "(starting: a first run compiles the numerical kernels); asked "
+                        f"again every {_SERVICE_TIMEOUT_S:g} s until it answers")
+                else:
+                    self.node.get_logger().debug(f"no answer from {remote.fqn}; asking again")
                 remote.state = "waiting" if remote.present else "absent"
         if remote.state == "waiting" and remote.client.services_are_ready():
             remote.future = remote.client.list_parameters()  # all names, recursively
