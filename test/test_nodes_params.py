@@ -361,3 +361,52 @@ def test_period_stats_counts_rate_jitter_and_missed_periods():
     assert s["period_ms_p50"] == pytest.approx(1.0, abs=0.02)
     assert s["period_ms_max"] == pytest.approx(3.0)
     assert s["rate_hz"] == pytest.approx(999 / 1.001, rel=1e-3)
+
+
+class _Lines:
+    """A logger that keeps what it is told (severity, text)."""
+
+    def __init__(self) -> None:
+        self.lines: list[tuple[str, str]] = []
+
+    def __getattr__(self, severity: str):
+        return lambda text, **_kw: self.lines.append((severity, text))
+
+
+def test_a_wall_timer_much_faster_than_the_plant_is_warned_about(monkeypatch):
+    """A 1 kHz timer on a 10 Hz plant steps the law ``stale_periods`` times on each state,
+    then holds v on it as stale (such a run of config/fig3.yaml diverged within 1 s):
+    the controller warns at its start, and again when a live ``stale_periods`` makes
+    the combination so; a plant period within the stale limit, or an event-driven
+    controller, is not warned about."""
+    from rclpy.parameter import Parameter
+    from ros_helpers import ensure_rclpy
+
+    from hyst_vsc_ros.nodes.controller_node import ControllerNode, sampling_warning
+
+    base = {"clock": "wall", "control_trigger": "timer", "control_rate_hz": 1000.0,
+            "plant_rate_hz": 10.0, "stale_periods": 20}
+    text = sampling_warning(base)
+    assert text.startswith("control_rate_hz = 1000 is 100 times plant_rate_hz = 10: a "
+                           "joint state comes every 100 ms; the timer steps the law 20 "
+                           "times on it"), text
+    assert sampling_warning({**base, "plant_rate_hz": 50.0}) == ""  # 20 ms = the limit
+    assert sampling_warning({**base, "plant_rate_hz": 49.0}) != ""
+    assert sampling_warning({**base, "stale_periods": 100}) == ""
+    assert sampling_warning({**base, "control_trigger": "event"}) == ""
+    assert sampling_warning({**base, "clock": "sim"}) == ""
+
+    ensure_rclpy()
+    log = _Lines()
+    monkeypatch.setattr(ControllerNode, "get_logger", lambda self: log)
+    node = ControllerNode(namespace=unique_ns("rate"), parameter_overrides=[
+        Parameter(k, value=v) for k, v in base.items() if k != "stale_periods"])
+    try:
+        warned = [t for sev, t in log.lines if sev == "warn"]
+        assert warned == [text], log.lines
+        assert node.set_parameters([Parameter("stale_periods", value=100)])[0].successful
+        assert [t for sev, t in log.lines if sev == "warn"] == [text]  # fine now
+        assert node.set_parameters([Parameter("stale_periods", value=20)])[0].successful
+        assert [t for sev, t in log.lines if sev == "warn"] == [text, text]
+    finally:
+        node.destroy_node()

@@ -24,6 +24,7 @@ import copy
 import json
 import time
 from collections import deque
+from collections.abc import Mapping
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
@@ -51,10 +52,28 @@ from .start_gate import (
 from .start_gate import late_note as _late_note
 from .timing import PeriodStats
 
-__all__ = ["ControllerNode", "main"]
+__all__ = ["ControllerNode", "main", "sampling_warning"]
 
 _LAW_INDEPENDENT = frozenset({"stale_periods"})
 _GATE_PERIOD_S = 0.02
+
+
+def sampling_warning(p: Mapping[str, Any]) -> str:
+    """Why a wall-mode timer at ``control_rate_hz`` cannot act on fresh states from a
+    plant at ``plant_rate_hz`` ('' if it can): a new joint state comes less often than
+    the stale limit (``stale_periods`` periods), so the timer steps the law many times
+    on one state and then holds v on it as stale (docs/clock-modes.md, "Wall mode")."""
+    if p["clock"] != "wall" or p["control_trigger"] != "timer":
+        return ""
+    rate, plant_rate = float(p["control_rate_hz"]), float(p["plant_rate_hz"])
+    stale = int(p["stale_periods"])
+    if rate <= stale * plant_rate:
+        return ""
+    return (f"control_rate_hz = {rate:g} is {rate / plant_rate:.3g} times plant_rate_hz = "
+            f"{plant_rate:g}: a joint state comes every {1e3 / plant_rate:.3g} ms; the timer "
+            f"steps the law {stale} times on it (stale_periods) and then holds v on it as "
+            f"stale for the rest of that time; such a loop can diverge (give the plant "
+            "the controller's rate, or use control_trigger: event)")
 
 
 class ControllerNode(Node):
@@ -120,6 +139,9 @@ class ControllerNode(Node):
         self._guard = self.create_timer(GUARD_PERIOD_S, self._on_guard, clock=self._steady)
         follow_run_end(self)
         log_values(self, "controller (nominal models and bounds)", p)
+        self._sampling = sampling_warning(p)
+        if self._sampling:
+            self.get_logger().warn(self._sampling)
 
     @property
     def law(self) -> Any:
@@ -287,6 +309,10 @@ class ControllerNode(Node):
 
     def _apply(self, values: dict[str, Any], changed: dict[str, Any]) -> None:
         self.step.stale_limit = self._stale_limit(values)
+        sampling = sampling_warning(values)
+        if sampling and sampling != self._sampling:
+            self.get_logger().warn(sampling)
+        self._sampling = sampling
         if set(changed) <= _LAW_INDEPENDENT:
             return
         try:
