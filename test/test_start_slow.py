@@ -92,3 +92,29 @@ def test_a_controller_still_building_its_law_gets_x0_past_the_plants_grace(tmp_p
         for proc in procs:
             proc.stop()
         probe.close()
+
+
+def test_ctrl_c_while_the_controller_builds_its_law_is_answered_at_once(tmp_path):
+    """The build cannot be cut short (an exception raised into numba's compiler breaks
+    it), so the node says at once that it stops once started, then exits 0."""
+    import signal
+
+    ns = unique_ns("slowc")
+    release = tmp_path / "release"
+    script = tmp_path / "slow_controller.py"
+    script.write_text(_SLOW_CONTROLLER)
+    controller = NodeProcess("controller", tmp_path, ns=ns, argv=[
+        PY, str(script), str(release), "--ros-args", "-r", f"__ns:={ns}", "--params-file",
+        str(lockstep_config(tmp_path))])
+    try:
+        assert controller.wait_for_output("the build waits for the release", START_S), \
+            controller.output()
+        controller.popen.send_signal(signal.SIGINT)
+        assert controller.wait_for_output("controller: stopping as soon as it has started",
+                                          START_S), controller.output()
+        assert controller.running  # still building
+        release.touch()
+        assert controller.popen.wait(timeout=START_S) == 0, controller.output()
+        assert "Traceback" not in controller.output()
+    finally:
+        controller.stop()

@@ -46,7 +46,7 @@ from .ros_args import check_ros_args, usage, wants_help
 from .scheduling import MIDDLEWARE_NICE, renice_other_threads, set_fifo_priority
 
 __all__ = ["EXECUTOR_ENV", "EXECUTORS", "freeze_start_heap", "ignore_late_signals",
-           "make_executor", "run_node", "run_nodes", "stop_on_signals"]
+           "make_executor", "run_node", "run_nodes", "StopFlag", "stop_on_signals"]
 
 #: Environment variable selecting the executor of every node process.
 EXECUTOR_ENV = "HYST_VSC_EXECUTOR"
@@ -135,13 +135,26 @@ def _refuse_args(argv: list[str], name: str, doc: str, stray_ok: bool = False,
     return None
 
 
+class StopFlag(threading.Event):
+    """Set by SIGINT and SIGTERM (:func:`stop_on_signals`).  While :attr:`starting` names
+    a process whose nodes are being built (seconds on a cold numba cache, before any
+    loop looks at the flag), the first signal also says, on stderr, that it stops once
+    they are: an exception raised into numba's compiler would break it, not stop it."""
+
+    starting = ""
+
+
 @contextmanager
-def stop_on_signals() -> Iterator[threading.Event]:
-    """An event that SIGINT and SIGTERM set while in the block (rclpy's handlers are not
-    installed); the previous handlers are back after it."""
-    stop = threading.Event()
+def stop_on_signals() -> Iterator[StopFlag]:
+    """A :class:`StopFlag` that SIGINT and SIGTERM set while in the block (rclpy's
+    handlers are not installed); the previous handlers are back after it."""
+    stop = StopFlag()
 
     def on_signal(signum: int, frame: object) -> None:
+        if stop.starting and not stop.is_set():
+            os.write(2, f"{stop.starting}: stopping as soon as it has started (it is "
+                        "building its objects; a first run compiles the numerical "
+                        "kernels, seconds)\n".encode())
         stop.set()
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -193,9 +206,11 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args: list[str] | None =
         code = 0
         try:
             executor = make_executor()
+            stop.starting = name  # a signal now: said at once, acted on after the build
             for node in make_nodes():  # kept as each one exists (a generator: destroyed below
                 # even when a later one fails)
                 nodes.append(node)
+            stop.starting = ""
             ranked = [n for n in nodes if n.has_parameter("rt_priority")]
             if ranked:
                 _apply_rt_priority(ranked[0])
