@@ -460,3 +460,87 @@ def test_a_degraded_run_is_named_from_the_plant_status():
                                          "(> 10 %)"]
     assert degraded({"clock": "sim", "real_time_factor": 0.0, "sim_s": 5.0,
                      "wall_s": 100.0}) == []  # as fast as possible: no pace to miss
+
+
+class _Lines:
+    """A logger that keeps what it is told (severity, text)."""
+
+    def __init__(self) -> None:
+        self.lines: list[tuple[str, str]] = []
+
+    def __getattr__(self, severity: str):
+        return lambda text, **_kw: self.lines.append((severity, text))
+
+
+def test_a_strangers_status_saying_the_run_is_over_ends_nothing(tmp_path, monkeypatch):
+    """``{"done": true}`` on ``plant/status`` from another node (``ros2 topic pub``, a
+    second system) made every node with ``exit_when_done`` exit mid-run, 'the plant
+    says so', and the recorder finish its bag.  It is believed only when the plant of
+    the namespace alone publishes that topic."""
+    import json
+
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from ros_helpers import ensure_rclpy
+    from std_msgs.msg import String
+
+    from hyst_vsc_ros import topics
+    from hyst_vsc_ros.nodes.recorder_node import RecorderNode, RecorderOptions
+    from hyst_vsc_ros.nodes.start_gate import follow_run_end
+
+    ensure_rclpy()
+    ns = unique_ns("done")
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    log = _Lines()
+    follower = Node("actuator", namespace=ns,
+                    parameter_overrides=[Parameter("exit_when_done", value=True)],
+                    automatically_declare_parameters_from_overrides=True)
+    monkeypatch.setattr(follower, "get_logger", lambda: log)
+    follow_run_end(follower)
+    rec = RecorderNode(RecorderOptions(out=tmp_path / "bag"), namespace=ns)
+    plant, stranger = Node("plant", namespace=ns), Node("stranger", namespace=ns)
+    plant_pub = plant.create_publisher(String, topics.PLANT_STATUS, latched)
+    stranger_pub = stranger.create_publisher(String, topics.PLANT_STATUS, latched)
+    executor = SingleThreadedExecutor()
+    nodes = [follower, rec, plant, stranger]
+    for node in nodes:
+        executor.add_node(node)
+
+    def spin_until(predicate) -> bool:
+        end = time.monotonic() + START_S
+        while not predicate() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        return predicate()
+
+    def publishers() -> set[str]:
+        return {i.node_name for i in follower.get_publishers_info_by_topic(
+            f"{ns}/{topics.PLANT_STATUS}")}
+
+    done = String(data=json.dumps({"done": True, "exit_when_done": True,
+                                   "stop_reason": "a stranger's"}))
+    try:
+        assert spin_until(lambda: publishers() == {"plant", "stranger"}
+                          and stranger_pub.get_subscription_count() >= 2)
+        stranger_pub.publish(done)
+        assert spin_until(lambda: any("ignoring a status" in t for _, t in log.lines))
+        assert not follower.finished and not rec.finished and rec.plant_status == {}
+        assert (f"{ns}/{topics.PLANT_STATUS} is published by {ns}/plant, {ns}/stranger, "
+                f"not by {ns}/plant alone") in log.lines[-1][1]
+        executor.remove_node(stranger)
+        stranger.destroy_node()
+        nodes.remove(stranger)
+        assert spin_until(lambda: publishers() == {"plant"}
+                          and plant_pub.get_subscription_count() >= 2)
+        plant_pub.publish(String(data=json.dumps({"done": True, "exit_when_done": True})))
+        assert spin_until(lambda: follower.finished and rec.finished)
+        assert ("info", "the run is over (the plant says so); exiting (exit_when_done)") \
+            in log.lines
+    finally:
+        rec.bag.close()
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()

@@ -94,12 +94,14 @@ class ControllerNode(Node):
         self.event_driven = self.sim or p["control_trigger"] == "event"
         self.period_ns = round(1e9 / float(p["control_rate_hz"]))
         # the reader first, before the law is built (seconds on a cold numba cache): a
-        # controller in the graph reads joint_states (start_gate); a state that comes
-        # before the gate opens is held (sim: every one; wall: the newest) and answered
-        # then.  sim: every state is answered (the plant waits for each); wall: only the
-        # newest matters -- answering a backlog of old ones would add their delay
+        # controller in the graph reads joint_states (start_gate).  What comes before
+        # the gate opens is held and taken then, as if it came then (at most the
+        # reader's depth).  sim: every state is answered (the plant waits for each);
+        # wall: only the newest matters -- answering a backlog of old ones would add
+        # their delay
         self._open = False
-        self._early: deque[tuple[bytes, int]] = deque(maxlen=None if self.sim else 1)
+        self._early: deque[tuple[bytes, int]] = deque(
+            maxlen=topics.DEPTH_CONTROL if self.sim else 1)
         self.subscription = self.create_subscription(
             JointState, topics.JOINT_STATES, self._on_joint_state,
             control_qos(depth=topics.DEPTH_CONTROL if self.sim else 1), raw=True)
@@ -176,8 +178,8 @@ class ControllerNode(Node):
         self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited, missing)}; "
                                + ("one v per joint state" if self.event_driven else
                                   f"timer at {1e9 / self.period_ns:g} Hz")
-                               + (f"; answering {len(self._early)} state(s) that came "
-                                  "before" if self._early else ""))
+                               + (f"; taking the {len(self._early)} joint state message(s) "
+                                  "that came before" if self._early else ""))
         while self._early and not self.exit_code:
             self._take_state(*self._early.popleft())
 

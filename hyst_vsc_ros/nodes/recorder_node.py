@@ -58,6 +58,7 @@ from .messages import PARAMETER_EVENTS, ROSOUT, STAMP_TYPES, header_stamp_ns, me
 from .ros_args import check_ros_args
 from .run_parameters import RUN_NODES, RunParameters, run_config
 from .spin import ignore_late_signals, make_executor, stop_on_signals
+from .start_gate import not_the_plant
 from .timing import degraded
 
 __all__ = [
@@ -322,7 +323,10 @@ class RecorderNode(Node):
 
     def _on_plant_status(self, msg: String) -> None:
         info = self._json_object(msg, "")
-        if info is not None:
+        why = not_the_plant(self) if info is not None else ""
+        if why:  # a stranger's status neither ends the bag nor goes into its run-end record
+            self.get_logger().warn(f"ignoring a plant status: {why}", throttle_duration_sec=5.0)
+        elif info is not None:
             self.plant_status = info
             if info.get("done") and info.get("exit_when_done") and not self.finished:
                 self.get_logger().info("the run is over (the plant says so); finishing the "

@@ -36,8 +36,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 __all__ = ["GRACE_S", "RECORDER_NODE", "WAIT_NOTE_S", "follow_run_end", "late_note",
-           "missing_readers", "note_waiting", "outputs_ready", "required_readers",
-           "use_sim_time"]
+           "missing_readers", "not_the_plant", "note_waiting", "outputs_ready",
+           "required_readers", "use_sim_time"]
 
 #: Name of the recorder node (in the run's namespace).
 RECORDER_NODE = "recorder"
@@ -117,6 +117,25 @@ def outputs_ready(node: Node, publisher: Any, required: frozenset[str],
     return matched >= len(required & names)  # go on with the readers there are
 
 
+def not_the_plant(node: Node) -> str:
+    """Why a message on ``plant/status`` may not be the plant's ('' if only the plant of
+    ``node``'s namespace publishes that topic): the run's end is believed only from it.
+    (rclpy's EventsExecutor gives a callback no publisher id, so the graph decides.)"""
+    from .. import topics
+
+    try:
+        full = node.resolve_topic_name(topics.PLANT_STATUS)
+        infos = node.get_publishers_info_by_topic(full)
+    except Exception:  # the graph query failed (shutting down)
+        return "the ROS graph cannot be read"
+    plant = node.get_namespace().rstrip("/") + "/plant"
+    names = sorted({i.node_namespace.rstrip("/") + "/" + i.node_name for i in infos})
+    if names == [plant]:
+        return ""
+    return (f"{full} is published by {', '.join(names) or 'no node the graph knows'}, not "
+            f"by {plant} alone")
+
+
 def use_sim_time(node: Node) -> None:
     """Switch the node clock to ``/clock`` (``use_sim_time: true``), as every node of a
     sim-mode run does whatever the parameter file says."""
@@ -143,10 +162,16 @@ def follow_run_end(node: Node) -> None:
             done = bool(json.loads(msg.data).get("done"))
         except (ValueError, AttributeError):
             return
-        if done and not node.finished:
-            node.get_logger().info("the run is over (the plant says so); exiting "
-                                   "(exit_when_done)")
-            node.finished = True
+        if not done or node.finished:
+            return
+        why = not_the_plant(node)
+        if why:  # a stranger's "done" does not end this run
+            node.get_logger().warn(f"ignoring a status that says the run is over: {why}",
+                                   throttle_duration_sec=5.0)
+            return
+        node.get_logger().info("the run is over (the plant says so); exiting "
+                               "(exit_when_done)")
+        node.finished = True
 
     node.create_subscription(String, topics.PLANT_STATUS, on_status, QoSProfile(
         depth=1, reliability=ReliabilityPolicy.RELIABLE,
