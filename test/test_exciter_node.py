@@ -68,3 +68,41 @@ def test_ctrl_c_ends_the_wait_for_acknowledgements_at_once(tmp_path):
         except subprocess.TimeoutExpired:
             reader.kill()
             reader.wait()
+
+
+def test_on_sim_time_the_exciter_says_when_clock_stands_still_and_follows_it(tmp_path):
+    """With ``use_sim_time`` the samples go out on ``/clock``: a node started before
+    anything publishes it says so (its start does not wait on that clock), then follows
+    the clock as it moves."""
+    from ros_helpers import Probe
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
+
+    ns = unique_ns("exsim")
+    probe = Probe(ns, name="actuator")
+    vs = probe.subscribe(Float64, "v")
+    clock = probe.publisher(Clock, "/clock")
+    exciter = NodeProcess("exciter", tmp_path, ns=ns, params={
+        "excitation.duration": 0.05, "use_sim_time": "true"})
+    try:
+        assert exciter.wait_for_output("connected after", START_S), exciter.output()
+        assert exciter.wait_for_output("has not moved; the sequence goes out as it does",
+                                       START_S), exciter.output()
+        assert not vs
+        tick = Clock()
+
+        def moved() -> bool:  # 1 ms of /clock per try, until the sequence is out
+            ns_now = tick.clock.sec * 1_000_000_000 + tick.clock.nanosec + 1_000_000
+            tick.clock.sec, tick.clock.nanosec = divmod(ns_now, 1_000_000_000)
+            clock.publish(tick)
+            probe.spin_for(0.002)
+            return "done: 50 samples published" in exciter.output()
+
+        assert probe.spin_until(moved, START_S), exciter.output()
+        # the probe takes what it was sent (and so acknowledges it) until the node is gone
+        assert probe.spin_until(lambda: exciter.popen.poll() is not None, START_S)
+        assert exciter.popen.returncode == 0, exciter.output()
+        assert len(vs) == 50
+    finally:
+        exciter.stop()
+        probe.close()

@@ -4,9 +4,10 @@
 excitation.duration:=20.0`` publishes the sequence of
 :func:`hyst_vsc_ros.core.excitation.excitation` as ``v`` (std_msgs/Float64, the topic
 the actuator reads, QoS of :mod:`hyst_vsc_ros.topics`), one sample per period of
-``control_rate_hz`` on the node clock (``use_sim_time`` makes it ``/clock``), then exits
-0.  By default the levels come from the box of the ``hysteresis.*`` and ``rho.*``
-parameters (the same file the actuator reads): loops ``excitation.margin`` past its
+``control_rate_hz`` on the node clock (``use_sim_time`` makes it ``/clock``: a clock
+that has not moved 5 s after the start is named in a warning), then exits 0.  By
+default the levels come from the box of the ``hysteresis.*`` and ``rho.*`` parameters
+(the same file the actuator reads): loops ``excitation.margin`` past its
 worst corners, reversals inside the nominal [v4, v3]; ``excitation.range: given`` takes
 ``excitation.v_min`` ... instead.  It starts once ``v`` has matched the actuator (and
 the recorder, with ``wait_for_recorder``; after 10 s any reader of ``v``), and
@@ -50,6 +51,8 @@ __all__ = ["EXCITATION_TOPIC", "ExciterNode", "main"]
 EXCITATION_TOPIC = "exciter/excitation"
 _DEFAULT = ExcitationSpec()
 _GATE_PERIOD_S = 0.02
+#: Wall seconds after the start without a sample (on sim time) before the node says so.
+_CLOCK_NOTE_S = 5.0
 #: How long the node waits, once the sequence is out, for its readers to acknowledge
 #: it before it leaves: a reliable writer destroyed earlier takes the samples still
 #: on their way with it (the last ones, on a loaded machine).  The wait does not block
@@ -155,6 +158,19 @@ class ExciterNode(Node):
         self.get_logger().info(f"connected after {waited:.2f} s: publishing v at "
                                f"{self.spec.rate_hz:g} Hz for {self.spec.duration:g} s")
         self._timer = self.create_timer(1.0 / self.spec.rate_hz, self._on_tick)
+        if self.get_parameter("use_sim_time").value:  # the samples go out on /clock
+            self._clock_note = self.create_timer(
+                _CLOCK_NOTE_S, self._on_clock_note, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _on_clock_note(self) -> None:
+        """Once, if no sample went out within ``_CLOCK_NOTE_S`` wall s on sim time."""
+        self._clock_note.cancel()
+        self.destroy_timer(self._clock_note)
+        if self.k == 0:
+            self.get_logger().warn(
+                f"no sample out after {_CLOCK_NOTE_S:g} s: with use_sim_time the node clock "
+                f"is {self.resolve_topic_name('/clock')}, and it has not moved; the "
+                "sequence goes out as it does")
 
     def _on_tick(self) -> None:
         if self.k >= len(self.v):
