@@ -47,9 +47,10 @@ def test_ctrl_c_ends_the_wait_for_acknowledgements_at_once(tmp_path):
     try:
         assert reader_out.wait_for(lambda: "reading v" in reader_out.text(), START_S), \
             reader_out.text()
+        # 3 s of samples: the reader stops at the first, long before the last is out
         exciter = NodeProcess("exciter", tmp_path, ns=ns,
-                              params={"excitation.duration": 0.2})
-        assert exciter.wait_for_output("done: 200 samples published", START_S), \
+                              params={"excitation.duration": 3.0})
+        assert exciter.wait_for_output("done: 3000 samples published", START_S), \
             exciter.output()
         assert "got the first v" in reader_out.text()
         # its reader is stopped: the wait for its acknowledgements lasts ACK_TIMEOUT_S,

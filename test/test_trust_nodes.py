@@ -502,6 +502,8 @@ def test_a_strangers_status_saying_the_run_is_over_ends_nothing(tmp_path, monkey
     monkeypatch.setattr(follower, "get_logger", lambda: log)
     follow_run_end(follower)
     rec = RecorderNode(RecorderOptions(out=tmp_path / "bag"), namespace=ns)
+    rec_log = _Lines()
+    monkeypatch.setattr(rec, "get_logger", lambda: rec_log)
     plant, stranger = Node("plant", namespace=ns), Node("stranger", namespace=ns)
     plant_pub = plant.create_publisher(String, topics.PLANT_STATUS, latched)
     stranger_pub = stranger.create_publisher(String, topics.PLANT_STATUS, latched)
@@ -526,7 +528,8 @@ def test_a_strangers_status_saying_the_run_is_over_ends_nothing(tmp_path, monkey
         assert spin_until(lambda: publishers() == {"plant", "stranger"}
                           and stranger_pub.get_subscription_count() >= 2)
         stranger_pub.publish(done)
-        assert spin_until(lambda: any("ignoring a status" in t for _, t in log.lines))
+        assert spin_until(lambda: any("ignoring a status" in t for _, t in log.lines)
+                          and any("ignoring a plant status" in t for _, t in rec_log.lines))
         assert not follower.finished and not rec.finished and rec.plant_status == {}
         assert (f"{ns}/{topics.PLANT_STATUS} is published by {ns}/plant, {ns}/stranger, "
                 f"not by {ns}/plant alone") in log.lines[-1][1]
