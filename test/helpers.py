@@ -11,6 +11,16 @@ from hyst_vsc_ros import cli
 from hyst_vsc_ros.io.bag import BagWriter
 
 
+class LogLines:
+    """A stand-in for a node's logger that keeps what it is told, as (severity, text)."""
+
+    def __init__(self) -> None:
+        self.lines: list[tuple[str, str]] = []
+
+    def __getattr__(self, severity: str) -> Any:
+        return lambda text, **_kw: self.lines.append((severity, text))
+
+
 def assert_refused(argv: list[str], rule: str, out: Path, capsys: Any) -> None:
     """``hyst-vsc ARGV`` exits 2 with ``rule`` in the last line of stderr, no traceback,
     and ``out`` not created."""

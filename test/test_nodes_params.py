@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import LogLines
 from ros_helpers import (
     FIG3,
     DiagRows,
@@ -363,16 +364,6 @@ def test_period_stats_counts_rate_jitter_and_missed_periods():
     assert s["rate_hz"] == pytest.approx(999 / 1.001, rel=1e-3)
 
 
-class _Lines:
-    """A logger that keeps what it is told (severity, text)."""
-
-    def __init__(self) -> None:
-        self.lines: list[tuple[str, str]] = []
-
-    def __getattr__(self, severity: str):
-        return lambda text, **_kw: self.lines.append((severity, text))
-
-
 def test_a_wall_timer_much_faster_than_the_plant_is_warned_about(monkeypatch):
     """A 1 kHz timer on a 10 Hz plant steps the law ``stale_periods`` times on each state,
     then holds v on it as stale (such a run of config/fig3.yaml diverged within 1 s):
@@ -397,7 +388,7 @@ def test_a_wall_timer_much_faster_than_the_plant_is_warned_about(monkeypatch):
     assert sampling_warning({**base, "clock": "sim"}) == ""
 
     ensure_rclpy()
-    log = _Lines()
+    log = LogLines()
     monkeypatch.setattr(ControllerNode, "get_logger", lambda self: log)
     node = ControllerNode(namespace=unique_ns("rate"), parameter_overrides=[
         Parameter(k, value=v) for k, v in base.items() if k != "stale_periods"])

@@ -30,7 +30,7 @@ import yaml
 
 rclpy = pytest.importorskip("rclpy")
 
-from helpers import mcap_records, ros2_schemas  # noqa: E402
+from helpers import LogLines, mcap_records, ros2_schemas  # noqa: E402
 from rclpy.event_handler import PublisherEventCallbacks  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
@@ -740,16 +740,6 @@ def test_config_record_waits_for_a_node_that_is_there_but_not_answering_yet(tmp_
         executor.shutdown()
 
 
-class _Lines:
-    """A logger that keeps what it is told (severity, text)."""
-
-    def __init__(self) -> None:
-        self.lines: list[tuple[str, str]] = []
-
-    def __getattr__(self, severity: str):
-        return lambda text, **_kw: self.lines.append((severity, text))
-
-
 def test_a_node_that_does_not_answer_yet_is_named_once_and_asked_again_quietly(tmp_path):
     """A controller in the graph that does not spin yet (a cold numba cache: it builds
     its law for ~15 s) does not answer the parameter services: the recorder says so in
@@ -769,7 +759,7 @@ def test_a_node_that_does_not_answer_yet_is_named_once_and_asked_again_quietly(t
     controller = FakeNode("controller", run.params["controller"], namespace=ns)
     executor.add_node(rec)  # the controller is there, not spinning
     remote = rec._remote._remote["controller"]
-    log = _Lines()
+    log = LogLines()
     rec._remote.node = SimpleNamespace(get_logger=lambda: log,
                                        get_node_names_and_namespaces=(
                                            rec.get_node_names_and_namespaces))

@@ -14,6 +14,7 @@ import subprocess
 import time
 
 import pytest
+from helpers import LogLines
 from ros_helpers import (
     FIG3,
     PY,
@@ -463,16 +464,6 @@ def test_a_degraded_run_is_named_from_the_plant_status():
                      "wall_s": 100.0}) == []  # as fast as possible: no pace to miss
 
 
-class _Lines:
-    """A logger that keeps what it is told (severity, text)."""
-
-    def __init__(self) -> None:
-        self.lines: list[tuple[str, str]] = []
-
-    def __getattr__(self, severity: str):
-        return lambda text, **_kw: self.lines.append((severity, text))
-
-
 def test_a_strangers_status_saying_the_run_is_over_ends_nothing(tmp_path, monkeypatch):
     """``{"done": true}`` on ``plant/status`` from another node (``ros2 topic pub``, a
     second system) made every node with ``exit_when_done`` exit mid-run, 'the plant
@@ -495,14 +486,14 @@ def test_a_strangers_status_saying_the_run_is_over_ends_nothing(tmp_path, monkey
     ns = unique_ns("done")
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    log = _Lines()
+    log = LogLines()
     follower = Node("actuator", namespace=ns,
                     parameter_overrides=[Parameter("exit_when_done", value=True)],
                     automatically_declare_parameters_from_overrides=True)
     monkeypatch.setattr(follower, "get_logger", lambda: log)
     follow_run_end(follower)
     rec = RecorderNode(RecorderOptions(out=tmp_path / "bag"), namespace=ns)
-    rec_log = _Lines()
+    rec_log = LogLines()
     monkeypatch.setattr(rec, "get_logger", lambda: rec_log)
     plant, stranger = Node("plant", namespace=ns), Node("stranger", namespace=ns)
     plant_pub = plant.create_publisher(String, topics.PLANT_STATUS, latched)
