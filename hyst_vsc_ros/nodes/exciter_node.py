@@ -4,9 +4,10 @@
 excitation.duration:=20.0`` publishes the sequence of
 :func:`hyst_vsc_ros.core.excitation.excitation` as ``v`` (std_msgs/Float64, the topic
 the actuator reads, QoS of :mod:`hyst_vsc_ros.topics`), one sample per period of
-``control_rate_hz`` on the node clock (``use_sim_time`` makes it ``/clock``), then exits
-0.  By default the levels come from the box of the ``hysteresis.*`` and ``rho.*``
-parameters (the same file the actuator reads): loops ``excitation.margin`` past its
+``control_rate_hz`` on the node clock (``use_sim_time`` makes it ``/clock``: a clock
+that has not moved 5 s after the start is named in a warning), then exits 0.  By
+default the levels come from the box of the ``hysteresis.*`` and ``rho.*`` parameters
+(the same file the actuator reads): loops ``excitation.margin`` past its
 worst corners, reversals inside the nominal [v4, v3]; ``excitation.range: given`` takes
 ``excitation.v_min`` ... instead.  It starts once ``v`` has matched the actuator (and
 the recorder, with ``wait_for_recorder``; after 10 s any reader of ``v``), and
@@ -29,7 +30,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     ParameterType,
 )
-from rclpy.duration import Duration
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, String
@@ -38,6 +39,7 @@ from .. import experiment, topics
 from ..core.excitation import ExcitationError, ExcitationSpec, excitation
 from ..core.hysteresis import PARAM_NAMES
 from ..core.uncertainty import OFFSET_KEYS, SLOPE_KEYS
+from .acks import AckWait
 from .parameters import _coerce_overrides, _overrides, as_double, descriptor
 from .qos import control_qos
 from .spin import run_node
@@ -49,9 +51,12 @@ __all__ = ["EXCITATION_TOPIC", "ExciterNode", "main"]
 EXCITATION_TOPIC = "exciter/excitation"
 _DEFAULT = ExcitationSpec()
 _GATE_PERIOD_S = 0.02
+#: Wall seconds after the start without a sample (on sim time) before the node says so.
+_CLOCK_NOTE_S = 5.0
 #: How long the node waits, once the sequence is out, for its readers to acknowledge
 #: it before it leaves: a reliable writer destroyed earlier takes the samples still
-#: on their way with it (the last ones, on a loaded machine).
+#: on their way with it (the last ones, on a loaded machine).  The wait does not block
+#: the executor (:class:`.acks.AckWait`): Ctrl-C ends it at once.
 ACK_TIMEOUT_S = 10.0
 #: name -> (default, description, lo, hi); doubles unless the default is an int or str
 _OWN: dict[str, tuple[Any, str, float, float]] = {
@@ -135,8 +140,11 @@ class ExciterNode(Node):
         self.get_logger().info(f"excitation {text}: {len(self.v)} samples")
         self._need = required_readers(["actuator"], bool(values["wait_for_recorder"]))
         self._gate_start = time.monotonic()
-        self._gate = self.create_timer(_GATE_PERIOD_S, self._on_gate)
+        # wall periods: with use_sim_time the node clock (the samples' clock) is /clock
+        self._gate = self.create_timer(_GATE_PERIOD_S, self._on_gate,
+                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._timer = None
+        self._acks: AckWait | None = None
 
     def _on_gate(self) -> None:
         waited = time.monotonic() - self._gate_start
@@ -150,6 +158,19 @@ class ExciterNode(Node):
         self.get_logger().info(f"connected after {waited:.2f} s: publishing v at "
                                f"{self.spec.rate_hz:g} Hz for {self.spec.duration:g} s")
         self._timer = self.create_timer(1.0 / self.spec.rate_hz, self._on_tick)
+        if self.get_parameter("use_sim_time").value:  # the samples go out on /clock
+            self._clock_note = self.create_timer(
+                _CLOCK_NOTE_S, self._on_clock_note, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _on_clock_note(self) -> None:
+        """Once, if no sample went out within ``_CLOCK_NOTE_S`` wall s on sim time."""
+        self._clock_note.cancel()
+        self.destroy_timer(self._clock_note)
+        if self.k == 0:
+            self.get_logger().warn(
+                f"no sample out after {_CLOCK_NOTE_S:g} s: with use_sim_time the node clock "
+                f"is {self.resolve_topic_name('/clock')}, and it has not moved; the "
+                "sequence goes out as it does")
 
     def _on_tick(self) -> None:
         if self.k >= len(self.v):
@@ -159,18 +180,25 @@ class ExciterNode(Node):
         if self.k == len(self.v):
             self._timer.cancel()
             self.get_logger().info(f"done: {self.k} samples published")
-            # the latched spec too: it lives only as long as this process does
-            for pub, what in ((self.publisher, "the sequence"),
-                              (self.spec_publisher, "the spec")):
-                if not pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
-                    self.get_logger().warn(
-                        f"not every reader of {pub.topic_name} acknowledged {what} within "
-                        f"{ACK_TIMEOUT_S:g} s: its last samples may not have reached them")
-            self.finished = True
+            # the latched spec too: it lives only as long as this process does; the
+            # executor serves services, parameters and Ctrl-C meanwhile
+            self._acks = AckWait(self, ((self.publisher, "the sequence"),
+                                        (self.spec_publisher, "the spec")),
+                                 ACK_TIMEOUT_S, self._on_acked)
+
+    def _on_acked(self, unacked: list[tuple[Any, str]]) -> None:
+        for pub, what in unacked:
+            self.get_logger().warn(
+                f"not every reader of {pub.topic_name} acknowledged {what} within "
+                f"{ACK_TIMEOUT_S:g} s: its last samples may not have reached them")
+        self.finished = True
 
     def destroy_node(self) -> None:
-        if not self.finished:
+        if not self.finished and self.k < len(self.v):
             self.get_logger().warn(f"stopped after {self.k} of {len(self.v)} samples")
+        elif not self.finished:
+            self.get_logger().warn("stopped before every reader acknowledged the sequence: "
+                                   "its last samples may not have reached them")
         super().destroy_node()
 
 
