@@ -50,6 +50,10 @@ def strangers(node: Node, topic: str, owner: str) -> str:
     """
     try:
         full = node.resolve_topic_name(topic)
+        # the usual case first: a count costs a fifth of the endpoints' records (about
+        # 5 against 25 us), and a node runs this check for five topics four times a second
+        if node.count_publishers(full) < 2:
+            return ""
         infos = node.get_publishers_info_by_topic(full)
     except Exception:  # the graph query failed (shutting down)
         return ""
