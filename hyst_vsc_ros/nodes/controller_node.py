@@ -24,6 +24,7 @@ import copy
 import json
 import time
 from collections import deque
+from collections.abc import Mapping
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
@@ -40,14 +41,39 @@ from .graph_guard import GUARD_PERIOD_S, find_second_system, second_node, strang
 from .parameters import NodeParameters, log_values
 from .qos import control_qos, diagnostics_qos
 from .spin import run_node
-from .start_gate import follow_run_end, outputs_ready, required_readers, use_sim_time
+from .start_gate import (
+    follow_run_end,
+    missing_readers,
+    note_waiting,
+    outputs_ready,
+    required_readers,
+    use_sim_time,
+)
 from .start_gate import late_note as _late_note
 from .timing import PeriodStats
 
-__all__ = ["ControllerNode", "main"]
+__all__ = ["ControllerNode", "main", "sampling_warning"]
 
 _LAW_INDEPENDENT = frozenset({"stale_periods"})
 _GATE_PERIOD_S = 0.02
+
+
+def sampling_warning(p: Mapping[str, Any]) -> str:
+    """Why a wall-mode timer at ``control_rate_hz`` cannot act on fresh states from a
+    plant at ``plant_rate_hz`` ('' if it can): a new joint state comes less often than
+    the stale limit (``stale_periods`` periods), so the timer steps the law many times
+    on one state and then holds v on it as stale (docs/clock-modes.md, "Wall mode")."""
+    if p["clock"] != "wall" or p["control_trigger"] != "timer":
+        return ""
+    rate, plant_rate = float(p["control_rate_hz"]), float(p["plant_rate_hz"])
+    stale = int(p["stale_periods"])
+    if rate <= stale * plant_rate:
+        return ""
+    return (f"control_rate_hz = {rate:g} is {rate / plant_rate:.3g} times plant_rate_hz = "
+            f"{plant_rate:g}: a joint state comes every {1e3 / plant_rate:.3g} ms; the timer "
+            f"steps the law {stale} times on it (stale_periods) and then holds v on it as "
+            f"stale for the rest of that time; such a loop can diverge (give the plant "
+            "the controller's rate, or use control_trigger: event)")
 
 
 class ControllerNode(Node):
@@ -56,7 +82,7 @@ class ControllerNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         """``node_kwargs`` go to :class:`rclpy.node.Node` (namespace, context, overrides)."""
         super().__init__("controller", **node_kwargs)
-        self.params = NodeParameters(self, "controller", apply=self._apply)
+        self.params = NodeParameters(self, "controller", apply=self._apply, build=False)
         p = self.params.values
         self.sim = p["clock"] == "sim"
         if self.sim and float(p["control_rate_hz"]) != float(p["plant_rate_hz"]):
@@ -67,7 +93,19 @@ class ControllerNode(Node):
             use_sim_time(self)
         self.event_driven = self.sim or p["control_trigger"] == "event"
         self.period_ns = round(1e9 / float(p["control_rate_hz"]))
-        # the law was built once, by the start-up check
+        # the reader first, before the law is built (seconds on a cold numba cache): a
+        # controller in the graph reads joint_states (start_gate).  What comes before
+        # the gate opens is held and taken then, as if it came then (at most the
+        # reader's depth).  sim: every state is answered (the plant waits for each);
+        # wall: only the newest matters -- answering a backlog of old ones would add
+        # their delay
+        self._open = False
+        self._early: deque[tuple[bytes, int]] = deque(
+            maxlen=topics.DEPTH_CONTROL if self.sim else 1)
+        self.subscription = self.create_subscription(
+            JointState, topics.JOINT_STATES, self._on_joint_state,
+            control_qos(depth=topics.DEPTH_CONTROL if self.sim else 1), raw=True)
+        self.params.build()  # the start-up check builds the law (ConfigError: exit 2)
         try:
             self.step = ControlStep(self.params.built, float(p["initial.v"]),
                                     stale_limit=self._stale_limit(p), **step_limits(p))
@@ -95,7 +133,6 @@ class ControllerNode(Node):
         recorder = bool(p["wait_for_recorder"])
         self._need_v = required_readers(["actuator"], recorder)
         self._need_diag = required_readers([], recorder)
-        self.subscription = None
         self.timer = None
         self.timing = PeriodStats(self.period_ns * 1e-9)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -104,6 +141,9 @@ class ControllerNode(Node):
         self._guard = self.create_timer(GUARD_PERIOD_S, self._on_guard, clock=self._steady)
         follow_run_end(self)
         log_values(self, "controller (nominal models and bounds)", p)
+        self._sampling = sampling_warning(p)
+        if self._sampling:
+            self.get_logger().warn(self._sampling)
 
     @property
     def law(self) -> Any:
@@ -116,7 +156,7 @@ class ControllerNode(Node):
 
     # -------------------------------------------------------------- start
     def _on_gate(self) -> None:
-        """Subscribe to ``joint_states`` once ``v`` and the diagnostics reach their readers."""
+        """Answer ``joint_states`` once ``v`` and the diagnostics reach their readers."""
         waited = time.monotonic() - self._gate_start
         found = find_second_system(self, ((topics.JOINT_STATES, "plant"),
                                           (topics.V, "controller"), *self._clock_owner))
@@ -124,27 +164,29 @@ class ControllerNode(Node):
             self._stop(f"{found}; refusing to start (run each system in a namespace or "
                        "a ROS_DOMAIN_ID of its own: docs/ros-guide.md)")
             return
-        if not (outputs_ready(self, self.v_publisher, self._need_v, waited)
-                and outputs_ready(self, self.diag_publisher, self._need_diag, waited)):
+        outputs = ((self.v_publisher, self._need_v), (self.diag_publisher, self._need_diag))
+        if not all(outputs_ready(self, pub, need, waited) for pub, need in outputs):
+            note_waiting(self, waited, [w for pub, need in outputs
+                                        for w in missing_readers(self, pub, need)])
             return
+        missing = [w for pub, need in outputs for w in missing_readers(self, pub, need)]
         self._gate.cancel()
         self.destroy_timer(self._gate)
-        # sim: every state is answered (the plant waits for each); wall: only the newest
-        # state matters -- answering a backlog of old ones would add their delay
-        depth = topics.DEPTH_CONTROL if self.sim else 1
-        self.subscription = self.create_subscription(
-            JointState, topics.JOINT_STATES, self._on_joint_state, control_qos(depth=depth),
-            raw=True)
+        self._open = True
         if not self.event_driven:
             self.timer = self.create_timer(self.period_ns * 1e-9, self._on_timer)
-        self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited)}; "
+        self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited, missing)}; "
                                + ("one v per joint state" if self.event_driven else
-                                  f"timer at {1e9 / self.period_ns:g} Hz"))
+                                  f"timer at {1e9 / self.period_ns:g} Hz")
+                               + (f"; taking the {len(self._early)} joint state message(s) "
+                                  "that came before" if self._early else ""))
+        while self._early and not self.exit_code:
+            self._take_state(*self._early.popleft())
 
     def _on_guard(self) -> None:
         """Running: a second controller or v publisher stops the node; a second publisher
         of ``joint_states`` makes every state untrusted (held, counted) while it is there."""
-        if self.subscription is None:
+        if not self._open:
             return
         found = (second_node(self) or strangers(self, topics.V, "controller")
                  or (self.sim and strangers(self, topics.CLOCK, "plant")))
@@ -172,6 +214,13 @@ class ControllerNode(Node):
 
     # -------------------------------------------------------------- callbacks
     def _on_joint_state(self, raw: bytes) -> None:
+        if not self._open:  # answered once the gate opens (its outputs reach the readers)
+            self._early.append((raw, self._steady.now().nanoseconds))
+            return
+        self._take_state(raw)
+
+    def _take_state(self, raw: bytes, rx_ns: int | None = None) -> None:
+        """One joint state (raw CDR), received at ``rx_ns`` (steady clock; None: now)."""
         # raw CDR: the three numbers a step needs, without building the whole message
         try:
             stamp_ns, x1, x2 = read_joint(raw, topics.JOINT_NAME, nameless=self.nameless)
@@ -190,7 +239,8 @@ class ControllerNode(Node):
         if why:
             self._reject_state(why)
             return
-        self.state = ((x1, x2), stamp, self._steady.now().nanoseconds)
+        self.state = ((x1, x2), stamp, self._steady.now().nanoseconds if rx_ns is None
+                      else rx_ns)
 
     def _reject_state(self, why: str) -> None:
         """A message not taken as a state: no step (in sim mode an answer to it would
@@ -261,6 +311,10 @@ class ControllerNode(Node):
 
     def _apply(self, values: dict[str, Any], changed: dict[str, Any]) -> None:
         self.step.stale_limit = self._stale_limit(values)
+        sampling = sampling_warning(values)
+        if sampling and sampling != self._sampling:
+            self.get_logger().warn(sampling)
+        self._sampling = sampling
         if set(changed) <= _LAW_INDEPENDENT:
             return
         try:

@@ -35,6 +35,7 @@ from typing import Any
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -57,6 +58,7 @@ from .messages import PARAMETER_EVENTS, ROSOUT, STAMP_TYPES, header_stamp_ns, me
 from .ros_args import check_ros_args
 from .run_parameters import RUN_NODES, RunParameters, run_config
 from .spin import ignore_late_signals, make_executor, stop_on_signals
+from .start_gate import not_the_plant
 from .timing import degraded
 
 __all__ = [
@@ -175,9 +177,13 @@ class RecorderNode(Node):
         for name in self._topic_list(options.topics):
             self._subscribe_or_defer(name)
         self._remote = RunParameters(self, RUN_NODES)
-        self._graph_timer = self.create_timer(_GRAPH_PERIOD_S, self._on_graph_timer)
+        # wall periods (steady clock): with use_sim_time the node clock is /clock, which
+        # stands at 0 until the loop starts -- and the loop waits for this node's "ready"
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._graph_timer = self.create_timer(_GRAPH_PERIOD_S, self._on_graph_timer,
+                                              clock=steady)
         self._flush_timer = self.create_timer(min(options.flush_period, 1.0),
-                                              self._on_flush_timer)
+                                              self._on_flush_timer, clock=steady)
         self._graph_poll()
 
     # ---------------------------------------------------------------- topics
@@ -317,7 +323,10 @@ class RecorderNode(Node):
 
     def _on_plant_status(self, msg: String) -> None:
         info = self._json_object(msg, "")
-        if info is not None:
+        why = not_the_plant(self) if info is not None else ""
+        if why:  # a stranger's status neither ends the bag nor goes into its run-end record
+            self.get_logger().warn(f"ignoring a plant status: {why}", throttle_duration_sec=5.0)
+        elif info is not None:
             self.plant_status = info
             if info.get("done") and info.get("exit_when_done") and not self.finished:
                 self.get_logger().info("the run is over (the plant says so); finishing the "
@@ -460,10 +469,14 @@ class RecorderNode(Node):
         self._write_config(params)
 
     def _note_starting(self, starting: dict[str, float], now: float) -> None:
-        """One line for each node whose parameters the record waits for past the timeout."""
+        """One line for each node whose parameters the record waits for past the timeout
+        (none for one already named when its services did not answer in time)."""
+        noted = self._remote.noted()  # said so already when its services were slow
         for fqn, appeared in starting.items():
             if fqn not in self._noted_starting:
                 self._noted_starting.add(fqn)
+                if fqn in noted:
+                    continue
                 self.get_logger().info(
                     f"waiting for the parameters of {fqn}: in the graph for "
                     f"{now - appeared:.1f} s and not answering yet (starting: a first run "

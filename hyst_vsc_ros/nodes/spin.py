@@ -43,10 +43,10 @@ from ..experiment import ConfigError
 from ..progress import stdout_gone
 from .parameters import check_param_rules
 from .ros_args import check_ros_args, usage, wants_help
-from .scheduling import MIDDLEWARE_NICE, renice_other_threads, set_fifo_priority
+from .scheduling import apply_rt_priority
 
 __all__ = ["EXECUTOR_ENV", "EXECUTORS", "freeze_start_heap", "ignore_late_signals",
-           "make_executor", "run_node", "run_nodes", "stop_on_signals"]
+           "make_executor", "run_node", "run_nodes", "StopFlag", "stop_on_signals"]
 
 #: Environment variable selecting the executor of every node process.
 EXECUTOR_ENV = "HYST_VSC_EXECUTOR"
@@ -95,15 +95,11 @@ def _apply_rt_priority(node: Node) -> None:
     priority = int(node.get_parameter("rt_priority").value)
     if priority <= 0:
         return
-    why = set_fifo_priority(priority)
-    if why is not None:
-        node.get_logger().warn(f"{why}; running with the normal scheduler")
-        return
-    why = renice_other_threads(MIDDLEWARE_NICE)
-    node.get_logger().info(f"SCHED_FIFO priority {priority} for the executor's thread; the "
-                           "middleware's threads keep the normal scheduler"
-                           + (f", at nice {MIDDLEWARE_NICE}" if why is None else
-                              f" ({why})"))
+    applied, line = apply_rt_priority(priority)
+    if applied:
+        node.get_logger().info(line)
+    else:
+        node.get_logger().warn(line)
 
 
 def _refuse_args(argv: list[str], name: str, doc: str, stray_ok: bool = False,
@@ -135,13 +131,26 @@ def _refuse_args(argv: list[str], name: str, doc: str, stray_ok: bool = False,
     return None
 
 
+class StopFlag(threading.Event):
+    """Set by SIGINT and SIGTERM (:func:`stop_on_signals`).  While :attr:`starting` names
+    a process whose nodes are being built (seconds on a cold numba cache, before any
+    loop looks at the flag), the first signal also says, on stderr, that it stops once
+    they are: an exception raised into numba's compiler would break it, not stop it."""
+
+    starting = ""
+
+
 @contextmanager
-def stop_on_signals() -> Iterator[threading.Event]:
-    """An event that SIGINT and SIGTERM set while in the block (rclpy's handlers are not
-    installed); the previous handlers are back after it."""
-    stop = threading.Event()
+def stop_on_signals() -> Iterator[StopFlag]:
+    """A :class:`StopFlag` that SIGINT and SIGTERM set while in the block (rclpy's
+    handlers are not installed); the previous handlers are back after it."""
+    stop = StopFlag()
 
     def on_signal(signum: int, frame: object) -> None:
+        if stop.starting and not stop.is_set():
+            os.write(2, f"{stop.starting}: stopping as soon as it has started (it is "
+                        "building its objects; a first run compiles the numerical "
+                        "kernels, seconds)\n".encode())
         stop.set()
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -193,9 +202,11 @@ def run_nodes(make_nodes: Callable[[], Iterable[Node]], args: list[str] | None =
         code = 0
         try:
             executor = make_executor()
+            stop.starting = name  # a signal now: said at once, acted on after the build
             for node in make_nodes():  # kept as each one exists (a generator: destroyed below
                 # even when a later one fails)
                 nodes.append(node)
+            stop.starting = ""
             ranked = [n for n in nodes if n.has_parameter("rt_priority")]
             if ranked:
                 _apply_rt_priority(ranked[0])
