@@ -13,6 +13,7 @@ spin             the body of every node's ``main``: init, executor, signals, exi
 parameters       node parameters from the parameter table: descriptors, live-change guards
 run_parameters   the run's configuration as the recorder captures it
 start_gate       the start handshake: a node takes part once its outputs reach readers
+acks             the last samples' acknowledgements awaited without blocking the executor
 graph_guard      one system per graph: a second system on the trusted names is noticed
 messages         message types and header stamps of recorded topics
 qos              QoS profiles of the run topics

@@ -14,17 +14,14 @@ the recorder, each node opens its input only when its outputs are connected
 * plant: publishes x0 once ``joint_states`` has matched the controller (and the
   recorder), and it has received the actuator's initial state (which gives u0).
 
-Every node creates its readers as it appears in the graph, before its slow start-up
-work (on a cold numba cache the controller compiles its law for seconds), and its
-outputs only after it: a node in the graph reads what it will read, and the node that
-waits for its outputs waits while it starts.
+Every node creates its readers before its slow start-up work (a cold numba cache), so
+a node in the graph reads what it will read and is waited for while it starts.
 
 :func:`outputs_ready` is the test for one publisher: the named nodes read the topic
 (ROS graph) and every reader the graph knows has matched the writer.  A reader that
-never matches (incompatible QoS), a named node that never comes, or one that is there
-and reads another topic (remapped) would block the start: after ``grace`` seconds the
-named readers that are there suffice, and the node names in its "connected" line what
-it started without (:func:`missing_readers`, :func:`late_note`).
+never matches (incompatible QoS), a named node that never comes or reads another topic
+(remapped) would block the start: after ``grace`` seconds the named readers that are
+there suffice, and the "connected" line names what is missing (:func:`late_note`).
 """
 
 from __future__ import annotations
