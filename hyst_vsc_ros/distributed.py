@@ -8,7 +8,9 @@ of completion, so the outcome does not depend on where or how the chunks ran:
 * ``scheduler=None``, ``workers>1``: a ``multiprocessing`` pool on this machine
   ("fork" start method where available; ``warm_up()`` runs here first, so that the
   forked workers inherit what it loaded, e.g. compiled kernels, instead of each loading
-  it again);
+  it again); a worker that ends before its task is done (killed, e.g. out of memory)
+  ends the run with ``ChildProcessError`` (``multiprocessing.Pool`` alone would wait
+  for its result for ever), which the commands report in one line with exit code 1;
 * ``scheduler="tcp://HOST:PORT"`` (or a ``distributed.Client``): the chunks are
   submitted to that Dask scheduler.  Dask is optional (``pip install
   'hyst_vsc_ros[dask]'``); the workers need this package installed (same version).
@@ -68,6 +70,23 @@ def _indexed(job: tuple[Callable[[Any], Any], int, Any]) -> tuple[int, Any]:
     return i, fn(chunk)
 
 
+def _check_workers(ours: dict[int, Any], others: set[int]) -> None:
+    """Raise ChildProcessError if a worker of the pool has ended before the pool: its
+    task is lost, and ``multiprocessing.Pool`` would wait for its result for ever (it
+    starts a new worker and says nothing).  ``ours`` collects the workers seen so far."""
+    for p in mp.active_children():
+        if p.pid not in others:
+            ours.setdefault(p.pid, p)
+    for p in ours.values():
+        if p.exitcode is not None:
+            code = p.exitcode
+            how = (f"killed by signal {-code}" + (" (SIGKILL: e.g. out of memory)"
+                                                  if -code == signal.SIGKILL else "")
+                   if code < 0 else f"exit code {code}")
+            raise ChildProcessError(f"a worker of the local pool (pid {p.pid}) ended before "
+                                    f"its task was done ({how}); nothing of the run is kept")
+
+
 def _run_pool(fn: Callable[[Any], Any], chunks: Sequence[Any], workers: int,
               progress: Progress | None, units_progress: Callable[[int], None] | None,
               warm_up: Callable[[], Any] | None = None) -> list[Any]:
@@ -78,14 +97,18 @@ def _run_pool(fn: Callable[[Any], Any], chunks: Sequence[Any], workers: int,
     out: list[Any] = [None] * len(chunks)
     done = 0
     counter = ctx.Value("q", 0)
+    others = {p.pid for p in mp.active_children()}
+    ours: dict[int, Any] = {}  # the pool's workers, also those that have ended
     with ctx.Pool(min(workers, len(chunks)), initializer=_init_pool,
                   initargs=(counter,)) as pool:
+        _check_workers(ours, others)  # every worker, before any task can end one
         jobs = [(fn, i, c) for i, c in enumerate(chunks)]
         results = pool.imap_unordered(_indexed, jobs, chunksize=1)
         while done < len(chunks):
             try:
                 i, res = results.next(timeout=0.25)
             except mp.TimeoutError:
+                _check_workers(ours, others)
                 if units_progress:
                     units_progress(counter.value)
                 continue

@@ -13,6 +13,8 @@ import json
 import math
 import multiprocessing as mp
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -169,3 +171,33 @@ def test_the_sweep_png_names_its_failed_runs_in_a_banner():
             "histograms bin only finite values") in texts
     whole = MonteCarloResult(runs[:2], {}, 1.0, 2, 0, 1, 0.0)
     assert not any("FAILED" in t.get_text() for t in montecarlo_summary_figure(whole).texts)
+
+
+_KILLER = """
+import os, signal, sys
+from hyst_vsc_ros.distributed import run_chunks
+
+def task(chunk):
+    if chunk == [1]:
+        os.kill(os.getpid(), signal.SIGKILL)  # what the kernel's OOM killer does
+    return chunk
+
+if __name__ == "__main__":
+    try:
+        run_chunks([[0], [1], [2], [3]], task, workers=2)
+    except ChildProcessError as err:
+        print(err)
+        sys.exit(3)
+"""
+
+
+@pytest.mark.skipif("fork" not in mp.get_all_start_methods(), reason="no fork start method")
+def test_a_worker_killed_in_its_task_ends_the_pool_with_an_error_not_a_hang(tmp_path):
+    """multiprocessing.Pool replaces a worker that dies and waits for its lost result for
+    ever; the run must end, saying which worker ended and how."""
+    script = tmp_path / "killer.py"
+    script.write_text(_KILLER)
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=120, cwd=tmp_path)
+    assert proc.returncode == 3, proc.stdout + proc.stderr
+    assert "ended before its task was done (killed by signal 9 (SIGKILL" in proc.stdout

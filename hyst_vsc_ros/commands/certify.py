@@ -127,8 +127,14 @@ def main(argv: list[str] | None = None) -> int:
     def progress(done: int, total: int) -> None:  # run-samples here, chunks elsewhere
         bar(done * n // max(total, 1), n)
 
-    cert = certify(run, plan, simulate_batch, duration=args.duration, tail_tol=args.tail_tol,
-                   chunk=args.chunk, mapper=mapper, progress=progress)
+    try:
+        cert = certify(run, plan, simulate_batch, duration=args.duration,
+                       tail_tol=args.tail_tol, chunk=args.chunk, mapper=mapper,
+                       progress=progress)
+    except ChildProcessError as err:  # a worker of the pool ended (distributed.py)
+        bar.close()
+        fail(prog, err)
+        return 1
     bar.close()
     print(f"{'group':<16} {'success':>9} {'worst tail':>11} {'worst final':>12} "
           f"{'worst settle':>13}  worst case (by tail error)")

@@ -105,9 +105,14 @@ def main(argv: list[str] | None = None) -> int:
     def progress(done: int, total: int) -> None:
         bar(done * n // max(total, 1), n)
 
-    dm = design_map(run, args.law, lambdas, epsilons, simulate_batch, duration=args.duration,
-                    n_draws=args.draws, seed=args.seed, band=args.band, chunk=args.chunk,
-                    mapper=mapper, progress=progress)
+    try:
+        dm = design_map(run, args.law, lambdas, epsilons, simulate_batch,
+                        duration=args.duration, n_draws=args.draws, seed=args.seed,
+                        band=args.band, chunk=args.chunk, mapper=mapper, progress=progress)
+    except ChildProcessError as err:  # a worker of the pool ended (distributed.py)
+        bar.close()
+        fail(prog, err)
+        return 1
     bar.close()
     front = dm.front_points()
     shown = front if len(front) <= FRONT_ROWS else [

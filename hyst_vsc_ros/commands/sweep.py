@@ -237,6 +237,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         mc = run_sweep(spec, args.runs, engine=args.engine, workers=args.workers,
                        chunk_size=args.chunk_size, scheduler=args.scheduler, progress=bar)
+    except ChildProcessError as err:  # a worker of the pool ended: not the input's fault
+        bar.close()
+        fail("hyst-vsc sweep", err)
+        return 1
     except (ConfigError, ValueError, ImportError, OSError) as err:
         bar.close()
         return fail("hyst-vsc sweep", err)
