@@ -151,8 +151,11 @@ def test_actuator_announces_again_to_a_reader_that_comes_before_the_first_v(prob
         assert proc.wait_for_output("initial state published again", 10.0), proc.output()
         assert probe.wait_subscribers(v_pub), proc.output()  # both sides of the match
         v_pub.publish(Float64(data=0.5))
-        assert probe.spin_until(lambda: len(states) >= 3, 10.0), proc.output()
-        assert not math.isnan(states[-1][1].data[-1])  # the answer to v
+        assert probe.spin_until(lambda: not math.isnan(states[-1][1].data[-1]), 10.0), \
+            proc.output()  # the answer to v
+        # before it, the announcement and the one for the late reader (which this reader
+        # gets too): no more, whatever the order in which the node saw the two matches
+        assert [math.isnan(m.data[-1]) for _, m in states] == [True, True, False]
         third = Probe(ns, name="third_reader")
         try:
             third_states = third.subscribe(Float64MultiArray, "actuator/state")

@@ -70,8 +70,10 @@ class ActuatorNode(Node):
         self._trusted += [(topics.CLOCK, "plant")] if self.sim else []
         self.u_publisher = self.create_publisher(Float64, topics.U, control_qos())
         # every reader ever matched (not the count now: one reader may leave as another
-        # comes between two looks, as a refused second system's plant and this run's do)
+        # comes between two looks, as a refused second system's plant and this run's do),
+        # and the readers matched now, both as the matched events have told them so far
         self._state_matches = 0
+        self._state_current = 0
         self.state_publisher = self.create_publisher(
             Float64MultiArray, topics.ACTUATOR_STATE, control_qos(),
             event_callbacks=PublisherEventCallbacks(matched=self._on_state_matched))
@@ -111,6 +113,7 @@ class ActuatorNode(Node):
 
     def _on_state_matched(self, status: object) -> None:
         self._state_matches = max(self._state_matches, int(getattr(status, "total_count", 0)))
+        self._state_current = int(getattr(status, "current_count", 0))
 
     def _on_guard(self) -> None:
         """A second system on the actuator's topics or name stops it (exit code 2)."""
@@ -127,7 +130,7 @@ class ActuatorNode(Node):
                 self._publish_state(math.nan)
                 self.get_logger().info("a new reader of the actuator's state before the "
                                        "first v: initial state published again")
-            self._announced_to = readers
+                self._announced_to = readers
 
     def _on_gate(self) -> None:
         """Announce the initial state once the outputs reach their readers."""
@@ -142,13 +145,16 @@ class ActuatorNode(Node):
                 "controller)",
                 *(w for pub, need in outputs for w in missing_readers(self, pub, need))])
             return
+        if self._state_current != self.state_publisher.get_subscription_count():
+            return  # a matched event still queued: the count below would miss its reader
         missing = [w for pub, need in outputs for w in missing_readers(self, pub, need)]
         self._gate.cancel()
         self.destroy_timer(self._gate)
+        # the readers announced to, counted as the guard counts new ones (the matched
+        # events, which this callback cannot take meanwhile): a reader that matches after
+        # this has an event to come, and gets the announcement again
+        self._announced_to = self._state_matches
         self._publish_state(math.nan)
-        # the matched events of the readers the gate counted may still be queued
-        self._announced_to = max(self._state_matches,
-                                 self.state_publisher.get_subscription_count())
         self.get_logger().info(f"connected after {waited:.2f} s{_late_note(waited, missing)}: "
                                f"initial state published")
 
