@@ -539,3 +539,86 @@ def test_a_strangers_status_saying_the_run_is_over_ends_nothing(tmp_path, monkey
             executor.remove_node(node)
             node.destroy_node()
         executor.shutdown()
+
+
+def test_a_strangers_run_end_report_does_not_go_into_the_log(tmp_path, monkeypatch):
+    """The recorder wrote whatever came on ``~/run_end`` into the log's
+    ``hyst_vsc_ros.run_end`` record: a stranger's 'completed' could stand for an
+    interrupted run.  A report is believed only while ``hyst-vsc bringup``'s node
+    (``RUN_END_SENDER``) alone publishes that topic; its own is recorded as it sent it."""
+    import json
+
+    from mcap.reader import make_reader
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from ros_helpers import ensure_rclpy
+    from std_msgs.msg import String
+
+    from hyst_vsc_ros.nodes.recorder_node import (
+        RUN_END_SENDER,
+        RecorderNode,
+        RecorderOptions,
+    )
+
+    ensure_rclpy()
+    ns = unique_ns("end")
+    topic = f"{ns}/recorder/run_end"
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    rec = RecorderNode(RecorderOptions(out=tmp_path / "bag"), namespace=ns)
+    rec_log = LogLines()
+    monkeypatch.setattr(rec, "get_logger", lambda: rec_log)
+    sender, stranger = Node(RUN_END_SENDER, namespace=ns), Node("stranger", namespace=ns)
+    sender_pub = sender.create_publisher(String, topic, latched)
+    stranger_pub = stranger.create_publisher(String, topic, latched)
+    executor = SingleThreadedExecutor()
+    nodes = [rec, sender, stranger]
+    for node in nodes:
+        executor.add_node(node)
+
+    def spin_until(predicate) -> bool:
+        end = time.monotonic() + START_S
+        while not predicate() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        return predicate()
+
+    def publishers() -> set[str]:
+        return {i.node_name for i in rec.get_publishers_info_by_topic(topic)}
+
+    def ignored() -> list[str]:
+        return [t for _, t in rec_log.lines if t.startswith("ignoring a run-end report")]
+
+    theirs = {"reason": "completed", "detail": "a stranger's", "planned_duration_s": 9.0,
+              "degraded": []}
+    ours = {"reason": "interrupted", "detail": "SIGINT (Ctrl-C)", "planned_duration_s": 5.0,
+            "degraded": []}
+    try:
+        assert spin_until(lambda: publishers() == {RUN_END_SENDER, "stranger"}
+                          and stranger_pub.get_subscription_count() >= 1)
+        stranger_pub.publish(String(data=json.dumps(theirs)))
+        assert spin_until(lambda: bool(ignored()) or rec.run_end is not None)
+        assert rec.run_end is None, rec_log.lines
+        assert ignored() == [f"ignoring a run-end report: {topic} is published by "
+                             f"{ns}/{RUN_END_SENDER}, {ns}/stranger, not by "
+                             f"{ns}/{RUN_END_SENDER} alone"]
+        executor.remove_node(stranger)
+        stranger.destroy_node()
+        nodes.remove(stranger)
+        assert spin_until(lambda: publishers() == {RUN_END_SENDER}
+                          and sender_pub.get_subscription_count() >= 1)
+        sender_pub.publish(String(data=json.dumps(ours)))
+        assert spin_until(lambda: rec.run_end is not None)
+        assert rec.run_end == ours and len(ignored()) == 1
+        rec.finish()
+    finally:
+        rec.bag.close()
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+    with open(next((tmp_path / "bag").glob("*.mcap")), "rb") as f:
+        end = next(dict(r.metadata) for r in make_reader(f).iter_metadata()
+                   if r.name == "hyst_vsc_ros.run_end")
+    assert end == {"reason": "interrupted", "detail": "SIGINT (Ctrl-C)",
+                   "planned_duration_s": "5.0", "degraded": "[]"}

@@ -163,7 +163,10 @@ class _Watcher:
         self.sim = sim
         self.context = rclpy.Context()
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("bringup_watcher", context=self.context)
+        from ..nodes.recorder_node import RUN_END_SENDER, RUN_END_TOPIC, STATUS_TOPIC
+
+        # the recorder believes a run-end report only from this node
+        self.node = rclpy.create_node(RUN_END_SENDER, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.first_state: float | None = None  # monotonic time the loop closed
@@ -175,8 +178,6 @@ class _Watcher:
         #: every publisher of a run topic seen since the start: {topic: {GID: info}}
         self._publishers: dict[str, dict[bytes, Any]] = {}
         from std_msgs.msg import String
-
-        from ..nodes.recorder_node import RUN_END_TOPIC, STATUS_TOPIC
 
         latched = _latched()
         self._String = String

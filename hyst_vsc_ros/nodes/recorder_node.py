@@ -58,11 +58,12 @@ from .messages import PARAMETER_EVENTS, ROSOUT, STAMP_TYPES, header_stamp_ns, me
 from .ros_args import check_ros_args
 from .run_parameters import RUN_NODES, RunParameters, run_config
 from .spin import ignore_late_signals, make_executor, stop_on_signals
-from .start_gate import not_the_plant
+from .start_gate import not_published_by, not_the_plant
 from .timing import degraded
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
+    "RUN_END_SENDER",
     "RUN_END_TOPIC",
     "STATUS_TOPIC",
     "RecorderNode",
@@ -77,6 +78,9 @@ DEFAULT_CHUNK_SIZE = 64 * 1024
 STATUS_TOPIC = "~/status"
 #: How the run ended, published by ``hyst-vsc bringup`` (std_msgs/String, JSON).
 RUN_END_TOPIC = "~/run_end"
+#: The node of ``hyst-vsc bringup`` that sends it (in the recorder's namespace): a report
+#: is believed only while that node alone publishes :data:`RUN_END_TOPIC`.
+RUN_END_SENDER = "bringup_watcher"
 #: Run topic -> the node expected to publish it (a second publisher is refused).
 _OWNERS = {topics.JOINT_STATES: "plant", topics.V: "controller", topics.U: "actuator",
            topics.ACTUATOR_STATE: "actuator", topics.CONTROLLER_DIAGNOSTICS: "controller",
@@ -316,7 +320,11 @@ class RecorderNode(Node):
 
     def _on_run_end(self, msg: String) -> None:
         info = self._json_object(msg, "a run-end report")
-        if info is not None:
+        why = not_published_by(self, RUN_END_TOPIC, RUN_END_SENDER) if info is not None else ""
+        if why:  # a stranger's report does not go into the log's run-end record
+            self.get_logger().warn(f"ignoring a run-end report: {why}",
+                                   throttle_duration_sec=5.0)
+        elif info is not None:
             self.run_end = info
             self._status_dirty = True
             self._publish_status()

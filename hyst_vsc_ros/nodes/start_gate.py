@@ -36,8 +36,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 __all__ = ["GRACE_S", "RECORDER_NODE", "WAIT_NOTE_S", "follow_run_end", "late_note",
-           "missing_readers", "not_the_plant", "note_waiting", "outputs_ready",
-           "required_readers", "use_sim_time"]
+           "missing_readers", "not_published_by", "not_the_plant", "note_waiting",
+           "outputs_ready", "required_readers", "use_sim_time"]
 
 #: Name of the recorder node (in the run's namespace).
 RECORDER_NODE = "recorder"
@@ -117,23 +117,29 @@ def outputs_ready(node: Node, publisher: Any, required: frozenset[str],
     return matched >= len(required & names)  # go on with the readers there are
 
 
-def not_the_plant(node: Node) -> str:
-    """Why a message on ``plant/status`` may not be the plant's ('' if only the plant of
-    ``node``'s namespace publishes that topic): the run's end is believed only from it.
-    (rclpy's EventsExecutor gives a callback no publisher id, so the graph decides.)"""
-    from .. import topics
-
+def not_published_by(node: Node, topic: str, owner: str) -> str:
+    """Why a message on ``topic`` may not be ``owner``'s ('' if only the node ``owner``
+    of ``node``'s namespace publishes that topic).  (rclpy's EventsExecutor gives a
+    callback no publisher id, so the graph decides.)"""
     try:
-        full = node.resolve_topic_name(topics.PLANT_STATUS)
+        full = node.resolve_topic_name(topic)
         infos = node.get_publishers_info_by_topic(full)
     except Exception:  # the graph query failed (shutting down)
         return "the ROS graph cannot be read"
-    plant = node.get_namespace().rstrip("/") + "/plant"
+    expected = node.get_namespace().rstrip("/") + "/" + owner
     names = sorted({i.node_namespace.rstrip("/") + "/" + i.node_name for i in infos})
-    if names == [plant]:
+    if names == [expected]:
         return ""
     return (f"{full} is published by {', '.join(names) or 'no node the graph knows'}, not "
-            f"by {plant} alone")
+            f"by {expected} alone")
+
+
+def not_the_plant(node: Node) -> str:
+    """Why a message on ``plant/status`` may not be the plant's ('' if only the plant of
+    ``node``'s namespace publishes that topic): the run's end is believed only from it."""
+    from .. import topics
+
+    return not_published_by(node, topics.PLANT_STATUS, "plant")
 
 
 def use_sim_time(node: Node) -> None:
