@@ -495,6 +495,37 @@ def test_a_subscriber_that_does_not_acknowledge_is_named_with_exit_3(bag, sink):
             f"{topic} ({N} published, 1 subscriber(s))") in err, err
 
 
+def test_ctrl_c_ends_the_wait_for_acknowledgements_at_once(bag, sink):
+    """With a frozen reader the wait for its acknowledgements lasts ``--ack-timeout``
+    (here far longer than this test waits): the player says it waits, and a Ctrl-C then
+    ends it at once (the wait polls on the node's executor, nodes.acks), saying which
+    topic may not have been delivered, and not that it was acknowledged."""
+    topic = f"/v_frozen_{os.getpid()}"
+    reader = subprocess.Popen([sys.executable, "-c", STOPPED_READER, topic], env=_env())
+    run = None
+    try:
+        run = PlayerRun([*PLAYER, str(bag), "--topics", "/v", "--fast",
+                         "--wait-for-subscribers", "60", "--start-paused",
+                         "--ack-timeout", "3600", "--ros-args", "-r",
+                         f"__ns:={sink.prefix}", "-r", f"/v:={topic}"])
+        assert sink.resume.wait_for_service(timeout_sec=60)
+        reader.send_signal(signal.SIGSTOP)
+        sink.resume.call_async(Trigger.Request())
+        waiting = "player: waiting up to 3600 s (--ack-timeout) for the subscribers"
+        assert run.out.wait_for(lambda: waiting in run.err(), 60), run.err()
+        run.send_signal(signal.SIGINT)
+        code, err = run.wait(60)  # not the hour of the ack timeout
+    finally:
+        reader.send_signal(signal.SIGCONT)
+        end_process(reader)
+        if run is not None:
+            run.end()
+    assert code == 0, err
+    assert f"player: stopped before every subscriber acknowledged {topic}" in err, err
+    assert (f"player: published {N} messages in ") in err, err
+    assert "(1 complete pass; stopped while waiting for the acknowledgements)" in err, err
+
+
 def test_a_topic_without_subscriber_is_named(bag):
     topic = f"/nobody_{os.getpid()}"
     out = run_player(bag, "--topics", "/u", "--fast", "--delay", "0",

@@ -111,7 +111,7 @@ def main(args: Sequence[str] | None = None) -> int:
     player: Player | None = None
     code = 0
     started = time.monotonic()
-    played = math.nan
+    played = acked = math.nan
     loops = 0
     try:
         player = Player(reader, options)
@@ -134,6 +134,7 @@ def main(args: Sequence[str] | None = None) -> int:
                 break
         played = time.monotonic() - started
         late = player.wait_acked(options.ack_timeout)
+        acked = time.monotonic() - started - played
         if late:
             print(f"player: error: not acknowledged within --ack-timeout "
                   f"{options.ack_timeout:g} s, so possibly not delivered: {'; '.join(late)}",
@@ -151,13 +152,15 @@ def main(args: Sequence[str] | None = None) -> int:
         for s, handler in previous.items():
             signal.signal(s, handler)
         if player is not None:
-            acked = ""
+            ack_note = ""
             if math.isnan(played):  # interrupted while playing
                 played = time.monotonic() - started
+            elif math.isnan(acked):  # interrupted while waiting for the acknowledgements
+                ack_note = "; stopped while waiting for the acknowledgements"
             else:
-                acked = f"; acknowledged after {time.monotonic() - started - played:.3f} s"
+                ack_note = f"; {'not all ' if code else ''}acknowledged after {acked:.3f} s"
             print(f"player: published {player.published} messages in {played:.3f} s "
-                  f"({loops} complete pass{'es' if loops != 1 else ''}{acked})",
+                  f"({loops} complete pass{'es' if loops != 1 else ''}{ack_note})",
                   file=sys.stderr, flush=True)
             player.destroy_node()
         rclpy.try_shutdown()

@@ -30,17 +30,17 @@ from typing import Any
 
 import rclpy
 from mcap.reader import make_reader
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..io.bag import BagError, BagReader
 from ..io.bag.qos import QosProfile, qos_profiles_from_yaml
 from ..io.playback import paced
+from .acks import AckWait
 from .messages import PARAMETER_EVENTS, ROSOUT, message_class
 
-__all__ = ["FAST_BATCH", "FAST_PAUSE_S", "PLAYER_DEPTH", "Player", "PlayerOptions",
-           "publisher_qos", "recorded_qos"]
+__all__ = ["ACK_NOTE_S", "FAST_BATCH", "FAST_PAUSE_S", "PLAYER_DEPTH", "Player",
+           "PlayerOptions", "publisher_qos", "recorded_qos"]
 
 #: Minimum KEEP_LAST depth of the player's publishers.
 PLAYER_DEPTH = 1000
@@ -50,6 +50,8 @@ FAST_BATCH = 64
 FAST_PAUSE_S = 0.001
 #: The start of the warning rclpy gives when the middleware drops a service's reply.
 LOST_REPLY = "failed to send response"
+#: Seconds of waiting for acknowledgements after which the player says it waits.
+ACK_NOTE_S = 1.0
 #: Topics skipped unless asked for.
 ROS_TOPICS: tuple[str, ...] = (ROSOUT, PARAMETER_EVENTS)
 
@@ -246,6 +248,10 @@ class Player(Node):
     def wait_acked(self, timeout: float) -> list[str]:
         """Wait (at most ``timeout`` s in all) until reliable subscribers acknowledged all.
 
+        The writers are asked on a timer of this node's executor (:class:`.acks.AckWait`),
+        never in one blocking call, so a Ctrl-C ends the wait at once; past
+        :data:`ACK_NOTE_S` the wait is said on stderr.
+
         Returns
         -------
         list of str
@@ -253,14 +259,40 @@ class Player(Node):
             messages published on it and its subscriber count.  Empty: every reliable
             subscriber has every message.
         """
-        deadline = time.monotonic() + timeout
-        late = []
-        for topic, pub in self.publishers_by_topic.items():
-            left = max(0.0, deadline - time.monotonic())
-            if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
-                late.append(f"{pub.topic_name} ({self.published_by_topic[topic]} published, "
-                            f"{pub.get_subscription_count()} subscriber(s))")
-        return late
+        from rclpy.executors import SingleThreadedExecutor
+
+        unacked: list[tuple[Any, str]] | None = None
+
+        def done(pending: list[tuple[Any, str]]) -> None:
+            nonlocal unacked
+            unacked = pending
+
+        start = time.monotonic()
+        noted = False
+        executor = SingleThreadedExecutor(context=self.context)
+        executor.add_node(self)
+        acks = None
+        try:
+            acks = AckWait(self, ((pub, topic) for topic, pub in
+                                  self.publishers_by_topic.items()), timeout, done)
+            while unacked is None:
+                executor.spin_once(timeout_sec=0.05)
+                if not noted and unacked is None and time.monotonic() - start > ACK_NOTE_S:
+                    noted = True
+                    print(f"player: waiting up to {timeout:g} s (--ack-timeout) for the "
+                          f"subscribers to acknowledge every message", file=sys.stderr,
+                          flush=True)
+        except KeyboardInterrupt:  # Ctrl-C: what may not have been delivered, then out
+            if acks is not None and acks.pending:
+                print("player: stopped before every subscriber acknowledged "
+                      + ", ".join(pub.topic_name for pub, _ in acks.pending),
+                      file=sys.stderr, flush=True)
+            raise
+        finally:
+            executor.remove_node(self)
+            executor.shutdown()
+        return [f"{pub.topic_name} ({self.published_by_topic[topic]} published, "
+                f"{pub.get_subscription_count()} subscriber(s))" for pub, topic in unacked]
 
     def unheard(self) -> list[str]:
         """Resolved names of the topics that had messages but no subscriber now."""
