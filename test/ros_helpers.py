@@ -304,8 +304,10 @@ class NodeProcess:
 _LIVE: set[NodeProcess] = set()
 
 
-def end_process(popen: subprocess.Popen, timeout: float = 10.0) -> None:
-    """End a process that may still run: SIGTERM, then SIGKILL after ``timeout`` s.
+def end_process(popen: subprocess.Popen, timeout: float = 10.0,
+                sig: int = signal.SIGTERM) -> None:
+    """End a process that may still run: ``sig`` (SIGTERM), then SIGKILL after
+    ``timeout`` s.
 
     Not SIGKILL first: a process killed while it creates its DDS participant leaves a
     half-created shared-memory segment, on which the next participant given its port
@@ -313,7 +315,7 @@ def end_process(popen: subprocess.Popen, timeout: float = 10.0) -> None:
     between Python bytecodes, so the participant is whole by then.
     """
     if popen.poll() is None:
-        popen.terminate()
+        popen.send_signal(sig)
         try:
             popen.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
@@ -353,6 +355,43 @@ def ensure_rclpy() -> None:
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         atexit.register(rclpy.try_shutdown)
         _rclpy_ready = True
+
+
+class InProcess:
+    """Nodes of this test process spun by one ``SingleThreadedExecutor`` (the test calls
+    :meth:`spin_until`); :meth:`close` closes the bags given (a recorder's, before its
+    node goes) and destroys the nodes still here."""
+
+    def __init__(self, *nodes: Any) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.executor = SingleThreadedExecutor()
+        self.nodes = list(nodes)
+        for node in self.nodes:
+            self.executor.add_node(node)
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float = START_S) -> bool:
+        end = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+        return predicate()
+
+    def add(self, node: Any) -> None:
+        self.nodes.append(node)
+        self.executor.add_node(node)
+
+    def remove(self, node: Any) -> None:
+        """Take ``node`` out and destroy it (it leaves the graph)."""
+        self.nodes.remove(node)
+        self.executor.remove_node(node)
+        node.destroy_node()
+
+    def close(self, *bags: Any) -> None:
+        for bag in bags:
+            bag.close()
+        for node in list(self.nodes):
+            self.remove(node)
+        self.executor.shutdown()
 
 
 def _probe_executor(context: Any) -> Any:

@@ -26,6 +26,7 @@ from ros_helpers import (
     PY,
     ROOT,
     Probe,
+    end_process,
     lockstep_config,
     recorded_run,
     ros_env,
@@ -61,13 +62,7 @@ def _stop_bringups():
     yield
     while _STARTED:
         proc = _STARTED.pop()
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        end_process(proc, 30.0, signal.SIGINT)
 
 
 def _bringup(args: list[str], **kw) -> subprocess.Popen:

@@ -13,7 +13,15 @@ import subprocess
 import textwrap
 
 import pytest
-from ros_helpers import PY, START_S, NodeProcess, ProcessOutput, ros_env, unique_ns
+from ros_helpers import (
+    PY,
+    START_S,
+    NodeProcess,
+    ProcessOutput,
+    end_process,
+    ros_env,
+    unique_ns,
+)
 
 pytestmark = pytest.mark.ros
 
@@ -63,12 +71,7 @@ def test_ctrl_c_ends_the_wait_for_acknowledgements_at_once(tmp_path):
         if exciter is not None:
             exciter.stop()
         reader.send_signal(signal.SIGCONT)
-        reader.send_signal(signal.SIGINT)
-        try:
-            reader.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            reader.kill()
-            reader.wait()
+        end_process(reader, 30.0, signal.SIGINT)
 
 
 def test_on_sim_time_the_exciter_says_when_clock_stands_still_and_follows_it(tmp_path):

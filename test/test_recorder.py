@@ -38,6 +38,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from ros_helpers import (  # noqa: E402
     START_S,
+    InProcess,
     Notifier,
     ProcessOutput,
     ensure_rclpy,
@@ -746,27 +747,22 @@ def test_a_node_that_does_not_answer_yet_is_named_once_and_asked_again_quietly(t
     one INFO line and asks again every 5 s without a warning each time (a user reads
     those as a fault), then records its parameters once it answers.  The times given to
     ``poll`` stand for the wall time of a long start (the timeout is not what is tested)."""
-    from rclpy.executors import SingleThreadedExecutor
-
     from hyst_vsc_ros.nodes.recorder_node import RecorderNode, RecorderOptions
 
     ensure_rclpy()
     run = Run.from_file(FIG3)
-    executor = SingleThreadedExecutor()
     ns = unique_ns("quiet")
     rec = RecorderNode(RecorderOptions(out=tmp_path / "quiet", config_timeout=1e6),
                        namespace=ns)
     controller = FakeNode("controller", run.params["controller"], namespace=ns)
-    executor.add_node(rec)  # the controller is there, not spinning
+    here = InProcess(rec)  # the controller is there, not spinning
     remote = rec._remote._remote["controller"]
     log = LogLines()
     rec._remote.node = SimpleNamespace(get_logger=lambda: log,
                                        get_node_names_and_namespaces=(
                                            rec.get_node_names_and_namespaces))
     try:
-        end = time.monotonic() + START_S
-        while remote.state != "listing" and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
+        here.spin_until(lambda: remote.state == "listing")
         assert remote.state == "listing", remote.state  # asked once
         for _ in range(4):  # four timeouts, each asking again
             rec._remote.poll(remote.since + 5.5)
@@ -775,33 +771,30 @@ def test_a_node_that_does_not_answer_yet_is_named_once_and_asked_again_quietly(t
         assert said == [("info", said[0][1])], log.lines
         assert f"waiting for the parameters of {ns}/controller" in said[0][1]
         assert rec._remote.noted() == {f"{ns}/controller"}
-        executor.add_node(controller)  # it spins: it answers
-        end = time.monotonic() + START_S
-        while "controller" not in rec._remote.values() and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
+        here.add(controller)  # it spins: it answers
+
+        def answered() -> bool:
             rec._remote.poll(time.monotonic())
+            return "controller" in rec._remote.values()
+
+        here.spin_until(answered)
         want = {n: run.value("controller", n) for n in experiment.NODE_PARAMS["controller"]}
         assert rec._remote.values()["controller"] == want
         assert not any(sev == "warn" for sev, _ in log.lines), log.lines
     finally:
-        rec.bag.close()
-        for node in (rec, controller):
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
+        here.close(rec.bag)
+        if controller not in here.nodes:  # failed before it spun
+            controller.destroy_node()
 
 
 def test_a_recorder_on_sim_time_says_ready_before_the_clock_moves(tmp_path):
     """With ``use_sim_time`` its node clock is ``/clock``, which stands at 0 until the loop
     starts; the loop (``wait_for_recorder``) waits for the recorder's ``ready``: its
     periodic work runs on wall time, so it says ready all the same."""
-    from rclpy.executors import SingleThreadedExecutor
-
     from hyst_vsc_ros.nodes.messages import message_class
     from hyst_vsc_ros.nodes.recorder_node import RecorderNode, RecorderOptions
 
     ensure_rclpy()
-    executor = SingleThreadedExecutor()
     ns = unique_ns("simrec")
     rec = RecorderNode(RecorderOptions(out=tmp_path / "simrec"), namespace=ns,
                        parameter_overrides=[Parameter("use_sim_time", value=True)])
@@ -809,20 +802,11 @@ def test_a_recorder_on_sim_time_says_ready_before_the_clock_moves(tmp_path):
     pubs = [pub.create_publisher(message_class(kind), t, _qos(topics.DEPTH_CONTROL))
             for t, kind in topics.TYPES.items()]
     listener = StatusListener(f"{ns}/recorder/status")
-    nodes = (rec, pub, listener)
-    for node in nodes:
-        executor.add_node(node)
+    here = InProcess(rec, pub, listener)
     try:
         assert rec.get_clock().now().nanoseconds == 0  # no /clock: time stands still
-        end = time.monotonic() + START_S
-        while (not any(s.get("ready") for s in listener.got)
-               and time.monotonic() < end):
-            executor.spin_once(timeout_sec=0.05)
-        assert any(s.get("ready") for s in listener.got), rec.status()
+        assert here.spin_until(lambda: any(s.get("ready") for s in listener.got)), \
+            rec.status()
         assert len(pubs) == len(topics.TYPES)
     finally:
-        rec.bag.close()
-        for node in nodes:
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
+        here.close(rec.bag)

@@ -471,11 +471,10 @@ def test_a_strangers_status_saying_the_run_is_over_ends_nothing(tmp_path, monkey
     the namespace alone publishes that topic."""
     import json
 
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from ros_helpers import ensure_rclpy
+    from ros_helpers import InProcess, ensure_rclpy
     from std_msgs.msg import String
 
     from hyst_vsc_ros import topics
@@ -498,16 +497,8 @@ def test_a_strangers_status_saying_the_run_is_over_ends_nothing(tmp_path, monkey
     plant, stranger = Node("plant", namespace=ns), Node("stranger", namespace=ns)
     plant_pub = plant.create_publisher(String, topics.PLANT_STATUS, latched)
     stranger_pub = stranger.create_publisher(String, topics.PLANT_STATUS, latched)
-    executor = SingleThreadedExecutor()
-    nodes = [follower, rec, plant, stranger]
-    for node in nodes:
-        executor.add_node(node)
-
-    def spin_until(predicate) -> bool:
-        end = time.monotonic() + START_S
-        while not predicate() and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
-        return predicate()
+    here = InProcess(follower, rec, plant, stranger)
+    spin_until = here.spin_until
 
     def publishers() -> set[str]:
         return {i.node_name for i in follower.get_publishers_info_by_topic(
@@ -524,9 +515,7 @@ def test_a_strangers_status_saying_the_run_is_over_ends_nothing(tmp_path, monkey
         assert not follower.finished and not rec.finished and rec.plant_status == {}
         assert (f"{ns}/{topics.PLANT_STATUS} is published by {ns}/plant, {ns}/stranger, "
                 f"not by {ns}/plant alone") in log.lines[-1][1]
-        executor.remove_node(stranger)
-        stranger.destroy_node()
-        nodes.remove(stranger)
+        here.remove(stranger)
         assert spin_until(lambda: publishers() == {"plant"}
                           and plant_pub.get_subscription_count() >= 2)
         plant_pub.publish(String(data=json.dumps({"done": True, "exit_when_done": True})))
@@ -534,11 +523,7 @@ def test_a_strangers_status_saying_the_run_is_over_ends_nothing(tmp_path, monkey
         assert ("info", "the run is over (the plant says so); exiting (exit_when_done)") \
             in log.lines
     finally:
-        rec.bag.close()
-        for node in nodes:
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
+        here.close(rec.bag)
 
 
 def test_a_strangers_run_end_report_does_not_go_into_the_log(tmp_path, monkeypatch):
@@ -549,10 +534,9 @@ def test_a_strangers_run_end_report_does_not_go_into_the_log(tmp_path, monkeypat
     import json
 
     from mcap.reader import make_reader
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from ros_helpers import ensure_rclpy
+    from ros_helpers import InProcess, ensure_rclpy
     from std_msgs.msg import String
 
     from hyst_vsc_ros.nodes.recorder_node import (
@@ -572,16 +556,8 @@ def test_a_strangers_run_end_report_does_not_go_into_the_log(tmp_path, monkeypat
     sender, stranger = Node(RUN_END_SENDER, namespace=ns), Node("stranger", namespace=ns)
     sender_pub = sender.create_publisher(String, topic, latched)
     stranger_pub = stranger.create_publisher(String, topic, latched)
-    executor = SingleThreadedExecutor()
-    nodes = [rec, sender, stranger]
-    for node in nodes:
-        executor.add_node(node)
-
-    def spin_until(predicate) -> bool:
-        end = time.monotonic() + START_S
-        while not predicate() and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
-        return predicate()
+    here = InProcess(rec, sender, stranger)
+    spin_until = here.spin_until
 
     def publishers() -> set[str]:
         return {i.node_name for i in rec.get_publishers_info_by_topic(topic)}
@@ -602,9 +578,7 @@ def test_a_strangers_run_end_report_does_not_go_into_the_log(tmp_path, monkeypat
         assert ignored() == [f"ignoring a run-end report: {topic} is published by "
                              f"{ns}/{RUN_END_SENDER}, {ns}/stranger, not by "
                              f"{ns}/{RUN_END_SENDER} alone"]
-        executor.remove_node(stranger)
-        stranger.destroy_node()
-        nodes.remove(stranger)
+        here.remove(stranger)
         assert spin_until(lambda: publishers() == {RUN_END_SENDER}
                           and sender_pub.get_subscription_count() >= 1)
         sender_pub.publish(String(data=json.dumps(ours)))
@@ -612,11 +586,7 @@ def test_a_strangers_run_end_report_does_not_go_into_the_log(tmp_path, monkeypat
         assert rec.run_end == ours and len(ignored()) == 1
         rec.finish()
     finally:
-        rec.bag.close()
-        for node in nodes:
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
+        here.close(rec.bag)
     with open(next((tmp_path / "bag").glob("*.mcap")), "rb") as f:
         end = next(dict(r.metadata) for r in make_reader(f).iter_metadata()
                    if r.name == "hyst_vsc_ros.run_end")
