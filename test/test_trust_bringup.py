@@ -261,3 +261,66 @@ def test_a_signal_after_the_nodes_are_gone_leaves_the_run_s_own_exit_code(sig, c
     finally:
         proc.kill()
         proc.wait()
+
+
+def test_the_degraded_check_waits_for_the_plant_status_after_the_end(monkeypatch):
+    """A wall run's verdict was read from the plant's last 1 Hz status before the end:
+    for a 3 s run, the first 2.4 s of it (here 27 missed of 2 399 periods, 1.1 %:
+    degraded, where the whole run has 25 of 3 069, 0.8 %).  At the end the watcher waits
+    for the next status."""
+    import json
+    import threading
+
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    from hyst_vsc_ros import topics
+    from hyst_vsc_ros.commands.bringup import _Watcher
+    from hyst_vsc_ros.commands.domain import claim_free_domain
+    from hyst_vsc_ros.nodes.timing import degraded
+
+    claimed = claim_free_domain()
+    assert claimed is not None
+    domain, sock = claimed
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    watcher = _Watcher(sim=False)
+    plant = watcher.node.__class__("plant", context=watcher.context)
+    executor = SingleThreadedExecutor(context=watcher.context)
+    executor.add_node(plant)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    pub = plant.create_publisher(String, topics.PLANT_STATUS, latched)
+    stop = threading.Event()
+
+    def status(ticks: int, missed: int) -> String:
+        return String(data=json.dumps({"clock": "wall", "ticks": ticks,
+                                       "missed_periods": missed, "done": False}))
+
+    try:
+        pub.publish(status(2372, 27))
+        deadline = time.monotonic() + 30
+        while watcher.plant_statuses == 0 and time.monotonic() < deadline:
+            watcher.spin(0.05)
+            executor.spin_once(timeout_sec=0)
+        assert degraded(watcher.plant_status)  # the stale one says degraded
+        # nothing newer comes: the wait ends after its timeout and says so
+        t0 = time.monotonic()
+        assert not watcher.final_plant_status(0.3, stop)
+        assert time.monotonic() - t0 >= 0.3
+        # the next one comes while it waits: it is the one the verdict reads
+        timer = threading.Timer(0.2, lambda: pub.publish(status(3044, 25)))
+        timer.start()
+        assert watcher.final_plant_status(30.0, stop)
+        timer.join()
+        assert watcher.plant_status["ticks"] == 3044 and degraded(watcher.plant_status) == []
+        # a stop (Ctrl-C at the end) ends the wait at once
+        stop.set()
+        t0 = time.monotonic()
+        assert not watcher.final_plant_status(30.0, stop)
+        assert time.monotonic() - t0 < 5.0
+    finally:
+        executor.remove_node(plant)
+        plant.destroy_node()
+        watcher.close()
+        sock.close()

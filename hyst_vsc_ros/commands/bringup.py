@@ -66,6 +66,9 @@ DISCOVERY_S = 2.0
 GRAPH_CHECK_S = 0.25
 #: Seconds to wait for the recorder to confirm the run-end report.
 RUN_END_ACK_S = 3.0
+#: Seconds to wait, once the duration is reached, for the plant's next status (it sends
+#: one a second): the degraded check reads the whole run's missed periods from it.
+FINAL_STATUS_S = 2.5
 #: Node names of a run (another node with one of them on the domain is another system).
 RUN_NODE_NAMES = (*NODES, "recorder")
 #: Topics of a run that only its own nodes publish (a publisher of one is another system).
@@ -181,8 +184,9 @@ class _Watcher:
 
         latched = _latched()
         self._String = String
-        self.node.create_subscription(String, topics.PLANT_STATUS,
-                                      lambda m: self._json(m, self.plant_status), latched)
+        self.plant_statuses = 0  # how many have come
+        self.node.create_subscription(String, topics.PLANT_STATUS, self._on_plant_status,
+                                      latched)
         recorder = "/" + RUN_NODE_NAMES[-1] + "/"
         self.node.create_subscription(String, recorder + STATUS_TOPIC[2:],
                                       lambda m: self._json(m, self.recorder_status), latched)
@@ -193,6 +197,21 @@ class _Watcher:
 
             self._sub = self.node.create_subscription(JointState, topics.JOINT_STATES,
                                                       self._on_state, 10)
+
+    def _on_plant_status(self, msg: Any) -> None:
+        self._json(msg, self.plant_status)
+        self.plant_statuses += 1
+
+    def final_plant_status(self, timeout: float, stop: threading.Event) -> bool:
+        """Wait up to ``timeout`` s for a plant status newer than the one here (the plant
+        sends one a second, and one when its run is complete), so that the degraded check
+        covers the whole run, not the run up to the last second; True if one came."""
+        seen = self.plant_statuses
+        end = time.monotonic() + timeout
+        while (self.plant_statuses == seen and not self.plant_status.get("done")
+               and not stop.is_set() and time.monotonic() < end):
+            self.spin(0.05)
+        return self.plant_statuses > seen or bool(self.plant_status.get("done"))
 
     @staticmethod
     def _json(msg: Any, into: dict[str, Any]) -> None:
@@ -617,6 +636,9 @@ def _run(specs: list[ProcSpec], procs: list[Proc], env: dict[str, str],
         if duration > 0 and elapsed >= end:
             _say(f"t = {duration:.1f} s: duration reached")
             end_info.set("completed", f"duration of {duration:g} s reached")
+            if not watcher.final_plant_status(FINAL_STATUS_S, stop.event):
+                _say("warning: no plant status after the end of the run: the degraded "
+                     "check uses the last one")
             return 0
         if stop.event.is_set():
             _say(f"t = {elapsed:.1f} s: stopping on signal {stop.signal}")
