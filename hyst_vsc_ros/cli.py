@@ -122,6 +122,10 @@ def _dispatch(argv: list[str]) -> int:
             return int(code or 0)
         print(code, file=sys.stderr)
         return 1
+    finally:  # its outputs are whole or given up: another command may write them
+        from .io.claims import release_outputs
+
+        release_outputs()
 
 
 if __name__ == "__main__":

@@ -32,6 +32,7 @@ from ..argtypes import (
     worker_count,
 )
 from ..experiment import SPECS, ConfigError
+from ..io.claims import claim_output, release_outputs
 from ..io.yaml_config import (
     WILDCARD,
     ParamsFileError,
@@ -45,7 +46,7 @@ from ..topics import NODES
 if TYPE_CHECKING:
     from ..offline import Run
 
-__all__ = ["BAD_INPUT", "add_set_argument", "add_study_arguments", "check_outputs",
+__all__ = ["BAD_INPUT", "add_set_argument", "add_study_arguments", "check_outputs", "claim_output",
            "command_parser", "fail", "finish_study", "identified_sections", "json_text",
            "load_base", "load_run", "load_study", "output_path", "param_table", "params_parent",
            "parse_set", "probe_writable", "record_title", "report_identified", "truth_summary",
@@ -59,7 +60,10 @@ BAD_INPUT: tuple[type[Exception], ...] = (ConfigError, ValueError, FileExistsErr
 
 
 def command_parser(prog: str, doc: str | None, **kwargs: Any) -> CommandParser:
-    """The parser of a subcommand: one-line errors, ``doc`` as the description."""
+    """The parser of a subcommand: one-line errors, ``doc`` as the description.  A
+    command starts here, so the outputs an earlier command of this process claimed are
+    given back (:mod:`~hyst_vsc_ros.io.claims`; ``hyst-vsc`` does it as a command ends)."""
+    release_outputs()
     return CommandParser(prog=prog, description=doc,
                          formatter_class=argparse.RawDescriptionHelpFormatter, **kwargs)
 
@@ -204,12 +208,14 @@ def probe_writable(path: str | Path) -> None:
 
 
 def output_path(path: str | Path, force: bool) -> Path:
-    """Refuse to overwrite an existing file or non-empty directory unless ``force``, and
-    a path that cannot be written (:func:`probe_writable`), before any work is done."""
+    """Refuse to overwrite an existing file or non-empty directory unless ``force``, a
+    path that cannot be written (:func:`probe_writable`) and one that another command is
+    writing now (:func:`claim_output`), before any work is done."""
     path = Path(path)
     if path.exists() and not force and (path.is_file() or any(path.iterdir())):
         raise FileExistsError(f"{path} exists; pass --force to overwrite it")
     probe_writable(path)
+    claim_output(path)
     return path
 
 

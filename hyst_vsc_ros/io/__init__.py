@@ -9,4 +9,5 @@ playback         when a replayed message goes out (the player's schedule, withou
 measurements     actuator records (t, v, u) from a CSV file or a run log, written as both
 yaml_config      ROS 2 parameter files read as rcl reads them, every key checked
 joint_state_cdr  one joint's sample read straight from a JointState's CDR bytes
+claims           outputs claimed by one command at a time (a lock per output path)
 """
