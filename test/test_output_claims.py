@@ -63,9 +63,9 @@ def test_an_output_another_process_writes_is_refused_naming_it(tmp_path, holder)
     first = holder(out)
     with pytest.raises(FileExistsError) as err:
         output_path(out, force=True)  # --force overwrites a file, not a live writer
-    assert str(err.value) == (f"{out} is being written by another hyst-vsc command "
-                              f"(pid {first.proc.pid}); wait for it or choose another "
-                              f"output")
+    assert str(err.value) == (f"{out} is being written by another command of this "
+                              f"package (pid {first.proc.pid}); wait for it or choose "
+                              f"another output")
     first.release()
     assert output_path(out, force=True) == out  # free once it has ended
     release_outputs()

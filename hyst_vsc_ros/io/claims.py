@@ -42,8 +42,8 @@ def claim_output(path: str | Path) -> None:
     except BlockingIOError:
         holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
         os.close(fd)
-        why = (f"{path} is being written by another hyst-vsc command (pid {holder}); "
-               "wait for it or choose another output")
+        why = (f"{path} is being written by another command of this package (pid "
+               f"{holder}); wait for it or choose another output")
         raise FileExistsError(why) from None
     os.ftruncate(fd, 0)
     os.pwrite(fd, str(os.getpid()).encode(), 0)
