@@ -4,6 +4,7 @@ the run-end record of the log."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
 import signal
@@ -15,6 +16,33 @@ import pytest
 from ros_helpers import FIG3, PY, lockstep_config, recorded_run, ros_env
 
 from hyst_vsc_ros.offline import Run
+
+
+@contextlib.contextmanager
+def watched(monkeypatch, sim: bool, node_name: str):
+    """A bring-up's watcher on a domain of its own (nothing else publishes there) and a
+    node of the test, ``node_name``, in its context with an executor: (watcher, node,
+    executor); all of it closed after."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    from hyst_vsc_ros.commands.bringup import _Watcher
+    from hyst_vsc_ros.commands.domain import claim_free_domain
+
+    claimed = claim_free_domain()
+    assert claimed is not None
+    domain, sock = claimed
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    watcher = _Watcher(sim=sim)
+    node = watcher.node.__class__(node_name, context=watcher.context)
+    executor = SingleThreadedExecutor(context=watcher.context)
+    executor.add_node(node)
+    try:
+        yield watcher, node, executor
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        watcher.close()
+        sock.close()
 
 pytestmark = pytest.mark.ros
 
@@ -93,34 +121,22 @@ def test_the_watcher_remembers_a_publisher_of_a_run_topic_that_is_gone(monkeypat
     still a second system: the watcher never saw both at once, and remembers the first
     (what let a bring-up that started next to a short run wait 60 s for a loop its
     nodes had half closed with the other run's nodes, then fail without naming it)."""
-    from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import Float64
 
-    from hyst_vsc_ros.commands.bringup import _Watcher
-    from hyst_vsc_ros.commands.domain import claim_free_domain
+    with watched(monkeypatch, True, "stranger_probe") as (watcher, node, executor):
 
-    claimed = claim_free_domain()  # a domain of its own: nothing else publishes u there
-    assert claimed is not None
-    domain, sock = claimed
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    watcher = _Watcher(sim=True)
-    node = watcher.node.__class__("stranger_probe", context=watcher.context)
-    executor = SingleThreadedExecutor(context=watcher.context)
-    executor.add_node(node)
+        def wait_until(predicate) -> bool:
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline:
+                if predicate():
+                    return True
+                watcher.spin(0.05)
+                executor.spin_once(timeout_sec=0)
+            return predicate()
 
-    def wait_until(predicate) -> bool:
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            watcher.spin(0.05)
-            executor.spin_once(timeout_sec=0)
-        return predicate()
+        def publishers() -> int:
+            return len(watcher.node.get_publishers_info_by_topic("/u"))
 
-    def publishers() -> int:
-        return len(watcher.node.get_publishers_info_by_topic("/u"))
-
-    try:
         first = node.create_publisher(Float64, "/u", 10)
         assert wait_until(lambda: publishers() == 1)
         assert watcher.second_system() == ""  # one publisher: the run's own
@@ -133,11 +149,6 @@ def test_the_watcher_remembers_a_publisher_of_a_run_topic_that_is_gone(monkeypat
         assert wait_until(lambda: publishers() == 1)
         found = watcher.second_system()
         assert found == "2 publishers of /u since this run started: /stranger_probe (2 of them)"
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        watcher.close()
-        sock.close()
 
 
 def test_a_second_bringup_on_a_busy_domain_refuses_before_starting_anything(tmp_path):
@@ -271,33 +282,22 @@ def test_the_degraded_check_waits_for_the_plant_status_after_the_end(monkeypatch
     import json
     import threading
 
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
 
     from hyst_vsc_ros import topics
-    from hyst_vsc_ros.commands.bringup import _Watcher
-    from hyst_vsc_ros.commands.domain import claim_free_domain
     from hyst_vsc_ros.nodes.timing import degraded
 
-    claimed = claim_free_domain()
-    assert claimed is not None
-    domain, sock = claimed
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    watcher = _Watcher(sim=False)
-    plant = watcher.node.__class__("plant", context=watcher.context)
-    executor = SingleThreadedExecutor(context=watcher.context)
-    executor.add_node(plant)
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    pub = plant.create_publisher(String, topics.PLANT_STATUS, latched)
-    stop = threading.Event()
+    with watched(monkeypatch, False, "plant") as (watcher, plant, executor):
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        pub = plant.create_publisher(String, topics.PLANT_STATUS, latched)
+        stop = threading.Event()
 
-    def status(ticks: int, missed: int) -> String:
-        return String(data=json.dumps({"clock": "wall", "ticks": ticks,
-                                       "missed_periods": missed, "done": False}))
+        def status(ticks: int, missed: int) -> String:
+            return String(data=json.dumps({"clock": "wall", "ticks": ticks,
+                                           "missed_periods": missed, "done": False}))
 
-    try:
         pub.publish(status(2372, 27))
         deadline = time.monotonic() + 30
         while watcher.plant_statuses == 0 and time.monotonic() < deadline:
@@ -319,8 +319,3 @@ def test_the_degraded_check_waits_for_the_plant_status_after_the_end(monkeypatch
         t0 = time.monotonic()
         assert not watcher.final_plant_status(30.0, stop)
         assert time.monotonic() - t0 < 5.0
-    finally:
-        executor.remove_node(plant)
-        plant.destroy_node()
-        watcher.close()
-        sock.close()
