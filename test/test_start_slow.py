@@ -2,7 +2,7 @@
 controller's law for seconds, ~15 s under load) is not taken for one that never comes.
 
 The controller here builds its law only when the test lets it (its ``experiment.check``
-waits for a file): a start as slow as the test wants, past the plant's grace of
+waits on a FIFO that the test opens): a start as slow as the test wants, past the plant's grace of
 ``start_gate.GRACE_S``.  Its reader of ``joint_states`` exists while it builds, so the
 plant, past its grace, still sends x0 to it, and the run is the lockstep one: no late
 step, one v per state (docs/clock-modes.md, "Start").
@@ -11,8 +11,11 @@ step, one v per state (docs/clock-modes.md, "Start").
 from __future__ import annotations
 
 import json
+import os
 import re
 import textwrap
+import threading
+from pathlib import Path
 
 import pytest
 from ros_helpers import PY, START_S, NodeProcess, Probe, lockstep_config, unique_ns
@@ -21,22 +24,45 @@ from hyst_vsc_ros.nodes.start_gate import GRACE_S
 
 pytestmark = pytest.mark.ros
 
-#: A controller whose start-up check (the law's build) waits for a file to exist.
+#: A controller whose first start-up check (the law's build) waits until the test opens
+#: the FIFO ``release`` for writing (opening a FIFO to read blocks until then).
 _SLOW_CONTROLLER = textwrap.dedent('''
-    import pathlib, sys, time
+    import sys
     from hyst_vsc_ros import experiment
-    release = pathlib.Path(sys.argv.pop(1))
+    release = sys.argv.pop(1)
     check = experiment.check
+    released = []
     def slow_check(p, kind):
-        if kind == "controller" and not release.exists():
+        if kind == "controller" and not released:
             print("the build waits for the release", flush=True)
-            while not release.exists():
-                time.sleep(0.05)
+            open(release).close()
+            released.append(True)
         return check(p, kind)
     experiment.check = slow_check
     from hyst_vsc_ros.nodes import controller_node
     sys.exit(controller_node.main())
 ''')
+
+
+def _fifo(tmp_path: Path) -> Path:
+    path = tmp_path / "release"
+    os.mkfifo(path)
+    return path
+
+
+def _release(fifo: Path) -> None:
+    """Let the controller's build go on: open ``fifo`` for writing, which returns once the
+    controller has it open for reading (at most START_S s, else the test fails)."""
+    opened = threading.Event()
+
+    def write() -> None:
+        with open(fifo, "w"):
+            opened.set()
+
+    threading.Thread(target=write, daemon=True).start()
+    if not opened.wait(START_S):
+        os.close(os.open(fifo, os.O_RDONLY | os.O_NONBLOCK))  # ends the writer's wait
+        raise AssertionError("the controller never opened its release")
 
 
 def _reader_of(probe: Probe, topic: str, node: str) -> bool:
@@ -52,7 +78,7 @@ def test_a_controller_still_building_its_law_gets_x0_past_the_plants_grace(tmp_p
     from std_msgs.msg import Float64
 
     vs = probe.subscribe(Float64, "v")
-    release = tmp_path / "release"
+    release = _fifo(tmp_path)
     script = tmp_path / "slow_controller.py"
     script.write_text(_SLOW_CONTROLLER)
     ros = ["--ros-args", "-r", f"__ns:={ns}", "--params-file", str(cfg),
@@ -76,7 +102,7 @@ def test_a_controller_still_building_its_law_gets_x0_past_the_plants_grace(tmp_p
             return bool(waited) and float(waited[-1]) >= GRACE_S
 
         assert plant.out.wait_for(past_grace, START_S), plant.output()
-        release.touch()
+        _release(release)
         assert plant.out.wait_for(lambda: "]: timing: {" in plant.output(), START_S), \
             plant.output()
         log = plant.output()
@@ -100,7 +126,7 @@ def test_ctrl_c_while_the_controller_builds_its_law_is_answered_at_once(tmp_path
     import signal
 
     ns = unique_ns("slowc")
-    release = tmp_path / "release"
+    release = _fifo(tmp_path)
     script = tmp_path / "slow_controller.py"
     script.write_text(_SLOW_CONTROLLER)
     controller = NodeProcess("controller", tmp_path, ns=ns, argv=[
@@ -113,7 +139,7 @@ def test_ctrl_c_while_the_controller_builds_its_law_is_answered_at_once(tmp_path
         assert controller.wait_for_output("controller: stopping as soon as it has started",
                                           START_S), controller.output()
         assert controller.running  # still building
-        release.touch()
+        _release(release)
         assert controller.popen.wait(timeout=START_S) == 0, controller.output()
         assert "Traceback" not in controller.output()
     finally:
