@@ -10,7 +10,13 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from hyst_vsc_ros.nodes.start_gate import GRACE_S, late_note, missing_readers, outputs_ready
+from hyst_vsc_ros.nodes.start_gate import (
+    GRACE_S,
+    gate_outputs,
+    late_note,
+    missing_readers,
+    outputs_ready,
+)
 
 NS = "/run"
 
@@ -82,3 +88,41 @@ def test_the_connected_line_names_what_a_node_started_without():
     assert late_note(100 * GRACE_S, _missing(g, {"controller"})) == ""  # all there: no note
     assert _missing(_Graph(readers=[("a", NS), ("b", NS), ("c", NS)]), set()) == [
         f"3 unmatched readers of {topic}"]
+
+
+
+class _Topics:
+    """A node's view of the graph with a reader list per topic."""
+
+    def __init__(self, readers: dict[str, list[str]]) -> None:
+        self.readers = readers
+
+    def get_namespace(self) -> str:
+        return NS
+
+    def get_subscriptions_info_by_topic(self, topic: str) -> list[SimpleNamespace]:
+        return [SimpleNamespace(node_name=n, node_namespace=NS) for n in self.readers[topic]]
+
+
+def _writer(topic: str, matched: int) -> SimpleNamespace:
+    return SimpleNamespace(topic_name=topic, get_subscription_count=lambda: matched)
+
+
+def test_a_gate_reads_its_outputs_as_outputs_ready_and_missing_readers_do():
+    """``gate_outputs``, what a node's gate calls each tick: every output ready, and what
+    each lacks, in the order of the outputs, from the same reading of the graph."""
+    v, diag = f"{NS}/v", f"{NS}/controller/diagnostics"
+    graph = _Topics({v: ["actuator"], diag: ["probe"]})
+    outputs = [(_writer(v, 1), frozenset({"actuator"})),
+               (_writer(diag, 0), frozenset({"recorder"}))]
+    for waited in (0.0, GRACE_S):
+        ready, missing = gate_outputs(graph, outputs, waited)
+        assert ready == all(outputs_ready(graph, pub, need, waited) for pub, need in outputs)
+        assert missing == [w for pub, need in outputs
+                           for w in missing_readers(graph, pub, need)]
+    assert gate_outputs(graph, outputs, 0.0) == (False, [
+        f"recorder reading {diag}", f"1 unmatched reader of {diag}"])
+    # past the grace the readers there suffice, and the same ones are named as missing
+    assert gate_outputs(graph, outputs, GRACE_S) == (True, [
+        f"recorder reading {diag}", f"1 unmatched reader of {diag}"])
+    assert gate_outputs(graph, outputs[:1], 0.0) == (True, [])

@@ -28,14 +28,7 @@ from .graph_guard import GUARD_PERIOD_S, find_second_system
 from .parameters import NodeParameters, log_values
 from .qos import control_qos
 from .spin import run_node
-from .start_gate import (
-    follow_run_end,
-    missing_readers,
-    note_waiting,
-    outputs_ready,
-    required_readers,
-    use_sim_time,
-)
+from .start_gate import follow_run_end, gate_outputs, note_waiting, required_readers, use_sim_time
 from .start_gate import late_note as _late_note
 
 __all__ = ["ActuatorNode", "main", "region_code"]
@@ -137,17 +130,15 @@ class ActuatorNode(Node):
         waited = time.monotonic() - self._gate_start
         outputs = ((self.state_publisher, self._need_state), (self.u_publisher, self._need_u))
         has_v = self.subscription.get_publisher_count() > 0
-        if not (self._clock_seen and has_v
-                and all(outputs_ready(self, pub, need, waited) for pub, need in outputs)):
+        ready, missing = gate_outputs(self, outputs, waited)
+        if not (self._clock_seen and has_v and ready):
             note_waiting(self, waited, [
                 "" if self._clock_seen else f"the plant's {topics.CLOCK}",
                 "" if has_v else f"a publisher of {self.subscription.topic_name} (the "
-                "controller)",
-                *(w for pub, need in outputs for w in missing_readers(self, pub, need))])
+                "controller)", *missing])
             return
         if self._state_current != self.state_publisher.get_subscription_count():
             return  # a matched event still queued: the count below would miss its reader
-        missing = [w for pub, need in outputs for w in missing_readers(self, pub, need)]
         self._gate.cancel()
         self.destroy_timer(self._gate)
         # the readers announced to, counted as the guard counts new ones (the matched

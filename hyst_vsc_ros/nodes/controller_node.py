@@ -41,14 +41,7 @@ from .graph_guard import GUARD_PERIOD_S, find_second_system, second_node, strang
 from .parameters import NodeParameters, log_values
 from .qos import control_qos, diagnostics_qos
 from .spin import run_node
-from .start_gate import (
-    follow_run_end,
-    missing_readers,
-    note_waiting,
-    outputs_ready,
-    required_readers,
-    use_sim_time,
-)
+from .start_gate import follow_run_end, gate_outputs, note_waiting, required_readers, use_sim_time
 from .start_gate import late_note as _late_note
 from .timing import PeriodStats
 
@@ -165,11 +158,10 @@ class ControllerNode(Node):
                        "a ROS_DOMAIN_ID of its own: docs/ros-guide.md)")
             return
         outputs = ((self.v_publisher, self._need_v), (self.diag_publisher, self._need_diag))
-        if not all(outputs_ready(self, pub, need, waited) for pub, need in outputs):
-            note_waiting(self, waited, [w for pub, need in outputs
-                                        for w in missing_readers(self, pub, need)])
+        ready, missing = gate_outputs(self, outputs, waited)
+        if not ready:
+            note_waiting(self, waited, missing)
             return
-        missing = [w for pub, need in outputs for w in missing_readers(self, pub, need)]
         self._gate.cancel()
         self.destroy_timer(self._gate)
         self._open = True

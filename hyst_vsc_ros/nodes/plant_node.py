@@ -40,9 +40,8 @@ from .qos import clock_qos, control_qos
 from .spin import run_node
 from .start_gate import (
     RECORDER_NODE,
-    missing_readers,
+    gate_outputs,
     note_waiting,
-    outputs_ready,
     required_readers,
     use_sim_time,
 )
@@ -207,15 +206,14 @@ class PlantNode(Node):
         if self.sim and waited - self._last_clock_pub >= _GATE_PERIOD_S:
             self._last_clock_pub = waited  # t = 0 until the start, so nodes see the clock
             self.clock_publisher.publish(ClockMsg())
-        readers_ok = outputs_ready(self, self.publisher, self._need_states, waited)
+        readers_ok, missing = gate_outputs(self, ((self.publisher, self._need_states),),
+                                           waited)
         if not (math.isfinite(self.u) and self._recorder_ready and readers_ok):
             note_waiting(self, waited, [
                 "" if math.isfinite(self.u) else "the actuator's initial state",
                 "" if self._recorder_ready else "the recorder to be ready",
-                *([] if readers_ok else
-                  missing_readers(self, self.publisher, self._need_states))])
+                *([] if readers_ok else missing)])
             return
-        missing = missing_readers(self, self.publisher, self._need_states)
         self.k = 0
         self._t0_wall = time.monotonic()
         if self.sim:

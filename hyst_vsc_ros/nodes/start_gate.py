@@ -32,7 +32,7 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-__all__ = ["GRACE_S", "RECORDER_NODE", "WAIT_NOTE_S", "follow_run_end", "late_note",
+__all__ = ["GRACE_S", "RECORDER_NODE", "WAIT_NOTE_S", "follow_run_end", "gate_outputs", "late_note",
            "missing_readers", "not_published_by", "not_the_plant", "note_waiting",
            "outputs_ready", "required_readers", "use_sim_time"]
 
@@ -54,22 +54,59 @@ def late_note(waited: float, missing: Iterable[str]) -> str:
     return f" (after {GRACE_S:g} s: starting without {', '.join(missing)})"
 
 
+def _readers(node: Node, publisher: Any) -> tuple[set[str], int, int] | None:
+    """The node names (in ``node``'s namespace) that read ``publisher``'s topic, how many
+    readers the graph knows and how many the writer has matched (None: the graph query
+    failed, shutting down)."""
+    try:
+        infos = node.get_subscriptions_info_by_topic(publisher.topic_name)
+    except Exception:
+        return None
+    ns = node.get_namespace()
+    names = {i.node_name for i in infos if i.node_namespace == ns}
+    return names, len(infos), publisher.get_subscription_count()
+
+
+def _missing(topic: str, required: frozenset[str],
+             readers: tuple[set[str], int, int]) -> list[str]:
+    names, known, matched = readers
+    out = [f"{name} reading {topic}" for name in sorted(required - names)]
+    unmatched = known - matched
+    if unmatched > 0:
+        out.append(f"{unmatched} unmatched reader{'s' if unmatched > 1 else ''} of {topic}")
+    return out
+
+
+def _ready(required: frozenset[str], readers: tuple[set[str], int, int], waited: float,
+           grace: float) -> bool:
+    names, known, matched = readers
+    if waited < grace:
+        return required <= names and matched >= known
+    return matched >= len(required & names)  # go on with the readers there are
+
+
 def missing_readers(node: Node, publisher: Any, required: frozenset[str]) -> list[str]:
     """What ``publisher`` lacks for :func:`outputs_ready` before its grace, in words:
     each named node that reads no such topic (``controller reading /joint_states``) and
     the readers the writer has not matched (``1 unmatched reader of /v``)."""
-    topic = publisher.topic_name
-    try:
-        infos = node.get_subscriptions_info_by_topic(topic)
-    except Exception:  # graph query failed (shutting down)
-        return []
-    ns = node.get_namespace()
-    names = {i.node_name for i in infos if i.node_namespace == ns}
-    out = [f"{name} reading {topic}" for name in sorted(required - names)]
-    unmatched = len(infos) - publisher.get_subscription_count()
-    if unmatched > 0:
-        out.append(f"{unmatched} unmatched reader{'s' if unmatched > 1 else ''} of {topic}")
-    return out
+    readers = _readers(node, publisher)
+    return [] if readers is None else _missing(publisher.topic_name, required, readers)
+
+
+def gate_outputs(node: Node, outputs: Iterable[tuple[Any, frozenset[str]]],
+                 waited: float) -> tuple[bool, list[str]]:
+    """For a node's gate: whether every (publisher, required readers) of ``outputs`` is
+    :func:`outputs_ready`, and what they lack (:func:`missing_readers`), from one graph
+    query a publisher."""
+    ready, missing = True, []
+    for publisher, required in outputs:
+        readers = _readers(node, publisher)
+        if readers is None:
+            ready = False
+            continue
+        ready = _ready(required, readers, waited, GRACE_S) and ready
+        missing += _missing(publisher.topic_name, required, readers)
+    return ready, missing
 
 
 def note_waiting(node: Node, waited: float, waiting_for: Iterable[str]) -> None:
@@ -102,16 +139,8 @@ def outputs_ready(node: Node, publisher: Any, required: frozenset[str],
         :data:`GRACE_S`) only the required readers that are there must have matched.
     """
     grace = GRACE_S if grace is None else grace
-    try:
-        infos = node.get_subscriptions_info_by_topic(publisher.topic_name)
-    except Exception:  # graph query failed (shutting down)
-        return False
-    ns = node.get_namespace()
-    names = {i.node_name for i in infos if i.node_namespace == ns}
-    matched = publisher.get_subscription_count()
-    if waited < grace:
-        return required <= names and matched >= len(infos)
-    return matched >= len(required & names)  # go on with the readers there are
+    readers = _readers(node, publisher)
+    return readers is not None and _ready(required, readers, waited, grace)
 
 
 def not_published_by(node: Node, topic: str, owner: str) -> str:
