@@ -75,9 +75,6 @@ def test_a_controller_still_building_its_law_gets_x0_past_the_plants_grace(tmp_p
     cfg = lockstep_config(tmp_path)  # a lost x0 would hold the plant 60 s, then a late step
     params = {"experiment.duration": 0.05, "real_time_factor": 0.0}
     probe = Probe(ns)
-    from std_msgs.msg import Float64
-
-    vs = probe.subscribe(Float64, "v")
     release = _fifo(tmp_path)
     script = tmp_path / "slow_controller.py"
     script.write_text(_SLOW_CONTROLLER)
@@ -111,9 +108,10 @@ def test_a_controller_still_building_its_law_gets_x0_past_the_plants_grace(tmp_p
         assert timing == {"steps": steps, "late_steps": 0, "ignored_answers": 0}, log
         assert "starting without" not in log, log
         assert plant.popen.wait(timeout=START_S) == 0, log
-        # one v per state (the controller's gate waited for this probe's reader of v too)
-        assert probe.spin_until(lambda: len(vs) >= steps, START_S)
-        assert len(vs) == steps
+        # one v per state is the plant's count above (every state answered, no late step,
+        # no extra answer), not a reader of v here: the v writer is made after the build
+        # and nothing waits for such a reader's side of the match, so its first v's can be
+        # gone before it matches (one CI run under load got fewer than 51)
     finally:
         for proc in procs:
             proc.stop()
